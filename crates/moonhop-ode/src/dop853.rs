@@ -34,13 +34,17 @@ pub struct Options<const N: usize> {
     pub h_max: f64,
     /// Budget of step attempts (accepted and rejected) before giving up.
     pub max_steps: usize,
+    /// Number of leading components that enter the error norm (`N` by default). Variational
+    /// equations appended after a state can be left out, so that they follow the steps the
+    /// state needs.
+    pub n_err: usize,
 }
 
 impl<const N: usize> Options<N> {
     /// Creates options with the given tolerances, automatic first step, no step limit and a
     /// budget of 100,000 steps.
     pub fn new(rtol: f64, atol: [f64; N]) -> Self {
-        Self { rtol, atol, h_init: None, h_max: f64::INFINITY, max_steps: 100_000 }
+        Self { rtol, atol, h_init: None, h_max: f64::INFINITY, max_steps: 100_000, n_err: N }
     }
 
     /// Checks every option; returns the first problem found.
@@ -58,6 +62,9 @@ impl<const N: usize> Options<N> {
         }
         if self.h_max.is_nan() || self.h_max <= 0.0 {
             return Err(OdeError::InvalidOption { name: "h_max", value: self.h_max });
+        }
+        if self.n_err == 0 || self.n_err > N {
+            return Err(OdeError::InvalidOption { name: "n_err", value: self.n_err as f64 });
         }
         if self.max_steps == 0 {
             return Err(OdeError::InvalidOption { name: "max_steps", value: 0.0 });
@@ -186,8 +193,9 @@ impl<S: OdeSystem<N>, const N: usize> Dop853<S, N> {
     /// Hairer's starting-step heuristic (Solving ODEs I, §II.4, "Starting step size").
     fn initial_step(&mut self) -> f64 {
         let sk: [f64; N] = std::array::from_fn(|i| self.opts.atol[i] + self.opts.rtol * self.y[i].abs());
+        let m = self.opts.n_err;
         let rms = |v: &dyn Fn(usize) -> f64| -> f64 {
-            ((0..N).map(|i| (v(i) / sk[i]).powi(2)).sum::<f64>() / N as f64).sqrt()
+            ((0..m).map(|i| (v(i) / sk[i]).powi(2)).sum::<f64>() / m as f64).sqrt()
         };
         let d0 = rms(&|i| self.y[i]);
         let d1 = rms(&|i| self.f[i]);
@@ -343,7 +351,7 @@ impl<S: OdeSystem<N>, const N: usize> Dop853<S, N> {
 
         let mut err5 = 0.0;
         let mut err3 = 0.0;
-        for i in 0..N {
+        for i in 0..self.opts.n_err {
             let sk = self.opts.atol[i] + self.opts.rtol * self.y[i].abs().max(y_new[i].abs());
             let mut e5 = 0.0;
             let mut e3 = 0.0;
@@ -362,7 +370,7 @@ impl<S: OdeSystem<N>, const N: usize> Dop853<S, N> {
         if deno <= 0.0 {
             deno = 1.0;
         }
-        let err = h.abs() * err5 * (1.0 / (N as f64 * deno)).sqrt();
+        let err = h.abs() * err5 * (1.0 / (self.opts.n_err as f64 * deno)).sqrt();
         (y_new, err)
     }
 

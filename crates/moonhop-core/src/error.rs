@@ -1,0 +1,41 @@
+//! Errors of the model crate.
+
+use moonhop_ode::OdeError;
+
+/// What can go wrong when setting up or running a propagation of the model.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CoreError {
+    /// An input is out of its documented range or not finite.
+    #[error("invalid {name} = {value}: {reason}")]
+    InvalidInput { name: &'static str, value: f64, reason: &'static str },
+    /// A departure or arrival subscript other than 'i' or 'o'.
+    #[error("unknown departure '{0}': expected 'i' (inward) or 'o' (outward)")]
+    UnknownSubscript(String),
+    /// A frame name other than eci, se-rot, moon-rot.
+    #[error("unknown frame '{0}': expected 'eci', 'se-rot' or 'moon-rot'")]
+    UnknownFrame(String),
+    /// The integrator failed.
+    #[error("integration failed: {0}")]
+    Integration(#[from] OdeError),
+}
+
+/// Result alias of this crate.
+pub type Result<T> = std::result::Result<T, CoreError>;
+
+/// Checks that `value` is finite.
+pub(crate) fn finite(name: &'static str, value: f64) -> Result<f64> {
+    if value.is_finite() {
+        Ok(value)
+    } else {
+        Err(CoreError::InvalidInput { name, value, reason: "must be finite" })
+    }
+}
+
+/// Checks that `value` is finite and strictly positive.
+pub(crate) fn positive(name: &'static str, value: f64) -> Result<f64> {
+    if value.is_finite() && value > 0.0 {
+        Ok(value)
+    } else {
+        Err(CoreError::InvalidInput { name, value, reason: "must be positive and finite" })
+    }
+}

@@ -1,0 +1,402 @@
+//! Propagation of the model: final states, STMs, sampled trajectories and events.
+//!
+//! Everything here works in `se-rot` states (km, km/s) and seconds from departure; convert at
+//! the edges with [`crate::frames`].
+
+use crate::constants::{A_MOON, R_EARTH};
+use crate::dynamics::{STM_LEN, SunEarth, SunEarthStm, split_stm, with_identity_stm};
+use crate::error::{CoreError, Result, finite, positive};
+use crate::frames::se_rot_to_eci;
+use crate::globe::{moon_eci, moon_se_rot};
+use moonhop_ode::{Dop853, OdeError, OdeSystem, Options, StepOutcome, Stats, roots::brent};
+
+/// Integration tolerances of the model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tolerances {
+    /// Relative tolerance.
+    pub rtol: f64,
+    /// Absolute tolerance on positions, km.
+    pub atol_km: f64,
+    /// Absolute tolerance on velocities, km/s.
+    pub atol_kms: f64,
+    /// Budget of step attempts of one propagation.
+    pub max_steps: usize,
+}
+
+impl Default for Tolerances {
+    /// `rtol = 1e-12`, `atol = 1e-6 km, 1e-12 km/s`, 200,000 steps.
+    fn default() -> Self {
+        Self { rtol: 1e-12, atol_km: 1e-6, atol_kms: 1e-12, max_steps: 200_000 }
+    }
+}
+
+impl Tolerances {
+    /// Checks every field.
+    pub fn validate(&self) -> Result<()> {
+        positive("rtol", self.rtol)?;
+        positive("atol_km", self.atol_km)?;
+        positive("atol_kms", self.atol_kms)?;
+        if self.max_steps == 0 {
+            return Err(CoreError::InvalidInput { name: "max_steps", value: 0.0, reason: "must be at least 1" });
+        }
+        Ok(())
+    }
+
+    /// Options for the 4-dimensional state.
+    pub fn options(&self) -> Options<4> {
+        let mut o = Options::new(self.rtol, [self.atol_km, self.atol_km, self.atol_kms, self.atol_kms]);
+        o.max_steps = self.max_steps;
+        o
+    }
+
+    /// Options for the state with its STM: the error norm sees the state only, so the STM is
+    /// integrated on the steps the state needs.
+    pub fn options_stm(&self) -> Options<STM_LEN> {
+        let mut atol = [1.0; STM_LEN];
+        atol[..4].copy_from_slice(&[self.atol_km, self.atol_km, self.atol_kms, self.atol_kms]);
+        let mut o = Options::new(self.rtol, atol);
+        o.max_steps = self.max_steps;
+        o.n_err = 4;
+        o
+    }
+}
+
+fn check_span(tof_s: f64) -> Result<f64> {
+    finite("tof", tof_s)
+}
+
+/// Propagates an `se-rot` state from 0 to `tof_s` (which may be negative).
+pub fn final_state(y0: &[f64; 4], tof_s: f64, tol: &Tolerances) -> Result<([f64; 4], Stats)> {
+    tol.validate()?;
+    check_span(tof_s)?;
+    Ok(moonhop_ode::integrate(SunEarth::new(), 0.0, *y0, tof_s, tol.options())?)
+}
+
+/// Propagates a state and its STM (`se-rot`) from 0 to `tof_s`.
+pub fn final_state_stm(y0: &[f64; 4], tof_s: f64, tol: &Tolerances) -> Result<([f64; 4], [[f64; 4]; 4], Stats)> {
+    tol.validate()?;
+    check_span(tof_s)?;
+    let (y, stats) =
+        moonhop_ode::integrate(SunEarthStm(SunEarth::new()), 0.0, with_identity_stm(y0), tof_s, tol.options_stm())?;
+    let (s, m) = split_stm(&y);
+    Ok((s, m, stats))
+}
+
+fn sample_generic<S: OdeSystem<N>, const N: usize>(
+    sys: S,
+    y0: [f64; N],
+    times_s: &[f64],
+    opts: Options<N>,
+) -> Result<(Vec<[f64; N]>, Stats)> {
+    let Some(&t_end) = times_s.last() else {
+        return Ok((Vec::new(), Stats::default()));
+    };
+    for w in times_s.windows(2) {
+        if !(w[1] >= w[0]) {
+            return Err(CoreError::InvalidInput { name: "times", value: w[1], reason: "must be sorted ascending" });
+        }
+    }
+    for &t in times_s {
+        finite("time", t)?;
+        if t < 0.0 {
+            return Err(CoreError::InvalidInput { name: "time", value: t, reason: "must be >= 0" });
+        }
+    }
+    let mut st = Dop853::new(sys, 0.0, y0, t_end, opts)?;
+    let mut out = Vec::with_capacity(times_s.len());
+    let mut k = 0;
+    while k < times_s.len() && times_s[k] <= 0.0 {
+        out.push(y0);
+        k += 1;
+    }
+    while k < times_s.len() {
+        let outcome = st.step()?;
+        while k < times_s.len() && (times_s[k] <= st.t() || outcome == StepOutcome::ReachedEnd) {
+            out.push(st.dense(times_s[k].min(st.t()))?);
+            k += 1;
+        }
+    }
+    Ok((out, st.stats()))
+}
+
+/// States at the given times (seconds, ascending, ≥ 0) from dense output.
+pub fn sample(y0: &[f64; 4], times_s: &[f64], tol: &Tolerances) -> Result<(Vec<[f64; 4]>, Stats)> {
+    tol.validate()?;
+    sample_generic(SunEarth::new(), *y0, times_s, tol.options())
+}
+
+/// States and STMs at the given times (seconds, ascending, ≥ 0).
+pub fn sample_stm(y0: &[f64; 4], times_s: &[f64], tol: &Tolerances) -> Result<(Vec<([f64; 4], [[f64; 4]; 4])>, Stats)> {
+    tol.validate()?;
+    let (v, stats) = sample_generic(SunEarthStm(SunEarth::new()), with_identity_stm(y0), times_s, tol.options_stm())?;
+    Ok((v.iter().map(split_stm).collect(), stats))
+}
+
+/// A crossing of the lunar orbit radius `|r| = aM`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Crossing {
+    /// Time from departure, s.
+    pub t_s: f64,
+    /// True when crossing outward (`|r|` increasing).
+    pub outward: bool,
+    /// Distance to the Moon at the crossing, km.
+    pub moon_dist_km: f64,
+    /// Angle of the spacecraft minus the Moon's angle, wrapped to (-pi, pi], rad.
+    pub phase_err_rad: f64,
+}
+
+/// A turning point of `|r|`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Apsis {
+    /// Time from departure, s.
+    pub t_s: f64,
+    /// `|r|`, km.
+    pub r_km: f64,
+    /// True for a perigee, false for an apogee.
+    pub perigee: bool,
+    /// `se-rot` position, km.
+    pub pos_km: [f64; 2],
+}
+
+/// A local minimum of the distance to the Moon.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Approach {
+    /// Time from departure, s.
+    pub t_s: f64,
+    /// Distance to the Moon, km.
+    pub dist_km: f64,
+    /// Signed impact parameter `[(r - rM) x (v - vM)]_z / |v - vM|` (inertial velocities), km.
+    pub b_km: f64,
+}
+
+/// Why an event propagation stopped.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Stop {
+    /// The end time was reached.
+    End,
+    /// A perigee fell below the impact radius (or the integration broke down next to the Earth).
+    EarthImpact {
+        /// Time of the perigee, s.
+        t_s: f64,
+        /// Perigee radius, km.
+        r_km: f64,
+    },
+}
+
+/// What to record.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EventConfig {
+    /// A perigee below this radius is an Earth impact and ends the propagation, km.
+    pub impact_radius_km: f64,
+    /// Record local minima of the distance to the Moon.
+    pub approaches: bool,
+    /// True when the initial state is a departure from the Moon's centre: the departure itself
+    /// is neither a crossing nor a closest approach.
+    pub starts_at_moon: bool,
+}
+
+impl EventConfig {
+    /// A departure from the Moon with impacts below 100 km altitude.
+    pub fn departure() -> Self {
+        Self { impact_radius_km: R_EARTH + 100.0, approaches: true, starts_at_moon: true }
+    }
+}
+
+/// Everything seen along one propagation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EventLog {
+    /// Lunar-orbit crossings, in time order.
+    pub crossings: Vec<Crossing>,
+    /// Perigees and apogees, in time order.
+    pub apsides: Vec<Apsis>,
+    /// Local minima of the distance to the Moon, in time order.
+    pub approaches: Vec<Approach>,
+    /// Why the propagation stopped.
+    pub stop: Stop,
+    /// Time at which it stopped, s.
+    pub t_s: f64,
+    /// Last `se-rot` state.
+    pub state: [f64; 4],
+    /// Work counters.
+    pub stats: Stats,
+}
+
+/// Event root tolerance on time, s (the events are located to better than 1e-6 s).
+pub const EVENT_TIME_TOL_S: f64 = 1e-8;
+
+#[inline]
+fn rdot(s: &[f64; 4]) -> f64 {
+    s[0] * s[2] + s[1] * s[3]
+}
+
+#[inline]
+fn g_orbit(s: &[f64; 4]) -> f64 {
+    (s[0] * s[0] + s[1] * s[1]) - A_MOON * A_MOON
+}
+
+#[inline]
+fn moon_rate(theta0: f64, t: f64, s: &[f64; 4]) -> f64 {
+    let m = moon_se_rot(theta0, t);
+    (s[0] - m[0]) * (s[2] - m[2]) + (s[1] - m[1]) * (s[3] - m[3])
+}
+
+fn sgn(v: f64, prev: f64) -> f64 {
+    if v > 0.0 {
+        1.0
+    } else if v < 0.0 {
+        -1.0
+    } else {
+        prev
+    }
+}
+
+fn wrap_pi(a: f64) -> f64 {
+    let t = std::f64::consts::TAU;
+    let r = (a + std::f64::consts::PI).rem_euclid(t) - std::f64::consts::PI;
+    if r == -std::f64::consts::PI { std::f64::consts::PI } else { r }
+}
+
+/// The signed impact parameter and distance of an `se-rot` state relative to the Moon.
+pub fn impact_parameter(theta0: f64, t_s: f64, s: &[f64; 4]) -> (f64, f64) {
+    let e = se_rot_to_eci(t_s, s);
+    let m = moon_eci(theta0, t_s);
+    let (dx, dy, dvx, dvy) = (e[0] - m[0], e[1] - m[1], e[2] - m[2], e[3] - m[3]);
+    let v = dvx.hypot(dvy);
+    ((dx * dvy - dy * dvx) / v, dx.hypot(dy))
+}
+
+/// Propagates `y0` (`se-rot`) from 0 to `t_end_s` (> 0), recording crossings of `|r| = aM`,
+/// apsides, closest approaches to the Moon (`theta0_rad` places it) and Earth impacts.
+///
+/// Within each step the apsis function `r . v` is checked for a sign change first; the crossing
+/// function `|r|^2 - aM^2` is then checked on each monotone piece between apsides, so that two
+/// crossings ~0.25 d apart around an apsis near `aM` (SPEC §7) are both found.
+pub fn propagate_events(
+    y0: &[f64; 4],
+    theta0_rad: f64,
+    t_end_s: f64,
+    tol: &Tolerances,
+    cfg: &EventConfig,
+) -> Result<EventLog> {
+    tol.validate()?;
+    positive("t_end", t_end_s)?;
+    let sys = SunEarth::new();
+    let mut st = Dop853::new(sys, 0.0, *y0, t_end_s, tol.options())?;
+    let mut log = EventLog {
+        crossings: Vec::new(),
+        apsides: Vec::new(),
+        approaches: Vec::new(),
+        stop: Stop::End,
+        t_s: 0.0,
+        state: *y0,
+        stats: Stats::default(),
+    };
+    let h0 = rdot(y0);
+    let (mut s_h, mut s_g, mut s_m);
+    if cfg.starts_at_moon {
+        // |r| leaves aM in the direction of the radial velocity; if tangential, of r . a + v^2.
+        let a = sys.acceleration(y0);
+        let second = y0[0] * a[0] + y0[1] * a[1] + y0[2] * y0[2] + y0[3] * y0[3];
+        s_h = sgn(h0, sgn(second, 1.0));
+        s_g = s_h;
+        s_m = 1.0;
+    } else {
+        s_h = sgn(h0, 1.0);
+        s_g = sgn(g_orbit(y0), 1.0);
+        s_m = sgn(moon_rate(theta0_rad, 0.0, y0), 1.0);
+    }
+    let xtol = EVENT_TIME_TOL_S;
+    loop {
+        let outcome = match st.step() {
+            Ok(o) => o,
+            Err(e @ (OdeError::StepSizeTooSmall { .. } | OdeError::NonFiniteState { .. })) => {
+                let s = st.y();
+                let r = s[0].hypot(s[1]);
+                if r < 2.0 * cfg.impact_radius_km.max(R_EARTH) {
+                    log.stop = Stop::EarthImpact { t_s: st.t(), r_km: r };
+                    log.t_s = st.t();
+                    log.state = *s;
+                    log.stats = st.stats();
+                    return Ok(log);
+                }
+                return Err(e.into());
+            }
+            Err(e) => return Err(e.into()),
+        };
+        let (t0, t1) = (st.t_prev(), st.t());
+        let y1 = *st.y();
+
+        // Apsides.
+        let mut cuts: [(f64, f64); 3] = [(t0, s_g), (0.0, 0.0), (0.0, 0.0)];
+        let mut ncut = 1;
+        let h1 = rdot(&y1);
+        let s_h1 = sgn(h1, s_h);
+        let mut impact: Option<(f64, f64)> = None;
+        if s_h1 != s_h {
+            let h_a = rdot(st.y_prev());
+            let ta = brent(|t| st.dense(t).map(|s| rdot(&s)), t0, t1, if h_a == 0.0 { s_h * 1e-300 } else { h_a }, h1, xtol)?;
+            let sa = st.dense(ta)?;
+            let r = sa[0].hypot(sa[1]);
+            let perigee = s_h < 0.0;
+            log.apsides.push(Apsis { t_s: ta, r_km: r, perigee, pos_km: [sa[0], sa[1]] });
+            cuts[ncut] = (ta, sgn(g_orbit(&sa), s_g));
+            ncut += 1;
+            if perigee && r < cfg.impact_radius_km {
+                impact = Some((ta, r));
+            }
+        }
+        s_h = s_h1;
+        let s_g1 = sgn(g_orbit(&y1), cuts[ncut - 1].1);
+        cuts[ncut] = (t1, s_g1);
+        ncut += 1;
+
+        // Crossings on each monotone piece.
+        for w in 0..ncut - 1 {
+            let (ta, sa) = cuts[w];
+            let (tb, sb) = cuts[w + 1];
+            if sa != sb {
+                let ga = sa * 1e-300;
+                let gb = if w + 1 == ncut - 1 { g_orbit(&y1) } else { sb * 1e-300 };
+                let gb = if gb == 0.0 { sb * 1e-300 } else { gb };
+                let tc = brent(|t| st.dense(t).map(|s| g_orbit(&s)), ta, tb, ga, gb, xtol)?;
+                let sc = st.dense(tc)?;
+                let m = moon_se_rot(theta0_rad, tc);
+                let dist = (sc[0] - m[0]).hypot(sc[1] - m[1]);
+                let phase = wrap_pi(sc[1].atan2(sc[0]) - m[1].atan2(m[0]));
+                log.crossings.push(Crossing { t_s: tc, outward: sb > 0.0, moon_dist_km: dist, phase_err_rad: phase });
+            }
+        }
+        s_g = s_g1;
+
+        // Closest approaches to the Moon.
+        if cfg.approaches {
+            let m1 = moon_rate(theta0_rad, t1, &y1);
+            let s_m1 = sgn(m1, s_m);
+            if s_m < 0.0 && s_m1 > 0.0 {
+                let m0 = moon_rate(theta0_rad, t0, st.y_prev());
+                let m0 = if m0 < 0.0 { m0 } else { -1e-300 };
+                let tm = brent(|t| st.dense(t).map(|s| moon_rate(theta0_rad, t, &s)), t0, t1, m0, m1, xtol)?;
+                let sm = st.dense(tm)?;
+                let (b, dist) = impact_parameter(theta0_rad, tm, &sm);
+                log.approaches.push(Approach { t_s: tm, dist_km: dist, b_km: b });
+            }
+            s_m = s_m1;
+        }
+
+        if let Some((ti, r)) = impact {
+            log.crossings.retain(|c| c.t_s <= ti);
+            log.approaches.retain(|c| c.t_s <= ti);
+            log.stop = Stop::EarthImpact { t_s: ti, r_km: r };
+            log.t_s = ti;
+            log.state = st.dense(ti)?;
+            log.stats = st.stats();
+            return Ok(log);
+        }
+        if outcome == StepOutcome::ReachedEnd {
+            log.t_s = t1;
+            log.state = y1;
+            log.stats = st.stats();
+            return Ok(log);
+        }
+    }
+}
