@@ -1,0 +1,185 @@
+//! The 2-D differential corrector on (latitude, time of flight) at fixed v-infinity and theta0,
+//! and the 3-D pseudo-arclength corrector used by continuation.
+//!
+//! Residual: `F(lat, T) = r(T) - rM(T)` (2 components, `se-rot`, km). Jacobian from the STM:
+//! `dF/dlat = Phi_rv(T) dv0/dlat`, `dF/dT = v(T) - vM(T)`, `dF/dtheta0 = Phi(T) dy0/dtheta0 - K rM(T)`
+//! (K the 90° rotation). Newton steps are damped by backtracking until the miss decreases.
+
+use moonhop_core::constants::SECONDS_PER_DAY;
+use moonhop_core::globe::moon_se_rot;
+use moonhop_core::propagate::final_state_stm;
+use moonhop_core::{Departure, Tolerances};
+
+/// Outcome of a correction.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Status {
+    /// The miss distance fell below the tolerance.
+    Converged,
+    /// The iteration budget ran out first.
+    MaxIterations,
+    /// The Jacobian was singular (or the step search failed to reduce the miss).
+    Singular,
+    /// A propagation failed.
+    IntegrationFailed,
+    /// Converged, but the trajectory passes below the Earth-impact radius.
+    EarthImpact,
+    /// The latitude left [-90°, 90°] or the TOF left (0, max].
+    OutOfRange,
+}
+
+impl Status {
+    /// The name stored in databases.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Converged => "converged",
+            Self::MaxIterations => "max_iterations",
+            Self::Singular => "singular",
+            Self::IntegrationFailed => "integration_failed",
+            Self::EarthImpact => "earth_impact",
+            Self::OutOfRange => "out_of_range",
+        }
+    }
+}
+
+/// Settings of the corrector.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CorrectorConfig {
+    /// Converged when the miss is below this, km.
+    pub miss_tol_km: f64,
+    /// Newton iterations allowed.
+    pub max_iterations: u32,
+    /// Largest latitude step per iteration, rad.
+    pub max_dlat_rad: f64,
+    /// Largest TOF step per iteration, s.
+    pub max_dtof_s: f64,
+    /// TOF upper bound, s.
+    pub max_tof_s: f64,
+    /// Integration tolerances.
+    pub tol: Tolerances,
+}
+
+impl Default for CorrectorConfig {
+    fn default() -> Self {
+        Self {
+            miss_tol_km: 1e-3,
+            max_iterations: 25,
+            max_dlat_rad: 2f64.to_radians(),
+            max_dtof_s: 5.0 * SECONDS_PER_DAY,
+            max_tof_s: 400.0 * SECONDS_PER_DAY,
+            tol: Tolerances::default(),
+        }
+    }
+}
+
+/// Result of a correction: always returned, whatever the outcome.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Report {
+    /// How it ended.
+    pub status: Status,
+    /// Latitude reached, rad.
+    pub lat_rad: f64,
+    /// TOF reached, s.
+    pub tof_s: f64,
+    /// Final miss distance, km.
+    pub miss_km: f64,
+    /// Newton iterations used.
+    pub iterations: u32,
+}
+
+/// Residual and Jacobian columns at one point.
+pub(crate) struct Eval {
+    pub f: [f64; 2],
+    pub d_lat: [f64; 2],
+    pub d_tof: [f64; 2],
+    pub d_theta0: [f64; 2],
+}
+
+pub(crate) fn evaluate(dep: &Departure, tof_s: f64, tol: &Tolerances) -> Option<Eval> {
+    let y0 = dep.state_se_rot();
+    let (s, phi, _) = final_state_stm(&y0, tof_s, tol).ok()?;
+    let m = moon_se_rot(dep.theta0_rad, tof_s);
+    let dv = dep.dstate_dlat();
+    let d_lat = [phi[0][2] * dv[2] + phi[0][3] * dv[3], phi[1][2] * dv[2] + phi[1][3] * dv[3]];
+    // Rotating the whole initial state by theta0: dy0/dtheta0 = (K r0, K v0), K(x, y) = (-y, x).
+    let dy0 = [-y0[1], y0[0], -y0[3], y0[2]];
+    let mut d_th = [0.0; 2];
+    for (i, d) in d_th.iter_mut().enumerate() {
+        *d = (0..4).map(|j| phi[i][j] * dy0[j]).sum::<f64>();
+    }
+    d_th[0] -= -m[1];
+    d_th[1] -= m[0];
+    Some(Eval { f: [s[0] - m[0], s[1] - m[1]], d_lat, d_tof: [s[2] - m[2], s[3] - m[3]], d_theta0: d_th })
+}
+
+fn norm2(v: [f64; 2]) -> f64 {
+    v[0].hypot(v[1])
+}
+
+/// Corrects `(lat, tof)` at the v-infinity, subscript and theta0 of `dep` (its latitude is the
+/// initial guess) so that the spacecraft meets the Moon.
+pub fn correct(dep: &Departure, tof_guess_s: f64, cfg: &CorrectorConfig) -> Report {
+    let mut lat = dep.lat_rad;
+    let mut tof = tof_guess_s;
+    let mut it = 0;
+    let report = |status, lat, tof, miss, it| Report { status, lat_rad: lat, tof_s: tof, miss_km: miss, iterations: it };
+    let Some(mut e) = evaluate(&dep.with_lat(lat), tof, &cfg.tol) else {
+        return report(Status::IntegrationFailed, lat, tof, f64::NAN, 0);
+    };
+    let mut miss = norm2(e.f);
+    loop {
+        if miss < cfg.miss_tol_km {
+            return report(Status::Converged, lat, tof, miss, it);
+        }
+        if it >= cfg.max_iterations {
+            return report(Status::MaxIterations, lat, tof, miss, it);
+        }
+        it += 1;
+        let det = e.d_lat[0] * e.d_tof[1] - e.d_lat[1] * e.d_tof[0];
+        let scale = norm2(e.d_lat) * norm2(e.d_tof);
+        if !(det.abs() > 1e-12 * scale) {
+            return report(Status::Singular, lat, tof, miss, it);
+        }
+        let mut dlat = -(e.d_tof[1] * e.f[0] - e.d_tof[0] * e.f[1]) / det;
+        let mut dtof = -(-e.d_lat[1] * e.f[0] + e.d_lat[0] * e.f[1]) / det;
+        let limit = (dlat.abs() / cfg.max_dlat_rad).max(dtof.abs() / cfg.max_dtof_s);
+        if limit > 1.0 {
+            dlat /= limit;
+            dtof /= limit;
+        }
+        let mut accepted = None;
+        let mut alpha = 1.0;
+        for _ in 0..8 {
+            let (nl, nt) = (lat + alpha * dlat, tof + alpha * dtof);
+            if nl.abs() > std::f64::consts::FRAC_PI_2 || !(nt > 0.0) || nt > cfg.max_tof_s {
+                alpha *= 0.5;
+                continue;
+            }
+            if let Some(ne) = evaluate(&dep.with_lat(nl), nt, &cfg.tol) {
+                let nm = norm2(ne.f);
+                if nm < miss || nm < cfg.miss_tol_km {
+                    accepted = Some((nl, nt, ne, nm));
+                    break;
+                }
+            }
+            alpha *= 0.5;
+        }
+        match accepted {
+            Some((nl, nt, ne, nm)) => {
+                lat = nl;
+                tof = nt;
+                e = ne;
+                miss = nm;
+            }
+            None => {
+                let nl = lat + dlat;
+                let nt = tof + dtof;
+                let status = if nl.abs() > std::f64::consts::FRAC_PI_2 || !(nt > 0.0) || nt > cfg.max_tof_s {
+                    Status::OutOfRange
+                } else {
+                    Status::Singular
+                };
+                return report(status, lat, tof, miss, it);
+            }
+        }
+    }
+}

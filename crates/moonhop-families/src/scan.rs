@@ -1,0 +1,269 @@
+//! Latitude scans and seeds (SPEC §4.1–4.2), and the direct solve built on them.
+//!
+//! One scan propagates every latitude of a grid once, to the longest TOF wanted, and records
+//! every lunar-orbit crossing and every closest approach to the Moon. Seeds are
+//! - closest approaches within [`ScanConfig::seed_dist_km`] of the Moon;
+//! - sign changes of the signed impact parameter `b` between closest approaches of neighbouring
+//!   latitudes, matched by time both ways (each is the other's nearest in time);
+//! - sign changes of the along-orbit phase error between matched crossings of the same direction.
+//!
+//! Every seed is corrected; duplicates (the same transfer from two seeds) are merged.
+
+use crate::corrector::{CorrectorConfig, Status, correct};
+use crate::error::{Result, invalid};
+use crate::transfer::{Transfer, describe};
+use moonhop_core::constants::{R_EARTH, SECONDS_PER_DAY};
+use moonhop_core::propagate::{Approach, Crossing, EventConfig, Stop, propagate_events};
+use moonhop_core::{Departure, Subscript, Tolerances};
+use rayon::prelude::*;
+
+/// Longest TOF a scan accepts, days.
+pub const MAX_TOF_DAYS: f64 = 400.0;
+/// Finest latitude grid a scan accepts, deg.
+pub const MIN_LAT_STEP_DEG: f64 = 1e-3;
+
+/// Settings of a scan and of the solve built on it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ScanConfig {
+    /// Latitude grid step, deg.
+    pub lat_step_deg: f64,
+    /// Longest TOF, days.
+    pub max_tof_days: f64,
+    /// Closest approaches nearer than this seed a correction, km.
+    pub seed_dist_km: f64,
+    /// Perigees below `R_EARTH + impact_alt_km` are Earth impacts, km.
+    pub impact_alt_km: f64,
+    /// Largest time difference for matching events of neighbouring latitudes, days.
+    pub match_days: f64,
+    /// Corrector settings (its `max_tof_s` is set from `max_tof_days`).
+    pub corrector: CorrectorConfig,
+}
+
+impl Default for ScanConfig {
+    fn default() -> Self {
+        Self {
+            lat_step_deg: 0.05,
+            max_tof_days: 200.0,
+            seed_dist_km: 50_000.0,
+            impact_alt_km: 100.0,
+            match_days: 3.0,
+            corrector: CorrectorConfig::default(),
+        }
+    }
+}
+
+impl ScanConfig {
+    /// Checks every field.
+    pub fn validate(&self) -> Result<()> {
+        let s = self.lat_step_deg;
+        if !(s.is_finite() && s > 0.0) {
+            return Err(invalid("lat_step_deg", s, "must be positive and finite"));
+        }
+        if s < MIN_LAT_STEP_DEG {
+            return Err(invalid("lat_step_deg", s, format!("finer than {MIN_LAT_STEP_DEG} deg would not finish")));
+        }
+        if s > 10.0 {
+            return Err(invalid("lat_step_deg", s, "must be at most 10 deg"));
+        }
+        let t = self.max_tof_days;
+        if !(t.is_finite() && t > 0.0 && t <= MAX_TOF_DAYS) {
+            return Err(invalid("max_tof_days", t, format!("must lie in (0, {MAX_TOF_DAYS}]")));
+        }
+        if !(self.seed_dist_km.is_finite() && self.seed_dist_km > 0.0) {
+            return Err(invalid("seed_dist_km", self.seed_dist_km, "must be positive"));
+        }
+        if !(self.impact_alt_km.is_finite() && self.impact_alt_km >= -R_EARTH) {
+            return Err(invalid("impact_alt_km", self.impact_alt_km, "must be finite and above the Earth's centre"));
+        }
+        let c = &self.corrector;
+        if !(c.miss_tol_km.is_finite() && c.miss_tol_km > 0.0) {
+            return Err(invalid("miss_tol_km", c.miss_tol_km, "must be positive"));
+        }
+        c.tol.validate()?;
+        Ok(())
+    }
+
+    fn impact_radius_km(&self) -> f64 {
+        R_EARTH + self.impact_alt_km
+    }
+
+    fn corrector(&self) -> CorrectorConfig {
+        CorrectorConfig { max_tof_s: self.max_tof_days * SECONDS_PER_DAY * 1.02, ..self.corrector }
+    }
+}
+
+/// What one latitude of a scan saw.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LatSample {
+    /// Departure latitude, rad.
+    pub lat_rad: f64,
+    /// Lunar-orbit crossings.
+    pub crossings: Vec<Crossing>,
+    /// Closest approaches to the Moon.
+    pub approaches: Vec<Approach>,
+    /// Earth impact time, s, if any.
+    pub impact_s: Option<f64>,
+    /// False when the propagation failed (recorded, not followed).
+    pub ok: bool,
+}
+
+/// A starting guess for the corrector.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Seed {
+    /// Latitude, rad.
+    pub lat_rad: f64,
+    /// TOF, s.
+    pub tof_s: f64,
+}
+
+/// The latitude grid of a scan, rad: from -90° + step/2 up, symmetric, excluding the poles.
+pub fn lat_grid(step_deg: f64) -> Vec<f64> {
+    let n = (180.0 / step_deg).floor() as usize;
+    let start = -90.0 + 0.5 * (180.0 - (n as f64 - 1.0) * step_deg);
+    (0..n).map(|k| (start + k as f64 * step_deg).to_radians()).collect()
+}
+
+/// Propagates every latitude of the grid (in parallel, results in grid order).
+pub fn scan(dep: &Departure, cfg: &ScanConfig) -> Result<Vec<LatSample>> {
+    cfg.validate()?;
+    let tol = cfg.corrector.tol;
+    let t_end = cfg.max_tof_days * SECONDS_PER_DAY;
+    let ev = EventConfig { impact_radius_km: cfg.impact_radius_km(), approaches: true, starts_at_moon: true };
+    Ok(lat_grid(cfg.lat_step_deg)
+        .into_par_iter()
+        .map(|lat| scan_one(&dep.with_lat(lat), t_end, &tol, &ev))
+        .collect())
+}
+
+fn scan_one(dep: &Departure, t_end: f64, tol: &Tolerances, ev: &EventConfig) -> LatSample {
+    match propagate_events(&dep.state_se_rot(), dep.theta0_rad, t_end, tol, ev) {
+        Ok(log) => LatSample {
+            lat_rad: dep.lat_rad,
+            crossings: log.crossings,
+            approaches: log.approaches,
+            impact_s: match log.stop {
+                Stop::EarthImpact { t_s, .. } => Some(t_s),
+                Stop::End => None,
+            },
+            ok: true,
+        },
+        Err(_) => LatSample { lat_rad: dep.lat_rad, crossings: vec![], approaches: vec![], impact_s: None, ok: false },
+    }
+}
+
+/// Index pairs of events matched by time both ways (each the other's nearest), within `max_dt`.
+fn mutual_matches(a: &[f64], b: &[f64], max_dt: f64) -> Vec<(usize, usize)> {
+    let nearest = |t: f64, v: &[f64]| -> Option<usize> {
+        v.iter().enumerate().min_by(|x, y| (x.1 - t).abs().total_cmp(&(y.1 - t).abs())).map(|(i, _)| i)
+    };
+    let mut out = Vec::new();
+    for (i, &ta) in a.iter().enumerate() {
+        if let Some(j) = nearest(ta, b) {
+            if (b[j] - ta).abs() <= max_dt && nearest(b[j], a) == Some(i) {
+                out.push((i, j));
+            }
+        }
+    }
+    out
+}
+
+/// Seeds from a scan, in a deterministic order.
+pub fn seeds(samples: &[LatSample], cfg: &ScanConfig) -> Vec<Seed> {
+    let t_max = cfg.max_tof_days * SECONDS_PER_DAY;
+    let max_dt = cfg.match_days * SECONDS_PER_DAY;
+    let mut out = Vec::new();
+    for s in samples {
+        for a in &s.approaches {
+            if a.dist_km < cfg.seed_dist_km && a.t_s <= t_max {
+                out.push(Seed { lat_rad: s.lat_rad, tof_s: a.t_s });
+            }
+        }
+    }
+    for w in samples.windows(2) {
+        let (p, q) = (&w[0], &w[1]);
+        if !(p.ok && q.ok) {
+            continue;
+        }
+        let interp = |fa: f64, fb: f64, ta: f64, tb: f64| {
+            let x = fa / (fa - fb);
+            Seed { lat_rad: p.lat_rad + x * (q.lat_rad - p.lat_rad), tof_s: ta + x * (tb - ta) }
+        };
+        let ta: Vec<f64> = p.approaches.iter().map(|a| a.t_s).collect();
+        let tb: Vec<f64> = q.approaches.iter().map(|a| a.t_s).collect();
+        for (i, j) in mutual_matches(&ta, &tb, max_dt) {
+            let (a, b) = (&p.approaches[i], &q.approaches[j]);
+            if a.b_km.signum() != b.b_km.signum() {
+                out.push(interp(a.b_km, b.b_km, a.t_s, b.t_s));
+            }
+        }
+        for dir in [false, true] {
+            let ca: Vec<&Crossing> = p.crossings.iter().filter(|c| c.outward == dir).collect();
+            let cb: Vec<&Crossing> = q.crossings.iter().filter(|c| c.outward == dir).collect();
+            let ta: Vec<f64> = ca.iter().map(|c| c.t_s).collect();
+            let tb: Vec<f64> = cb.iter().map(|c| c.t_s).collect();
+            for (i, j) in mutual_matches(&ta, &tb, max_dt) {
+                let (a, b) = (ca[i], cb[j]);
+                // A sign change through +-pi is the far side of the orbit, not the Moon.
+                if a.phase_err_rad.signum() != b.phase_err_rad.signum() && (a.phase_err_rad - b.phase_err_rad).abs() < 1.0 {
+                    out.push(interp(a.phase_err_rad, b.phase_err_rad, a.t_s, b.t_s));
+                }
+            }
+        }
+    }
+    out.retain(|s| s.tof_s > 0.0 && s.tof_s <= t_max * 1.02);
+    out
+}
+
+/// Are two transfers the same (lat to 1e-6 deg and TOF to 1e-6 day, at a converged miss)?
+pub fn same_transfer(a: &Transfer, b: &Transfer) -> bool {
+    a.departure == b.departure && (a.lat0_deg - b.lat0_deg).abs() < 1e-6 && (a.tof_days - b.tof_days).abs() < 1e-6
+}
+
+/// Every converged transfer for one geometry with TOF ≤ `max_tof_days`, sorted by TOF then
+/// latitude, duplicates merged. Transfers that pass below the impact radius are kept with status
+/// [`Status::EarthImpact`]; filter them if unwanted.
+pub fn solve(dep: &Departure, cfg: &ScanConfig) -> Result<Vec<Transfer>> {
+    let samples = scan(dep, cfg)?;
+    let seeds = seeds(&samples, cfg);
+    Ok(solve_from_seeds(dep, &seeds, cfg))
+}
+
+/// Corrects seeds (in parallel), describes and deduplicates the converged ones.
+pub fn solve_from_seeds(dep: &Departure, seeds: &[Seed], cfg: &ScanConfig) -> Vec<Transfer> {
+    let ccfg = cfg.corrector();
+    let t_max = cfg.max_tof_days * SECONDS_PER_DAY;
+    let tol = ccfg.tol;
+    let mut found: Vec<Transfer> = seeds
+        .par_iter()
+        .filter_map(|s| {
+            let r = correct(&dep.with_lat(s.lat_rad), s.tof_s, &ccfg);
+            if r.status != Status::Converged || r.tof_s > t_max {
+                return None;
+            }
+            describe(dep, &r, &tol, cfg.impact_radius_km())
+        })
+        .collect();
+    found.sort_by(|a, b| a.tof_days.total_cmp(&b.tof_days).then(a.lat0_deg.total_cmp(&b.lat0_deg)));
+    let mut out: Vec<Transfer> = Vec::with_capacity(found.len());
+    for t in found {
+        match out.iter_mut().rev().take(8).find(|u| same_transfer(u, &t)) {
+            // Keep the better-converged copy, so the result does not depend on seed order.
+            Some(u) => {
+                if t.miss_km < u.miss_km {
+                    *u = t;
+                }
+            }
+            None => out.push(t),
+        }
+    }
+    out
+}
+
+/// Both departures at once (inward first).
+pub fn solve_both(vinf_kms: f64, theta0_rad: f64, cfg: &ScanConfig) -> Result<Vec<Transfer>> {
+    let mut all = Vec::new();
+    for sub in Subscript::BOTH {
+        all.extend(solve(&Departure::new(vinf_kms, theta0_rad, sub, 0.0)?, cfg)?);
+    }
+    Ok(all)
+}

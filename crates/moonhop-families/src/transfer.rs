@@ -1,0 +1,110 @@
+//! A converged Moon-to-Moon transfer with everything a database row holds.
+
+use crate::corrector::{Report, Status};
+use crate::naming::{family_name, revolution_breaks, revolution_days};
+use moonhop_core::constants::{A_MOON, SECONDS_PER_DAY};
+use moonhop_core::frames::se_rot_to_eci;
+use moonhop_core::globe::decompose_arrival;
+use moonhop_core::jacobi::jacobi;
+use moonhop_core::propagate::{EventConfig, Stop, propagate_events};
+use moonhop_core::{Departure, Subscript, Tolerances};
+
+/// One solution: a transfer from the Moon to the Moon.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Transfer {
+    /// Family name (SPEC §3), e.g. `BDoo`.
+    pub name: String,
+    /// Id of the continuation branch that produced it (0 for a direct solve).
+    pub branch_id: u64,
+    /// Revolutions: letters in the name minus one.
+    pub revs: u32,
+    /// Duration of each revolution, days.
+    pub rev_days: Vec<f64>,
+    /// Departure v-infinity, km/s.
+    pub vinf_kms: f64,
+    /// Solar phase angle at departure, deg in [0, 360).
+    pub theta0_deg: f64,
+    /// Departure subscript.
+    pub departure: Subscript,
+    /// Departure latitude, deg.
+    pub lat0_deg: f64,
+    /// Time of flight, days.
+    pub tof_days: f64,
+    /// Arrival v-infinity, km/s.
+    pub vinf_f_kms: f64,
+    /// Arrival subscript.
+    pub arrival: Subscript,
+    /// Arrival latitude, deg.
+    pub lat_f_deg: f64,
+    /// Solar phase angle at arrival, deg in [0, 360).
+    pub theta_f_deg: f64,
+    /// Miss distance at arrival, km.
+    pub miss_km: f64,
+    /// Lowest perigee, km (the smaller of the perigees and the end points' radii).
+    pub perigee_km: f64,
+    /// Highest apogee, km.
+    pub apogee_km: f64,
+    /// Angle of the highest apogee in `se-rot`, from the Earth→Sun direction, counter-clockwise, deg.
+    pub apogee_angle_deg: f64,
+    /// Jacobi constant (SPEC §1), km^2/s^2.
+    pub jacobi: f64,
+    /// True when this row is a 180° image that was never re-corrected in the full model.
+    pub mirrored: bool,
+    /// Outcome of the correction.
+    pub status: Status,
+    /// Newton iterations used.
+    pub iterations: u32,
+}
+
+/// Builds the full description of a corrected transfer (one propagation with events).
+/// A perigee below `impact_radius_km` turns the status into [`Status::EarthImpact`].
+pub fn describe(dep: &Departure, report: &Report, tol: &Tolerances, impact_radius_km: f64) -> Option<Transfer> {
+    let d = dep.with_lat(report.lat_rad);
+    let cfg = EventConfig { impact_radius_km: 0.0, approaches: false, starts_at_moon: true };
+    let log = propagate_events(&d.state_se_rot(), d.theta0_rad, report.tof_s, tol, &cfg).ok()?;
+    if log.stop != Stop::End {
+        return None;
+    }
+    let eci = se_rot_to_eci(report.tof_s, &log.state);
+    let arr = decompose_arrival(d.theta0_rad, report.tof_s, &eci);
+    let breaks = revolution_breaks(&log.crossings, &log.apsides, arr.subscript, report.tof_s);
+    let rev_days = revolution_days(&breaks, report.tof_s);
+    let perigee = log.apsides.iter().filter(|a| a.perigee).map(|a| a.r_km).fold(A_MOON, f64::min);
+    let (apogee, angle) = log
+        .apsides
+        .iter()
+        .filter(|a| !a.perigee)
+        .map(|a| (a.r_km, a.pos_km))
+        .fold((A_MOON, None), |acc, (r, p)| if r > acc.0 { (r, Some(p)) } else { acc });
+    // The Earth→Sun direction is -x in se-rot.
+    let apogee_angle_deg = angle
+        .map(|p: [f64; 2]| (p[1].atan2(p[0]) - std::f64::consts::PI).to_degrees().rem_euclid(360.0))
+        .unwrap_or(f64::NAN);
+    let mut status = report.status;
+    if status == Status::Converged && perigee < impact_radius_km {
+        status = Status::EarthImpact;
+    }
+    Some(Transfer {
+        name: family_name(&rev_days, d.subscript, arr.subscript),
+        branch_id: 0,
+        revs: (rev_days.len() - 1) as u32,
+        rev_days,
+        vinf_kms: d.vinf_kms,
+        theta0_deg: d.theta0_rad.to_degrees().rem_euclid(360.0),
+        departure: d.subscript,
+        lat0_deg: d.lat_rad.to_degrees(),
+        tof_days: report.tof_s / SECONDS_PER_DAY,
+        vinf_f_kms: arr.vinf_kms,
+        arrival: arr.subscript,
+        lat_f_deg: arr.lat_rad.to_degrees(),
+        theta_f_deg: arr.theta_rad.to_degrees(),
+        miss_km: report.miss_km,
+        perigee_km: perigee,
+        apogee_km: apogee,
+        apogee_angle_deg,
+        jacobi: jacobi(&d.state_se_rot()),
+        mirrored: false,
+        status,
+        iterations: report.iterations,
+    })
+}
