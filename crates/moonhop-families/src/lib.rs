@@ -5,6 +5,7 @@
 //! order, mapped with `par_iter` and collected in that order, so results do not depend on the
 //! number of threads.
 
+pub mod continuation;
 pub mod corrector;
 mod error;
 pub mod naming;

@@ -1,0 +1,332 @@
+//! Continuation of transfers in theta0 (SPEC §4.4) with pseudo-arclength on
+//! `X = (lat_deg, tof_days, theta0_deg)`, and the driver that seeds, traces, reseeds and mirrors
+//! one (v-infinity, departure) level.
+//!
+//! Predictor: `X + ds t`, `t` the unit null vector of the 2×3 Jacobian of `F = r(T) - rM(T)`,
+//! oriented along the previous tangent. Corrector: Newton on `[F(X); t.(X - X_pred)] = 0`.
+//! Step control: the step grows after easy corrections and halves after failures; a correction
+//! that lands farther than [`ContinuationConfig::max_jump`] × ds from the predictor is refused,
+//! which keeps the branch from jumping silently to a neighbouring one (SPEC §7).
+
+use crate::corrector::{CorrectorConfig, Report, Status, evaluate};
+use crate::error::Result;
+use crate::scan::{ScanConfig, solve_from_seeds};
+use crate::transfer::{Transfer, describe};
+use moonhop_core::constants::{R_EARTH, SECONDS_PER_DAY};
+use moonhop_core::{Departure, Subscript};
+use nalgebra::{Matrix3, Vector3};
+use rayon::prelude::*;
+
+/// Settings of a continuation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContinuationConfig {
+    /// First arclength step (scaled units: deg, days, deg).
+    pub ds_init: f64,
+    /// Smallest step before the branch is declared lost.
+    pub ds_min: f64,
+    /// Largest step; it bounds the theta0 spacing of the stored points.
+    pub ds_max: f64,
+    /// Largest distance between predictor and corrected point, in units of ds.
+    pub max_jump: f64,
+    /// Points per branch and direction.
+    pub max_points: usize,
+    /// Newton iterations per corrected point.
+    pub max_iterations: u32,
+}
+
+impl Default for ContinuationConfig {
+    fn default() -> Self {
+        Self { ds_init: 0.5, ds_min: 1e-3, ds_max: 1.0, max_jump: 0.5, max_points: 1500, max_iterations: 8 }
+    }
+}
+
+/// Why one direction of a branch ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum BranchEnd {
+    /// The branch came back to its start.
+    Closed,
+    /// The step fell below the minimum.
+    Lost,
+    /// The TOF left (0, max].
+    TofRange,
+    /// A member passes below the Earth-impact radius.
+    EarthImpact,
+    /// The point budget ran out.
+    MaxPoints,
+}
+
+impl BranchEnd {
+    /// The name stored in databases.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Closed => "closed",
+            Self::Lost => "lost",
+            Self::TofRange => "tof_range",
+            Self::EarthImpact => "earth_impact",
+            Self::MaxPoints => "max_points",
+        }
+    }
+}
+
+/// A traced branch: its members in arclength order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Branch {
+    /// Stable id.
+    pub id: u64,
+    /// Members, from the backward end to the forward end.
+    pub members: Vec<Transfer>,
+    /// How the backward and the forward directions ended.
+    pub ends: [BranchEnd; 2],
+}
+
+type X = Vector3<f64>;
+
+/// Residual (km) and scaled Jacobian rows at X.
+fn eval_x(vinf: f64, sub: Subscript, x: &X, cc: &CorrectorConfig) -> Option<([f64; 2], [X; 2])> {
+    if x[0].abs() > 90.0 || !(x[1] > 0.0) {
+        return None;
+    }
+    let dep = Departure::new(vinf, x[2].to_radians(), sub, x[0].to_radians()).ok()?;
+    let e = evaluate(&dep, x[1] * SECONDS_PER_DAY, &cc.tol)?;
+    let (dl, dt, dth) = (std::f64::consts::PI / 180.0, SECONDS_PER_DAY, std::f64::consts::PI / 180.0);
+    let rows = [
+        X::new(e.d_lat[0] * dl, e.d_tof[0] * dt, e.d_theta0[0] * dth),
+        X::new(e.d_lat[1] * dl, e.d_tof[1] * dt, e.d_theta0[1] * dth),
+    ];
+    Some((e.f, rows))
+}
+
+fn tangent(rows: &[X; 2], prev: &X) -> Option<X> {
+    let t = rows[0].cross(&rows[1]);
+    let n = t.norm();
+    if !(n > 0.0) || !n.is_finite() {
+        return None;
+    }
+    let t = t / n;
+    Some(if t.dot(prev) < 0.0 { -t } else { t })
+}
+
+/// Newton on the augmented system from the predictor; returns the corrected point and iterations.
+fn correct_arclength(vinf: f64, sub: Subscript, xp: &X, t: &X, cc: &CorrectorConfig, max_it: u32) -> Option<(X, f64, u32)> {
+    let mut x = *xp;
+    for it in 0..=max_it {
+        let (f, rows) = eval_x(vinf, sub, &x, cc)?;
+        let miss = f[0].hypot(f[1]);
+        if miss < cc.miss_tol_km {
+            return Some((x, miss, it));
+        }
+        if it == max_it {
+            return None;
+        }
+        let m = Matrix3::from_rows(&[rows[0].transpose(), rows[1].transpose(), t.transpose()]);
+        let rhs = Vector3::new(-f[0], -f[1], -t.dot(&(x - xp)));
+        let dx = m.lu().solve(&rhs)?;
+        if !dx.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        x += dx;
+    }
+    None
+}
+
+struct Traced {
+    members: Vec<Transfer>,
+    end: BranchEnd,
+}
+
+fn trace_direction(
+    vinf: f64,
+    sub: Subscript,
+    start: &Transfer,
+    sign: f64,
+    cc: &CorrectorConfig,
+    cfg: &ContinuationConfig,
+    max_tof_s: f64,
+    impact_radius_km: f64,
+) -> Traced {
+    let x0 = X::new(start.lat0_deg, start.tof_days, start.theta0_deg);
+    let mut x = x0;
+    let mut prev_t = X::new(0.0, 0.0, sign);
+    let mut ds = cfg.ds_init;
+    let mut members = Vec::new();
+    let mut arclength = 0.0;
+    loop {
+        if members.len() >= cfg.max_points {
+            return Traced { members, end: BranchEnd::MaxPoints };
+        }
+        let Some((_, rows)) = eval_x(vinf, sub, &x, cc) else {
+            return Traced { members, end: BranchEnd::Lost };
+        };
+        let Some(t) = tangent(&rows, &prev_t) else {
+            return Traced { members, end: BranchEnd::Lost };
+        };
+        let step = loop {
+            if ds < cfg.ds_min {
+                break None;
+            }
+            let xp = x + t * ds;
+            match correct_arclength(vinf, sub, &xp, &t, cc, cfg.max_iterations) {
+                Some((xn, miss, it)) if (xn - xp).norm() <= cfg.max_jump * ds => break Some((xn, miss, it)),
+                _ => ds *= 0.5,
+            }
+        };
+        let Some((xn, miss, it)) = step else {
+            return Traced { members, end: BranchEnd::Lost };
+        };
+        arclength += (xn - x).norm();
+        prev_t = t;
+        x = xn;
+        if ds <= cfg.ds_max && it <= 3 {
+            ds = (ds * 1.5).min(cfg.ds_max);
+        }
+        if !(x[1] > 0.0) || x[1] * SECONDS_PER_DAY > max_tof_s {
+            return Traced { members, end: BranchEnd::TofRange };
+        }
+        // Back at the start (theta0 modulo 360): the branch is a closed curve.
+        let mut d = x - x0;
+        d[2] = (d[2] + 180.0).rem_euclid(360.0) - 180.0;
+        if arclength > 3.0 * cfg.ds_max && d.norm() < 0.75 * cfg.ds_max {
+            return Traced { members, end: BranchEnd::Closed };
+        }
+        let dep = Departure::new(vinf, x[2].to_radians(), sub, x[0].to_radians());
+        let Ok(dep) = dep else {
+            return Traced { members, end: BranchEnd::Lost };
+        };
+        let rep = Report { status: Status::Converged, lat_rad: dep.lat_rad, tof_s: x[1] * SECONDS_PER_DAY, miss_km: miss, iterations: it };
+        let Some(tr) = describe(&dep, &rep, &cc.tol, impact_radius_km) else {
+            return Traced { members, end: BranchEnd::Lost };
+        };
+        let impact = tr.status == Status::EarthImpact;
+        members.push(tr);
+        if impact {
+            return Traced { members, end: BranchEnd::EarthImpact };
+        }
+    }
+}
+
+/// Traces the branch through a converged transfer, both ways.
+pub fn trace(start: &Transfer, id: u64, scan: &ScanConfig, cfg: &ContinuationConfig) -> Branch {
+    let cc = CorrectorConfig { max_iterations: cfg.max_iterations, ..scan.corrector };
+    let max_tof_s = scan.max_tof_days * SECONDS_PER_DAY;
+    let impact = R_EARTH + scan.impact_alt_km;
+    let go = |sign| trace_direction(start.vinf_kms, start.departure, start, sign, &cc, cfg, max_tof_s, impact);
+    let (bwd, fwd) = rayon::join(|| go(-1.0), || go(1.0));
+    let mut members: Vec<Transfer> = bwd.members.into_iter().rev().collect();
+    members.push(start.clone());
+    if fwd.end != BranchEnd::Closed || bwd.end != BranchEnd::Closed {
+        members.extend(fwd.members);
+    } else {
+        // A closed curve was walked twice; keep the forward walk only.
+        members = std::iter::once(start.clone()).chain(fwd.members).collect();
+    }
+    for m in &mut members {
+        m.branch_id = id;
+    }
+    Branch { id, members, ends: [bwd.end, fwd.end] }
+}
+
+/// Does a branch pass through `t` (same theta0, latitude and TOF within tolerance)?
+pub fn branch_contains(branch: &Branch, t: &Transfer) -> bool {
+    const LAT_TOL_DEG: f64 = 1e-3;
+    const TOF_TOL_DAYS: f64 = 1e-3;
+    branch.members.windows(2).any(|w| {
+        let (a, b) = (&w[0], &w[1]);
+        let mut dth = b.theta0_deg - a.theta0_deg;
+        dth = (dth + 180.0).rem_euclid(360.0) - 180.0;
+        let mut rel = t.theta0_deg - a.theta0_deg;
+        rel = (rel + 180.0).rem_euclid(360.0) - 180.0;
+        if dth == 0.0 {
+            return rel.abs() < 1e-9 && (a.lat0_deg - t.lat0_deg).abs() < LAT_TOL_DEG;
+        }
+        let u = rel / dth;
+        if !(-1e-9..=1.0 + 1e-9).contains(&u) {
+            return false;
+        }
+        let lat = a.lat0_deg + u * (b.lat0_deg - a.lat0_deg);
+        let tof = a.tof_days + u * (b.tof_days - a.tof_days);
+        (lat - t.lat0_deg).abs() < LAT_TOL_DEG * (1.0 + 50.0 * (b.lat0_deg - a.lat0_deg).abs())
+            && (tof - t.tof_days).abs() < TOF_TOL_DAYS * (1.0 + 50.0 * (b.tof_days - a.tof_days).abs())
+    }) || branch.members.iter().any(|m| crate::scan::same_transfer(m, t))
+}
+
+/// The 180° image of a transfer, not re-corrected (flagged `mirrored`).
+pub fn mirror(t: &Transfer) -> Transfer {
+    Transfer {
+        theta0_deg: (t.theta0_deg + 180.0).rem_euclid(360.0),
+        theta_f_deg: (t.theta_f_deg + 180.0).rem_euclid(360.0),
+        apogee_angle_deg: (t.apogee_angle_deg + 180.0).rem_euclid(360.0),
+        mirrored: true,
+        ..t.clone()
+    }
+}
+
+/// Settings of a level build: where to scan for seeds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LevelConfig {
+    /// Scan settings (grid, TOF range, corrector).
+    pub scan: ScanConfig,
+    /// Continuation settings.
+    pub continuation: ContinuationConfig,
+    /// theta0 values of the seed scans, deg, in order.
+    pub seed_theta0_deg: Vec<f64>,
+    /// Use 180° images of the seeds as further seeds.
+    pub mirror_seeds: bool,
+}
+
+/// Builds every branch of one (v-infinity, departure) level: seed scans at the configured theta0
+/// values in order, each seed not already on a branch traced (in parallel, kept in seed order,
+/// later seeds on an earlier branch dropped), then the mirrored seeds. `id_base` numbers the
+/// branches.
+pub fn build_level(vinf_kms: f64, sub: Subscript, cfg: &LevelConfig, id_base: u64) -> Result<Vec<Branch>> {
+    cfg.scan.validate()?;
+    let mut branches: Vec<Branch> = Vec::new();
+    let mut next_id = id_base;
+    let mut seeds_all: Vec<Transfer> = Vec::new();
+    for &th in &cfg.seed_theta0_deg {
+        let dep = Departure::new(vinf_kms, th.to_radians(), sub, 0.0)?;
+        let sols = crate::scan::solve(&dep, &cfg.scan)?;
+        let fresh: Vec<Transfer> = sols
+            .into_iter()
+            .filter(|s| s.status == Status::Converged && !branches.iter().any(|b| branch_contains(b, s)))
+            .collect();
+        seeds_all.extend(fresh.iter().cloned());
+        add_branches(&mut branches, &mut next_id, fresh, cfg);
+    }
+    if cfg.mirror_seeds {
+        let mirrored: Vec<Transfer> = seeds_all.iter().map(mirror).collect();
+        let seeds: Vec<(Departure, f64)> = mirrored
+            .iter()
+            .filter_map(|m| Departure::new(vinf_kms, m.theta0_deg.to_radians(), sub, m.lat0_deg.to_radians()).ok().map(|d| (d, m.tof_days)))
+            .collect();
+        let corrected: Vec<Transfer> = seeds
+            .par_iter()
+            .filter_map(|(d, tof)| {
+                let s = crate::scan::Seed { lat_rad: d.lat_rad, tof_s: tof * SECONDS_PER_DAY };
+                solve_from_seeds(d, &[s], &cfg.scan).into_iter().next()
+            })
+            .collect();
+        let fresh: Vec<Transfer> = corrected
+            .into_iter()
+            .filter(|s| s.status == Status::Converged && !branches.iter().any(|b| branch_contains(b, s)))
+            .collect();
+        add_branches(&mut branches, &mut next_id, fresh, cfg);
+    }
+    Ok(branches)
+}
+
+fn add_branches(branches: &mut Vec<Branch>, next_id: &mut u64, fresh: Vec<Transfer>, cfg: &LevelConfig) {
+    // Trace every fresh seed in parallel, then keep them in seed order, dropping those whose seed
+    // lies on a branch kept before them.
+    let traced: Vec<Branch> = fresh.par_iter().map(|s| trace(s, 0, &cfg.scan, &cfg.continuation)).collect();
+    for (seed, mut b) in fresh.iter().zip(traced) {
+        if branches.iter().any(|k| branch_contains(k, seed)) {
+            continue;
+        }
+        b.id = *next_id;
+        for m in &mut b.members {
+            m.branch_id = *next_id;
+        }
+        *next_id += 1;
+        branches.push(b);
+    }
+}
