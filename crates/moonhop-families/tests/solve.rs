@@ -23,3 +23,33 @@ fn val_heyoka_solve_finds_the_reference_transfers() {
     }
     eprintln!("elapsed {:?}", t.elapsed());
 }
+
+fn with_threads<T: Send>(n: usize, f: impl FnOnce() -> T + Send) -> T {
+    rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap().install(f)
+}
+
+#[test]
+fn solve_is_bit_identical_with_one_and_two_threads() {
+    let dep = Departure::new(0.9, 200f64.to_radians(), Subscript::Inward, 0.0).unwrap();
+    let c = ScanConfig { lat_step_deg: 0.1, ..cfg(90.0) };
+    let one = with_threads(1, || solve(&dep, &c).unwrap());
+    let two = with_threads(2, || solve(&dep, &c).unwrap());
+    assert!(!one.is_empty());
+    assert_eq!(one, two);
+}
+
+#[test]
+fn bad_scan_inputs_are_errors() {
+    let dep = Departure::new(1.0, 0.0, Subscript::Inward, 0.0).unwrap();
+    for bad in [
+        ScanConfig { lat_step_deg: 0.0, ..cfg(50.0) },
+        ScanConfig { lat_step_deg: f64::NAN, ..cfg(50.0) },
+        ScanConfig { lat_step_deg: 1e-5, ..cfg(50.0) },
+        cfg(0.0),
+        cfg(-3.0),
+        cfg(1e4),
+        cfg(f64::INFINITY),
+    ] {
+        assert!(matches!(solve(&dep, &bad), Err(moonhop_families::FamilyError::InvalidInput { .. })), "{bad:?}");
+    }
+}

@@ -1,0 +1,61 @@
+//! Each corrector status is reachable, and converged results are true transfers.
+
+use moonhop_core::constants::SECONDS_PER_DAY;
+use moonhop_core::{Departure, Subscript, Tolerances};
+use moonhop_families::corrector::{CorrectorConfig, Status, correct};
+use moonhop_families::transfer::describe;
+
+const LAT_A: f64 = -18.971629169184;
+const TOF_A: f64 = 81.058874902232;
+
+fn dep(lat_deg: f64) -> Departure {
+    Departure::new(1.2, 60f64.to_radians(), Subscript::Outward, lat_deg.to_radians()).unwrap()
+}
+
+#[test]
+fn val_heyoka_converges_from_a_grid_seed_to_the_reference() {
+    // A seed 0.03 deg and half a day off (a 0.05 deg grid cannot do better).
+    let r = correct(&dep(LAT_A + 0.03), (TOF_A - 0.5) * SECONDS_PER_DAY, &CorrectorConfig::default());
+    assert_eq!(r.status, Status::Converged, "{r:?}");
+    assert!(r.miss_km < 1e-3);
+    assert!((r.lat_rad.to_degrees() - LAT_A).abs() < 1e-6, "{}", r.lat_rad.to_degrees());
+    assert!((r.tof_s / SECONDS_PER_DAY - TOF_A).abs() < 1e-6);
+    assert!(r.iterations >= 1 && r.iterations <= 10);
+}
+
+#[test]
+fn max_iterations_status() {
+    let c = CorrectorConfig { max_iterations: 1, ..CorrectorConfig::default() };
+    let r = correct(&dep(LAT_A + 0.03), (TOF_A - 0.5) * SECONDS_PER_DAY, &c);
+    assert_eq!(r.status, Status::MaxIterations, "{r:?}");
+}
+
+#[test]
+fn integration_failed_status() {
+    let c = CorrectorConfig { tol: Tolerances { max_steps: 5, ..Tolerances::default() }, ..CorrectorConfig::default() };
+    let r = correct(&dep(LAT_A), TOF_A * SECONDS_PER_DAY, &c);
+    assert_eq!(r.status, Status::IntegrationFailed, "{r:?}");
+}
+
+#[test]
+fn out_of_range_status_when_tof_bound_blocks_the_step() {
+    // The solution sits half a day later than the guess; a bound 1 s after the guess forbids
+    // every step (and every halving of it) towards it.
+    let guess = (TOF_A - 0.5) * SECONDS_PER_DAY;
+    let c = CorrectorConfig { max_tof_s: guess + 1.0, ..CorrectorConfig::default() };
+    let r = correct(&dep(LAT_A), guess, &c);
+    assert_eq!(r.status, Status::OutOfRange, "{r:?}");
+}
+
+#[test]
+fn earth_impact_status_from_a_low_perigee() {
+    let r = correct(&dep(LAT_A + 0.03), (TOF_A - 0.5) * SECONDS_PER_DAY, &CorrectorConfig::default());
+    // Transfer (a) never comes closer than the lunar orbit; an impact radius beyond it flags it.
+    let t = describe(&dep(0.0), &r, &Tolerances::default(), 400_000.0).unwrap();
+    assert_eq!(t.status, Status::EarthImpact);
+    let t = describe(&dep(0.0), &r, &Tolerances::default(), 6_478.137).unwrap();
+    assert_eq!(t.status, Status::Converged);
+    assert_eq!(t.name, "Coi");
+    assert_eq!(t.revs, 0);
+    assert!(t.apogee_km > 1.4e6 && t.apogee_km < 1.8e6, "{}", t.apogee_km);
+}
