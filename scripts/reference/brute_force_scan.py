@@ -62,7 +62,7 @@ SAMPLE_D = 0.05       # d, sampling of the distance to the Moon
 RTOL_SCAN = 1e-10
 RTOL_BISECT = 1e-11
 RTOL_FINE = 1e-13
-R_COLLIDE = 100.0     # km: a scan propagation stops if |r| drops below this (point-Earth singularity)
+R_COLLIDE = 1.0       # km: a scan propagation stops if |r| drops below this (point-Earth singularity)
 NEAR_KM = 50000.0     # closest approaches already this near are candidates
 MATCH_DT_D = 5.0      # max time difference (d) for matching closest approaches of neighbours
 T_MIN_D = 1.0         # ignore closest approaches before this (the departure itself)
@@ -136,25 +136,26 @@ def propagate_lat(dep, lat, t_end_s, rtol):
     s0 = M.initial_state(VINF, THETA0, dep, lat)
     sol = solve_ivp(M.rhs, (0.0, t_end_s), s0, method="DOP853", rtol=rtol,
                     atol=M.atol_array(rtol), dense_output=True, events=_collide)
-    if sol.status < 0:
-        raise RuntimeError(sol.message)
+    # status -1 (step size underflow at a pass through the Earth's centre) is treated like a
+    # collision: the solution up to that point is kept
     return sol
 
 
 def scan_latitude(dep, lat):
     sol = propagate_lat(dep, lat, T_SCAN_D * DAY, RTOL_SCAN)
     t_end = float(sol.t[-1])
-    collided = bool(sol.status == 1)
+    collided = bool(sol.status != 0)
     ca = closest_approaches(sol, t_end)
     rmin = float(np.min(np.hypot(sol.y[0], sol.y[1])[1:])) if sol.t.size > 1 else M.A_MOON
-    return {"lat": float(lat), "t_end_d": t_end / DAY, "collided": collided,
+    return {"lat": float(lat), "t_end_d": t_end / DAY, "collided": collided, "r_collide_km": R_COLLIDE,
             "steps": int(sol.t.size - 1), "rmin_steps_km": rmin,
             "ca": [[t / DAY, d, b, v] for (t, d, b, v) in ca]}
 
 
-def lat_grid(step=LAT_STEP, lo=-90.0, hi=90.0):
-    n = int(round((hi - lo) / step))
-    return np.round(lo + step * np.arange(n + 1), 10)
+def lat_grid(step=LAT_STEP, lo=-90.0, hi=90.0, offset=0.0):
+    """lo + offset + k step for k = 0, 1, ... while <= hi."""
+    n = int(math.floor((hi - lo - offset) / step + 1e-9))
+    return np.round(lo + offset + step * np.arange(n + 1), 10)
 
 
 def run_scan(dep, lats, cache_dir):
@@ -167,6 +168,16 @@ def run_scan(dep, lats, cache_dir):
         if os.path.exists(fn):
             with open(fn) as f:
                 recs = json.load(f)
+            # latitudes stopped by a larger collision radius in an earlier run are redone
+            redo = [i for i, r in enumerate(recs)
+                    if r["collided"] and r.get("r_collide_km", 100.0) > R_COLLIDE]
+            if redo:
+                for i in redo:
+                    recs[i] = scan_latitude(dep, recs[i]["lat"])
+                tmp = fn + ".tmp"
+                with open(tmp, "w") as f:
+                    json.dump(recs, f)
+                os.replace(tmp, fn)
         else:
             recs = [scan_latitude(dep, float(lat)) for lat in part]
             tmp = fn + ".tmp"
@@ -286,14 +297,26 @@ def residual(dep, lat, tof_d, rtol=RTOL_FINE):
 
 
 def newton(dep, lat, tof_d, log, max_iter=40):
-    """Damped Newton on (lat [deg], TOF [d]); returns (lat, tof_d, miss_km, iterations) or None."""
-    F, dFdt = residual(dep, lat, tof_d)
+    """Damped Newton on (lat [deg], TOF [d]); returns (lat, tof_d, miss_km, iterations) or None.
+
+    A propagation that fails (a pass through the Earth's centre to within round-off) rejects
+    a trial step, or the candidate if it happens at the start or in the finite differences.
+    """
+    try:
+        F, dFdt = residual(dep, lat, tof_d)
+    except RuntimeError as exc:
+        log(f"    propagation failed at the start: {exc}")
+        return None
     nF = float(np.hypot(*F))
     for it in range(max_iter):
         if nF < NEWTON_TOL_KM:
             return lat, tof_d, nF, it
-        Fp, _ = residual(dep, lat + DLAT_FD, tof_d)
-        Fm, _ = residual(dep, lat - DLAT_FD, tof_d)
+        try:
+            Fp, _ = residual(dep, lat + DLAT_FD, tof_d)
+            Fm, _ = residual(dep, lat - DLAT_FD, tof_d)
+        except RuntimeError as exc:
+            log(f"    propagation failed in the Jacobian: {exc}")
+            return (lat, tof_d, nF, it) if nF < ACCEPT_KM else None
         J = np.column_stack([(Fp - Fm) / (2.0 * DLAT_FD), dFdt * DAY])   # per deg, per day
         try:
             dx = -np.linalg.solve(J, F)
@@ -310,7 +333,11 @@ def newton(dep, lat, tof_d, log, max_iter=40):
             if abs(ln) > 90.0 or tn < 0.5 or tn > T_SCAN_D + 5.0:
                 lam *= 0.5
                 continue
-            Fn, dFdtn = residual(dep, ln, tn)
+            try:
+                Fn, dFdtn = residual(dep, ln, tn)
+            except RuntimeError:
+                lam *= 0.5
+                continue
             nFn = float(np.hypot(*Fn))
             if nFn < nF or nFn < NEWTON_TOL_KM:
                 ok = True
@@ -370,6 +397,8 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="scan a few latitudes only (test)")
     ap.add_argument("--lat-min", type=float, default=-90.0)
     ap.add_argument("--lat-max", type=float, default=90.0)
+    ap.add_argument("--lat-offset", type=float, default=0.0,
+                    help="shift of the latitude grid (deg), for a verification scan")
     ap.add_argument("--departures", default="io")
     ap.add_argument("--cache-dir", default="/tmp/bruteforce_cache")
     ap.add_argument("--out", default=os.path.join(REPO, "data", "reference",
@@ -382,7 +411,7 @@ def main(argv=None):
         args.cache_dir = args.cache_dir.rstrip("/") + "_quick"
         args.out = os.path.join(args.cache_dir, "bruteforce_quick.csv")
     os.makedirs(args.cache_dir, exist_ok=True)
-    lats = lat_grid(LAT_STEP, args.lat_min, args.lat_max)
+    lats = lat_grid(LAT_STEP, args.lat_min, args.lat_max, args.lat_offset)
     logf = open(os.path.join(args.cache_dir, "log.txt"), "a")
 
     def log(msg):
@@ -391,7 +420,8 @@ def main(argv=None):
         logf.flush()
 
     log(f"=== run started {_dt.datetime.now().isoformat(timespec='seconds')} "
-        f"vinf {VINF} theta0 {THETA0} lat [{args.lat_min}, {args.lat_max}] step {LAT_STEP}")
+        f"vinf {VINF} theta0 {THETA0} lat [{args.lat_min}, {args.lat_max}] step {LAT_STEP} "
+        f"offset {args.lat_offset} ({len(lats)} latitudes)")
     solutions = []
     stats = {}
     for dep in args.departures:
@@ -425,8 +455,9 @@ def main(argv=None):
                         + f" ({time.time() - t0:.0f} s)")
         # accepted and deduplicated
         sols = []
-        for key, r in done.items():
-            if r is None or not key.startswith(dep + "|"):
+        for c in cands:   # only this run's candidates (the cache may hold others)
+            r = done[cand_key(dep, c)]
+            if r is None:
                 continue
             lat, tof, miss, _ = r
             if miss >= ACCEPT_KM or not (T_MIN_D <= tof <= TMAX_D):

@@ -71,11 +71,10 @@ def battin_f(q):
     return q * (3.0 + q * (3.0 + q)) / (1.0 + (1.0 + q) ** 1.5)
 
 
-def acceleration(t, x, y):
-    """ECI acceleration (km/s^2) at position (x, y) km and time t s.
+def solar_tide(t, x, y):
+    """Solar tidal acceleration -muS (d/|d|^3 + rS/|rS|^3), d = r - rS (km/s^2).
 
-    The solar tide -muS (d/|d|^3 + rS/|rS|^3), d = r - rS, is written with
-    Battin's f(q): with q = r.(r - 2 rS)/|rS|^2 one has |d|^2 = |rS|^2 (1 + q) and
+    Written with Battin's f(q): with q = r.(r - 2 rS)/|rS|^2 one has |d|^2 = |rS|^2 (1 + q) and
 
         d/|d|^3 + rS/|rS|^3 = (r + f(q) rS) / |d|^3 ,
 
@@ -84,16 +83,21 @@ def acceleration(t, x, y):
     a = W_SUN * t
     xs = -A_SUN * math.cos(a)
     ys = -A_SUN * math.sin(a)
-    r2 = x * x + y * y
-    r = math.sqrt(r2)
-    ke = -MU_EARTH / (r2 * r)
     rs2 = xs * xs + ys * ys
     q = (x * (x - 2.0 * xs) + y * (y - 2.0 * ys)) / rs2
     fq = battin_f(q)
     dx, dy = x - xs, y - ys
     d2 = dx * dx + dy * dy
     kd = -MU_SUN / (d2 * math.sqrt(d2))
-    return (ke * x + kd * (x + fq * xs), ke * y + kd * (y + fq * ys))
+    return kd * (x + fq * xs), kd * (y + fq * ys)
+
+
+def acceleration(t, x, y):
+    """ECI acceleration (km/s^2) at position (x, y) km and time t s: Earth + solar tide."""
+    r2 = x * x + y * y
+    ke = -MU_EARTH / (r2 * math.sqrt(r2))
+    tx, ty = solar_tide(t, x, y)
+    return ke * x + tx, ke * y + ty
 
 
 def rhs(t, s):

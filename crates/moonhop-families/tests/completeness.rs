@@ -1,0 +1,72 @@
+//! Completeness of the direct solve against an independent brute-force scan with scipy's DOP853
+//! (`scripts/reference/brute_force_scan.py`, output and provenance in `data/reference/`).
+
+use moonhop_core::constants::R_EARTH;
+use moonhop_core::{Departure, Subscript};
+use moonhop_families::scan::{ScanConfig, solve};
+
+/// Agreement required on lat0, deg, and on TOF, days.
+const LAT_TOL_DEG: f64 = 1e-6;
+const TOF_TOL_DAYS: f64 = 1e-6;
+
+struct Ref {
+    sub: Subscript,
+    lat0_deg: f64,
+    tof_days: f64,
+    perigee_km: f64,
+}
+
+fn reference() -> Vec<Ref> {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/reference/bruteforce_vinf1.2_theta60.csv");
+    let text = std::fs::read_to_string(path).expect("reference CSV");
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (cd, cl, ct, cp) = (col("departure"), col("lat0_deg"), col("tof_days"), col("perigee_km"));
+    lines
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            Ref {
+                sub: Subscript::parse(f[cd]).unwrap(),
+                lat0_deg: f[cl].parse().unwrap(),
+                tof_days: f[ct].parse().unwrap(),
+                perigee_km: f[cp].parse().unwrap(),
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn val_scipy_solve_finds_every_brute_force_transfer() {
+    let refs = reference();
+    let cfg = ScanConfig { max_tof_days: 120.0, ..ScanConfig::default() };
+    let impact_km = R_EARTH + cfg.impact_alt_km;
+    let mut missed = Vec::new();
+    let mut extra = 0;
+    let mut compared = 0;
+    for sub in Subscript::BOTH {
+        let found = solve(&Departure::new(1.2, 60f64.to_radians(), sub, 0.0).unwrap(), &cfg).unwrap();
+        // The engine does not follow trajectories through the Earth (perigee below R_E + 100 km).
+        for r in refs.iter().filter(|r| r.sub == sub && r.perigee_km >= impact_km && r.tof_days <= 120.0) {
+            compared += 1;
+            let hit = found
+                .iter()
+                .any(|t| (t.lat0_deg - r.lat0_deg).abs() < LAT_TOL_DEG && (t.tof_days - r.tof_days).abs() < TOF_TOL_DAYS);
+            if !hit {
+                missed.push((sub, r.lat0_deg, r.tof_days));
+            }
+        }
+        extra += found
+            .iter()
+            .filter(|t| {
+                !refs.iter().any(|r| {
+                    r.sub == sub && (t.lat0_deg - r.lat0_deg).abs() < LAT_TOL_DEG && (t.tof_days - r.tof_days).abs() < TOF_TOL_DAYS
+                })
+            })
+            .count();
+    }
+    eprintln!("compared {compared} brute-force transfers; missed {}; found {extra} the brute force did not", missed.len());
+    assert!(compared > 10);
+    assert!(missed.is_empty(), "missed: {missed:?}");
+}
