@@ -1,1 +1,61 @@
-fn main() {}
+//! `moonhop`: the command-line tool of moonhop.
+//!
+//! One module per subcommand (`propagate`, ...); each exposes an `Args` struct (clap derive)
+//! and a `run(&Args) -> anyhow::Result<()>`. Errors end the process with one line
+//! `error: ...` on stderr and an exit code from [`error::exit_code`]: 2 for bad input,
+//! 1 for a failed computation.
+
+mod db;
+mod error;
+mod propagate;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+/// Solar-perturbed Moon-to-Moon transfers (planar Sun-Earth restricted three-body problem).
+///
+/// Units: km, km/s, days, degrees.
+#[derive(Debug, Parser)]
+#[command(name = "moonhop", version, about, long_about = None, propagate_version = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Propagate one departure from the Moon and report its final state and arrival.
+    Propagate(propagate::Args),
+    /// Build the family database of a config (resumable; shardable with --shard K/N).
+    Build(db::BuildArgs),
+    /// Combine the shard files of one build into the full database.
+    Merge(db::MergeArgs),
+    /// Summarise a database: families x v-infinity levels, rows, theta0 coverage, TOF range.
+    Info(db::InfoArgs),
+    /// Print the rows of a database that pass the filters.
+    Query(db::QueryArgs),
+    /// Re-propagate every row at a tighter rtol and report miss and Jacobi-drift quantiles.
+    Validate(db::ValidateArgs),
+}
+
+fn run(cli: &Cli) -> anyhow::Result<()> {
+    match &cli.command {
+        Command::Propagate(args) => propagate::run(args),
+        Command::Build(args) => db::run_build(args),
+        Command::Merge(args) => db::run_merge(args),
+        Command::Info(args) => db::run_info(args),
+        Command::Query(args) => db::run_query(args),
+        Command::Validate(args) => db::run_validate(args),
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(&cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(err) => {
+            eprintln!("error: {}", error::one_line(&err));
+            ExitCode::from(error::exit_code(&err))
+        }
+    }
+}

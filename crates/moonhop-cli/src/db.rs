@@ -1,0 +1,221 @@
+//! `moonhop build | merge | info | query | validate`: the family database (crate `moonhop-db`).
+
+use anyhow::{Context, bail};
+use moonhop_core::Subscript;
+use moonhop_db::query::{self, Query};
+use moonhop_db::{BuildConfig, BuildOptions, Shard, schema};
+use std::io::{IsTerminal, Write};
+use std::path::PathBuf;
+
+/// Where `moonhop build` writes without `--out`.
+pub const DEFAULT_OUT: &str = "data/moonhop-default.parquet";
+
+/// Arguments of `moonhop build`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct BuildArgs {
+    /// Build configuration (TOML); default: the built-in config, identical to
+    /// data/default-build.toml.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Output database (Parquet). Finished work items are kept in OUT.parts/ until the end, so
+    /// an interrupted build resumes where it stopped.
+    #[arg(long, value_name = "PATH", default_value = DEFAULT_OUT)]
+    pub out: PathBuf,
+    /// Worker threads [default: one per core].
+    #[arg(long, value_name = "N")]
+    pub threads: Option<usize>,
+    /// Build only work items with id % N == K-1 into a shard file (combine with `moonhop merge`).
+    #[arg(long, value_name = "K/N")]
+    pub shard: Option<String>,
+    /// Replace an output (and discard parts) built with a different config.
+    #[arg(long)]
+    pub force: bool,
+    /// Keep OUT.parts/ after the output is written.
+    #[arg(long)]
+    pub keep_parts: bool,
+}
+
+/// Arguments of `moonhop merge`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct MergeArgs {
+    /// Output database.
+    pub out: PathBuf,
+    /// Shard files of one build (every shard exactly once).
+    #[arg(required = true)]
+    pub shards: Vec<PathBuf>,
+}
+
+/// Arguments of `moonhop info`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct InfoArgs {
+    /// Database file.
+    pub db: PathBuf,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Arguments of `moonhop query`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct QueryArgs {
+    /// Database file.
+    pub db: PathBuf,
+    /// Family name: a glob on the whole name (`Doo`, `*oo`, `B?io`, `[BC]Doo`), or a regular
+    /// expression when it holds one of ^$.+()|{}\ or starts with `re:` (searched anywhere).
+    #[arg(long, value_name = "PATTERN")]
+    pub family: Option<String>,
+    /// Departure v-infinity level, km/s (matched within 1e-9).
+    #[arg(long, value_name = "KM_S", allow_hyphen_values = true)]
+    pub vinf_kms: Option<f64>,
+    /// theta0 range LO:HI, degrees (either end may be empty; LO > HI wraps through 0).
+    #[arg(long, value_name = "LO:HI", allow_hyphen_values = true)]
+    pub theta0_deg: Option<String>,
+    /// Time-of-flight range LO:HI, days (either end may be empty).
+    #[arg(long, value_name = "LO:HI", allow_hyphen_values = true)]
+    pub tof_days: Option<String>,
+    /// Departure subscript: i or o.
+    #[arg(long, value_name = "i|o")]
+    pub departure: Option<String>,
+    /// Arrival subscript: i or o.
+    #[arg(long, value_name = "i|o")]
+    pub arrival: Option<String>,
+    /// Print a JSON array of records (one object per row, every column) instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Arguments of `moonhop validate`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ValidateArgs {
+    /// Database file.
+    pub db: PathBuf,
+    /// Worker threads [default: one per core].
+    #[arg(long, value_name = "N")]
+    pub threads: Option<usize>,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn threads(n: Option<usize>) -> anyhow::Result<usize> {
+    match n {
+        Some(0) => bail!("invalid --threads = 0: must be at least 1"),
+        Some(n) => Ok(n),
+        None => Ok(0),
+    }
+}
+
+fn print(text: &str) -> anyhow::Result<()> {
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|_| out.flush()) {
+        // A closed pipe (`| head`) is not an error of ours.
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        r => r.context("writing to stdout"),
+    }
+}
+
+/// `moonhop build`.
+pub fn run_build(args: &BuildArgs) -> anyhow::Result<()> {
+    let config = match &args.config {
+        Some(p) => BuildConfig::from_file(p)?,
+        None => BuildConfig::default(),
+    };
+    let shard = args.shard.as_deref().map(Shard::parse).transpose()?;
+    let opts = BuildOptions {
+        threads: threads(args.threads)?,
+        shard,
+        force: args.force,
+        progress: std::io::stderr().is_terminal(),
+        keep_parts: args.keep_parts,
+    };
+    let s = moonhop_db::build(&config, &args.out, &opts)?;
+    let i = &s.info;
+    let levels: Vec<String> = i.vinf_levels_kms.iter().map(|v| v.to_string()).collect();
+    let what = if s.up_to_date { "up to date" } else { "wrote" };
+    print(&format!(
+        "{what} {}: {} rows ({} converged), {} families, {} branches, v-infinity levels [{}] km/s\n\
+         theta0 coverage: {:.1} deg summed over {} (family, level) pairs, {} full circles\n\
+         work items: {} computed, {} reused of {}; wall time {:.1} s\n",
+        s.out.display(),
+        i.rows,
+        i.converged,
+        i.families,
+        i.branches,
+        levels.join(", "),
+        i.theta0_coverage_total_deg,
+        i.table.len(),
+        i.full_circle,
+        s.items_computed,
+        s.items_reused,
+        s.items_total,
+        s.wall_s
+    ))
+}
+
+/// `moonhop merge`.
+pub fn run_merge(args: &MergeArgs) -> anyhow::Result<()> {
+    let i = moonhop_db::merge(&args.out, &args.shards)?;
+    print(&format!(
+        "wrote {}: {} rows, {} families from {} shards\n",
+        args.out.display(),
+        i.rows,
+        i.families,
+        args.shards.len()
+    ))
+}
+
+/// `moonhop info`.
+pub fn run_info(args: &InfoArgs) -> anyhow::Result<()> {
+    let db = moonhop_db::read(&args.db)?;
+    let info = moonhop_db::info::info(&db);
+    if args.json { print(&(serde_json::to_string_pretty(&info)? + "\n")) } else { print(&info.to_table()) }
+}
+
+fn subscript(flag: &str, s: &Option<String>) -> anyhow::Result<Option<Subscript>> {
+    s.as_deref().map(|v| Subscript::parse(v).with_context(|| format!("invalid {flag}"))).transpose()
+}
+
+/// `moonhop query`.
+pub fn run_query(args: &QueryArgs) -> anyhow::Result<()> {
+    let q = Query {
+        family: args.family.as_deref().map(query::family_pattern).transpose()?,
+        vinf_kms: args.vinf_kms,
+        theta0_deg: args.theta0_deg.as_deref().map(|s| query::parse_range("--theta0-deg", s)).transpose()?,
+        tof_days: args.tof_days.as_deref().map(|s| query::parse_range("--tof-days", s)).transpose()?,
+        departure: subscript("--departure", &args.departure)?,
+        arrival: subscript("--arrival", &args.arrival)?,
+    };
+    q.validate()?;
+    let db = moonhop_db::read(&args.db)?;
+    let rows = q.apply(&db.rows);
+    if rows.is_empty() {
+        eprintln!("note: no rows of {} match the filters", args.db.display());
+    }
+    if args.json {
+        let recs: Vec<schema::Record> = rows.iter().map(|t| schema::Record::from(*t)).collect();
+        print(&(serde_json::to_string(&recs)? + "\n"))
+    } else {
+        print(&query::to_table(&rows))
+    }
+}
+
+/// `moonhop validate`: fails (after printing the report) when a converged row misses by more
+/// than the database's `miss_tol_km`.
+pub fn run_validate(args: &ValidateArgs) -> anyhow::Result<()> {
+    let db = moonhop_db::read(&args.db)?;
+    let r = moonhop_db::validate::validate(&db, threads(args.threads)?)?;
+    if args.json {
+        print(&(serde_json::to_string_pretty(&r)? + "\n"))?;
+    } else {
+        print(&r.to_text())?;
+    }
+    if !r.passed {
+        bail!(
+            "validate: {} converged rows miss by more than {} km and {} rows failed to propagate",
+            r.over_tolerance,
+            r.miss_tol_km,
+            r.propagation_failures
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,98 @@
+//! Classification of errors into exit codes, and their one-line rendering.
+
+use moonhop_core::CoreError;
+use moonhop_ode::OdeError;
+
+/// Exit code of bad input (as clap's usage errors).
+pub const EXIT_INPUT: u8 = 2;
+/// Exit code of a computation that failed on valid input (integration failure, I/O).
+pub const EXIT_FAILURE: u8 = 1;
+
+/// A bad command-line value found by a subcommand's own checks.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("invalid {flag} = {value}: {reason}")]
+pub struct InputError {
+    /// The flag, as typed (`--lat-deg`).
+    pub flag: &'static str,
+    /// The value given.
+    pub value: String,
+    /// What it should be.
+    pub reason: &'static str,
+}
+
+/// True if a model error comes from the input rather than from the computation
+/// (every variant listed explicitly, so that a new one must be classified).
+pub fn is_input_error(e: &CoreError) -> bool {
+    match e {
+        CoreError::InvalidInput { .. } | CoreError::UnknownSubscript(_) | CoreError::UnknownFrame(_) => true,
+        CoreError::Integration(ode) => match ode {
+            OdeError::InvalidTolerance { .. }
+            | OdeError::InvalidOption { .. }
+            | OdeError::InvalidTimeSpan { .. }
+            | OdeError::NonFiniteInitialState { .. } => true,
+            OdeError::NonFiniteState { .. }
+            | OdeError::StepSizeTooSmall { .. }
+            | OdeError::MaxStepsExceeded { .. }
+            | OdeError::OutsideStep { .. } => false,
+        },
+    }
+}
+
+/// The exit code of `err`: [`EXIT_INPUT`] for bad input anywhere in its chain, else
+/// [`EXIT_FAILURE`].
+pub fn exit_code(err: &anyhow::Error) -> u8 {
+    for cause in err.chain() {
+        if cause.downcast_ref::<InputError>().is_some() {
+            return EXIT_INPUT;
+        }
+        if let Some(core) = cause.downcast_ref::<CoreError>() {
+            return if is_input_error(core) { EXIT_INPUT } else { EXIT_FAILURE };
+        }
+        if let Some(ode) = cause.downcast_ref::<OdeError>() {
+            return if is_input_error(&CoreError::Integration(ode.clone())) { EXIT_INPUT } else { EXIT_FAILURE };
+        }
+    }
+    EXIT_FAILURE
+}
+
+/// The error and its causes on one line, `outer: inner: ...`, leaving out a cause whose text
+/// its parent already shows (a `thiserror` variant that prints its `#[from]` source).
+pub fn one_line(err: &anyhow::Error) -> String {
+    let mut line = String::new();
+    for cause in err.chain() {
+        let text = cause.to_string();
+        if line.contains(&text) {
+            continue;
+        }
+        if !line.is_empty() {
+            line.push_str(": ");
+        }
+        line.push_str(&text);
+    }
+    line.replace('\n', " ")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn codes_follow_the_kind_of_error() {
+        let input = anyhow::Error::new(CoreError::UnknownSubscript("x".into()));
+        assert_eq!(exit_code(&input), EXIT_INPUT);
+        let budget = anyhow::Error::new(CoreError::Integration(OdeError::MaxStepsExceeded { t: 1.0, max_steps: 5 }));
+        assert_eq!(exit_code(&budget.context("propagating")), EXIT_FAILURE);
+        let flag = anyhow::Error::new(InputError { flag: "--lat-deg", value: "95".into(), reason: "r" });
+        assert_eq!(exit_code(&flag), EXIT_INPUT);
+        assert_eq!(exit_code(&anyhow::anyhow!("other")), EXIT_FAILURE);
+    }
+
+    #[test]
+    fn one_line_shows_each_cause_once() {
+        let e = anyhow::Error::new(CoreError::Integration(OdeError::MaxStepsExceeded { t: 1.0, max_steps: 5 }))
+            .context("propagation failed");
+        let line = one_line(&e);
+        assert_eq!(line.matches("step budget").count(), 1, "{line}");
+        assert!(line.starts_with("propagation failed: integration failed: "), "{line}");
+    }
+}

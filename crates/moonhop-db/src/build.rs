@@ -1,0 +1,323 @@
+//! The build driver: work items, resumable parts, shards and merging.
+//!
+//! Flow: `build` → validate the config → check `out` and `<out>.parts/` against the config hash
+//! → compute every work item of this shard without a valid part (in parallel, each written
+//! atomically to `<out>.parts/item-<id>.parquet` as soon as it is done) → read all parts of the
+//! shard in id order → sort → write `out` atomically. A build killed at any point resumes on
+//! re-run: finished parts are reused, only missing items are computed.
+
+use crate::config::{BRANCH_ID_STRIDE, BuildConfig, Shard, WorkItem};
+use crate::error::{DbError, Result, io_err};
+use crate::info::{self, Info};
+use crate::io::{self, FileKind, Metadata};
+use crate::schema::sort_rows;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use moonhop_families::Transfer;
+use moonhop_families::continuation::build_level;
+use rayon::prelude::*;
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// How to run a build.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BuildOptions {
+    /// Worker threads (0: one per core).
+    pub threads: usize,
+    /// Build only this shard's items.
+    pub shard: Option<Shard>,
+    /// Replace an output, and discard parts, that belong to a different config.
+    pub force: bool,
+    /// Draw a progress bar on stderr.
+    pub progress: bool,
+    /// Keep `<out>.parts/` after the output is written (it is removed otherwise).
+    pub keep_parts: bool,
+}
+
+impl Default for BuildOptions {
+    fn default() -> Self {
+        Self { threads: 0, shard: None, force: false, progress: false, keep_parts: false }
+    }
+}
+
+/// What a build did.
+#[derive(Debug, Clone)]
+pub struct BuildSummary {
+    /// The file written (or found up to date).
+    pub out: PathBuf,
+    /// Work items of this shard.
+    pub items_total: usize,
+    /// Items computed by this run.
+    pub items_computed: usize,
+    /// Items taken from parts of an earlier run.
+    pub items_reused: usize,
+    /// True when `out` already held this build and nothing was done.
+    pub up_to_date: bool,
+    /// Wall time of this run, s.
+    pub wall_s: f64,
+    /// Contents of the output.
+    pub info: Info,
+}
+
+/// The parts directory of an output: `<out>.parts`.
+pub fn parts_dir(out: &Path) -> PathBuf {
+    let name = out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
+    out.with_file_name(format!("{name}.parts"))
+}
+
+/// The part file of work item `id`.
+pub fn part_path(dir: &Path, id: u64) -> PathBuf {
+    dir.join(format!("item-{id}.parquet"))
+}
+
+fn part_id(path: &Path) -> Option<u64> {
+    let name = path.file_name()?.to_str()?;
+    name.strip_prefix("item-")?.strip_suffix(".parquet")?.parse().ok()
+}
+
+/// Computes the rows of one work item: every branch of the level, branch ids
+/// `id * 1_000_000 + k`, rows with more than `max_revs` revolutions dropped, sorted.
+pub fn compute_item(config: &BuildConfig, item: &WorkItem) -> Result<Vec<Transfer>> {
+    let level = config.level_config();
+    let branches = build_level(item.vinf_kms, item.departure, &level, item.id * BRANCH_ID_STRIDE)?;
+    let mut rows: Vec<Transfer> = branches
+        .into_iter()
+        .flat_map(|b| b.members)
+        .filter(|t| config.max_revs.is_none_or(|m| t.revs <= m))
+        .collect();
+    sort_rows(&mut rows);
+    Ok(rows)
+}
+
+fn pool(threads: usize) -> Result<rayon::ThreadPool> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .thread_name(|i| format!("moonhop-build-{i}"))
+        .build()
+        .map_err(|e| DbError::Table(format!("cannot start {threads} threads: {e}")))
+}
+
+/// Is `meta` the output of this build (same config, same shard, same items)?
+fn is_this_output(meta: &Metadata, hash: &str, shard: Option<Shard>, ids: &[u64]) -> bool {
+    let shard = shard.filter(|s| s.n > 1);
+    meta.config_hash == hash && meta.shard == shard && meta.items == ids
+}
+
+/// Checks an existing output against this build. Returns true when it is already this build.
+fn check_output(out: &Path, hash: &str, shard: Option<Shard>, ids: &[u64], force: bool) -> Result<bool> {
+    if !out.exists() {
+        return Ok(false);
+    }
+    match io::read_metadata(out) {
+        Ok(meta) if is_this_output(&meta, hash, shard, ids) => Ok(!force),
+        Ok(meta) if force => {
+            let _ = meta;
+            Ok(false)
+        }
+        Ok(meta) if meta.config_hash != hash => {
+            Err(DbError::ConfigMismatch { path: out.to_path_buf(), found: meta.config_hash, expected: hash.to_string() })
+        }
+        Ok(meta) => Err(DbError::InvalidArgument {
+            name: "--out",
+            value: out.display().to_string(),
+            reason: format!(
+                "exists with this config but holds {} (items {:?}); use --force to replace it",
+                meta.shard.map(|s| format!("shard {s}")).unwrap_or_else(|| "the full build".into()),
+                meta.items
+            ),
+        }),
+        Err(_) if force => Ok(false),
+        Err(e) => Err(DbError::InvalidArgument {
+            name: "--out",
+            value: out.display().to_string(),
+            reason: format!("exists and is not a moonhop database ({e}); use --force to replace it"),
+        }),
+    }
+}
+
+/// Scans the parts directory: returns the ids with a valid part of this config; removes stale
+/// temporaries, and (with `force`) parts of other configs.
+fn scan_parts(dir: &Path, hash: &str, force: bool) -> Result<BTreeSet<u64>> {
+    let mut ok = BTreeSet::new();
+    if !dir.exists() {
+        return Ok(ok);
+    }
+    if !dir.is_dir() {
+        return Err(DbError::InvalidArgument { name: "--out", value: dir.display().to_string(), reason: "exists and is not a directory".into() });
+    }
+    let mut entries: Vec<PathBuf> =
+        std::fs::read_dir(dir).map_err(io_err(dir))?.filter_map(|e| e.ok().map(|e| e.path())).collect();
+    entries.sort();
+    for p in entries {
+        let name = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        if name.contains(".tmp-") {
+            // A write that never finished (the writer was killed).
+            let _ = std::fs::remove_file(&p);
+            continue;
+        }
+        let Some(id) = part_id(&p) else { continue };
+        match io::read_metadata(&p) {
+            Ok(meta) if meta.config_hash == hash && meta.kind == FileKind::Part && meta.items == [id] => {
+                ok.insert(id);
+            }
+            Ok(meta) if !force && meta.config_hash != hash => {
+                return Err(DbError::ConfigMismatch { path: dir.to_path_buf(), found: meta.config_hash, expected: hash.to_string() });
+            }
+            // Unreadable or foreign parts, or other configs under --force: recompute.
+            _ => {
+                std::fs::remove_file(&p).map_err(io_err(&p))?;
+            }
+        }
+    }
+    Ok(ok)
+}
+
+fn progress_bar(n: usize, visible: bool) -> ProgressBar {
+    let target = if visible { ProgressDrawTarget::stderr() } else { ProgressDrawTarget::hidden() };
+    let pb = ProgressBar::with_draw_target(Some(n as u64), target);
+    if let Ok(style) = ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} work items {msg}") {
+        pb.set_style(style.progress_chars("=> "));
+    }
+    pb
+}
+
+/// Builds the database of `config` (or one shard of it) into `out`. See the module docs.
+pub fn build(config: &BuildConfig, out: &Path, opts: &BuildOptions) -> Result<BuildSummary> {
+    let start = Instant::now();
+    config.validate()?;
+    let hash = config.hash();
+    let items: Vec<WorkItem> =
+        config.work_items().into_iter().filter(|it| opts.shard.is_none_or(|s| s.owns(it.id))).collect();
+    let ids: Vec<u64> = items.iter().map(|it| it.id).collect();
+    if items.is_empty() {
+        return Err(DbError::InvalidArgument {
+            name: "--shard",
+            value: opts.shard.map(|s| s.to_string()).unwrap_or_default(),
+            reason: format!("this config has only {} work items", config.work_items().len()),
+        });
+    }
+    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        if !parent.is_dir() {
+            return Err(DbError::NotFound { path: parent.to_path_buf() });
+        }
+    }
+    let shard = opts.shard.filter(|s| s.n > 1);
+    if check_output(out, &hash, shard, &ids, opts.force)? {
+        let db = io::read(out)?;
+        return Ok(BuildSummary {
+            out: out.to_path_buf(),
+            items_total: items.len(),
+            items_computed: 0,
+            items_reused: items.len(),
+            up_to_date: true,
+            wall_s: start.elapsed().as_secs_f64(),
+            info: info::info(&db),
+        });
+    }
+    let dir = parts_dir(out);
+    let done = scan_parts(&dir, &hash, opts.force)?;
+    std::fs::create_dir_all(&dir).map_err(io_err(&dir))?;
+    let todo: Vec<&WorkItem> = items.iter().filter(|it| !done.contains(&it.id)).collect();
+    let reused = items.len() - todo.len();
+
+    let pb = progress_bar(items.len(), opts.progress);
+    pb.inc(reused as u64);
+    let results: Vec<Result<()>> = pool(opts.threads)?.install(|| {
+        todo.par_iter()
+            .map(|item| {
+                let rows = compute_item(config, item)?;
+                let meta = Metadata::new(config, FileKind::Part, vec![item.id], None);
+                io::write(&part_path(&dir, item.id), &rows, &meta)?;
+                pb.inc(1);
+                Ok(())
+            })
+            .collect()
+    });
+    pb.finish_and_clear();
+    results.into_iter().collect::<Result<Vec<()>>>()?;
+
+    let mut rows = Vec::new();
+    for id in &ids {
+        let part = io::read(&part_path(&dir, *id))?;
+        rows.extend(part.rows);
+    }
+    sort_rows(&mut rows);
+    let kind = if shard.is_some() { FileKind::Shard } else { FileKind::Database };
+    let meta = Metadata::new(config, kind, ids.clone(), shard);
+    io::write(out, &rows, &meta)?;
+    if !opts.keep_parts {
+        for id in &ids {
+            let _ = std::fs::remove_file(part_path(&dir, *id));
+        }
+        let _ = std::fs::remove_dir(&dir);
+    }
+    let db = io::Database { path: out.to_path_buf(), meta, rows };
+    Ok(BuildSummary {
+        out: out.to_path_buf(),
+        items_total: items.len(),
+        items_computed: todo.len(),
+        items_reused: reused,
+        up_to_date: false,
+        wall_s: start.elapsed().as_secs_f64(),
+        info: info::info(&db),
+    })
+}
+
+/// Combines shard files of one build into the full database at `out`. Refuses shards of
+/// different configs, shards that overlap, and an incomplete set.
+pub fn merge(out: &Path, shards: &[PathBuf]) -> Result<Info> {
+    let merr = |reason: String| DbError::Merge { reason };
+    if shards.is_empty() {
+        return Err(merr("no shard files given".into()));
+    }
+    let mut dbs = Vec::with_capacity(shards.len());
+    for p in shards {
+        if out.exists() && p.canonicalize().ok() == out.canonicalize().ok() {
+            return Err(merr(format!("output {} is also an input", out.display())));
+        }
+        dbs.push(io::read(p)?);
+    }
+    let first = &dbs[0];
+    let mut owner: std::collections::BTreeMap<u64, &Path> = Default::default();
+    for db in &dbs {
+        if db.meta.config_hash != first.meta.config_hash {
+            return Err(merr(format!(
+                "{} was built with config {} but {} with config {}",
+                db.path.display(),
+                &db.meta.config_hash[..12.min(db.meta.config_hash.len())],
+                first.path.display(),
+                &first.meta.config_hash[..12.min(first.meta.config_hash.len())]
+            )));
+        }
+        for id in &db.meta.items {
+            if let Some(other) = owner.insert(*id, &db.path) {
+                return Err(merr(format!("work item {id} is in both {} and {}", other.display(), db.path.display())));
+            }
+        }
+    }
+    let config = first.meta.config.clone();
+    let first_hash = first.meta.config_hash.clone();
+    let all: Vec<u64> = config.work_items().iter().map(|it| it.id).collect();
+    let missing: Vec<u64> = all.iter().copied().filter(|id| !owner.contains_key(id)).collect();
+    if !missing.is_empty() {
+        return Err(merr(format!("incomplete: work items {missing:?} of {} are in none of the shards", all.len())));
+    }
+    if let Some(extra) = owner.keys().find(|id| !all.contains(id)) {
+        return Err(merr(format!("work item {extra} is not an item of the shards' config")));
+    }
+    if out.exists() {
+        match io::read_metadata(out) {
+            Ok(m) if m.config_hash == first_hash => {}
+            Ok(m) => {
+                return Err(DbError::ConfigMismatch { path: out.to_path_buf(), found: m.config_hash, expected: first_hash });
+            }
+            Err(e) => return Err(merr(format!("{} exists and is not a moonhop database ({e})", out.display()))),
+        }
+    }
+    drop(owner);
+    let mut rows: Vec<Transfer> = dbs.into_iter().flat_map(|d| d.rows).collect();
+    sort_rows(&mut rows);
+    let meta = Metadata::new(&config, FileKind::Database, all, None);
+    io::write(out, &rows, &meta)?;
+    Ok(info::info(&io::Database { path: out.to_path_buf(), meta, rows }))
+}

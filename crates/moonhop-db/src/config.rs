@@ -1,0 +1,265 @@
+//! The build configuration of a database (TOML), its validation, its canonical hash, and the
+//! work items it defines.
+//!
+//! Every key is optional in a file: a missing key takes its value from
+//! [`BuildConfig::default`], which is the configuration in `data/default-build.toml`.
+//! Unknown keys are errors.
+
+use crate::error::{DbError, Result, config_err, io_err};
+use moonhop_core::constants::R_EARTH;
+use moonhop_core::{Subscript, Tolerances};
+use moonhop_families::continuation::{ContinuationConfig, LevelConfig};
+use moonhop_families::{CorrectorConfig, ScanConfig};
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+use std::path::Path;
+
+/// Longest TOF a build accepts, days (the scan's limit).
+pub const MAX_TOF_DAYS: f64 = moonhop_families::scan::MAX_TOF_DAYS;
+/// Largest departure v-infinity a build accepts, km/s.
+pub const MAX_VINF_KMS: f64 = 5.0;
+/// The corrector iterates until the miss is below `miss_tol_km * CONVERGE_FRACTION`, so that a
+/// row still meets `miss_tol_km` when re-propagated at a tighter tolerance (the build's own
+/// integration error at arrival is up to a few 1e-4 km at rtol 1e-13 over 120 days).
+pub const CONVERGE_FRACTION: f64 = 0.1;
+/// Branch ids of work item `k` are `k * BRANCH_ID_STRIDE + j`.
+pub const BRANCH_ID_STRIDE: u64 = 1_000_000;
+
+/// Settings of a database build. Field order is the canonical order of the config hash.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BuildConfig {
+    /// Departure v-infinity levels, km/s, in build order.
+    pub vinf_kms: Vec<f64>,
+    /// Departure subscripts, `"i"` and/or `"o"`, in build order.
+    pub departures: Vec<String>,
+    /// Longest time of flight, days.
+    pub max_tof_days: f64,
+    /// Rows with more revolutions than this are dropped (no limit when absent).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_revs: Option<u32>,
+    /// theta0 of the seed scans, deg, in order.
+    pub seed_theta0_deg: Vec<f64>,
+    /// Latitude grid step of the seed scans, deg.
+    pub lat_step_deg: f64,
+    /// Every converged row misses the Moon by less than this, km, also when re-propagated at a
+    /// tighter tolerance (`moonhop validate`); the corrector iterates to a tenth of it
+    /// ([`CONVERGE_FRACTION`]).
+    pub miss_tol_km: f64,
+    /// Relative tolerance of the integrator.
+    pub rtol: f64,
+    /// Perigees below `R_EARTH + impact_alt_km` are Earth impacts, km.
+    pub impact_alt_km: f64,
+    /// Also seed from the 180° images of the seeds (re-corrected in the full model).
+    pub mirror_seeds: bool,
+    /// Largest continuation step (scaled units: deg of latitude, days, deg of theta0); it bounds
+    /// the theta0 spacing of a branch's rows.
+    pub ds_max: f64,
+}
+
+impl Default for BuildConfig {
+    /// The configuration of `data/default-build.toml` (a test checks that they agree).
+    fn default() -> Self {
+        Self {
+            vinf_kms: vec![0.6, 0.9, 1.2],
+            departures: vec!["i".into(), "o".into()],
+            max_tof_days: 120.0,
+            max_revs: None,
+            seed_theta0_deg: vec![0.0, 90.0, 180.0, 270.0],
+            lat_step_deg: 0.05,
+            miss_tol_km: 1e-3,
+            rtol: 1e-13,
+            impact_alt_km: 100.0,
+            mirror_seeds: true,
+            ds_max: 1.0,
+        }
+    }
+}
+
+/// One unit of build work: a (v-infinity level, departure) pair; `id` is its index in config
+/// order (levels outer, departures inner).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WorkItem {
+    /// Index in config order.
+    pub id: u64,
+    /// Departure v-infinity, km/s.
+    pub vinf_kms: f64,
+    /// Departure subscript.
+    pub departure: Subscript,
+}
+
+fn finite_in(key: &str, v: f64, lo: f64, hi: f64, what: &str) -> Result<()> {
+    if !v.is_finite() {
+        return Err(config_err(key, format!("{v} is not finite")));
+    }
+    if !(lo..=hi).contains(&v) {
+        return Err(config_err(key, format!("{v} {what}")));
+    }
+    Ok(())
+}
+
+impl BuildConfig {
+    /// Parses a TOML document (unknown keys are errors) and validates it.
+    pub fn from_toml_str(text: &str) -> Result<Self> {
+        let cfg: Self = toml::from_str(text).map_err(|e| {
+            let line = e.span().map(|s| text[..s.start.min(text.len())].lines().count().max(1));
+            let msg = e.message().replace('\n', " ");
+            match line {
+                Some(l) => config_err(format!("line {l}"), msg),
+                None => config_err("toml", msg),
+            }
+        })?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Reads and validates a TOML file.
+    pub fn from_file(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| match e.kind() {
+            std::io::ErrorKind::NotFound => DbError::NotFound { path: path.to_path_buf() },
+            _ => io_err(path)(e),
+        })?;
+        Self::from_toml_str(&text).map_err(|e| match e {
+            DbError::Config { key, reason } => DbError::Config { key: format!("{}: {key}", path.display()), reason },
+            other => other,
+        })
+    }
+
+    /// Checks every key; the error names the key.
+    pub fn validate(&self) -> Result<()> {
+        if self.vinf_kms.is_empty() {
+            return Err(config_err("vinf_kms", "must list at least one level"));
+        }
+        for (i, &v) in self.vinf_kms.iter().enumerate() {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(config_err("vinf_kms", format!("{v} must be positive and finite")));
+            }
+            if v > MAX_VINF_KMS {
+                return Err(config_err("vinf_kms", format!("{v} is above {MAX_VINF_KMS} km/s")));
+            }
+            if self.vinf_kms[..i].contains(&v) {
+                return Err(config_err("vinf_kms", format!("{v} is listed twice")));
+            }
+        }
+        if self.departures.is_empty() {
+            return Err(config_err("departures", "must list \"i\", \"o\" or both"));
+        }
+        for (i, d) in self.departures.iter().enumerate() {
+            if Subscript::parse(d).is_err() {
+                return Err(config_err("departures", format!("unknown departure {d:?}: expected \"i\" or \"o\"")));
+            }
+            if self.departures[..i].contains(d) {
+                return Err(config_err("departures", format!("{d:?} is listed twice")));
+            }
+        }
+        finite_in("max_tof_days", self.max_tof_days, f64::MIN_POSITIVE, MAX_TOF_DAYS, &format!("must lie in (0, {MAX_TOF_DAYS}]"))?;
+        if self.seed_theta0_deg.is_empty() {
+            return Err(config_err("seed_theta0_deg", "must list at least one theta0"));
+        }
+        for &t in &self.seed_theta0_deg {
+            if !t.is_finite() {
+                return Err(config_err("seed_theta0_deg", format!("{t} is not finite")));
+            }
+        }
+        finite_in("lat_step_deg", self.lat_step_deg, moonhop_families::scan::MIN_LAT_STEP_DEG, 10.0, "must lie in [0.001, 10]")?;
+        finite_in("miss_tol_km", self.miss_tol_km, f64::MIN_POSITIVE, 1e3, "must lie in (0, 1000]")?;
+        finite_in("rtol", self.rtol, 1e-15, 1e-6, "must lie in [1e-15, 1e-6]")?;
+        finite_in("impact_alt_km", self.impact_alt_km, -R_EARTH, 1e6, "must lie in [-R_EARTH, 1e6]")?;
+        let ds_min = ContinuationConfig::default().ds_min;
+        finite_in("ds_max", self.ds_max, ds_min, 10.0, &format!("must lie in [{ds_min}, 10]"))?;
+        // Backstop: the engine's own checks.
+        self.level_config().scan.validate().map_err(|e| config_err("scan", e.to_string()))?;
+        Ok(())
+    }
+
+    /// The departure subscripts, parsed (call after [`Self::validate`]).
+    pub fn subscripts(&self) -> Vec<Subscript> {
+        self.departures.iter().filter_map(|d| Subscript::parse(d).ok()).collect()
+    }
+
+    /// The work items, in config order.
+    pub fn work_items(&self) -> Vec<WorkItem> {
+        let subs = self.subscripts();
+        let mut out = Vec::new();
+        for &v in &self.vinf_kms {
+            for &s in &subs {
+                out.push(WorkItem { id: out.len() as u64, vinf_kms: v, departure: s });
+            }
+        }
+        out
+    }
+
+    /// Integration tolerances of the build.
+    pub fn tolerances(&self) -> Tolerances {
+        Tolerances { rtol: self.rtol, ..Tolerances::default() }
+    }
+
+    /// The engine's level settings for this config.
+    pub fn level_config(&self) -> LevelConfig {
+        let scan = ScanConfig {
+            lat_step_deg: self.lat_step_deg,
+            max_tof_days: self.max_tof_days,
+            impact_alt_km: self.impact_alt_km,
+            corrector: CorrectorConfig { miss_tol_km: self.miss_tol_km * CONVERGE_FRACTION, tol: self.tolerances(), ..CorrectorConfig::default() },
+            ..ScanConfig::default()
+        };
+        let d = ContinuationConfig::default();
+        let continuation = ContinuationConfig { ds_max: self.ds_max, ds_init: d.ds_init.min(self.ds_max), ..d };
+        LevelConfig { scan, continuation, seed_theta0_deg: self.seed_theta0_deg.clone(), mirror_seeds: self.mirror_seeds }
+    }
+
+    /// The config as TOML (what the database metadata records).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_default()
+    }
+
+    /// The canonical form: compact JSON with fields in declaration order and shortest
+    /// round-trip floats.
+    pub fn canonical_json(&self) -> String {
+        serde_json::to_string(self).unwrap_or_default()
+    }
+
+    /// SHA-256 of the canonical form, hex: two configs that build the same database have the
+    /// same hash.
+    pub fn hash(&self) -> String {
+        hex(&Sha256::digest(self.canonical_json().as_bytes()))
+    }
+}
+
+pub(crate) fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// A shard of a build: `k` of `n`, 1-based (`--shard K/N`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    /// 1-based index.
+    pub k: u64,
+    /// Number of shards.
+    pub n: u64,
+}
+
+impl Shard {
+    /// Parses `K/N` with `1 <= K <= N`.
+    pub fn parse(s: &str) -> Result<Self> {
+        let bad = |reason: &str| DbError::InvalidArgument { name: "--shard", value: s.to_string(), reason: reason.to_string() };
+        let (k, n) = s.split_once('/').ok_or_else(|| bad("expected K/N, e.g. 1/2"))?;
+        let k: u64 = k.trim().parse().map_err(|_| bad("K is not a whole number"))?;
+        let n: u64 = n.trim().parse().map_err(|_| bad("N is not a whole number"))?;
+        if n == 0 || k == 0 || k > n {
+            return Err(bad("need 1 <= K <= N"));
+        }
+        Ok(Self { k, n })
+    }
+
+    /// Does this shard build item `id`?
+    pub fn owns(&self, id: u64) -> bool {
+        id % self.n == self.k - 1
+    }
+}
+
+impl std::fmt::Display for Shard {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}/{}", self.k, self.n)
+    }
+}

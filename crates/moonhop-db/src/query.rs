@@ -1,0 +1,200 @@
+//! Row filters of `moonhop query`.
+//!
+//! Family patterns: a pattern with a regex metacharacter (`^ $ . + ( ) | { } \`) or the prefix
+//! `re:` is a regular expression, searched anywhere in the name (anchor it with `^...$`);
+//! otherwise it is a glob matched against the whole name (`*` any run, `?` one letter,
+//! `[BC]`/`[!A]` a class), so a plain name such as `Doo` matches exactly that family.
+
+use crate::error::{DbError, Result};
+use moonhop_core::Subscript;
+use moonhop_families::Transfer;
+use regex::Regex;
+
+/// `vinf_kms` matches a level within this, km/s.
+pub const VINF_MATCH_KMS: f64 = 1e-9;
+
+/// A conjunction of filters; `None` passes everything.
+#[derive(Debug, Clone, Default)]
+pub struct Query {
+    /// Family name pattern.
+    pub family: Option<Regex>,
+    /// Departure v-infinity level, km/s.
+    pub vinf_kms: Option<f64>,
+    /// theta0 range, deg; `lo > hi` wraps through 0 (e.g. 350:10).
+    pub theta0_deg: Option<(f64, f64)>,
+    /// TOF range, days.
+    pub tof_days: Option<(f64, f64)>,
+    /// Departure subscript.
+    pub departure: Option<Subscript>,
+    /// Arrival subscript.
+    pub arrival: Option<Subscript>,
+}
+
+fn bad(name: &'static str, value: &str, reason: impl Into<String>) -> DbError {
+    DbError::InvalidArgument { name, value: value.to_string(), reason: reason.into() }
+}
+
+/// Compiles a family pattern (see the module docs).
+pub fn family_pattern(pattern: &str) -> Result<Regex> {
+    let one_line = |e: regex::Error| e.to_string().lines().last().unwrap_or("").trim().to_string();
+    if let Some(re) = pattern.strip_prefix("re:") {
+        return Regex::new(re).map_err(|e| bad("--family", pattern, one_line(e)));
+    }
+    if pattern.chars().any(|c| "^$.+()|{}\\".contains(c)) {
+        return Regex::new(pattern).map_err(|e| bad("--family", pattern, one_line(e)));
+    }
+    let mut re = String::from("^");
+    let mut chars = pattern.chars().peekable();
+    while let Some(c) = chars.next() {
+        match c {
+            '*' => re.push_str(".*"),
+            '?' => re.push('.'),
+            '[' => {
+                let mut class = String::from("[");
+                if chars.peek() == Some(&'!') {
+                    chars.next();
+                    class.push('^');
+                }
+                let mut closed = false;
+                for d in chars.by_ref() {
+                    if d == ']' {
+                        closed = true;
+                        break;
+                    }
+                    if d == '[' {
+                        class.push('\\');
+                    }
+                    class.push(d);
+                }
+                if !closed || class.len() <= 1 || class == "[^" {
+                    return Err(bad("--family", pattern, "unclosed or empty [...] in glob"));
+                }
+                class.push(']');
+                re.push_str(&class);
+            }
+            ']' => return Err(bad("--family", pattern, "']' without '[' in glob")),
+            c => re.push_str(&regex::escape(&c.to_string())),
+        }
+    }
+    re.push('$');
+    Regex::new(&re).map_err(|e| bad("--family", pattern, one_line(e)))
+}
+
+/// Parses `LO:HI` (either side may be empty for an open end).
+pub fn parse_range(name: &'static str, s: &str) -> Result<(f64, f64)> {
+    let (lo, hi) = s.split_once(':').ok_or_else(|| bad(name, s, "expected LO:HI, e.g. 0:90"))?;
+    let num = |x: &str, dflt: f64| -> Result<f64> {
+        let x = x.trim();
+        if x.is_empty() {
+            return Ok(dflt);
+        }
+        let v: f64 = x.parse().map_err(|_| bad(name, s, format!("'{x}' is not a number")))?;
+        if v.is_nan() {
+            return Err(bad(name, s, "NaN is not a bound"));
+        }
+        Ok(v)
+    };
+    Ok((num(lo, f64::NEG_INFINITY)?, num(hi, f64::INFINITY)?))
+}
+
+impl Query {
+    /// Checks the ranges (a TOF range must have LO <= HI).
+    pub fn validate(&self) -> Result<()> {
+        if let Some((lo, hi)) = self.tof_days {
+            if lo > hi {
+                return Err(bad("--tof-days", &format!("{lo}:{hi}"), "LO must not exceed HI"));
+            }
+        }
+        if let Some(v) = self.vinf_kms {
+            if !v.is_finite() {
+                return Err(bad("--vinf-kms", &v.to_string(), "must be finite"));
+            }
+        }
+        Ok(())
+    }
+
+    /// Does row `t` pass every filter?
+    pub fn matches(&self, t: &Transfer) -> bool {
+        if let Some(re) = &self.family {
+            if !re.is_match(&t.name) {
+                return false;
+            }
+        }
+        if let Some(v) = self.vinf_kms {
+            if (t.vinf_kms - v).abs() > VINF_MATCH_KMS {
+                return false;
+            }
+        }
+        if let Some((lo, hi)) = self.theta0_deg {
+            let th = t.theta0_deg;
+            let inside = if lo <= hi {
+                th >= lo && th <= hi
+            } else {
+                // Wraps through 0 deg.
+                th >= lo || th <= hi
+            };
+            if !inside {
+                return false;
+            }
+        }
+        if let Some((lo, hi)) = self.tof_days {
+            if !(t.tof_days >= lo && t.tof_days <= hi) {
+                return false;
+            }
+        }
+        if self.departure.is_some_and(|d| d != t.departure) || self.arrival.is_some_and(|a| a != t.arrival) {
+            return false;
+        }
+        true
+    }
+
+    /// The rows of `rows` that pass, in order.
+    pub fn apply<'a>(&self, rows: &'a [Transfer]) -> Vec<&'a Transfer> {
+        rows.iter().filter(|t| self.matches(t)).collect()
+    }
+}
+
+/// The human-readable table of rows (a header line even when empty).
+pub fn to_table(rows: &[&Transfer]) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{:<12} {:>10} {:>8} {:>3} {:>10} {:>12} {:>10} {:>10} {:>3} {:>10} {:>10} {:>12} {:>12} {:<16}",
+        "name",
+        "branch_id",
+        "vinf_kms",
+        "dep",
+        "theta0_deg",
+        "lat0_deg",
+        "tof_days",
+        "vinf_f_kms",
+        "arr",
+        "lat_f_deg",
+        "miss_km",
+        "perigee_km",
+        "apogee_km",
+        "status"
+    );
+    for t in rows {
+        let _ = writeln!(
+            s,
+            "{:<12} {:>10} {:>8} {:>3} {:>10.4} {:>12.7} {:>10.4} {:>10.5} {:>3} {:>10.4} {:>10.2e} {:>12.1} {:>12.1} {:<16}",
+            t.name,
+            t.branch_id,
+            t.vinf_kms,
+            t.departure.as_char(),
+            t.theta0_deg,
+            t.lat0_deg,
+            t.tof_days,
+            t.vinf_f_kms,
+            t.arrival.as_char(),
+            t.lat_f_deg,
+            t.miss_km,
+            t.perigee_km,
+            t.apogee_km,
+            t.status.as_str()
+        );
+    }
+    s
+}

@@ -1,0 +1,126 @@
+//! The Python exception hierarchy and the mapping of every Rust error onto it.
+//!
+//! ```text
+//! Exception
+//! └── MoonhopError
+//!     ├── InvalidInputError (also a ValueError)   bad arguments
+//!     └── IntegrationError                        the integrator gave up
+//! ```
+//!
+//! Work that runs with the GIL released reports a [`Failure`], which holds no Python object;
+//! it becomes a `PyErr` once the GIL is held again ([`Failure::into_pyerr`]).
+
+use moonhop_core::CoreError;
+use moonhop_ode::OdeError;
+use pyo3::exceptions::{PyException, PyValueError};
+use pyo3::prelude::*;
+use pyo3::sync::PyOnceLock;
+use pyo3::types::{PyDict, PyTuple, PyType};
+
+pyo3::create_exception!(moonhop, MoonhopError, PyException, "Base class of every error raised by moonhop.");
+pyo3::create_exception!(
+    moonhop,
+    IntegrationError,
+    MoonhopError,
+    "The integrator gave up: step-size underflow, exhausted step budget or a non-finite state."
+);
+
+const INVALID_INPUT_DOC: &str = "An argument is not finite, out of range, of the wrong length or not a known name.";
+
+/// `InvalidInputError(MoonhopError, ValueError)`: two bases, which `create_exception!` cannot
+/// express, so the class is made once by calling `type(name, bases, namespace)`.
+static INVALID_INPUT: PyOnceLock<Py<PyType>> = PyOnceLock::new();
+
+/// Returns the `InvalidInputError` class, creating it on first use.
+pub fn invalid_input_type(py: Python<'_>) -> PyResult<Bound<'_, PyType>> {
+    let ty = INVALID_INPUT.get_or_try_init(py, || -> PyResult<Py<PyType>> {
+        let bases = PyTuple::new(py, [py.get_type::<MoonhopError>(), py.get_type::<PyValueError>()])?;
+        let namespace = PyDict::new(py);
+        namespace.set_item("__module__", "moonhop")?;
+        namespace.set_item("__doc__", INVALID_INPUT_DOC)?;
+        let cls = py.get_type::<PyType>().call1(("InvalidInputError", bases, namespace))?;
+        Ok(cls.cast_into::<PyType>()?.unbind())
+    })?;
+    Ok(ty.bind(py).clone())
+}
+
+/// Builds an `InvalidInputError` with `msg`.
+pub fn invalid_input(py: Python<'_>, msg: String) -> PyErr {
+    match invalid_input_type(py) {
+        Ok(ty) => PyErr::from_type(ty, msg),
+        Err(e) => e,
+    }
+}
+
+/// What went wrong, without any Python object (safe to build with the GIL released).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Failure {
+    /// A bad argument: `InvalidInputError`.
+    Input(String),
+    /// The integrator gave up: `IntegrationError`.
+    Integration(String),
+    /// A bug (an error that valid input cannot cause, or a caught panic): `MoonhopError`.
+    Internal(String),
+}
+
+impl Failure {
+    /// Classifies a model error, every variant explicitly.
+    pub fn from_core(e: &CoreError) -> Self {
+        let msg = e.to_string();
+        match e {
+            CoreError::InvalidInput { .. } | CoreError::UnknownSubscript(_) | CoreError::UnknownFrame(_) => {
+                Self::Input(msg)
+            }
+            CoreError::Integration(ode) => match ode {
+                OdeError::InvalidTolerance { .. }
+                | OdeError::InvalidOption { .. }
+                | OdeError::InvalidTimeSpan { .. }
+                | OdeError::NonFiniteInitialState { .. } => Self::Input(msg),
+                OdeError::NonFiniteState { .. }
+                | OdeError::StepSizeTooSmall { .. }
+                | OdeError::MaxStepsExceeded { .. } => Self::Integration(msg),
+                OdeError::OutsideStep { .. } => Self::Internal(format!("internal error: {msg}")),
+            },
+        }
+    }
+
+    /// The same failure with `prefix: ` in front of its message.
+    pub fn context(self, prefix: &str) -> Self {
+        match self {
+            Self::Input(m) => Self::Input(format!("{prefix}: {m}")),
+            Self::Integration(m) => Self::Integration(format!("{prefix}: {m}")),
+            Self::Internal(m) => Self::Internal(format!("{prefix}: {m}")),
+        }
+    }
+
+    /// Converts into the Python exception of its class.
+    pub fn into_pyerr(self, py: Python<'_>) -> PyErr {
+        match self {
+            Self::Input(m) => invalid_input(py, m),
+            Self::Integration(m) => IntegrationError::new_err(m),
+            Self::Internal(m) => MoonhopError::new_err(m),
+        }
+    }
+}
+
+impl From<CoreError> for Failure {
+    fn from(e: CoreError) -> Self {
+        Self::from_core(&e)
+    }
+}
+
+/// Runs `f`, turning a panic into [`Failure::Internal`] so that none reaches Python as a
+/// `PanicException` (a `BaseException`).
+pub fn guarded<T>(f: impl FnOnce() -> Result<T, Failure>) -> Result<T, Failure> {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)) {
+        Ok(r) => r,
+        Err(payload) => {
+            let what = payload
+                .downcast_ref::<&str>()
+                .map(|s| (*s).to_string())
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "unknown panic".to_string());
+            Err(Failure::Internal(format!("internal error (please report): {what}")))
+        }
+    }
+}

@@ -1,0 +1,192 @@
+"""moonhop: solar-perturbed Moon-to-Moon transfers.
+
+The model is the planar Sun-Earth circular restricted three-body problem in Earth-centred form,
+with the Moon massless on a circular orbit (SPEC §1). A transfer leaves the Moon's centre with
+hyperbolic excess speed ``vinf_kms`` in the direction given by ``departure`` (``"i"`` inward or
+``"o"`` outward) and ``lat_deg`` on the v-infinity globe, with the Moon at solar phase
+``theta0_deg`` (its angle from the anti-Sun direction; 0 is full Moon).
+
+Units: km, km/s, days and degrees, always named in the argument or column (``tof_days``,
+``x_km``, ``vx_kms``). Frames (``frame=``): ``"eci"`` (inertial, Sun on -x at departure),
+``"se-rot"`` (rotating with the Sun direction, Sun on -x) and ``"moon-rot"`` (rotating with the
+Moon, Moon on +x), all Earth-centred.
+
+Errors: every error is a :class:`MoonhopError`; bad arguments raise :class:`InvalidInputError`
+(also a :class:`ValueError`), integrator failures :class:`IntegrationError`.
+
+The compiled functions behind :func:`propagate` and :func:`propagate_final` are
+``moonhop._moonhop.propagate`` and ``moonhop._moonhop.propagate_final``; they return dicts of
+numpy arrays, and the former also the scalars ``jacobi`` and ``steps`` that the DataFrame of
+:func:`propagate` leaves out.
+"""
+
+from __future__ import annotations
+
+from typing import Optional, Sequence, Union
+
+import numpy as np
+import numpy.typing as npt
+import polars as pl
+
+from . import _moonhop
+from ._moonhop import (
+    IntegrationError,
+    InvalidInputError,
+    MoonhopError,
+    __version__,
+    constants,
+)
+
+__all__ = [
+    "IntegrationError",
+    "InvalidInputError",
+    "MoonhopError",
+    "__version__",
+    "constants",
+    "propagate",
+    "propagate_final",
+    "solve",
+]
+
+#: A latitude or TOF argument of :func:`propagate_final`: one number for every entry, or one per
+#: entry (list, tuple or 1-D array).
+ArrayLike = Union[float, int, Sequence[float], npt.NDArray[np.floating]]
+
+
+def propagate(
+    vinf_kms: float,
+    theta0_deg: float,
+    departure: str,
+    lat_deg: float,
+    tof_days: float,
+    n_points: int = 200,
+    frame: str = "eci",
+    stm: bool = False,
+    rtol: Optional[float] = None,
+) -> pl.DataFrame:
+    """Propagate one departure from the Moon and sample the trajectory.
+
+    Args:
+        vinf_kms: hyperbolic excess speed at departure, km/s (> 0).
+        theta0_deg: solar phase angle of the Moon at departure, degrees.
+        departure: ``"i"`` (inward, lon = -90 deg) or ``"o"`` (outward, lon = +90 deg).
+        lat_deg: latitude on the v-infinity globe, degrees, in [-90, 90].
+        tof_days: time of flight, days (> 0).
+        n_points: number of samples, equally spaced from 0 to ``tof_days`` inclusive,
+            in [2, 1_000_000].
+        frame: ``"eci"``, ``"se-rot"`` or ``"moon-rot"``.
+        stm: also return the state transition matrix of the ``eci`` state from departure to
+            each sample (needs ``frame="eci"``).
+        rtol: relative tolerance of the integrator (default 1e-12), in (0, 1).
+
+    Returns:
+        One row per sample: ``t_days`` (days), ``x_km``, ``y_km`` (km), ``vx_kms``, ``vy_kms``
+        (km/s) in ``frame``; with ``stm=True`` also ``stm_00`` .. ``stm_33``, where ``stm_ij``
+        is d(state_i at t)/d(state_j at 0) for the ``eci`` state (x_km, y_km, vx_kms, vy_kms),
+        in km/km, km/(km/s), (km/s)/km or (km/s)/(km/s). All columns Float64.
+
+    Raises:
+        InvalidInputError: an argument is not finite, out of range or unknown.
+        IntegrationError: the integrator gave up (step-size underflow, step budget).
+    """
+    out = _moonhop.propagate(
+        vinf_kms, theta0_deg, departure, lat_deg, tof_days,
+        n_points=n_points, frame=frame, stm=stm, rtol=rtol,
+    )
+    return pl.DataFrame({k: v for k, v in out.items() if isinstance(v, np.ndarray)})
+
+
+def _column(name: str, value: ArrayLike) -> Union[float, npt.NDArray[np.float64]]:
+    """Convert a scalar or a 1-D sequence to a float or a contiguous float64 array."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"{name} must be a number or a 1-D array of numbers: {exc}") from exc
+    if arr.ndim == 0:
+        return float(arr)
+    if arr.ndim != 1:
+        raise InvalidInputError(f"{name} must be a number or a 1-D array, got shape {arr.shape}")
+    return np.ascontiguousarray(arr)
+
+
+def propagate_final(
+    vinf_kms: float,
+    theta0_deg: float,
+    departure: str,
+    lat_deg: ArrayLike,
+    tof_days: ArrayLike,
+    stm: bool = False,
+    threads: Optional[int] = None,
+    rtol: Optional[float] = None,
+) -> pl.DataFrame:
+    """Propagate many departures (one per entry) to their final state, in parallel.
+
+    Every entry shares ``vinf_kms``, ``theta0_deg`` and ``departure``; entry k departs at
+    ``lat_deg[k]`` and stops after ``tof_days[k]``. ``lat_deg`` and ``tof_days`` are numbers,
+    lists or 1-D arrays of equal length; a number is used for every entry of the other.
+
+    Args:
+        vinf_kms: hyperbolic excess speed at departure, km/s (> 0).
+        theta0_deg: solar phase angle of the Moon at departure, degrees.
+        departure: ``"i"`` (inward) or ``"o"`` (outward).
+        lat_deg: latitudes on the v-infinity globe, degrees, each in [-90, 90].
+        tof_days: times of flight, days, each > 0.
+        stm: also return the state transition matrix of the ``eci`` state from departure to
+            ``tof_days``.
+        threads: number of worker threads (default: one per core); results do not depend on it.
+        rtol: relative tolerance of the integrator (default 1e-12), in (0, 1).
+
+    Returns:
+        One row per entry, in input order: ``lat_deg`` (degrees), ``tof_days`` (days), the
+        final ``eci`` state ``x_km``, ``y_km`` (km), ``vx_kms``, ``vy_kms`` (km/s), ``miss_km``
+        (distance to the Moon's centre at ``tof_days``, km), ``steps`` (Int64, accepted
+        integrator steps); with ``stm=True`` also ``stm_00`` .. ``stm_33`` (as in
+        :func:`propagate`).
+
+    Raises:
+        InvalidInputError: an argument is not finite, out of range, unknown, or the lengths
+            differ; the message names the first bad entry.
+        IntegrationError: the integration of an entry failed; the message names the first one.
+    """
+    out = _moonhop.propagate_final(
+        vinf_kms, theta0_deg, departure,
+        _column("lat_deg", lat_deg), _column("tof_days", tof_days),
+        stm=stm, threads=threads, rtol=rtol,
+    )
+    return pl.DataFrame(out)
+
+
+def solve(
+    vinf_kms: float,
+    theta0_deg: float,
+    departure: str,
+    max_tof_days: float,
+    lat_step_deg: float = 0.05,
+    max_revs: Optional[int] = None,
+    impact_alt_km: float = 100.0,
+    keep_impacts: bool = False,
+    threads: Optional[int] = None,
+) -> pl.DataFrame:
+    """Find every Moon-to-Moon transfer of one geometry (the "Lambert-like" query).
+
+    Scans departure latitudes (grid ``lat_step_deg``, deg) for a departure at ``vinf_kms`` (km/s),
+    solar phase ``theta0_deg`` (deg) and subscript ``departure`` ('i' or 'o'), corrects every seed
+    with the 2-D differential corrector and returns each converged transfer with
+    TOF <= ``max_tof_days`` (days) once, as a polars DataFrame with the database columns
+    (``name``, ``revs``, ``rev_days``, ``lat0_deg``, ``tof_days``, ``vinf_f_kms``, ``arrival``,
+    ``lat_f_deg``, ``theta_f_deg``, ``miss_km``, ``perigee_km``, ``apogee_km``, ...), sorted by
+    TOF. Transfers whose perigee is below ``impact_alt_km`` (km) above the Earth's surface are
+    dropped unless ``keep_impacts``; ``max_revs`` drops transfers with more revolutions.
+    """
+    d = _moonhop.solve(
+        float(vinf_kms),
+        float(theta0_deg),
+        departure,
+        float(max_tof_days),
+        float(lat_step_deg),
+        max_revs,
+        float(impact_alt_km),
+        bool(keep_impacts),
+        threads,
+    )
+    return pl.DataFrame(d, schema_overrides={"rev_days": pl.List(pl.Float64)})
