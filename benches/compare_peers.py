@@ -160,6 +160,21 @@ def run_moonhop(moonhop, name, tr, ref, rows, target_s, repeats, batch):
         except Exception as exc:  # noqa: BLE001
             print(f"  {label}: failed ({type(exc).__name__}: {exc})")
 
+    # (2b) batch, one thread, tighter tolerances (for the matched-accuracy comparison)
+    for rtol in (1e-13, 1e-14):
+        label = f"moonhop batch threads=1 rtol {rtol:.0e}"
+        try:
+            def once_r(rtol=rtol):
+                return moonhop.propagate_final(*args, latb, tofb, threads=1, rtol=rtol)
+
+            df = once_r()
+            rate = bench(once_r, 1, max(3, repeats // 2)) * batch
+            record(label, rate, df, f"batch {batch}")
+        except TypeError as exc:
+            print(f"  {label}: keyword not supported ({exc})")
+        except Exception as exc:  # noqa: BLE001
+            print(f"  {label}: failed ({type(exc).__name__}: {exc})")
+
     # (4) with the STM
     for label, kw in (("moonhop STM threads=1", {"stm": True, "threads": 1}),
                       ("moonhop STM loop (n=1)", {"stm": True})):
@@ -191,6 +206,16 @@ def moonhop_reference_row(rows, name, stm):
             if r.transfer == name and r.config == p:
                 return r
     return None
+
+
+def matched_row(rows, name, err):
+    """Fastest single-thread, non-STM moonhop row at least as accurate as err."""
+    best = None
+    for r in rows:
+        if (r.transfer == name and r.config.startswith("moonhop batch threads=1")
+                and r.err <= err and (best is None or r.rate > best.rate)):
+            best = r
+    return best
 
 
 def main(argv=None):
@@ -234,21 +259,30 @@ def main(argv=None):
 
     # ---- summary table ----
     print("\n| transfer | configuration | prop/s (median) | steps | final-position error (km) "
-          "| moonhop error (km) | moonhop/peer |")
-    print("|---|---|---:|---:|---:|---:|---:|")
+          "| moonhop error (km) | moonhop/peer | moonhop/peer, matched accuracy |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         is_mh = r.config.startswith("moonhop")
         mh = None if is_mh else moonhop_reference_row(rows, r.transfer, "STM" in r.config)
         ratio = f"{mh.rate / r.rate:.2f}" if mh is not None and r.rate > 0 else "–"
         mh_err = f"{mh.err:.1e}" if mh is not None else "–"
         steps = str(r.steps) if r.steps >= 0 else "?"
+        matched = "–"
+        if not is_mh and "STM" not in r.config:
+            mr = matched_row(rows, r.transfer, r.err)
+            if mr is not None:
+                cfg = mr.config.replace("moonhop batch threads=1", "").strip() or "default rtol"
+                matched = f"{mr.rate / r.rate:.2f} ({cfg}, {mr.err:.1e} km)"
         print(f"| ({r.transfer}) | {r.config}{' (' + r.note + ')' if is_mh and r.note else ''} "
-              f"| {r.rate:,.0f} | {steps} | {r.err:.1e} | {mh_err if not is_mh else ''} | {ratio} |")
+              f"| {r.rate:,.0f} | {steps} | {r.err:.1e} | {mh_err if not is_mh else ''} | {ratio} "
+              f"| {matched} |")
     if moonhop is None:
         print("\nmoonhop was not importable: peers only.")
     else:
-        print("\nmoonhop/peer uses moonhop's single-thread batch (STM rows: STM batch) where the "
-              "`threads` keyword exists, else its per-call loop.")
+        print("\nmoonhop/peer uses moonhop's single-thread batch at its default rtol (STM rows: "
+              "STM batch) where the `threads` keyword exists, else its per-call loop. The matched-"
+              "accuracy column uses the fastest single-thread moonhop tolerance whose final-position "
+              "error is no larger than the peer's ('–': none is).")
 
 
 if __name__ == "__main__":

@@ -20,6 +20,10 @@ For one v-infinity level and one solar phase theta0, and both departure subscrip
    solution is computed from the rtol-1e-13 dense solution and solutions with perigee below
    R_earth + 100 km are flagged (they pass through the Earth: the model has a point Earth).
 
+A scan propagation stops if the trajectory passes within 1 km of the Earth's centre (the point
+mass is singular there); later closest approaches of that latitude are not used. A Newton trial
+whose propagation fails at such a pass is rejected like a step that does not reduce the miss.
+
 The scan and the refinement are checkpointed in a cache directory (default
 /tmp/bruteforce_cache/) so that an interrupted run resumes where it stopped.
 
