@@ -20,7 +20,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// How to run a build.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct BuildOptions {
     /// Worker threads (0: one per core).
     pub threads: usize,
@@ -32,12 +32,6 @@ pub struct BuildOptions {
     pub progress: bool,
     /// Keep `<out>.parts/` after the output is written (it is removed otherwise).
     pub keep_parts: bool,
-}
-
-impl Default for BuildOptions {
-    fn default() -> Self {
-        Self { threads: 0, shard: None, force: false, progress: false, keep_parts: false }
-    }
 }
 
 /// What a build did.

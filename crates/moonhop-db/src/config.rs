@@ -65,7 +65,7 @@ impl Default for BuildConfig {
             departures: vec!["i".into(), "o".into()],
             max_tof_days: 120.0,
             max_revs: None,
-            seed_theta0_deg: vec![0.0, 90.0, 180.0, 270.0],
+            seed_theta0_deg: vec![0.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0, 315.0],
             lat_step_deg: 0.05,
             miss_tol_km: 1e-3,
             rtol: 1e-13,
@@ -102,7 +102,7 @@ impl BuildConfig {
     /// Parses a TOML document (unknown keys are errors) and validates it.
     pub fn from_toml_str(text: &str) -> Result<Self> {
         let cfg: Self = toml::from_str(text).map_err(|e| {
-            let line = e.span().map(|s| text[..s.start.min(text.len())].lines().count().max(1));
+            let line = e.span().map(|s| text.get(..s.start).unwrap_or(text).matches('\n').count() + 1);
             let msg = e.message().replace('\n', " ");
             match line {
                 Some(l) => config_err(format!("line {l}"), msg),

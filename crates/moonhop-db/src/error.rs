@@ -49,7 +49,7 @@ pub enum DbError {
         reason: String,
     },
     /// An output or parts directory exists and belongs to a different configuration.
-    #[error("{}: exists with a different build config (hash {found}, this config {expected}); use --force to replace it", path.display())]
+    #[error("{}: exists with a different build config (hash {}, this config {}); use --force to replace it", path.display(), short(found), short(expected))]
     ConfigMismatch {
         /// The file or directory.
         path: PathBuf,
@@ -109,6 +109,10 @@ impl DbError {
             Self::Io { .. } | Self::Table(_) => false,
         }
     }
+}
+
+fn short(hash: &str) -> &str {
+    hash.get(..12).unwrap_or(hash)
 }
 
 pub(crate) fn io_err(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> DbError {

@@ -134,7 +134,8 @@ pub fn validate(db: &Database, threads: usize) -> Result<ValidateReport> {
         if held(t) {
             miss.push(m);
             change.push((m - t.miss_km).abs());
-            if !(m <= miss_tol) {
+            // NaN counts as over tolerance.
+            if m.is_nan() || m > miss_tol {
                 over += 1;
             }
             if worst.as_ref().is_none_or(|w| m > w.miss_km) {
