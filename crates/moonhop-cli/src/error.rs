@@ -48,6 +48,9 @@ pub fn exit_code(err: &anyhow::Error) -> u8 {
         if let Some(core) = cause.downcast_ref::<CoreError>() {
             return if is_input_error(core) { EXIT_INPUT } else { EXIT_FAILURE };
         }
+        if let Some(db) = cause.downcast_ref::<moonhop_db::DbError>() {
+            return if db.is_input_error() { EXIT_INPUT } else { EXIT_FAILURE };
+        }
         if let Some(ode) = cause.downcast_ref::<OdeError>() {
             return if is_input_error(&CoreError::Integration(ode.clone())) { EXIT_INPUT } else { EXIT_FAILURE };
         }

@@ -8,6 +8,7 @@
 mod db;
 mod error;
 mod propagate;
+mod solve;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -26,6 +27,8 @@ struct Cli {
 enum Command {
     /// Propagate one departure from the Moon and report its final state and arrival.
     Propagate(propagate::Args),
+    /// Find every transfer of one geometry (v-infinity, theta0, departure) up to a maximum TOF.
+    Solve(solve::Args),
     /// Build the family database of a config (resumable; shardable with --shard K/N).
     Build(db::BuildArgs),
     /// Combine the shard files of one build into the full database.
@@ -41,6 +44,7 @@ enum Command {
 fn run(cli: &Cli) -> anyhow::Result<()> {
     match &cli.command {
         Command::Propagate(args) => propagate::run(args),
+        Command::Solve(args) => solve::run(args),
         Command::Build(args) => db::run_build(args),
         Command::Merge(args) => db::run_merge(args),
         Command::Info(args) => db::run_info(args),

@@ -87,7 +87,7 @@ pub fn prepare(args: &Args) -> anyhow::Result<(Departure, Tolerances)> {
         if !(r.is_finite() && r > 0.0 && r < 1.0) {
             return Err(bad("--rtol", r, "must lie in (0, 1)").into());
         }
-        tol.rtol = r;
+        tol = Tolerances::with_rtol(r);
     }
     let sub = Subscript::parse(&args.departure)?;
     let dep = Departure::new(args.vinf_kms, args.theta0_deg.to_radians(), sub, args.lat_deg.to_radians())?;

@@ -31,6 +31,16 @@ impl Default for Tolerances {
 }
 
 impl Tolerances {
+    /// Tolerances for a relative tolerance `rtol`, with the absolute ones scaled with it:
+    /// `atol = rtol x 1e6 km` on positions and `rtol x 1 km/s` on velocities (the default is
+    /// `with_rtol(1e-12)`).
+    ///
+    /// NOTE: positions are ~1e5-1e6 km and velocities ~1 km/s; a fixed position `atol` would
+    /// dominate `rtol |r|` as soon as `rtol` is tightened below ~1e-12 and cap the accuracy.
+    pub fn with_rtol(rtol: f64) -> Self {
+        Self { rtol, atol_km: rtol * 1e6, atol_kms: rtol, ..Self::default() }
+    }
+
     /// Checks every field.
     pub fn validate(&self) -> Result<()> {
         positive("rtol", self.rtol)?;

@@ -191,7 +191,7 @@ impl BuildConfig {
 
     /// Integration tolerances of the build.
     pub fn tolerances(&self) -> Tolerances {
-        Tolerances { rtol: self.rtol, ..Tolerances::default() }
+        Tolerances::with_rtol(self.rtol)
     }
 
     /// The engine's level settings for this config.

@@ -111,7 +111,7 @@ pub fn check_row(t: &Transfer, tol: &Tolerances) -> Result<(f64, f64)> {
 /// Validates every row, in parallel on `threads` workers (0: one per core).
 pub fn validate(db: &Database, threads: usize) -> Result<ValidateReport> {
     let rtol = validate_rtol(db.meta.config.rtol);
-    let tol = Tolerances { rtol, ..Tolerances::default() };
+    let tol = Tolerances::with_rtol(rtol);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()

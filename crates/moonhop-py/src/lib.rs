@@ -76,7 +76,7 @@ fn tolerances(rtol: Option<f64>) -> Outcome<Tolerances> {
         if !(r.is_finite() && r > 0.0 && r < 1.0) {
             return Err(bad("rtol", r, "must lie in (0, 1)"));
         }
-        tol.rtol = r;
+        tol = Tolerances::with_rtol(r);
     }
     tol.validate()?;
     Ok(tol)
