@@ -28,7 +28,7 @@ import numpy as np
 import numpy.typing as npt
 import polars as pl
 
-from . import _moonhop
+from . import _moonhop, flyby
 from ._moonhop import (
     IntegrationError,
     InvalidInputError,
@@ -43,6 +43,7 @@ __all__ = [
     "MoonhopError",
     "__version__",
     "constants",
+    "flyby",
     "propagate",
     "propagate_final",
     "solve",

@@ -1,0 +1,119 @@
+"""Patched-conic lunar flybys (planar), SPEC §5.
+
+v-infinity vectors are given in the Moon's local (Rhat, Vhat) basis, km/s, as arrays of shape
+``(2,)`` or ``(n, 2)``; every function is vectorised over the leading axis.
+
+- Max bend for periapsis radius ``rp``: ``delta_max = 2 asin(1 / (1 + rp v^2 / muM))``.
+- Required periapsis radius for a bend ``delta``: ``rp = muM / v^2 (1 / sin(delta / 2) - 1)``.
+- Powered flyby (impulse at periapsis): ``dv = |sqrt(vout^2 + 2 muM/rp) - sqrt(vin^2 + 2 muM/rp)|``
+  with ``rp`` solving ``asin(1/e_in) + asin(1/e_out) = delta``, ``e = 1 + rp v^2 / muM``.
+"""
+
+from __future__ import annotations
+
+from typing import Union
+
+import numpy as np
+import numpy.typing as npt
+import polars as pl
+
+from ._moonhop import InvalidInputError, constants
+
+__all__ = ["check", "powered_dv"]
+
+_C = constants()
+MU_MOON_KM3_S2: float = _C["mu_moon_km3_s2"]
+R_MOON_KM: float = _C["r_moon_km"]
+
+Vectors = Union[npt.ArrayLike, "npt.NDArray[np.float64]"]
+
+
+def _vectors(name: str, v: Vectors) -> "npt.NDArray[np.float64]":
+    try:
+        a = np.asarray(v, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise InvalidInputError(f"invalid {name}: not numeric ({e})") from None
+    if a.ndim == 1:
+        a = a[None, :]
+    if a.ndim != 2 or a.shape[1] != 2:
+        raise InvalidInputError(f"invalid {name}: expected shape (2,) or (n, 2), got {np.shape(v)}")
+    if not np.all(np.isfinite(a)):
+        raise InvalidInputError(f"invalid {name}: values must be finite")
+    return a
+
+
+def _pair(vinf_in: Vectors, vinf_out: Vectors, min_alt_km: float):  # type: ignore[no-untyped-def]
+    a = _vectors("vinf_in", vinf_in)
+    b = _vectors("vinf_out", vinf_out)
+    if a.shape[0] != b.shape[0] and 1 not in (a.shape[0], b.shape[0]):
+        raise InvalidInputError(f"invalid vinf_out: {b.shape[0]} vectors for {a.shape[0]} vinf_in vectors")
+    a, b = np.broadcast_arrays(a, b)
+    if not (np.isfinite(min_alt_km) and min_alt_km >= 0.0):
+        raise InvalidInputError(f"invalid min_alt_km = {min_alt_km}: must be finite and >= 0")
+    va = np.hypot(a[:, 0], a[:, 1])
+    vb = np.hypot(b[:, 0], b[:, 1])
+    if np.any(va <= 0.0) or np.any(vb <= 0.0):
+        raise InvalidInputError("invalid v-infinity: magnitudes must be positive")
+    # atan2 of cross and dot keeps small bends accurate (arccos of a cosine near 1 does not).
+    delta = np.abs(np.arctan2(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0], (a * b).sum(axis=1)))
+    return va, vb, delta, R_MOON_KM + float(min_alt_km)
+
+
+def check(vinf_in: Vectors, vinf_out: Vectors, min_alt_km: float = 100.0, vinf_tol_kms: float = 1e-3) -> pl.DataFrame:
+    """Check ballistic flybys between incoming and outgoing v-infinity vectors (km/s).
+
+    Returns one row per pair: ``mismatch_kms`` (|v_out| - |v_in|, km/s), ``bend_deg`` (angle
+    between the vectors), ``max_bend_deg`` (at periapsis altitude ``min_alt_km``, km, for the
+    mean speed), ``rp_km`` and ``alt_km`` (periapsis radius and altitude that give the bend; inf
+    for no bend) and ``feasible`` (speeds agree within ``vinf_tol_kms`` and the bend is reachable
+    without going below ``min_alt_km``).
+    """
+    va, vb, delta, rp_min = _pair(vinf_in, vinf_out, min_alt_km)
+    if not (np.isfinite(vinf_tol_kms) and vinf_tol_kms >= 0.0):
+        raise InvalidInputError(f"invalid vinf_tol_kms = {vinf_tol_kms}: must be finite and >= 0")
+    v = 0.5 * (va + vb)
+    max_bend = 2.0 * np.arcsin(1.0 / (1.0 + rp_min * v**2 / MU_MOON_KM3_S2))
+    with np.errstate(divide="ignore"):
+        rp = np.where(delta > 0.0, MU_MOON_KM3_S2 / v**2 * (1.0 / np.sin(0.5 * delta) - 1.0), np.inf)
+    mismatch = vb - va
+    return pl.DataFrame(
+        {
+            "mismatch_kms": mismatch,
+            "bend_deg": np.degrees(delta),
+            "max_bend_deg": np.degrees(max_bend),
+            "rp_km": rp,
+            "alt_km": rp - R_MOON_KM,
+            "feasible": (np.abs(mismatch) <= vinf_tol_kms) & (delta <= max_bend * (1.0 + 1e-12)),
+        }
+    )
+
+
+def powered_dv(vinf_in: Vectors, vinf_out: Vectors, min_alt_km: float = 100.0) -> "npt.NDArray[np.float64]":
+    """Impulse at periapsis (km/s) that turns ``vinf_in`` into ``vinf_out`` (km/s vectors).
+
+    The periapsis radius solves ``asin(1/e_in) + asin(1/e_out) = bend`` (bisection on log rp);
+    where it would lie below ``min_alt_km`` (km) the flyby cannot bend that far and the result is
+    ``nan``. For no bend the periapsis is at infinity and ``dv = | |v_out| - |v_in| |``.
+    """
+    va, vb, delta, rp_min = _pair(vinf_in, vinf_out, min_alt_km)
+    mu = MU_MOON_KM3_S2
+
+    def bend(rp: "npt.NDArray[np.float64]") -> "npt.NDArray[np.float64]":
+        total: "npt.NDArray[np.float64]" = np.arcsin(1.0 / (1.0 + rp * va**2 / mu)) + np.arcsin(
+            1.0 / (1.0 + rp * vb**2 / mu)
+        )
+        return total
+
+    lo = np.full_like(va, np.log(rp_min))
+    hi = np.full_like(va, np.log(1e12))
+    ok = bend(np.exp(lo)) >= delta  # the bend decreases with rp
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        big = bend(np.exp(mid)) > delta
+        lo = np.where(big, mid, lo)
+        hi = np.where(big, hi, mid)
+    rp = np.exp(0.5 * (lo + hi))
+    dv = np.abs(np.sqrt(vb**2 + 2.0 * mu / rp) - np.sqrt(va**2 + 2.0 * mu / rp))
+    dv = np.where(delta == 0.0, np.abs(vb - va), dv)
+    out: "npt.NDArray[np.float64]" = np.where(ok | (delta == 0.0), dv, np.nan)
+    return out
