@@ -52,6 +52,8 @@ pub struct BuildConfig {
     pub impact_alt_km: f64,
     /// Also seed from the 180° images of the seeds (re-corrected in the full model).
     pub mirror_seeds: bool,
+    /// Extra seed scans in the middle of the widest theta0 holes left by the seeds (0: none).
+    pub reseed_scans: usize,
     /// Largest continuation step (scaled units: deg of latitude, days, deg of theta0); it bounds
     /// the theta0 spacing of a branch's rows.
     pub ds_max: f64,
@@ -71,6 +73,7 @@ impl Default for BuildConfig {
             rtol: 1e-13,
             impact_alt_km: 100.0,
             mirror_seeds: true,
+            reseed_scans: 4,
             ds_max: 1.0,
         }
     }
@@ -167,6 +170,9 @@ impl BuildConfig {
         finite_in("impact_alt_km", self.impact_alt_km, -R_EARTH, 1e6, "must lie in [-R_EARTH, 1e6]")?;
         let ds_min = ContinuationConfig::default().ds_min;
         finite_in("ds_max", self.ds_max, ds_min, 10.0, &format!("must lie in [{ds_min}, 10]"))?;
+        if self.reseed_scans > 64 {
+            return Err(config_err("reseed_scans", format!("{} is more than 64", self.reseed_scans)));
+        }
         // Backstop: the engine's own checks.
         self.level_config().scan.validate().map_err(|e| config_err("scan", e.to_string()))?;
         Ok(())
@@ -205,7 +211,7 @@ impl BuildConfig {
         };
         let d = ContinuationConfig::default();
         let continuation = ContinuationConfig { ds_max: self.ds_max, ds_init: d.ds_init.min(self.ds_max), ..d };
-        LevelConfig { scan, continuation, seed_theta0_deg: self.seed_theta0_deg.clone(), mirror_seeds: self.mirror_seeds }
+        LevelConfig { scan, continuation, seed_theta0_deg: self.seed_theta0_deg.clone(), mirror_seeds: self.mirror_seeds, reseed_scans: self.reseed_scans }
     }
 
     /// The config as TOML (what the database metadata records).

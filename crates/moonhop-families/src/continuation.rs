@@ -271,6 +271,33 @@ pub struct LevelConfig {
     pub seed_theta0_deg: Vec<f64>,
     /// Use 180° images of the seeds as further seeds.
     pub mirror_seeds: bool,
+    /// Extra seed scans placed in the middle of the widest theta0 holes of the families found so
+    /// far (largest first), after the configured seeds and the mirrored ones.
+    pub reseed_scans: usize,
+}
+
+/// Holes in the theta0 coverage of every family (name) of `branches`, widest first: centre and
+/// width, deg. Members of one family closer than `join_deg` in theta0 cover the gap between them.
+pub fn holes(branches: &[Branch], join_deg: f64) -> Vec<(f64, f64)> {
+    let mut by_name: std::collections::BTreeMap<&str, Vec<f64>> = std::collections::BTreeMap::new();
+    for b in branches {
+        for m in &b.members {
+            by_name.entry(m.name.as_str()).or_default().push(m.theta0_deg.rem_euclid(360.0));
+        }
+    }
+    let mut out = Vec::new();
+    for (_, mut th) in by_name {
+        th.sort_by(f64::total_cmp);
+        th.dedup();
+        for (k, &a) in th.iter().enumerate() {
+            let b = if k + 1 < th.len() { th[k + 1] } else { th[0] + 360.0 };
+            if b - a > join_deg {
+                out.push(((a + 0.5 * (b - a)).rem_euclid(360.0), b - a));
+            }
+        }
+    }
+    out.sort_by(|x, y| y.1.total_cmp(&x.1).then(x.0.total_cmp(&y.0)));
+    out
 }
 
 /// Builds every branch of one (v-infinity, departure) level: seed scans at the configured theta0
@@ -306,6 +333,26 @@ pub fn build_level(vinf_kms: f64, sub: Subscript, cfg: &LevelConfig, id_base: u6
             })
             .collect();
         let fresh: Vec<Transfer> = corrected
+            .into_iter()
+            .filter(|s| s.status == Status::Converged && !branches.iter().any(|b| branch_contains(b, s)))
+            .collect();
+        add_branches(&mut branches, &mut next_id, fresh, cfg);
+    }
+    // Reseed in the widest holes; an angle already scanned is not scanned again.
+    let join = 2.0 * cfg.continuation.ds_max.max(1.0);
+    let mut tried: Vec<f64> = cfg.seed_theta0_deg.clone();
+    let near = |t: f64, u: f64| ((t - u + 180.0).rem_euclid(360.0) - 180.0).abs() < 2.0;
+    for _ in 0..cfg.reseed_scans {
+        let Some(th) = holes(&branches, join)
+            .into_iter()
+            .map(|(c, _)| (c * 1e6).round() / 1e6)
+            .find(|&c| !tried.iter().any(|&t| near(t, c)))
+        else {
+            break;
+        };
+        tried.push(th);
+        let dep = Departure::new(vinf_kms, th.to_radians(), sub, 0.0)?;
+        let fresh: Vec<Transfer> = crate::scan::solve(&dep, &cfg.scan)?
             .into_iter()
             .filter(|s| s.status == Status::Converged && !branches.iter().any(|b| branch_contains(b, s)))
             .collect();

@@ -4,7 +4,7 @@ use moonhop_core::constants::SECONDS_PER_DAY;
 use moonhop_core::globe::moon_se_rot;
 use moonhop_core::propagate::final_state;
 use moonhop_core::{Departure, Subscript, Tolerances};
-use moonhop_families::continuation::{ContinuationConfig, trace};
+use moonhop_families::continuation::{ContinuationConfig, holes, trace};
 use moonhop_families::scan::{ScanConfig, solve};
 
 #[test]
@@ -36,4 +36,11 @@ fn branch_through_transfer_a_is_made_of_true_transfers() {
         let d = ((w[1].theta0_deg - w[0].theta0_deg + 180.0).rem_euclid(360.0) - 180.0).abs();
         assert!(d <= 1.0 + 1e-9, "theta0 gap {d}");
     }
+    // The branch spans about 33..85 deg: every family has a hole over the rest of the circle,
+    // and the holes come widest first.
+    let h = holes(std::slice::from_ref(&b), 2.0);
+    assert!(!h.is_empty());
+    assert!(h.windows(2).all(|w| w[0].1 >= w[1].1));
+    let (c, w) = h[0];
+    assert!(w > 250.0 && !(30.0..=90.0).contains(&c), "widest hole {w} deg at {c}");
 }
