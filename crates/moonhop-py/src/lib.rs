@@ -70,6 +70,21 @@ impl Leg {
     }
 }
 
+fn check_threads(threads: Option<i64>) -> Outcome<Option<usize>> {
+    match threads {
+        None => Ok(None),
+        Some(n) if (1..=MAX_THREADS).contains(&n) => Ok(Some(n as usize)),
+        Some(n) => Err(bad("threads", n, "must lie in [1, 1024]")),
+    }
+}
+
+fn from_family(e: moonhop_families::FamilyError) -> Failure {
+    match e {
+        moonhop_families::FamilyError::InvalidInput { .. } => Failure::Input(e.to_string()),
+        moonhop_families::FamilyError::Core(c) => Failure::from(c),
+    }
+}
+
 fn tolerances(rtol: Option<f64>) -> Outcome<Tolerances> {
     let mut tol = Tolerances::default();
     if let Some(r) = rtol {
@@ -312,11 +327,7 @@ fn propagate_final<'py>(
     let tof = Column::extract("tof_days", tof_days)?;
     let checked = (|| -> Outcome<_> {
         let leg = Leg::new(vinf_kms, theta0_deg, &departure)?;
-        let threads = match threads {
-            None => None,
-            Some(n) if (1..=MAX_THREADS).contains(&n) => Some(n as usize),
-            Some(n) => return Err(bad("threads", n, "must lie in [1, 1024]")),
-        };
+        let threads = check_threads(threads)?;
         let tol = tolerances(rtol)?;
         let (lats, tofs) = broadcast(lat, tof)?;
         let mut deps = Vec::with_capacity(lats.len());
@@ -376,34 +387,24 @@ fn solve<'py>(
     keep_impacts: bool,
     threads: Option<i64>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    use moonhop_families::{FamilyError, ScanConfig, Status};
+    use moonhop_families::{ScanConfig, Status};
     let checked = (|| -> Outcome<_> {
         let leg = Leg::new(vinf_kms, theta0_deg, &departure)?;
-        let threads = match threads {
-            None => None,
-            Some(n) if (1..=MAX_THREADS).contains(&n) => Some(n as usize),
-            Some(n) => return Err(bad("threads", n, "must lie in [1, 1024]")),
-        };
+        let threads = check_threads(threads)?;
         if let Some(r) = max_revs {
             if r < 0 {
                 return Err(bad("max_revs", r, "must be >= 0"));
             }
         }
         let cfg = ScanConfig { lat_step_deg, max_tof_days, impact_alt_km, ..ScanConfig::default() };
-        cfg.validate().map_err(|e| match e {
-            FamilyError::InvalidInput { .. } => Failure::Input(e.to_string()),
-            FamilyError::Core(c) => Failure::from(c),
-        })?;
+        cfg.validate().map_err(from_family)?;
         Ok((leg.at(0.0)?, cfg, threads))
     })();
     let (dep, cfg, threads) = checked.map_err(|f| f.into_pyerr(py))?;
     let rows = py
         .detach(|| {
             guarded(|| {
-                on_pool(threads, || moonhop_families::solve(&dep, &cfg))?.map_err(|e| match e {
-                    FamilyError::InvalidInput { .. } => Failure::Input(e.to_string()),
-                    FamilyError::Core(c) => Failure::from(c),
-                })
+                on_pool(threads, || moonhop_families::solve(&dep, &cfg))?.map_err(from_family)
             })
         })
         .map_err(|f| f.into_pyerr(py))?;
