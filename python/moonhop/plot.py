@@ -80,7 +80,7 @@ def _pyplot() -> Any:
     """Import matplotlib.pyplot, or explain how to install it."""
     try:
         import matplotlib.pyplot as plt
-    except ImportError as e:  # pragma: no cover - exercised only without matplotlib
+    except ImportError as e:
         raise ImportError(
             "moonhop.plot needs matplotlib, an optional dependency: pip install 'moonhop[plot]'"
         ) from e
@@ -257,19 +257,26 @@ def _scene(ax: "Axes", km_per_unit: float, show_moon_orbit: bool, show_earth: bo
     ax.grid(True, lw=0.3, alpha=0.5)
 
 
-def _sun_arrow(ax: "Axes", angle_rad: float, radius: float, text: str, colour: Any = "orange") -> None:
-    """An arrow from the Earth's side of the plot towards the Sun, at ``angle_rad``; drawn
-    once per Axes and direction."""
+def _sun_arrow(ax: "Axes", angle_rad: float, reach: float, text: str, colour: Any = "orange") -> None:
+    """An arrow towards the Sun, at ``angle_rad``, ending ``reach`` (axis units) from the Earth;
+    drawn once per Axes and direction."""
     gid = f"moonhop-sun-{round(math.degrees(angle_rad) % 360.0, 3)}"
     if _has_gid(ax, gid):
         return
     u = np.array([math.cos(angle_rad), math.sin(angle_rad)])
-    tail, tip = 0.72 * radius * u, 0.98 * radius * u
+    tail, tip = 0.7 * reach * u, reach * u
     ax.update_datalim(np.array([tail, tip]))
     ax.annotate("", xy=(float(tip[0]), float(tip[1])), xytext=(float(tail[0]), float(tail[1])), gid=gid,
                 arrowprops={"arrowstyle": "-|>", "color": colour, "lw": 2})
     ax.annotate(text, xy=(float(tail[0]), float(tail[1])), xytext=(0, 6), textcoords="offset points",
                 color=colour, fontsize="small", ha="center")
+
+
+def _reach(x: npt.NDArray[np.float64], y: npt.NDArray[np.float64], angle_rad: float, km_per_unit: float) -> float:
+    """How far the drawing extends from the Earth towards ``angle_rad`` (at least past the
+    lunar orbit), in axis units."""
+    along = x * math.cos(angle_rad) + y * math.sin(angle_rad)
+    return max(float(np.max(along)), 1.25 * A_MOON_KM / km_per_unit)
 
 
 # --------------------------------------------------------------------------------------------
@@ -570,11 +577,11 @@ def trajectory(
     ax.plot(x[-1:], y[-1:], marker="s", ms=6, color=c, ls="none",
             gid="moonhop-arrival", label="_nolegend_", zorder=5)
     if show_sun and frame in ("eci", "se-rot"):
-        radius = max(float(np.max(np.hypot(x, y))), 1.3 * A_MOON_KM / km_per_unit)
+        reach = _reach(x, y, sun_angle, km_per_unit)
         if frame == "se-rot":
-            _sun_arrow(ax, sun_angle, radius, "Sun")
+            _sun_arrow(ax, sun_angle, reach, "Sun")
         else:
-            _sun_arrow(ax, sun_angle, radius, "Sun at departure", colour=c)
+            _sun_arrow(ax, sun_angle, reach, "Sun at departure", colour=c)
     ax.set_title(f"{frame}" + (", departure on +x" if frame == "eci" and rotate_departure else "")
                  + "  (○ departure, ■ arrival)", fontsize="medium")
     if legend:
@@ -640,14 +647,14 @@ def chain(
     _scene(ax, km_per_unit, show_moon_orbit, show_earth)
     colours = _styles(len(rows))
     ends: List[Tuple[float, float]] = []
-    radius = 1.3 * A_MOON_KM / km_per_unit
+    paths: List[Tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]] = []
     for row, (colour, _) in zip(rows, colours):
         t = _as_transfer(row)
         x, y = _path(t, frame, n_points)
         if frame == "eci":
             x, y = _rot(x, y, W_SUN_RAD_S * float(row["epoch_days"]) * SECONDS_PER_DAY + base)
         x, y = x / km_per_unit, y / km_per_unit
-        radius = max(radius, float(np.max(np.hypot(x, y))))
+        paths.append((x, y))
         kw: Dict[str, Any] = {"lw": 1.2, "color": colour}
         kw.update(line_kw)
         label = (f"leg {row['leg']}: {row['name']}, v∞ {t['vinf_kms']:.3g} km/s, "
@@ -665,7 +672,8 @@ def chain(
     ax.plot([ends[-1][0]], [ends[-1][1]], marker="s", ms=6, color=colours[-1][0], ls="none",
             gid="moonhop-arrival", label="_nolegend_", zorder=5)
     if show_sun and frame in ("eci", "se-rot"):
-        _sun_arrow(ax, math.pi + base, radius, "Sun" if frame == "se-rot" else "Sun at first departure")
+        reach = max(_reach(px, py, math.pi + base, km_per_unit) for px, py in paths)
+        _sun_arrow(ax, math.pi + base, reach, "Sun" if frame == "se-rot" else "Sun at first departure")
     ax.set_title(f"Chain of {len(rows)} legs, {frame}"
                  + (", first departure on +x" if frame == "eci" and rotate_departure else "")
                  + "  (○ departure, ★ flyby, ■ arrival)", fontsize="medium")
