@@ -4,6 +4,7 @@
 //! Exception
 //! └── MoonhopError
 //!     ├── InvalidInputError (also a ValueError)   bad arguments
+//!     ├── NotFoundError (also a FileNotFoundError) a file or directory that does not exist
 //!     └── IntegrationError                        the integrator gave up
 //! ```
 //!
@@ -11,8 +12,9 @@
 //! it becomes a `PyErr` once the GIL is held again ([`Failure::into_pyerr`]).
 
 use moonhop_core::CoreError;
+use moonhop_db::DbError;
 use moonhop_ode::OdeError;
-use pyo3::exceptions::{PyException, PyValueError};
+use pyo3::exceptions::{PyException, PyFileNotFoundError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyDict, PyTuple, PyType};
@@ -44,6 +46,34 @@ pub fn invalid_input_type(py: Python<'_>) -> PyResult<Bound<'_, PyType>> {
     Ok(ty.bind(py).clone())
 }
 
+const NOT_FOUND_DOC: &str = "A file or directory that moonhop was asked to read (or to write into) does not exist.";
+
+/// `NotFoundError(MoonhopError, FileNotFoundError)`, made like `InvalidInputError`.
+static NOT_FOUND: PyOnceLock<Py<PyType>> = PyOnceLock::new();
+
+/// Returns the `NotFoundError` class, creating it on first use.
+pub fn not_found_type(py: Python<'_>) -> PyResult<Bound<'_, PyType>> {
+    let ty = NOT_FOUND.get_or_try_init(py, || -> PyResult<Py<PyType>> {
+        let bases = PyTuple::new(py, [py.get_type::<MoonhopError>(), py.get_type::<PyFileNotFoundError>()])?;
+        let namespace = PyDict::new(py);
+        namespace.set_item("__module__", "moonhop")?;
+        namespace.set_item("__doc__", NOT_FOUND_DOC)?;
+        let cls = py.get_type::<PyType>().call1(("NotFoundError", bases, namespace))?;
+        Ok(cls.cast_into::<PyType>()?.unbind())
+    })?;
+    Ok(ty.bind(py).clone())
+}
+
+/// Builds a `NotFoundError` like `FileNotFoundError(ENOENT, strerror, path)`, so that `errno`
+/// and `filename` are set.
+pub fn not_found(py: Python<'_>, strerror: String, path: String) -> PyErr {
+    const ENOENT: i32 = 2;
+    match not_found_type(py) {
+        Ok(ty) => PyErr::from_type(ty, (ENOENT, strerror, path)),
+        Err(e) => e,
+    }
+}
+
 /// Builds an `InvalidInputError` with `msg`.
 pub fn invalid_input(py: Python<'_>, msg: String) -> PyErr {
     match invalid_input_type(py) {
@@ -61,6 +91,11 @@ pub enum Failure {
     Integration(String),
     /// A bug (an error that valid input cannot cause, or a caught panic): `MoonhopError`.
     Internal(String),
+    /// A file or directory that does not exist: `NotFoundError` (`strerror`, path).
+    NotFound(String, String),
+    /// A failed read or write (permissions, full disk, a table that does not encode):
+    /// `MoonhopError`.
+    Io(String),
 }
 
 impl Failure {
@@ -90,6 +125,8 @@ impl Failure {
             Self::Input(m) => Self::Input(format!("{prefix}: {m}")),
             Self::Integration(m) => Self::Integration(format!("{prefix}: {m}")),
             Self::Internal(m) => Self::Internal(format!("{prefix}: {m}")),
+            Self::NotFound(m, path) => Self::NotFound(format!("{prefix}: {m}"), path),
+            Self::Io(m) => Self::Io(format!("{prefix}: {m}")),
         }
     }
 
@@ -99,7 +136,31 @@ impl Failure {
             Self::Input(m) => invalid_input(py, m),
             Self::Integration(m) => IntegrationError::new_err(m),
             Self::Internal(m) => MoonhopError::new_err(m),
+            Self::NotFound(m, path) => not_found(py, m, path),
+            Self::Io(m) => MoonhopError::new_err(m),
         }
+    }
+}
+
+impl Failure {
+    /// Classifies a database error: a missing file is `NotFound`, input errors
+    /// ([`DbError::is_input_error`]: config, arguments, files of another config, foreign or
+    /// corrupt files) are `Input`, model errors as [`Failure::from_core`], the rest `Io`.
+    pub fn from_db(e: &DbError) -> Self {
+        use moonhop_families::FamilyError;
+        match e {
+            DbError::NotFound { path } => Self::NotFound("No such file or directory".into(), path.display().to_string()),
+            DbError::Core(c) | DbError::Family(FamilyError::Core(c)) => Self::from_core(c),
+            DbError::Io { .. } | DbError::Table(_) => Self::Io(e.to_string()),
+            _ if e.is_input_error() => Self::Input(e.to_string()),
+            _ => Self::Io(e.to_string()),
+        }
+    }
+}
+
+impl From<DbError> for Failure {
+    fn from(e: DbError) -> Self {
+        Self::from_db(&e)
     }
 }
 

@@ -8,6 +8,7 @@
 //! Units at this edge: km, km/s, days, degrees; STMs are those of the `eci` state
 //! `(x_km, y_km, vx_kms, vy_kms)`, `stm_ij = d final_i / d initial_j`.
 
+mod build;
 mod errors;
 
 use errors::{Failure, IntegrationError, MoonhopError, guarded};
@@ -462,6 +463,10 @@ fn _moonhop(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("MoonhopError", py.get_type::<MoonhopError>())?;
     m.add("InvalidInputError", errors::invalid_input_type(py)?)?;
     m.add("IntegrationError", py.get_type::<IntegrationError>())?;
+    m.add("NotFoundError", errors::not_found_type(py)?)?;
+    m.add_function(wrap_pyfunction!(build::build_plan, m)?)?;
+    m.add_function(wrap_pyfunction!(build::build, m)?)?;
+    m.add_function(wrap_pyfunction!(build::merge, m)?)?;
     m.add_function(wrap_pyfunction!(propagate, m)?)?;
     m.add_function(wrap_pyfunction!(propagate_final, m)?)?;
     m.add_function(wrap_pyfunction!(constants, m)?)?;
