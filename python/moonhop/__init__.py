@@ -33,14 +33,19 @@ from ._moonhop import (
     IntegrationError,
     InvalidInputError,
     MoonhopError,
+    NotFoundError,
     __version__,
     constants,
 )
+from .build import BuildSummary, build
 
 __all__ = [
+    "BuildSummary",
     "IntegrationError",
     "InvalidInputError",
     "MoonhopError",
+    "NotFoundError",
+    "build",
     "__version__",
     "constants",
     "flyby",
