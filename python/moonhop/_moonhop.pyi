@@ -3,7 +3,8 @@
 Units: km, km/s, days, degrees. Arrays are 1-D float64 numpy arrays unless stated.
 """
 
-from typing import Any, Dict, Optional, Union
+import os
+from typing import Any, Dict, Optional, Sequence, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -13,7 +14,11 @@ __all__ = [
     "IntegrationError",
     "InvalidInputError",
     "MoonhopError",
+    "NotFoundError",
+    "build",
+    "build_plan",
     "constants",
+    "merge",
     "propagate",
     "propagate_final",
 ]
@@ -77,3 +82,56 @@ def solve(
     keep_impacts: bool = False,
     threads: int | None = None,
 ) -> dict[str, Any]: ...
+
+# --- database builds (crates/moonhop-py/src/build.rs) ---------------------------------------
+
+class NotFoundError(MoonhopError, FileNotFoundError):
+    """A file or directory that moonhop was asked to read (or to write into) does not exist."""
+
+def build_plan(
+    out: Union[str, "os.PathLike[str]"],
+    config_path: Optional[Union[str, "os.PathLike[str]"]] = None,
+    config_json: Optional[str] = None,
+    force: bool = False,
+) -> Dict[str, Any]:
+    """Parse and validate a build config (a TOML file or a JSON document, exactly one) and check
+    ``out``, without building.
+
+    Keys: ``config_hash`` (SHA-256 hex of the canonical config, as stored in the database),
+    ``config_json`` (canonical JSON, every key, defaults filled in), ``config_toml``,
+    ``work_items`` (list of ``(id, vinf_kms, departure)``: id, km/s, ``"i"``/``"o"``, in build
+    order) and ``out_status``: ``"absent"``, ``"up_to_date"`` (``out`` holds this build) or
+    ``"replace"`` (it exists and ``force``). Raises for a bad config or an ``out`` of another
+    config (unless ``force``).
+    """
+
+def build(
+    out: Union[str, "os.PathLike[str]"],
+    config_path: Optional[Union[str, "os.PathLike[str]"]] = None,
+    config_json: Optional[str] = None,
+    threads: Optional[int] = None,
+    shard: Optional[str] = None,
+    force: bool = False,
+    progress: bool = True,
+    keep_parts: bool = False,
+) -> Dict[str, Any]:
+    """Build the database of a config, or its shard ``"K/N"``, into ``out`` (``moonhop build``),
+    with the GIL released; resumes from ``OUT.parts/``.
+
+    ``threads``: worker threads, in [1, 1024] (default one per core); ``progress``: progress
+    bar on stderr when it is a terminal. Keys: ``out``, ``up_to_date`` (bool), ``items_total``,
+    ``items_computed``, ``items_reused`` (work items), ``wall_s`` (s), ``config_hash``, ``kind``
+    (``"database"`` or ``"shard"``), ``shard`` (``"K/N"`` or None), ``items`` (ids), ``rows``,
+    ``converged``, ``families`` (count), ``names`` (sorted family names), ``branches``,
+    ``vinf_levels_kms`` (km/s), ``schema_version``, ``moonhop_version``.
+    """
+
+def merge(
+    out: Union[str, "os.PathLike[str]"],
+    shards: Sequence[Union[str, "os.PathLike[str]"]],
+) -> Dict[str, Any]:
+    """Merge the shard files of one build into the database ``out`` (``moonhop merge``).
+
+    Refuses shards of different configs, overlapping shards, an incomplete set and an ``out`` of
+    another config. Keys as :func:`build` without the ``items_*``, ``up_to_date`` and ``wall_s``.
+    """

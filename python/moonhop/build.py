@@ -74,16 +74,16 @@ def _json_default(value: Any) -> Any:
     raise TypeError(f"{type(value).__name__} is not a number, string, list or bool")
 
 
-def _config_args(config: Config) -> Dict[str, str]:
-    """``config_path=`` or ``config_json=`` for the compiled functions."""
+def _config_args(config: Config) -> Tuple[Optional[str], Optional[str]]:
+    """``(config_path, config_json)`` for the compiled functions (one of them None)."""
     if isinstance(config, (str, os.PathLike)):
-        return {"config_path": os.fspath(config)}
+        return os.fspath(config), None
     if isinstance(config, Mapping):
         try:
             text = json.dumps(dict(config), allow_nan=False, default=_json_default)
         except (TypeError, ValueError) as exc:
             raise InvalidInputError(f"config: cannot be written as JSON: {exc}") from exc
-        return {"config_json": text}
+        return None, text
     raise TypeError(
         "config must be the path of a TOML file (str or os.PathLike) or a dict, "
         f"not {type(config).__name__}"
@@ -185,21 +185,23 @@ def build(
         MoonhopError: a failed write or computation (every error above is one too).
     """
     start = time.perf_counter()
-    cfg = _config_args(config)
+    config_path, config_json = _config_args(config)
     out_path = Path(os.fspath(out)).absolute()
     threads = _check_threads(threads)
     if client is None:
         if shards is not None:
             raise InvalidInputError("shards= needs a client= (a dask.distributed.Client)")
         d = _moonhop.build(
-            os.fspath(out_path), threads=threads, force=force, progress=bool(progress), **cfg
+            os.fspath(out_path), config_path=config_path, config_json=config_json,
+            threads=threads, force=force, progress=bool(progress),
         )
         return _summary(d, out_path, int(d["items_total"]), int(d["items_computed"]), 0, start)
-    return _build_distributed(cfg, out_path, client, threads, force, shards, start)
+    return _build_distributed(config_path, config_json, out_path, client, threads, force, shards, start)
 
 
 def _build_distributed(
-    cfg: Dict[str, str],
+    config_path: Optional[str],
+    config_json: Optional[str],
     out: Path,
     client: Any,
     threads: Optional[int],
@@ -207,7 +209,9 @@ def _build_distributed(
     shards: Optional[int],
     start: float,
 ) -> BuildSummary:
-    plan = _moonhop.build_plan(os.fspath(out), force=force, **cfg)
+    plan = _moonhop.build_plan(
+        os.fspath(out), config_path=config_path, config_json=config_json, force=force
+    )
     n_items = len(plan["work_items"])
     if plan["out_status"] == "up_to_date":
         d = _moonhop.build(os.fspath(out), config_json=plan["config_json"], progress=False)

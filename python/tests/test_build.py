@@ -65,7 +65,7 @@ def test_single_process_build(single: moonhop.BuildSummary) -> None:
     assert single.names == tuple(sorted(df["name"].unique().to_list()))
     assert single.vinf_levels_kms == (0.9, 1.2)
     assert set(df["departure"].unique()) == {"i", "o"}
-    assert df["tof_days"].max() <= 30.0
+    assert (df["tof_days"] <= 30.0).all()
     meta = metadata(single.path)
     assert meta["config_hash"] == single.config_hash
     assert meta["kind"] == "database"
