@@ -219,8 +219,9 @@ pub fn trace(start: &Transfer, id: u64, scan: &ScanConfig, cfg: &ContinuationCon
         // A closed curve was walked twice; keep the forward walk only.
         members = std::iter::once(start.clone()).chain(fwd.members).collect();
     }
-    for m in &mut members {
+    for (k, m) in members.iter_mut().enumerate() {
         m.branch_id = id;
+        m.branch_seq = k as u32;
     }
     Branch { id, members, ends: [bwd.end, fwd.end] }
 }
