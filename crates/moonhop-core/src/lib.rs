@@ -12,6 +12,7 @@
 //!
 //! Units: km, s, km/s, rad inside; the unit is in every public name.
 
+pub mod batch;
 pub mod constants;
 pub mod dynamics;
 mod error;

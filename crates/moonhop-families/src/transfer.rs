@@ -18,6 +18,8 @@ pub struct Transfer {
     pub branch_id: u64,
     /// Position along its branch, from the backward end (0 for a direct solve).
     pub branch_seq: u32,
+    /// Position along its branch, from the backward end (0 for a direct solve).
+    pub branch_seq: u32,
     /// Revolutions: letters in the name minus one.
     pub revs: u32,
     /// Duration of each revolution, days.
@@ -110,6 +112,7 @@ pub fn describe(
     Some(Transfer {
         name: family_name(&rev_days, d.subscript, arr.subscript),
         branch_id: 0,
+        branch_seq: 0,
         branch_seq: 0,
         revs: (rev_days.len() - 1) as u32,
         rev_days,

@@ -6,10 +6,13 @@
 //! - explicit stop reasons ([`StepOutcome`]) and errors ([`OdeError`]) instead of panics,
 //! - work counters ([`Stats`]),
 //! - [`roots::brent`] to locate events (sign changes of a root function) on the dense output,
+//! - [`batch`], the same method for many independent integrations at once, lane-parallel
+//!   (SIMD) with run-time selection of the instruction set,
 //! - [`test_models`], canonical problems with exact solutions used by tests and benchmarks.
 //!
 //! States are `[f64; N]` arrays so that every loop has a compile-time length.
 
+pub mod batch;
 mod dop853;
 #[rustfmt::skip]
 pub mod dop853_tableau;

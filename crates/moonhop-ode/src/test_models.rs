@@ -61,3 +61,50 @@ impl OdeSystem<1> for NanAfterOne {
         dydt[0] = if t > 1.0 { f64::NAN } else { 1.0 };
     }
 }
+
+// Lane-parallel versions of the same problems, for the batched integrator.
+
+use crate::batch::{Arith, BatchSystem};
+
+impl BatchSystem<2> for Harmonic {
+    #[inline(always)]
+    fn rhs_lanes<M: Arith, const L: usize>(&self, _t: &[f64; L], y: &[[f64; L]; 2], dydt: &mut [[f64; L]; 2]) {
+        let w2 = self.omega * self.omega;
+        for l in 0..L {
+            dydt[0][l] = y[1][l];
+            dydt[1][l] = -w2 * y[0][l];
+        }
+    }
+}
+
+impl BatchSystem<4> for Kepler {
+    #[inline(always)]
+    fn rhs_lanes<M: Arith, const L: usize>(&self, _t: &[f64; L], y: &[[f64; L]; 4], dydt: &mut [[f64; L]; 4]) {
+        for l in 0..L {
+            let r2 = M::mul_add(y[0][l], y[0][l], y[1][l] * y[1][l]);
+            let k = -self.mu / (r2 * r2.sqrt());
+            dydt[0][l] = y[2][l];
+            dydt[1][l] = y[3][l];
+            dydt[2][l] = k * y[0][l];
+            dydt[3][l] = k * y[1][l];
+        }
+    }
+}
+
+impl BatchSystem<1> for Blowup {
+    #[inline(always)]
+    fn rhs_lanes<M: Arith, const L: usize>(&self, _t: &[f64; L], y: &[[f64; L]; 1], dydt: &mut [[f64; L]; 1]) {
+        for l in 0..L {
+            dydt[0][l] = y[0][l] * y[0][l];
+        }
+    }
+}
+
+impl BatchSystem<1> for NanAfterOne {
+    #[inline(always)]
+    fn rhs_lanes<M: Arith, const L: usize>(&self, t: &[f64; L], _y: &[[f64; L]; 1], dydt: &mut [[f64; L]; 1]) {
+        for l in 0..L {
+            dydt[0][l] = if t[l] > 1.0 { f64::NAN } else { 1.0 };
+        }
+    }
+}

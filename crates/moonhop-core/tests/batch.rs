@@ -1,0 +1,192 @@
+//! Tests of the batched final states: agreement with the scalar path (itself validated
+//! against scipy and heyoka), the Jacobi integral per lane, reversibility, per-entry errors.
+
+mod common;
+
+use common::{CASE_A, CASE_B};
+use moonhop_core::batch::{SunEarthLanes, final_states, final_states_from, final_states_with};
+use moonhop_core::constants::SECONDS_PER_DAY;
+use moonhop_core::dynamics::SunEarth;
+use moonhop_core::jacobi::jacobi_reduced;
+use moonhop_core::propagate::{EventConfig, final_state, propagate_events};
+use moonhop_core::{CoreError, Departure, Subscript, Tolerances};
+use moonhop_ode::batch::{BatchSystem, Fused, Isa, Unfused};
+use moonhop_ode::{OdeError, OdeSystem};
+
+/// Final-position agreement required between the batched and the scalar path, km.
+const AGREE_KM: f64 = 1e-6;
+/// Relative drift of the reduced Jacobi integral allowed per lane.
+const JACOBI_REL_TOL: f64 = 1e-10;
+/// Relative agreement of the lane right-hand side with the scalar one.
+const RHS_REL_TOL: f64 = 1e-14;
+
+fn isas() -> Vec<Isa> {
+    [Isa::Portable, Isa::Avx2Fma, Isa::Avx512].into_iter().filter(|i| i.is_available()).collect()
+}
+
+fn pos_diff(a: &[f64; 4], b: &[f64; 4]) -> f64 {
+    (a[0] - b[0]).hypot(a[1] - b[1])
+}
+
+#[test]
+fn lane_right_hand_side_matches_scalar_model() {
+    // States from the Earth's surface to beyond the Hill sphere, on both sides of the Earth.
+    let mut y = [[0.0; 8]; 4];
+    let radii = [6_500.0, 10_600.0, 60_000.0, 384_400.0, 1.0e6, 1.6e6, 3.7e6, 2.0e5];
+    for (l, r) in radii.iter().enumerate() {
+        let a = 0.7 + 0.9 * l as f64;
+        y[0][l] = r * a.cos();
+        y[1][l] = r * a.sin();
+        y[2][l] = 0.3 - 0.1 * l as f64;
+        y[3][l] = 1.1 + 0.05 * l as f64;
+    }
+    let lanes = SunEarthLanes::new();
+    let mut d_fused = [[0.0; 8]; 4];
+    let mut d_plain = [[0.0; 8]; 4];
+    lanes.rhs_lanes::<Fused, 8>(&[0.0; 8], &y, &mut d_fused);
+    lanes.rhs_lanes::<Unfused, 8>(&[0.0; 8], &y, &mut d_plain);
+    for l in 0..8 {
+        let s = [y[0][l], y[1][l], y[2][l], y[3][l]];
+        let mut d = [0.0; 4];
+        SunEarth::new().rhs(0.0, &s, &mut d);
+        for dl in [&d_fused, &d_plain] {
+            for i in 0..4 {
+                let rel = (dl[i][l] - d[i]).abs() / d[i].abs().max(1e-300);
+                assert!(rel < RHS_REL_TOL, "lane {l} component {i}: {} vs {}", dl[i][l], d[i]);
+            }
+        }
+    }
+}
+
+#[test]
+fn benchmark_transfers_agree_with_scalar_path() {
+    let tol = Tolerances::default();
+    let deps = [CASE_A.departure(), CASE_B.departure()];
+    let tofs = [CASE_A.tof_s(), CASE_B.tof_s()];
+    for isa in isas() {
+        let y0s: Vec<[f64; 4]> = deps.iter().map(Departure::state_se_rot).collect();
+        let out = final_states_with(isa, &y0s, &tofs, &tol).unwrap();
+        for k in 0..2 {
+            let (ys, ss) = final_state(&y0s[k], tofs[k], &tol).unwrap();
+            let (yb, sb) = out[k].as_ref().unwrap();
+            let d = pos_diff(&ys, yb);
+            eprintln!("{isa:?} transfer {k}: |batch - scalar| = {d:.2e} km, steps {} vs {}", sb.accepted, ss.accepted);
+            assert!(d < AGREE_KM, "{isa:?} transfer {k}: {d} km");
+            assert_eq!(sb.accepted, ss.accepted);
+        }
+    }
+    // The convenience form from departures gives the same answer.
+    let a = final_states_from(&deps, &tofs, &tol).unwrap();
+    let b = final_states(&deps.map(|d| d.state_se_rot()), &tofs, &tol).unwrap();
+    assert_eq!(a, b);
+}
+
+/// Varied latitudes, both departures and TOFs from 10 to 120 d, with transfer (b) (perigees at
+/// ~10,600 km) among them; 21 entries, not a multiple of any lane count. Entries whose scalar
+/// propagation passes below 9,000 km are left out of the comparison: close Earth passes amplify
+/// rounding differences chaotically, which says nothing about either path.
+#[test]
+fn varied_batch_agrees_with_scalar_path_and_conserves_jacobi() {
+    let tol = Tolerances::default();
+    let mut deps = vec![CASE_B.departure()];
+    let mut tofs = vec![CASE_B.tof_s()];
+    for k in 0..20 {
+        let sub = if k % 2 == 0 { Subscript::Outward } else { Subscript::Inward };
+        let lat = (-80.0 + 8.0 * k as f64).to_radians();
+        deps.push(Departure::new(0.6 + 0.05 * k as f64, (17.0 * k as f64).to_radians(), sub, lat).unwrap());
+        tofs.push((10.0 + 5.5 * k as f64) * SECONDS_PER_DAY);
+    }
+    let y0s: Vec<[f64; 4]> = deps.iter().map(Departure::state_se_rot).collect();
+    let mut compared = 0;
+    let mut close_pass_compared = false;
+    for isa in isas() {
+        let out = final_states_with(isa, &y0s, &tofs, &tol).unwrap();
+        assert_eq!(out.len(), 21);
+        for k in 0..y0s.len() {
+            let log = propagate_events(&y0s[k], deps[k].theta0_rad, tofs[k], &tol, &EventConfig::departure()).unwrap();
+            let perigee = log.apsides.iter().filter(|a| a.perigee).map(|a| a.r_km).fold(f64::INFINITY, f64::min);
+            let scalar = final_state(&y0s[k], tofs[k], &tol);
+            let (yb, _) = out[k].as_ref().unwrap();
+            // Jacobi integral conserved per lane (independent of the scalar path).
+            let c0 = jacobi_reduced(&y0s[k]);
+            let drift = (jacobi_reduced(yb) - c0).abs() / c0.abs();
+            assert!(drift < JACOBI_REL_TOL, "{isa:?} entry {k}: Jacobi drift {drift:.2e}");
+            if perigee < 9_000.0 {
+                continue;
+            }
+            let (ys, _) = scalar.unwrap();
+            let d = pos_diff(&ys, yb);
+            assert!(d < AGREE_KM, "{isa:?} entry {k} (perigee {perigee:.0} km): {d:.2e} km");
+            compared += 1;
+            close_pass_compared |= perigee < 12_000.0;
+        }
+    }
+    assert!(compared >= 15 * isas().len(), "only {compared} entries compared");
+    assert!(close_pass_compared);
+}
+
+#[test]
+fn forward_then_backward_returns_to_the_departure() {
+    let tol = Tolerances::with_rtol(1e-13);
+    let y0 = CASE_A.departure().state_se_rot();
+    let fwd = final_states(&[y0; 3], &[CASE_A.tof_s(); 3], &tol).unwrap();
+    let y1: Vec<[f64; 4]> = fwd.iter().map(|r| r.as_ref().unwrap().0).collect();
+    let back = final_states(&y1, &[-CASE_A.tof_s(); 3], &tol).unwrap();
+    for r in back {
+        let d = pos_diff(&r.unwrap().0, &y0);
+        assert!(d < 1e-3, "returned {d} km from the departure");
+    }
+}
+
+#[test]
+fn a_failing_entry_leaves_the_others_intact() {
+    // Transfer (a) takes 63 steps, (b) 407: a budget of 100 stops (b) only.
+    let tol = Tolerances { max_steps: 100, ..Tolerances::default() };
+    let a = CASE_A.departure().state_se_rot();
+    let b = CASE_B.departure().state_se_rot();
+    let y0s = [a, b, a, [f64::NAN, 0.0, 0.0, 1.0], a, b, a, a, a, a];
+    let tofs = [
+        CASE_A.tof_s(),
+        CASE_B.tof_s(),
+        CASE_A.tof_s(),
+        1e6,
+        f64::INFINITY,
+        CASE_B.tof_s(),
+        0.0,
+        -1e5,
+        CASE_A.tof_s(),
+        CASE_A.tof_s(),
+    ];
+    let (ya, _) = final_state(&a, CASE_A.tof_s(), &tol).unwrap();
+    for isa in isas() {
+        let out = final_states_with(isa, &y0s, &tofs, &tol).unwrap();
+        for k in [0, 2, 8, 9] {
+            let d = pos_diff(&out[k].as_ref().unwrap().0, &ya);
+            assert!(d < AGREE_KM, "{isa:?} entry {k}: {d} km");
+        }
+        for k in [1, 5] {
+            assert!(
+                matches!(out[k], Err(CoreError::Integration(OdeError::MaxStepsExceeded { max_steps: 100, .. }))),
+                "{isa:?} entry {k}: {:?}",
+                out[k]
+            );
+        }
+        assert!(matches!(out[3], Err(CoreError::Integration(OdeError::NonFiniteInitialState { index: 0, .. }))));
+        assert!(matches!(out[4], Err(CoreError::InvalidInput { name: "tof", .. })));
+        assert_eq!(out[6].as_ref().unwrap().0, a);
+        let (ys, _) = final_state(&a, -1e5, &tol).unwrap();
+        assert!(pos_diff(&out[7].as_ref().unwrap().0, &ys) < AGREE_KM);
+    }
+}
+
+#[test]
+fn whole_call_errors_and_empty_batch() {
+    let tol = Tolerances::default();
+    assert!(final_states(&[], &[], &tol).unwrap().is_empty());
+    let y0 = CASE_A.departure().state_se_rot();
+    assert!(matches!(final_states(&[y0], &[], &tol), Err(CoreError::InvalidInput { name: "tofs_s.len", .. })));
+    let bad = Tolerances { rtol: 0.0, ..tol };
+    assert!(matches!(final_states(&[y0], &[1.0], &bad), Err(CoreError::InvalidInput { name: "rtol", .. })));
+    let bad = Tolerances { max_steps: 0, ..tol };
+    assert!(matches!(final_states(&[y0], &[1.0], &bad), Err(CoreError::InvalidInput { name: "max_steps", .. })));
+}
