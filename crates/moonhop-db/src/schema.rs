@@ -45,14 +45,8 @@ pub fn columns() -> Vec<(&'static str, DataType)> {
 }
 
 /// Every corrector status; `status` holds [`Status::as_str`] of one of them.
-pub const STATUSES: [Status; 6] = [
-    Status::Converged,
-    Status::MaxIterations,
-    Status::Singular,
-    Status::IntegrationFailed,
-    Status::EarthImpact,
-    Status::OutOfRange,
-];
+pub const STATUSES: [Status; 6] =
+    [Status::Converged, Status::MaxIterations, Status::Singular, Status::IntegrationFailed, Status::EarthImpact, Status::OutOfRange];
 
 /// Position of a status in [`STATUSES`]: the exhaustive match makes a new engine status a
 /// compile error here until the schema gives it a place.
@@ -99,9 +93,7 @@ fn sub_str(s: Subscript) -> String {
 /// the lunar orbit) is stored as null.
 pub fn to_dataframe(rows: &[Transfer]) -> Result<DataFrame> {
     let n = rows.len();
-    let f = |name: &str, get: &dyn Fn(&Transfer) -> f64| {
-        Column::new(name.into(), rows.iter().map(get).collect::<Vec<f64>>())
-    };
+    let f = |name: &str, get: &dyn Fn(&Transfer) -> f64| Column::new(name.into(), rows.iter().map(get).collect::<Vec<f64>>());
     let mut rev = ListPrimitiveChunkedBuilder::<Float64Type>::new(
         "rev_days".into(),
         n,
@@ -112,40 +104,18 @@ pub fn to_dataframe(rows: &[Transfer]) -> Result<DataFrame> {
         rev.append_slice(&t.rev_days);
     }
     let cols = vec![
-        Column::new(
-            "name".into(),
-            rows.iter().map(|t| t.name.as_str()).collect::<Vec<&str>>(),
-        ),
-        Column::new(
-            "branch_id".into(),
-            rows.iter().map(|t| t.branch_id).collect::<Vec<u64>>(),
-        ),
-        Column::new(
-            "branch_seq".into(),
-            rows.iter().map(|t| t.branch_seq).collect::<Vec<u32>>(),
-        ),
-        Column::new(
-            "revs".into(),
-            rows.iter().map(|t| t.revs).collect::<Vec<u32>>(),
-        ),
+        Column::new("name".into(), rows.iter().map(|t| t.name.as_str()).collect::<Vec<&str>>()),
+        Column::new("branch_id".into(), rows.iter().map(|t| t.branch_id).collect::<Vec<u64>>()),
+        Column::new("branch_seq".into(), rows.iter().map(|t| t.branch_seq).collect::<Vec<u32>>()),
+        Column::new("revs".into(), rows.iter().map(|t| t.revs).collect::<Vec<u32>>()),
         rev.finish().into_series().into_column(),
         f("vinf_kms", &|t| t.vinf_kms),
         f("theta0_deg", &|t| t.theta0_deg),
-        Column::new(
-            "departure".into(),
-            rows.iter()
-                .map(|t| sub_str(t.departure))
-                .collect::<Vec<String>>(),
-        ),
+        Column::new("departure".into(), rows.iter().map(|t| sub_str(t.departure)).collect::<Vec<String>>()),
         f("lat0_deg", &|t| t.lat0_deg),
         f("tof_days", &|t| t.tof_days),
         f("vinf_f_kms", &|t| t.vinf_f_kms),
-        Column::new(
-            "arrival".into(),
-            rows.iter()
-                .map(|t| sub_str(t.arrival))
-                .collect::<Vec<String>>(),
-        ),
+        Column::new("arrival".into(), rows.iter().map(|t| sub_str(t.arrival)).collect::<Vec<String>>()),
         f("lat_f_deg", &|t| t.lat_f_deg),
         f("theta_f_deg", &|t| t.theta_f_deg),
         f("miss_km", &|t| t.miss_km),
@@ -153,25 +123,12 @@ pub fn to_dataframe(rows: &[Transfer]) -> Result<DataFrame> {
         f("apogee_km", &|t| t.apogee_km),
         Column::new(
             "apogee_angle_deg".into(),
-            rows.iter()
-                .map(|t| (!t.apogee_angle_deg.is_nan()).then_some(t.apogee_angle_deg))
-                .collect::<Vec<Option<f64>>>(),
+            rows.iter().map(|t| (!t.apogee_angle_deg.is_nan()).then_some(t.apogee_angle_deg)).collect::<Vec<Option<f64>>>(),
         ),
         f("jacobi", &|t| t.jacobi),
-        Column::new(
-            "mirrored".into(),
-            rows.iter().map(|t| t.mirrored).collect::<Vec<bool>>(),
-        ),
-        Column::new(
-            "status".into(),
-            rows.iter()
-                .map(|t| t.status.as_str())
-                .collect::<Vec<&str>>(),
-        ),
-        Column::new(
-            "iterations".into(),
-            rows.iter().map(|t| t.iterations).collect::<Vec<u32>>(),
-        ),
+        Column::new("mirrored".into(), rows.iter().map(|t| t.mirrored).collect::<Vec<bool>>()),
+        Column::new("status".into(), rows.iter().map(|t| t.status.as_str()).collect::<Vec<&str>>()),
+        Column::new("iterations".into(), rows.iter().map(|t| t.iterations).collect::<Vec<u32>>()),
     ];
     DataFrame::new(n, cols).map_err(table_err)
 }
@@ -181,12 +138,7 @@ pub fn check_columns(df: &DataFrame) -> std::result::Result<(), String> {
     for (name, dtype) in columns() {
         match df.column(name) {
             Err(_) => return Err(format!("missing column '{name}'")),
-            Ok(c) if c.dtype() != &dtype => {
-                return Err(format!(
-                    "column '{name}' has type {}, expected {dtype}",
-                    c.dtype()
-                ));
-            }
+            Ok(c) if c.dtype() != &dtype => return Err(format!("column '{name}' has type {}, expected {dtype}", c.dtype())),
             Ok(_) => {}
         }
     }
@@ -200,17 +152,10 @@ pub fn from_dataframe(df: &DataFrame) -> std::result::Result<Vec<Transfer>, Stri
     let n = df.height();
     let col = |name: &str| df.column(name).map_err(|e| e.to_string());
     let f64s = |name: &str| -> std::result::Result<Vec<Option<f64>>, String> {
-        Ok(col(name)?
-            .f64()
-            .map_err(|e| e.to_string())?
-            .iter()
-            .collect())
+        Ok(col(name)?.f64().map_err(|e| e.to_string())?.iter().collect())
     };
     let req = |name: &'static str, v: Vec<Option<f64>>| -> std::result::Result<Vec<f64>, String> {
-        v.into_iter()
-            .enumerate()
-            .map(|(i, x)| x.ok_or_else(|| format!("null in column '{name}' at row {i}")))
-            .collect()
+        v.into_iter().enumerate().map(|(i, x)| x.ok_or_else(|| format!("null in column '{name}' at row {i}"))).collect()
     };
     let strs = |name: &'static str| -> std::result::Result<Vec<String>, String> {
         col(name)?
@@ -218,10 +163,7 @@ pub fn from_dataframe(df: &DataFrame) -> std::result::Result<Vec<Transfer>, Stri
             .map_err(|e| e.to_string())?
             .iter()
             .enumerate()
-            .map(|(i, x)| {
-                x.map(str::to_string)
-                    .ok_or_else(|| format!("null in column '{name}' at row {i}"))
-            })
+            .map(|(i, x)| x.map(str::to_string).ok_or_else(|| format!("null in column '{name}' at row {i}")))
             .collect()
     };
     let u32s = |name: &'static str| -> std::result::Result<Vec<u32>, String> {
@@ -244,12 +186,7 @@ pub fn from_dataframe(df: &DataFrame) -> std::result::Result<Vec<Transfer>, Stri
     let branch_seq = u32s("branch_seq")?;
     let revs = u32s("revs")?;
     let mut rev_days = Vec::with_capacity(n);
-    for (i, s) in col("rev_days")?
-        .list()
-        .map_err(|e| e.to_string())?
-        .series_iter()
-        .enumerate()
-    {
+    for (i, s) in col("rev_days")?.list().map_err(|e| e.to_string())?.series_iter().enumerate() {
         let s = s.ok_or_else(|| format!("null in column 'rev_days' at row {i}"))?;
         let v: Option<Vec<f64>> = s.f64().map_err(|e| e.to_string())?.iter().collect();
         rev_days.push(v.ok_or_else(|| format!("null inside 'rev_days' at row {i}"))?);
@@ -266,10 +203,7 @@ pub fn from_dataframe(df: &DataFrame) -> std::result::Result<Vec<Transfer>, Stri
     let miss = req("miss_km", f64s("miss_km")?)?;
     let perigee = req("perigee_km", f64s("perigee_km")?)?;
     let apogee = req("apogee_km", f64s("apogee_km")?)?;
-    let apogee_angle: Vec<f64> = f64s("apogee_angle_deg")?
-        .into_iter()
-        .map(|x| x.unwrap_or(f64::NAN))
-        .collect();
+    let apogee_angle: Vec<f64> = f64s("apogee_angle_deg")?.into_iter().map(|x| x.unwrap_or(f64::NAN)).collect();
     let jacobi = req("jacobi", f64s("jacobi")?)?;
     let mirrored: Vec<bool> = col("mirrored")?
         .bool()
@@ -280,9 +214,7 @@ pub fn from_dataframe(df: &DataFrame) -> std::result::Result<Vec<Transfer>, Stri
         .collect::<std::result::Result<_, _>>()?;
     let status = strs("status")?;
     let iterations = u32s("iterations")?;
-    let sub = |name: &str, i: usize, s: &str| {
-        Subscript::parse(s).map_err(|_| format!("bad {name} '{s}' at row {i}"))
-    };
+    let sub = |name: &str, i: usize, s: &str| Subscript::parse(s).map_err(|_| format!("bad {name} '{s}' at row {i}"));
     let mut out = Vec::with_capacity(n);
     for i in 0..n {
         out.push(Transfer {
@@ -306,8 +238,7 @@ pub fn from_dataframe(df: &DataFrame) -> std::result::Result<Vec<Transfer>, Stri
             apogee_angle_deg: apogee_angle[i],
             jacobi: jacobi[i],
             mirrored: mirrored[i],
-            status: parse_status(&status[i])
-                .ok_or_else(|| format!("unknown status '{}' at row {i}", status[i]))?,
+            status: parse_status(&status[i]).ok_or_else(|| format!("unknown status '{}' at row {i}", status[i]))?,
             iterations: iterations[i],
         });
     }
@@ -374,42 +305,19 @@ impl<'a> From<&'a Transfer> for Record<'a> {
 pub fn rows_identical(a: &[Transfer], b: &[Transfer]) -> bool {
     fn same(x: &Transfer, y: &Transfer) -> bool {
         let fx = [
-            x.vinf_kms,
-            x.theta0_deg,
-            x.lat0_deg,
-            x.tof_days,
-            x.vinf_f_kms,
-            x.lat_f_deg,
-            x.theta_f_deg,
-            x.miss_km,
-            x.perigee_km,
-            x.apogee_km,
-            x.apogee_angle_deg,
-            x.jacobi,
+            x.vinf_kms, x.theta0_deg, x.lat0_deg, x.tof_days, x.vinf_f_kms, x.lat_f_deg, x.theta_f_deg, x.miss_km, x.perigee_km,
+            x.apogee_km, x.apogee_angle_deg, x.jacobi,
         ];
         let fy = [
-            y.vinf_kms,
-            y.theta0_deg,
-            y.lat0_deg,
-            y.tof_days,
-            y.vinf_f_kms,
-            y.lat_f_deg,
-            y.theta_f_deg,
-            y.miss_km,
-            y.perigee_km,
-            y.apogee_km,
-            y.apogee_angle_deg,
-            y.jacobi,
+            y.vinf_kms, y.theta0_deg, y.lat0_deg, y.tof_days, y.vinf_f_kms, y.lat_f_deg, y.theta_f_deg, y.miss_km, y.perigee_km,
+            y.apogee_km, y.apogee_angle_deg, y.jacobi,
         ];
         x.name == y.name
             && x.branch_id == y.branch_id
             && x.branch_seq == y.branch_seq
             && x.revs == y.revs
             && x.rev_days.len() == y.rev_days.len()
-            && x.rev_days
-                .iter()
-                .zip(&y.rev_days)
-                .all(|(p, q)| p.to_bits() == q.to_bits())
+            && x.rev_days.iter().zip(&y.rev_days).all(|(p, q)| p.to_bits() == q.to_bits())
             && fx.iter().zip(&fy).all(|(p, q)| p.to_bits() == q.to_bits())
             && x.departure == y.departure
             && x.arrival == y.arrival

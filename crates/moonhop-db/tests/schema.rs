@@ -12,9 +12,7 @@ use polars::prelude::*;
 use std::path::{Path, PathBuf};
 
 fn scratch(name: &str) -> PathBuf {
-    let d = Path::new(env!("CARGO_TARGET_TMPDIR"))
-        .join("moonhop-db-schema")
-        .join(name);
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join("moonhop-db-schema").join(name);
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
@@ -27,35 +25,21 @@ fn row(k: usize) -> Transfer {
         branch_id: 1_000_000 + (k as u64 % 4),
         branch_seq: k as u32,
         revs,
-        rev_days: (0..=revs)
-            .map(|j| 10.0 + j as f64 + k as f64 * 1e-3)
-            .collect(),
+        rev_days: (0..=revs).map(|j| 10.0 + j as f64 + k as f64 * 1e-3).collect(),
         vinf_kms: [0.6, 1.2][k % 2],
         theta0_deg: (k as f64 * 7.3).rem_euclid(360.0),
-        departure: if k % 2 == 0 {
-            Subscript::Inward
-        } else {
-            Subscript::Outward
-        },
+        departure: if k % 2 == 0 { Subscript::Inward } else { Subscript::Outward },
         lat0_deg: -12.345678901234 + k as f64 * 0.1,
         tof_days: 30.0 + k as f64 * 0.25,
         vinf_f_kms: 0.7 + 1e-3 * k as f64,
-        arrival: if k % 5 == 0 {
-            Subscript::Inward
-        } else {
-            Subscript::Outward
-        },
+        arrival: if k % 5 == 0 { Subscript::Inward } else { Subscript::Outward },
         lat_f_deg: 3.25,
         theta_f_deg: 123.0,
         miss_km: 1e-5 * k as f64,
         perigee_km: 250_000.0,
         apogee_km: 900_000.0,
         // No apogee above the lunar orbit: NaN, stored as null.
-        apogee_angle_deg: if k % 4 == 0 {
-            f64::NAN
-        } else {
-            45.0 + k as f64
-        },
+        apogee_angle_deg: if k % 4 == 0 { f64::NAN } else { 45.0 + k as f64 },
         jacobi: -1.0 / 3.0 + k as f64 * 1e-12,
         mirrored: k % 7 == 0,
         status: STATUSES[k % STATUSES.len()],
@@ -70,13 +54,7 @@ fn rows(n: usize) -> Vec<Transfer> {
 }
 
 fn small_config() -> BuildConfig {
-    BuildConfig {
-        vinf_kms: vec![1.2],
-        departures: vec!["o".into()],
-        max_tof_days: 60.0,
-        seed_theta0_deg: vec![0.0],
-        ..BuildConfig::default()
-    }
+    BuildConfig { vinf_kms: vec![1.2], departures: vec!["o".into()], max_tof_days: 60.0, seed_theta0_deg: vec![0.0], ..BuildConfig::default() }
 }
 
 fn meta() -> Metadata {
@@ -122,10 +100,7 @@ fn every_status_has_a_stored_name_that_parses_back() {
         assert_eq!(schema::parse_status(s.as_str()), Some(*s));
     }
     assert_eq!(schema::parse_status("exploded"), None);
-    assert_eq!(
-        schema::parse_status(Status::Converged.as_str()),
-        Some(Status::Converged)
-    );
+    assert_eq!(schema::parse_status(Status::Converged.as_str()), Some(Status::Converged));
 }
 
 #[test]
@@ -133,12 +108,7 @@ fn metadata_holds_version_constants_tolerances_and_config() {
     let d = scratch("metadata");
     let p = d.join("db.parquet");
     let cfg = small_config();
-    io::write(
-        &p,
-        &rows(3),
-        &Metadata::new(&cfg, FileKind::Database, vec![0], None),
-    )
-    .unwrap();
+    io::write(&p, &rows(3), &Metadata::new(&cfg, FileKind::Database, vec![0], None)).unwrap();
     // Raw key/value pairs, as any Parquet reader sees them.
     let mut r = ParquetReader::new(std::fs::File::open(&p).unwrap());
     let kv: Vec<(String, String)> = r
@@ -149,23 +119,12 @@ fn metadata_holds_version_constants_tolerances_and_config() {
         .flatten()
         .map(|k| (k.key.clone(), k.value.clone().unwrap_or_default()))
         .collect();
-    let get = |k: &str| {
-        kv.iter()
-            .find(|(key, _)| key == k)
-            .map(|(_, v)| v.clone())
-            .unwrap_or_else(|| panic!("no key {k}"))
-    };
+    let get = |k: &str| kv.iter().find(|(key, _)| key == k).map(|(_, v)| v.clone()).unwrap_or_else(|| panic!("no key {k}"));
     assert_eq!(get("schema_version"), SCHEMA_VERSION.to_string());
     assert_eq!(get("moonhop_version"), env!("CARGO_PKG_VERSION"));
     let consts: serde_json::Value = serde_json::from_str(&get("constants")).unwrap();
-    assert_eq!(
-        consts["mu_earth_km3_s2"],
-        serde_json::json!(moonhop_core::constants::MU_EARTH)
-    );
-    assert_eq!(
-        consts["a_moon_km"],
-        serde_json::json!(moonhop_core::constants::A_MOON)
-    );
+    assert_eq!(consts["mu_earth_km3_s2"], serde_json::json!(moonhop_core::constants::MU_EARTH));
+    assert_eq!(consts["a_moon_km"], serde_json::json!(moonhop_core::constants::A_MOON));
     let tol: serde_json::Value = serde_json::from_str(&get("tolerances")).unwrap();
     assert_eq!(tol["rtol"], serde_json::json!(cfg.rtol));
     assert_eq!(tol["miss_tol_km"], serde_json::json!(cfg.miss_tol_km));
@@ -178,45 +137,24 @@ fn metadata_holds_version_constants_tolerances_and_config() {
     assert_eq!(m, Metadata::new(&cfg, FileKind::Database, vec![0], None));
     // The columns, in order, with their types.
     let (df, _) = io::read_dataframe(&p).unwrap();
-    let names: Vec<String> = df
-        .get_column_names()
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-    let want: Vec<String> = schema::columns()
-        .iter()
-        .map(|(n, _)| n.to_string())
-        .collect();
+    let names: Vec<String> = df.get_column_names().iter().map(|s| s.to_string()).collect();
+    let want: Vec<String> = schema::columns().iter().map(|(n, _)| n.to_string()).collect();
     assert_eq!(names, want);
 }
 
 #[test]
 fn a_missing_file_is_not_found() {
     let d = scratch("missing");
-    assert!(matches!(
-        io::read(&d.join("nope.parquet")),
-        Err(DbError::NotFound { .. })
-    ));
-    assert!(matches!(
-        io::read_metadata(&d.join("nope.parquet")),
-        Err(DbError::NotFound { .. })
-    ));
+    assert!(matches!(io::read(&d.join("nope.parquet")), Err(DbError::NotFound { .. })));
+    assert!(matches!(io::read_metadata(&d.join("nope.parquet")), Err(DbError::NotFound { .. })));
 }
 
 #[test]
 fn garbage_empty_truncated_files_and_directories_are_corrupt() {
     let d = scratch("corrupt");
     let garbage = d.join("garbage.parquet");
-    std::fs::write(
-        &garbage,
-        b"this is not a parquet file, just some text\n".repeat(20),
-    )
-    .unwrap();
-    assert!(
-        matches!(io::read(&garbage), Err(DbError::Corrupt { .. })),
-        "{:?}",
-        io::read(&garbage).err()
-    );
+    std::fs::write(&garbage, b"this is not a parquet file, just some text\n".repeat(20)).unwrap();
+    assert!(matches!(io::read(&garbage), Err(DbError::Corrupt { .. })), "{:?}", io::read(&garbage).err());
     let empty = d.join("empty.parquet");
     std::fs::write(&empty, b"").unwrap();
     assert!(matches!(io::read(&empty), Err(DbError::Corrupt { .. })));
@@ -227,10 +165,7 @@ fn garbage_empty_truncated_files_and_directories_are_corrupt() {
         let t = d.join(format!("trunc-{cut}.parquet"));
         std::fs::write(&t, &bytes[..cut]).unwrap();
         let e = io::read(&t).err();
-        assert!(
-            matches!(e, Some(DbError::Corrupt { .. })),
-            "cut {cut}: {e:?}"
-        );
+        assert!(matches!(e, Some(DbError::Corrupt { .. })), "cut {cut}: {e:?}");
     }
     assert!(matches!(io::read(&d), Err(DbError::Corrupt { .. })));
 }
@@ -241,17 +176,12 @@ fn parquet_files_of_others_are_foreign() {
     // A Parquet file with no moonhop metadata.
     let p = d.join("other.parquet");
     let mut df = DataFrame::new(3, vec![Column::new("x".into(), vec![1.0f64, 2.0, 3.0])]).unwrap();
-    ParquetWriter::new(std::fs::File::create(&p).unwrap())
-        .finish(&mut df)
-        .unwrap();
+    ParquetWriter::new(std::fs::File::create(&p).unwrap()).finish(&mut df).unwrap();
     let e = io::read(&p).err();
     assert!(matches!(e, Some(DbError::Foreign { .. })), "{e:?}");
     // Our metadata, but a column missing.
     let p2 = d.join("nocol.parquet");
-    let mut df = schema::to_dataframe(&rows(4))
-        .unwrap()
-        .drop("tof_days")
-        .unwrap();
+    let mut df = schema::to_dataframe(&rows(4)).unwrap().drop("tof_days").unwrap();
     io::write_dataframe(&p2, &mut df, &meta()).unwrap();
     match io::read(&p2) {
         Err(DbError::Foreign { reason, .. }) => assert!(reason.contains("tof_days"), "{reason}"),
@@ -260,8 +190,7 @@ fn parquet_files_of_others_are_foreign() {
     // Our metadata, a column of the wrong type.
     let p3 = d.join("badtype.parquet");
     let mut df = schema::to_dataframe(&rows(4)).unwrap();
-    df.with_column(Column::new("revs".into(), vec!["x", "y", "z", "w"]))
-        .unwrap();
+    df.with_column(Column::new("revs".into(), vec!["x", "y", "z", "w"])).unwrap();
     io::write_dataframe(&p3, &mut df, &meta()).unwrap();
     assert!(matches!(io::read(&p3), Err(DbError::Foreign { .. })));
 }
@@ -274,9 +203,7 @@ fn a_newer_schema_is_refused_as_future() {
     m.schema_version = SCHEMA_VERSION + 1;
     io::write(&p, &rows(2), &m).unwrap();
     match io::read(&p) {
-        Err(DbError::FutureSchema {
-            found, supported, ..
-        }) => {
+        Err(DbError::FutureSchema { found, supported, .. }) => {
             assert_eq!(found, SCHEMA_VERSION + 1);
             assert_eq!(supported, SCHEMA_VERSION);
         }
@@ -292,18 +219,12 @@ fn a_failed_write_leaves_the_existing_file_intact() {
     let before = std::fs::read(&p).unwrap();
     // Make the temporary path unusable: the write must fail and leave `p` alone.
     std::fs::create_dir(io::temp_path(&p)).unwrap();
-    assert!(matches!(
-        io::write(&p, &rows(9), &meta()),
-        Err(DbError::Io { .. })
-    ));
+    assert!(matches!(io::write(&p, &rows(9), &meta()), Err(DbError::Io { .. })));
     assert_eq!(std::fs::read(&p).unwrap(), before);
     std::fs::remove_dir(io::temp_path(&p)).unwrap();
     // No temporary left behind by a good write.
     io::write(&p, &rows(9), &meta()).unwrap();
-    let names: Vec<String> = std::fs::read_dir(&d)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
+    let names: Vec<String> = std::fs::read_dir(&d).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
     assert_eq!(names, ["db.parquet"]);
 }
 
@@ -325,10 +246,7 @@ fn config_err(text: &str) -> (String, String) {
 fn config_errors_name_the_key() {
     let (key, reason) = config_err("vinf_kms = [1.2]\nspeed = 3\n");
     assert!(key.contains("line 2"), "{key}");
-    assert!(
-        reason.contains("unknown field") && reason.contains("speed"),
-        "{reason}"
-    );
+    assert!(reason.contains("unknown field") && reason.contains("speed"), "{reason}");
     assert_eq!(config_err("vinf_kms = [0.0]").0, "vinf_kms");
     assert_eq!(config_err("vinf_kms = [-1.0]").0, "vinf_kms");
     assert_eq!(config_err("vinf_kms = [inf]").0, "vinf_kms");
@@ -353,14 +271,9 @@ fn config_errors_name_the_key() {
     assert!(config_err("vinf_kms = [1.2").0.starts_with("line"));
     // A missing file is NotFound, and a bad key in a file names the file.
     let d = scratch("configfile");
-    assert!(matches!(
-        BuildConfig::from_file(&d.join("nope.toml")),
-        Err(DbError::NotFound { .. })
-    ));
+    assert!(matches!(BuildConfig::from_file(&d.join("nope.toml")), Err(DbError::NotFound { .. })));
     std::fs::write(d.join("bad.toml"), "departures = [\"q\"]\n").unwrap();
-    let e = BuildConfig::from_file(&d.join("bad.toml"))
-        .unwrap_err()
-        .to_string();
+    let e = BuildConfig::from_file(&d.join("bad.toml")).unwrap_err().to_string();
     assert!(e.contains("bad.toml") && e.contains("departures"), "{e}");
 }
 
@@ -370,10 +283,7 @@ fn the_default_config_is_data_default_build_toml() {
     assert_eq!(BuildConfig::from_file(&p).unwrap(), BuildConfig::default());
     BuildConfig::default().validate().unwrap();
     // Missing keys take the default values.
-    assert_eq!(
-        BuildConfig::from_toml_str("").unwrap(),
-        BuildConfig::default()
-    );
+    assert_eq!(BuildConfig::from_toml_str("").unwrap(), BuildConfig::default());
 }
 
 #[test]
@@ -381,10 +291,7 @@ fn config_toml_round_trips_and_the_hash_follows_the_content() {
     let mut c = small_config();
     c.max_revs = Some(2);
     assert_eq!(BuildConfig::from_toml_str(&c.to_toml()).unwrap(), c);
-    assert_eq!(
-        c.hash(),
-        BuildConfig::from_toml_str(&c.to_toml()).unwrap().hash()
-    );
+    assert_eq!(c.hash(), BuildConfig::from_toml_str(&c.to_toml()).unwrap().hash());
     let mut c2 = c.clone();
     c2.ds_max = 0.5;
     assert_ne!(c.hash(), c2.hash());
@@ -394,10 +301,7 @@ fn config_toml_round_trips_and_the_hash_follows_the_content() {
     let items = d.work_items();
     assert_eq!(items.len(), d.vinf_kms.len() * d.departures.len());
     assert!(items.iter().enumerate().all(|(i, it)| it.id == i as u64));
-    assert_eq!(
-        (items[1].vinf_kms, items[1].departure),
-        (d.vinf_kms[0], Subscript::Outward)
-    );
+    assert_eq!((items[1].vinf_kms, items[1].departure), (d.vinf_kms[0], Subscript::Outward));
     // The level settings carry the config.
     let l = c.level_config();
     assert_eq!(l.scan.max_tof_days, 60.0);
@@ -413,16 +317,7 @@ fn shard_specs_parse_and_partition_the_items() {
     assert_eq!(s.to_string(), "2/3");
     assert_eq!((0..9).filter(|i| s.owns(*i)).collect::<Vec<_>>(), [1, 4, 7]);
     for bad in ["", "1", "0/2", "3/2", "a/2", "1/0", "1/b"] {
-        assert!(
-            matches!(
-                Shard::parse(bad),
-                Err(DbError::InvalidArgument {
-                    name: "--shard",
-                    ..
-                })
-            ),
-            "{bad}"
-        );
+        assert!(matches!(Shard::parse(bad), Err(DbError::InvalidArgument { name: "--shard", .. })), "{bad}");
     }
 }
 
@@ -441,11 +336,7 @@ fn family_patterns_are_globs_or_regexes() {
     assert!(m("D(o|i)o", "Dio"));
     for bad in ["[BC", "(", "re:(", "]x", "[]"] {
         match query::family_pattern(bad) {
-            Err(
-                e @ DbError::InvalidArgument {
-                    name: "--family", ..
-                },
-            ) => assert!(!e.to_string().contains('\n'), "{e}"),
+            Err(e @ DbError::InvalidArgument { name: "--family", .. }) => assert!(!e.to_string().contains('\n'), "{e}"),
             other => panic!("{bad}: {other:?}"),
         }
     }
@@ -461,47 +352,19 @@ fn query_filters_combine() {
     };
     let got = q.apply(&v);
     assert!(!got.is_empty());
-    assert!(
-        got.iter()
-            .all(|t| t.name.ends_with("oo") && t.vinf_kms == 0.6)
-    );
-    let q = Query {
-        theta0_deg: Some((350.0, 10.0)),
-        tof_days: Some((30.0, 35.0)),
-        ..Query::default()
-    };
+    assert!(got.iter().all(|t| t.name.ends_with("oo") && t.vinf_kms == 0.6));
+    let q = Query { theta0_deg: Some((350.0, 10.0)), tof_days: Some((30.0, 35.0)), ..Query::default() };
     for t in q.apply(&v) {
         assert!(t.theta0_deg >= 350.0 || t.theta0_deg <= 10.0);
         assert!((30.0..=35.0).contains(&t.tof_days));
     }
-    let q = Query {
-        departure: Some(Subscript::Inward),
-        arrival: Some(Subscript::Inward),
-        ..Query::default()
-    };
-    assert!(
-        q.apply(&v)
-            .iter()
-            .all(|t| t.departure == Subscript::Inward && t.arrival == Subscript::Inward)
-    );
-    assert_eq!(
-        query::parse_range("--tof-days", "10:").unwrap(),
-        (10.0, f64::INFINITY)
-    );
-    assert_eq!(
-        query::parse_range("--tof-days", ":-5").unwrap(),
-        (f64::NEG_INFINITY, -5.0)
-    );
+    let q = Query { departure: Some(Subscript::Inward), arrival: Some(Subscript::Inward), ..Query::default() };
+    assert!(q.apply(&v).iter().all(|t| t.departure == Subscript::Inward && t.arrival == Subscript::Inward));
+    assert_eq!(query::parse_range("--tof-days", "10:").unwrap(), (10.0, f64::INFINITY));
+    assert_eq!(query::parse_range("--tof-days", ":-5").unwrap(), (f64::NEG_INFINITY, -5.0));
     assert!(query::parse_range("--tof-days", "10").is_err());
     assert!(query::parse_range("--tof-days", "a:b").is_err());
-    assert!(
-        Query {
-            tof_days: Some((5.0, 1.0)),
-            ..Query::default()
-        }
-        .validate()
-        .is_err()
-    );
+    assert!(Query { tof_days: Some((5.0, 1.0)), ..Query::default() }.validate().is_err());
     // The table has a header even when empty.
     assert_eq!(query::to_table(&[]).lines().count(), 1);
 }

@@ -18,8 +18,6 @@ pub struct Transfer {
     pub branch_id: u64,
     /// Position along its branch, from the backward end (0 for a direct solve).
     pub branch_seq: u32,
-    /// Position along its branch, from the backward end (0 for a direct solve).
-    pub branch_seq: u32,
     /// Revolutions: letters in the name minus one.
     pub revs: u32,
     /// Duration of each revolution, days.
@@ -62,18 +60,9 @@ pub struct Transfer {
 
 /// Builds the full description of a corrected transfer (one propagation with events).
 /// A perigee below `impact_radius_km` turns the status into [`Status::EarthImpact`].
-pub fn describe(
-    dep: &Departure,
-    report: &Report,
-    tol: &Tolerances,
-    impact_radius_km: f64,
-) -> Option<Transfer> {
+pub fn describe(dep: &Departure, report: &Report, tol: &Tolerances, impact_radius_km: f64) -> Option<Transfer> {
     let d = dep.with_lat(report.lat_rad);
-    let cfg = EventConfig {
-        impact_radius_km: 0.0,
-        approaches: false,
-        starts_at_moon: true,
-    };
+    let cfg = EventConfig { impact_radius_km: 0.0, approaches: false, starts_at_moon: true };
     let log = propagate_events(&d.state_se_rot(), d.theta0_rad, report.tof_s, tol, &cfg).ok()?;
     if log.stop != Stop::End {
         return None;
@@ -82,28 +71,16 @@ pub fn describe(
     let arr = decompose_arrival(d.theta0_rad, report.tof_s, &eci);
     let breaks = revolution_breaks(&log.crossings, &log.apsides, arr.subscript, report.tof_s);
     let rev_days = revolution_days(&breaks, report.tof_s);
-    let perigee = log
-        .apsides
-        .iter()
-        .filter(|a| a.perigee)
-        .map(|a| a.r_km)
-        .fold(A_MOON, f64::min);
+    let perigee = log.apsides.iter().filter(|a| a.perigee).map(|a| a.r_km).fold(A_MOON, f64::min);
     let (apogee, angle) = log
         .apsides
         .iter()
         .filter(|a| !a.perigee)
         .map(|a| (a.r_km, a.pos_km))
-        .fold(
-            (A_MOON, None),
-            |acc, (r, p)| if r > acc.0 { (r, Some(p)) } else { acc },
-        );
+        .fold((A_MOON, None), |acc, (r, p)| if r > acc.0 { (r, Some(p)) } else { acc });
     // The Earth→Sun direction is -x in se-rot.
     let apogee_angle_deg = angle
-        .map(|p: [f64; 2]| {
-            (p[1].atan2(p[0]) - std::f64::consts::PI)
-                .to_degrees()
-                .rem_euclid(360.0)
-        })
+        .map(|p: [f64; 2]| (p[1].atan2(p[0]) - std::f64::consts::PI).to_degrees().rem_euclid(360.0))
         .unwrap_or(f64::NAN);
     let mut status = report.status;
     if status == Status::Converged && perigee < impact_radius_km {
@@ -112,7 +89,6 @@ pub fn describe(
     Some(Transfer {
         name: family_name(&rev_days, d.subscript, arr.subscript),
         branch_id: 0,
-        branch_seq: 0,
         branch_seq: 0,
         revs: (rev_days.len() - 1) as u32,
         rev_days,
