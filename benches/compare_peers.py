@@ -20,14 +20,25 @@ For every configuration it prints propagations per second (median of several rep
 the number of steps, and the final-position error against a heyoka tol-1e-15 reference
 (km). moonhop's error is shown next to each peer's, so that the peer configuration of
 matching accuracy can be read off; the ratio column is moonhop (single thread) / peer.
+
+Then, in the same run, the Rust paths without Python in the way (the `throughput` binary of
+benches/, built here with cargo): moonhop's scalar `final_state` and its batched
+`batch::final_states` (SIMD lanes, one thread) at several rtol, interleaved round by round with
+heyoka tol 1e-12 and 1e-15 so that load from other processes hits every configuration alike.
+It prints the median rate of each configuration, the median of the per-round ratios
+moonhop/heyoka, and the matched-accuracy ratio: the loosest batched rtol whose final-position
+error is no larger than heyoka tol 1e-12's. `--cpu K` pins the whole run (and the binary) to
+core K; `--same-run-only` skips the Python-API and scipy measurements.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import statistics
+import subprocess
 import sys
 import time
 
@@ -218,11 +229,134 @@ def matched_row(rows, name, err):
     return best
 
 
+# ---- same-run comparison of the Rust paths (scalar and batched) with heyoka ----
+
+SAME_RUN_RTOLS = (1e-12, 5e-13, 3e-13, 2e-13, 1e-13)
+
+
+def build_throughput_binary():
+    """Builds benches/src/bin/throughput.rs (release) and returns its path."""
+    target = os.environ.get("CARGO_TARGET_DIR", os.path.join(REPO, "target"))
+    subprocess.run(["cargo", "build", "--release", "-q", "-p", "moonhop-benches", "--bin", "throughput"],
+                   cwd=REPO, check=True)
+    return os.path.join(target, "release", "throughput")
+
+
+def rust_sample(binary, transfer, mode, rtol, batch, target_s):
+    """One timed sample of the Rust path: the binary's JSON (props_per_s, steps, eci)."""
+    cmd = [binary, "--transfer", transfer, "--mode", mode, "--rtol", repr(rtol), "--batch", str(batch),
+           "--repeats", "1", "--target-s", str(target_s)]
+    out = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    return json.loads(out.stdout)
+
+
+def same_run(binary, name, tr, ref, rounds, target_s, batch):
+    """Interleaved rounds of heyoka (tol 1e-15, 1e-12) and moonhop scalar/batched; returns rows."""
+    s0 = M.initial_state(tr["vinf_kms"], tr["theta0_deg"], tr["departure"], tr["lat_deg"])
+    t1 = tr["tof_days"] * M.DAY
+    configs = []  # (label, sampler) ; sampler() -> (rate, steps, err)
+
+    def heyoka_sampler(tol):
+        ta = HM.integrator(tol, False)
+
+        def once():
+            ta.state[:4] = s0
+            ta.time = 0.0
+            return ta.propagate_until(t1)
+
+        res = once()
+        steps, err = int(res[3]), pos_err(ta.state, ref)
+
+        def sample():
+            n = calibrate(once, target_s / 4)
+            n = max(1, int(n * 4))
+            t0 = time.perf_counter()
+            for _ in range(n):
+                once()
+            return n / (time.perf_counter() - t0), steps, err
+        return sample
+
+    def rust_sampler(mode, rtol):
+        def sample():
+            d = rust_sample(binary, name, mode, rtol, batch, target_s)
+            return d["props_per_s"], d["steps"], pos_err(d["eci"], ref)
+        return sample
+
+    if HAVE_HEYOKA:
+        configs.append(("heyoka tol 1e-15", heyoka_sampler(1e-15)))
+        configs.append(("heyoka tol 1e-12", heyoka_sampler(1e-12)))
+    configs.append(("moonhop scalar rtol 1e-12", rust_sampler("scalar", 1e-12)))
+    configs.append(("moonhop scalar rtol 1e-13", rust_sampler("scalar", 1e-13)))
+    for rtol in SAME_RUN_RTOLS:
+        configs.append((f"moonhop batched rtol {rtol:.0e}", rust_sampler("batch", rtol)))
+    samples = {label: [] for label, _ in configs}
+    info = {}
+    for k in range(rounds):
+        # Rotate the order every round so that no configuration always runs first or last.
+        order = configs[k % len(configs):] + configs[:k % len(configs)]
+        for label, sampler in order:
+            rate, steps, err = sampler()
+            samples[label].append(rate)
+            info[label] = (steps, err)
+        print(f"  round {k + 1}/{rounds} done", flush=True)
+    rows = []
+    for label, _ in configs:
+        steps, err = info[label]
+        med = statistics.median(samples[label])
+        ratios = {}
+        for peer in ("heyoka tol 1e-12", "heyoka tol 1e-15"):
+            if peer in samples and label.startswith("moonhop"):
+                ratios[peer] = statistics.median(a / b for a, b in zip(samples[label], samples[peer]))
+        rows.append(dict(transfer=name, config=label, rate=med, steps=steps, err=err, ratios=ratios,
+                         samples=samples[label]))
+    return rows
+
+
+def print_same_run(rows, rounds, batch):
+    print(f"\n## Same run, one core: heyoka scalar vs moonhop Rust paths "
+          f"(median of {rounds} interleaved rounds; batched = {batch} propagations per call)\n")
+    print("| transfer | configuration | prop/s (median) | steps | final-position error (km) "
+          "| moonhop / heyoka 1e-12 | moonhop / heyoka 1e-15 |")
+    print("|---|---|---:|---:|---:|---:|---:|")
+    for r in rows:
+        q12 = r["ratios"].get("heyoka tol 1e-12")
+        q15 = r["ratios"].get("heyoka tol 1e-15")
+        print(f"| ({r['transfer']}) | {r['config']} | {r['rate']:,.0f} | {r['steps']} | {r['err']:.1e} "
+              f"| {'' if q12 is None else f'{q12:.2f}'} | {'' if q15 is None else f'{q15:.2f}'} |")
+    print()
+    for name in dict.fromkeys(r["transfer"] for r in rows):
+        peer = next((r for r in rows if r["transfer"] == name and r["config"] == "heyoka tol 1e-12"), None)
+        if peer is None:
+            continue
+        ok = [r for r in rows if r["transfer"] == name and r["config"].startswith("moonhop batched")
+              and r["err"] <= peer["err"]]
+        if not ok:
+            print(f"({name}) matched accuracy: no batched rtol reaches heyoka tol 1e-12's error "
+                  f"{peer['err']:.1e} km")
+            continue
+        # The loosest rtol that is accurate enough (fewest steps): not the fastest noisy median.
+        best = min(ok, key=lambda r: r["steps"])
+        q = best["ratios"]["heyoka tol 1e-12"]
+        verdict = "meets" if q >= 2.0 else "does NOT meet"
+        print(f"({name}) matched accuracy: {best['config']} (error {best['err']:.1e} km <= heyoka tol 1e-12's "
+              f"{peer['err']:.1e} km): {best['rate']:,.0f} vs {peer['rate']:,.0f} prop/s, ratio {q:.2f} "
+              f"-> {verdict} the 2x target")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description="moonhop vs heyoka vs scipy propagation benchmark")
     ap.add_argument("--quick", action="store_true", help="shorter timings (smoke test)")
     ap.add_argument("--batch", type=int, default=1000, help="batch size for moonhop batch runs")
+    ap.add_argument("--rust-batch", type=int, default=64,
+                    help="propagations per call of the batched Rust path (same-run section)")
+    ap.add_argument("--rounds", type=int, default=7, help="interleaved rounds of the same-run section")
+    ap.add_argument("--cpu", type=int, default=None, help="pin the run (and its subprocesses) to this core")
+    ap.add_argument("--same-run-only", action="store_true",
+                    help="only the same-run heyoka vs Rust comparison (skip Python API and scipy)")
     args = ap.parse_args(argv)
+    if args.cpu is not None:
+        os.sched_setaffinity(0, {args.cpu})
+        print(f"pinned to core {args.cpu}")
     target_s = 0.05 if args.quick else 0.3
     repeats = 3 if args.quick else 7
     scipy_repeats = 1 if args.quick else 3
@@ -241,6 +375,9 @@ def main(argv=None):
           + (f", heyoka {hy.__version__}" if HAVE_HEYOKA else "")
           + f", cpus {os.cpu_count()}")
 
+    binary = build_throughput_binary()
+    rounds = 3 if args.quick else args.rounds
+    same_rows = []
     rows: list[Row] = []
     for name, tr in M.TRANSFERS.items():
         print(f"\ntransfer ({name}): vinf {tr['vinf_kms']} km/s, theta0 {tr['theta0_deg']} deg, "
@@ -251,11 +388,18 @@ def main(argv=None):
         else:
             ref, miss, _, _ = M.propagate_final(**tr, rtol=1e-13)
             print(f"  reference: scipy DOP853 rtol 1e-13 (heyoka missing), miss {miss:.2e} km")
+        same_rows += same_run(binary, name, tr, ref, rounds, target_s, args.rust_batch)
+        if args.same_run_only:
+            continue
         if HAVE_HEYOKA:
             run_heyoka(name, tr, ref, rows, target_s, repeats)
         run_scipy(name, tr, ref, rows, scipy_repeats)
         if moonhop is not None:
             run_moonhop(moonhop, name, tr, ref, rows, target_s, repeats, batch)
+
+    print_same_run(same_rows, rounds, args.rust_batch)
+    if args.same_run_only:
+        return
 
     # ---- summary table ----
     print("\n| transfer | configuration | prop/s (median) | steps | final-position error (km) "
