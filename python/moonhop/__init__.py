@@ -38,9 +38,11 @@ from ._moonhop import (
     constants,
 )
 from .build import BuildSummary, build
+from .database import Database, Transfer
 
 __all__ = [
     "BuildSummary",
+    "Database",
     "IntegrationError",
     "InvalidInputError",
     "MoonhopError",
@@ -52,6 +54,7 @@ __all__ = [
     "propagate",
     "propagate_final",
     "solve",
+    "Transfer",
 ]
 
 #: A latitude or TOF argument of :func:`propagate_final`: one number for every entry, or one per

@@ -18,9 +18,11 @@ __all__ = [
     "build",
     "build_plan",
     "constants",
+    "correct",
     "merge",
     "propagate",
     "propagate_final",
+    "solve",
 ]
 
 __version__: str
@@ -87,6 +89,26 @@ def solve(
 
 class NotFoundError(MoonhopError, FileNotFoundError):
     """A file or directory that moonhop was asked to read (or to write into) does not exist."""
+
+def correct(
+    vinf_kms: Sequence[float],
+    theta0_deg: Sequence[float],
+    departure: Sequence[str],
+    lat_deg: Sequence[float],
+    tof_days: Sequence[float],
+    vinf_to_kms: Sequence[float] | None = None,
+    max_step_kms: float = 0.02,
+    miss_tol_km: float = 1e-4,
+    max_iterations: int = 25,
+    rtol: float | None = None,
+    impact_alt_km: float = 100.0,
+    threads: int | None = None,
+) -> dict[str, Any]:
+    """Correct guesses (latitude deg, TOF days) at v-infinity km/s and theta0 deg to transfers
+    that meet the Moon (miss < ``miss_tol_km``, km); with ``vinf_to_kms``, continue each in
+    v-infinity to that speed (steps <= ``max_step_kms``, km/s). Returns the database columns
+    per entry plus ``vinf_steps``; a failed entry has its status and NaN elsewhere."""
+    ...
 
 def build_plan(
     out: Union[str, "os.PathLike[str]"],

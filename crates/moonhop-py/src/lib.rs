@@ -9,6 +9,7 @@
 //! `(x_km, y_km, vx_kms, vy_kms)`, `stm_ij = d final_i / d initial_j`.
 
 mod build;
+mod correct;
 mod errors;
 
 use errors::{Failure, IntegrationError, MoonhopError, guarded};
@@ -414,35 +415,7 @@ fn solve<'py>(
         .filter(|t| keep_impacts || t.status != Status::EarthImpact)
         .filter(|t| max_revs.is_none_or(|m| i64::from(t.revs) <= m))
         .collect();
-    let d = PyDict::new(py);
-    let strs = |f: &dyn Fn(&moonhop_families::Transfer) -> String| -> Vec<String> { rows.iter().map(f).collect() };
-    d.set_item("name", strs(&|t| t.name.clone()))?;
-    d.set_item("branch_id", rows.iter().map(|t| t.branch_id).collect::<Vec<u64>>())?;
-    d.set_item("revs", rows.iter().map(|t| t.revs).collect::<Vec<u32>>())?;
-    d.set_item("rev_days", rows.iter().map(|t| t.rev_days.clone()).collect::<Vec<Vec<f64>>>())?;
-    let cols: [(&str, fn(&moonhop_families::Transfer) -> f64); 12] = [
-        ("vinf_kms", |t| t.vinf_kms),
-        ("theta0_deg", |t| t.theta0_deg),
-        ("lat0_deg", |t| t.lat0_deg),
-        ("tof_days", |t| t.tof_days),
-        ("vinf_f_kms", |t| t.vinf_f_kms),
-        ("lat_f_deg", |t| t.lat_f_deg),
-        ("theta_f_deg", |t| t.theta_f_deg),
-        ("miss_km", |t| t.miss_km),
-        ("perigee_km", |t| t.perigee_km),
-        ("apogee_km", |t| t.apogee_km),
-        ("apogee_angle_deg", |t| t.apogee_angle_deg),
-        ("jacobi", |t| t.jacobi),
-    ];
-    for (name, f) in &cols {
-        put_f64(&d, name, rows.iter().map(f).collect())?;
-    }
-    d.set_item("departure", strs(&|t| t.departure.as_char().to_string()))?;
-    d.set_item("arrival", strs(&|t| t.arrival.as_char().to_string()))?;
-    d.set_item("mirrored", rows.iter().map(|t| t.mirrored).collect::<Vec<bool>>())?;
-    d.set_item("status", strs(&|t| t.status.as_str().to_string()))?;
-    d.set_item("iterations", rows.iter().map(|t| t.iterations).collect::<Vec<u32>>())?;
-    Ok(d)
+    correct::transfers_dict(py, &rows)
 }
 
 /// Returns the model constants by name (km, s, rad units in the names).
@@ -471,5 +444,6 @@ fn _moonhop(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(propagate_final, m)?)?;
     m.add_function(wrap_pyfunction!(constants, m)?)?;
     m.add_function(wrap_pyfunction!(solve, m)?)?;
+    m.add_function(wrap_pyfunction!(correct::correct, m)?)?;
     Ok(())
 }

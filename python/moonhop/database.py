@@ -1,0 +1,480 @@
+"""A moonhop database in Python: query the transfer tables, get exact transfers at any theta0.
+
+>>> db = Database.default()                                   # doctest: +SKIP
+>>> db.query(name="Bii", vinf_kms=0.9, theta0_deg=(40, 80))   # doctest: +SKIP
+>>> t = db.transfer("Bii", 0.9, 61.3)                         # doctest: +SKIP
+>>> t.propagate(n_points=500, frame="se-rot")                 # doctest: +SKIP
+
+The file format is ``crates/moonhop-db/SCHEMA.md``. Tables are polars DataFrames with the
+database columns (units in the names: km, km/s, days, degrees).
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import json
+import math
+import os
+import re
+from dataclasses import dataclass, field
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
+
+import numpy as np
+import numpy.typing as npt
+import polars as pl
+
+from . import _moonhop
+from ._branches import Segments
+from ._moonhop import InvalidInputError, NotFoundError
+
+__all__ = ["Database", "Transfer", "SCHEMA_VERSION"]
+
+#: The newest schema version this package reads.
+SCHEMA_VERSION = 2
+
+_C = _moonhop.constants()
+#: Rate of the Moon's solar phase angle, deg/day (wM - wS).
+PHASE_RATE_DEG_DAY: float = math.degrees(_C["w_moon_rad_s"] - _C["w_sun_rad_s"]) * _C["seconds_per_day"]
+
+_COLUMNS: Dict[str, Any] = {
+    "name": pl.String, "branch_id": pl.UInt64, "branch_seq": pl.UInt32, "revs": pl.UInt32,
+    "rev_days": pl.List(pl.Float64), "vinf_kms": pl.Float64, "theta0_deg": pl.Float64,
+    "departure": pl.String, "lat0_deg": pl.Float64, "tof_days": pl.Float64,
+    "vinf_f_kms": pl.Float64, "arrival": pl.String, "lat_f_deg": pl.Float64,
+    "theta_f_deg": pl.Float64, "miss_km": pl.Float64, "perigee_km": pl.Float64,
+    "apogee_km": pl.Float64, "apogee_angle_deg": pl.Float64, "jacobi": pl.Float64,
+    "mirrored": pl.Boolean, "status": pl.String, "iterations": pl.UInt32,
+}
+
+Range = Tuple[float, float]
+PathLike = Union[str, "os.PathLike[str]"]
+
+
+def vinf_local(vinf_kms: Any, lat_deg: Any, subscript: Any) -> npt.NDArray[np.float64]:
+    """v-infinity vectors in the Moon's local (Rhat, Vhat) basis, km/s, shape (n, 2) (SPEC §2):
+    ``v [cos(lat) sin(lon), sin(lat)]`` with lon = +90 deg for ``o`` and -90 deg for ``i``."""
+    v = np.atleast_1d(np.asarray(vinf_kms, dtype=np.float64))
+    lat = np.radians(np.atleast_1d(np.asarray(lat_deg, dtype=np.float64)))
+    sub = np.atleast_1d(np.asarray(subscript))
+    s = np.where(sub == "o", 1.0, -1.0)
+    out: npt.NDArray[np.float64] = np.stack([v * np.cos(lat) * s, v * np.sin(lat)], axis=-1)
+    return out
+
+
+def arrival_phase_deg(theta0_deg: Any, tof_days: Any) -> Any:
+    """Solar phase angle of the Moon after ``tof_days`` (SPEC §5), deg in [0, 360)."""
+    return (np.asarray(theta0_deg) + PHASE_RATE_DEG_DAY * np.asarray(tof_days)) % 360.0
+
+
+def _local_to_eci(phase_rad: float, v: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """(Rhat, Vhat) components to ``eci`` at a Moon angle ``phase_rad`` in that frame."""
+    c, s = math.cos(phase_rad), math.sin(phase_rad)
+    return np.array([v[0] * c - v[1] * s, v[0] * s + v[1] * c])
+
+
+@dataclass(frozen=True)
+class Transfer:
+    """One exact Moon-to-Moon transfer (a database row, or re-corrected at any theta0).
+
+    Angles in degrees, v-infinity in km/s, times in days, distances in km. ``status`` is the
+    corrector's outcome (``converged`` for a solution). The v-infinity vectors are in the Moon's
+    local (Rhat, Vhat) basis at departure and arrival (:attr:`vinf_out_local_kms`,
+    :attr:`vinf_in_local_kms`) and in the leg's ``eci`` frame (:attr:`vinf_out_eci_kms`,
+    :attr:`vinf_in_eci_kms`).
+    """
+
+    name: str
+    vinf_kms: float
+    theta0_deg: float
+    departure: str
+    lat0_deg: float
+    tof_days: float
+    vinf_f_kms: float
+    arrival: str
+    lat_f_deg: float
+    theta_f_deg: float
+    miss_km: float = float("nan")
+    perigee_km: float = float("nan")
+    apogee_km: float = float("nan")
+    jacobi: float = float("nan")
+    revs: int = 0
+    rev_days: Tuple[float, ...] = ()
+    status: str = "converged"
+    iterations: int = 0
+    branch_id: int = 0
+    extra: Dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
+
+    @classmethod
+    def from_row(cls, row: Mapping[str, Any]) -> "Transfer":
+        """A transfer from a row (dict of database columns)."""
+        known = {k: row[k] for k in cls.__dataclass_fields__ if k in row and k != "extra"}
+        if "rev_days" in known:
+            known["rev_days"] = tuple(known["rev_days"] or ())
+        missing = [k for k in ("name", "vinf_kms", "theta0_deg", "departure", "lat0_deg", "tof_days") if k not in row]
+        if missing:
+            raise InvalidInputError(f"invalid transfer row: missing {', '.join(missing)}")
+        for k in ("vinf_f_kms", "lat_f_deg", "theta_f_deg"):
+            known.setdefault(k, float("nan"))
+        known.setdefault("arrival", "")
+        for k in ("revs", "iterations", "branch_id"):
+            if k in known:
+                known[k] = int(known[k])
+        return cls(**known, extra={k: v for k, v in row.items() if k not in cls.__dataclass_fields__})
+
+    @property
+    def converged(self) -> bool:
+        """True for a solution (status ``converged``)."""
+        return self.status == "converged"
+
+    @property
+    def vinf_out_local_kms(self) -> npt.NDArray[np.float64]:
+        """Departure v-infinity in the Moon's (Rhat, Vhat) basis, km/s, shape (2,)."""
+        out: npt.NDArray[np.float64] = vinf_local(self.vinf_kms, self.lat0_deg, self.departure)[0]
+        return out
+
+    @property
+    def vinf_in_local_kms(self) -> npt.NDArray[np.float64]:
+        """Arrival v-infinity in the Moon's (Rhat, Vhat) basis at arrival, km/s, shape (2,)."""
+        out: npt.NDArray[np.float64] = vinf_local(self.vinf_f_kms, self.lat_f_deg, self.arrival)[0]
+        return out
+
+    @property
+    def vinf_out_eci_kms(self) -> npt.NDArray[np.float64]:
+        """Departure v-infinity in the leg's ``eci`` frame (Sun on -x at departure), km/s."""
+        return _local_to_eci(math.radians(self.theta0_deg), self.vinf_out_local_kms)
+
+    @property
+    def vinf_in_eci_kms(self) -> npt.NDArray[np.float64]:
+        """Arrival v-infinity in the leg's ``eci`` frame, km/s."""
+        phase = math.radians(self.theta0_deg) + _C["w_moon_rad_s"] * self.tof_days * _C["seconds_per_day"]
+        return _local_to_eci(phase, self.vinf_in_local_kms)
+
+    def propagate(self, n_points: int = 500, frame: str = "eci", rtol: Optional[float] = None) -> pl.DataFrame:
+        """Sample the trajectory: ``n_points`` from departure to arrival in ``frame`` (``eci``,
+        ``se-rot`` or ``moon-rot``); columns ``t_days``, ``x_km``, ``y_km``, ``vx_kms``,
+        ``vy_kms`` (see :func:`moonhop.propagate`)."""
+        from . import propagate
+
+        return propagate(self.vinf_kms, self.theta0_deg, self.departure, self.lat0_deg, self.tof_days,
+                         n_points=n_points, frame=frame, rtol=rtol)
+
+    def to_dict(self) -> Dict[str, Any]:
+        """The transfer as a dict of database columns."""
+        d = {k: getattr(self, k) for k in self.__dataclass_fields__ if k != "extra"}
+        d["rev_days"] = list(self.rev_days)
+        return d
+
+
+def _check_range(name: str, r: Optional[Range]) -> Optional[Range]:
+    if r is None:
+        return None
+    try:
+        lo, hi = (float(x) for x in r)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"invalid {name} = {r!r}: expected a (low, high) pair of numbers") from None
+    if math.isnan(lo) or math.isnan(hi) or lo > hi:
+        raise InvalidInputError(f"invalid {name} = {r!r}: expected low <= high, not NaN")
+    return lo, hi
+
+
+def _check_sub(name: str, s: Optional[str]) -> Optional[str]:
+    if s is None or s in ("i", "o"):
+        return s
+    raise InvalidInputError(f"invalid {name} = {s!r}: expected 'i' or 'o'")
+
+
+def name_pattern(pattern: Union[str, Sequence[str]]) -> "re.Pattern[str]":
+    """A family-name pattern as a regex: a glob (``B*ii``, ``?Dio``), a ``re:`` regex
+    (``re:^B+ii$``), or a list of either (any of them), matched against the whole name."""
+    pats = [pattern] if isinstance(pattern, str) else list(pattern)
+    if not pats or not all(isinstance(p, str) and p for p in pats):
+        raise InvalidInputError(f"invalid family pattern {pattern!r}: expected non-empty strings")
+    parts = []
+    for p in pats:
+        if p.startswith("re:"):
+            try:
+                re.compile(p[3:])
+            except re.error as e:
+                raise InvalidInputError(f"invalid family regex {p!r}: {e}") from None
+            parts.append(f"(?:{p[3:]})")
+        else:
+            parts.append(f"(?:{fnmatch.translate(p)})")
+    return re.compile("|".join(parts))
+
+
+class Database:
+    """A moonhop transfer database (one Parquet file, SCHEMA.md), in memory.
+
+    Open one with :meth:`open` or :meth:`default`. :attr:`transfers` is the whole table;
+    :meth:`query` filters it, :meth:`families` summarises it, :meth:`transfer` returns an exact
+    transfer at any theta0 (interpolated along the family's branch, then re-corrected), and
+    :meth:`chains` searches chains of legs linked by lunar flybys.
+    """
+
+    def __init__(self, transfers: pl.DataFrame, metadata: Mapping[str, str], path: Optional[str] = None) -> None:
+        self._df = transfers
+        self.path = path
+        self.metadata: Dict[str, Any] = dict(metadata)
+        self.schema_version = int(self.metadata.get("schema_version", SCHEMA_VERSION))
+        self.constants: Dict[str, float] = json.loads(self.metadata.get("constants", "{}") or "{}")
+        self.tolerances: Dict[str, float] = json.loads(self.metadata.get("tolerances", "{}") or "{}")
+        self.config: str = self.metadata.get("config", "")
+        self.config_hash: str = self.metadata.get("config_hash", "")
+        self._segments: Dict[Tuple[float, str], Segments] = {}
+        self.levels: List[float] = sorted(set(self._df["vinf_kms"].to_list()))
+
+    # -- opening -----------------------------------------------------------------------------
+
+    @classmethod
+    def open(cls, path: PathLike) -> "Database":
+        """Read a database file. Raises :class:`moonhop.NotFoundError` (a ``FileNotFoundError``) for a missing file and
+        :class:`moonhop.InvalidInputError` for a file that is not a moonhop database of a
+        schema this package reads (wrong or missing columns, corrupt Parquet)."""
+        p = os.fspath(path)
+        if not os.path.exists(p):
+            raise NotFoundError(2, "No such file or directory", p)
+        if os.path.isdir(p):
+            raise InvalidInputError(f"{p} is a directory, not a moonhop database file")
+        try:
+            meta = pl.read_parquet_metadata(p)
+            df = pl.read_parquet(p)
+        except Exception as e:  # polars raises several classes for a non-Parquet/truncated file
+            raise InvalidInputError(f"{p} is not a readable Parquet file: {e}") from None
+        if "schema_version" not in meta:
+            raise InvalidInputError(f"{p} is not a moonhop database (no schema_version in its metadata)")
+        try:
+            version = int(meta["schema_version"])
+        except ValueError:
+            raise InvalidInputError(f"{p}: bad schema_version {meta['schema_version']!r}") from None
+        if version > SCHEMA_VERSION:
+            raise InvalidInputError(f"{p} has schema version {version}; this moonhop reads up to {SCHEMA_VERSION}")
+        if version < SCHEMA_VERSION:
+            raise InvalidInputError(f"{p} has schema version {version} (no branch_seq); rebuild it with this moonhop")
+        for col, dtype in _COLUMNS.items():
+            if col not in df.columns:
+                raise InvalidInputError(f"{p}: missing column '{col}'")
+            if df.schema[col] != dtype:
+                raise InvalidInputError(f"{p}: column '{col}' has type {df.schema[col]}, expected {dtype}")
+        return cls(df, meta, p)
+
+    @classmethod
+    def default(cls) -> "Database":
+        """The database shipped with moonhop (``data/moonhop-default.parquet``: v-infinity
+        0.6, 0.9 and 1.2 km/s, both departures, TOF <= 120 days)."""
+        from ._data import default_database_path
+
+        return cls.open(default_database_path())
+
+    def __repr__(self) -> str:
+        return (f"Database({self.path!r}: {self._df.height} rows, {self._df['name'].n_unique()} families, "
+                f"v-infinity {self.levels} km/s)")
+
+    # -- tables ------------------------------------------------------------------------------
+
+    @property
+    def transfers(self) -> pl.DataFrame:
+        """Every row (the database columns, SCHEMA.md)."""
+        return self._df
+
+    def families(self, max_gap_deg: float = 2.0) -> pl.DataFrame:
+        """Coverage summary: one row per (name, vinf_kms, departure) with ``rows``,
+        ``branches``, ``theta0_coverage_deg`` (degrees of theta0 where the family has solutions:
+        consecutive solutions closer than ``max_gap_deg`` cover the angle between them),
+        ``tof_min_days``/``tof_max_days`` and ``vinf_f_min_kms``/``vinf_f_max_kms``."""
+        conv = self._df.filter(pl.col("status") == "converged")
+        out = conv.group_by(["name", "vinf_kms", "departure"]).agg(
+            pl.len().alias("rows"),
+            pl.col("branch_id").n_unique().alias("branches"),
+            pl.col("theta0_deg").sort().alias("_th"),
+            pl.col("tof_days").min().alias("tof_min_days"),
+            pl.col("tof_days").max().alias("tof_max_days"),
+            pl.col("vinf_f_kms").min().alias("vinf_f_min_kms"),
+            pl.col("vinf_f_kms").max().alias("vinf_f_max_kms"),
+        )
+        cov = [_coverage(np.asarray(t), max_gap_deg) for t in out["_th"].to_list()]
+        return (out.drop("_th").with_columns(pl.Series("theta0_coverage_deg", cov))
+                .sort(["vinf_kms", "departure", "name"]))
+
+    def query(
+        self,
+        name: Optional[Union[str, Sequence[str]]] = None,
+        vinf_kms: Optional[float] = None,
+        theta0_deg: Optional[Range] = None,
+        tof_days: Optional[Range] = None,
+        departure: Optional[str] = None,
+        arrival: Optional[str] = None,
+        status: Optional[str] = "converged",
+    ) -> pl.DataFrame:
+        """Rows matching every filter given: ``name`` a glob/regex pattern or list
+        (:func:`name_pattern`), ``vinf_kms`` a table level (km/s, matched to 1e-9),
+        ``theta0_deg`` a (low, high) range in degrees (low > high wraps through 360, e.g.
+        (350, 10)), ``tof_days`` a (low, high) range, ``departure``/``arrival`` ``'i'`` or
+        ``'o'``, ``status`` (default ``converged``; None for every row)."""
+        df = self._df
+        if name is not None:
+            rx = name_pattern(name)
+            df = df.filter(pl.col("name").is_in([n for n in df["name"].unique().to_list() if rx.fullmatch(n)]))
+        if vinf_kms is not None:
+            v = float(vinf_kms)
+            if not (math.isfinite(v) and v > 0):
+                raise InvalidInputError(f"invalid vinf_kms = {vinf_kms}: must be positive and finite")
+            df = df.filter((pl.col("vinf_kms") - v).abs() < 1e-9)
+        if theta0_deg is not None:
+            lo, hi = _check_range_wrapping("theta0_deg", theta0_deg)
+            th = pl.col("theta0_deg")
+            df = df.filter((th >= lo) & (th <= hi)) if lo <= hi else df.filter((th >= lo) | (th <= hi))
+        r = _check_range("tof_days", tof_days)
+        if r is not None:
+            df = df.filter(pl.col("tof_days").is_between(r[0], r[1]))
+        if _check_sub("departure", departure) is not None:
+            df = df.filter(pl.col("departure") == departure)
+        if _check_sub("arrival", arrival) is not None:
+            df = df.filter(pl.col("arrival") == arrival)
+        if status is not None:
+            if status not in ("converged", "earth_impact", "max_iterations", "singular", "integration_failed", "out_of_range"):
+                raise InvalidInputError(f"invalid status = {status!r}")
+            df = df.filter(pl.col("status") == status)
+        return df
+
+    # -- exact transfers ---------------------------------------------------------------------
+
+    def segments(self, vinf_kms: float, departure: str) -> Segments:
+        """The branch segments of one level (cached)."""
+        key = (float(vinf_kms), departure)
+        if key not in self._segments:
+            rows = self._df.filter((pl.col("vinf_kms") == key[0]) & (pl.col("departure") == departure))
+            self._segments[key] = Segments(rows)
+        return self._segments[key]
+
+    def nearest_level(self, vinf_kms: float) -> float:
+        """The table level closest to ``vinf_kms`` (km/s)."""
+        return min(self.levels, key=lambda v: (abs(v - vinf_kms), v))
+
+    def _corrector_args(self) -> Dict[str, Any]:
+        rtol = self.tolerances.get("rtol")
+        miss = self.tolerances.get("miss_tol_km", 1e-3)
+        return {"rtol": rtol, "miss_tol_km": 0.1 * miss}
+
+    def candidates(self, name: Union[str, Sequence[str]], vinf_kms: float, theta0_deg: float,
+                   departure: Optional[str] = None) -> pl.DataFrame:
+        """Interpolated guesses at ``theta0_deg`` for every branch segment of the families
+        matching ``name`` at the table level nearest ``vinf_kms``: columns ``name``,
+        ``branch_id``, ``departure``, ``vinf_kms`` (the level), ``theta0_deg``, ``lat0_deg``,
+        ``tof_days``, ``vinf_f_kms``, ``lat_f_deg``, ``arrival``. Not corrected."""
+        v, th = _check_vinf_theta(vinf_kms, theta0_deg)
+        _check_sub("departure", departure)
+        rx = name_pattern(name)
+        level = self.nearest_level(v)
+        schema = {"name": pl.String, "branch_id": pl.UInt64, "departure": pl.String, "vinf_kms": pl.Float64,
+                  "theta0_deg": pl.Float64, "lat0_deg": pl.Float64, "tof_days": pl.Float64,
+                  "vinf_f_kms": pl.Float64, "lat_f_deg": pl.Float64, "arrival": pl.String}
+        frames = []
+        for dep in ("i", "o") if departure is None else (departure,):
+            seg = self.segments(level, dep)
+            if not len(seg):
+                continue
+            allowed = np.array([rx.fullmatch(n) is not None for n in seg.name])
+            h = seg.at(th, allowed)
+            a = seg.row_a[h.seg]
+            frames.append(pl.DataFrame({
+                "name": seg.name[a].astype(str), "branch_id": seg.branch_id[a].astype(np.uint64),
+                "departure": [dep] * len(a), "vinf_kms": np.full(len(a), level),
+                "theta0_deg": np.full(len(a), th % 360.0), "lat0_deg": h.lat0_deg, "tof_days": h.tof_days,
+                "vinf_f_kms": h.vinf_f_kms, "lat_f_deg": h.lat_f_deg,
+                "arrival": seg.rows["arrival"].to_numpy()[a].astype(str),
+            }, schema=schema))
+        if not frames:
+            return pl.DataFrame(schema=schema)
+        return pl.concat(frames).sort(["tof_days", "branch_id"])
+
+    def solutions(self, name: Union[str, Sequence[str]], vinf_kms: float, theta0_deg: float,
+                  departure: Optional[str] = None, threads: Optional[int] = None) -> pl.DataFrame:
+        """Every transfer of the families matching ``name`` at exactly ``vinf_kms`` (km/s) and
+        ``theta0_deg`` (deg): the branch guesses of :meth:`candidates`, re-corrected by the
+        Rust corrector (continued in v-infinity from the nearest table level when ``vinf_kms``
+        is not a level). Database columns plus ``vinf_steps``; only converged solutions whose
+        name still matches, duplicates (two segments converging to one solution) dropped."""
+        c = self.candidates(name, vinf_kms, theta0_deg, departure)
+        rx = name_pattern(name)
+        th = float(theta0_deg)
+        if c.height == 0:
+            return pl.DataFrame(_moonhop.correct([], [], [], [], []))
+        out = _moonhop.correct(
+            c["vinf_kms"].to_list(), c["theta0_deg"].to_list(), c["departure"].to_list(),
+            c["lat0_deg"].to_list(), c["tof_days"].to_list(),
+            vinf_to_kms=[float(vinf_kms)] * c.height, threads=threads, **self._corrector_args(),
+        )
+        # The corrector works in radians; report the theta0 asked for, not its round trip.
+        df = pl.DataFrame(out).with_columns(pl.Series("branch_id", c["branch_id"].to_numpy()),
+                                            pl.lit(th % 360.0).alias("theta0_deg"))
+        df = df.filter((pl.col("status") == "converged") & pl.col("name").map_elements(
+            lambda s: rx.fullmatch(s) is not None, return_dtype=pl.Boolean))
+        df = df.with_columns(_key=(pl.col("lat0_deg") * 1e5).round(0), _kt=(pl.col("tof_days") * 1e4).round(0))
+        return df.unique(subset=["departure", "_key", "_kt"], keep="first", maintain_order=True).drop("_key", "_kt")
+
+    def transfer(self, name: str, vinf_kms: float, theta0_deg: float, departure: Optional[str] = None,
+                 tof_days: Optional[float] = None) -> Transfer:
+        """The exact transfer of family ``name`` at v-infinity ``vinf_kms`` (km/s) and solar
+        phase ``theta0_deg`` (deg): interpolated along the family's branch and re-corrected
+        (see :meth:`solutions`). Where several solutions exist (several branches, folds), the
+        one with TOF closest to ``tof_days`` (days) if given, else the shortest.
+
+        Raises :class:`moonhop.InvalidInputError` when the family has no solution there (the
+        message lists the theta0 ranges where it has)."""
+        if not isinstance(name, str) or not name:
+            raise InvalidInputError(f"invalid name = {name!r}: expected a family name such as 'Bii'")
+        if not self._df["name"].is_in([name]).any() and not any(c in name for c in "*?[") and not name.startswith("re:"):
+            raise InvalidInputError(f"unknown family {name!r} (not in this database; see Database.families())")
+        sols = self.solutions(name, vinf_kms, theta0_deg, departure)
+        if sols.height == 0:
+            fam = self.families().filter(pl.col("name") == name)
+            have = ", ".join(f"{r['vinf_kms']} km/s {r['departure']}: {r['theta0_coverage_deg']:.0f} deg of theta0"
+                             for r in fam.iter_rows(named=True))
+            raise InvalidInputError(
+                f"family {name!r} has no solution at vinf_kms = {vinf_kms}, theta0_deg = {theta0_deg}"
+                f" (it covers: {have or 'nothing'})")
+        if tof_days is not None:
+            sols = sols.with_columns(_d=(pl.col("tof_days") - float(tof_days)).abs()).sort("_d").drop("_d")
+        else:
+            sols = sols.sort("tof_days")
+        return Transfer.from_row(sols.row(0, named=True))
+
+    # -- chains ------------------------------------------------------------------------------
+
+    def chains(self, start: Any, max_legs: int = 3, **kw: Any) -> Any:
+        """Search chains of legs linked by ballistic lunar flybys; see :func:`moonhop.chains.search`."""
+        from .chains import search
+
+        return search(self, start, max_legs=max_legs, **kw)
+
+
+def _check_vinf_theta(vinf_kms: float, theta0_deg: float) -> Tuple[float, float]:
+    try:
+        v, th = float(vinf_kms), float(theta0_deg)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"invalid vinf_kms/theta0_deg = {vinf_kms!r}/{theta0_deg!r}: not numbers") from None
+    if not (math.isfinite(v) and v > 0):
+        raise InvalidInputError(f"invalid vinf_kms = {vinf_kms}: must be positive and finite")
+    if not math.isfinite(th):
+        raise InvalidInputError(f"invalid theta0_deg = {theta0_deg}: must be finite")
+    return v, th
+
+
+def _check_range_wrapping(name: str, r: Range) -> Range:
+    try:
+        lo, hi = (float(x) for x in r)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"invalid {name} = {r!r}: expected a (low, high) pair of numbers") from None
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise InvalidInputError(f"invalid {name} = {r!r}: must be finite")
+    if hi - lo >= 360.0:
+        return 0.0, 360.0
+    return lo % 360.0, hi % 360.0
+
+
+def _coverage(theta_sorted: np.ndarray, max_gap: float) -> float:
+    """Degrees of the circle covered by sorted angles whose neighbours lie within max_gap."""
+    if len(theta_sorted) < 2:
+        return 0.0
+    gaps = np.diff(np.concatenate([theta_sorted, theta_sorted[:1] + 360.0]))
+    return float(np.sum(gaps[gaps <= max_gap]))
