@@ -170,7 +170,9 @@ def build(
             task slot of the worker under Dask). The result does not depend on it.
         progress: draw a progress bar of the work items on stderr when it is a terminal
             (single-process builds only).
-        force: replace an ``out`` (and discard parts or shards) of another config.
+        force: replace an ``out`` (and discard parts or shards) of another config or that is not
+            a moonhop database, and rebuild even an ``out`` that already holds this build (as
+            ``moonhop build --force``; finished parts of this config are still reused).
         shards: number of Dask tasks (default: the number of workers); at most the number of
             work items. Only with ``client``.
 
@@ -236,7 +238,17 @@ def _build_distributed(
         )
         for k, p in enumerate(paths, start=1)
     ]
-    results = client.gather(futures)
+    try:
+        results = client.gather(futures)
+    except Exception:
+        # A running task cannot be stopped: wait for the other shards so that none is still
+        # writing into OUT.shards/ when this raises (their files let a re-run resume).
+        for f in futures:
+            try:
+                f.result()
+            except Exception:
+                pass
+        raise
     computed = sum(int(r["items_computed"]) for r in results)
 
     # Merge next to the shards, then move over `out` (which may be an old build under `force`).

@@ -134,6 +134,30 @@ def test_dask_build_refuses_bad_config_before_submitting(client: Any, tmp_path: 
         moonhop.build(TINY, tmp_path / "x.parquet", client=client, shards=0)
 
 
+def test_dask_task_error_reaches_the_client(
+    single: moonhop.BuildSummary, client: Any, tmp_path: Path
+) -> None:
+    out = tmp_path / "y.parquet"
+    sdir = shards_dir(out)
+    sdir.mkdir()
+    (sdir / "shard-2-of-2.parquet").write_bytes(b"junk")  # what a worker cannot overwrite
+    with pytest.raises(moonhop.InvalidInputError, match="not a moonhop database"):
+        moonhop.build(TINY, out, client=client)
+    assert not out.exists()
+    # The other shard was waited for and stays: once the junk is gone, a re-run reuses it.
+    assert (sdir / "shard-1-of-2.parquet").is_file()
+    (sdir / "shard-2-of-2.parquet").unlink()
+    s = moonhop.build(TINY, out, client=client)
+    assert s.items_computed == 2  # shard 1 (items 0 and 2) was reused
+    assert out.read_bytes() == single.path.read_bytes() and not sdir.exists()
+    # force=True rebuilds everything, as `moonhop build --force` does, and replaces junk.
+    sdir.mkdir()
+    (sdir / "shard-2-of-2.parquet").write_bytes(b"junk")
+    s = moonhop.build(TINY, out, client=client, force=True)
+    assert s.items_computed == 4 and not s.up_to_date
+    assert out.read_bytes() == single.path.read_bytes() and not sdir.exists()
+
+
 # --- errors -------------------------------------------------------------------------------
 
 
