@@ -28,7 +28,8 @@ heyoka tol 1e-12 and 1e-15 so that load from other processes hits every configur
 It prints the median rate of each configuration, the median of the per-round ratios
 moonhop/heyoka, and the matched-accuracy ratio: the loosest batched rtol whose final-position
 error is no larger than heyoka tol 1e-12's. `--cpu K` pins the whole run (and the binary) to
-core K; `--same-run-only` skips the Python-API and scipy measurements.
+core K; `--all-isas` adds the batched path forced to AVX2 and to the portable loops (what
+CPUs without AVX-512 run); `--same-run-only` skips the Python-API and scipy measurements.
 """
 
 from __future__ import annotations
@@ -242,15 +243,26 @@ def build_throughput_binary():
     return os.path.join(target, "release", "throughput")
 
 
-def rust_sample(binary, transfer, mode, rtol, batch, target_s):
+def rust_sample(binary, transfer, mode, rtol, batch, target_s, isa="auto"):
     """One timed sample of the Rust path: the binary's JSON (props_per_s, steps, eci)."""
     cmd = [binary, "--transfer", transfer, "--mode", mode, "--rtol", repr(rtol), "--batch", str(batch),
-           "--repeats", "1", "--target-s", str(target_s)]
+           "--repeats", "1", "--target-s", str(target_s), "--isa", isa]
     out = subprocess.run(cmd, capture_output=True, text=True, check=True)
     return json.loads(out.stdout)
 
 
-def same_run(binary, name, tr, ref, rounds, target_s, batch):
+def available_isas(binary):
+    """Instruction sets of the batched loops that this CPU runs, best first."""
+    out = []
+    for isa in ("avx512", "avx2", "portable"):
+        r = subprocess.run([binary, "--isa", isa, "--repeats", "1", "--target-s", "0", "--batch", "1"],
+                           capture_output=True, text=True)
+        if r.returncode == 0:
+            out.append(isa)
+    return out
+
+
+def same_run(binary, name, tr, ref, rounds, target_s, batch, extra_isas=()):
     """Interleaved rounds of heyoka (tol 1e-15, 1e-12) and moonhop scalar/batched; returns rows."""
     s0 = M.initial_state(tr["vinf_kms"], tr["theta0_deg"], tr["departure"], tr["lat_deg"])
     t1 = tr["tof_days"] * M.DAY
@@ -276,9 +288,9 @@ def same_run(binary, name, tr, ref, rounds, target_s, batch):
             return n / (time.perf_counter() - t0), steps, err
         return sample
 
-    def rust_sampler(mode, rtol):
+    def rust_sampler(mode, rtol, isa="auto"):
         def sample():
-            d = rust_sample(binary, name, mode, rtol, batch, target_s)
+            d = rust_sample(binary, name, mode, rtol, batch, target_s, isa)
             return d["props_per_s"], d["steps"], pos_err(d["eci"], ref)
         return sample
 
@@ -289,6 +301,10 @@ def same_run(binary, name, tr, ref, rounds, target_s, batch):
     configs.append(("moonhop scalar rtol 1e-13", rust_sampler("scalar", 1e-13)))
     for rtol in SAME_RUN_RTOLS:
         configs.append((f"moonhop batched rtol {rtol:.0e}", rust_sampler("batch", rtol)))
+    # The lesser instruction sets (CPUs without AVX-512, or non-x86): two tolerances each.
+    for isa in extra_isas:
+        for rtol in (1e-12, 2e-13):
+            configs.append((f"moonhop batched [{isa}] rtol {rtol:.0e}", rust_sampler("batch", rtol, isa)))
     samples = {label: [] for label, _ in configs}
     info = {}
     for k in range(rounds):
@@ -328,7 +344,7 @@ def print_same_run(rows, rounds, batch):
         peer = next((r for r in rows if r["transfer"] == name and r["config"] == "heyoka tol 1e-12"), None)
         if peer is None:
             continue
-        ok = [r for r in rows if r["transfer"] == name and r["config"].startswith("moonhop batched")
+        ok = [r for r in rows if r["transfer"] == name and r["config"].startswith("moonhop batched rtol")
               and r["err"] <= peer["err"]]
         if not ok:
             print(f"({name}) matched accuracy: no batched rtol reaches heyoka tol 1e-12's error "
@@ -351,6 +367,8 @@ def main(argv=None):
                     help="propagations per call of the batched Rust path (same-run section)")
     ap.add_argument("--rounds", type=int, default=7, help="interleaved rounds of the same-run section")
     ap.add_argument("--cpu", type=int, default=None, help="pin the run (and its subprocesses) to this core")
+    ap.add_argument("--all-isas", action="store_true",
+                    help="also measure the batched path with the lesser instruction sets (AVX2, portable)")
     ap.add_argument("--same-run-only", action="store_true",
                     help="only the same-run heyoka vs Rust comparison (skip Python API and scipy)")
     args = ap.parse_args(argv)
@@ -376,6 +394,10 @@ def main(argv=None):
           + f", cpus {os.cpu_count()}")
 
     binary = build_throughput_binary()
+    isas = available_isas(binary)
+    extra_isas = isas[1:] if args.all_isas else []
+    print(f"batched loops: {isas[0] if isas else '?'} (auto)"
+          + (f"; also measured: {', '.join(extra_isas)}" if extra_isas else ""))
     rounds = 3 if args.quick else args.rounds
     same_rows = []
     rows: list[Row] = []
@@ -388,7 +410,7 @@ def main(argv=None):
         else:
             ref, miss, _, _ = M.propagate_final(**tr, rtol=1e-13)
             print(f"  reference: scipy DOP853 rtol 1e-13 (heyoka missing), miss {miss:.2e} km")
-        same_rows += same_run(binary, name, tr, ref, rounds, target_s, args.rust_batch)
+        same_rows += same_run(binary, name, tr, ref, rounds, target_s, args.rust_batch, extra_isas)
         if args.same_run_only:
             continue
         if HAVE_HEYOKA:

@@ -113,7 +113,8 @@ impl Isa {
         }
     }
 
-    /// Number of lanes the loops of this instruction set run.
+    /// Number of lanes the loops of this instruction set run on large batches (batches with
+    /// fewer jobs run narrower loops).
     pub fn lanes(self) -> usize {
         match self {
             Self::Avx512 => LANES_AVX512,
@@ -166,32 +167,62 @@ pub fn integrate_batch_with<S: BatchSystem<N>, const N: usize>(
 ) -> Result<Vec<JobResult<N>>> {
     opts.validate()?;
     let isa = if isa.is_available() { isa } else { Isa::Portable };
+    // Fewer jobs than lanes would leave most lanes idle: narrower loops for small batches.
+    // Per-lane arithmetic is elementwise, so the lane count does not change any result.
+    let n = jobs.len();
     let out = match isa {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `is_available` checked that the CPU has these features.
-        Isa::Avx512 => unsafe { run_avx512(sys, jobs, opts) },
+        Isa::Avx512 => unsafe {
+            if n >= LANES_AVX512 {
+                run_avx512::<S, N, LANES_AVX512>(sys, jobs, opts)
+            } else if n >= LANES {
+                run_avx512::<S, N, LANES>(sys, jobs, opts)
+            } else {
+                run_avx512::<S, N, NARROW_LANES>(sys, jobs, opts)
+            }
+        },
         #[cfg(target_arch = "x86_64")]
         // SAFETY: as above.
-        Isa::Avx2Fma => unsafe { run_avx2(sys, jobs, opts) },
-        _ => run::<S, N, LANES, Unfused>(sys, jobs, opts),
+        Isa::Avx2Fma => unsafe {
+            if n >= LANES {
+                run_avx2::<S, N, LANES>(sys, jobs, opts)
+            } else {
+                run_avx2::<S, N, NARROW_LANES>(sys, jobs, opts)
+            }
+        },
+        _ => {
+            if n >= LANES {
+                run::<S, N, LANES, Unfused>(sys, jobs, opts)
+            } else {
+                run::<S, N, NARROW_LANES, Unfused>(sys, jobs, opts)
+            }
+        }
     };
     Ok(out)
 }
 
+/// Lanes of the loops for batches smaller than [`LANES`].
+const NARROW_LANES: usize = 4;
+
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
-fn run_avx512<S: BatchSystem<N>, const N: usize>(
+fn run_avx512<S: BatchSystem<N>, const N: usize, const L: usize>(
     sys: &S,
     jobs: &[BatchJob<N>],
     opts: &Options<N>,
 ) -> Vec<JobResult<N>> {
-    run::<S, N, LANES_AVX512, Fused>(sys, jobs, opts)
+    run::<S, N, L, Fused>(sys, jobs, opts)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn run_avx2<S: BatchSystem<N>, const N: usize>(sys: &S, jobs: &[BatchJob<N>], opts: &Options<N>) -> Vec<JobResult<N>> {
-    run::<S, N, LANES, Fused>(sys, jobs, opts)
+fn run_avx2<S: BatchSystem<N>, const N: usize, const L: usize>(
+    sys: &S,
+    jobs: &[BatchJob<N>],
+    opts: &Options<N>,
+) -> Vec<JobResult<N>> {
+    run::<S, N, L, Fused>(sys, jobs, opts)
 }
 
 // Step-size controller constants of dop853.f (as in `dop853.rs`).

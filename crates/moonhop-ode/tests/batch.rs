@@ -17,7 +17,8 @@ const HARMONIC_TOL: f64 = 1e-9;
 fn harmonic_lanes_match_exact_solution() {
     let sys = Harmonic { omega: 2.0 };
     let opts = Options::new(1e-12, [1e-12; 2]);
-    // 37 jobs: not a multiple of any lane count; forward, backward and empty spans.
+    // 37 jobs: not a multiple of any lane count; forward, backward and empty spans (the first
+    // three alone exercise the narrow loops of small batches).
     let jobs: Vec<BatchJob<2>> = (0..37)
         .map(|k| {
             let t_end = match k % 5 {
@@ -28,8 +29,9 @@ fn harmonic_lanes_match_exact_solution() {
             BatchJob { t0: 0.0, y0: [1.0 + 0.1 * k as f64, -0.5 + 0.05 * k as f64], t_end }
         })
         .collect();
-    for isa in isas() {
-        let out = integrate_batch_with(isa, &sys, &jobs, &opts).unwrap();
+    for (isa, n) in isas().into_iter().flat_map(|i| [(i, 3), (i, jobs.len())]) {
+        let jobs = &jobs[..n];
+        let out = integrate_batch_with(isa, &sys, jobs, &opts).unwrap();
         assert_eq!(out.len(), jobs.len());
         for (job, r) in jobs.iter().zip(&out) {
             let (y, stats) = r.as_ref().unwrap();
@@ -162,5 +164,24 @@ fn instruction_sets_report_lanes_and_fall_back() {
     for isa in [Isa::Portable, Isa::Avx2Fma, Isa::Avx512] {
         let out = integrate_batch_with(isa, &sys, &job, &Options::new(1e-12, [1e-12; 2])).unwrap();
         assert!((out[0].as_ref().unwrap().0[0] - 1f64.cos()).abs() < 1e-10);
+    }
+}
+
+#[test]
+fn regress_result_does_not_depend_on_batch_composition() {
+    // Per-lane arithmetic is elementwise: a job gives the same bits alone (narrow loops), in a
+    // small batch and in a large one, at any position.
+    let sys = Kepler { mu: 1.0 };
+    let opts = Options::new(1e-11, [1e-11; 4]);
+    let job = |e: f64, t: f64| BatchJob { t0: 0.0, y0: [1.0 - e, 0.0, 0.0, ((1.0 + e) / (1.0 - e)).sqrt()], t_end: t };
+    let probe = job(0.6, 17.0);
+    for isa in isas() {
+        let alone = integrate_batch_with(isa, &sys, &[probe], &opts).unwrap().remove(0).unwrap();
+        for n in [5, LANES, LANES_AVX512 + 3, 3 * LANES_AVX512] {
+            let mut jobs: Vec<BatchJob<4>> = (0..n).map(|k| job(0.05 * (k % 15) as f64, 5.0 + k as f64)).collect();
+            jobs[n / 2] = probe;
+            let out = integrate_batch_with(isa, &sys, &jobs, &opts).unwrap();
+            assert_eq!(out[n / 2].as_ref().unwrap(), &alone, "{isa:?} batch of {n}");
+        }
     }
 }
