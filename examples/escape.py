@@ -1,0 +1,104 @@
+"""Escape from cislunar space by raising v-infinity with lunar flybys (in the spirit of NEA Scout).
+
+A CubeSat released at the Moon with a low v-infinity (0.6 km/s) cannot leave the Earth-Moon
+system on its own. The Sun can raise its v-infinity between two lunar encounters: this example
+searches the shipped database for a chain of ``ii`` legs that raises v-infinity leg by leg,
+refines it to exact ballistic flybys, then picks a last flyby that sends the spacecraft beyond
+3 million km from the Earth within a year.
+
+Run from anywhere:  python examples/escape.py [--out DIR] [--theta0-deg 0]
+It prints the legs and flybys, writes DIR/escape.png and DIR/escape.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+
+import numpy as np
+import polars as pl
+
+import moonhop
+from moonhop.chains import Encounter, escapes
+
+ESCAPE_KM = 3.0e6
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default=os.path.join("out", "examples"), help="output directory")
+    ap.add_argument("--theta0-deg", type=float, default=0.0, help="Moon's solar phase at release, deg")
+    ap.add_argument("--vinf-kms", type=float, default=0.6, help="v-infinity at release, km/s")
+    args = ap.parse_args()
+    os.makedirs(args.out, exist_ok=True)
+
+    db = moonhop.Database.default()
+    start = Encounter(theta_deg=args.theta0_deg, vinf_kms=args.vinf_kms)
+    found = db.chains(start, max_legs=3, min_legs=3, objective="max_vinf", monotone=True, top=20,
+                      families=["B*ii", "C*ii", "D*ii", "*D*ii"], min_alt_km=100.0)
+    refined = found.refine(only_ok=True)
+    if not refined:
+        print("no chain survived refinement")
+        return 1
+    chain = refined[0]
+
+    pl.Config.set_tbl_width_chars(160)
+    pl.Config.set_tbl_cols(12)
+    print(f"Chain from v-inf {args.vinf_kms} km/s at theta0 {args.theta0_deg} deg: {' > '.join(chain.names)}")
+    print(chain.legs.select("leg", "name", "theta0_deg", "vinf_kms", "lat0_deg", "tof_days", "vinf_f_kms",
+                            "epoch_days", "miss_km"))
+    print(chain.flybys.select("leg", "vinf_in_kms", "vinf_out_kms", "mismatch_kms", "bend_deg", "max_bend_deg",
+                              "alt_km", "feasible"))
+
+    last = moonhop.Transfer.from_row(chain.legs.row(-1, named=True))
+    enc = Encounter.after(last, epoch_days=float(chain.legs["epoch_days"][-1]))
+    out = escapes(enc, min_alt_km=100.0, distance_km=ESCAPE_KM, within_days=365.0, lat_step_deg=1.0)
+    if out.height == 0:
+        print("no escape from the last encounter")
+        return 1
+    esc = out.row(0, named=True)
+    print(f"Escape flyby at epoch {enc.epoch_days:.1f} d: v-inf {enc.vinf_kms:.3f} km/s, departure "
+          f"{esc['departure']} lat {esc['lat_deg']:.1f} deg (bend {esc['bend_deg']:.1f} of max "
+          f"{esc['max_bend_deg']:.1f} deg); beyond {ESCAPE_KM:.0e} km after {esc['days_to_distance']:.0f} d")
+
+    traj = moonhop.propagate(enc.vinf_kms, enc.theta_deg, esc["departure"], esc["lat_deg"], 365.0,
+                             n_points=2000, frame="se-rot")
+    r = np.hypot(traj["x_km"].to_numpy(), traj["y_km"].to_numpy())
+    summary = {
+        "names": chain.names,
+        "vinf_kms": [float(chain.legs["vinf_kms"][0])] + [float(v) for v in chain.legs["vinf_f_kms"]],
+        "legs": chain.legs.select("vinf_kms", "theta0_deg", "departure", "lat0_deg", "tof_days").to_dicts(),
+        "flyby_feasible": [bool(x) for x in chain.flybys["feasible"]],
+        "escape": {"vinf_kms": enc.vinf_kms, "theta0_deg": enc.theta_deg, "departure": esc["departure"],
+                   "lat_deg": esc["lat_deg"], "days_to_distance": esc["days_to_distance"],
+                   "max_r_km": float(r.max())},
+    }
+    with open(os.path.join(args.out, "escape.json"), "w") as f:
+        json.dump(summary, f, indent=2)
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from moonhop import plot
+
+    fig, axes = plt.subplots(1, 2, figsize=(13, 6))
+    plot.chain(chain.legs, frame="se-rot", ax=axes[0])
+    axes[0].set_title("Chain in the Sun-Earth rotating frame")
+    plot.chain(chain.legs, frame="se-rot", ax=axes[1], legend=False)
+    shown_days = min(365.0, 1.5 * esc["days_to_distance"])
+    esc_leg = {"name": "escape", "vinf_kms": enc.vinf_kms, "theta0_deg": enc.theta_deg,
+               "departure": esc["departure"], "lat0_deg": esc["lat_deg"], "tof_days": shown_days}
+    plot.trajectory(esc_leg, frame="se-rot", ax=axes[1], label=f"escape (first {shown_days:.0f} d)", color="k")
+    axes[1].set_title(f"... and the escape: {r.max() / 1e6:.0f} million km from the Earth within a year")
+    fig.tight_layout()
+    fig.savefig(os.path.join(args.out, "escape.png"), dpi=110)
+    print(f"wrote {os.path.join(args.out, 'escape.png')} and escape.json")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,482 @@
+"""Chains of Moon-to-Moon legs linked by lunar flybys (SPEC §5): search and refinement.
+
+A chain starts from a leg (a :class:`~moonhop.Transfer` or a database row) or from a lunar
+:class:`Encounter` (the Moon's solar phase, the incoming v-infinity). Leg k + 1 departs where
+leg k arrives: its theta0 is leg k's arrival phase ``theta0_k + (wM - wS) TOF_k`` and the epochs
+add up. The flyby between them is ballistic when the speeds agree (``| |v_out| - |v_in| | <=
+vinf_tol_kms``) and the bend between the two v-infinity vectors (both in the Moon's local
+(Rhat, Vhat) basis) is reachable above ``min_alt_km``.
+
+:func:`search` walks the database's branches: at every encounter it interpolates each family's
+branch segments at the exact arrival phase (no rounding to the table grid) for every table
+level within ``vinf_tol_kms`` of the arrival speed, keeps the legs whose flyby is feasible, and
+grows chains breadth first, keeping the ``beam`` best partial chains per depth by the objective
+(a beam search: with ``beam`` at least the number of partial chains it is exhaustive).
+
+:meth:`Chain.refine` then re-solves every leg at the exact incoming speed and phase
+(continuation in v-infinity from the table level, Rust corrector), so that each speed mismatch
+vanishes, and reports what remains (bend against the maximum, miss distances).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
+
+import numpy as np
+import numpy.typing as npt
+import polars as pl
+
+from . import _moonhop, flyby
+from ._moonhop import IntegrationError, InvalidInputError
+from .database import PHASE_RATE_DEG_DAY, Database, Transfer, name_pattern, vinf_local
+
+__all__ = ["Chain", "Chains", "Encounter", "OBJECTIVES", "escapes", "search"]
+
+_C = _moonhop.constants()
+MU_MOON: float = _C["mu_moon_km3_s2"]
+R_MOON: float = _C["r_moon_km"]
+
+#: The objectives of :func:`search`: final arrival v-infinity up or down, total TOF down.
+OBJECTIVES = ("max_vinf", "min_vinf", "min_tof")
+
+_LEG_COLS = ["name", "vinf_kms", "theta0_deg", "departure", "lat0_deg", "tof_days", "vinf_f_kms", "arrival",
+             "lat_f_deg", "theta_f_deg", "epoch_days", "branch_id", "status", "miss_km"]
+
+
+@dataclass(frozen=True)
+class Encounter:
+    """A lunar encounter where a chain starts.
+
+    ``theta_deg``: the Moon's solar phase angle at the encounter (deg). ``vinf_local_kms``: the
+    incoming v-infinity in the Moon's (Rhat, Vhat) basis (km/s), whose flyby the first leg must
+    satisfy; or, without it, ``vinf_kms`` alone: a departure of that speed in any direction (a
+    spacecraft released at the Moon). ``epoch_days``: time of the encounter on the chain's clock.
+    """
+
+    theta_deg: float
+    vinf_kms: Optional[float] = None
+    vinf_local_kms: Optional[Tuple[float, float]] = None
+    epoch_days: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not math.isfinite(self.theta_deg):
+            raise InvalidInputError(f"invalid theta_deg = {self.theta_deg}: must be finite")
+        if not math.isfinite(self.epoch_days):
+            raise InvalidInputError(f"invalid epoch_days = {self.epoch_days}: must be finite")
+        if self.vinf_local_kms is not None:
+            v = np.asarray(self.vinf_local_kms, dtype=np.float64)
+            if v.shape != (2,) or not np.all(np.isfinite(v)) or np.hypot(*v) <= 0:
+                raise InvalidInputError(f"invalid vinf_local_kms = {self.vinf_local_kms!r}: expected 2 finite numbers, not both 0")
+            mag = float(np.hypot(*v))
+            if self.vinf_kms is not None and abs(mag - self.vinf_kms) > 1e-9 * max(1.0, mag):
+                raise InvalidInputError(f"vinf_kms = {self.vinf_kms} disagrees with |vinf_local_kms| = {mag}")
+            object.__setattr__(self, "vinf_kms", mag)
+        elif self.vinf_kms is None or not (math.isfinite(self.vinf_kms) and self.vinf_kms > 0):
+            raise InvalidInputError(f"invalid vinf_kms = {self.vinf_kms}: an encounter needs a positive v-infinity or a vector")
+
+    @classmethod
+    def after(cls, leg: Union[Transfer, Mapping[str, Any]], epoch_days: float = 0.0) -> "Encounter":
+        """The arrival encounter of a leg (its arrival phase and v-infinity vector)."""
+        t = leg if isinstance(leg, Transfer) else Transfer.from_row(leg)
+        v = vinf_local(t.vinf_f_kms, t.lat_f_deg, t.arrival)[0]
+        return cls(theta_deg=float(t.theta_f_deg), vinf_local_kms=(float(v[0]), float(v[1])),
+                   epoch_days=epoch_days + t.tof_days)
+
+
+def _max_bend(v: Any, min_alt_km: float) -> Any:
+    return 2.0 * np.arcsin(1.0 / (1.0 + (R_MOON + min_alt_km) * np.asarray(v) ** 2 / MU_MOON))
+
+
+def _bend(a: npt.NDArray[np.float64], b: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    out: npt.NDArray[np.float64] = np.abs(np.arctan2(a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0], (a * b).sum(axis=-1)))
+    return out
+
+
+# A partial chain during the search: legs as tuples, and the state at its last encounter.
+@dataclass
+class _Node:
+    legs: Tuple[Tuple[Any, ...], ...]
+    theta: float
+    epoch: float
+    vin: Optional[npt.NDArray[np.float64]]
+    vmag: float
+    tof: float
+
+    def score(self, objective: str) -> float:
+        if objective == "max_vinf":
+            return -self.vmag
+        if objective == "min_vinf":
+            return self.vmag
+        return self.tof
+
+
+def _start(db: Database, start: Any) -> Tuple[Optional[Transfer], Encounter]:
+    if isinstance(start, Encounter):
+        return None, start
+    if isinstance(start, pl.DataFrame):
+        if start.height != 1:
+            raise InvalidInputError(f"invalid start: a DataFrame of {start.height} rows (expected one leg)")
+        start = start.row(0, named=True)
+    if isinstance(start, Mapping):
+        start = Transfer.from_row(start)
+    if isinstance(start, Transfer):
+        if not all(math.isfinite(x) for x in (start.vinf_f_kms, start.lat_f_deg, start.theta_f_deg)):
+            raise InvalidInputError("invalid start: the leg has no arrival (vinf_f_kms, lat_f_deg, theta_f_deg)")
+        return start, Encounter.after(start)
+    raise InvalidInputError(f"invalid start {type(start).__name__}: expected a Transfer, a row, or an Encounter")
+
+
+def search(
+    db: Database,
+    start: Any,
+    max_legs: int = 3,
+    min_alt_km: float = 100.0,
+    vinf_tol_kms: float = 0.15,
+    max_tof_days: Optional[float] = None,
+    families: Optional[Union[str, Sequence[str]]] = None,
+    objective: str = "max_vinf",
+    top: int = 10,
+    beam: int = 200,
+    min_legs: int = 1,
+    max_leg_tof_days: Optional[float] = None,
+    monotone: bool = False,
+) -> "Chains":
+    """Search chains of up to ``max_legs`` legs (after ``start``) linked by ballistic flybys.
+
+    Args:
+        db: the database whose branches provide the legs.
+        start: a leg (:class:`~moonhop.Transfer`, a row dict or a one-row DataFrame; the chain
+            continues from its arrival) or an :class:`Encounter`.
+        max_legs: most legs after the start, >= 1.
+        min_alt_km: lowest flyby periapsis altitude, km (>= 0).
+        vinf_tol_kms: largest | |v_out| - |v_in| | at a flyby, km/s: a table level within it of
+            the arrival speed provides the next legs (refinement removes the mismatch).
+        max_tof_days: largest total time of flight of the new legs, days.
+        families: allowed leg names (glob/regex pattern or list, see
+            :func:`moonhop.database.name_pattern`), e.g. ``["B*ii", "D*"]``.
+        objective: ``max_vinf`` (highest final arrival v-infinity), ``min_vinf`` (lowest),
+            ``min_tof`` (shortest total TOF).
+        top: number of chains returned.
+        beam: partial chains kept per depth (the best by the objective).
+        min_legs: fewest legs of a returned chain.
+        max_leg_tof_days: largest TOF of a single leg, days.
+        monotone: with ``max_vinf`` (``min_vinf``), keep only legs that raise (lower) the
+            v-infinity: arrival speed above (below) the departure speed.
+
+    Returns:
+        :class:`Chains`, best first (ties broken by fewer legs then TOF).
+    """
+    if objective not in OBJECTIVES:
+        raise InvalidInputError(f"invalid objective = {objective!r}: expected one of {', '.join(OBJECTIVES)}")
+    for nm, val, lo in (("max_legs", max_legs, 1), ("top", top, 1), ("beam", beam, 1), ("min_legs", min_legs, 1)):
+        if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < lo:
+            raise InvalidInputError(f"invalid {nm} = {val!r}: expected an integer >= {lo}")
+    if min_legs > max_legs:
+        raise InvalidInputError(f"invalid min_legs = {min_legs}: larger than max_legs = {max_legs}")
+    for nm, x in (("min_alt_km", min_alt_km), ("vinf_tol_kms", vinf_tol_kms)):
+        if not (isinstance(x, (int, float)) and math.isfinite(x) and x >= 0):
+            raise InvalidInputError(f"invalid {nm} = {x!r}: must be finite and >= 0")
+    for nm, opt in (("max_tof_days", max_tof_days), ("max_leg_tof_days", max_leg_tof_days)):
+        if opt is not None and not (math.isfinite(opt) and opt > 0):
+            raise InvalidInputError(f"invalid {nm} = {opt!r}: must be positive")
+    first, enc = _start(db, start)
+    rx = name_pattern(families) if families is not None else None
+    masks: Dict[Tuple[float, str], Optional[npt.NDArray[np.bool_]]] = {}
+    root = _Node((), enc.theta_deg % 360.0, enc.epoch_days,
+                 None if enc.vinf_local_kms is None else np.asarray(enc.vinf_local_kms, dtype=np.float64),
+                 float(enc.vinf_kms or 0.0), 0.0)
+    frontier = [root]
+    done: List[_Node] = []
+    tof_cap = math.inf if max_tof_days is None else float(max_tof_days)
+    leg_cap = math.inf if max_leg_tof_days is None else float(max_leg_tof_days)
+    for depth in range(max_legs):
+        children: List[_Node] = []
+        for node in frontier:
+            for level in db.levels:
+                if abs(level - node.vmag) > vinf_tol_kms + 1e-12:
+                    continue
+                for dep in ("i", "o"):
+                    seg = db.segments(level, dep)
+                    if not len(seg):
+                        continue
+                    key = (level, dep)
+                    if key not in masks:
+                        masks[key] = None if rx is None else np.array([rx.fullmatch(n) is not None for n in seg.name])
+                    h = seg.at(node.theta, masks[key])
+                    if not len(h.u):
+                        continue
+                    ok = (node.tof + h.tof_days <= tof_cap) & (h.tof_days <= leg_cap)
+                    if monotone and objective == "max_vinf":
+                        ok &= h.vinf_f_kms > level
+                    elif monotone and objective == "min_vinf":
+                        ok &= h.vinf_f_kms < level
+                    vout = vinf_local(level, h.lat0_deg, dep)
+                    if node.vin is not None:
+                        bend = _bend(node.vin[None, :], vout)
+                        ok &= bend <= _max_bend(0.5 * (node.vmag + level), min_alt_km)
+                    arr = seg.rows["arrival"].to_numpy()
+                    for j in np.nonzero(ok)[0]:
+                        a = seg.row_a[h.seg[j]]
+                        sub_f = str(arr[a])
+                        tof = float(h.tof_days[j])
+                        th_f = (node.theta + PHASE_RATE_DEG_DAY * tof) % 360.0
+                        vf = float(h.vinf_f_kms[j])
+                        leg = (str(seg.name[a]), level, node.theta, dep, float(h.lat0_deg[j]), tof, vf, sub_f,
+                               float(h.lat_f_deg[j]), th_f, node.epoch, int(seg.branch_id[a]))
+                        children.append(_Node(node.legs + (leg,), th_f, node.epoch + tof,
+                                              vinf_local(vf, leg[8], sub_f)[0], vf, node.tof + tof))
+        if not children:
+            break
+        children.sort(key=lambda n: (n.score(objective), n.tof))
+        if depth + 1 >= min_legs:
+            done.extend(children)
+        frontier = children[:beam]
+    done.sort(key=lambda n: (n.score(objective), len(n.legs), n.tof))
+    return Chains([_chain(db, first, enc, n.legs, min_alt_km, vinf_tol_kms) for n in done[:top]])
+
+
+def _chain(db: Database, first: Optional[Transfer], enc: Encounter, legs: Sequence[Tuple[Any, ...]],
+           min_alt_km: float, vinf_tol_kms: float, refined: bool = False, status: Optional[List[str]] = None,
+           miss: Optional[List[float]] = None, table_names: Optional[List[str]] = None) -> "Chain":
+    rows = [dict(zip(_LEG_COLS[:12], leg)) for leg in legs]
+    for k, r in enumerate(rows):
+        r["status"] = status[k] if status else "interpolated"
+        r["miss_km"] = miss[k] if miss else float("nan")
+    df = pl.DataFrame(rows, schema={c: t for c, t in zip(_LEG_COLS, [pl.String, pl.Float64, pl.Float64, pl.String,
+                      pl.Float64, pl.Float64, pl.Float64, pl.String, pl.Float64, pl.Float64, pl.Float64, pl.Int64,
+                      pl.String, pl.Float64])}, orient="row") if rows else pl.DataFrame(schema={c: pl.Float64 for c in _LEG_COLS})
+    df = df.with_row_index("leg").with_columns(pl.col("leg").cast(pl.Int64))
+    df = df.with_columns(pl.Series("table_name", table_names if table_names is not None else df["name"].to_list(),
+                                   dtype=pl.String))
+    return Chain(db=db, start=first, encounter=enc, legs=df, min_alt_km=min_alt_km, vinf_tol_kms=vinf_tol_kms,
+                 refined=refined)
+
+
+@dataclass
+class Chain:
+    """One chain: :attr:`legs` (one row per leg: ``leg``, ``name``, ``vinf_kms``,
+    ``theta0_deg``, ``departure``, ``lat0_deg``, ``tof_days``, ``vinf_f_kms``, ``arrival``,
+    ``lat_f_deg``, ``theta_f_deg``, ``epoch_days`` (departure epoch from the chain's start),
+    ``branch_id``, ``status`` (``interpolated`` from the tables, or the corrector's outcome
+    after :meth:`refine`), ``miss_km``, ``table_name`` (the name in the tables; :meth:`refine`
+    can change ``name``)) and :attr:`flybys` (one row per flyby, see there). The
+    ``start`` leg, when the chain started from one, is not among the legs."""
+
+    db: Database
+    start: Optional[Transfer]
+    encounter: Encounter
+    legs: pl.DataFrame
+    min_alt_km: float
+    vinf_tol_kms: float
+    refined: bool = False
+    _flybys: Optional[pl.DataFrame] = field(default=None, repr=False)
+
+    def __len__(self) -> int:
+        return self.legs.height
+
+    @property
+    def ok(self) -> bool:
+        """Every leg a solution (converged, or interpolated before refinement) and every
+        flyby feasible."""
+        legs_ok = all(st in ("converged", "interpolated") for st in self.legs["status"])
+        fb = self.flybys
+        return legs_ok and (fb.height == 0 or "feasible" not in fb.columns or bool(fb["feasible"].all()))
+
+    @property
+    def names(self) -> List[str]:
+        """Family names of the legs, in order."""
+        return list(self.legs["name"])
+
+    @property
+    def final_vinf_kms(self) -> float:
+        """Arrival v-infinity of the last leg, km/s."""
+        return float(self.legs["vinf_f_kms"][-1])
+
+    @property
+    def tof_days(self) -> float:
+        """Total time of flight of the legs, days."""
+        return float(self.legs["tof_days"].sum())
+
+    @property
+    def flybys(self) -> pl.DataFrame:
+        """One row per flyby before leg ``leg`` (0 = the flyby of the start encounter, when it
+        has an incoming vector): ``epoch_days``, ``theta_deg`` (Moon's solar phase),
+        ``vinf_in_kms``, ``vinf_out_kms``, and the columns of :func:`moonhop.flyby.check`
+        (``mismatch_kms``, ``bend_deg``, ``max_bend_deg``, ``rp_km``, ``alt_km``,
+        ``feasible``) plus ``powered_dv_kms`` (the periapsis impulse that would make it exact)."""
+        if self._flybys is None:
+            self._flybys = self._make_flybys()
+        return self._flybys
+
+    def _make_flybys(self) -> pl.DataFrame:
+        L = self.legs
+        vin = [None if self.encounter.vinf_local_kms is None else np.asarray(self.encounter.vinf_local_kms)]
+        vin += list(vinf_local(L["vinf_f_kms"].to_numpy()[:-1], L["lat_f_deg"].to_numpy()[:-1], L["arrival"].to_numpy()[:-1]))
+        vout = vinf_local(L["vinf_kms"].to_numpy(), L["lat0_deg"].to_numpy(), L["departure"].to_numpy())
+        idx = [k for k in range(L.height) if vin[k] is not None]
+        if not idx:
+            return pl.DataFrame(schema={"leg": pl.Int64, "epoch_days": pl.Float64, "theta_deg": pl.Float64,
+                                        "vinf_in_kms": pl.Float64, "vinf_out_kms": pl.Float64})
+        a = np.stack([np.asarray(vin[k]) for k in idx])
+        b = vout[idx]
+        chk = flyby.check(a, b, self.min_alt_km, vinf_tol_kms=self.vinf_tol_kms if not self.refined else 1e-6)
+        dv = flyby.powered_dv(a, b, self.min_alt_km)
+        head = pl.DataFrame({
+            "leg": np.asarray(idx, dtype=np.int64), "epoch_days": L["epoch_days"].to_numpy()[idx],
+            "theta_deg": L["theta0_deg"].to_numpy()[idx], "vinf_in_kms": np.hypot(a[:, 0], a[:, 1]),
+            "vinf_out_kms": np.hypot(b[:, 0], b[:, 1]),
+        })
+        return pl.concat([head, chk, pl.DataFrame({"powered_dv_kms": dv})], how="horizontal")
+
+    def summary(self) -> Dict[str, Any]:
+        """Legs, names, total TOF, final v-infinity, worst flyby."""
+        fb = self.flybys
+        has = fb.height > 0 and "feasible" in fb.columns
+        return {
+            "legs": len(self), "names": " > ".join(self.names), "tof_days": self.tof_days,
+            "vinf_start_kms": float(self.legs["vinf_kms"][0]), "vinf_final_kms": self.final_vinf_kms,
+            "max_mismatch_kms": float(fb["mismatch_kms"].abs().max()) if has else 0.0,  # type: ignore[arg-type]
+            "min_alt_km": float(fb["alt_km"].min()) if has else float("inf"),  # type: ignore[arg-type]
+            "feasible": bool(fb["feasible"].all()) if has else True,
+            "refined": self.refined,
+        }
+
+    def refine(self, threads: Optional[int] = None) -> "Chain":
+        """Re-solve every leg at the exact incoming v-infinity magnitude and phase.
+
+        Leg by leg: theta0 is the previous leg's exact arrival phase, and the departure speed
+        its exact arrival speed (the start encounter's for the first leg, when it has one),
+        reached by continuation in v-infinity from the leg's table level with the Rust
+        corrector (the database's tolerances). Each flyby's speed mismatch then vanishes (to
+        the corrector's precision); its bend is checked against the maximum in :attr:`flybys`.
+        A leg's name can change on the way (a revolution crossing a multiple of 30 days turns a
+        D into an E): ``name`` is then the refined name and ``table_name`` the one searched. A
+        leg that fails to converge ends the refinement: it and the legs after it keep the
+        corrector's status (``max_iterations``, ``integration_failed`` ...) and NaN misses.
+        """
+        L = self.legs
+        prev_theta = self.encounter.theta_deg % 360.0
+        prev_v: Optional[float] = self.encounter.vinf_kms
+        epoch = self.encounter.epoch_days
+        out: List[Tuple[Any, ...]] = []
+        status: List[str] = []
+        miss: List[float] = []
+        args = self.db._corrector_args()
+        for k, r in enumerate(L.iter_rows(named=True)):
+            target = prev_v if prev_v is not None else r["vinf_kms"]
+            v0, lat0, tof0 = self._guess(r, prev_theta)
+            res = _moonhop.correct([v0], [prev_theta], [r["departure"]], [lat0], [tof0],
+                                   vinf_to_kms=[target], threads=threads, **args)
+            st = res["status"][0]
+            if st != "converged":
+                rest = [tuple(x[c] for c in _LEG_COLS[:12]) for x in L.slice(k).iter_rows(named=True)]
+                return _chain(self.db, self.start, self.encounter, out + rest, self.min_alt_km, self.vinf_tol_kms,
+                              refined=True, status=status + [st] * len(rest), miss=miss + [float("nan")] * len(rest),
+                              table_names=list(L["table_name"]))
+            g = {c: (res[c][0]) for c in res}
+            leg = (g["name"], float(g["vinf_kms"]), prev_theta, g["departure"], float(g["lat0_deg"]), float(g["tof_days"]),
+                   float(g["vinf_f_kms"]), g["arrival"], float(g["lat_f_deg"]), float(g["theta_f_deg"]), epoch,
+                   int(r["branch_id"]))
+            out.append(leg)
+            status.append("converged")
+            miss.append(float(g["miss_km"]))
+            prev_theta, prev_v, epoch = leg[9], leg[6], epoch + leg[5]
+        return _chain(self.db, self.start, self.encounter, out, self.min_alt_km, self.vinf_tol_kms, refined=True,
+                      status=status, miss=miss, table_names=list(L["table_name"]))
+
+
+    def _guess(self, r: Mapping[str, Any], theta: float) -> Tuple[float, float, float]:
+        """(v-infinity level, lat0, TOF) of the leg's branch re-interpolated at `theta` (the
+        refined phase can differ from the searched one by degrees), nearest to the searched
+        leg; the searched values when the branch does not reach `theta`."""
+        level = self.db.nearest_level(float(r["vinf_kms"]))
+        seg = self.db.segments(level, r["departure"])
+        if len(seg):
+            h = seg.at(theta)
+            on = np.nonzero(seg.branch_id[seg.row_a[h.seg]] == r["branch_id"])[0]
+            if len(on):
+                d = np.abs(h.tof_days[on] - r["tof_days"]) + 0.1 * np.abs(h.lat0_deg[on] - r["lat0_deg"])
+                j = on[int(np.argmin(d))]
+                return level, float(h.lat0_deg[j]), float(h.tof_days[j])
+        return float(r["vinf_kms"]), float(r["lat0_deg"]), float(r["tof_days"])
+
+
+class Chains(List[Chain]):
+    """The chains of a search, best first, with their tables stacked (column ``chain``)."""
+
+    @property
+    def legs(self) -> pl.DataFrame:
+        """Every chain's legs, with a ``chain`` column (its index here)."""
+        return _stack([c.legs for c in self])
+
+    @property
+    def flybys(self) -> pl.DataFrame:
+        """Every chain's flybys, with a ``chain`` column."""
+        return _stack([c.flybys for c in self])
+
+    def summary(self) -> pl.DataFrame:
+        """One row per chain (:meth:`Chain.summary`)."""
+        return pl.DataFrame([dict(chain=i, **c.summary()) for i, c in enumerate(self)])
+
+    def refine(self, threads: Optional[int] = None, only_ok: bool = False) -> "Chains":
+        """Every chain refined (:meth:`Chain.refine`), in order; with ``only_ok``, only those
+        whose legs all converged and whose flybys are all feasible (:attr:`Chain.ok`)."""
+        out = [c.refine(threads=threads) for c in self]
+        return Chains([c for c in out if c.ok or not only_ok])
+
+
+def _stack(frames: List[pl.DataFrame]) -> pl.DataFrame:
+    if not frames:
+        return pl.DataFrame()
+    return pl.concat([f.with_columns(pl.lit(i, dtype=pl.Int64).alias("chain")).select(["chain", *f.columns])
+                      for i, f in enumerate(frames)], how="vertical_relaxed")
+
+
+def escapes(
+    encounter: Encounter,
+    min_alt_km: float = 100.0,
+    distance_km: float = 3.0e6,
+    within_days: float = 365.0,
+    lat_step_deg: float = 1.0,
+    rtol: Optional[float] = None,
+) -> pl.DataFrame:
+    """Departures from ``encounter`` that leave the Earth-Moon system.
+
+    Scans departure latitudes (both subscripts, grid ``lat_step_deg``) at the encounter's
+    speed, keeps those reachable by a ballistic flyby of its incoming vector above
+    ``min_alt_km`` (every direction when it has none), propagates each for ``within_days``
+    and returns those that get farther than ``distance_km`` from the Earth: columns
+    ``departure``, ``lat_deg``, ``bend_deg``, ``max_bend_deg``, ``days_to_distance``,
+    ``r_final_km``, sorted by ``days_to_distance``.
+    """
+    from . import propagate
+
+    if not (math.isfinite(lat_step_deg) and 0 < lat_step_deg <= 90):
+        raise InvalidInputError(f"invalid lat_step_deg = {lat_step_deg}: must lie in (0, 90]")
+    v = float(encounter.vinf_kms or 0.0)
+    rows = []
+    lats = np.arange(-90.0 + 0.5 * lat_step_deg, 90.0, lat_step_deg)
+    maxb = float(_max_bend(v, min_alt_km))
+    for dep in ("i", "o"):
+        vout = vinf_local(v, lats, dep)
+        bend = (_bend(np.asarray(encounter.vinf_local_kms)[None, :], vout) if encounter.vinf_local_kms is not None
+                else np.zeros(len(lats)))
+        for lat, b in zip(lats, bend):
+            if b > maxb:
+                continue
+            try:
+                tr = propagate(v, encounter.theta_deg, dep, float(lat), within_days, n_points=int(within_days) + 1,
+                               frame="eci", rtol=rtol)
+            except IntegrationError:  # a collision course with the Earth
+                continue
+            r = np.hypot(tr["x_km"].to_numpy(), tr["y_km"].to_numpy())
+            far = np.nonzero(r > distance_km)[0]
+            if len(far):
+                rows.append({"departure": dep, "lat_deg": float(lat), "bend_deg": math.degrees(b),
+                             "max_bend_deg": math.degrees(maxb), "days_to_distance": float(tr["t_days"][int(far[0])]),
+                             "r_final_km": float(r[-1])})
+    schema = {"departure": pl.String, "lat_deg": pl.Float64, "bend_deg": pl.Float64, "max_bend_deg": pl.Float64,
+              "days_to_distance": pl.Float64, "r_final_km": pl.Float64}
+    return pl.DataFrame(rows, schema=schema).sort("days_to_distance")

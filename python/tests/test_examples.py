@@ -1,0 +1,66 @@
+"""The runnable examples (examples/escape.py, examples/capture.py): they run, print their
+tables, save their plots, and what they claim holds in the independent scipy model."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+_HERE = os.path.dirname(os.path.abspath(__file__))
+_REPO = os.path.dirname(os.path.dirname(_HERE))
+sys.path.insert(0, os.path.join(_REPO, "scripts", "reference"))
+import model as ref  # noqa: E402
+
+pytest.importorskip("matplotlib")
+
+
+def run(name: str, out: str) -> str:
+    env = dict(os.environ, MPLBACKEND="Agg")
+    p = subprocess.run([sys.executable, os.path.join(_REPO, "examples", name), "--out", out],
+                       capture_output=True, text=True, env=env, cwd=out, timeout=600)
+    assert p.returncode == 0, p.stdout + p.stderr
+    return p.stdout
+
+
+def legs_land_on_the_moon(legs: list) -> None:
+    for leg in legs:
+        _, miss, _, _ = ref.propagate_final(leg["vinf_kms"], leg["theta0_deg"], leg["departure"], leg["lat0_deg"],
+                                            leg["tof_days"])
+        assert miss < 1e-2, f"scipy misses the Moon by {miss:.2e} km"
+
+
+def test_escape_example(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    out = run("escape.py", str(tmp_path))
+    assert "Chain from" in out and "feasible" in out and "Escape flyby" in out
+    assert (tmp_path / "escape.png").stat().st_size > 20_000
+    s = json.loads((tmp_path / "escape.json").read_text())
+    v = s["vinf_kms"]
+    assert len(s["names"]) >= 2 and all(b > a for a, b in zip(v, v[1:])), v
+    assert all(s["flyby_feasible"])
+    legs_land_on_the_moon(s["legs"])
+    e = s["escape"]
+    sol = ref.propagate_dense(e["vinf_kms"], e["theta0_deg"], e["departure"], e["lat_deg"], 365.0)
+    r = np.hypot(*sol.sol(np.linspace(0.0, 365 * 86400.0, 3651))[:2])
+    assert r.max() > 3e6, f"scipy: farthest {r.max():.3e} km"
+
+
+def test_capture_example(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    out = run("capture.py", str(tmp_path))
+    assert "Chain from" in out and "capture burn" in out
+    assert (tmp_path / "capture.png").stat().st_size > 20_000
+    s = json.loads((tmp_path / "capture.json").read_text())
+    v = s["vinf_kms"]
+    assert all(b < a for a, b in zip(v, v[1:])), v
+    assert v[-1] < 0.5 * v[0]
+    assert all(s["flyby_feasible"])
+    legs_land_on_the_moon(s["legs"])
+    # The capture burn (hand formula) falls with the arrival v-infinity.
+    mu, rp, ra = 4902.800066, 1737.4 + 100.0, 1737.4 + 10_000.0
+    dv = [math.sqrt(x * x + 2 * mu / rp) - math.sqrt(mu * (2 / rp - 2 / (rp + ra))) for x in (v[0], v[-1])]
+    assert s["capture_dv_kms"] == pytest.approx(dv, rel=1e-9)
