@@ -94,6 +94,7 @@ class Segments:
         self.rows = rows
         self._cols: Dict[str, F] = {"lat0_deg": lat, "tof_days": tof, "vinf_f_kms": vf, "lat_f_deg": latf}
         self.name = name
+        self.arrival = arr
         self.branch_id = bid
 
     def __len__(self) -> int:

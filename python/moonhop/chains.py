@@ -216,17 +216,23 @@ def search(
                     if node.vin is not None:
                         bend = _bend(node.vin[None, :], vout)
                         ok &= bend <= _max_bend(0.5 * (node.vmag + level), min_alt_km)
-                    arr = seg.rows["arrival"].to_numpy()
-                    for j in np.nonzero(ok)[0]:
-                        a = seg.row_a[h.seg[j]]
-                        sub_f = str(arr[a])
-                        tof = float(h.tof_days[j])
-                        th_f = (node.theta + PHASE_RATE_DEG_DAY * tof) % 360.0
-                        vf = float(h.vinf_f_kms[j])
-                        leg = (str(seg.name[a]), level, node.theta, dep, float(h.lat0_deg[j]), tof, vf, sub_f,
-                               float(h.lat_f_deg[j]), th_f, node.epoch, int(seg.branch_id[a]))
-                        children.append(_Node(node.legs + (leg,), th_f, node.epoch + tof,
-                                              vinf_local(vf, leg[8], sub_f)[0], vf, node.tof + tof))
+                    sel = np.nonzero(ok)[0]
+                    if not len(sel):
+                        continue
+                    a = seg.row_a[h.seg[sel]]
+                    subs = seg.arrival[a]
+                    tofs = h.tof_days[sel]
+                    th_f = (node.theta + PHASE_RATE_DEG_DAY * tofs) % 360.0
+                    vfs = h.vinf_f_kms[sel]
+                    vins = vinf_local(vfs, h.lat_f_deg[sel], subs)
+                    names, bids = seg.name[a], seg.branch_id[a]
+                    lat0s, latfs = h.lat0_deg[sel], h.lat_f_deg[sel]
+                    for j in range(len(sel)):
+                        tof = float(tofs[j])
+                        leg = (str(names[j]), level, node.theta, dep, float(lat0s[j]), tof, float(vfs[j]),
+                               str(subs[j]), float(latfs[j]), float(th_f[j]), node.epoch, int(bids[j]))
+                        children.append(_Node(node.legs + (leg,), leg[9], node.epoch + tof, vins[j], leg[6],
+                                              node.tof + tof))
         if not children:
             break
         children.sort(key=lambda n: (n.score(objective), n.tof))
