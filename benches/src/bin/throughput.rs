@@ -3,13 +3,16 @@
 //! ```text
 //! cargo run --release -p moonhop-benches --bin throughput -- \
 //!     --transfer a|b --mode scalar|batch [--rtol 1e-12] [--batch 64] [--isa auto|portable|avx2|avx512]
-//!     [--repeats 7] [--target-s 0.3]
+//!     [--repeats 7] [--target-s 0.3] [--spread-deg 0]
 //! ```
 //!
 //! Prints one JSON object: the median rate over the repeats (each repeat runs for about
 //! `target-s` seconds), every repeat's rate, the accepted steps and the final `eci` state
 //! (km, km/s) of the transfer, so that a caller can compute its final-position error against
-//! a reference. `--rtol` sets `Tolerances::with_rtol`.
+//! a reference. `--rtol` sets `Tolerances::with_rtol`. `--spread-deg D` spreads the batch's
+//! departure latitudes evenly over `lat ± D` (entry 0 keeps the transfer's own latitude, whose
+//! final state is printed), so that lanes take different steps and are refilled at different
+//! times; the steps printed are then the mean over the batch.
 
 use moonhop_benches::cases;
 use moonhop_core::Tolerances;
@@ -17,6 +20,7 @@ use moonhop_core::batch::final_states_with;
 use moonhop_core::frames::se_rot_to_eci;
 use moonhop_core::propagate::final_state;
 use moonhop_ode::batch::Isa;
+use std::f64::consts::FRAC_PI_2;
 use std::hint::black_box;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -29,6 +33,7 @@ struct Args {
     isa: Isa,
     repeats: usize,
     target_s: f64,
+    spread_deg: f64,
 }
 
 fn parse() -> Result<Args, String> {
@@ -40,6 +45,7 @@ fn parse() -> Result<Args, String> {
         isa: Isa::detect(),
         repeats: 7,
         target_s: 0.3,
+        spread_deg: 0.0,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -52,6 +58,7 @@ fn parse() -> Result<Args, String> {
             "--batch" => a.batch = num(&val)? as usize,
             "--repeats" => a.repeats = num(&val)? as usize,
             "--target-s" => a.target_s = num(&val)?,
+            "--spread-deg" => a.spread_deg = num(&val)?,
             "--isa" => {
                 a.isa = match val.as_str() {
                     "auto" => Isa::detect(),
@@ -130,15 +137,34 @@ fn main() -> ExitCode {
         );
         (s, st.accepted, m, r)
     } else {
-        let y0s = vec![y0; args.batch];
-        let tofs = vec![case.tof_s; args.batch];
-        let first = match final_states_with(args.isa, &y0s, &tofs, &tol).map(|mut v| v.swap_remove(0)) {
-            Ok(Ok(v)) => v,
-            Ok(Err(e)) | Err(e) => {
+        let n = args.batch;
+        let y0s: Vec<[f64; 4]> = (0..n)
+            .map(|k| {
+                // Entry 0 at the transfer's latitude, the others spread over lat ± spread.
+                let off =
+                    if k == 0 || n == 1 { 0.0 } else { args.spread_deg * (2.0 * k as f64 / (n - 1) as f64 - 1.0) };
+                let d = case.departure;
+                d.with_lat((d.lat_rad + off.to_radians()).clamp(-FRAC_PI_2, FRAC_PI_2)).state_se_rot()
+            })
+            .collect();
+        let tofs = vec![case.tof_s; n];
+        let all = match final_states_with(args.isa, &y0s, &tofs, &tol) {
+            Ok(v) => v,
+            Err(e) => {
                 eprintln!("throughput: {e}");
                 return ExitCode::from(1);
             }
         };
+        let ok: Vec<_> = all.iter().filter_map(|r| r.as_ref().ok()).collect();
+        if ok.len() < n {
+            eprintln!("throughput: note: {} of {n} entries failed", n - ok.len());
+        }
+        let Some(Ok(first)) = all.first() else {
+            eprintln!("throughput: the transfer itself failed: {:?}", all.first());
+            return ExitCode::from(1);
+        };
+        let mean_steps = ok.iter().map(|(_, st)| st.accepted).sum::<usize>() / ok.len().max(1);
+        let first = (first.0, moonhop_ode::Stats { accepted: mean_steps, ..first.1 });
         let (m, r) = measure(
             || {
                 black_box(final_states_with(args.isa, black_box(&y0s), black_box(&tofs), &tol).ok());
@@ -153,12 +179,14 @@ fn main() -> ExitCode {
     let rates: Vec<String> = rates.iter().map(|r| format!("{r:.1}")).collect();
     println!(
         "{{\"transfer\": \"{}\", \"mode\": \"{}\", \"isa\": \"{}\", \"rtol\": {:e}, \"batch\": {}, \
-         \"props_per_s\": {:.1}, \"rates\": [{}], \"steps\": {}, \"eci\": [{:.17e}, {:.17e}, {:.17e}, {:.17e}]}}",
+         \"spread_deg\": {}, \"props_per_s\": {:.1}, \"rates\": [{}], \"steps\": {}, \"eci\": [{:.17e}, {:.17e}, \
+         {:.17e}, {:.17e}]}}",
         args.transfer,
         args.mode,
         if args.mode == "scalar" { "scalar" } else { args.isa.name() },
         args.rtol,
         if args.mode == "scalar" { 1 } else { args.batch },
+        args.spread_deg,
         median,
         rates.join(", "),
         steps,
