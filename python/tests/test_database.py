@@ -207,3 +207,29 @@ def test_open_refuses_missing_corrupt_and_foreign_files(tmp_path) -> None:  # ty
         Database.open(foreign)
     with pytest.raises(InvalidInputError, match="directory"):
         Database.open(tmp_path)
+
+
+def test_correct_binding_rejects_bad_arrays_without_panicking() -> None:
+    c = moonhop._moonhop.correct
+    good = dict(vinf_kms=[0.9], theta0_deg=[10.0], departure=["i"], lat_deg=[-10.0], tof_days=[50.0])
+    for change in ({"vinf_kms": [0.9, 1.2]}, {"departure": ["i", "o"]}, {"vinf_kms": [float("nan")]},
+                   {"vinf_kms": [-0.9]}, {"lat_deg": [91.0]}, {"tof_days": [0.0]}, {"departure": ["x"]},
+                   {"theta0_deg": [float("inf")]}, {"vinf_to_kms": [0.9, 1.0]}, {"vinf_to_kms": [-1.0]},
+                   {"max_step_kms": 0.0}, {"miss_tol_km": float("nan")}, {"max_iterations": 0}, {"rtol": 2.0},
+                   {"impact_alt_km": -1.0}, {"threads": 0}):
+        with pytest.raises(InvalidInputError):
+            c(**{**good, **change})
+    with pytest.raises(TypeError):
+        c(**{**good, "lat_deg": ["north"]})
+    # A guess that cannot converge is a status, not an exception.
+    out = c(**{**good, "max_iterations": 1, "lat_deg": [-80.0]})
+    assert out["status"][0] != "converged" and math.isnan(out["vinf_f_kms"][0])
+    assert c([], [], [], [], [])["status"] == []
+
+
+def test_transfer_propagate_rejects_unknown_frames(db: Database) -> None:
+    t = db.transfer("Bii", 0.9, midpoint(db, "Bii", 0.9))
+    with pytest.raises(InvalidInputError):
+        t.propagate(frame="ecliptic")
+    with pytest.raises(InvalidInputError):
+        t.propagate(n_points=1)
