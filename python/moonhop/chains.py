@@ -336,6 +336,13 @@ class Chain:
         })
         return pl.concat([head, chk, pl.DataFrame({"powered_dv_kms": dv})], how="horizontal")
 
+    def plot(self, frame: str = "se-rot", ax: Any = None, **kw: Any) -> Any:
+        """Draw the chain with :func:`moonhop.plot.chain` (needs ``moonhop[plot]``); returns
+        the matplotlib Axes."""
+        from . import plot
+
+        return plot.chain(self.legs, frame=frame, ax=ax, **kw)
+
     def summary(self) -> Dict[str, Any]:
         """Legs, names, total TOF, final v-infinity, worst flyby."""
         fb = self.flybys

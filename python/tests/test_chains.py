@@ -196,3 +196,14 @@ def test_no_chain_is_an_empty_result_not_an_error(db: Database) -> None:
     # No table level within 1e-3 km/s of 0.3 km/s.
     out = db.chains(Encounter(theta_deg=10.0, vinf_kms=0.3), vinf_tol_kms=1e-3)
     assert len(out) == 0 and out.summary().height == 0 and out.legs.height == 0
+
+
+def test_chain_plot_draws_every_leg(db: Database) -> None:
+    pytest.importorskip("matplotlib")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    c = db.chains(Encounter(theta_deg=0.0, vinf_kms=0.6), max_legs=2, min_legs=2, top=1)[0]
+    ax = c.plot(frame="se-rot")
+    drawn = [ln for ln in ax.lines if ln.get_gid() == "moonhop-trajectory"]
+    assert len(drawn) == len(c) == 2
