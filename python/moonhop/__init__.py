@@ -127,6 +127,7 @@ def propagate_final(
     stm: bool = False,
     threads: Optional[int] = None,
     rtol: Optional[float] = None,
+    simd: bool = True,
 ) -> pl.DataFrame:
     """Propagate many departures (one per entry) to their final state, in parallel.
 
@@ -144,6 +145,10 @@ def propagate_final(
             ``tof_days``.
         threads: number of worker threads (default: one per core); results do not depend on it.
         rtol: relative tolerance of the integrator (default 1e-12), in (0, 1).
+        simd: without ``stm``, run the entries through the lane-parallel (SIMD) DOP853, several
+            times faster per core; it agrees with the sequential integrator (``simd=False``,
+            bit-for-bit the final sample of :func:`propagate`) to integration accuracy. Either
+            way the result does not depend on ``threads``.
 
     Returns:
         One row per entry, in input order: ``lat_deg`` (degrees), ``tof_days`` (days), the
@@ -160,7 +165,7 @@ def propagate_final(
     out = _moonhop.propagate_final(
         vinf_kms, theta0_deg, departure,
         _column("lat_deg", lat_deg), _column("tof_days", tof_days),
-        stm=stm, threads=threads, rtol=rtol,
+        stm=stm, threads=threads, rtol=rtol, simd=simd,
     )
     return pl.DataFrame(out)
 

@@ -63,8 +63,10 @@ def propagate_final(
     stm: bool = False,
     threads: Optional[int] = None,
     rtol: Optional[float] = None,
+    simd: bool = True,
 ) -> Dict[str, npt.NDArray[Any]]:
-    """Final eci states of one departure per entry, in parallel, in input order.
+    """Final eci states of one departure per entry, in parallel, in input order (without
+    the STM and with ``simd``, through the lane-parallel integrator).
 
     Keys: ``lat_deg``, ``tof_days``, ``x_km``, ``y_km``, ``vx_kms``, ``vy_kms``, ``miss_km``
     (float64 arrays), ``steps`` (int64 array); ``stm_00`` .. ``stm_33`` when ``stm``.

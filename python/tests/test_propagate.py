@@ -134,8 +134,12 @@ def test_val_heyoka_transfer_lands_on_the_moon_with_tighter_rtol(transfer):
 
 def test_regress_last_sample_is_the_final_state(transfer):
     traj = moonhop.propagate(**transfer, n_points=33)
-    fin = _final(transfer)
+    fin = _final(transfer, simd=False)
     np.testing.assert_array_equal(_state(traj, -1), _state(fin, 0))
+    # The lane-parallel integrator: same method, another operation order.
+    fast = _final(transfer)
+    np.testing.assert_allclose(_state(fast, 0)[:2], _state(fin, 0)[:2], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(_state(fast, 0)[2:], _state(fin, 0)[2:], rtol=0, atol=1e-11)
     traj_stm = moonhop.propagate(**transfer, n_points=33, stm=True)
     fin_stm = _final(transfer, stm=True)
     np.testing.assert_array_equal(_state(traj_stm, -1), _state(fin, 0))
@@ -300,3 +304,14 @@ def test_stm_of_samples_matches_final_stm_at_each_time(transfer_a):
     for k in range(len(tofs)):
         # Different step sequences: agreement to integration accuracy, not bitwise.
         np.testing.assert_allclose(_stm(traj, k + 1), _stm(fin, k), rtol=1e-6, atol=1e-6)
+
+
+def test_simd_final_states_do_not_depend_on_threads_and_match_the_sequential_path(transfer):
+    n = 600  # more than two chunks of the batched call
+    lat = np.linspace(transfer["lat_deg"] - 0.5, transfer["lat_deg"] + 0.5, n)
+    one = moonhop.propagate_final(*_args(transfer), lat, transfer["tof_days"], threads=1)
+    two = moonhop.propagate_final(*_args(transfer), lat, transfer["tof_days"], threads=2)
+    assert one.equals(two)
+    seq = moonhop.propagate_final(*_args(transfer), lat, transfer["tof_days"], threads=2, simd=False)
+    assert (one["x_km"] - seq["x_km"]).abs().max() < 1e-5
+    assert (one["y_km"] - seq["y_km"]).abs().max() < 1e-5

@@ -160,6 +160,26 @@ fn final_row(dep: &Departure, tof_days: f64, stm: bool, tol: &Tolerances) -> Out
     Ok(FinalRow { state, miss_km, steps: stats.accepted, stm: stm_eci })
 }
 
+/// Entries per call of the batched integrator in `propagate_final`.
+const BATCH_CHUNK: usize = 256;
+
+/// [`final_row`] without the STM for many entries, through `moonhop_core::batch`.
+fn final_rows_batched(deps: &[Departure], tofs_days: &[f64], tol: &Tolerances) -> Outcome<Vec<Outcome<FinalRow>>> {
+    let tofs_s: Vec<f64> = tofs_days.iter().map(|d| d * SECONDS_PER_DAY).collect();
+    let out = moonhop_core::batch::final_states_from(deps, &tofs_s, tol)?;
+    Ok(out
+        .into_iter()
+        .zip(deps.iter().zip(&tofs_s))
+        .map(|(r, (dep, &tof_s))| {
+            let (s, stats) = r?;
+            let state = se_rot_to_eci(tof_s, &s);
+            let m = moon_eci(dep.theta0_rad, tof_s);
+            let miss_km = (state[0] - m[0]).hypot(state[1] - m[1]);
+            Ok(FinalRow { state, miss_km, steps: stats.accepted, stm: None })
+        })
+        .collect())
+}
+
 /// Runs `f` on a local pool of `threads` workers, or on rayon's global pool.
 fn on_pool<T: Send>(threads: Option<usize>, f: impl FnOnce() -> T + Send) -> Outcome<T> {
     match threads {
@@ -312,7 +332,7 @@ fn propagate<'py>(
 /// `stm_00`..`stm_33` (the `eci` STM) when `stm` is true. `threads` sets the size of a local
 /// worker pool (default: rayon's global pool). A failed entry raises, naming its index.
 #[pyfunction]
-#[pyo3(signature = (vinf_kms, theta0_deg, departure, lat_deg, tof_days, stm=false, threads=None, rtol=None))]
+#[pyo3(signature = (vinf_kms, theta0_deg, departure, lat_deg, tof_days, stm=false, threads=None, rtol=None, simd=true))]
 #[allow(clippy::too_many_arguments)]
 fn propagate_final<'py>(
     py: Python<'py>,
@@ -324,6 +344,7 @@ fn propagate_final<'py>(
     stm: bool,
     threads: Option<i64>,
     rtol: Option<f64>,
+    simd: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let lat = Column::extract("lat_deg", lat_deg)?;
     let tof = Column::extract("tof_days", tof_days)?;
@@ -348,9 +369,25 @@ fn propagate_final<'py>(
     let rows: Vec<FinalRow> = py
         .detach(|| {
             guarded(|| {
-                let results: Vec<Outcome<FinalRow>> = on_pool(threads, || {
-                    deps.par_iter().zip(tofs.par_iter()).map(|(dep, &tf)| final_row(dep, tf, stm, &tol)).collect()
-                })?;
+                let results: Vec<Outcome<FinalRow>> = if stm || !simd {
+                    on_pool(threads, || {
+                        deps.par_iter().zip(tofs.par_iter()).map(|(dep, &tf)| final_row(dep, tf, stm, &tol)).collect()
+                    })?
+                } else {
+                    // Without the STM: the lane-parallel integrator, in fixed chunks so that the
+                    // result does not depend on the number of threads.
+                    let chunks: Vec<Outcome<Vec<Outcome<FinalRow>>>> = on_pool(threads, || {
+                        deps.par_chunks(BATCH_CHUNK)
+                            .zip(tofs.par_chunks(BATCH_CHUNK))
+                            .map(|(d, t)| final_rows_batched(d, t, &tol))
+                            .collect()
+                    })?;
+                    let mut all = Vec::with_capacity(deps.len());
+                    for c in chunks {
+                        all.extend(c?);
+                    }
+                    all
+                };
                 results.into_iter().enumerate().map(|(i, r)| r.map_err(|f| f.context(&format!("entry {i}")))).collect()
             })
         })
