@@ -59,3 +59,18 @@ fn earth_impact_status_from_a_low_perigee() {
     assert_eq!(t.revs, 0);
     assert!(t.apogee_km > 1.4e6 && t.apogee_km < 1.8e6, "{}", t.apogee_km);
 }
+
+#[test]
+fn singular_status_where_the_family_has_ended() {
+    // A Boi-like transfer at theta0 245.355 deg exists at v-infinity 0.58 km/s and ends (a fold
+    // in v-infinity) near 0.579 km/s: at 0.57 km/s no transfer lies near the guess, Newton
+    // stalls at a local minimum of the miss and no line-search step lowers it.
+    let th = 245.35547978533734f64.to_radians();
+    let at = |v: f64| Departure::new(v, th, Subscript::Outward, (-2.0285f64).to_radians()).unwrap();
+    let cfg = CorrectorConfig { miss_tol_km: 1e-4, tol: Tolerances::with_rtol(1e-13), ..CorrectorConfig::default() };
+    let ok = correct(&at(0.58), 48.43 * SECONDS_PER_DAY, &cfg);
+    assert_eq!(ok.status, Status::Converged, "{ok:?}");
+    let r = correct(&at(0.57), 48.43 * SECONDS_PER_DAY, &cfg);
+    assert_eq!(r.status, Status::Singular, "{r:?}");
+    assert!(r.miss_km > 100.0, "{r:?}");
+}
