@@ -77,6 +77,16 @@ class Encounter:
             raise InvalidInputError(f"invalid vinf_kms = {self.vinf_kms}: an encounter needs a positive v-infinity or a vector")
 
     @classmethod
+    def at_epoch(cls, epoch_days: float, theta_at_zero_deg: float, vinf_kms: Optional[float] = None,
+                 vinf_local_kms: Optional[Tuple[float, float]] = None) -> "Encounter":
+        """The encounter at ``epoch_days`` (days) on a clock where the Moon's solar phase was
+        ``theta_at_zero_deg`` (deg) at epoch 0: ``theta = theta_at_zero + (wM - wS) epoch``."""
+        if not (math.isfinite(epoch_days) and math.isfinite(theta_at_zero_deg)):
+            raise InvalidInputError(f"invalid epoch_days/theta_at_zero_deg = {epoch_days}/{theta_at_zero_deg}: must be finite")
+        theta = (theta_at_zero_deg + PHASE_RATE_DEG_DAY * epoch_days) % 360.0
+        return cls(theta_deg=theta, vinf_kms=vinf_kms, vinf_local_kms=vinf_local_kms, epoch_days=epoch_days)
+
+    @classmethod
     def after(cls, leg: Union[Transfer, Mapping[str, Any]], epoch_days: float = 0.0) -> "Encounter":
         """The arrival encounter of a leg (its arrival phase and v-infinity vector)."""
         t = leg if isinstance(leg, Transfer) else Transfer.from_row(leg)

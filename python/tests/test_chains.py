@@ -207,3 +207,14 @@ def test_chain_plot_draws_every_leg(db: Database) -> None:
     ax = c.plot(frame="se-rot")
     drawn = [ln for ln in ax.lines if ln.get_gid() == "moonhop-trajectory"]
     assert len(drawn) == len(c) == 2
+
+
+def test_encounter_at_an_epoch_uses_the_synodic_phase_rate() -> None:
+    synodic_days = 2 * math.pi / (ref.W_MOON - ref.W_SUN) / 86400.0  # 29.487 d in this model
+    e = Encounter.at_epoch(synodic_days, 10.0, vinf_kms=0.9)  # one synodic month later: same phase
+    assert abs((e.theta_deg - 10.0 + 180) % 360 - 180) < 1e-9
+    assert e.epoch_days == synodic_days
+    e = Encounter.at_epoch(10.0, 0.0, vinf_kms=0.9)
+    assert e.theta_deg == pytest.approx(PHASE_RATE * 10.0)
+    with pytest.raises(InvalidInputError):
+        Encounter.at_epoch(float("nan"), 0.0, vinf_kms=0.9)
