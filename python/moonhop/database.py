@@ -427,12 +427,13 @@ class Database:
             raise InvalidInputError(f"unknown family {name!r} (not in this database; see Database.families())")
         sols = self.solutions(name, vinf_kms, theta0_deg, departure)
         if sols.height == 0:
-            fam = self.families().filter(pl.col("name") == name)
-            have = ", ".join(f"{r['vinf_kms']} km/s {r['departure']}: {r['theta0_coverage_deg']:.0f} deg of theta0"
-                             for r in fam.iter_rows(named=True))
+            level = self.nearest_level(float(vinf_kms))
+            rows = self.query(name=name, vinf_kms=level, departure=departure)
+            spans = _intervals(np.sort(rows["theta0_deg"].to_numpy()), 2.0)
+            have = ", ".join(f"[{a:.1f}, {b:.1f}]" for a, b in spans[:8]) + (" ..." if len(spans) > 8 else "")
             raise InvalidInputError(
                 f"family {name!r} has no solution at vinf_kms = {vinf_kms}, theta0_deg = {theta0_deg}"
-                f" (it covers: {have or 'nothing'})")
+                f" (at {level} km/s it covers theta0 in: {have or 'nothing'})")
         if tof_days is not None:
             sols = sols.with_columns(_d=(pl.col("tof_days") - float(tof_days)).abs()).sort("_d").drop("_d")
         else:
@@ -470,6 +471,20 @@ def _check_range_wrapping(name: str, r: Range) -> Range:
     if hi - lo >= 360.0:
         return 0.0, 360.0
     return lo % 360.0, hi % 360.0
+
+
+def _intervals(theta_sorted: np.ndarray, max_gap: float) -> List[Tuple[float, float]]:
+    """Intervals (deg) covered by sorted angles whose neighbours lie within max_gap (an
+    interval through 360 deg is given as (a, b) with a > b)."""
+    if len(theta_sorted) == 0:
+        return []
+    cuts = np.nonzero(np.diff(theta_sorted) > max_gap)[0]
+    starts = np.concatenate([[0], cuts + 1])
+    ends = np.concatenate([cuts, [len(theta_sorted) - 1]])
+    spans = [(float(theta_sorted[a]), float(theta_sorted[b])) for a, b in zip(starts, ends)]
+    if len(spans) > 1 and theta_sorted[0] + 360.0 - theta_sorted[-1] <= max_gap:
+        spans = [(spans[-1][0], spans[0][1])] + spans[1:-1]
+    return spans
 
 
 def _coverage(theta_sorted: np.ndarray, max_gap: float) -> float:
