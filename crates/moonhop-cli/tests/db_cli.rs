@@ -117,7 +117,7 @@ fn subcommands_report_query_and_validate_a_database() {
     let info: serde_json::Value = serde_json::from_str(&ok(&["info", db_s, "--json"])).unwrap();
     let rows = info["rows"].as_u64().unwrap();
     assert!(rows > 10);
-    assert_eq!(info["schema_version"], 1);
+    assert_eq!(info["schema_version"], moonhop_db::SCHEMA_VERSION);
     assert!(!info["table"].as_array().unwrap().is_empty());
     let text = ok(&["info", db_s]);
     assert!(text.contains("family") && text.contains("theta0_cov"), "{text}");
