@@ -30,7 +30,7 @@ import polars as pl
 
 from . import _moonhop, flyby
 from ._moonhop import IntegrationError, InvalidInputError
-from .database import PHASE_RATE_DEG_DAY, Database, Transfer, name_pattern, vinf_local
+from .database import PHASE_RATE_DEG_DAY, Database, Transfer, name_pattern, real, vinf_local
 
 __all__ = ["Chain", "Chains", "Encounter", "OBJECTIVES", "escapes", "search"]
 
@@ -61,6 +61,13 @@ class Encounter:
     epoch_days: float = 0.0
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "theta_deg", real("theta_deg", self.theta_deg))
+        object.__setattr__(self, "epoch_days", real("epoch_days", self.epoch_days))
+        if self.vinf_kms is not None:
+            object.__setattr__(self, "vinf_kms", real("vinf_kms", self.vinf_kms))
+        if self.vinf_local_kms is not None:
+            vec = tuple(real("vinf_local_kms", x) for x in np.ravel(np.asarray(self.vinf_local_kms, dtype=object)))
+            object.__setattr__(self, "vinf_local_kms", vec)
         if not math.isfinite(self.theta_deg):
             raise InvalidInputError(f"invalid theta_deg = {self.theta_deg}: must be finite")
         if not math.isfinite(self.epoch_days):
@@ -185,11 +192,12 @@ def search(
             raise InvalidInputError(f"invalid {nm} = {val!r}: expected an integer >= {lo}")
     if min_legs > max_legs:
         raise InvalidInputError(f"invalid min_legs = {min_legs}: larger than max_legs = {max_legs}")
+    min_alt_km, vinf_tol_kms = real("min_alt_km", min_alt_km), real("vinf_tol_kms", vinf_tol_kms)
     for nm, x in (("min_alt_km", min_alt_km), ("vinf_tol_kms", vinf_tol_kms)):
-        if not (isinstance(x, (int, float)) and math.isfinite(x) and x >= 0):
+        if not (math.isfinite(x) and x >= 0):
             raise InvalidInputError(f"invalid {nm} = {x!r}: must be finite and >= 0")
     for nm, opt in (("max_tof_days", max_tof_days), ("max_leg_tof_days", max_leg_tof_days)):
-        if opt is not None and not (math.isfinite(opt) and opt > 0):
+        if opt is not None and not (math.isfinite(real(nm, opt)) and real(nm, opt) > 0):
             raise InvalidInputError(f"invalid {nm} = {opt!r}: must be positive")
     first, enc = _start(db, start)
     rx = name_pattern(families) if families is not None else None
@@ -476,8 +484,16 @@ def escapes(
     """
     from . import propagate
 
+    lat_step_deg, min_alt_km = real("lat_step_deg", lat_step_deg), real("min_alt_km", min_alt_km)
+    distance_km, within_days = real("distance_km", distance_km), real("within_days", within_days)
     if not (math.isfinite(lat_step_deg) and 0 < lat_step_deg <= 90):
         raise InvalidInputError(f"invalid lat_step_deg = {lat_step_deg}: must lie in (0, 90]")
+    if not (math.isfinite(min_alt_km) and min_alt_km >= 0):
+        raise InvalidInputError(f"invalid min_alt_km = {min_alt_km}: must be finite and >= 0")
+    if not (math.isfinite(distance_km) and distance_km > 0):
+        raise InvalidInputError(f"invalid distance_km = {distance_km}: must be positive")
+    if not (math.isfinite(within_days) and 0 < within_days <= 10_000):
+        raise InvalidInputError(f"invalid within_days = {within_days}: must lie in (0, 10000]")
     v = float(encounter.vinf_kms or 0.0)
     rows = []
     lats = np.arange(-90.0 + 0.5 * lat_step_deg, 90.0, lat_step_deg)

@@ -165,6 +165,16 @@ class Transfer:
         return d
 
 
+def real(name: str, x: Any) -> float:
+    """``x`` as a float, or :class:`moonhop.InvalidInputError` naming the argument."""
+    if isinstance(x, bool):
+        raise InvalidInputError(f"invalid {name} = {x!r}: expected a number")
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"invalid {name} = {x!r}: expected a number") from None
+
+
 def _check_range(name: str, r: Optional[Range]) -> Optional[Range]:
     if r is None:
         return None
@@ -186,6 +196,8 @@ def _check_sub(name: str, s: Optional[str]) -> Optional[str]:
 def name_pattern(pattern: Union[str, Sequence[str]]) -> "re.Pattern[str]":
     """A family-name pattern as a regex: a glob (``B*ii``, ``?Dio``), a ``re:`` regex
     (``re:^B+ii$``), or a list of either (any of them), matched against the whole name."""
+    if not isinstance(pattern, (str, list, tuple)):
+        raise InvalidInputError(f"invalid family pattern {pattern!r}: expected a string or a list of strings")
     pats = [pattern] if isinstance(pattern, str) else list(pattern)
     if not pats or not all(isinstance(p, str) and p for p in pats):
         raise InvalidInputError(f"invalid family pattern {pattern!r}: expected non-empty strings")
@@ -281,6 +293,9 @@ class Database:
         ``branches``, ``theta0_coverage_deg`` (degrees of theta0 where the family has solutions:
         consecutive solutions closer than ``max_gap_deg`` cover the angle between them),
         ``tof_min_days``/``tof_max_days`` and ``vinf_f_min_kms``/``vinf_f_max_kms``."""
+        gap = real("max_gap_deg", max_gap_deg)
+        if not (math.isfinite(gap) and gap > 0):
+            raise InvalidInputError(f"invalid max_gap_deg = {max_gap_deg}: must be positive")
         conv = self._df.filter(pl.col("status") == "converged")
         out = conv.group_by(["name", "vinf_kms", "departure"]).agg(
             pl.len().alias("rows"),
@@ -291,7 +306,7 @@ class Database:
             pl.col("vinf_f_kms").min().alias("vinf_f_min_kms"),
             pl.col("vinf_f_kms").max().alias("vinf_f_max_kms"),
         )
-        cov = [_coverage(np.asarray(t), max_gap_deg) for t in out["_th"].to_list()]
+        cov = [_coverage(np.asarray(t), gap) for t in out["_th"].to_list()]
         return (out.drop("_th").with_columns(pl.Series("theta0_coverage_deg", cov))
                 .sort(["vinf_kms", "departure", "name"]))
 
@@ -315,7 +330,7 @@ class Database:
             rx = name_pattern(name)
             df = df.filter(pl.col("name").is_in([n for n in df["name"].unique().to_list() if rx.fullmatch(n)]))
         if vinf_kms is not None:
-            v = float(vinf_kms)
+            v = real("vinf_kms", vinf_kms)
             if not (math.isfinite(v) and v > 0):
                 raise InvalidInputError(f"invalid vinf_kms = {vinf_kms}: must be positive and finite")
             df = df.filter((pl.col("vinf_kms") - v).abs() < 1e-9)
@@ -435,7 +450,8 @@ class Database:
                 f"family {name!r} has no solution at vinf_kms = {vinf_kms}, theta0_deg = {theta0_deg}"
                 f" (at {level} km/s it covers theta0 in: {have or 'nothing'})")
         if tof_days is not None:
-            sols = sols.with_columns(_d=(pl.col("tof_days") - float(tof_days)).abs()).sort("_d").drop("_d")
+            tof = real("tof_days", tof_days)
+            sols = sols.with_columns(_d=(pl.col("tof_days") - tof).abs()).sort("_d").drop("_d")
         else:
             sols = sols.sort("tof_days")
         return Transfer.from_row(sols.row(0, named=True))

@@ -178,8 +178,17 @@ def test_bad_arguments_raise_value_errors(db: Database) -> None:
     for bad in ("Bii", 42, db.transfers.head(2)):
         with pytest.raises(InvalidInputError):
             db.chains(bad)
-    with pytest.raises(InvalidInputError):
-        Encounter(theta_deg=float("nan"), vinf_kms=0.9)
+    for bad_enc in (dict(theta_deg=float("nan"), vinf_kms=0.9), dict(theta_deg="north", vinf_kms=0.9),
+                    dict(theta_deg=0.0, vinf_local_kms=("a", "b")), dict(theta_deg=0.0, vinf_local_kms=(1.0,)),
+                    dict(theta_deg=0.0)):
+        with pytest.raises(InvalidInputError):
+            Encounter(**bad_enc)
+    for kw in ({"max_tof_days": "long"}, {"vinf_tol_kms": "small"}):
+        with pytest.raises(InvalidInputError):
+            db.chains(enc, **kw)
+    for kw in ({"lat_step_deg": 0.0}, {"min_alt_km": -5.0}, {"within_days": -1.0}, {"distance_km": "far"}):
+        with pytest.raises(InvalidInputError):
+            escapes(enc, **kw)
     with pytest.raises(InvalidInputError):
         Encounter(theta_deg=0.0, vinf_kms=-0.9)
     with pytest.raises(InvalidInputError):

@@ -173,6 +173,11 @@ def test_bad_input_raises_value_errors(db: Database) -> None:
         lambda: db.query(status="done"),
         lambda: db.query(name="re:("),
         lambda: db.candidates("Bii", 0.9, 10.0, departure="q"),
+        lambda: db.query(vinf_kms="fast"),
+        lambda: db.query(name=5),
+        lambda: db.families(max_gap_deg=-1.0),
+        lambda: db.transfer("Bii", "x", 10.0),
+        lambda: db.transfer("Bii", 0.9, 150.0, tof_days="q"),
     ):
         with pytest.raises(InvalidInputError) as e:
             call()
