@@ -17,8 +17,9 @@ pub struct BuildArgs {
     /// data/default-build.toml.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
-    /// Output database (Parquet). Finished work items are kept in OUT.parts/ until the end, so
-    /// an interrupted build resumes where it stopped.
+    /// Output database (Parquet); its directory is created if it does not exist. Finished work
+    /// items are kept in OUT.parts/ until the end, so an interrupted build resumes where it
+    /// stopped.
     #[arg(long, value_name = "PATH", default_value = DEFAULT_OUT)]
     pub out: PathBuf,
     /// Worker threads [default: one per core].
@@ -128,6 +129,10 @@ pub fn run_build(args: &BuildArgs) -> anyhow::Result<()> {
         progress: std::io::stderr().is_terminal(),
         keep_parts: args.keep_parts,
     };
+    config.validate()?;
+    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty() && !d.exists()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating the output directory {}", dir.display()))?;
+    }
     let s = moonhop_db::build(&config, &args.out, &opts)?;
     let i = &s.info;
     let levels: Vec<String> = i.vinf_levels_kms.iter().map(|v| v.to_string()).collect();

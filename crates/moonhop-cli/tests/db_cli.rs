@@ -114,6 +114,11 @@ fn subcommands_report_query_and_validate_a_database() {
     let db_s = db.to_str().unwrap();
     ok(&["build", "--config", cfg.to_str().unwrap(), "--out", db_s]);
 
+    // The output's directory is created when missing (the README's `--out out/...`).
+    let nested = d.join("new").join("dir").join("db.parquet");
+    ok(&["build", "--config", cfg.to_str().unwrap(), "--out", nested.to_str().unwrap()]);
+    assert_eq!(std::fs::read(&nested).unwrap(), std::fs::read(&db).unwrap());
+
     let info: serde_json::Value = serde_json::from_str(&ok(&["info", db_s, "--json"])).unwrap();
     let rows = info["rows"].as_u64().unwrap();
     assert!(rows > 10);
