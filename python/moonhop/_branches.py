@@ -14,6 +14,7 @@ lies within the widest segment of the angle (``searchsorted``), not at every row
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from typing import Dict, Optional
 
@@ -96,6 +97,13 @@ class Segments:
         self.name = name
         self.arrival = arr
         self.branch_id = bid
+
+    def name_mask(self, rx: "re.Pattern[str]") -> npt.NDArray[np.bool_]:
+        """Rows (``self.rows`` order) whose family name matches ``rx`` in full, for :meth:`at`."""
+        unique, inverse = np.unique(self.name.astype(str), return_inverse=True)
+        hit = np.array([rx.fullmatch(n) is not None for n in unique], dtype=bool)
+        out: npt.NDArray[np.bool_] = hit[inverse] if len(unique) else np.zeros(len(self.name), dtype=bool)
+        return out
 
     def __len__(self) -> int:
         return len(self.th_a)

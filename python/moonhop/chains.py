@@ -29,14 +29,11 @@ import numpy.typing as npt
 import polars as pl
 
 from . import _moonhop, flyby
+from .flyby import bend_rad, max_bend_rad
 from ._moonhop import IntegrationError, InvalidInputError
-from .database import PHASE_RATE_DEG_DAY, Database, Transfer, name_pattern, real, vinf_local
+from .database import Database, Transfer, arrival_phase_deg, name_pattern, real, vinf_local
 
 __all__ = ["Chain", "Chains", "Encounter", "OBJECTIVES", "escapes", "search"]
-
-_C = _moonhop.constants()
-MU_MOON: float = _C["mu_moon_km3_s2"]
-R_MOON: float = _C["r_moon_km"]
 
 #: The objectives of :func:`search`: final arrival v-infinity up or down, total TOF down.
 OBJECTIVES = ("max_vinf", "min_vinf", "min_tof")
@@ -90,7 +87,7 @@ class Encounter:
         ``theta_at_zero_deg`` (deg) at epoch 0: ``theta = theta_at_zero + (wM - wS) epoch``."""
         if not (math.isfinite(epoch_days) and math.isfinite(theta_at_zero_deg)):
             raise InvalidInputError(f"invalid epoch_days/theta_at_zero_deg = {epoch_days}/{theta_at_zero_deg}: must be finite")
-        theta = (theta_at_zero_deg + PHASE_RATE_DEG_DAY * epoch_days) % 360.0
+        theta = float(arrival_phase_deg(theta_at_zero_deg, epoch_days))
         return cls(theta_deg=theta, vinf_kms=vinf_kms, vinf_local_kms=vinf_local_kms, epoch_days=epoch_days)
 
     @classmethod
@@ -100,15 +97,6 @@ class Encounter:
         v = vinf_local(t.vinf_f_kms, t.lat_f_deg, t.arrival)[0]
         return cls(theta_deg=float(t.theta_f_deg), vinf_local_kms=(float(v[0]), float(v[1])),
                    epoch_days=epoch_days + t.tof_days)
-
-
-def _max_bend(v: Any, min_alt_km: float) -> Any:
-    return 2.0 * np.arcsin(1.0 / (1.0 + (R_MOON + min_alt_km) * np.asarray(v) ** 2 / MU_MOON))
-
-
-def _bend(a: npt.NDArray[np.float64], b: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-    out: npt.NDArray[np.float64] = np.abs(np.arctan2(a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0], (a * b).sum(axis=-1)))
-    return out
 
 
 # A partial chain during the search: legs as tuples, and the state at its last encounter.
@@ -197,7 +185,7 @@ def search(
         if not (math.isfinite(x) and x >= 0):
             raise InvalidInputError(f"invalid {nm} = {x!r}: must be finite and >= 0")
     for nm, opt in (("max_tof_days", max_tof_days), ("max_leg_tof_days", max_leg_tof_days)):
-        if opt is not None and not (math.isfinite(real(nm, opt)) and real(nm, opt) > 0):
+        if opt is not None and not (math.isfinite(x := real(nm, opt)) and x > 0):
             raise InvalidInputError(f"invalid {nm} = {opt!r}: must be positive")
     first, enc = _start(db, start)
     rx = name_pattern(families) if families is not None else None
@@ -221,7 +209,7 @@ def search(
                         continue
                     key = (level, dep)
                     if key not in masks:
-                        masks[key] = None if rx is None else np.array([rx.fullmatch(n) is not None for n in seg.name])
+                        masks[key] = None if rx is None else seg.name_mask(rx)
                     h = seg.at(node.theta, masks[key])
                     if not len(h.u):
                         continue
@@ -232,15 +220,15 @@ def search(
                         ok &= h.vinf_f_kms < level
                     vout = vinf_local(level, h.lat0_deg, dep)
                     if node.vin is not None:
-                        bend = _bend(node.vin[None, :], vout)
-                        ok &= bend <= _max_bend(0.5 * (node.vmag + level), min_alt_km)
+                        bend = bend_rad(node.vin[None, :], vout)
+                        ok &= bend <= max_bend_rad(0.5 * (node.vmag + level), min_alt_km)
                     sel = np.nonzero(ok)[0]
                     if not len(sel):
                         continue
                     a = seg.row_a[h.seg[sel]]
                     subs = seg.arrival[a]
                     tofs = h.tof_days[sel]
-                    th_f = (node.theta + PHASE_RATE_DEG_DAY * tofs) % 360.0
+                    th_f = arrival_phase_deg(node.theta, tofs)
                     vfs = h.vinf_f_kms[sel]
                     vins = vinf_local(vfs, h.lat_f_deg[sel], subs)
                     names, bids = seg.name[a], seg.branch_id[a]
@@ -497,10 +485,10 @@ def escapes(
     v = float(encounter.vinf_kms or 0.0)
     rows = []
     lats = np.arange(-90.0 + 0.5 * lat_step_deg, 90.0, lat_step_deg)
-    maxb = float(_max_bend(v, min_alt_km))
+    maxb = float(max_bend_rad(v, min_alt_km))
     for dep in ("i", "o"):
         vout = vinf_local(v, lats, dep)
-        bend = (_bend(np.asarray(encounter.vinf_local_kms)[None, :], vout) if encounter.vinf_local_kms is not None
+        bend = (bend_rad(np.asarray(encounter.vinf_local_kms)[None, :], vout) if encounter.vinf_local_kms is not None
                 else np.zeros(len(lats)))
         for lat, b in zip(lats, bend):
             if b > maxb:

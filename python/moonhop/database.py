@@ -388,8 +388,7 @@ class Database:
             seg = self.segments(level, dep)
             if not len(seg):
                 continue
-            allowed = np.array([rx.fullmatch(n) is not None for n in seg.name])
-            h = seg.at(th, allowed)
+            h = seg.at(th, seg.name_mask(rx))
             a = seg.row_a[h.seg]
             frames.append(pl.DataFrame({
                 "name": seg.name[a].astype(str), "branch_id": seg.branch_id[a].astype(np.uint64),
@@ -422,8 +421,8 @@ class Database:
         # The corrector works in radians; report the theta0 asked for, not its round trip.
         df = pl.DataFrame(out).with_columns(pl.Series("branch_id", c["branch_id"].to_numpy()),
                                             pl.lit(th % 360.0).alias("theta0_deg"))
-        df = df.filter((pl.col("status") == "converged") & pl.col("name").map_elements(
-            lambda s: rx.fullmatch(s) is not None, return_dtype=pl.Boolean))
+        df = df.filter((pl.col("status") == "converged")
+                       & pl.col("name").is_in([n for n in df["name"].unique().to_list() if rx.fullmatch(n)]))
         df = df.with_columns(_key=(pl.col("lat0_deg") * 1e5).round(0), _kt=(pl.col("tof_days") * 1e4).round(0))
         return df.unique(subset=["departure", "_key", "_kt"], keep="first", maintain_order=True).drop("_key", "_kt")
 
@@ -466,10 +465,7 @@ class Database:
 
 
 def _check_vinf_theta(vinf_kms: float, theta0_deg: float) -> Tuple[float, float]:
-    try:
-        v, th = float(vinf_kms), float(theta0_deg)
-    except (TypeError, ValueError):
-        raise InvalidInputError(f"invalid vinf_kms/theta0_deg = {vinf_kms!r}/{theta0_deg!r}: not numbers") from None
+    v, th = real("vinf_kms", vinf_kms), real("theta0_deg", theta0_deg)
     if not (math.isfinite(v) and v > 0):
         raise InvalidInputError(f"invalid vinf_kms = {vinf_kms}: must be positive and finite")
     if not math.isfinite(th):

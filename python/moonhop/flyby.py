@@ -19,13 +19,29 @@ import polars as pl
 
 from ._moonhop import InvalidInputError, constants
 
-__all__ = ["check", "powered_dv"]
+__all__ = ["bend_rad", "check", "max_bend_rad", "powered_dv"]
 
 _C = constants()
 MU_MOON_KM3_S2: float = _C["mu_moon_km3_s2"]
 R_MOON_KM: float = _C["r_moon_km"]
 
 Vectors = Union[npt.ArrayLike, "npt.NDArray[np.float64]"]
+
+
+def bend_rad(a: "npt.NDArray[np.float64]", b: "npt.NDArray[np.float64]") -> "npt.NDArray[np.float64]":
+    """Angle (rad) between v-infinity vectors ``a`` and ``b`` (shape (..., 2), not checked);
+    atan2 of cross and dot keeps small bends accurate (arccos of a cosine near 1 does not)."""
+    out: "npt.NDArray[np.float64]" = np.abs(
+        np.arctan2(a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0], (a * b).sum(axis=-1)))
+    return out
+
+
+def max_bend_rad(vinf_kms: "npt.ArrayLike", min_alt_km: float) -> "npt.NDArray[np.float64]":
+    """Largest bend (rad) of a flyby at speed ``vinf_kms`` (km/s) with periapsis altitude
+    ``min_alt_km`` (km): ``2 asin(1 / (1 + rp v^2 / muM))`` (not checked)."""
+    v = np.asarray(vinf_kms, dtype=np.float64)
+    out: "npt.NDArray[np.float64]" = 2.0 * np.arcsin(1.0 / (1.0 + (R_MOON_KM + min_alt_km) * v**2 / MU_MOON_KM3_S2))
+    return out
 
 
 def _vectors(name: str, v: Vectors) -> "npt.NDArray[np.float64]":
@@ -54,9 +70,7 @@ def _pair(vinf_in: Vectors, vinf_out: Vectors, min_alt_km: float):  # type: igno
     vb = np.hypot(b[:, 0], b[:, 1])
     if np.any(va <= 0.0) or np.any(vb <= 0.0):
         raise InvalidInputError("invalid v-infinity: magnitudes must be positive")
-    # atan2 of cross and dot keeps small bends accurate (arccos of a cosine near 1 does not).
-    delta = np.abs(np.arctan2(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0], (a * b).sum(axis=1)))
-    return va, vb, delta, R_MOON_KM + float(min_alt_km)
+    return va, vb, bend_rad(a, b), R_MOON_KM + float(min_alt_km)
 
 
 def check(vinf_in: Vectors, vinf_out: Vectors, min_alt_km: float = 100.0, vinf_tol_kms: float = 1e-3) -> pl.DataFrame:
@@ -72,7 +86,7 @@ def check(vinf_in: Vectors, vinf_out: Vectors, min_alt_km: float = 100.0, vinf_t
     if not (np.isfinite(vinf_tol_kms) and vinf_tol_kms >= 0.0):
         raise InvalidInputError(f"invalid vinf_tol_kms = {vinf_tol_kms}: must be finite and >= 0")
     v = 0.5 * (va + vb)
-    max_bend = 2.0 * np.arcsin(1.0 / (1.0 + rp_min * v**2 / MU_MOON_KM3_S2))
+    max_bend = max_bend_rad(v, rp_min - R_MOON_KM)
     with np.errstate(divide="ignore"):
         rp = np.where(delta > 0.0, MU_MOON_KM3_S2 / v**2 * (1.0 / np.sin(0.5 * delta) - 1.0), np.inf)
     mismatch = vb - va
