@@ -27,41 +27,41 @@ pyo3::create_exception!(
     "The integrator gave up: step-size underflow, exhausted step budget or a non-finite state."
 );
 
-const INVALID_INPUT_DOC: &str = "An argument is not finite, out of range, of the wrong length or not a known name.";
-
-/// `InvalidInputError(MoonhopError, ValueError)`: two bases, which `create_exception!` cannot
-/// express, so the class is made once by calling `type(name, bases, namespace)`.
-static INVALID_INPUT: PyOnceLock<Py<PyType>> = PyOnceLock::new();
-
-/// Returns the `InvalidInputError` class, creating it on first use.
-pub fn invalid_input_type(py: Python<'_>) -> PyResult<Bound<'_, PyType>> {
-    let ty = INVALID_INPUT.get_or_try_init(py, || -> PyResult<Py<PyType>> {
-        let bases = PyTuple::new(py, [py.get_type::<MoonhopError>(), py.get_type::<PyValueError>()])?;
+/// A `moonhop` exception class with `MoonhopError` and a builtin `base` as bases, which
+/// `create_exception!` cannot express: made once, in `cell`, by calling
+/// `type(name, bases, namespace)`.
+fn two_base_type<'py>(
+    py: Python<'py>,
+    cell: &'static PyOnceLock<Py<PyType>>,
+    name: &str,
+    base: Bound<'py, PyType>,
+    doc: &str,
+) -> PyResult<Bound<'py, PyType>> {
+    let ty = cell.get_or_try_init(py, || -> PyResult<Py<PyType>> {
+        let bases = PyTuple::new(py, [py.get_type::<MoonhopError>(), base])?;
         let namespace = PyDict::new(py);
         namespace.set_item("__module__", "moonhop")?;
-        namespace.set_item("__doc__", INVALID_INPUT_DOC)?;
-        let cls = py.get_type::<PyType>().call1(("InvalidInputError", bases, namespace))?;
+        namespace.set_item("__doc__", doc)?;
+        let cls = py.get_type::<PyType>().call1((name, bases, namespace))?;
         Ok(cls.cast_into::<PyType>()?.unbind())
     })?;
     Ok(ty.bind(py).clone())
 }
 
-const NOT_FOUND_DOC: &str = "A file or directory that moonhop was asked to read (or to write into) does not exist.";
+static INVALID_INPUT: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 
-/// `NotFoundError(MoonhopError, FileNotFoundError)`, made like `InvalidInputError`.
+/// Returns the `InvalidInputError(MoonhopError, ValueError)` class, creating it on first use.
+pub fn invalid_input_type(py: Python<'_>) -> PyResult<Bound<'_, PyType>> {
+    let doc = "An argument is not finite, out of range, of the wrong length or not a known name.";
+    two_base_type(py, &INVALID_INPUT, "InvalidInputError", py.get_type::<PyValueError>(), doc)
+}
+
 static NOT_FOUND: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 
-/// Returns the `NotFoundError` class, creating it on first use.
+/// Returns the `NotFoundError(MoonhopError, FileNotFoundError)` class, creating it on first use.
 pub fn not_found_type(py: Python<'_>) -> PyResult<Bound<'_, PyType>> {
-    let ty = NOT_FOUND.get_or_try_init(py, || -> PyResult<Py<PyType>> {
-        let bases = PyTuple::new(py, [py.get_type::<MoonhopError>(), py.get_type::<PyFileNotFoundError>()])?;
-        let namespace = PyDict::new(py);
-        namespace.set_item("__module__", "moonhop")?;
-        namespace.set_item("__doc__", NOT_FOUND_DOC)?;
-        let cls = py.get_type::<PyType>().call1(("NotFoundError", bases, namespace))?;
-        Ok(cls.cast_into::<PyType>()?.unbind())
-    })?;
-    Ok(ty.bind(py).clone())
+    let doc = "A file or directory that moonhop was asked to read (or to write into) does not exist.";
+    two_base_type(py, &NOT_FOUND, "NotFoundError", py.get_type::<PyFileNotFoundError>(), doc)
 }
 
 /// Builds a `NotFoundError` like `FileNotFoundError(ENOENT, strerror, path)`, so that `errno`
