@@ -118,6 +118,15 @@ impl Departure {
         eci_to_se_rot(0.0, &self.state_eci())
     }
 
+    /// Derivative of the initial `se-rot` state with respect to the v-infinity magnitude
+    /// (per km/s): the unit departure direction in the velocity components.
+    pub fn dstate_dvinf(&self) -> [f64; 4] {
+        let (s, c) = self.theta0_rad.sin_cos();
+        let (sl, cl) = self.lat_rad.sin_cos();
+        let (ur, ut) = (cl * self.subscript.sin_lon(), sl);
+        [0.0, 0.0, ur * c - ut * s, ur * s + ut * c]
+    }
+
     /// Derivative of the initial `se-rot` state with respect to the latitude (per rad).
     pub fn dstate_dlat(&self) -> [f64; 4] {
         let (s, c) = self.theta0_rad.sin_cos();

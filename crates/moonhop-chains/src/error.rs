@@ -1,0 +1,40 @@
+//! Errors of the chain engine: bad input only; outcomes of the optimiser are data
+//! ([`crate::optimize::Status`]).
+
+use moonhop_core::CoreError;
+
+/// What can go wrong before an algorithm starts.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ChainError {
+    /// An input is out of its documented range or not finite.
+    #[error("invalid {name} = {value}: {reason}")]
+    InvalidInput { name: &'static str, value: f64, reason: String },
+    /// A chain without legs.
+    #[error("invalid legs: a chain needs at least one leg")]
+    NoLegs,
+    /// The model rejected an input.
+    #[error(transparent)]
+    Core(#[from] CoreError),
+}
+
+/// Result alias of this crate.
+pub type Result<T> = std::result::Result<T, ChainError>;
+
+pub(crate) fn invalid(name: &'static str, value: f64, reason: impl Into<String>) -> ChainError {
+    ChainError::InvalidInput { name, value, reason: reason.into() }
+}
+
+/// `value` if it is finite and strictly positive.
+pub(crate) fn positive(name: &'static str, value: f64) -> Result<f64> {
+    if value.is_finite() && value > 0.0 { Ok(value) } else { Err(invalid(name, value, "must be positive and finite")) }
+}
+
+/// `value` if it is finite and >= 0.
+pub(crate) fn non_negative(name: &'static str, value: f64) -> Result<f64> {
+    if value.is_finite() && value >= 0.0 { Ok(value) } else { Err(invalid(name, value, "must be finite and >= 0")) }
+}
+
+/// `value` if it is finite.
+pub(crate) fn finite(name: &'static str, value: f64) -> Result<f64> {
+    if value.is_finite() { Ok(value) } else { Err(invalid(name, value, "must be finite")) }
+}

@@ -1,0 +1,20 @@
+//! Lunar flybys and chains of Moon-to-Moon legs (SPEC §5, §9).
+//!
+//! - [`flyby`]: the planar patched-conic flyby: largest bend, required periapsis, the
+//!   powered flyby (impulse at periapsis, exact periapsis equation solved on a bracket), the
+//!   capture burn into a lunar orbit, and the derivatives the optimiser needs.
+//! - [`leg`]: one leg of a chain as a smooth function of its departure v-infinity and solar
+//!   phase: the corrected transfer and the sensitivities of its arrival vector (state
+//!   transition matrix and the implicit function theorem on the corrector's equations).
+//! - [`optimize`]: the minimum-delta-v chain optimiser: sequential convex programming with a
+//!   second-order-cone subproblem solved by Clarabel inside a trust region.
+//!
+//! v-infinity vectors are in the Moon's local (Rhat, Vhat) basis, km/s (SPEC §2). Units: km,
+//! s, km/s, rad inside; days and degrees only at the edges.
+
+pub mod error;
+pub mod flyby;
+pub mod leg;
+pub mod optimize;
+
+pub use error::{ChainError, Result};
