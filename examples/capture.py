@@ -5,7 +5,8 @@ A spacecraft that meets the Moon at 1.2 km/s needs a large burn to be captured i
 The Sun can lower its v-infinity between encounters: this example searches the shipped database
 for a chain that lowers the arrival v-infinity leg by leg, refines it to exact ballistic flybys,
 and compares the capture burn into a 100 km x 10,000 km lunar orbit at the first and the last
-encounter.
+encounter. Then the same sequence is optimised for minimum total delta-v (powered flybys plus the
+capture burn, Chain.optimize) and the saving over the ballistic chain is printed in m/s.
 
 Run from anywhere:  python examples/capture.py [--out DIR] [--theta0-deg 0]
 It prints the legs and flybys, writes DIR/capture.png and DIR/capture.json.
@@ -64,6 +65,18 @@ def main() -> int:
     print(f"Arrival v-inf {args.vinf_kms:.3f} -> {v_end:.3f} km/s after {chain.tof_days:.0f} d; capture burn into "
           f"{PERI_ALT_KM:.0f} x {APO_ALT_KM:.0f} km: {dv0 * 1000:.0f} -> {dv1 * 1000:.0f} m/s")
 
+    # The cheapest version of the same sequence: each leg's departure v-infinity optimised
+    # (powered flybys allowed) for the flyby impulses plus the capture burn.
+    opt = found[0].optimize(objective="capture", capture_orbit_km=(PERI_ALT_KM, APO_ALT_KM))
+    o = opt.optimization or {}
+    print(f"Optimised {' > '.join(opt.names)} ({o.get('status')}, {o.get('iterations')} iterations):")
+    print(opt.flybys.select("leg", "vinf_in_kms", "vinf_out_kms", "bend_deg", "alt_km", "powered_dv_kms"))
+    flyby_ms = float(opt.flybys["powered_dv_kms"].sum()) * 1000 if opt.flybys.height else 0.0
+    total_ms = float(o.get("total_dv_kms", math.nan)) * 1000
+    print(f"Costs: ballistic chain + capture {dv1 * 1000:.1f} m/s; optimised: flybys {flyby_ms:.1f} m/s + capture "
+          f"{float(o.get('capture_dv_kms', math.nan)) * 1000:.1f} m/s = {total_ms:.1f} m/s; saved "
+          f"{dv1 * 1000 - total_ms:.1f} m/s")
+
     summary = {
         "names": chain.names,
         "vinf_kms": [float(chain.legs["vinf_kms"][0])] + [float(v) for v in chain.legs["vinf_f_kms"]],
@@ -71,6 +84,9 @@ def main() -> int:
                                   "vinf_f_kms").to_dicts(),
         "flyby_feasible": [bool(x) for x in chain.flybys["feasible"]],
         "capture_dv_kms": [dv0, dv1],
+        "optimized": {"status": o.get("status"), "total_dv_kms": o.get("total_dv_kms"),
+                      "flyby_dv_kms": [float(x) for x in opt.flybys["powered_dv_kms"]],
+                      "capture_dv_kms": o.get("capture_dv_kms"), "names": opt.names},
     }
     with open(os.path.join(args.out, "capture.json"), "w") as f:
         json.dump(summary, f, indent=2)

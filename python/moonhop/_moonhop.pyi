@@ -16,8 +16,12 @@ __all__ = [
     "MoonhopError",
     "NotFoundError",
     "build",
+    "bend",
     "build_plan",
     "constants",
+    "flybys",
+    "max_bend",
+    "optimize_chain",
     "correct",
     "merge",
     "propagate",
@@ -111,6 +115,42 @@ def correct(
     v-infinity to that speed (steps <= ``max_step_kms``, km/s). Returns the database columns
     per entry plus ``vinf_steps``; a failed entry has its status and NaN elsewhere."""
     ...
+
+# --- flybys and chains (crates/moonhop-py/src/chains.rs) -----------------------------------
+
+def bend(a: npt.NDArray[np.float64], b: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """Angles (rad) between the rows of two (n, 2) arrays of v-infinity vectors."""
+
+def max_bend(vinf_kms: npt.NDArray[np.float64], min_alt_km: float) -> npt.NDArray[np.float64]:
+    """Largest bend (rad) at each speed (km/s) with periapsis altitude ``min_alt_km`` (km)."""
+
+def flybys(
+    vinf_in: npt.NDArray[np.float64], vinf_out: npt.NDArray[np.float64], min_alt_km: float = 100.0
+) -> Dict[str, npt.NDArray[np.float64]]:
+    """Flyby columns of each pair of (n, 2) vectors: ``bend_rad``, ``max_bend_mean_rad``,
+    ``rp_mean_km``, ``max_bend_rad``, ``rp_km``, ``dv_kms`` (NaN where infeasible)."""
+
+def optimize_chain(
+    theta_start_deg: float,
+    start_vinf_kms: float,
+    start_vinf_local: Optional[Sequence[float]],
+    departure: Sequence[str],
+    vinf_kms: Sequence[float],
+    theta0_deg: Sequence[float],
+    lat0_deg: Sequence[float],
+    tof_days: Sequence[float],
+    min_alt_km: float = 100.0,
+    capture_orbit_km: Optional[tuple[float, float]] = None,
+    min_final_vinf_kms: Optional[float] = None,
+    epoch_window_days: Optional[tuple[float, float]] = None,
+    max_iterations: int = 100,
+    trust_kms: float = 0.05,
+    miss_tol_km: float = 1e-5,
+    rtol: Optional[float] = None,
+    impact_alt_km: float = 100.0,
+) -> Dict[str, Any]:
+    """Minimum-delta-v chain of a fixed sequence of legs (SCP with Clarabel); see
+    ``moonhop.chains.Chain.optimize``."""
 
 def build_plan(
     out: Union[str, "os.PathLike[str]"],

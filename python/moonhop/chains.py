@@ -284,6 +284,9 @@ class Chain:
     vinf_tol_kms: float
     refined: bool = False
     _flybys: Optional[pl.DataFrame] = field(default=None, repr=False)
+    #: After :meth:`optimize`: ``status``, ``iterations``, ``total_dv_kms``,
+    #: ``capture_dv_kms``, ``epoch_shift_days``, ``lost_leg``, ``lost_status``.
+    optimization: Optional[Dict[str, Any]] = None
 
     def __len__(self) -> int:
         return self.legs.height
@@ -360,7 +363,113 @@ class Chain:
             "min_alt_km": float(fb["alt_km"].min()) if has else float("inf"),  # type: ignore[arg-type]
             "feasible": bool(fb["feasible"].all()) if has else True,
             "refined": self.refined,
+            "total_dv_kms": (self.optimization["total_dv_kms"] if self.optimization
+                             else float(fb["powered_dv_kms"].sum()) if has else 0.0),
         }
+
+    def optimize(
+        self,
+        min_alt_km: Optional[float] = None,
+        objective: str = "min_dv",
+        capture_orbit_km: Optional[Tuple[float, float]] = None,
+        min_final_vinf_kms: Optional[float] = None,
+        epoch_window_days: Optional[Tuple[float, float]] = None,
+        max_iterations: int = 100,
+    ) -> "Chain":
+        """The cheapest flyable version of this sequence of families (SPEC §9).
+
+        Each leg's departure v-infinity (and, with ``epoch_window_days = (lo, hi)``, the
+        start's epoch) is optimised by sequential convex programming (STM sensitivities, a
+        second-order-cone subproblem solved with Clarabel in a trust region, every leg
+        re-corrected at each step) to minimise the sum of the powered-flyby impulses with
+        every periapsis at least ``min_alt_km`` (km; the chain's own by default) above the
+        Moon. Objectives: ``min_dv`` (the impulses alone), ``capture`` (plus the burn at the
+        last arrival into the lunar orbit ``capture_orbit_km = (periapsis, apoapsis)``
+        altitudes, km; default 100 x 10,000 km) and ``escape`` (the last arrival v-infinity at
+        least ``min_final_vinf_kms``). A start encounter without an incoming vector (a
+        release) keeps the first leg at its speed.
+
+        Returns a new chain: its legs converged at the optimum, :attr:`flybys` with each
+        impulse ``powered_dv_kms`` (km/s) and periapsis, and :attr:`optimization` with the
+        outcome: ``status`` (``converged``, ``infeasible``, ``trust_region_collapsed``,
+        ``max_iterations``, ``leg_lost``) and totals; the best point found is returned
+        whatever the status.
+        """
+        if objective not in ("min_dv", "capture", "escape"):
+            raise InvalidInputError(f"invalid objective {objective!r}: expected 'min_dv', 'capture' or 'escape'")
+        alt = self.min_alt_km if min_alt_km is None else real("min_alt_km", min_alt_km)
+        if not (math.isfinite(alt) and alt >= 0):
+            raise InvalidInputError(f"invalid min_alt_km = {alt}: must be finite and >= 0")
+        if objective == "capture":
+            capture_orbit_km = capture_orbit_km if capture_orbit_km is not None else (100.0, 10_000.0)
+        elif capture_orbit_km is not None:
+            raise InvalidInputError("capture_orbit_km needs objective='capture'")
+        if objective == "escape":
+            if min_final_vinf_kms is None:
+                raise InvalidInputError("objective='escape' needs min_final_vinf_kms")
+            min_final_vinf_kms = real("min_final_vinf_kms", min_final_vinf_kms)
+        elif min_final_vinf_kms is not None:
+            raise InvalidInputError("min_final_vinf_kms needs objective='escape'")
+        cap = None
+        if capture_orbit_km is not None:
+            try:
+                p, a = capture_orbit_km
+            except (TypeError, ValueError):
+                raise InvalidInputError(f"invalid capture_orbit_km = {capture_orbit_km!r}: expected (periapsis, apoapsis)") from None
+            cap = (real("capture periapsis", p), real("capture apoapsis", a))
+        win = None
+        if epoch_window_days is not None:
+            try:
+                lo, hi = epoch_window_days
+            except (TypeError, ValueError):
+                raise InvalidInputError(f"invalid epoch_window_days = {epoch_window_days!r}: expected (lo, hi)") from None
+            win = (real("epoch_window_days", lo), real("epoch_window_days", hi))
+        if isinstance(max_iterations, bool) or not isinstance(max_iterations, int):
+            raise InvalidInputError(f"invalid max_iterations = {max_iterations!r}: expected an integer")
+        L = self.legs
+        if L.height == 0:
+            raise InvalidInputError("invalid chain: no legs to optimise")
+        enc = self.encounter
+        args = self.db._corrector_args()
+        res = _moonhop.optimize_chain(
+            enc.theta_deg, float(enc.vinf_kms or 0.0), list(enc.vinf_local_kms) if enc.vinf_local_kms else None,
+            list(L["departure"]), [float(x) for x in L["vinf_kms"]], [float(x) for x in L["theta0_deg"]],
+            [float(x) for x in L["lat0_deg"]], [float(x) for x in L["tof_days"]], min_alt_km=alt,
+            capture_orbit_km=cap, min_final_vinf_kms=min_final_vinf_kms, epoch_window_days=win,
+            max_iterations=max_iterations, miss_tol_km=args["miss_tol_km"], rtol=args["rtol"],
+            impact_alt_km=float(args.get("impact_alt_km", 100.0)))
+        shift = float(res["epoch_shift_days"])
+        enc2 = replace(enc, theta_deg=float(arrival_phase_deg(enc.theta_deg, shift)), epoch_days=enc.epoch_days + shift)
+        g = res["legs"]
+        legs: List[Tuple[Any, ...]] = []
+        epoch = enc2.epoch_days
+        for k in range(len(g["name"])):
+            legs.append((g["name"][k], float(g["vinf_kms"][k]), float(g["theta0_deg"][k]), g["departure"][k],
+                         float(g["lat0_deg"][k]), float(g["tof_days"][k]), float(g["vinf_f_kms"][k]), g["arrival"][k],
+                         float(g["lat_f_deg"][k]), float(g["theta_f_deg"][k]), epoch, int(L["branch_id"][k])))
+            epoch += float(g["tof_days"][k])
+        n = len(legs)
+        rest = [tuple(x[c] for c in _LEG_COLS[:12]) for x in L.slice(n).iter_rows(named=True)]
+        status = [str(x) for x in g["status"]] + [res["lost_status"] or "not_solved"] * len(rest)
+        chain = _chain(self.db, self.start, enc2, legs + rest, alt, self.vinf_tol_kms, refined=True, status=status,
+                       miss=[float(x) for x in g["miss_km"]] + [float("nan")] * len(rest),
+                       table_names=list(L["table_name"]))
+        fb = res["flybys"]
+        k = np.asarray(fb["leg"], dtype=np.int64)
+        vin = np.hypot(fb["vinf_in_r_kms"], fb["vinf_in_v_kms"])
+        vout = np.hypot(fb["vinf_out_r_kms"], fb["vinf_out_v_kms"])
+        cl = chain.legs
+        chain._flybys = pl.DataFrame({
+            "leg": k, "epoch_days": cl["epoch_days"].to_numpy()[k] if n else np.zeros(0),
+            "theta_deg": cl["theta0_deg"].to_numpy()[k] if n else np.zeros(0),
+            "vinf_in_kms": vin, "vinf_out_kms": vout, "mismatch_kms": vout - vin,
+            "bend_deg": np.degrees(fb["bend_rad"]), "max_bend_deg": np.degrees(fb["max_bend_rad"]),
+            "rp_km": fb["rp_km"], "alt_km": np.asarray(fb["rp_km"]) - flyby.R_MOON_KM,
+            "feasible": np.asarray(fb["feasible"], dtype=bool), "powered_dv_kms": fb["dv_kms"],
+        })
+        chain.optimization = {key: res[key] for key in ("status", "iterations", "total_dv_kms", "capture_dv_kms",
+                                                         "epoch_shift_days", "lost_leg", "lost_status")}
+        return chain
 
     def refine(self, threads: Optional[int] = None) -> "Chain":
         """Re-solve every leg at the exact incoming v-infinity magnitude and phase.

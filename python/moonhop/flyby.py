@@ -7,6 +7,8 @@ v-infinity vectors are given in the Moon's local (Rhat, Vhat) basis, km/s, as ar
 - Required periapsis radius for a bend ``delta``: ``rp = muM / v^2 (1 / sin(delta / 2) - 1)``.
 - Powered flyby (impulse at periapsis): ``dv = |sqrt(vout^2 + 2 muM/rp) - sqrt(vin^2 + 2 muM/rp)|``
   with ``rp`` solving ``asin(1/e_in) + asin(1/e_out) = delta``, ``e = 1 + rp v^2 / muM``.
+
+Every formula is computed in Rust (``moonhop_chains::flyby``); this module checks and converts.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import numpy as np
 import numpy.typing as npt
 import polars as pl
 
+from . import _moonhop
 from ._moonhop import InvalidInputError, constants
 
 __all__ = ["bend_rad", "check", "max_bend_rad", "powered_dv"]
@@ -29,19 +32,20 @@ Vectors = Union[npt.ArrayLike, "npt.NDArray[np.float64]"]
 
 
 def bend_rad(a: "npt.NDArray[np.float64]", b: "npt.NDArray[np.float64]") -> "npt.NDArray[np.float64]":
-    """Angle (rad) between v-infinity vectors ``a`` and ``b`` (shape (..., 2), not checked);
-    atan2 of cross and dot keeps small bends accurate (arccos of a cosine near 1 does not)."""
-    out: "npt.NDArray[np.float64]" = np.abs(
-        np.arctan2(a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0], (a * b).sum(axis=-1)))
-    return out
+    """Angle (rad) between v-infinity vectors ``a`` and ``b`` (shape (..., 2), broadcast, not
+    checked): ``|atan2(a x b, a . b)|`` in Rust (``moonhop_chains::flyby::bend_rad``)."""
+    a2, b2 = np.broadcast_arrays(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64))
+    shape = a2.shape[:-1]
+    out = _moonhop.bend(np.ascontiguousarray(a2.reshape(-1, 2)), np.ascontiguousarray(b2.reshape(-1, 2)))
+    return np.asarray(out).reshape(shape)
 
 
 def max_bend_rad(vinf_kms: "npt.ArrayLike", min_alt_km: float) -> "npt.NDArray[np.float64]":
     """Largest bend (rad) of a flyby at speed ``vinf_kms`` (km/s) with periapsis altitude
     ``min_alt_km`` (km): ``2 asin(1 / (1 + rp v^2 / muM))`` (not checked)."""
     v = np.asarray(vinf_kms, dtype=np.float64)
-    out: "npt.NDArray[np.float64]" = 2.0 * np.arcsin(1.0 / (1.0 + (R_MOON_KM + min_alt_km) * v**2 / MU_MOON_KM3_S2))
-    return out
+    out = np.asarray(_moonhop.max_bend(np.ascontiguousarray(v.reshape(-1)), float(min_alt_km)))
+    return out.reshape(v.shape)
 
 
 def _vectors(name: str, v: Vectors) -> "npt.NDArray[np.float64]":
@@ -66,11 +70,9 @@ def _pair(vinf_in: Vectors, vinf_out: Vectors, min_alt_km: float):  # type: igno
     a, b = np.broadcast_arrays(a, b)
     if not (np.isfinite(min_alt_km) and min_alt_km >= 0.0):
         raise InvalidInputError(f"invalid min_alt_km = {min_alt_km}: must be finite and >= 0")
-    va = np.hypot(a[:, 0], a[:, 1])
-    vb = np.hypot(b[:, 0], b[:, 1])
-    if np.any(va <= 0.0) or np.any(vb <= 0.0):
+    if np.any(np.hypot(a[:, 0], a[:, 1]) <= 0.0) or np.any(np.hypot(b[:, 0], b[:, 1]) <= 0.0):
         raise InvalidInputError("invalid v-infinity: magnitudes must be positive")
-    return va, vb, bend_rad(a, b), R_MOON_KM + float(min_alt_km)
+    return a, b, _moonhop.flybys(np.ascontiguousarray(a), np.ascontiguousarray(b), float(min_alt_km))
 
 
 def check(vinf_in: Vectors, vinf_out: Vectors, min_alt_km: float = 100.0, vinf_tol_kms: float = 1e-3) -> pl.DataFrame:
@@ -78,18 +80,15 @@ def check(vinf_in: Vectors, vinf_out: Vectors, min_alt_km: float = 100.0, vinf_t
 
     Returns one row per pair: ``mismatch_kms`` (|v_out| - |v_in|, km/s), ``bend_deg`` (angle
     between the vectors), ``max_bend_deg`` (at periapsis altitude ``min_alt_km``, km, for the
-    mean speed), ``rp_km`` and ``alt_km`` (periapsis radius and altitude that give the bend; inf
-    for no bend) and ``feasible`` (speeds agree within ``vinf_tol_kms`` and the bend is reachable
-    without going below ``min_alt_km``).
+    mean speed), ``rp_km`` and ``alt_km`` (periapsis radius and altitude that give the bend at
+    the mean speed; inf for no bend) and ``feasible`` (speeds agree within ``vinf_tol_kms`` and
+    the bend is reachable without going below ``min_alt_km``).
     """
-    va, vb, delta, rp_min = _pair(vinf_in, vinf_out, min_alt_km)
+    a, b, f = _pair(vinf_in, vinf_out, min_alt_km)
     if not (np.isfinite(vinf_tol_kms) and vinf_tol_kms >= 0.0):
         raise InvalidInputError(f"invalid vinf_tol_kms = {vinf_tol_kms}: must be finite and >= 0")
-    v = 0.5 * (va + vb)
-    max_bend = max_bend_rad(v, rp_min - R_MOON_KM)
-    with np.errstate(divide="ignore"):
-        rp = np.where(delta > 0.0, MU_MOON_KM3_S2 / v**2 * (1.0 / np.sin(0.5 * delta) - 1.0), np.inf)
-    mismatch = vb - va
+    mismatch = np.hypot(b[:, 0], b[:, 1]) - np.hypot(a[:, 0], a[:, 1])
+    delta, max_bend, rp = f["bend_rad"], f["max_bend_mean_rad"], f["rp_mean_km"]
     return pl.DataFrame(
         {
             "mismatch_kms": mismatch,
@@ -105,29 +104,10 @@ def check(vinf_in: Vectors, vinf_out: Vectors, min_alt_km: float = 100.0, vinf_t
 def powered_dv(vinf_in: Vectors, vinf_out: Vectors, min_alt_km: float = 100.0) -> "npt.NDArray[np.float64]":
     """Impulse at periapsis (km/s) that turns ``vinf_in`` into ``vinf_out`` (km/s vectors).
 
-    The periapsis radius solves ``asin(1/e_in) + asin(1/e_out) = bend`` (bisection on log rp);
-    where it would lie below ``min_alt_km`` (km) the flyby cannot bend that far and the result is
-    ``nan``. For no bend the periapsis is at infinity and ``dv = | |v_out| - |v_in| |``.
+    The periapsis radius solves ``asin(1/e_in) + asin(1/e_out) = bend`` (Brent on ``ln rp``,
+    in Rust); where it would lie below ``min_alt_km`` (km) the flyby cannot bend that far and
+    the result is ``nan``. For no bend the periapsis is at infinity and
+    ``dv = | |v_out| - |v_in| |``.
     """
-    va, vb, delta, rp_min = _pair(vinf_in, vinf_out, min_alt_km)
-    mu = MU_MOON_KM3_S2
-
-    def bend(rp: "npt.NDArray[np.float64]") -> "npt.NDArray[np.float64]":
-        total: "npt.NDArray[np.float64]" = np.arcsin(1.0 / (1.0 + rp * va**2 / mu)) + np.arcsin(
-            1.0 / (1.0 + rp * vb**2 / mu)
-        )
-        return total
-
-    lo = np.full_like(va, np.log(rp_min))
-    hi = np.full_like(va, np.log(1e12))
-    ok = bend(np.exp(lo)) >= delta  # the bend decreases with rp
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        big = bend(np.exp(mid)) > delta
-        lo = np.where(big, mid, lo)
-        hi = np.where(big, hi, mid)
-    rp = np.exp(0.5 * (lo + hi))
-    dv = np.abs(np.sqrt(vb**2 + 2.0 * mu / rp) - np.sqrt(va**2 + 2.0 * mu / rp))
-    dv = np.where(delta == 0.0, np.abs(vb - va), dv)
-    out: "npt.NDArray[np.float64]" = np.where(ok | (delta == 0.0), dv, np.nan)
+    out: "npt.NDArray[np.float64]" = np.asarray(_pair(vinf_in, vinf_out, min_alt_km)[2]["dv_kms"])
     return out

@@ -64,3 +64,9 @@ def test_capture_example(tmp_path) -> None:  # type: ignore[no-untyped-def]
     mu, rp, ra = 4902.800066, 1737.4 + 100.0, 1737.4 + 10_000.0
     dv = [math.sqrt(x * x + 2 * mu / rp) - math.sqrt(mu * (2 / rp - 2 / (rp + ra))) for x in (v[0], v[-1])]
     assert s["capture_dv_kms"] == pytest.approx(dv, rel=1e-9)
+    # The optimised sequence: converged, no dearer than the ballistic chain plus its capture
+    # burn, and its total is its flyby impulses plus the capture burn (hand formula).
+    o = s["optimized"]
+    assert o["status"] == "converged", o
+    assert o["total_dv_kms"] <= dv[1] + 1e-6
+    assert o["total_dv_kms"] == pytest.approx(sum(o["flyby_dv_kms"]) + o["capture_dv_kms"], abs=1e-12)

@@ -9,6 +9,7 @@
 //! `(x_km, y_km, vx_kms, vy_kms)`, `stm_ij = d final_i / d initial_j`.
 
 mod build;
+mod chains;
 mod correct;
 mod errors;
 
@@ -482,5 +483,9 @@ fn _moonhop(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(constants, m)?)?;
     m.add_function(wrap_pyfunction!(solve, m)?)?;
     m.add_function(wrap_pyfunction!(correct::correct, m)?)?;
+    m.add_function(wrap_pyfunction!(chains::bend, m)?)?;
+    m.add_function(wrap_pyfunction!(chains::flybys, m)?)?;
+    m.add_function(wrap_pyfunction!(chains::max_bend, m)?)?;
+    m.add_function(wrap_pyfunction!(chains::optimize_chain, m)?)?;
     Ok(())
 }

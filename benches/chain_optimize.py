@@ -1,0 +1,58 @@
+"""Time of a 4-leg minimum-delta-v optimisation (Chain.optimize; target: <= 1 s median, one core).
+
+Run from the repository root:
+
+    .venv/bin/python benches/chain_optimize.py [--repeats 7]
+
+For 4-leg chains found in the shipped database from encounters at several solar phases
+(v-infinity 1.2 km/s, free direction), it times ``Chain.optimize`` (objectives ``min_dv`` and
+``capture``) and, in the same run on the same chain, ``Chain.refine`` (the ballistic
+refinement, leg by leg), and prints the medians and their ratio, the optimiser's status,
+iterations and total delta-v. Pin it to one core with ``taskset -c 0``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import moonhop
+from moonhop.chains import Encounter
+
+
+def median_time(f, repeats: int) -> float:  # type: ignore[no-untyped-def]
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        f()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--repeats", type=int, default=7)
+    args = ap.parse_args()
+    db = moonhop.Database.default()
+    print(f"{'start theta0':>12} {'objective':9} {'optimize s':>10} {'refine s':>9} {'ratio':>6} "
+          f"{'status':>22} {'iter':>4} {'total m/s':>9}")
+    worst = 0.0
+    for th in (0.0, 90.0, 200.0):
+        found = db.chains(Encounter(theta_deg=th, vinf_kms=1.2), max_legs=4, min_legs=4, objective="min_vinf", top=3)
+        if not len(found):
+            print(f"{th:12.0f} no 4-leg chain")
+            continue
+        chain = found[0]
+        t_ref = median_time(chain.refine, args.repeats)
+        for obj in ("min_dv", "capture"):
+            t_opt = median_time(lambda: chain.optimize(objective=obj), args.repeats)
+            o = chain.optimize(objective=obj).optimization or {}
+            worst = max(worst, t_opt)
+            print(f"{th:12.0f} {obj:9} {t_opt:10.3f} {t_ref:9.3f} {t_opt / t_ref:6.1f} {o.get('status'):>22} "
+                  f"{o.get('iterations'):4d} {1000 * o.get('total_dv_kms', float('nan')):9.1f}")
+    print(f"slowest median 4-leg optimisation: {worst:.3f} s (target <= 1 s): {'met' if worst <= 1.0 else 'NOT met'}")
+
+
+if __name__ == "__main__":
+    main()

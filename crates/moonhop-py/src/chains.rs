@@ -1,0 +1,239 @@
+//! Flybys and the chain optimiser of `moonhop-chains`: conversions (degrees, days, the local
+//! basis as `(n, 2)` arrays) and the GIL released around the optimisation.
+
+use crate::errors::{Failure, guarded};
+use crate::{Outcome, bad, check_finite, put_f64, tolerances};
+use moonhop_chains::ChainError;
+use moonhop_chains::flyby::{self, CaptureOrbit};
+use moonhop_chains::optimize::{LegGuess, Problem, Settings, Start, optimize};
+use moonhop_core::Subscript;
+use moonhop_core::constants::{R_EARTH, R_MOON, SECONDS_PER_DAY};
+use moonhop_families::transfer::describe;
+use moonhop_families::{CorrectorConfig, Report, Status, Transfer};
+use numpy::{PyArray1, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+fn from_chain(e: ChainError) -> Failure {
+    match e {
+        ChainError::Core(c) => Failure::from(c),
+        other => Failure::Input(other.to_string()),
+    }
+}
+
+fn pairs(name: &str, v: &PyReadonlyArray2<'_, f64>) -> Outcome<Vec<[f64; 2]>> {
+    let a = v.as_array();
+    if a.ncols() != 2 {
+        return Err(bad(name, format!("an array of shape {:?}", a.shape()), "expected shape (n, 2)"));
+    }
+    Ok(a.rows().into_iter().map(|r| [r[0], r[1]]).collect())
+}
+
+/// Angles between the vectors of two `(n, 2)` arrays, rad (no checks: any finite values).
+#[pyfunction]
+pub fn bend<'py>(py: Python<'py>, a: PyReadonlyArray2<'py, f64>, b: PyReadonlyArray2<'py, f64>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let (a, b) = (pairs("a", &a), pairs("b", &b));
+    let (a, b) = a.and_then(|a| b.map(|b| (a, b))).map_err(|f| f.into_pyerr(py))?;
+    if a.len() != b.len() {
+        return Err(bad("b", format!("{} vectors", b.len()), &format!("expected {}", a.len())).into_pyerr(py));
+    }
+    Ok(PyArray1::from_vec(py, a.iter().zip(&b).map(|(u, v)| flyby::bend_rad(*u, *v)).collect()))
+}
+
+/// The flyby columns of every pair `(vinf_in[k], vinf_out[k])` (local basis, km/s; the lists
+/// have equal lengths): `bend_rad`, `max_bend_mean_rad` and `rp_mean_km` (the one-speed
+/// formulas at the mean speed), `max_bend_rad` and `rp_km` (the two-speed powered flyby at
+/// `min_alt_km`), `dv_kms` (its periapsis impulse, NaN where the bend needs a lower periapsis).
+#[pyfunction]
+#[pyo3(signature = (vinf_in, vinf_out, min_alt_km=100.0))]
+pub fn flybys<'py>(
+    py: Python<'py>,
+    vinf_in: PyReadonlyArray2<'py, f64>,
+    vinf_out: PyReadonlyArray2<'py, f64>,
+    min_alt_km: f64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let rows = (|| -> Outcome<Vec<flyby::Flyby>> {
+        let a = pairs("vinf_in", &vinf_in)?;
+        let b = pairs("vinf_out", &vinf_out)?;
+        if a.len() != b.len() {
+            return Err(bad("vinf_out", format!("{} vectors", b.len()), &format!("expected {}", a.len())));
+        }
+        a.iter().zip(&b).map(|(u, v)| flyby::flyby(*u, *v, min_alt_km).map_err(from_chain)).collect()
+    })()
+    .map_err(|f| f.into_pyerr(py))?;
+    let d = PyDict::new(py);
+    let rp_min = R_MOON + min_alt_km;
+    let col = |f: &dyn Fn(&flyby::Flyby) -> f64| -> Vec<f64> { rows.iter().map(f).collect() };
+    put_f64(&d, "bend_rad", col(&|f| f.bend_rad))?;
+    put_f64(&d, "max_bend_mean_rad", col(&|f| flyby::max_bend_rad(0.5 * (f.vin_kms + f.vout_kms), rp_min)))?;
+    put_f64(&d, "rp_mean_km", col(&|f| flyby::required_rp_km(0.5 * (f.vin_kms + f.vout_kms), f.bend_rad)))?;
+    put_f64(&d, "max_bend_rad", col(&|f| f.max_bend_rad))?;
+    put_f64(&d, "rp_km", col(&|f| f.rp_km))?;
+    put_f64(&d, "dv_kms", col(&|f| f.dv_or_nan()))?;
+    Ok(d)
+}
+
+/// Largest bend (rad) at each speed `vinf_kms` (km/s) with periapsis altitude `min_alt_km`.
+#[pyfunction]
+#[pyo3(signature = (vinf_kms, min_alt_km))]
+pub fn max_bend<'py>(py: Python<'py>, vinf_kms: PyReadonlyArray1<'py, f64>, min_alt_km: f64) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let rp = R_MOON + min_alt_km;
+    Ok(PyArray1::from_vec(py, vinf_kms.as_array().iter().map(|&v| flyby::max_bend_rad(v, rp)).collect()))
+}
+
+/// The row of a leg of the optimised chain (its full description, or the departure with NaN).
+fn leg_row(leg: &moonhop_chains::leg::Leg, tol: &moonhop_core::Tolerances, impact_km: f64) -> Transfer {
+    let dep = leg.departure();
+    let report = Report { status: Status::Converged, lat_rad: leg.lat_rad, tof_s: leg.tof_s, miss_km: leg.miss_km, iterations: 0 };
+    describe(&dep, &report, tol, impact_km).unwrap_or_else(|| Transfer {
+        name: String::new(),
+        branch_id: 0,
+        branch_seq: 0,
+        revs: 0,
+        rev_days: Vec::new(),
+        vinf_kms: leg.vinf_kms,
+        theta0_deg: leg.theta0_rad.to_degrees().rem_euclid(360.0),
+        departure: leg.subscript,
+        lat0_deg: leg.lat_rad.to_degrees(),
+        tof_days: leg.tof_s / SECONDS_PER_DAY,
+        vinf_f_kms: f64::NAN,
+        arrival: leg.subscript,
+        lat_f_deg: f64::NAN,
+        theta_f_deg: f64::NAN,
+        miss_km: leg.miss_km,
+        perigee_km: f64::NAN,
+        apogee_km: f64::NAN,
+        apogee_angle_deg: f64::NAN,
+        jacobi: f64::NAN,
+        mirrored: false,
+        status: Status::IntegrationFailed,
+        iterations: 0,
+    })
+}
+
+/// Optimises a fixed sequence of legs for minimum total impulse (SPEC §9).
+///
+/// The start: the Moon's solar phase `theta_start_deg` and either the incoming vector
+/// `start_vinf_local` (km/s, local basis; the first flyby is costed) or, without it, a
+/// release at `start_vinf_kms` (the first leg departs at that speed). The legs: a guess each
+/// (`departure`, `vinf_kms`, `theta0_deg`, `lat0_deg`, `tof_days`). Options: lowest flyby
+/// altitude `min_alt_km`; `capture_orbit_km = (periapsis, apoapsis)` altitudes of a capture at
+/// the last arrival; `min_final_vinf_kms` (an escape floor); `epoch_window_days = (lo, hi)`
+/// (the start may move in time). Returns a dict: `status`, `iterations`, `total_dv_kms`,
+/// `capture_dv_kms` (NaN without a capture), `epoch_shift_days`, `lost_leg` (-1 if none) and
+/// `lost_status`, `merit_history`, `legs` (the database columns of each leg) and `flybys`
+/// (`leg`, `vinf_in_r_kms`, `vinf_in_v_kms`, `vinf_out_r_kms`, `vinf_out_v_kms`, `bend_rad`,
+/// `max_bend_rad`, `rp_km`, `dv_kms`, `feasible`).
+#[pyfunction]
+#[pyo3(signature = (theta_start_deg, start_vinf_kms, start_vinf_local, departure, vinf_kms, theta0_deg, lat0_deg, tof_days, min_alt_km=100.0, capture_orbit_km=None, min_final_vinf_kms=None, epoch_window_days=None, max_iterations=100, trust_kms=0.05, miss_tol_km=1e-5, rtol=None, impact_alt_km=100.0))]
+#[allow(clippy::too_many_arguments)]
+pub fn optimize_chain<'py>(
+    py: Python<'py>,
+    theta_start_deg: f64,
+    start_vinf_kms: f64,
+    start_vinf_local: Option<Vec<f64>>,
+    departure: Vec<String>,
+    vinf_kms: Vec<f64>,
+    theta0_deg: Vec<f64>,
+    lat0_deg: Vec<f64>,
+    tof_days: Vec<f64>,
+    min_alt_km: f64,
+    capture_orbit_km: Option<(f64, f64)>,
+    min_final_vinf_kms: Option<f64>,
+    epoch_window_days: Option<(f64, f64)>,
+    max_iterations: i64,
+    trust_kms: f64,
+    miss_tol_km: f64,
+    rtol: Option<f64>,
+    impact_alt_km: f64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let checked = (|| -> Outcome<(Problem, Settings)> {
+        check_finite("theta_start_deg", theta_start_deg)?;
+        let n = departure.len();
+        for (name, v) in [("vinf_kms", &vinf_kms), ("theta0_deg", &theta0_deg), ("lat0_deg", &lat0_deg), ("tof_days", &tof_days)] {
+            if v.len() != n {
+                return Err(bad(name, format!("a list of length {}", v.len()), &format!("expected length {n}")));
+            }
+        }
+        let start = match start_vinf_local.as_deref() {
+            Some([r, v]) => Start::Vector([*r, *v]),
+            Some(other) => return Err(bad("start_vinf_local", format!("{other:?}"), "expected 2 numbers")),
+            None => Start::Speed(start_vinf_kms),
+        };
+        let mut legs = Vec::with_capacity(n);
+        for k in 0..n {
+            legs.push(LegGuess {
+                subscript: Subscript::parse(&departure[k]).map_err(|e| Failure::from(e).context(&format!("leg {k}")))?,
+                vinf_kms: vinf_kms[k],
+                theta0_rad: theta0_deg[k].to_radians(),
+                lat_rad: lat0_deg[k].to_radians(),
+                tof_s: tof_days[k] * SECONDS_PER_DAY,
+            });
+        }
+        let capture = match capture_orbit_km {
+            Some((p, a)) => Some(CaptureOrbit::new(p, a).map_err(from_chain)?),
+            None => None,
+        };
+        if !(1..=10_000).contains(&max_iterations) {
+            return Err(bad("max_iterations", max_iterations, "must lie in [1, 10000]"));
+        }
+        if !(miss_tol_km.is_finite() && miss_tol_km > 0.0) {
+            return Err(bad("miss_tol_km", miss_tol_km, "must be positive and finite"));
+        }
+        if !(impact_alt_km.is_finite() && impact_alt_km >= 0.0) {
+            return Err(bad("impact_alt_km", impact_alt_km, "must be finite and >= 0"));
+        }
+        let tol = tolerances(rtol)?;
+        let problem = Problem {
+            theta_start_rad: theta_start_deg.to_radians(),
+            start,
+            legs,
+            min_alt_km,
+            capture,
+            min_final_vinf_kms,
+            epoch_window_days,
+        };
+        let settings = Settings {
+            max_iterations: max_iterations as u32,
+            trust_kms,
+            corrector: CorrectorConfig { miss_tol_km, tol, ..CorrectorConfig::default() },
+            ..Settings::default()
+        };
+        Ok((problem, settings))
+    })();
+    let (problem, settings) = checked.map_err(|f| f.into_pyerr(py))?;
+    let impact_km = R_EARTH + impact_alt_km;
+    let (sol, rows) = py
+        .detach(|| {
+            guarded(|| {
+                let sol = optimize(&problem, &settings).map_err(from_chain)?;
+                let rows: Vec<Transfer> = sol.legs.iter().map(|l| leg_row(l, &settings.corrector.tol, impact_km)).collect();
+                Ok((sol, rows))
+            })
+        })
+        .map_err(|f: Failure| f.into_pyerr(py))?;
+    let d = PyDict::new(py);
+    d.set_item("status", sol.status.as_str())?;
+    d.set_item("iterations", sol.iterations)?;
+    d.set_item("total_dv_kms", sol.total_dv_kms)?;
+    d.set_item("capture_dv_kms", sol.capture_dv_kms.unwrap_or(f64::NAN))?;
+    d.set_item("epoch_shift_days", sol.epoch_shift_days)?;
+    d.set_item("lost_leg", sol.lost_leg.map_or(-1, |l| l.0 as i64))?;
+    d.set_item("lost_status", sol.lost_leg.map_or("", |l| l.1.as_str()))?;
+    d.set_item("merit_history", sol.merit_history.clone())?;
+    d.set_item("legs", crate::correct::transfers_dict(py, &rows)?)?;
+    let fb = PyDict::new(py);
+    let col = |f: &dyn Fn(&flyby::Flyby) -> f64| -> Vec<f64> { sol.flybys.iter().map(|(_, x)| f(x)).collect() };
+    fb.set_item("leg", sol.flybys.iter().map(|(k, _)| *k as i64).collect::<Vec<i64>>())?;
+    put_f64(&fb, "vinf_in_r_kms", col(&|f| f.vin[0]))?;
+    put_f64(&fb, "vinf_in_v_kms", col(&|f| f.vin[1]))?;
+    put_f64(&fb, "vinf_out_r_kms", col(&|f| f.vout[0]))?;
+    put_f64(&fb, "vinf_out_v_kms", col(&|f| f.vout[1]))?;
+    put_f64(&fb, "bend_rad", col(&|f| f.bend_rad))?;
+    put_f64(&fb, "max_bend_rad", col(&|f| f.max_bend_rad))?;
+    put_f64(&fb, "rp_km", col(&|f| f.rp_km))?;
+    put_f64(&fb, "dv_kms", col(&|f| f.dv_kms))?;
+    fb.set_item("feasible", sol.flybys.iter().map(|(_, f)| f.feasible).collect::<Vec<bool>>())?;
+    d.set_item("flybys", fb)?;
+    Ok(d)
+}
