@@ -431,10 +431,11 @@ class Chain:
             raise InvalidInputError("invalid chain: no legs to optimise")
         enc = self.encounter
         args = self.db._corrector_args()
+        guess = self._start_guesses()
         res = _moonhop.optimize_chain(
             enc.theta_deg, float(enc.vinf_kms or 0.0), list(enc.vinf_local_kms) if enc.vinf_local_kms else None,
-            list(L["departure"]), [float(x) for x in L["vinf_kms"]], [float(x) for x in L["theta0_deg"]],
-            [float(x) for x in L["lat0_deg"]], [float(x) for x in L["tof_days"]], min_alt_km=alt,
+            list(L["departure"]), [g[0] for g in guess], [g[1] for g in guess], [g[2] for g in guess],
+            [g[3] for g in guess], min_alt_km=alt,
             capture_orbit_km=cap, min_final_vinf_kms=min_final_vinf_kms, epoch_window_days=win,
             max_iterations=max_iterations, miss_tol_km=args["miss_tol_km"], rtol=args["rtol"],
             impact_alt_km=float(args.get("impact_alt_km", 100.0)))
@@ -514,6 +515,28 @@ class Chain:
         return _chain(self.db, self.start, self.encounter, out, self.min_alt_km, self.vinf_tol_kms, refined=True,
                       status=status, miss=miss, table_names=list(L["table_name"]))
 
+
+    def _start_guesses(self) -> List[Tuple[float, float, float, float]]:
+        """(v-infinity, theta0, lat0, TOF) per leg for the optimiser's start point: leg by leg
+        at the exact phase that the corrected legs before it give, each re-interpolated on its
+        branch there and corrected at its table level (the first leg of a release at the
+        release speed); a leg that does not converge keeps its table values."""
+        args = self.db._corrector_args()
+        theta = self.encounter.theta_deg % 360.0
+        release = self.encounter.vinf_local_kms is None
+        out: List[Tuple[float, float, float, float]] = []
+        for k, r in enumerate(self.legs.iter_rows(named=True)):
+            level, lat0, tof0 = self._guess(r, theta)
+            target = float(self.encounter.vinf_kms) if (k == 0 and release and self.encounter.vinf_kms) else level
+            res = _moonhop.correct([level], [theta], [r["departure"]], [lat0], [tof0], vinf_to_kms=[target], **args)
+            if res["status"][0] != "converged":
+                out.append((float(r["vinf_kms"]), float(r["theta0_deg"]), float(r["lat0_deg"]), float(r["tof_days"])))
+                out.extend((float(x["vinf_kms"]), float(x["theta0_deg"]), float(x["lat0_deg"]), float(x["tof_days"]))
+                           for x in self.legs.slice(k + 1).iter_rows(named=True))
+                return out
+            out.append((float(res["vinf_kms"][0]), theta, float(res["lat0_deg"][0]), float(res["tof_days"][0])))
+            theta = float(res["theta_f_deg"][0])
+        return out
 
     def _guess(self, r: Mapping[str, Any], theta: float) -> Tuple[float, float, float]:
         """(v-infinity level, lat0, TOF) of the leg's branch re-interpolated at `theta` (the

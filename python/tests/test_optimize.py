@@ -9,6 +9,7 @@ with scipy (scripts/reference/model.py).
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import sys
@@ -31,6 +32,8 @@ R_MOON = 1737.4
 PHASE_RATE = math.degrees(ref.W_MOON - ref.W_SUN) * 86400.0  # deg/day
 ALT_KM = 100.0
 CAPTURE = (100.0, 10_000.0)
+#: Half-width of the reference solver's box around the start speeds, km/s.
+BOX_KMS = 0.1
 #: Agreement of two optima, km/s (0.5 m/s).
 OPTIMUM_TOL_KMS = 5e-4
 
@@ -126,17 +129,29 @@ def slsqp_capture(chain: Chain) -> Tuple[float, np.ndarray]:
         {"type": "ineq", "fun": lambda x: np.array([x[nv + j] + evaluate(x[:nv])[0][j] for j in range(nv)])},
         {"type": "ineq", "fun": lambda x: np.array(evaluate(x[:nv])[1])},
     ]
+    # A box of +-BOX_KMS around the start keeps SLSQP's line searches on the legs' branches.
+    bounds = [(v - BOX_KMS, v + BOX_KMS) for v in x0v] + [(0.0, None)] * nv
     res = minimize(lambda x: float(np.sum(x[nv:])) + evaluate(x[:nv])[2], x0, method="SLSQP", constraints=cons,
-                   options={"ftol": 1e-12, "maxiter": 200, "eps": 1e-7})
+                   bounds=bounds, options={"ftol": 1e-12, "maxiter": 200, "eps": 1e-7})
     s, _, cap = evaluate(res.x[:nv])
     return float(np.sum(np.abs(s)) + cap), res.x[:nv]
 
 
 def capture_chain(db: Database, legs: int) -> Chain:
+    """The best chain (lowest final v-infinity) whose every leg the reference path can re-solve
+    at the incoming speeds (``refine`` converges): legs next to a fold in v-infinity (TOF moving
+    by hundreds of days per km/s) are no fair ground for a finite-difference reference."""
     found = db.chains(Encounter(theta_deg=0.0, vinf_kms=1.2), max_legs=legs, min_legs=legs, objective="min_vinf",
-                      monotone=True, min_alt_km=ALT_KM, top=5)
-    assert len(found) >= 1
-    return found[0]
+                      monotone=True, min_alt_km=ALT_KM, top=20)
+    for c in found:
+        if not all(st == "converged" for st in c.refine().legs["status"]):
+            continue
+        # The reference must be able to solve every leg across its box.
+        x0 = [float(x) for x in c.legs["vinf_kms"][1:]]
+        grid = itertools.product(*[(v - BOX_KMS, v - 0.5 * BOX_KMS, v, v + 0.5 * BOX_KMS, v + BOX_KMS) for v in x0])
+        if all(legs_at(c, [float(c.encounter.vinf_kms), *g]) is not None for g in grid):
+            return c
+    raise AssertionError("no chain whose legs the reference solves across its box")
 
 
 @pytest.mark.parametrize("n_legs", [2, 3])
@@ -146,6 +161,10 @@ def test_val_scipy_slsqp_optimum_equals_the_chain_optimiser(db: Database, n_legs
     assert opt.optimization is not None and opt.optimization["status"] == "converged", opt.optimization
     ref_total, ref_v = slsqp_capture(chain)
     total = opt.optimization["total_dv_kms"]
+    # Both optima inside the reference's box (not on its edge), so they are the same local problem.
+    start = np.array([float(x) for x in chain.legs["vinf_kms"][1:]])
+    got = np.array([float(x) for x in opt.legs["vinf_kms"][1:]])
+    assert np.all(np.abs(got - start) < BOX_KMS - 1e-3) and np.all(np.abs(ref_v - start) < BOX_KMS - 1e-3), (got, ref_v)
     assert abs(total - ref_total) < OPTIMUM_TOL_KMS, (total, ref_total, list(opt.legs["vinf_kms"]), ref_v)
     # The optimum is no worse than the ballistic-by-table start point it came from.
     s0 = opt.summary()

@@ -331,7 +331,10 @@ impl Optimizer<'_> {
         let mut theta = self.theta_start(&x);
         for (k, g) in self.p.legs.iter().enumerate() {
             let v = self.speed(k, &x);
-            let leg = solve_leg(g.subscript, g.vinf_kms, g.theta0_rad, g.lat_rad, g.tof_s, &self.s.corrector)
+            // The guess's phase taken to the turn of the chain's (phases are not reduced).
+            let tau = std::f64::consts::TAU;
+            let theta_guess = g.theta0_rad + tau * ((theta - g.theta0_rad) / tau).round();
+            let leg = solve_leg(g.subscript, g.vinf_kms, theta_guess, g.lat_rad, g.tof_s, &self.s.corrector)
                 .and_then(|at_guess| continue_leg(&at_guess, v, theta, &self.s.corrector));
             match leg {
                 Ok(l) => {

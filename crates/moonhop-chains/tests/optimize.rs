@@ -66,7 +66,8 @@ fn fixture() -> Fixture {
 }
 
 fn guess(l: &Leg, dv: f64) -> LegGuess {
-    LegGuess { subscript: l.subscript, vinf_kms: l.vinf_kms + dv, theta0_rad: l.theta0_rad, lat_rad: l.lat_rad, tof_s: l.tof_s }
+    // Phases as a table holds them, in [0, 2 pi): the optimiser must take each to its turn.
+    LegGuess { subscript: l.subscript, vinf_kms: l.vinf_kms + dv, theta0_rad: l.theta0_rad.rem_euclid(std::f64::consts::TAU), lat_rad: l.lat_rad, tof_s: l.tof_s }
 }
 
 fn problem(fx: &Fixture, dv: [f64; 2]) -> Problem {
