@@ -67,7 +67,7 @@ def main() -> int:
 
     # The cheapest version of the same sequence: each leg's departure v-infinity optimised
     # (powered flybys allowed) for the flyby impulses plus the capture burn.
-    opt = found[0].optimize(objective="capture", capture_orbit_km=(PERI_ALT_KM, APO_ALT_KM))
+    opt = chain.optimize(objective="capture", capture_orbit_km=(PERI_ALT_KM, APO_ALT_KM))
     o = opt.optimization or {}
     print(f"Optimised {' > '.join(opt.names)} ({o.get('status')}, {o.get('iterations')} iterations):")
     print(opt.flybys.select("leg", "vinf_in_kms", "vinf_out_kms", "bend_deg", "alt_km", "powered_dv_kms"))

@@ -4,7 +4,9 @@ A CubeSat released at the Moon with a low v-infinity (0.6 km/s) cannot leave the
 system on its own. The Sun can raise its v-infinity between two lunar encounters: this example
 searches the shipped database for a chain of ``ii`` legs that raises v-infinity leg by leg,
 refines it to exact ballistic flybys, then picks a last flyby that sends the spacecraft beyond
-3 million km from the Earth within a year.
+3 million km from the Earth within a year. Costed: 0.1 km/s more at the last encounter, bought
+either with a burn at that flyby or by optimising the sequence (powered flybys on the way, the
+Sun doing the rest); both costs in m/s.
 
 Run from anywhere:  python examples/escape.py [--out DIR] [--theta0-deg 0]
 It prints the legs and flybys, writes DIR/escape.png and DIR/escape.json.
@@ -24,6 +26,8 @@ import moonhop
 from moonhop.chains import Encounter, escapes
 
 ESCAPE_KM = 3.0e6
+#: Extra v-infinity asked at the last encounter in the costed version, km/s.
+EXTRA_VINF_KMS = 0.1
 
 
 def main() -> int:
@@ -63,6 +67,21 @@ def main() -> int:
           f"{esc['departure']} lat {esc['lat_deg']:.1f} deg (bend {esc['bend_deg']:.1f} of max "
           f"{esc['max_bend_deg']:.1f} deg); beyond {ESCAPE_KM:.0e} km after {esc['days_to_distance']:.0f} d")
 
+    # Costed: 0.1 km/s more v-infinity for the escape flyby. Either burn it at the last
+    # encounter (a powered flyby, periapsis at 100 km), or let the Sun do part of the work: the
+    # same sequence optimised (Chain.optimize) so that the last leg arrives 0.1 km/s faster.
+    c = moonhop.constants()
+    mu, rp = c["mu_moon_km3_s2"], c["r_moon_km"] + 100.0
+    v_end, target = chain.final_vinf_kms, chain.final_vinf_kms + EXTRA_VINF_KMS
+    burn_kms = math.sqrt(target**2 + 2 * mu / rp) - math.sqrt(v_end**2 + 2 * mu / rp)
+    opt = chain.optimize(objective="escape", min_final_vinf_kms=target)
+    o = opt.optimization or {}
+    print(f"Costed: +{EXTRA_VINF_KMS} km/s at the last encounter ({v_end:.3f} -> {target:.3f} km/s).")
+    print(opt.flybys.select("leg", "vinf_in_kms", "vinf_out_kms", "bend_deg", "alt_km", "powered_dv_kms"))
+    print(f"Ballistic chain + burn at the last flyby: {burn_kms * 1000:.1f} m/s; optimised sequence "
+          f"({o.get('status')}, arrives at {opt.final_vinf_kms:.3f} km/s): {o.get('total_dv_kms', math.nan) * 1000:.1f} m/s; "
+          f"saved {(burn_kms - o.get('total_dv_kms', math.nan)) * 1000:.1f} m/s")
+
     traj = moonhop.propagate(enc.vinf_kms, enc.theta_deg, esc["departure"], esc["lat_deg"], 365.0,
                              n_points=2000, frame="se-rot")
     r = np.hypot(traj["x_km"].to_numpy(), traj["y_km"].to_numpy())
@@ -74,6 +93,9 @@ def main() -> int:
         "escape": {"vinf_kms": enc.vinf_kms, "theta0_deg": enc.theta_deg, "departure": esc["departure"],
                    "lat_deg": esc["lat_deg"], "days_to_distance": esc["days_to_distance"],
                    "max_r_km": float(r.max())},
+        "costed": {"target_vinf_kms": target, "burn_at_last_flyby_kms": burn_kms, "status": o.get("status"),
+                   "total_dv_kms": o.get("total_dv_kms"), "final_vinf_kms": opt.final_vinf_kms,
+                   "flyby_dv_kms": [float(x) for x in opt.flybys["powered_dv_kms"]]},
     }
     with open(os.path.join(args.out, "escape.json"), "w") as f:
         json.dump(summary, f, indent=2)

@@ -519,23 +519,27 @@ class Chain:
     def _start_guesses(self) -> List[Tuple[float, float, float, float]]:
         """(v-infinity, theta0, lat0, TOF) per leg for the optimiser's start point: leg by leg
         at the exact phase that the corrected legs before it give, each re-interpolated on its
-        branch there and corrected at its table level (the first leg of a release at the
-        release speed); a leg that does not converge keeps its table values."""
+        branch there and continued in v-infinity to the incoming speed (as :meth:`refine`;
+        the release speed for the first leg of a release), or, where that fails, corrected at
+        its table level; a leg that converges neither way keeps its table values, and so do
+        the legs after it."""
         args = self.db._corrector_args()
         theta = self.encounter.theta_deg % 360.0
-        release = self.encounter.vinf_local_kms is None
+        v_in: Optional[float] = self.encounter.vinf_kms
         out: List[Tuple[float, float, float, float]] = []
         for k, r in enumerate(self.legs.iter_rows(named=True)):
             level, lat0, tof0 = self._guess(r, theta)
-            target = float(self.encounter.vinf_kms) if (k == 0 and release and self.encounter.vinf_kms) else level
-            res = _moonhop.correct([level], [theta], [r["departure"]], [lat0], [tof0], vinf_to_kms=[target], **args)
+            for target in ([v_in] if v_in else []) + [level]:
+                res = _moonhop.correct([level], [theta], [r["departure"]], [lat0], [tof0], vinf_to_kms=[target], **args)
+                if res["status"][0] == "converged":
+                    break
             if res["status"][0] != "converged":
                 out.append((float(r["vinf_kms"]), float(r["theta0_deg"]), float(r["lat0_deg"]), float(r["tof_days"])))
                 out.extend((float(x["vinf_kms"]), float(x["theta0_deg"]), float(x["lat0_deg"]), float(x["tof_days"]))
                            for x in self.legs.slice(k + 1).iter_rows(named=True))
                 return out
             out.append((float(res["vinf_kms"][0]), theta, float(res["lat0_deg"][0]), float(res["tof_days"][0])))
-            theta = float(res["theta_f_deg"][0])
+            theta, v_in = float(res["theta_f_deg"][0]), float(res["vinf_f_kms"][0])
         return out
 
     def _guess(self, r: Mapping[str, Any], theta: float) -> Tuple[float, float, float]:

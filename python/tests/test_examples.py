@@ -48,6 +48,11 @@ def test_escape_example(tmp_path) -> None:  # type: ignore[no-untyped-def]
     sol = ref.propagate_dense(e["vinf_kms"], e["theta0_deg"], e["departure"], e["lat_deg"], 365.0)
     r = np.hypot(*sol.sol(np.linspace(0.0, 365 * 86400.0, 3651))[:2])
     assert r.max() > 3e6, f"scipy: farthest {r.max():.3e} km"
+    # The costed version meets its floor and its total is its flyby impulses.
+    k = s["costed"]
+    assert k["status"] == "converged", k
+    assert k["final_vinf_kms"] >= k["target_vinf_kms"] - 1e-6
+    assert k["total_dv_kms"] == pytest.approx(sum(k["flyby_dv_kms"]), abs=1e-12)
 
 
 def test_capture_example(tmp_path) -> None:  # type: ignore[no-untyped-def]
