@@ -38,7 +38,7 @@ from ._moonhop import InvalidInputError, constants
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
-__all__ = ["chain", "coverage", "globe", "tof_vs_theta0", "trajectory", "vinf_f_vs_theta0", "vs_theta0"]
+__all__ = ["chain", "coverage", "flyby_dv", "globe", "tof_vs_theta0", "trajectory", "vinf_f_vs_theta0", "vs_theta0"]
 
 _C = constants()
 A_MOON_KM: float = _C["a_moon_km"]
@@ -684,6 +684,37 @@ def chain(
 
 # --------------------------------------------------------------------------------------------
 # v-infinity globe
+
+
+def flyby_dv(chain: Any, ax: Optional["Axes"] = None, **bar_kw: Any) -> "Axes":
+    """Bars of a chain's periapsis impulse per flyby (m/s), labelled with the flyby's leg and
+    periapsis altitude, with the capture burn of an optimised chain (``Chain.optimize``) as a
+    last bar and the total in the title.
+
+    Args:
+        chain: a :class:`moonhop.chains.Chain` (its ``flybys`` table: ``leg``,
+            ``powered_dv_kms``, ``alt_km``; ``optimization`` when optimised).
+        ax: Axes to draw into (a new figure when None).
+        **bar_kw: passed to ``Axes.bar``.
+    """
+    fb = _check_table(getattr(chain, "flybys", None), ["leg", "powered_dv_kms", "alt_km"], "chain.flybys")
+    ax = _axes(ax, (7.0, 4.0))
+    labels = [f"F{int(k)} ({a:,.0f} km)" if np.isfinite(a) else f"F{int(k)}" for k, a in
+              zip(fb["leg"].to_list(), fb["alt_km"].to_list())]
+    dv = [1000.0 * float(x) for x in fb["powered_dv_kms"].to_list()]
+    opt = getattr(chain, "optimization", None) or {}
+    cap = float(opt.get("capture_dv_kms", float("nan")))
+    if math.isfinite(cap):
+        labels.append("capture")
+        dv.append(1000.0 * cap)
+    ax.bar(range(len(dv)), dv, **bar_kw)
+    ax.set_xticks(range(len(dv)), labels, rotation=20)
+    ax.set_ylabel("impulse (m/s)")
+    total = float(np.nansum(dv))
+    status = f", {opt['status']}" if "status" in opt else ""
+    ax.set_title(f"Delta-v per flyby: total {total:.1f} m/s{status}")
+    ax.grid(alpha=0.3, axis="y")
+    return ax
 
 
 def globe(

@@ -399,3 +399,34 @@ def test_every_figure_type_saves(tmp_path: Path, db_slice: pl.DataFrame, row: Di
         path = tmp_path / f"{name}.png"
         cast(Any, ax.figure).savefig(path, dpi=80)
         assert path.stat().st_size > 5000, name
+
+
+def test_flyby_dv_bars_are_the_optimised_impulses() -> None:
+    """Bar heights are the chain's impulses in m/s (recomputed by hand from the two v-infinity
+    vectors with the SPEC §5 periapsis equation), then the capture burn."""
+    from moonhop import Database
+    from moonhop.chains import Encounter
+
+    db = Database.default()
+    c = db.chains(Encounter(theta_deg=0.0, vinf_kms=0.6), max_legs=2, min_legs=2, objective="max_vinf", top=3)[0]
+    opt = c.optimize(objective="capture")
+    ax = mplot.flyby_dv(opt)
+    heights = [p.get_height() for p in ax.patches]
+    mu, rm = 4902.800066, 1737.4
+    expected = []
+    for f in opt.flybys.iter_rows(named=True):
+        if not f["feasible"]:
+            expected.append(1000.0 * f["powered_dv_kms"])
+            continue
+        p, q, d = f["vinf_in_kms"], f["vinf_out_kms"], math.radians(f["bend_deg"])
+        lo, hi = math.log(rm + 100.0), math.log(1e15)
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            b = math.asin(1 / (1 + math.exp(mid) * p * p / mu)) + math.asin(1 / (1 + math.exp(mid) * q * q / mu))
+            lo, hi = (mid, hi) if b > d else (lo, mid)
+        rp = math.exp(0.5 * (lo + hi))
+        expected.append(1000.0 * abs(math.sqrt(q * q + 2 * mu / rp) - math.sqrt(p * p + 2 * mu / rp)))
+    expected.append(1000.0 * opt.optimization["capture_dv_kms"])
+    assert heights == pytest.approx(expected, abs=1e-6)
+    assert "total" in ax.get_title()
+    plt.close(ax.figure)
