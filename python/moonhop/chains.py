@@ -456,13 +456,13 @@ class Chain:
                        miss=[float(x) for x in g["miss_km"]] + [float("nan")] * len(rest),
                        table_names=list(L["table_name"]))
         fb = res["flybys"]
-        k = np.asarray(fb["leg"], dtype=np.int64)
+        at = np.asarray(fb["leg"], dtype=np.int64)
         vin = np.hypot(fb["vinf_in_r_kms"], fb["vinf_in_v_kms"])
         vout = np.hypot(fb["vinf_out_r_kms"], fb["vinf_out_v_kms"])
         cl = chain.legs
         chain._flybys = pl.DataFrame({
-            "leg": k, "epoch_days": cl["epoch_days"].to_numpy()[k] if n else np.zeros(0),
-            "theta_deg": cl["theta0_deg"].to_numpy()[k] if n else np.zeros(0),
+            "leg": at, "epoch_days": cl["epoch_days"].to_numpy()[at] if n else np.zeros(0),
+            "theta_deg": cl["theta0_deg"].to_numpy()[at] if n else np.zeros(0),
             "vinf_in_kms": vin, "vinf_out_kms": vout, "mismatch_kms": vout - vin,
             "bend_deg": np.degrees(fb["bend_rad"]), "max_bend_deg": np.degrees(fb["max_bend_rad"]),
             "rp_km": fb["rp_km"], "alt_km": np.asarray(fb["rp_km"]) - flyby.R_MOON_KM,
