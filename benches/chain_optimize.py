@@ -5,7 +5,7 @@ Run from the repository root:
     .venv/bin/python benches/chain_optimize.py [--repeats 7]
 
 For 4-leg chains found in the shipped database from encounters at several solar phases
-(v-infinity 1.2 km/s, free direction), it times ``Chain.optimize`` (objectives ``min_dv`` and
+(v-infinity 0.9 km/s, free direction, highest final v-infinity), it times ``Chain.optimize`` (objectives ``min_dv`` and
 ``capture``) and, in the same run on the same chain, ``Chain.refine`` (the ballistic
 refinement, leg by leg), and prints the medians and their ratio, the optimiser's status,
 iterations and total delta-v. Pin it to one core with ``taskset -c 0``.
@@ -38,8 +38,9 @@ def main() -> None:
     print(f"{'start theta0':>12} {'objective':9} {'optimize s':>10} {'refine s':>9} {'ratio':>6} "
           f"{'status':>22} {'iter':>4} {'total m/s':>9}")
     worst = 0.0
+    measured = 0
     for th in (0.0, 90.0, 200.0):
-        found = db.chains(Encounter(theta_deg=th, vinf_kms=1.2), max_legs=4, min_legs=4, objective="min_vinf", top=3)
+        found = db.chains(Encounter(theta_deg=th, vinf_kms=0.9), max_legs=4, min_legs=4, objective="max_vinf", top=3)
         if not len(found):
             print(f"{th:12.0f} no 4-leg chain")
             continue
@@ -49,8 +50,12 @@ def main() -> None:
             t_opt = median_time(lambda: chain.optimize(objective=obj), args.repeats)
             o = chain.optimize(objective=obj).optimization or {}
             worst = max(worst, t_opt)
+            measured += 1
             print(f"{th:12.0f} {obj:9} {t_opt:10.3f} {t_ref:9.3f} {t_opt / t_ref:6.1f} {o.get('status'):>22} "
                   f"{o.get('iterations'):4d} {1000 * o.get('total_dv_kms', float('nan')):9.1f}")
+    if not measured:
+        print("no 4-leg chain found: nothing measured")
+        return
     print(f"slowest median 4-leg optimisation: {worst:.3f} s (target <= 1 s): {'met' if worst <= 1.0 else 'NOT met'}")
 
 

@@ -143,6 +143,13 @@ fn jump(leg: &Leg, lat_pred: f64, tof_pred: f64) -> f64 {
     (leg.lat_rad - lat_pred).to_degrees().hypot((leg.tof_s - tof_pred) / 86_400.0)
 }
 
+/// Whether `next`, corrected from the prediction `(lat_pred, tof_pred)` made at `from`, stays
+/// on `from`'s branch: nearer its predictor than half the predicted move (plus 1e-3 deg or day).
+pub fn accepts(from: &Leg, next: &Leg, lat_pred: f64, tof_pred: f64) -> bool {
+    let moved = (lat_pred - from.lat_rad).to_degrees().hypot((tof_pred - from.tof_s) / 86_400.0);
+    jump(next, lat_pred, tof_pred) <= 0.5 * moved + 1e-3
+}
+
 /// Solves `from`'s family at `(vinf_kms, theta0_rad)` by continuation: first-order predictor,
 /// corrector, steps of at most one [`step_norm`] unit, halved when the corrector fails or
 /// lands farther from the predictor than half the predicted move (plus 1e-3 deg or day).
@@ -159,9 +166,8 @@ pub fn continue_leg(from: &Leg, vinf_kms: f64, theta0_rad: f64, cfg: &CorrectorC
         let u = (frac_step * MAX_STEP / dist).min(1.0);
         let (v, th) = if u >= 1.0 { (vinf_kms, theta0_rad) } else { (cur.vinf_kms + u * dv, cur.theta0_rad + u * dth) };
         let (lat, tof) = cur.predict(v, th);
-        let moved = (lat - cur.lat_rad).to_degrees().hypot((tof - cur.tof_s) / 86_400.0);
         match solve_leg(cur.subscript, v, th, lat, tof, cfg) {
-            Ok(next) if jump(&next, lat, tof) <= 0.5 * moved + 1e-3 => {
+            Ok(next) if accepts(&cur, &next, lat, tof) => {
                 cur = next;
                 frac_step = (frac_step * 1.5).min(1.0);
                 continue;

@@ -353,7 +353,16 @@ impl Optimizer<'_> {
         let mut theta = self.theta_start(&x);
         for (k, b) in base.legs.iter().enumerate() {
             let v = self.speed(k, &x);
-            let l = continue_leg(b, v, theta, &self.s.corrector).ok()?;
+            // One correction from the first-order prediction (with continuation's guard
+            // against a branch jump), continuation in steps only where that fails.
+            let (lat, tof) = b.predict(v, theta);
+            let direct = solve_leg(b.subscript, v, theta, lat, tof, &self.s.corrector)
+                .ok()
+                .filter(|l| crate::leg::accepts(b, l, lat, tof));
+            let l = match direct {
+                Some(l) => l,
+                None => continue_leg(b, v, theta, &self.s.corrector).ok()?,
+            };
             theta = l.theta0_rad + w_synodic() * l.tof_s;
             legs.push(l);
         }
