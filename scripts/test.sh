@@ -13,7 +13,7 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/python -m pip install -q --disable-pip-version-check \
   "maturin>=1.9,<2" "numpy>=2" "scipy>=1.13" "polars>=1.0" "pytest>=8" "mypy>=1.10" \
-  "distributed>=2026.8" "matplotlib>=3.11"
+  "distributed>=2026.8" "matplotlib>=3.11" "hypothesis>=6"
 
 echo "== Rust tests =="
 cargo test --release --workspace --exclude moonhop-py

@@ -1,5 +1,6 @@
 //! `moonhop build | merge | info | query | validate`: the family database (crate `moonhop-db`).
 
+use crate::error::InputError;
 use anyhow::{Context, bail};
 use moonhop_core::Subscript;
 use moonhop_db::query::{self, Query};
@@ -15,18 +16,18 @@ pub const DEFAULT_OUT: &str = "data/moonhop-default.parquet";
 pub struct BuildArgs {
     /// Build configuration (TOML); default: the built-in config, identical to
     /// data/default-build.toml.
-    #[arg(long, value_name = "FILE")]
+    #[arg(long, value_name = "FILE", allow_hyphen_values = true)]
     pub config: Option<PathBuf>,
     /// Output database (Parquet); its directory is created if it does not exist. Finished work
     /// items are kept in OUT.parts/ until the end, so an interrupted build resumes where it
     /// stopped.
-    #[arg(long, value_name = "PATH", default_value = DEFAULT_OUT)]
+    #[arg(long, value_name = "PATH", default_value = DEFAULT_OUT, allow_hyphen_values = true)]
     pub out: PathBuf,
     /// Worker threads [default: one per core].
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", allow_hyphen_values = true)]
     pub threads: Option<usize>,
     /// Build only work items with id % N == K-1 into a shard file (combine with `moonhop merge`).
-    #[arg(long, value_name = "K/N")]
+    #[arg(long, value_name = "K/N", allow_hyphen_values = true)]
     pub shard: Option<String>,
     /// Replace an output (and discard parts) built with a different config.
     #[arg(long)]
@@ -63,22 +64,23 @@ pub struct QueryArgs {
     pub db: PathBuf,
     /// Family name: a glob on the whole name (`Doo`, `*oo`, `B?io`, `[BC]Doo`), or a regular
     /// expression when it holds one of ^$.+()|{}\ or starts with `re:` (searched anywhere).
-    #[arg(long, value_name = "PATTERN")]
+    #[arg(long, value_name = "PATTERN", allow_hyphen_values = true)]
     pub family: Option<String>,
-    /// Departure v-infinity level, km/s (matched within 1e-9).
+    /// Departure v-infinity level, km/s, in (0, 5] (matched within 1e-9).
     #[arg(long, value_name = "KM_S", allow_hyphen_values = true)]
     pub vinf_kms: Option<f64>,
-    /// theta0 range LO:HI, degrees (either end may be empty; LO > HI wraps through 0).
+    /// theta0 range LO:HI, degrees (either end may be empty; the ends are taken mod 360 and
+    /// LO > HI wraps through 0, e.g. 350:10; a range of 360 or more is the whole circle).
     #[arg(long, value_name = "LO:HI", allow_hyphen_values = true)]
     pub theta0_deg: Option<String>,
-    /// Time-of-flight range LO:HI, days (either end may be empty).
+    /// Time-of-flight range LO:HI, days, 0 <= LO <= HI (either end may be empty).
     #[arg(long, value_name = "LO:HI", allow_hyphen_values = true)]
     pub tof_days: Option<String>,
     /// Departure subscript: i or o.
-    #[arg(long, value_name = "i|o")]
+    #[arg(long, value_name = "i|o", allow_hyphen_values = true)]
     pub departure: Option<String>,
     /// Arrival subscript: i or o.
-    #[arg(long, value_name = "i|o")]
+    #[arg(long, value_name = "i|o", allow_hyphen_values = true)]
     pub arrival: Option<String>,
     /// Print a JSON array of records (one object per row, every column) instead of a table.
     #[arg(long)]
@@ -91,7 +93,7 @@ pub struct ValidateArgs {
     /// Database file.
     pub db: PathBuf,
     /// Worker threads [default: one per core].
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", allow_hyphen_values = true)]
     pub threads: Option<usize>,
     /// Print one JSON object instead of text.
     #[arg(long)]
@@ -100,7 +102,9 @@ pub struct ValidateArgs {
 
 fn threads(n: Option<usize>) -> anyhow::Result<usize> {
     match n {
-        Some(0) => bail!("invalid --threads = 0: must be at least 1"),
+        Some(n) if n == 0 || n > moonhop_db::build::MAX_THREADS => {
+            Err(InputError::new("--threads", n, format!("must lie in [1, {}]", moonhop_db::build::MAX_THREADS)).into())
+        }
         Some(n) => Ok(n),
         None => Ok(0),
     }
@@ -118,7 +122,7 @@ fn print(text: &str) -> anyhow::Result<()> {
 /// `moonhop build`.
 pub fn run_build(args: &BuildArgs) -> anyhow::Result<()> {
     let config = match &args.config {
-        Some(p) => BuildConfig::from_file(p)?,
+        Some(p) => BuildConfig::from_file(p).context("invalid --config")?,
         None => BuildConfig::default(),
     };
     let shard = args.shard.as_deref().map(Shard::parse).transpose()?;

@@ -13,11 +13,24 @@ pub const EXIT_FAILURE: u8 = 1;
 #[error("invalid {flag} = {value}: {reason}")]
 pub struct InputError {
     /// The flag, as typed (`--lat-deg`).
-    pub flag: &'static str,
+    pub flag: String,
     /// The value given.
     pub value: String,
     /// What it should be.
-    pub reason: &'static str,
+    pub reason: String,
+}
+
+impl InputError {
+    /// The error of `flag` (as typed, `--lat-deg`) given `value`.
+    pub fn new(flag: impl Into<String>, value: impl std::fmt::Display, reason: impl Into<String>) -> Self {
+        Self { flag: flag.into(), value: value.to_string(), reason: reason.into() }
+    }
+
+    /// The error of an engine setting `name` (`lat_step_deg`), reported under its flag
+    /// (`--lat-step-deg`).
+    pub fn of_setting(name: &str, value: impl std::fmt::Display, reason: impl Into<String>) -> Self {
+        Self::new(format!("--{}", name.replace('_', "-")), value, reason)
+    }
 }
 
 /// True if a model error comes from the input rather than from the computation
@@ -75,6 +88,23 @@ pub fn one_line(err: &anyhow::Error) -> String {
     line.replace('\n', " ")
 }
 
+/// A clap usage error on one line, `error: ...` (its usage and `--help` lines left out, the
+/// lines of a list, e.g. the missing arguments, joined).
+pub fn usage_one_line(err: &clap::Error) -> String {
+    let text = err.render().to_string();
+    let mut parts: Vec<&str> = Vec::new();
+    for line in text.lines().map(str::trim) {
+        if line.starts_with("Usage:") || line.starts_with("For more information") {
+            break;
+        }
+        if !line.is_empty() {
+            parts.push(line);
+        }
+    }
+    let line = parts.join(" ");
+    if line.starts_with("error:") { line } else { format!("error: {line}") }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -85,7 +115,7 @@ mod tests {
         assert_eq!(exit_code(&input), EXIT_INPUT);
         let budget = anyhow::Error::new(CoreError::Integration(OdeError::MaxStepsExceeded { t: 1.0, max_steps: 5 }));
         assert_eq!(exit_code(&budget.context("propagating")), EXIT_FAILURE);
-        let flag = anyhow::Error::new(InputError { flag: "--lat-deg", value: "95".into(), reason: "r" });
+        let flag = anyhow::Error::new(InputError::new("--lat-deg", 95, "r"));
         assert_eq!(exit_code(&flag), EXIT_INPUT);
         assert_eq!(exit_code(&anyhow::anyhow!("other")), EXIT_FAILURE);
     }

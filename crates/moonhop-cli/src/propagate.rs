@@ -20,7 +20,7 @@ pub struct Args {
     #[arg(long, value_name = "DEG", allow_hyphen_values = true)]
     pub theta0_deg: f64,
     /// Departure direction: i (inward, lon = -90 deg) or o (outward, lon = +90 deg).
-    #[arg(long, value_name = "i|o")]
+    #[arg(long, value_name = "i|o", allow_hyphen_values = true)]
     pub departure: String,
     /// Latitude on the v-infinity globe, degrees, in [-90, 90].
     #[arg(long, value_name = "DEG", allow_hyphen_values = true)]
@@ -65,7 +65,7 @@ pub struct Report {
 }
 
 fn bad(flag: &'static str, value: f64, reason: &'static str) -> InputError {
-    InputError { flag, value: value.to_string(), reason }
+    InputError::new(flag, value, reason)
 }
 
 fn check_positive(flag: &'static str, v: f64) -> Result<f64, InputError> {

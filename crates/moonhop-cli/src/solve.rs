@@ -10,25 +10,25 @@ use moonhop_families::{FamilyError, ScanConfig, Status, solve};
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Departure v-infinity, km/s.
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true)]
     pub vinf_kms: f64,
     /// Solar phase angle of the Moon at departure, deg.
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true)]
     pub theta0_deg: f64,
     /// Departure subscript: i (inward) or o (outward).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub departure: String,
     /// Longest time of flight, days.
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true)]
     pub max_tof_days: f64,
     /// Latitude grid step of the scan, deg.
-    #[arg(long, default_value_t = 0.05, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 0.05, allow_hyphen_values = true)]
     pub lat_step_deg: f64,
     /// Drop transfers with more revolutions.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub max_revs: Option<u32>,
     /// Perigees below this altitude are Earth impacts, km.
-    #[arg(long, default_value_t = 100.0, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 100.0, allow_hyphen_values = true)]
     pub impact_alt_km: f64,
     /// Keep transfers that pass below the impact altitude (status earth_impact).
     #[arg(long)]
@@ -39,7 +39,7 @@ pub struct Args {
 }
 
 fn input(flag: &'static str, value: f64, reason: &'static str) -> InputError {
-    InputError { flag, value: value.to_string(), reason }
+    InputError::new(flag, value, reason)
 }
 
 /// Runs the solve and prints the transfers, sorted by TOF.
@@ -60,7 +60,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if let Err(e) = cfg.validate() {
         return Err(match e {
             FamilyError::InvalidInput { name, value, reason } => {
-                InputError { flag: name, value: value.to_string(), reason: Box::leak(reason.into_boxed_str()) }.into()
+                InputError::of_setting(name, value, reason).into()
             }
             FamilyError::Core(c) => c.into(),
         });

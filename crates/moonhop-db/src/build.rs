@@ -5,6 +5,11 @@
 //! atomically to `<out>.parts/item-<id>.parquet` as soon as it is done) → read all parts of the
 //! shard in id order → sort → write `out` atomically. A build killed at any point resumes on
 //! re-run: finished parts are reused, only missing items are computed.
+//!
+//! A build (and a merge) holds an exclusive lock on `<out>.lock` from its first look at `out`
+//! to its last write: a second build of the same `out` refuses at once ([`DbError::Locked`])
+//! instead of racing the first over its parts. The lock is `flock(2)`, which the kernel
+//! releases when its process dies, so a killed build never leaves a stale lock behind.
 
 use crate::config::{BRANCH_ID_STRIDE, BuildConfig, Shard, WorkItem};
 use crate::error::{DbError, Result, io_err};
@@ -16,6 +21,7 @@ use moonhop_families::Transfer;
 use moonhop_families::continuation::build_level;
 use rayon::prelude::*;
 use std::collections::BTreeSet;
+use std::fs::{File, OpenOptions, TryLockError};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -64,6 +70,87 @@ pub fn part_path(dir: &Path, id: u64) -> PathBuf {
     dir.join(format!("item-{id}.parquet"))
 }
 
+/// The lock file of an output: `<out>.lock`.
+pub fn lock_path(out: &Path) -> PathBuf {
+    let name = out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
+    out.with_file_name(format!("{name}.lock"))
+}
+
+/// The exclusive lock of a build on its output, released (and its file removed) on drop.
+#[derive(Debug)]
+pub struct OutputLock {
+    path: PathBuf,
+    // Held open: closing it (or the death of the process) releases the lock.
+    _file: File,
+}
+
+impl OutputLock {
+    /// Takes the lock of `out`, or fails with [`DbError::Locked`] when another process holds it.
+    pub fn acquire(out: &Path) -> Result<Self> {
+        let path = lock_path(out);
+        loop {
+            let file = OpenOptions::new().create(true).truncate(false).write(true).open(&path).map_err(io_err(&path))?;
+            match file.try_lock() {
+                Ok(()) => {}
+                Err(TryLockError::WouldBlock) => return Err(DbError::Locked { out: out.to_path_buf(), lock: path }),
+                Err(TryLockError::Error(e)) => return Err(io_err(&path)(e)),
+            }
+            // The previous holder removes the file when it is done: the lock is ours only if
+            // the path still names the file we locked (else another process may lock a new one).
+            if same_file(&file, &path) {
+                return Ok(Self { path, _file: file });
+            }
+        }
+    }
+}
+
+impl Drop for OutputLock {
+    fn drop(&mut self) {
+        // Removed while still held, so that no one locks a file that is about to go away.
+        let _ = std::fs::remove_file(&self.path);
+    }
+}
+
+#[cfg(unix)]
+fn same_file(file: &File, path: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    match (file.metadata(), std::fs::metadata(path)) {
+        (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
+        _ => false,
+    }
+}
+
+#[cfg(not(unix))]
+fn same_file(_file: &File, path: &Path) -> bool {
+    path.exists()
+}
+
+/// Checks that `out` can name the output file: not empty, not a directory.
+fn check_out_path(out: &Path) -> Result<()> {
+    let bad = |reason: &str| DbError::InvalidArgument { name: "--out", value: out.display().to_string(), reason: reason.into() };
+    if out.as_os_str().is_empty() || out.file_name().is_none() {
+        return Err(bad("must name a file"));
+    }
+    if out.is_dir() {
+        return Err(bad("is a directory"));
+    }
+    Ok(())
+}
+
+/// Removes the temporaries of `out` (`<out>.tmp-<pid>`) that killed writers left behind (call
+/// with the lock held, so that none of them is being written).
+fn remove_stale_temporaries(out: &Path) {
+    let (Some(name), Some(dir)) = (out.file_name(), out.parent()) else { return };
+    let prefix = format!("{}.tmp-", name.to_string_lossy());
+    let dir = if dir.as_os_str().is_empty() { Path::new(".") } else { dir };
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for e in entries.flatten() {
+        if e.file_name().to_string_lossy().starts_with(&prefix) {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
+}
+
 fn part_id(path: &Path) -> Option<u64> {
     let name = path.file_name()?.to_str()?;
     name.strip_prefix("item-")?.strip_suffix(".parquet")?.parse().ok()
@@ -83,7 +170,18 @@ pub fn compute_item(config: &BuildConfig, item: &WorkItem) -> Result<Vec<Transfe
     Ok(rows)
 }
 
-fn pool(threads: usize) -> Result<rayon::ThreadPool> {
+/// Most worker threads a build or a validation accepts.
+pub const MAX_THREADS: usize = 1024;
+
+/// A pool of `threads` workers (0: one per core), at most [`MAX_THREADS`].
+pub(crate) fn pool(threads: usize) -> Result<rayon::ThreadPool> {
+    if threads > MAX_THREADS {
+        return Err(DbError::InvalidArgument {
+            name: "--threads",
+            value: threads.to_string(),
+            reason: format!("must lie in [1, {MAX_THREADS}]"),
+        });
+    }
     rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .thread_name(|i| format!("moonhop-build-{i}"))
@@ -190,11 +288,14 @@ pub fn build(config: &BuildConfig, out: &Path, opts: &BuildOptions) -> Result<Bu
             reason: format!("this config has only {} work items", config.work_items().len()),
         });
     }
+    check_out_path(out)?;
     if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
         if !parent.is_dir() {
             return Err(DbError::NotFound { path: parent.to_path_buf() });
         }
     }
+    let _lock = OutputLock::acquire(out)?;
+    remove_stale_temporaries(out);
     let shard = opts.shard.filter(|s| s.n > 1);
     if check_output(out, &hash, shard, &ids, opts.force)? {
         let db = io::read(out)?;
@@ -264,6 +365,9 @@ pub fn merge(out: &Path, shards: &[PathBuf]) -> Result<Info> {
     if shards.is_empty() {
         return Err(merr("no shard files given".into()));
     }
+    check_out_path(out)?;
+    let _lock = OutputLock::acquire(out)?;
+    remove_stale_temporaries(out);
     let mut dbs = Vec::with_capacity(shards.len());
     for p in shards {
         if out.exists() && p.canonicalize().ok() == out.canonicalize().ok() {

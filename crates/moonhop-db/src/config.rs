@@ -167,7 +167,9 @@ impl BuildConfig {
         finite_in("lat_step_deg", self.lat_step_deg, moonhop_families::scan::MIN_LAT_STEP_DEG, 10.0, "must lie in [0.001, 10]")?;
         finite_in("miss_tol_km", self.miss_tol_km, f64::MIN_POSITIVE, 1e3, "must lie in (0, 1000]")?;
         finite_in("rtol", self.rtol, 1e-15, 1e-6, "must lie in [1e-15, 1e-6]")?;
-        finite_in("impact_alt_km", self.impact_alt_km, -R_EARTH, 1e6, "must lie in [-R_EARTH, 1e6]")?;
+        // Up to the scan's limit, which refuses the end point itself (the backstop below).
+        let max_alt = moonhop_families::scan::MAX_IMPACT_ALT_KM;
+        finite_in("impact_alt_km", self.impact_alt_km, -R_EARTH, max_alt, "must lie in [-R_EARTH, A_MOON - R_EARTH)")?;
         let ds_min = ContinuationConfig::default().ds_min;
         finite_in("ds_max", self.ds_max, ds_min, 10.0, &format!("must lie in [{ds_min}, 10]"))?;
         if self.reseed_scans > 64 {

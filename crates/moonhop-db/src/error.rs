@@ -58,6 +58,14 @@ pub enum DbError {
         /// Config hash of this build.
         expected: String,
     },
+    /// Another build or merge is writing the same output (it holds the output's lock).
+    #[error("{}: another moonhop build is writing it (lock {} is held); wait for it to finish", out.display(), lock.display())]
+    Locked {
+        /// The output.
+        out: PathBuf,
+        /// Its lock file.
+        lock: PathBuf,
+    },
     /// Shard files that cannot be merged.
     #[error("merge: {reason}")]
     Merge {
@@ -106,7 +114,7 @@ impl DbError {
             Self::NotFound { .. } | Self::Corrupt { .. } | Self::Foreign { .. } | Self::FutureSchema { .. } => true,
             Self::Family(FamilyError::InvalidInput { .. }) => true,
             Self::Family(FamilyError::Core(_)) | Self::Core(_) => false,
-            Self::Io { .. } | Self::Table(_) => false,
+            Self::Io { .. } | Self::Table(_) | Self::Locked { .. } => false,
         }
     }
 }

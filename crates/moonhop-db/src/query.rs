@@ -5,6 +5,7 @@
 //! otherwise it is a glob matched against the whole name (`*` any run, `?` one letter,
 //! `[BC]`/`[!A]` a class), so a plain name such as `Doo` matches exactly that family.
 
+use crate::config::MAX_VINF_KMS;
 use crate::error::{DbError, Result};
 use moonhop_core::Subscript;
 use moonhop_families::Transfer;
@@ -36,6 +37,9 @@ fn bad(name: &'static str, value: &str, reason: impl Into<String>) -> DbError {
 
 /// Compiles a family pattern (see the module docs).
 pub fn family_pattern(pattern: &str) -> Result<Regex> {
+    if pattern.is_empty() || pattern == "re:" {
+        return Err(bad("--family", pattern, "empty pattern: give a name, glob or regex"));
+    }
     let one_line = |e: regex::Error| e.to_string().lines().last().unwrap_or("").trim().to_string();
     if let Some(re) = pattern.strip_prefix("re:") {
         return Regex::new(re).map_err(|e| bad("--family", pattern, one_line(e)));
@@ -80,7 +84,7 @@ pub fn family_pattern(pattern: &str) -> Result<Regex> {
     Regex::new(&re).map_err(|e| bad("--family", pattern, one_line(e)))
 }
 
-/// Parses `LO:HI` (either side may be empty for an open end).
+/// Parses `LO:HI`: finite numbers, either side empty for an open end (returned as -inf/inf).
 pub fn parse_range(name: &'static str, s: &str) -> Result<(f64, f64)> {
     let (lo, hi) = s.split_once(':').ok_or_else(|| bad(name, s, "expected LO:HI, e.g. 0:90"))?;
     let num = |x: &str, dflt: f64| -> Result<f64> {
@@ -89,8 +93,8 @@ pub fn parse_range(name: &'static str, s: &str) -> Result<(f64, f64)> {
             return Ok(dflt);
         }
         let v: f64 = x.parse().map_err(|_| bad(name, s, format!("'{x}' is not a number")))?;
-        if v.is_nan() {
-            return Err(bad(name, s, "NaN is not a bound"));
+        if !v.is_finite() {
+            return Err(bad(name, s, format!("'{x}' is not a finite bound (leave a side empty for an open end)")));
         }
         Ok(v)
     };
@@ -98,16 +102,29 @@ pub fn parse_range(name: &'static str, s: &str) -> Result<(f64, f64)> {
 }
 
 impl Query {
-    /// Checks the ranges (a TOF range must have LO <= HI).
+    /// Checks the filters: a TOF range with 0 <= LO <= HI, a v-infinity level in
+    /// (0, [`MAX_VINF_KMS`]] (no database holds another), no NaN.
     pub fn validate(&self) -> Result<()> {
         if let Some((lo, hi)) = self.tof_days {
+            let text = format!("{lo}:{hi}");
+            if lo.is_nan() || hi.is_nan() {
+                return Err(bad("--tof-days", &text, "NaN is not a bound"));
+            }
             if lo > hi {
-                return Err(bad("--tof-days", &format!("{lo}:{hi}"), "LO must not exceed HI"));
+                return Err(bad("--tof-days", &text, "LO must not exceed HI"));
+            }
+            if hi < 0.0 || (lo.is_finite() && lo < 0.0) {
+                return Err(bad("--tof-days", &text, "times of flight are positive: LO and HI must be >= 0"));
+            }
+        }
+        if let Some((lo, hi)) = self.theta0_deg {
+            if lo.is_nan() || hi.is_nan() {
+                return Err(bad("--theta0-deg", &format!("{lo}:{hi}"), "NaN is not a bound"));
             }
         }
         if let Some(v) = self.vinf_kms {
-            if !v.is_finite() {
-                return Err(bad("--vinf-kms", &v.to_string(), "must be finite"));
+            if !(v.is_finite() && v > 0.0 && v <= MAX_VINF_KMS) {
+                return Err(bad("--vinf-kms", &v.to_string(), format!("must lie in (0, {MAX_VINF_KMS}] km/s")));
             }
         }
         Ok(())
@@ -126,14 +143,7 @@ impl Query {
             }
         }
         if let Some((lo, hi)) = self.theta0_deg {
-            let th = t.theta0_deg;
-            let inside = if lo <= hi {
-                th >= lo && th <= hi
-            } else {
-                // Wraps through 0 deg.
-                th >= lo || th <= hi
-            };
-            if !inside {
+            if !theta0_inside(t.theta0_deg, lo, hi) {
                 return false;
             }
         }
@@ -152,6 +162,19 @@ impl Query {
     pub fn apply<'a>(&self, rows: &'a [Transfer]) -> Vec<&'a Transfer> {
         rows.iter().filter(|t| self.matches(t)).collect()
     }
+}
+
+/// Is `theta_deg` (in [0, 360)) in the range `lo:hi`? Open ends (infinite) are 0 and 360; a
+/// range of 360 deg or more holds every angle; otherwise both ends are taken mod 360 and
+/// `lo > hi` wraps through 0 (`350:10`, also `-10:10`).
+fn theta0_inside(theta_deg: f64, lo: f64, hi: f64) -> bool {
+    let lo = if lo.is_finite() { lo } else { 0.0 };
+    let hi = if hi.is_finite() { hi } else { 360.0 };
+    if hi - lo >= 360.0 {
+        return true;
+    }
+    let (lo, hi) = (lo.rem_euclid(360.0), hi.rem_euclid(360.0));
+    if lo <= hi { theta_deg >= lo && theta_deg <= hi } else { theta_deg >= lo || theta_deg <= hi }
 }
 
 /// The human-readable table of rows (a header line even when empty).

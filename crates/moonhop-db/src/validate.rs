@@ -6,7 +6,7 @@
 //! `C(final) - C(initial)`. Quantiles are nearest-rank (`q(p)` = the `ceil(p n)`-th smallest).
 //! A converged, non-mirrored row whose miss exceeds the database's `miss_tol_km` fails.
 
-use crate::error::{DbError, Result};
+use crate::error::Result;
 use crate::io::Database;
 use moonhop_core::constants::SECONDS_PER_DAY;
 use moonhop_core::globe::moon_se_rot;
@@ -112,10 +112,7 @@ pub fn check_row(t: &Transfer, tol: &Tolerances) -> Result<(f64, f64)> {
 pub fn validate(db: &Database, threads: usize) -> Result<ValidateReport> {
     let rtol = validate_rtol(db.meta.config.rtol);
     let tol = Tolerances::with_rtol(rtol);
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map_err(|e| DbError::Table(format!("cannot start {threads} threads: {e}")))?;
+    let pool = crate::build::pool(threads)?;
     let results: Vec<Option<(f64, f64)>> = pool.install(|| db.rows.par_iter().map(|t| check_row(t, &tol).ok()).collect());
     let miss_tol = db.meta.config.miss_tol_km;
     let held = |t: &Transfer| t.status == Status::Converged && !t.mirrored;

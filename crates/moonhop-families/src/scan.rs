@@ -12,7 +12,7 @@
 use crate::corrector::{CorrectorConfig, Status, correct};
 use crate::error::{Result, invalid};
 use crate::transfer::{Transfer, describe};
-use moonhop_core::constants::{R_EARTH, SECONDS_PER_DAY};
+use moonhop_core::constants::{A_MOON, R_EARTH, SECONDS_PER_DAY};
 use moonhop_core::propagate::{Approach, Crossing, EventConfig, Stop, propagate_events};
 use moonhop_core::{Departure, Subscript, Tolerances};
 use rayon::prelude::*;
@@ -21,6 +21,9 @@ use rayon::prelude::*;
 pub const MAX_TOF_DAYS: f64 = 400.0;
 /// Finest latitude grid a scan accepts, deg.
 pub const MIN_LAT_STEP_DEG: f64 = 1e-3;
+/// Impact altitudes must lie below this, km: from `A_MOON - R_EARTH` up every transfer (each
+/// starts on the lunar orbit) would count as an Earth impact and a solve would be empty.
+pub const MAX_IMPACT_ALT_KM: f64 = A_MOON - R_EARTH;
 
 /// Settings of a scan and of the solve built on it.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -74,6 +77,9 @@ impl ScanConfig {
         }
         if !(self.impact_alt_km.is_finite() && self.impact_alt_km >= -R_EARTH) {
             return Err(invalid("impact_alt_km", self.impact_alt_km, "must be finite and above the Earth's centre"));
+        }
+        if self.impact_alt_km >= MAX_IMPACT_ALT_KM {
+            return Err(invalid("impact_alt_km", self.impact_alt_km, "must lie below the lunar orbit (A_MOON - R_EARTH)"));
         }
         let c = &self.corrector;
         if !(c.miss_tol_km.is_finite() && c.miss_tol_km > 0.0) {

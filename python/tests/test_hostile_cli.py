@@ -1,0 +1,334 @@
+"""Hostile input for the ``moonhop`` command line: every subcommand, every flag, each given the
+values of ``HOSTILE`` (plus values of its own kind: ranges, patterns, shards, paths).
+
+The answer is either correct (exit 0, output on stdout) when the value is valid for the flag,
+or exactly one line ``error: ...`` on stderr naming the flag, exit code 2; never a panic, and
+never a silent success for a value that cannot be valid. Which values are valid is written
+down here, flag by flag (``valid``), independently of the code under test.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Dict, List, Optional, Tuple
+
+import pytest
+
+from hostile_common import (
+    DEFAULT_DB,
+    HOSTILE,
+    TINY_TOML,
+    TWO_ITEMS_TOML,
+    assert_no_crash,
+    assert_one_line_error,
+    build_tiny,
+    run,
+)
+
+# Limits of the flags, written out from the documentation (README, `--help`, SPEC).
+MAX_TOF_DAYS = 400.0  # scan limit
+MAX_VINF_LEVEL_KMS = 5.0  # no database holds a level above it
+A_MOON_KM, R_EARTH_KM = 384400.0, 6378.137
+
+
+def num(v: str) -> Optional[float]:
+    """``v`` as Rust's ``f64::from_str`` reads it (None if it does not parse)."""
+    if v.strip() != v or v == "" or "_" in v:
+        return None
+    try:
+        return float(v)
+    except ValueError:
+        return None
+
+
+def whole(v: str) -> Optional[int]:
+    """``v`` as an unsigned integer (None if it does not parse)."""
+    return int(v) if v.isdigit() else None
+
+
+def positive(v: str, hi: float = math.inf) -> bool:
+    x = num(v)
+    return x is not None and math.isfinite(x) and 0 < x <= hi
+
+
+def finite(v: str) -> bool:
+    x = num(v)
+    return x is not None and math.isfinite(x)
+
+
+def latitude(v: str) -> bool:
+    x = num(v)
+    return x is not None and math.isfinite(x) and -90 <= x <= 90
+
+
+def subscript(v: str) -> bool:
+    return v in ("i", "o")
+
+
+def bound(v: str) -> Tuple[bool, Optional[float]]:
+    """A range end: empty (open) or a finite number."""
+    if v.strip() == "":
+        return True, None
+    x = num(v.strip())
+    return (x is not None and math.isfinite(x)), x
+
+
+def theta_range(v: str) -> bool:
+    if v.count(":") != 1:
+        return False
+    (ok_lo, _), (ok_hi, _) = (bound(s) for s in v.split(":"))
+    return ok_lo and ok_hi
+
+
+def tof_range(v: str) -> bool:
+    if v.count(":") != 1:
+        return False
+    (ok_lo, lo), (ok_hi, hi) = (bound(s) for s in v.split(":"))
+    if not (ok_lo and ok_hi):
+        return False
+    lo_, hi_ = (-math.inf if lo is None else lo), (math.inf if hi is None else hi)
+    return lo_ <= hi_ and hi_ >= 0 and (lo is None or lo >= 0)
+
+
+def threads(v: str) -> bool:
+    n = whole(v)
+    return n is not None and 1 <= n <= 1024
+
+
+def shard_of(n_items: int) -> Callable[[str], bool]:
+    def ok(v: str) -> bool:
+        if v.count("/") != 1:
+            return False
+        k, n = (whole(s.strip()) for s in v.split("/"))
+        return k is not None and n is not None and 1 <= k <= n and (k - 1) < n_items
+    return ok
+
+
+def family(v: str) -> bool:
+    """A glob (balanced, non-empty classes) or a regex; empty is not a pattern."""
+    if v in ("", "re:"):
+        return False
+    if v.startswith("re:") or any(c in "^$.+()|{}\\" for c in v):
+        import re
+        try:
+            re.compile(v[3:] if v.startswith("re:") else v)
+            return True
+        except re.error:
+            return False
+    depth = 0
+    for c in v:
+        if c == "[":
+            depth += 1
+        elif c == "]":
+            if depth == 0:
+                return False
+            depth = 0
+    return depth == 0 and "[]" not in v and "[!]" not in v
+
+
+def any_file_name(v: str) -> bool:
+    """An output path that names a file (anything but empty)."""
+    return v != ""
+
+
+def never(v: str) -> bool:
+    return False
+
+
+@dataclass
+class Flag:
+    """A flag (or positional argument, ``flag=None`` with ``index``) of a subcommand."""
+
+    name: str
+    valid: Callable[[str], bool]
+    extra: List[str] = field(default_factory=list)
+    positional: Optional[int] = None  # index into the base command of a positional argument
+
+
+RANGE_VALUES = ["nan:10", "10:nan", "inf:", ":inf", "-inf:5", "abc:1", "1:abc", "-5:-1", "400:500",
+                "350:10", ":", "0:90", "1:2:3", "10", " 5 : 9 "]
+FAMILY_VALUES = ["[", "]", "[BC", "[]", "re:(", "re:", "*", "Bii", "B?io", "[BC]Doo", "re:^B+ii$", "(", "ZZZoo"]
+SHARD_VALUES = ["0/2", "3/2", "1/0", "a/b", "1/2/3", "-1/2", "1/1", "1/2", "2/2", "1/", "/2", "18446744073709551616/2"]
+THREAD_VALUES = ["1", "2", "1e3", "18446744073709551616", "+1"]
+BOOL_FLAGS = {"propagate": ["--json"], "solve": ["--keep-impacts", "--json"], "build": ["--force", "--keep-parts"],
+              "info": ["--json"], "query": ["--json"], "validate": ["--json"]}
+
+
+@dataclass
+class Sub:
+    """A subcommand: a fast valid command line and its flags."""
+
+    base: List[str]
+    flags: List[Flag]
+
+
+@pytest.fixture(scope="module")
+def work(tmp_path_factory: pytest.TempPathFactory) -> Dict[str, Path]:
+    d = tmp_path_factory.mktemp("hostile-cli")
+    tiny = build_tiny(d)
+    (d / "tiny.toml").write_text(TINY_TOML)
+    two = d / "two.toml"
+    two.write_text(TWO_ITEMS_TOML)
+    s1 = build_tiny(d, "s1.parquet", TWO_ITEMS_TOML, ["--shard", "1/2"])
+    s2 = build_tiny(d, "s2.parquet", TWO_ITEMS_TOML, ["--shard", "2/2"])
+    junk = d / "junk.parquet"
+    junk.write_bytes(b"PAR1 not really")
+    (d / "adir").mkdir()
+    return {"dir": d, "tiny": tiny, "tiny_toml": d / "tiny.toml", "s1": s1, "s2": s2, "junk": junk}
+
+
+def subcommands(w: Dict[str, Path]) -> Dict[str, Sub]:
+    d = w["dir"]
+    paths = [str(w["junk"]), str(d / "adir"), str(d / "missing.parquet"), str(d / "no" / "such" / "dir.parquet")]
+    return {
+        "propagate": Sub(
+            ["propagate", "--vinf-kms", "1.2", "--theta0-deg", "60", "--departure", "o", "--lat-deg", "-18.97",
+             "--tof-days", "5"],
+            [Flag("--vinf-kms", positive), Flag("--theta0-deg", finite), Flag("--departure", subscript, ["i", "o", "I", "io"]),
+             Flag("--lat-deg", latitude, ["90", "-90", "90.0001"]), Flag("--tof-days", positive),
+             Flag("--rtol", lambda v: positive(v) and float(v) < 1, ["1e-10", "1", "1e-300"])]),
+        "solve": Sub(
+            ["solve", "--vinf-kms", "1.2", "--theta0-deg", "60", "--departure", "o", "--max-tof-days", "10",
+             "--lat-step-deg", "5"],
+            [Flag("--vinf-kms", positive), Flag("--theta0-deg", finite), Flag("--departure", subscript, ["I"]),
+             Flag("--max-tof-days", lambda v: positive(v, MAX_TOF_DAYS), ["400.0001"]),
+             Flag("--lat-step-deg", lambda v: positive(v) and 1e-3 <= float(v) <= 10, ["10", "1e-4"]),
+             Flag("--max-revs", lambda v: whole(v) is not None and int(v) < 2**32, ["4294967296", "3"]),
+             Flag("--impact-alt-km", lambda v: finite(v) and -R_EARTH_KM <= float(v) < A_MOON_KM - R_EARTH_KM,
+                  ["-6378.137", "-6379", "378021.863", "378021", "1e6"])]),
+        "build": Sub(
+            ["build", "--config", str(w["tiny_toml"]), "--out", "out.parquet", "--threads", "1"],
+            [Flag("--config", never, paths), Flag("--out", any_file_name, [str(d / "adir"), "."]),
+             Flag("--threads", threads, THREAD_VALUES), Flag("--shard", shard_of(1), SHARD_VALUES)]),
+        "merge": Sub(
+            ["merge", "merged.parquet", str(w["s1"]), str(w["s2"])],
+            [Flag("OUT", any_file_name, [str(d / "adir")], positional=1),
+             Flag("SHARD", never, paths + [str(w["tiny"])], positional=2)]),
+        "info": Sub(["info", str(w["tiny"])], [Flag("DB", never, paths, positional=1)]),
+        "query": Sub(
+            ["query", str(DEFAULT_DB)],
+            [Flag("DB", never, paths, positional=1), Flag("--family", family, FAMILY_VALUES),
+             Flag("--vinf-kms", lambda v: positive(v, MAX_VINF_LEVEL_KMS), ["0.9", "5", "5.0001"]),
+             Flag("--theta0-deg", theta_range, RANGE_VALUES), Flag("--tof-days", tof_range, RANGE_VALUES),
+             Flag("--departure", subscript, ["i", "o"]), Flag("--arrival", subscript, ["i", "o"])]),
+        "validate": Sub(["validate", str(w["tiny"])],
+                        [Flag("DB", never, paths, positional=1), Flag("--threads", threads, THREAD_VALUES)]),
+    }
+
+
+def cases(w: Dict[str, Path]) -> List[Tuple[str, str, str, List[str], bool]]:
+    """(subcommand, flag, value, command line, valid) for every flag and value."""
+    out = []
+    for sub, spec in subcommands(w).items():
+        for f in spec.flags:
+            for v in list(HOSTILE.values()) + f.extra:
+                if f.positional is not None:
+                    args = list(spec.base)
+                    args[f.positional] = v
+                    if f.name == "SHARD":
+                        args = args[:3]  # one shard: the value
+                elif f.name in spec.base:
+                    args = list(spec.base)
+                    args[args.index(f.name) + 1] = v
+                else:
+                    args = [*spec.base, f.name, v]
+                valid = f.valid(v)
+                if f.name == "SHARD":
+                    valid = False
+                out.append((sub, f.name, v, args, valid))
+        for b in BOOL_FLAGS.get(sub, []):
+            for v in ("nan", "", "x", "1"):
+                out.append((sub, b, v, [*spec.base, f"{b}={v}"], False))
+        out.append((sub, "--no-such-flag", "1", [*spec.base, "--no-such-flag", "1"], False))
+    return out
+
+
+def check_case(sub: str, flag: str, value: str, args: List[str], valid: bool, cwd: Path) -> None:
+    what = f"moonhop {' '.join(repr(a) if a == '' or ' ' in a else a for a in args)}"
+    r = run(args, cwd=cwd)
+    assert_no_crash(r, what)
+    if valid:
+        assert r.returncode == 0, f"{what}: a valid value failed: exit {r.returncode}: {r.stderr!r}"
+        assert r.stdout.strip(), f"{what}: no output"
+        return
+    names = [flag]
+    if flag.startswith("--") is False:
+        names += [value, flag] if value else ["must name a file", "no such file", "empty"]
+    line = assert_one_line_error(r, what, names)
+    assert "\n" not in line
+
+
+def test_every_flag_takes_hostile_values(work: Dict[str, Path], tmp_path: Path) -> None:
+    """The whole table; failures are collected so that one run lists all of them."""
+    all_cases = cases(work)
+    assert len(all_cases) > 300
+    failures = []
+    for sub, flag, value, args, valid in all_cases:
+        cwd = tmp_path / f"c{len(failures)}"
+        cwd.mkdir(exist_ok=True)
+        try:
+            check_case(sub, flag, value, args, valid, cwd)
+        except AssertionError as e:
+            failures.append(str(e).splitlines()[0])
+        shutil.rmtree(cwd, ignore_errors=True)
+    assert not failures, f"{len(failures)} of {len(all_cases)} cases failed:\n" + "\n".join(failures)
+
+
+# Regressions: the smallest input of each bug the corpus found.
+
+def test_regress_query_negative_vinf_is_bad_input() -> None:
+    r = run(["query", str(DEFAULT_DB), "--vinf-kms", "-1"])
+    assert_one_line_error(r, "query --vinf-kms -1", ["--vinf-kms"])
+
+
+def test_regress_query_theta0_range_is_taken_mod_360() -> None:
+    r = run(["query", str(DEFAULT_DB), "--theta0-deg", "400:410", "--vinf-kms", "0.9", "--json"])
+    assert r.returncode == 0, r.stderr
+    rows = json.loads(r.stdout)
+    assert rows and all(40 <= row["theta0_deg"] <= 50 for row in rows)
+
+
+def test_regress_query_negative_tof_range_is_bad_input() -> None:
+    assert_one_line_error(run(["query", str(DEFAULT_DB), "--tof-days", "-5:-1"]), "--tof-days -5:-1", ["--tof-days"])
+    assert_one_line_error(run(["query", str(DEFAULT_DB), "--tof-days", ":inf"]), "--tof-days :inf", ["--tof-days"])
+
+
+def test_regress_query_empty_family_is_bad_input() -> None:
+    assert_one_line_error(run(["query", str(DEFAULT_DB), "--family", ""]), "--family ''", ["--family"])
+
+
+def test_regress_usage_errors_are_one_line(work: Dict[str, Path]) -> None:
+    # clap's own errors (a value that does not parse, a missing argument) were three lines or more.
+    assert_one_line_error(run(["propagate", "--vinf-kms", "abc"]), "--vinf-kms abc", ["--vinf-kms"])
+    assert_one_line_error(run(["propagate", "--vinf-kms", "1"]), "missing flags", ["--theta0-deg"])
+    # A negative count was read as an unknown flag '-1' (the error did not name --threads).
+    assert_one_line_error(run(["validate", str(work["tiny"]), "--threads", "-1"]), "--threads -1", ["--threads"])
+
+
+def test_regress_threads_zero_is_bad_input(work: Dict[str, Path]) -> None:
+    # Exit code 1 (a failed computation) before.
+    assert_one_line_error(run(["validate", str(work["tiny"]), "--threads", "0"]), "--threads 0", ["--threads"])
+
+
+def test_regress_solve_errors_name_the_flag() -> None:
+    base = ["solve", "--vinf-kms", "1.2", "--theta0-deg", "60", "--departure", "o", "--max-tof-days", "10"]
+    # Named `lat_step_deg` (the engine's field) before, not the flag.
+    assert_one_line_error(run([*base, "--lat-step-deg", "0"]), "--lat-step-deg 0", ["--lat-step-deg"])
+
+
+def test_regress_solve_impact_altitude_above_the_lunar_orbit_is_bad_input() -> None:
+    # Every transfer counted as an Earth impact: an empty table and exit 0.
+    base = ["solve", "--vinf-kms", "1.2", "--theta0-deg", "60", "--departure", "o", "--max-tof-days", "10",
+            "--lat-step-deg", "5"]
+    assert_one_line_error(run([*base, "--impact-alt-km", "1e6"]), "--impact-alt-km 1e6", ["--impact-alt-km"])
+
+
+def test_regress_build_out_must_name_a_file(work: Dict[str, Path], tmp_path: Path) -> None:
+    # `--out ''` computed the whole build, then failed to rename (exit 1).
+    r = run(["build", "--config", str(work["tiny_toml"]), "--out", ""], cwd=tmp_path)
+    assert_one_line_error(r, "--out ''", ["--out"])
+    assert list(tmp_path.iterdir()) == []
