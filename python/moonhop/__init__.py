@@ -12,7 +12,8 @@ Units: km, km/s, days and degrees, always named in the argument or column (``tof
 Moon, Moon on +x), all Earth-centred.
 
 Errors: every error is a :class:`MoonhopError`; bad arguments raise :class:`InvalidInputError`
-(also a :class:`ValueError`), integrator failures :class:`IntegrationError`.
+(also a :class:`ValueError`), arguments of the wrong type its subclass :class:`InvalidTypeError`
+(also a :class:`TypeError`), integrator failures :class:`IntegrationError`.
 
 The compiled functions behind :func:`propagate` and :func:`propagate_final` are
 ``moonhop._moonhop.propagate`` and ``moonhop._moonhop.propagate_final``; they return dicts of
@@ -22,7 +23,7 @@ numpy arrays, and the former also the scalars ``jacobi`` and ``steps`` that the 
 
 from __future__ import annotations
 
-from typing import Optional, Sequence, Union
+from typing import Any, Optional, Sequence, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -38,13 +39,14 @@ from ._moonhop import (
     constants,
 )
 from .build import BuildSummary, build
-from .database import Database, Transfer
+from .database import Database, InvalidTypeError, Transfer, real, switch, text, whole
 
 __all__ = [
     "BuildSummary",
     "Database",
     "IntegrationError",
     "InvalidInputError",
+    "InvalidTypeError",
     "MoonhopError",
     "NotFoundError",
     "build",
@@ -99,18 +101,28 @@ def propagate(
         IntegrationError: the integrator gave up (step-size underflow, step budget).
     """
     out = _moonhop.propagate(
-        vinf_kms, theta0_deg, departure, lat_deg, tof_days,
-        n_points=n_points, frame=frame, stm=stm, rtol=rtol,
+        real("vinf_kms", vinf_kms), real("theta0_deg", theta0_deg), text("departure", departure),
+        real("lat_deg", lat_deg), real("tof_days", tof_days),
+        n_points=whole("n_points", n_points), frame=text("frame", frame), stm=switch("stm", stm),
+        rtol=_optional(real, "rtol", rtol),
     )
     return pl.DataFrame({k: v for k, v in out.items() if isinstance(v, np.ndarray)})
+
+
+def _optional(convert: Any, name: str, value: Any) -> Any:
+    """``None``, or ``value`` converted (and checked) by ``convert``."""
+    return None if value is None else convert(name, value)
 
 
 def _column(name: str, value: ArrayLike) -> Union[float, npt.NDArray[np.float64]]:
     """Convert a scalar or a 1-D sequence to a float or a contiguous float64 array."""
     try:
-        arr = np.asarray(value, dtype=np.float64)
+        raw = np.asarray(value)
     except (TypeError, ValueError) as exc:
-        raise InvalidInputError(f"{name} must be a number or a 1-D array of numbers: {exc}") from exc
+        raise InvalidInputError(f"{name} must be a number or a 1-D array of numbers: {exc}") from None
+    if raw.dtype.kind not in "iuf" and raw.size > 0:
+        raise InvalidInputError(f"{name} must be a number or a 1-D array of numbers, got dtype {raw.dtype}")
+    arr = raw.astype(np.float64)
     if arr.ndim == 0:
         return float(arr)
     if arr.ndim != 1:
@@ -163,9 +175,10 @@ def propagate_final(
         IntegrationError: the integration of an entry failed; the message names the first one.
     """
     out = _moonhop.propagate_final(
-        vinf_kms, theta0_deg, departure,
+        real("vinf_kms", vinf_kms), real("theta0_deg", theta0_deg), text("departure", departure),
         _column("lat_deg", lat_deg), _column("tof_days", tof_days),
-        stm=stm, threads=threads, rtol=rtol, simd=simd,
+        stm=switch("stm", stm), threads=_optional(whole, "threads", threads),
+        rtol=_optional(real, "rtol", rtol), simd=switch("simd", simd),
     )
     return pl.DataFrame(out)
 
@@ -193,14 +206,14 @@ def solve(
     dropped unless ``keep_impacts``; ``max_revs`` drops transfers with more revolutions.
     """
     d = _moonhop.solve(
-        float(vinf_kms),
-        float(theta0_deg),
-        departure,
-        float(max_tof_days),
-        float(lat_step_deg),
-        max_revs,
-        float(impact_alt_km),
-        bool(keep_impacts),
-        threads,
+        real("vinf_kms", vinf_kms),
+        real("theta0_deg", theta0_deg),
+        text("departure", departure),
+        real("max_tof_days", max_tof_days),
+        real("lat_step_deg", lat_step_deg),
+        _optional(whole, "max_revs", max_revs),
+        real("impact_alt_km", impact_alt_km),
+        switch("keep_impacts", keep_impacts),
+        _optional(whole, "threads", threads),
     )
     return pl.DataFrame(d, schema_overrides={"rev_days": pl.List(pl.Float64)})

@@ -23,6 +23,7 @@ from typing import Any, Dict, List, Mapping, Optional, Tuple, Union
 
 from . import _moonhop
 from ._moonhop import InvalidInputError
+from .database import InvalidTypeError, switch, whole
 
 __all__ = ["BuildSummary", "build"]
 
@@ -84,18 +85,23 @@ def _config_args(config: Config) -> Tuple[Optional[str], Optional[str]]:
         except (TypeError, ValueError) as exc:
             raise InvalidInputError(f"config: cannot be written as JSON: {exc}") from exc
         return None, text
-    raise TypeError(
+    raise InvalidTypeError(
         "config must be the path of a TOML file (str or os.PathLike) or a dict, "
         f"not {type(config).__name__}"
     )
 
 
 def _check_threads(threads: Optional[int]) -> Optional[int]:
-    if threads is None:
-        return None
-    if isinstance(threads, bool) or not isinstance(threads, int):
-        raise InvalidInputError(f"invalid threads = {threads!r}: must be a whole number or None")
-    return threads
+    return None if threads is None else whole("threads", threads)
+
+
+def _out_path(out: Any) -> Path:
+    if not isinstance(out, (str, os.PathLike)):
+        raise InvalidTypeError(f"invalid out = {out!r}: expected a str or os.PathLike")
+    p = os.fspath(out)
+    if not isinstance(p, str) or not p or "\0" in p:
+        raise InvalidInputError(f"invalid out = {p!r}: expected a file name")
+    return Path(p).absolute()
 
 
 def _summary(d: Dict[str, Any], path: Path, items: int, computed: int, shards: int, start: float) -> BuildSummary:
@@ -188,8 +194,9 @@ def build(
     """
     start = time.perf_counter()
     config_path, config_json = _config_args(config)
-    out_path = Path(os.fspath(out)).absolute()
+    out_path = _out_path(out)
     threads = _check_threads(threads)
+    force = switch("force", force)
     if client is None:
         if shards is not None:
             raise InvalidInputError("shards= needs a client= (a dask.distributed.Client)")

@@ -27,7 +27,7 @@ from . import _moonhop
 from ._branches import Segments
 from ._moonhop import InvalidInputError, NotFoundError
 
-__all__ = ["Database", "Transfer", "SCHEMA_VERSION"]
+__all__ = ["Database", "InvalidTypeError", "Transfer", "SCHEMA_VERSION"]
 
 #: The newest schema version this package reads.
 SCHEMA_VERSION = 2
@@ -165,14 +165,70 @@ class Transfer:
         return d
 
 
+#: What reading a damaged Parquet file can raise: polars' errors, and its Rust panics
+#: (``PanicException``, a ``BaseException``), which a bad file must not turn into a crash.
+_READ_ERRORS = (Exception, getattr(pl.exceptions, "PanicException", Exception))
+
+
+def _json_object(metadata: Mapping[str, str], key: str) -> Dict[str, Any]:
+    """The JSON object stored under ``key`` of a file's metadata (empty when absent)."""
+    try:
+        value = json.loads(metadata.get(key) or "{}")
+    except ValueError as e:
+        raise InvalidInputError(f"invalid database metadata '{key}': {e}") from None
+    if not isinstance(value, dict):
+        raise InvalidInputError(f"invalid database metadata '{key}': not a JSON object")
+    return value
+
+
+def _one_line(e: BaseException) -> str:
+    return " ".join(str(e).split())
+
+
+class InvalidTypeError(InvalidInputError, TypeError):  # type: ignore[misc]
+    """An argument of the wrong type: an :class:`InvalidInputError` (so a ``MoonhopError`` and a
+    ``ValueError``) that is also a ``TypeError``, as Python's own wrong-type errors are."""
+
+
+InvalidTypeError.__module__ = "moonhop"
+
+
 def real(name: str, x: Any) -> float:
-    """``x`` as a float, or :class:`moonhop.InvalidInputError` naming the argument."""
-    if isinstance(x, bool):
-        raise InvalidInputError(f"invalid {name} = {x!r}: expected a number")
+    """``x`` as a float, or :class:`InvalidTypeError` naming the argument."""
+    if isinstance(x, (bool, np.bool_)) or (isinstance(x, np.ndarray) and x.ndim > 0):
+        raise InvalidTypeError(f"invalid {name} = {x!r}: expected a number")
     try:
         return float(x)
-    except (TypeError, ValueError):
-        raise InvalidInputError(f"invalid {name} = {x!r}: expected a number") from None
+    except (TypeError, ValueError, OverflowError):
+        raise InvalidTypeError(f"invalid {name} = {x!r}: expected a number") from None
+
+
+#: Whole-number arguments travel as 64-bit integers.
+_I64 = 2**63
+
+
+def whole(name: str, x: Any) -> int:
+    """``x`` as an int (not a bool, not a float), or :class:`InvalidTypeError` naming the
+    argument (:class:`moonhop.InvalidInputError` beyond 64 bits)."""
+    if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, np.integer)):
+        raise InvalidTypeError(f"invalid {name} = {x!r}: expected a whole number")
+    if not -_I64 <= int(x) < _I64:
+        raise InvalidInputError(f"invalid {name} = {x!r}: out of range")
+    return int(x)
+
+
+def text(name: str, x: Any) -> str:
+    """``x`` if it is a string, else :class:`InvalidTypeError` naming the argument."""
+    if not isinstance(x, str):
+        raise InvalidTypeError(f"invalid {name} = {x!r}: expected a string")
+    return x
+
+
+def switch(name: str, x: Any) -> bool:
+    """``x`` if it is a bool (Python or numpy), else :class:`InvalidTypeError`."""
+    if not isinstance(x, (bool, np.bool_)):
+        raise InvalidTypeError(f"invalid {name} = {x!r}: expected True or False")
+    return bool(x)
 
 
 def _check_range(name: str, r: Optional[Range]) -> Optional[Range]:
@@ -228,8 +284,8 @@ class Database:
         self.path = path
         self.metadata: Dict[str, Any] = dict(metadata)
         self.schema_version = int(self.metadata.get("schema_version", SCHEMA_VERSION))
-        self.constants: Dict[str, float] = json.loads(self.metadata.get("constants", "{}") or "{}")
-        self.tolerances: Dict[str, float] = json.loads(self.metadata.get("tolerances", "{}") or "{}")
+        self.constants: Dict[str, float] = _json_object(self.metadata, "constants")
+        self.tolerances: Dict[str, float] = _json_object(self.metadata, "tolerances")
         self.config: str = self.metadata.get("config", "")
         self.config_hash: str = self.metadata.get("config_hash", "")
         self._segments: Dict[Tuple[float, str], Segments] = {}
@@ -242,7 +298,11 @@ class Database:
         """Read a database file. Raises :class:`moonhop.NotFoundError` (a ``FileNotFoundError``) for a missing file and
         :class:`moonhop.InvalidInputError` for a file that is not a moonhop database of a
         schema this package reads (wrong or missing columns, corrupt Parquet)."""
+        if not isinstance(path, (str, os.PathLike)):
+            raise InvalidTypeError(f"invalid path = {path!r}: expected a str or os.PathLike")
         p = os.fspath(path)
+        if not isinstance(p, str) or not p or "\0" in p:
+            raise InvalidInputError(f"invalid path = {p!r}: expected a file name")
         if not os.path.exists(p):
             raise NotFoundError(2, "No such file or directory", p)
         if os.path.isdir(p):
@@ -250,8 +310,8 @@ class Database:
         try:
             meta = pl.read_parquet_metadata(p)
             df = pl.read_parquet(p)
-        except Exception as e:  # polars raises several classes for a non-Parquet/truncated file
-            raise InvalidInputError(f"{p} is not a readable Parquet file: {e}") from None
+        except _READ_ERRORS as e:  # polars raises several classes for a non-Parquet/truncated file
+            raise InvalidInputError(f"{p} is not a readable Parquet file: {_one_line(e)}") from None
         if "schema_version" not in meta:
             raise InvalidInputError(f"{p} is not a moonhop database (no schema_version in its metadata)")
         try:

@@ -34,6 +34,7 @@ import polars as pl
 
 from . import propagate
 from ._moonhop import InvalidInputError, constants
+from .database import real, text
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -96,8 +97,16 @@ def _axes(ax: Optional["Axes"], figsize: Tuple[float, float]) -> "Axes":
     return new
 
 
+def _positive(name: str, x: Any) -> float:
+    """``x`` as a positive finite float, or :class:`InvalidInputError` naming the argument."""
+    v = real(name, x)
+    if not (v > 0.0 and math.isfinite(v)):
+        raise InvalidInputError(f"invalid {name} = {x}: must be positive and finite")
+    return v
+
+
 def _check_frame(frame: str) -> None:
-    if frame not in FRAMES:
+    if text("frame", frame) not in FRAMES:
         raise InvalidInputError(f"unknown frame {frame!r}: expected one of {', '.join(FRAMES)}")
 
 
@@ -123,22 +132,30 @@ def _select(
     """Filter the rows of a transfers table; refuse an empty result."""
     if vinf_kms is not None:
         _check_table(df, ["vinf_kms"], what)
-        df = df.filter((pl.col("vinf_kms") - float(vinf_kms)).abs() <= 1e-9 * max(1.0, abs(vinf_kms)))
+        v = real("vinf_kms", vinf_kms)
+        df = df.filter((pl.col("vinf_kms") - v).abs() <= 1e-9 * max(1.0, abs(v)))
     if departure is not None:
         if departure not in ("i", "o"):
             raise InvalidInputError(f"invalid departure {departure!r}: expected 'i' or 'o'")
         _check_table(df, ["departure"], what)
         df = df.filter(pl.col("departure") == departure)
     if names is not None:
-        df = df.filter(pl.col("name").is_in(list(names)))
+        df = df.filter(pl.col("name").is_in(_strings("names", names)))
     if statuses is not None and "status" in df.columns:
-        df = df.filter(pl.col("status").is_in(list(statuses)))
+        df = df.filter(pl.col("status").is_in(_strings("statuses", statuses)))
     if df.height == 0:
         raise InvalidInputError(
             f"{what} has no rows with vinf_kms={vinf_kms}, departure={departure}, names={names}, "
             f"status in {statuses}"
         )
     return df
+
+
+def _strings(name: str, xs: Any) -> List[str]:
+    """A list of strings (not one string: that is a list of letters), or InvalidInputError."""
+    if isinstance(xs, str) or not isinstance(xs, (list, tuple, set, frozenset)):
+        raise InvalidInputError(f"invalid {name} = {xs!r}: expected a list of strings")
+    return [text(name, x) for x in xs]
 
 
 def _groups(df: pl.DataFrame) -> List[Tuple[str, Optional[float], pl.DataFrame]]:
@@ -217,11 +234,11 @@ def _as_transfer(transfer: Any) -> Dict[str, Any]:
             raise InvalidInputError(f"transfer must be one row, got a DataFrame of {transfer.height} rows")
         transfer = transfer.row(0, named=True)
     out = {
-        "vinf_kms": float(_field(transfer, "vinf_kms")),
-        "theta0_deg": float(_field(transfer, "theta0_deg")),
-        "departure": str(_field(transfer, "departure")),
-        "lat0_deg": float(_field(transfer, "lat0_deg", "lat_deg")),
-        "tof_days": float(_field(transfer, "tof_days")),
+        "vinf_kms": real("vinf_kms", _field(transfer, "vinf_kms")),
+        "theta0_deg": real("theta0_deg", _field(transfer, "theta0_deg")),
+        "departure": text("departure", _field(transfer, "departure")),
+        "lat0_deg": real("lat0_deg", _field(transfer, "lat0_deg", "lat_deg")),
+        "tof_days": real("tof_days", _field(transfer, "tof_days")),
     }
     try:
         out["name"] = str(_field(transfer, "name"))
@@ -360,8 +377,8 @@ def coverage(
             ``gap_deg`` not positive.
     """
     df = _check_table(transfers, ["name", "branch_id", "theta0_deg"], "transfers")
-    if not (gap_deg > 0.0 and math.isfinite(gap_deg)):
-        raise InvalidInputError(f"invalid gap_deg = {gap_deg}: must be positive and finite")
+    gap_deg = _positive("gap_deg", gap_deg)
+    min_width_deg, height = _positive("min_width_deg", min_width_deg), _positive("height", height)
     df = _select(df, vinf_kms, departure, names, statuses, "transfers")
     groups = _groups(df)
     _order(groups, order)
@@ -444,7 +461,8 @@ def vs_theta0(
     Raises:
         InvalidInputError (a ValueError): not a DataFrame, a column missing, no rows selected.
     """
-    df = _check_table(transfers, ["name", "theta0_deg", y], "transfers")
+    df = _check_table(transfers, ["name", "theta0_deg", text("y", y)], "transfers")
+    gap_deg = _positive("gap_deg", gap_deg)
     if connect:
         _check_table(df, ["branch_id"], "transfers")
     df = _select(df, vinf_kms, departure, names, statuses, "transfers")
@@ -552,8 +570,7 @@ def trajectory(
         IntegrationError: the integrator gave up.
     """
     _check_frame(frame)
-    if not (km_per_unit > 0.0 and math.isfinite(km_per_unit)):
-        raise InvalidInputError(f"invalid km_per_unit = {km_per_unit}: must be positive and finite")
+    km_per_unit = _positive("km_per_unit", km_per_unit)
     t = _as_transfer(transfer)
     x, y = _path(t, frame, n_points)
     th0 = math.radians(t["theta0_deg"])
@@ -637,8 +654,7 @@ def chain(
     """
     _check_frame(frame)
     df = _check_table(legs, _LEG_COLUMNS, "legs").sort("leg")
-    if not (km_per_unit > 0.0 and math.isfinite(km_per_unit)):
-        raise InvalidInputError(f"invalid km_per_unit = {km_per_unit}: must be positive and finite")
+    km_per_unit = _positive("km_per_unit", km_per_unit)
     rows = df.to_dicts()
     th00 = math.radians(float(rows[0]["theta0_deg"]))
     base = -th00 if frame == "eci" and rotate_departure else 0.0

@@ -137,7 +137,8 @@ def test_foreign_columns_and_metadata(tiny: Path, tmp_path: Path) -> None:
         p = tmp_path / f"{name}.parquet"
         _rewrite(tiny, p, v)
         assert_one_line_error(run(["info", str(p)]), name, [str(p)])
-    for key, value in {"config": "vinf_kms = 'x'", "items": "[nope", "kind": "table", "config_hash": ""}.items():
+    for key, value in {"config": "vinf_kms = 'x'", "items": "[nope", "kind": "table", "config_hash": "",
+                       "constants": "{", "tolerances": "[1]"}.items():
         p = tmp_path / f"meta-{key}.parquet"
         _rewrite(tiny, p, df, **{key: value})
         read_everywhere(p, f"metadata {key}={value!r}")

@@ -221,3 +221,34 @@ fn max_revs_drops_long_rows_and_validate_passes_on_a_build() {
     assert!(info.table.iter().all(|f| (0.0..=360.0).contains(&f.theta0_coverage_deg)));
     assert!(info.table.iter().all(|f| f.tof_min_days <= f.tof_max_days && f.tof_max_days <= 60.0 * 1.02));
 }
+
+#[test]
+fn regress_a_second_build_of_a_locked_output_is_refused() {
+    use moonhop_db::build::{OutputLock, lock_path};
+    let d = scratch("lock");
+    let out = d.join("db.parquet");
+    let held = OutputLock::acquire(&out).unwrap();
+    // A second lock of the same output, also from this process, is refused at once.
+    assert!(matches!(OutputLock::acquire(&out), Err(DbError::Locked { .. })));
+    let e = build(&quick(10.0), &out, &opts(1)).unwrap_err();
+    assert!(matches!(e, DbError::Locked { .. }), "{e}");
+    assert!(!e.is_input_error());
+    assert!(e.to_string().contains("another moonhop build is writing it"), "{e}");
+    assert!(!out.exists() && !parts_dir(&out).exists());
+    drop(held);
+    assert!(!lock_path(&out).exists(), "the lock file is removed with the lock");
+    run(&quick(10.0), &out, &opts(1));
+    assert!(!lock_path(&out).exists());
+}
+
+#[test]
+fn regress_an_output_that_names_no_file_is_refused_before_any_work() {
+    // `--out ''` used to compute every item and then fail to rename the result.
+    for out in ["", ".", "/"] {
+        let e = build(&quick(10.0), Path::new(out), &opts(1)).unwrap_err();
+        assert!(matches!(e, DbError::InvalidArgument { name: "--out", .. }), "{out:?}: {e}");
+    }
+    let d = scratch("out-is-a-dir");
+    let e = build(&quick(10.0), &d, &opts(1)).unwrap_err();
+    assert!(matches!(e, DbError::InvalidArgument { name: "--out", .. }), "{e}");
+}
