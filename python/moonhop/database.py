@@ -185,7 +185,7 @@ def _one_line(e: BaseException) -> str:
     return " ".join(str(e).split())
 
 
-class InvalidTypeError(InvalidInputError, TypeError):  # type: ignore[misc]
+class InvalidTypeError(InvalidInputError, TypeError):
     """An argument of the wrong type: an :class:`InvalidInputError` (so a ``MoonhopError`` and a
     ``ValueError``) that is also a ``TypeError``, as Python's own wrong-type errors are."""
 
