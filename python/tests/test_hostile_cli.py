@@ -32,6 +32,8 @@ from hostile_common import (
 # Limits of the flags, written out from the documentation (README, `--help`, SPEC).
 MAX_TOF_DAYS = 400.0  # scan limit
 MAX_VINF_LEVEL_KMS = 5.0  # no database holds a level above it
+C_LIGHT_KMS = 299792.458  # a departure's v-infinity stays below it
+DAY_S = 86400.0
 A_MOON_KM, R_EARTH_KM = 384400.0, 6378.137
 
 
@@ -46,13 +48,19 @@ def num(v: str) -> Optional[float]:
 
 
 def whole(v: str) -> Optional[int]:
-    """``v`` as an unsigned integer (None if it does not parse)."""
-    return int(v) if v.isdigit() else None
+    """``v`` as an unsigned integer, as Rust reads it (an optional '+'; None if it does not parse)."""
+    digits = v[1:] if v.startswith("+") else v
+    return int(digits) if digits.isdigit() and digits.isascii() else None
 
 
 def positive(v: str, hi: float = math.inf) -> bool:
     x = num(v)
     return x is not None and math.isfinite(x) and 0 < x <= hi
+
+
+def speed(v: str) -> bool:
+    x = num(v)
+    return x is not None and 0 < x < C_LIGHT_KMS
 
 
 def finite(v: str) -> bool:
@@ -130,9 +138,11 @@ def family(v: str) -> bool:
     return depth == 0 and "[]" not in v and "[!]" not in v
 
 
-def any_file_name(v: str) -> bool:
-    """An output path that names a file (anything but empty)."""
-    return v != ""
+def file_name(v: str) -> bool:
+    """An output path that names a file: not empty, not a directory (relative paths are tried
+    in an empty directory). A positional argument that starts with '-' is read as a flag (give
+    it after `--`)."""
+    return v not in ("", ".") and not Path(v).is_dir()
 
 
 def never(v: str) -> bool:
@@ -188,13 +198,15 @@ def subcommands(w: Dict[str, Path]) -> Dict[str, Sub]:
         "propagate": Sub(
             ["propagate", "--vinf-kms", "1.2", "--theta0-deg", "60", "--departure", "o", "--lat-deg", "-18.97",
              "--tof-days", "5"],
-            [Flag("--vinf-kms", positive), Flag("--theta0-deg", finite), Flag("--departure", subscript, ["i", "o", "I", "io"]),
-             Flag("--lat-deg", latitude, ["90", "-90", "90.0001"]), Flag("--tof-days", positive),
+            [Flag("--vinf-kms", speed, ["299792.458"]), Flag("--theta0-deg", finite),
+             Flag("--departure", subscript, ["i", "o", "I", "io"]),
+             Flag("--lat-deg", latitude, ["90", "-90", "90.0001"]),
+             Flag("--tof-days", lambda v: positive(v) and math.isfinite(float(v) * DAY_S), ["1e304"]),
              Flag("--rtol", lambda v: positive(v) and float(v) < 1, ["1e-10", "1", "1e-300"])]),
         "solve": Sub(
             ["solve", "--vinf-kms", "1.2", "--theta0-deg", "60", "--departure", "o", "--max-tof-days", "10",
              "--lat-step-deg", "5"],
-            [Flag("--vinf-kms", positive), Flag("--theta0-deg", finite), Flag("--departure", subscript, ["I"]),
+            [Flag("--vinf-kms", speed), Flag("--theta0-deg", finite), Flag("--departure", subscript, ["I"]),
              Flag("--max-tof-days", lambda v: positive(v, MAX_TOF_DAYS), ["400.0001"]),
              Flag("--lat-step-deg", lambda v: positive(v) and 1e-3 <= float(v) <= 10, ["10", "1e-4"]),
              Flag("--max-revs", lambda v: whole(v) is not None and int(v) < 2**32, ["4294967296", "3"]),
@@ -202,12 +214,12 @@ def subcommands(w: Dict[str, Path]) -> Dict[str, Sub]:
                   ["-6378.137", "-6379", "378021.863", "378021", "1e6"])]),
         "build": Sub(
             ["build", "--config", str(w["tiny_toml"]), "--out", "out.parquet", "--threads", "1"],
-            [Flag("--config", never, paths), Flag("--out", any_file_name, [str(d / "adir"), "."]),
+            [Flag("--config", never, paths), Flag("--out", file_name, [str(d / "adir"), "."]),
              Flag("--threads", threads, THREAD_VALUES), Flag("--shard", shard_of(1), SHARD_VALUES)]),
         "merge": Sub(
             ["merge", "merged.parquet", str(w["s1"]), str(w["s2"])],
-            [Flag("OUT", any_file_name, [str(d / "adir")], positional=1),
-             Flag("SHARD", never, paths + [str(w["tiny"])], positional=2)]),
+            [Flag("OUT", lambda v: file_name(v) and not v.startswith("-"), [str(d / "adir"), "."], positional=1),
+             Flag("SHARD", never, paths, positional=2)]),
         "info": Sub(["info", str(w["tiny"])], [Flag("DB", never, paths, positional=1)]),
         "query": Sub(
             ["query", str(DEFAULT_DB)],

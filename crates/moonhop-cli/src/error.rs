@@ -33,6 +33,15 @@ impl InputError {
     }
 }
 
+/// A model error, with an input error reported under the flag of its setting (`vinf_kms` is
+/// `--vinf-kms`).
+pub fn under_flag(e: CoreError) -> anyhow::Error {
+    match e {
+        CoreError::InvalidInput { name, value, reason } => InputError::of_setting(name, value, reason).into(),
+        other => other.into(),
+    }
+}
+
 /// True if a model error comes from the input rather than from the computation
 /// (every variant listed explicitly, so that a new one must be classified).
 pub fn is_input_error(e: &CoreError) -> bool {

@@ -1,6 +1,6 @@
 //! `moonhop propagate`: one departure from the Moon to its final state and arrival.
 
-use crate::error::InputError;
+use crate::error::{InputError, under_flag};
 use anyhow::Context;
 use moonhop_core::constants::SECONDS_PER_DAY;
 use moonhop_core::frames::se_rot_to_eci;
@@ -82,6 +82,9 @@ pub fn prepare(args: &Args) -> anyhow::Result<(Departure, Tolerances)> {
         return Err(bad("--lat-deg", args.lat_deg, "must be finite and lie in [-90, 90]").into());
     }
     check_positive("--tof-days", args.tof_days)?;
+    if !(args.tof_days * SECONDS_PER_DAY).is_finite() {
+        return Err(bad("--tof-days", args.tof_days, "is too long: not finite in seconds").into());
+    }
     let mut tol = Tolerances::default();
     if let Some(r) = args.rtol {
         if !(r.is_finite() && r > 0.0 && r < 1.0) {
@@ -90,7 +93,7 @@ pub fn prepare(args: &Args) -> anyhow::Result<(Departure, Tolerances)> {
         tol = Tolerances::with_rtol(r);
     }
     let sub = Subscript::parse(&args.departure)?;
-    let dep = Departure::new(args.vinf_kms, args.theta0_deg.to_radians(), sub, args.lat_deg.to_radians())?;
+    let dep = Departure::new(args.vinf_kms, args.theta0_deg.to_radians(), sub, args.lat_deg.to_radians()).map_err(under_flag)?;
     Ok((dep, tol))
 }
 

@@ -1,6 +1,6 @@
 //! `moonhop solve`: every transfer of one geometry (the "Lambert-like" query).
 
-use crate::error::InputError;
+use crate::error::{InputError, under_flag};
 use anyhow::Context;
 use moonhop_core::{Departure, Subscript};
 use moonhop_db::{query, schema};
@@ -65,7 +65,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
             FamilyError::Core(c) => c.into(),
         });
     }
-    let dep = Departure::new(args.vinf_kms, args.theta0_deg.to_radians(), sub, 0.0)?;
+    let dep = Departure::new(args.vinf_kms, args.theta0_deg.to_radians(), sub, 0.0).map_err(under_flag)?;
     let rows = solve(&dep, &cfg).map_err(|e| anyhow::anyhow!(e))?;
     let rows: Vec<_> = rows
         .into_iter()

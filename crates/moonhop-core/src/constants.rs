@@ -19,6 +19,10 @@ pub const R_MOON: f64 = 1_737.4;
 pub const R_EARTH: f64 = 6_378.137;
 /// Seconds per day (the unit `_days` at every user-facing edge).
 pub const SECONDS_PER_DAY: f64 = 86_400.0;
+/// Speed of light, km/s (SI definition of the metre): the bound of a departure's v-infinity,
+/// where the Newtonian model has long stopped meaning anything (not a model constant, so not
+/// recorded in databases).
+pub const C_LIGHT_KMS: f64 = 299_792.458;
 
 /// Angular rate of the Sun about the Earth, rad/s: `sqrt((muS + muE) / aS^3)`.
 pub fn w_sun() -> f64 {

@@ -81,6 +81,9 @@ impl Departure {
     /// Validates and builds a departure.
     pub fn new(vinf_kms: f64, theta0_rad: f64, subscript: Subscript, lat_rad: f64) -> Result<Self> {
         positive("vinf_kms", vinf_kms)?;
+        if vinf_kms >= crate::constants::C_LIGHT_KMS {
+            return Err(CoreError::InvalidInput { name: "vinf_kms", value: vinf_kms, reason: "must be below the speed of light" });
+        }
         finite("theta0", theta0_rad)?;
         finite("lat", lat_rad)?;
         if lat_rad.abs() > std::f64::consts::FRAC_PI_2 {
