@@ -31,6 +31,9 @@ __all__ = ["Database", "InvalidTypeError", "Transfer", "SCHEMA_VERSION"]
 
 #: The newest schema version this package reads.
 SCHEMA_VERSION = 2
+#: Largest v-infinity level a database holds, km/s (the build's limit, ``MAX_VINF_KMS`` of
+#: crates/moonhop-db/src/config.rs); queries and exact transfers above it are refused.
+MAX_VINF_KMS = 5.0
 
 _C = _moonhop.constants()
 #: Rate of the Moon's solar phase angle, deg/day (wM - wS).
@@ -390,15 +393,15 @@ class Database:
             rx = name_pattern(name)
             df = df.filter(pl.col("name").is_in([n for n in df["name"].unique().to_list() if rx.fullmatch(n)]))
         if vinf_kms is not None:
-            v = real("vinf_kms", vinf_kms)
-            if not (math.isfinite(v) and v > 0):
-                raise InvalidInputError(f"invalid vinf_kms = {vinf_kms}: must be positive and finite")
+            v = _check_vinf("vinf_kms", vinf_kms)
             df = df.filter((pl.col("vinf_kms") - v).abs() < 1e-9)
         if theta0_deg is not None:
             lo, hi = _check_range_wrapping("theta0_deg", theta0_deg)
             th = pl.col("theta0_deg")
             df = df.filter((th >= lo) & (th <= hi)) if lo <= hi else df.filter((th >= lo) | (th <= hi))
         r = _check_range("tof_days", tof_days)
+        if r is not None and (r[1] < 0 or r[0] < 0 and math.isfinite(r[0])):
+            raise InvalidInputError(f"invalid tof_days = {tof_days!r}: times of flight are positive, bounds must be >= 0")
         if r is not None:
             df = df.filter(pl.col("tof_days").is_between(r[0], r[1]))
         if _check_sub("departure", departure) is not None:
@@ -524,10 +527,15 @@ class Database:
         return search(self, start, max_legs=max_legs, **kw)
 
 
+def _check_vinf(name: str, vinf_kms: Any) -> float:
+    v = real(name, vinf_kms)
+    if not (math.isfinite(v) and 0 < v <= MAX_VINF_KMS):
+        raise InvalidInputError(f"invalid {name} = {vinf_kms}: must lie in (0, {MAX_VINF_KMS}] km/s")
+    return v
+
+
 def _check_vinf_theta(vinf_kms: float, theta0_deg: float) -> Tuple[float, float]:
-    v, th = real("vinf_kms", vinf_kms), real("theta0_deg", theta0_deg)
-    if not (math.isfinite(v) and v > 0):
-        raise InvalidInputError(f"invalid vinf_kms = {vinf_kms}: must be positive and finite")
+    v, th = _check_vinf("vinf_kms", vinf_kms), real("theta0_deg", theta0_deg)
     if not math.isfinite(th):
         raise InvalidInputError(f"invalid theta0_deg = {theta0_deg}: must be finite")
     return v, th
