@@ -92,7 +92,7 @@ pub fn prepare(args: &Args) -> anyhow::Result<(Departure, Tolerances)> {
         }
         tol = Tolerances::with_rtol(r);
     }
-    let sub = Subscript::parse(&args.departure)?;
+    let sub = Subscript::parse(&args.departure).context("invalid --departure")?;
     let dep = Departure::new(args.vinf_kms, args.theta0_deg.to_radians(), sub, args.lat_deg.to_radians()).map_err(under_flag)?;
     Ok((dep, tol))
 }
