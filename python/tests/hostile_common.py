@@ -9,6 +9,7 @@ The corpus is bounded for the test command: a fixed seed (``derandomize=True``) 
 
 from __future__ import annotations
 
+import faulthandler
 import os
 import signal
 import subprocess
@@ -100,7 +101,10 @@ def build_tiny(tmp: Path, name: str = "tiny.parquet", toml: str = TINY_TOML, ext
 
 @contextmanager
 def time_limit(seconds: int, what: str) -> Iterator[None]:
-    """Fails (instead of hanging) when the body runs longer than ``seconds`` (SIGALRM)."""
+    """Fails (instead of hanging) when the body runs longer than ``seconds``: SIGALRM raises
+    TimeoutError in Python code; a call stuck in compiled code (which the alarm cannot
+    interrupt) is ended by faulthandler's watchdog at twice the limit, with every thread's
+    traceback, so that the test run fails rather than hangs."""
     if sys.platform == "win32":  # pragma: no cover
         yield
         return
@@ -110,8 +114,10 @@ def time_limit(seconds: int, what: str) -> Iterator[None]:
 
     old = signal.signal(signal.SIGALRM, on_alarm)
     signal.alarm(seconds)
+    faulthandler.dump_traceback_later(2 * seconds, exit=True)
     try:
         yield
     finally:
+        faulthandler.cancel_dump_traceback_later()
         signal.alarm(0)
         signal.signal(signal.SIGALRM, old)
