@@ -202,7 +202,7 @@ def subcommands(w: Dict[str, Path]) -> Dict[str, Sub]:
              Flag("--departure", subscript, ["i", "o", "I", "io"]),
              Flag("--lat-deg", latitude, ["90", "-90", "90.0001"]),
              Flag("--tof-days", lambda v: positive(v) and math.isfinite(float(v) * DAY_S), ["1e304"]),
-             Flag("--rtol", lambda v: positive(v) and float(v) < 1, ["1e-10", "1", "1e-300"])]),
+             Flag("--rtol", lambda v: positive(v) and 1e-16 <= float(v) < 1, ["1e-10", "1", "1e-16", "1e-300"])]),
         "solve": Sub(
             ["solve", "--vinf-kms", "1.2", "--theta0-deg", "60", "--departure", "o", "--max-tof-days", "10",
              "--lat-step-deg", "5"],
@@ -269,7 +269,11 @@ def check_case(sub: str, flag: str, value: str, args: List[str], valid: bool, cw
         return
     names = [flag]
     if flag.startswith("--") is False:
-        names += [value, flag] if value else ["must name a file", "no such file", "empty"]
+        names += [value] if value else ["must name a file", "no such file", "empty"]
+        if value.startswith("-"):
+            # A positional value that starts with '-' is read as a flag (clap names its first
+            # letters and tells how to pass it: after `--`).
+            names += [f"unexpected argument '{value[:2]}'"]
     line = assert_one_line_error(r, what, names)
     assert "\n" not in line
 
@@ -319,6 +323,19 @@ def test_regress_usage_errors_are_one_line(work: Dict[str, Path]) -> None:
     assert_one_line_error(run(["propagate", "--vinf-kms", "1"]), "missing flags", ["--theta0-deg"])
     # A negative count was read as an unknown flag '-1' (the error did not name --threads).
     assert_one_line_error(run(["validate", str(work["tiny"]), "--threads", "-1"]), "--threads -1", ["--threads"])
+
+
+def test_regress_tiny_rtol_is_bad_input() -> None:
+    # The integrator failed on its first step (exit 1) before.
+    base = ["propagate", "--vinf-kms", "1.2", "--theta0-deg", "60", "--departure", "o", "--lat-deg", "0",
+            "--tof-days", "5"]
+    assert_one_line_error(run([*base, "--rtol", "1e-300"]), "--rtol 1e-300", ["--rtol"])
+
+
+def test_regress_config_directory_is_bad_input(work: Dict[str, Path], tmp_path: Path) -> None:
+    # An I/O error (exit 1) before.
+    r = run(["build", "--config", str(work["dir"] / "adir"), "--out", "x.parquet"], cwd=tmp_path)
+    assert_one_line_error(r, "--config DIR", ["--config"])
 
 
 def test_regress_threads_zero_is_bad_input(work: Dict[str, Path]) -> None:

@@ -91,6 +91,7 @@ pub fn prepare(args: &Args) -> anyhow::Result<(Departure, Tolerances)> {
             return Err(bad("--rtol", r, "must lie in (0, 1)").into());
         }
         tol = Tolerances::with_rtol(r);
+        tol.validate().map_err(under_flag)?;
     }
     let sub = Subscript::parse(&args.departure).context("invalid --departure")?;
     let dep = Departure::new(args.vinf_kms, args.theta0_deg.to_radians(), sub, args.lat_deg.to_radians()).map_err(under_flag)?;

@@ -30,6 +30,10 @@ impl Default for Tolerances {
     }
 }
 
+/// Smallest relative tolerance accepted: below it the step control chases round-off and only
+/// exhausts the step budget (seen at 1e-30) or fails on its first step (1e-300).
+pub const MIN_RTOL: f64 = 1e-16;
+
 impl Tolerances {
     /// Tolerances for a relative tolerance `rtol`, with the absolute ones scaled with it:
     /// `atol = rtol x 1e6 km` on positions and `rtol x 1 km/s` on velocities (the default is
@@ -44,6 +48,13 @@ impl Tolerances {
     /// Checks every field.
     pub fn validate(&self) -> Result<()> {
         positive("rtol", self.rtol)?;
+        if self.rtol < MIN_RTOL {
+            return Err(CoreError::InvalidInput {
+                name: "rtol",
+                value: self.rtol,
+                reason: "must be at least 1e-16 (a double's round-off is 2.2e-16)",
+            });
+        }
         positive("atol_km", self.atol_km)?;
         positive("atol_kms", self.atol_kms)?;
         if self.max_steps == 0 {

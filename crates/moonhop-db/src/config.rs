@@ -118,6 +118,9 @@ impl BuildConfig {
 
     /// Reads and validates a TOML file.
     pub fn from_file(path: &Path) -> Result<Self> {
+        if path.is_dir() {
+            return Err(DbError::Config { key: path.display().to_string(), reason: "is a directory, not a TOML file".into() });
+        }
         let text = std::fs::read_to_string(path).map_err(|e| match e.kind() {
             std::io::ErrorKind::NotFound => DbError::NotFound { path: path.to_path_buf() },
             _ => io_err(path)(e),
