@@ -181,6 +181,8 @@ def work(tmp_path_factory: pytest.TempPathFactory) -> Dict[str, Path]:
     d = tmp_path_factory.mktemp("hostile-cli")
     tiny = build_tiny(d)
     (d / "tiny.toml").write_text(TINY_TOML)
+    # The valid values of `build`'s flags each run a build: keep it to a fraction of a second.
+    (d / "fast.toml").write_text(TINY_TOML.replace("30.0", "10.0").replace("lat_step_deg = 2.0", "lat_step_deg = 10.0"))
     two = d / "two.toml"
     two.write_text(TWO_ITEMS_TOML)
     s1 = build_tiny(d, "s1.parquet", TWO_ITEMS_TOML, ["--shard", "1/2"])
@@ -188,7 +190,7 @@ def work(tmp_path_factory: pytest.TempPathFactory) -> Dict[str, Path]:
     junk = d / "junk.parquet"
     junk.write_bytes(b"PAR1 not really")
     (d / "adir").mkdir()
-    return {"dir": d, "tiny": tiny, "tiny_toml": d / "tiny.toml", "s1": s1, "s2": s2, "junk": junk}
+    return {"dir": d, "tiny": tiny, "tiny_toml": d / "tiny.toml", "fast_toml": d / "fast.toml", "s1": s1, "s2": s2, "junk": junk}
 
 
 def subcommands(w: Dict[str, Path]) -> Dict[str, Sub]:
@@ -213,7 +215,7 @@ def subcommands(w: Dict[str, Path]) -> Dict[str, Sub]:
              Flag("--impact-alt-km", lambda v: finite(v) and -R_EARTH_KM <= float(v) < A_MOON_KM - R_EARTH_KM,
                   ["-6378.137", "-6379", "378021.863", "378021", "1e6"])]),
         "build": Sub(
-            ["build", "--config", str(w["tiny_toml"]), "--out", "out.parquet", "--threads", "1"],
+            ["build", "--config", str(w["fast_toml"]), "--out", "out.parquet", "--threads", "1"],
             [Flag("--config", never, paths), Flag("--out", file_name, [str(d / "adir"), "."]),
              Flag("--threads", threads, THREAD_VALUES), Flag("--shard", shard_of(1), SHARD_VALUES)]),
         "merge": Sub(

@@ -39,12 +39,12 @@ from hostile_common import (
     time_limit,
 )
 
-#: Three work items of well under a second each (for the kill and lock tests).
-THREE_ITEMS_TOML = """vinf_kms = [1.0, 1.2]
+#: Four work items of a fraction of a second each (for the kill and lock tests).
+FOUR_ITEMS_TOML = """vinf_kms = [1.0, 1.2]
 departures = ["i", "o"]
-max_tof_days = 25.0
+max_tof_days = 20.0
 seed_theta0_deg = [0.0]
-lat_step_deg = 2.0
+lat_step_deg = 4.0
 mirror_seeds = false
 reseed_scans = 0
 """
@@ -203,7 +203,7 @@ def test_random_configs_leave_the_output_alone(tiny: Path, tmp_path: Path) -> No
 # --- crashes and concurrency ------------------------------------------------------------------
 
 
-def _write_cfg(d: Path, text: str = THREE_ITEMS_TOML) -> Path:
+def _write_cfg(d: Path, text: str = FOUR_ITEMS_TOML) -> Path:
     cfg = d / "cfg.toml"
     cfg.write_text(text)
     return cfg
