@@ -106,6 +106,7 @@ def test_foreign_schema(tmp_path: Path) -> None:
 
 def _rewrite(src: Path, dst: Path, df: pl.DataFrame, **meta: str) -> None:
     m = dict(pl.read_parquet_metadata(src))
+    m.pop("ARROW:schema", None)  # else a reader takes the column types from the original
     m.update(meta)
     df.write_parquet(dst, metadata=m)
 

@@ -299,6 +299,14 @@ pub fn build(config: &BuildConfig, out: &Path, opts: &BuildOptions) -> Result<Bu
     let shard = opts.shard.filter(|s| s.n > 1);
     if check_output(out, &hash, shard, &ids, opts.force)? {
         let db = io::read(out)?;
+        if !opts.keep_parts {
+            // Parts left by a build killed between writing `out` and removing them.
+            let dir = parts_dir(out);
+            for id in &ids {
+                let _ = std::fs::remove_file(part_path(&dir, *id));
+            }
+            let _ = std::fs::remove_dir(&dir);
+        }
         return Ok(BuildSummary {
             out: out.to_path_buf(),
             items_total: items.len(),

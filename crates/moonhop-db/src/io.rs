@@ -198,7 +198,7 @@ pub fn write_dataframe(path: &Path, df: &mut DataFrame, meta: &Metadata) -> Resu
             .with_compression(ParquetCompression::Zstd(None))
             .with_key_value_metadata(Some(KeyValueMetadata::from_static(meta.to_key_values())))
             .finish(df)
-            .map_err(table_err)?;
+            .map_err(|e| table_err(format!("writing {}: {e}", path.display())))?;
         f.sync_all().map_err(io_err(&tmp))?;
         drop(f);
         std::fs::rename(&tmp, path).map_err(io_err(path))?;
