@@ -240,7 +240,7 @@ def test_twenty_kills_then_resume_give_the_same_bytes(reference: Dict[str, objec
         cfg = _write_cfg(d)
         out = d / "db.parquet"
         while True:
-            p = subprocess.Popen(_build_args(cfg, out), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+            p = subprocess.Popen(_build_args(cfg, out), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             time.sleep(rng.uniform(0.0, 1.1 * wall))
             if p.poll() is None:
                 p.send_signal(signal.SIGKILL)
@@ -250,8 +250,7 @@ def test_twenty_kills_then_resume_give_the_same_bytes(reference: Dict[str, objec
                 if out.exists():
                     assert run(["info", str(out)]).returncode == 0
                 continue
-            _, err = p.communicate()
-            assert p.returncode == 0, err
+            assert p.wait() == 0, "a build that was not killed failed"
             break
         assert out.read_bytes() == reference["bytes"], f"campaign {campaigns}: different bytes after kills"
         assert _leftovers(d, out) == [], _leftovers(d, out)
