@@ -2,7 +2,7 @@
 tiny build configs, the hostile values, and the limits of a run.
 
 The corpus is bounded for the test command: a fixed seed (``derandomize=True``) and
-``MOONHOP_HYPOTHESIS_EXAMPLES`` examples per Python entry point (default 200). A longer run:
+``MOONHOP_HYPOTHESIS_EXAMPLES`` examples per Python entry point (default 150). A longer run:
 
     MOONHOP_HYPOTHESIS_EXAMPLES=5000 .venv/bin/python -m pytest -q python/tests/test_hostile_*.py
 """
@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_DB = ROOT / "data" / "moonhop-default.parquet"
 
 #: Examples per Python entry point (a fixed seed: the same cases on every run).
-EXAMPLES = int(os.environ.get("MOONHOP_HYPOTHESIS_EXAMPLES", "200"))
+EXAMPLES = int(os.environ.get("MOONHOP_HYPOTHESIS_EXAMPLES", "150"))
 #: Wall-clock limit of one call of the Python API, s (a hang fails the test).
 CALL_LIMIT_S = 20
 

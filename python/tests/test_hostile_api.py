@@ -5,7 +5,7 @@ Never another exception (TypeError, AttributeError, a numpy warning, pyo3's Pani
 SystemError), never a crash and never a hang (each call runs under a SIGALRM time limit).
 
 Fixed seed (``derandomize=True``), ``MOONHOP_HYPOTHESIS_EXAMPLES`` examples per entry point
-(default 200); see ``hostile_common`` for the longer run.
+(default 150); see ``hostile_common`` for the longer run.
 """
 
 from __future__ import annotations
