@@ -1,6 +1,6 @@
 //! `moonhop propagate`: one departure from the Moon to its final state and arrival.
 
-use crate::error::InputError;
+use crate::error::{InputError, under_flag};
 use anyhow::Context;
 use moonhop_core::constants::SECONDS_PER_DAY;
 use moonhop_core::frames::se_rot_to_eci;
@@ -20,7 +20,7 @@ pub struct Args {
     #[arg(long, value_name = "DEG", allow_hyphen_values = true)]
     pub theta0_deg: f64,
     /// Departure direction: i (inward, lon = -90 deg) or o (outward, lon = +90 deg).
-    #[arg(long, value_name = "i|o")]
+    #[arg(long, value_name = "i|o", allow_hyphen_values = true)]
     pub departure: String,
     /// Latitude on the v-infinity globe, degrees, in [-90, 90].
     #[arg(long, value_name = "DEG", allow_hyphen_values = true)]
@@ -65,7 +65,7 @@ pub struct Report {
 }
 
 fn bad(flag: &'static str, value: f64, reason: &'static str) -> InputError {
-    InputError { flag, value: value.to_string(), reason }
+    InputError::new(flag, value, reason)
 }
 
 fn check_positive(flag: &'static str, v: f64) -> Result<f64, InputError> {
@@ -82,15 +82,19 @@ pub fn prepare(args: &Args) -> anyhow::Result<(Departure, Tolerances)> {
         return Err(bad("--lat-deg", args.lat_deg, "must be finite and lie in [-90, 90]").into());
     }
     check_positive("--tof-days", args.tof_days)?;
+    if !(args.tof_days * SECONDS_PER_DAY).is_finite() {
+        return Err(bad("--tof-days", args.tof_days, "is too long: not finite in seconds").into());
+    }
     let mut tol = Tolerances::default();
     if let Some(r) = args.rtol {
         if !(r.is_finite() && r > 0.0 && r < 1.0) {
             return Err(bad("--rtol", r, "must lie in (0, 1)").into());
         }
         tol = Tolerances::with_rtol(r);
+        tol.validate().map_err(under_flag)?;
     }
-    let sub = Subscript::parse(&args.departure)?;
-    let dep = Departure::new(args.vinf_kms, args.theta0_deg.to_radians(), sub, args.lat_deg.to_radians())?;
+    let sub = Subscript::parse(&args.departure).context("invalid --departure")?;
+    let dep = Departure::new(args.vinf_kms, args.theta0_deg.to_radians(), sub, args.lat_deg.to_radians()).map_err(under_flag)?;
     Ok((dep, tol))
 }
 
