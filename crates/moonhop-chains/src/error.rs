@@ -9,6 +9,12 @@ pub enum ChainError {
     /// An input is out of its documented range or not finite.
     #[error("invalid {name} = {value}: {reason}")]
     InvalidInput { name: &'static str, value: f64, reason: String },
+    /// Columns of a table of unequal lengths.
+    #[error("invalid column {column}: {len} entries, expected {expected}")]
+    ColumnLength { column: &'static str, len: usize, expected: usize },
+    /// An objective name that is not one of the search's.
+    #[error("invalid objective = {0:?}: expected one of max_vinf, min_vinf, min_tof, min_dv")]
+    UnknownObjective(String),
     /// A chain without legs.
     #[error("invalid legs: a chain needs at least one leg")]
     NoLegs,

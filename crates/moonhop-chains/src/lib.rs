@@ -8,6 +8,10 @@
 //!   transition matrix and the implicit function theorem on the corrector's equations).
 //! - [`optimize`]: the minimum-delta-v chain optimiser: sequential convex programming with a
 //!   second-order-cone subproblem solved by Clarabel inside a trust region.
+//! - [`segments`]: branch segments of a transfer table (linear interpolation along
+//!   continuation branches, folds and the 360° wrap), indexed by start angle.
+//! - [`search`]: the beam search of chains over those segments, ballistic or with a
+//!   powered-flyby budget, ranked by final v-infinity, time of flight or estimated delta-v.
 //!
 //! v-infinity vectors are in the Moon's local (Rhat, Vhat) basis, km/s (SPEC §2). Units: km,
 //! s, km/s, rad inside; days and degrees only at the edges.
@@ -16,5 +20,7 @@ pub mod error;
 pub mod flyby;
 pub mod leg;
 pub mod optimize;
+pub mod search;
+pub mod segments;
 
 pub use error::{ChainError, Result};

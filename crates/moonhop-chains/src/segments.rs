@@ -1,0 +1,412 @@
+//! Branch segments of a transfer table: linear interpolation along continuation branches.
+//!
+//! A branch is stored as rows with one `branch_id`, numbered by `branch_seq` along the
+//! continuation curve (`crates/moonhop-db/SCHEMA.md`). Two consecutive members (seq k and
+//! k + 1, both converged, same family name and arrival subscript, at most
+//! [`MAX_SEGMENT_DEG`] and [`MAX_SEGMENT_TOF_DAYS`] apart) bound a *segment*. At a solar phase
+//! `theta0` every segment whose theta0 interval contains it gives one solution, interpolated
+//! linearly in the segment's parameter `u`; this follows a family through folds in theta0
+//! (two segments of one branch then contain the same theta0) and across 360 deg.
+//! Continuation steps are <= ~1 deg of theta0, so the interpolated latitude and TOF are good
+//! guesses for the corrector, not solutions.
+//!
+//! Segments are sorted by their start angle: a lookup binary-searches the window of starts
+//! within the widest segment of the angle, it does not scan every row.
+//!
+//! The table comes in as plain columns ([`BranchRows`]); [`BranchIndex`] holds the segments of
+//! every (v-infinity level, departure) pair, built once.
+
+use crate::error::{ChainError, Result};
+use moonhop_core::Subscript;
+use moonhop_families::Status;
+
+/// Segments wider than this in theta0 (deg) are not interpolated (a branch that jumped).
+pub const MAX_SEGMENT_DEG: f64 = 5.0;
+/// ... nor those whose TOF jumps by more than this (days).
+pub const MAX_SEGMENT_TOF_DAYS: f64 = 5.0;
+/// Slack of the lookup window, deg (so that a start exactly `width` away is looked at).
+const WINDOW_SLACK_DEG: f64 = 1e-9;
+
+/// An angle (deg) in [-180, 180).
+pub fn wrap180_deg(x: f64) -> f64 {
+    (x + 180.0).rem_euclid(360.0) - 180.0
+}
+
+/// A transfer table as columns (one entry per row, every column of equal length); the units
+/// of the database columns (km/s, deg, days).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct BranchRows {
+    pub name: Vec<String>,
+    pub branch_id: Vec<u64>,
+    pub branch_seq: Vec<u32>,
+    pub vinf_kms: Vec<f64>,
+    pub theta0_deg: Vec<f64>,
+    pub departure: Vec<Subscript>,
+    pub lat0_deg: Vec<f64>,
+    pub tof_days: Vec<f64>,
+    pub vinf_f_kms: Vec<f64>,
+    pub arrival: Vec<Subscript>,
+    pub lat_f_deg: Vec<f64>,
+    pub status: Vec<Status>,
+}
+
+impl BranchRows {
+    /// Number of rows.
+    pub fn len(&self) -> usize {
+        self.name.len()
+    }
+
+    /// True without rows.
+    pub fn is_empty(&self) -> bool {
+        self.name.is_empty()
+    }
+
+    /// Checks that every column has as many entries as `name`.
+    pub fn validate(&self) -> Result<()> {
+        let n = self.name.len();
+        let lens = [
+            ("branch_id", self.branch_id.len()),
+            ("branch_seq", self.branch_seq.len()),
+            ("vinf_kms", self.vinf_kms.len()),
+            ("theta0_deg", self.theta0_deg.len()),
+            ("departure", self.departure.len()),
+            ("lat0_deg", self.lat0_deg.len()),
+            ("tof_days", self.tof_days.len()),
+            ("vinf_f_kms", self.vinf_f_kms.len()),
+            ("arrival", self.arrival.len()),
+            ("lat_f_deg", self.lat_f_deg.len()),
+            ("status", self.status.len()),
+        ];
+        for (column, len) in lens {
+            if len != n {
+                return Err(ChainError::ColumnLength { column, len, expected: n });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The segments of one set of rows (one v-infinity level and departure), sorted by start angle.
+#[derive(Debug, Clone, Default)]
+pub struct Segments {
+    /// Table rows at the two ends of each segment.
+    pub row_a: Vec<usize>,
+    pub row_b: Vec<usize>,
+    /// Start angle in [0, 360), deg, ascending.
+    pub theta_a_deg: Vec<f64>,
+    /// Signed theta0 extent (end minus start, wrapped), deg.
+    pub dtheta_deg: Vec<f64>,
+    /// The last segment of its run: an exact hit on its end node (u = 1) counts.
+    pub last: Vec<bool>,
+    /// Largest |dtheta|, deg.
+    pub width_deg: f64,
+}
+
+/// One interpolated solution at a theta0: the segment, its parameter and the values.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Hit {
+    /// Index of the segment in [`Segments`] order.
+    pub seg: usize,
+    /// The segment's start row in the table (name, branch id and arrival subscript come from it).
+    pub row: usize,
+    /// Interpolation parameter in [0, 1].
+    pub u: f64,
+    pub lat0_deg: f64,
+    pub tof_days: f64,
+    pub vinf_f_kms: f64,
+    pub lat_f_deg: f64,
+}
+
+impl Segments {
+    /// The segments of `rows` (table indices) of `table`: converged rows in (branch_id,
+    /// branch_seq) order, consecutive pairs that pass the segment rules.
+    pub fn new(table: &BranchRows, rows: &[usize]) -> Self {
+        let mut r: Vec<usize> = rows.iter().copied().filter(|&i| table.status[i] == Status::Converged).collect();
+        r.sort_by_key(|&i| (table.branch_id[i], table.branch_seq[i]));
+        let n = r.len();
+        let mut seg: Vec<(usize, usize, f64)> = Vec::new(); // (local a, local b, dtheta)
+        for a in 0..n.saturating_sub(1) {
+            let (ia, ib) = (r[a], r[a + 1]);
+            let dth = wrap180_deg(table.theta0_deg[ib] - table.theta0_deg[ia]);
+            let ok = table.branch_id[ia] == table.branch_id[ib]
+                && table.branch_seq[ib] as u64 == table.branch_seq[ia] as u64 + 1
+                && table.name[ia] == table.name[ib]
+                && table.arrival[ia] == table.arrival[ib]
+                && dth.abs() <= MAX_SEGMENT_DEG
+                && (table.tof_days[ib] - table.tof_days[ia]).abs() <= MAX_SEGMENT_TOF_DAYS;
+            if ok {
+                seg.push((a, a + 1, dth));
+            }
+        }
+        let mut starts = vec![false; n];
+        for &(a, _, _) in &seg {
+            starts[a] = true;
+        }
+        let mut order: Vec<usize> = (0..seg.len()).collect();
+        let th_a: Vec<f64> = seg.iter().map(|&(a, _, _)| table.theta0_deg[r[a]].rem_euclid(360.0)).collect();
+        order.sort_by(|&x, &y| th_a[x].total_cmp(&th_a[y]));
+        let mut out = Segments::default();
+        for &k in &order {
+            let (a, b, dth) = seg[k];
+            out.row_a.push(r[a]);
+            out.row_b.push(r[b]);
+            out.theta_a_deg.push(th_a[k]);
+            out.dtheta_deg.push(dth);
+            out.last.push(!starts[b]);
+            out.width_deg = out.width_deg.max(dth.abs());
+        }
+        out
+    }
+
+    /// Number of segments.
+    pub fn len(&self) -> usize {
+        self.row_a.len()
+    }
+
+    /// True without segments.
+    pub fn is_empty(&self) -> bool {
+        self.row_a.is_empty()
+    }
+
+    /// Indices of the segments whose start lies within the widest segment of `theta_deg`
+    /// (in [0, 360)), in ascending start order (wrapping through 360).
+    fn window(&self, theta_deg: f64) -> impl Iterator<Item = usize> + '_ {
+        let w = self.width_deg + WINDOW_SLACK_DEG;
+        let (lo, hi) = ((theta_deg - w).rem_euclid(360.0), (theta_deg + w).rem_euclid(360.0));
+        let th = &self.theta_a_deg;
+        let i0 = th.partition_point(|&x| x < lo);
+        let i1 = th.partition_point(|&x| x <= hi);
+        let (first, second) = if lo <= hi { (i0..i1, 0..0) } else { (i0..th.len(), 0..i1) };
+        first.chain(second)
+    }
+
+    /// Every segment containing `theta0_deg` (deg), interpolated there, pushed onto `out` in
+    /// window order. `allowed`, when given, says per table row whether its family name is
+    /// wanted; a segment is kept when its start row is.
+    pub fn at(&self, table: &BranchRows, theta0_deg: f64, allowed: Option<&[bool]>, out: &mut Vec<Hit>) {
+        for k in self.window(theta0_deg.rem_euclid(360.0)) {
+            let (a, b) = (self.row_a[k], self.row_b[k]);
+            if allowed.is_some_and(|m| !m[a]) {
+                continue;
+            }
+            let rel = wrap180_deg(theta0_deg - self.theta_a_deg[k]);
+            let d = self.dtheta_deg[k];
+            let u = if d != 0.0 {
+                rel / d
+            } else if rel == 0.0 {
+                0.0
+            } else {
+                f64::NAN
+            };
+            if !(u >= 0.0 && (u < 1.0 || (u <= 1.0 && self.last[k]))) {
+                continue;
+            }
+            let lerp = |v: &[f64]| v[a] + u * (v[b] - v[a]);
+            out.push(Hit {
+                seg: k,
+                row: a,
+                u,
+                lat0_deg: lerp(&table.lat0_deg),
+                tof_days: lerp(&table.tof_days),
+                vinf_f_kms: lerp(&table.vinf_f_kms),
+                lat_f_deg: lerp(&table.lat_f_deg),
+            });
+        }
+    }
+}
+
+/// The segments of every (v-infinity level, departure) of a table, built once.
+#[derive(Debug, Clone)]
+pub struct BranchIndex {
+    /// The table.
+    pub rows: BranchRows,
+    /// Distinct `vinf_kms` values of the table (every row, whatever its status), ascending.
+    pub levels_kms: Vec<f64>,
+    /// `segments[2 * level + d]`, `d` = 0 inward, 1 outward.
+    segments: Vec<Segments>,
+    /// Distinct family names, sorted, and each row's index among them.
+    pub names: Vec<String>,
+    pub name_id: Vec<u32>,
+}
+
+fn dep_index(s: Subscript) -> usize {
+    match s {
+        Subscript::Inward => 0,
+        Subscript::Outward => 1,
+    }
+}
+
+impl BranchIndex {
+    /// Builds the segments of every level and departure of `rows`.
+    pub fn new(rows: BranchRows) -> Result<Self> {
+        rows.validate()?;
+        let mut levels: Vec<f64> = rows.vinf_kms.clone();
+        levels.sort_by(f64::total_cmp);
+        levels.dedup();
+        let mut groups: Vec<Vec<usize>> = vec![Vec::new(); 2 * levels.len()];
+        for i in 0..rows.len() {
+            // Exact equality with a level (as the table stores it).
+            let l = levels.partition_point(|&x| x.total_cmp(&rows.vinf_kms[i]).is_lt());
+            groups[2 * l + dep_index(rows.departure[i])].push(i);
+        }
+        let segments = groups.iter().map(|g| Segments::new(&rows, g)).collect();
+        let mut names: Vec<String> = rows.name.clone();
+        names.sort();
+        names.dedup();
+        let name_id = rows.name.iter().map(|n| names.binary_search(n).map_or(0, |k| k as u32)).collect();
+        Ok(Self { rows, levels_kms: levels, segments, names, name_id })
+    }
+
+    /// The segments of level `level` (index into [`Self::levels_kms`]) and departure `dep`.
+    pub fn segments(&self, level: usize, dep: Subscript) -> &Segments {
+        &self.segments[2 * level + dep_index(dep)]
+    }
+
+    /// Total number of segments.
+    pub fn n_segments(&self) -> usize {
+        self.segments.iter().map(Segments::len).sum()
+    }
+
+    /// Index of the level equal to `vinf_kms` within `tol_kms`, if any (the nearest).
+    pub fn level_index(&self, vinf_kms: f64, tol_kms: f64) -> Option<usize> {
+        let k = (0..self.levels_kms.len()).min_by(|&a, &b| {
+            (self.levels_kms[a] - vinf_kms).abs().total_cmp(&(self.levels_kms[b] - vinf_kms).abs())
+        })?;
+        ((self.levels_kms[k] - vinf_kms).abs() <= tol_kms).then_some(k)
+    }
+
+    /// Per-row mask of the rows whose family name is in `allowed` (names absent from the
+    /// table are ignored).
+    pub fn name_mask<S: AsRef<str>>(&self, allowed: &[S]) -> Vec<bool> {
+        let mut by_name = vec![false; self.names.len()];
+        for a in allowed {
+            if let Ok(k) = self.names.binary_search_by(|n| n.as_str().cmp(a.as_ref())) {
+                by_name[k] = true;
+            }
+        }
+        self.name_id.iter().map(|&k| by_name[k as usize]).collect()
+    }
+
+    /// Every segment of level `level` and departure `dep` containing `theta0_deg`, interpolated.
+    pub fn at(&self, level: usize, dep: Subscript, theta0_deg: f64, allowed: Option<&[bool]>) -> Vec<Hit> {
+        let mut out = Vec::new();
+        self.segments(level, dep).at(&self.rows, theta0_deg, allowed, &mut out);
+        out
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+
+    /// One branch (id 7) of `n` members at `th0 + k * step` deg, TOF `10 + k` days, plus a
+    /// lone member of another branch; every row at 0.9 km/s, inward, converged.
+    pub(crate) fn table(th0: f64, step: f64, n: usize) -> BranchRows {
+        let mut t = BranchRows::default();
+        let mut push = |name: &str, bid: u64, seq: u32, th: f64, tof: f64, st: Status| {
+            t.name.push(name.into());
+            t.branch_id.push(bid);
+            t.branch_seq.push(seq);
+            t.vinf_kms.push(0.9);
+            t.theta0_deg.push(th);
+            t.departure.push(Subscript::Inward);
+            t.lat0_deg.push(tof); // a linear function of the parameter, to check the lerp
+            t.tof_days.push(tof);
+            t.vinf_f_kms.push(0.8);
+            t.arrival.push(Subscript::Inward);
+            t.lat_f_deg.push(-tof);
+            t.status.push(st);
+        };
+        for k in 0..n {
+            push("Bii", 7, k as u32, (th0 + k as f64 * step).rem_euclid(360.0), 10.0 + k as f64, Status::Converged);
+        }
+        push("Cii", 9, 0, th0, 40.0, Status::Converged);
+        t
+    }
+
+    #[test]
+    fn a_lookup_interpolates_and_wraps_through_360() {
+        // Members at 358, 359, 0, 1, 2 deg.
+        let idx = BranchIndex::new(table(358.0, 1.0, 5)).unwrap();
+        let s = idx.segments(0, Subscript::Inward);
+        assert_eq!(s.len(), 4);
+        let h = idx.at(0, Subscript::Inward, 359.5, None);
+        assert_eq!(h.len(), 1);
+        assert!((h[0].tof_days - 11.5).abs() < 1e-12 && (h[0].u - 0.5).abs() < 1e-12);
+        let h = idx.at(0, Subscript::Inward, 0.25, None);
+        assert_eq!(h.len(), 1);
+        assert!((h[0].tof_days - 12.25).abs() < 1e-12);
+        // -359.75 deg is the same angle.
+        assert_eq!(idx.at(0, Subscript::Inward, -359.75, None)[0].tof_days, h[0].tof_days);
+        // A node belongs to the segment it starts, the branch's last node to its last segment.
+        let h = idx.at(0, Subscript::Inward, 0.0, None);
+        assert_eq!(h.len(), 1);
+        assert_eq!(h[0].u, 0.0);
+        let h = idx.at(0, Subscript::Inward, 2.0, None);
+        assert_eq!(h.len(), 1);
+        assert_eq!(h[0].u, 1.0);
+        // Outside the branch: nothing.
+        assert!(idx.at(0, Subscript::Inward, 10.0, None).is_empty());
+        assert!(idx.at(0, Subscript::Outward, 0.0, None).is_empty());
+    }
+
+    #[test]
+    fn a_fold_gives_two_hits_and_masks_filter_by_name() {
+        // Forward to 12 deg, then back (a fold in theta0).
+        let mut t = table(10.0, 1.0, 3);
+        for k in 0..2 {
+            t.name.push("Bii".into());
+            t.branch_id.push(7);
+            t.branch_seq.push(3 + k);
+            t.vinf_kms.push(0.9);
+            t.theta0_deg.push(11.5 - k as f64);
+            t.departure.push(Subscript::Inward);
+            t.lat0_deg.push(0.0);
+            t.tof_days.push(13.0 + k as f64);
+            t.vinf_f_kms.push(0.8);
+            t.arrival.push(Subscript::Inward);
+            t.lat_f_deg.push(0.0);
+            t.status.push(Status::Converged);
+        }
+        // Rows out of order in the table: the index sorts by (branch_id, branch_seq).
+        let perm: Vec<usize> = (0..t.len()).rev().collect();
+        let pick = |v: &Vec<f64>| perm.iter().map(|&i| v[i]).collect::<Vec<f64>>();
+        let t2 = BranchRows {
+            name: perm.iter().map(|&i| t.name[i].clone()).collect(),
+            branch_id: perm.iter().map(|&i| t.branch_id[i]).collect(),
+            branch_seq: perm.iter().map(|&i| t.branch_seq[i]).collect(),
+            vinf_kms: pick(&t.vinf_kms),
+            theta0_deg: pick(&t.theta0_deg),
+            departure: perm.iter().map(|&i| t.departure[i]).collect(),
+            lat0_deg: pick(&t.lat0_deg),
+            tof_days: pick(&t.tof_days),
+            vinf_f_kms: pick(&t.vinf_f_kms),
+            arrival: perm.iter().map(|&i| t.arrival[i]).collect(),
+            lat_f_deg: pick(&t.lat_f_deg),
+            status: perm.iter().map(|&i| t.status[i]).collect(),
+        };
+        let idx = BranchIndex::new(t2).unwrap();
+        let mut tofs: Vec<f64> = idx.at(0, Subscript::Inward, 11.0, None).iter().map(|h| h.tof_days).collect();
+        tofs.sort_by(f64::total_cmp);
+        // Forward: seq 1 exactly (u = 0 of segment 1-2); backward: between 11.5 and 10.5.
+        assert_eq!(tofs.len(), 2, "{tofs:?}");
+        assert!((tofs[0] - 11.0).abs() < 1e-12 && (tofs[1] - 13.5).abs() < 1e-12, "{tofs:?}");
+        let none = idx.name_mask(&["Cii"]);
+        assert!(idx.at(0, Subscript::Inward, 11.0, Some(&none)).is_empty());
+        let bii = idx.name_mask(&["Bii", "Zoo"]);
+        assert_eq!(idx.at(0, Subscript::Inward, 11.0, Some(&bii)).len(), 2);
+    }
+
+    #[test]
+    fn jumps_and_failed_members_break_segments() {
+        let mut t = table(0.0, 1.0, 4);
+        t.status[1] = Status::MaxIterations; // rows 0-1 and 1-2 go
+        t.tof_days[3] = 30.0; // 2-3 jumps by 18 days
+        let idx = BranchIndex::new(t.clone()).unwrap();
+        assert!(idx.segments(0, Subscript::Inward).is_empty());
+        let mut t = table(0.0, 6.0, 3); // 6 deg apart: wider than MAX_SEGMENT_DEG
+        assert!(BranchIndex::new(t.clone()).unwrap().segments(0, Subscript::Inward).is_empty());
+        t.tof_days.pop();
+        assert!(matches!(BranchIndex::new(t), Err(ChainError::ColumnLength { column: "tof_days", .. })));
+    }
+}
