@@ -4,7 +4,7 @@ Units: km, km/s, days, degrees. Arrays are 1-D float64 numpy arrays unless state
 """
 
 import os
-from typing import Any, Dict, Optional, Sequence, Union
+from typing import Any, Dict, List, Optional, Sequence, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -151,6 +151,54 @@ def optimize_chain(
 ) -> Dict[str, Any]:
     """Minimum-delta-v chain of a fixed sequence of legs (SCP with Clarabel); see
     ``moonhop.chains.Chain.optimize``."""
+
+class ChainIndex:
+    """The branch segments of a table, built once from its columns (``moonhop_chains::segments``)."""
+
+    def __init__(
+        self,
+        name: Sequence[str],
+        branch_id: npt.NDArray[np.uint64],
+        branch_seq: npt.NDArray[np.uint32],
+        vinf_kms: npt.NDArray[np.float64],
+        theta0_deg: npt.NDArray[np.float64],
+        departure: Sequence[str],
+        lat0_deg: npt.NDArray[np.float64],
+        tof_days: npt.NDArray[np.float64],
+        vinf_f_kms: npt.NDArray[np.float64],
+        arrival: Sequence[str],
+        lat_f_deg: npt.NDArray[np.float64],
+        status: Sequence[str],
+    ) -> None: ...
+    def __len__(self) -> int: ...
+    @property
+    def levels_kms(self) -> List[float]:
+        """The table's v-infinity levels, km/s, ascending."""
+
+def search_chains(
+    index: ChainIndex,
+    theta_deg: float,
+    epoch_days: float = 0.0,
+    vinf_kms: Optional[float] = None,
+    vinf_local_kms: Optional[tuple[float, float]] = None,
+    max_legs: int = 3,
+    min_legs: int = 1,
+    min_alt_km: float = 100.0,
+    vinf_tol_kms: float = 0.15,
+    max_tof_days: Optional[float] = None,
+    max_leg_tof_days: Optional[float] = None,
+    families: Optional[Sequence[str]] = None,
+    objective: str = "max_vinf",
+    top: int = 10,
+    beam: int = 200,
+    monotone: bool = False,
+    max_dv_kms: Optional[float] = None,
+    max_total_dv_kms: Optional[float] = None,
+    min_final_vinf_kms: Optional[float] = None,
+    max_final_vinf_kms: Optional[float] = None,
+) -> Dict[str, Any]:
+    """Beam search of chains over ``index``; leg columns with a ``chain`` column, and per
+    chain ``score``, ``tof_days_total``, ``dv_kms_total``. See ``moonhop.chains.search``."""
 
 def build_plan(
     out: Union[str, "os.PathLike[str]"],

@@ -7,11 +7,13 @@ add up. The flyby between them is ballistic when the speeds agree (``| |v_out| -
 vinf_tol_kms``) and the bend between the two v-infinity vectors (both in the Moon's local
 (Rhat, Vhat) basis) is reachable above ``min_alt_km``.
 
-:func:`search` walks the database's branches: at every encounter it interpolates each family's
-branch segments at the exact arrival phase (no rounding to the table grid) for every table
-level within ``vinf_tol_kms`` of the arrival speed, keeps the legs whose flyby is feasible, and
-grows chains breadth first, keeping the ``beam`` best partial chains per depth by the objective
-(a beam search: with ``beam`` at least the number of partial chains it is exhaustive).
+:func:`search` walks the database's branches (in Rust, ``moonhop_chains::search``): at every
+encounter it interpolates each family's branch segments at the exact arrival phase (no
+rounding to the table grid) for every table level within ``vinf_tol_kms`` of the arrival speed
+(or, with a powered-flyby budget ``max_dv_kms``, every level the budget reaches), keeps the
+legs whose flyby is feasible, and grows chains breadth first, keeping the ``beam`` best partial
+chains per depth by the objective (a beam search: with ``beam`` at least the number of partial
+chains it is exhaustive).
 
 :meth:`Chain.refine` then re-solves every leg at the exact incoming speed and phase
 (continuation in v-infinity from the table level, Rust corrector), so that each speed mismatch
@@ -25,18 +27,18 @@ from dataclasses import dataclass, field, replace
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
-import numpy.typing as npt
 import polars as pl
 
 from . import _moonhop, flyby
 from .flyby import bend_rad, max_bend_rad
 from ._moonhop import IntegrationError, InvalidInputError
-from .database import Database, Transfer, arrival_phase_deg, name_pattern, real, vinf_local
+from .database import Database, Transfer, arrival_phase_deg, real, vinf_local
 
 __all__ = ["Chain", "Chains", "Encounter", "OBJECTIVES", "escapes", "search"]
 
-#: The objectives of :func:`search`: final arrival v-infinity up or down, total TOF down.
-OBJECTIVES = ("max_vinf", "min_vinf", "min_tof")
+#: The objectives of :func:`search`: final arrival v-infinity up or down, total TOF down,
+#: estimated total flyby impulse down.
+OBJECTIVES = ("max_vinf", "min_vinf", "min_tof", "min_dv")
 
 _LEG_COLS = ["name", "vinf_kms", "theta0_deg", "departure", "lat0_deg", "tof_days", "vinf_f_kms", "arrival",
              "lat_f_deg", "theta_f_deg", "epoch_days", "branch_id", "status", "miss_km"]
@@ -99,24 +101,6 @@ class Encounter:
                    epoch_days=epoch_days + t.tof_days)
 
 
-# A partial chain during the search: legs as tuples, and the state at its last encounter.
-@dataclass
-class _Node:
-    legs: Tuple[Tuple[Any, ...], ...]
-    theta: float
-    epoch: float
-    vin: Optional[npt.NDArray[np.float64]]
-    vmag: float
-    tof: float
-
-    def score(self, objective: str) -> float:
-        if objective == "max_vinf":
-            return -self.vmag
-        if objective == "min_vinf":
-            return self.vmag
-        return self.tof
-
-
 def _start(db: Database, start: Any) -> Tuple[Optional[Transfer], Encounter]:
     if isinstance(start, Encounter):
         return None, start
@@ -147,8 +131,15 @@ def search(
     min_legs: int = 1,
     max_leg_tof_days: Optional[float] = None,
     monotone: bool = False,
+    max_dv_kms: Optional[float] = None,
+    max_total_dv_kms: Optional[float] = None,
+    min_final_vinf_kms: Optional[float] = None,
+    max_final_vinf_kms: Optional[float] = None,
 ) -> "Chains":
-    """Search chains of up to ``max_legs`` legs (after ``start``) linked by ballistic flybys.
+    """Search chains of up to ``max_legs`` legs (after ``start``) linked by lunar flybys.
+
+    The search runs in Rust (``moonhop_chains::search``) over the database's branch index,
+    built once (:attr:`Database.chain_index`).
 
     Args:
         db: the database whose branches provide the legs.
@@ -156,19 +147,29 @@ def search(
             continues from its arrival) or an :class:`Encounter`.
         max_legs: most legs after the start, >= 1.
         min_alt_km: lowest flyby periapsis altitude, km (>= 0).
-        vinf_tol_kms: largest | |v_out| - |v_in| | at a flyby, km/s: a table level within it of
-            the arrival speed provides the next legs (refinement removes the mismatch).
+        vinf_tol_kms: largest | |v_out| - |v_in| | at a ballistic flyby, km/s: a table level
+            within it of the arrival speed provides the next legs (refinement removes the
+            mismatch).
         max_tof_days: largest total time of flight of the new legs, days.
         families: allowed leg names (glob/regex pattern or list, see
             :func:`moonhop.database.name_pattern`), e.g. ``["B*ii", "D*"]``.
         objective: ``max_vinf`` (highest final arrival v-infinity), ``min_vinf`` (lowest),
-            ``min_tof`` (shortest total TOF).
+            ``min_tof`` (shortest total TOF), ``min_dv`` (lowest estimated total flyby
+            impulse: the powered-flyby impulse of each flyby).
         top: number of chains returned.
         beam: partial chains kept per depth (the best by the objective).
         min_legs: fewest legs of a returned chain.
         max_leg_tof_days: largest TOF of a single leg, days.
         monotone: with ``max_vinf`` (``min_vinf``), keep only legs that raise (lower) the
             v-infinity: arrival speed above (below) the departure speed.
+        max_dv_kms: with it (or ``max_total_dv_kms``) flybys are powered: a flyby is
+            accepted when the periapsis impulse that joins the two v-infinity vectors, with
+            periapsis above ``min_alt_km``, is at most this (km/s); levels are tried where the
+            cheapest impulse between the two speeds fits.
+        max_total_dv_kms: largest sum of the impulses of a chain, km/s.
+        min_final_vinf_kms, max_final_vinf_kms: requested window of the final arrival
+            v-infinity (km/s); partial chains that cannot end in it are pruned by the SPEC §7
+            invariant (``moonhop_chains::search`` documents the bound).
 
     Returns:
         :class:`Chains`, best first (ties broken by fewer legs then TOF).
@@ -187,66 +188,30 @@ def search(
     for nm, opt in (("max_tof_days", max_tof_days), ("max_leg_tof_days", max_leg_tof_days)):
         if opt is not None and not (math.isfinite(x := real(nm, opt)) and x > 0):
             raise InvalidInputError(f"invalid {nm} = {opt!r}: must be positive")
+    budgets = {}
+    for nm, opt in (("max_dv_kms", max_dv_kms), ("max_total_dv_kms", max_total_dv_kms),
+                    ("min_final_vinf_kms", min_final_vinf_kms), ("max_final_vinf_kms", max_final_vinf_kms)):
+        if opt is not None:
+            if not (math.isfinite(x := real(nm, opt)) and x >= 0):
+                raise InvalidInputError(f"invalid {nm} = {opt!r}: must be finite and >= 0")
+            budgets[nm] = x
     first, enc = _start(db, start)
-    rx = name_pattern(families) if families is not None else None
-    masks: Dict[Tuple[float, str], Optional[npt.NDArray[np.bool_]]] = {}
-    root = _Node((), enc.theta_deg % 360.0, enc.epoch_days,
-                 None if enc.vinf_local_kms is None else np.asarray(enc.vinf_local_kms, dtype=np.float64),
-                 float(enc.vinf_kms or 0.0), 0.0)
-    frontier = [root]
-    done: List[_Node] = []
-    tof_cap = math.inf if max_tof_days is None else float(max_tof_days)
-    leg_cap = math.inf if max_leg_tof_days is None else float(max_leg_tof_days)
-    for depth in range(max_legs):
-        children: List[_Node] = []
-        for node in frontier:
-            for level in db.levels:
-                if abs(level - node.vmag) > vinf_tol_kms + 1e-12:
-                    continue
-                for dep in ("i", "o"):
-                    seg = db.segments(level, dep)
-                    if not len(seg):
-                        continue
-                    key = (level, dep)
-                    if key not in masks:
-                        masks[key] = None if rx is None else seg.name_mask(rx)
-                    h = seg.at(node.theta, masks[key])
-                    if not len(h.u):
-                        continue
-                    ok = (node.tof + h.tof_days <= tof_cap) & (h.tof_days <= leg_cap)
-                    if monotone and objective == "max_vinf":
-                        ok &= h.vinf_f_kms > level
-                    elif monotone and objective == "min_vinf":
-                        ok &= h.vinf_f_kms < level
-                    vout = vinf_local(level, h.lat0_deg, dep)
-                    if node.vin is not None:
-                        bend = bend_rad(node.vin[None, :], vout)
-                        ok &= bend <= max_bend_rad(0.5 * (node.vmag + level), min_alt_km)
-                    sel = np.nonzero(ok)[0]
-                    if not len(sel):
-                        continue
-                    a = seg.row_a[h.seg[sel]]
-                    subs = seg.arrival[a]
-                    tofs = h.tof_days[sel]
-                    th_f = arrival_phase_deg(node.theta, tofs)
-                    vfs = h.vinf_f_kms[sel]
-                    vins = vinf_local(vfs, h.lat_f_deg[sel], subs)
-                    names, bids = seg.name[a], seg.branch_id[a]
-                    lat0s, latfs = h.lat0_deg[sel], h.lat_f_deg[sel]
-                    for j in range(len(sel)):
-                        tof = float(tofs[j])
-                        leg = (str(names[j]), level, node.theta, dep, float(lat0s[j]), tof, float(vfs[j]),
-                               str(subs[j]), float(latfs[j]), float(th_f[j]), node.epoch, int(bids[j]))
-                        children.append(_Node(node.legs + (leg,), leg[9], node.epoch + tof, vins[j], leg[6],
-                                              node.tof + tof))
-        if not children:
-            break
-        children.sort(key=lambda n: (n.score(objective), n.tof))
-        if depth + 1 >= min_legs:
-            done.extend(children)
-        frontier = children[:beam]
-    done.sort(key=lambda n: (n.score(objective), len(n.legs), n.tof))
-    return Chains([_chain(db, first, enc, n.legs, min_alt_km, vinf_tol_kms) for n in done[:top]])
+    names = db.family_names(families) if families is not None else None
+    res = _moonhop.search_chains(
+        db.chain_index, enc.theta_deg, epoch_days=enc.epoch_days,
+        vinf_kms=None if enc.vinf_local_kms is not None else enc.vinf_kms,
+        vinf_local_kms=None if enc.vinf_local_kms is None else (float(enc.vinf_local_kms[0]), float(enc.vinf_local_kms[1])),
+        max_legs=int(max_legs), min_legs=int(min_legs), min_alt_km=min_alt_km, vinf_tol_kms=vinf_tol_kms,
+        max_tof_days=None if max_tof_days is None else real("max_tof_days", max_tof_days),
+        max_leg_tof_days=None if max_leg_tof_days is None else real("max_leg_tof_days", max_leg_tof_days),
+        families=names, objective=objective, top=int(top), beam=int(beam), monotone=bool(monotone), **budgets)
+    cols = [res[c] for c in ("name", "vinf_kms", "theta0_deg", "departure", "lat0_deg", "tof_days", "vinf_f_kms",
+                             "arrival", "lat_f_deg", "theta_f_deg", "epoch_days", "branch_id")]
+    chain_of = np.asarray(res["chain"], dtype=np.int64)
+    legs: List[List[Tuple[Any, ...]]] = [[] for _ in range(len(res["score"]))]
+    for k in range(len(chain_of)):
+        legs[int(chain_of[k])].append(tuple(c[k].item() if hasattr(c[k], "item") else c[k] for c in cols))
+    return Chains([_chain(db, first, enc, legs_k, min_alt_km, vinf_tol_kms) for legs_k in legs])
 
 
 def _chain(db: Database, first: Optional[Transfer], enc: Encounter, legs: Sequence[Tuple[Any, ...]],

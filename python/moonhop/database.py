@@ -233,6 +233,7 @@ class Database:
         self.config: str = self.metadata.get("config", "")
         self.config_hash: str = self.metadata.get("config_hash", "")
         self._segments: Dict[Tuple[float, str], Segments] = {}
+        self._chain_index: Optional[_moonhop.ChainIndex] = None
         self.levels: List[float] = sorted(set(self._df["vinf_kms"].to_list()))
 
     # -- opening -----------------------------------------------------------------------------
@@ -327,8 +328,7 @@ class Database:
         ``'o'``, ``status`` (default ``converged``; None for every row)."""
         df = self._df
         if name is not None:
-            rx = name_pattern(name)
-            df = df.filter(pl.col("name").is_in([n for n in df["name"].unique().to_list() if rx.fullmatch(n)]))
+            df = df.filter(pl.col("name").is_in(self.family_names(name)))
         if vinf_kms is not None:
             v = real("vinf_kms", vinf_kms)
             if not (math.isfinite(v) and v > 0):
@@ -351,6 +351,11 @@ class Database:
             df = df.filter(pl.col("status") == status)
         return df
 
+    def family_names(self, pattern: Union[str, Sequence[str]]) -> List[str]:
+        """The family names of the table that match ``pattern`` (:func:`name_pattern`), sorted."""
+        rx = name_pattern(pattern)
+        return sorted(n for n in self._df["name"].unique().to_list() if rx.fullmatch(n))
+
     # -- exact transfers ---------------------------------------------------------------------
 
     def segments(self, vinf_kms: float, departure: str) -> Segments:
@@ -360,6 +365,19 @@ class Database:
             rows = self._df.filter((pl.col("vinf_kms") == key[0]) & (pl.col("departure") == departure))
             self._segments[key] = Segments(rows)
         return self._segments[key]
+
+    @property
+    def chain_index(self) -> "_moonhop.ChainIndex":
+        """The branch segments of every level and departure, in Rust, for :meth:`chains`
+        (built on first use, then kept)."""
+        if self._chain_index is None:
+            df = self._df
+            self._chain_index = _moonhop.ChainIndex(
+                df["name"].to_list(), df["branch_id"].to_numpy(), df["branch_seq"].to_numpy(),
+                df["vinf_kms"].to_numpy(), df["theta0_deg"].to_numpy(), df["departure"].to_list(),
+                df["lat0_deg"].to_numpy(), df["tof_days"].to_numpy(), df["vinf_f_kms"].to_numpy(),
+                df["arrival"].to_list(), df["lat_f_deg"].to_numpy(), df["status"].to_list())
+        return self._chain_index
 
     def nearest_level(self, vinf_kms: float) -> float:
         """The table level closest to ``vinf_kms`` (km/s)."""
@@ -457,11 +475,12 @@ class Database:
 
     # -- chains ------------------------------------------------------------------------------
 
-    def chains(self, start: Any, max_legs: int = 3, **kw: Any) -> Any:
-        """Search chains of legs linked by ballistic lunar flybys; see :func:`moonhop.chains.search`."""
+    def chains(self, start: Any, max_legs: int = 3, max_dv_kms: Optional[float] = None, **kw: Any) -> Any:
+        """Search chains of legs linked by lunar flybys, ballistic or, with ``max_dv_kms``
+        (km/s per flyby), powered; see :func:`moonhop.chains.search`."""
         from .chains import search
 
-        return search(self, start, max_legs=max_legs, **kw)
+        return search(self, start, max_legs=max_legs, max_dv_kms=max_dv_kms, **kw)
 
 
 def _check_vinf_theta(vinf_kms: float, theta0_deg: float) -> Tuple[float, float]:

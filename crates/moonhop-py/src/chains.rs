@@ -237,3 +237,170 @@ pub fn optimize_chain<'py>(
     d.set_item("flybys", fb)?;
     Ok(d)
 }
+
+// --- Chain search over branch segments (moonhop_chains::segments, moonhop_chains::search) ---
+
+/// The branch segments of a database, built once from its columns (`Database` keeps one,
+/// so that a search does not rebuild them).
+#[pyclass(name = "ChainIndex", module = "moonhop._moonhop", frozen)]
+pub struct ChainIndex {
+    index: moonhop_chains::segments::BranchIndex,
+}
+
+fn subscripts(name: &str, v: &[String]) -> Outcome<Vec<Subscript>> {
+    v.iter().enumerate().map(|(i, s)| Subscript::parse(s).map_err(|e| Failure::from(e).context(&format!("{name}[{i}]")))).collect()
+}
+
+#[pymethods]
+impl ChainIndex {
+    /// Builds the segments of every (v-infinity level, departure) of a table given as
+    /// columns (the database columns of the same names, every one of equal length).
+    #[new]
+    #[pyo3(signature = (name, branch_id, branch_seq, vinf_kms, theta0_deg, departure, lat0_deg, tof_days, vinf_f_kms, arrival, lat_f_deg, status))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        name: Vec<String>,
+        branch_id: PyReadonlyArray1<'_, u64>,
+        branch_seq: PyReadonlyArray1<'_, u32>,
+        vinf_kms: PyReadonlyArray1<'_, f64>,
+        theta0_deg: PyReadonlyArray1<'_, f64>,
+        departure: Vec<String>,
+        lat0_deg: PyReadonlyArray1<'_, f64>,
+        tof_days: PyReadonlyArray1<'_, f64>,
+        vinf_f_kms: PyReadonlyArray1<'_, f64>,
+        arrival: Vec<String>,
+        lat_f_deg: PyReadonlyArray1<'_, f64>,
+        status: Vec<String>,
+    ) -> PyResult<Self> {
+        let f = |a: &PyReadonlyArray1<'_, f64>| a.as_array().to_vec();
+        let rows = (|| -> Outcome<moonhop_chains::segments::BranchRows> {
+            Ok(moonhop_chains::segments::BranchRows {
+                branch_id: branch_id.as_array().to_vec(),
+                branch_seq: branch_seq.as_array().to_vec(),
+                vinf_kms: f(&vinf_kms),
+                theta0_deg: f(&theta0_deg),
+                departure: subscripts("departure", &departure)?,
+                lat0_deg: f(&lat0_deg),
+                tof_days: f(&tof_days),
+                vinf_f_kms: f(&vinf_f_kms),
+                arrival: subscripts("arrival", &arrival)?,
+                lat_f_deg: f(&lat_f_deg),
+                status: status
+                    .iter()
+                    .enumerate()
+                    .map(|(i, s)| {
+                        moonhop_db::schema::parse_status(s).ok_or_else(|| bad(&format!("status[{i}]"), format!("{s:?}"), "not a corrector status"))
+                    })
+                    .collect::<Outcome<Vec<Status>>>()?,
+                name,
+            })
+        })()
+        .map_err(|f| f.into_pyerr(py))?;
+        let index = py
+            .detach(|| guarded(|| moonhop_chains::segments::BranchIndex::new(rows).map_err(from_chain)))
+            .map_err(|f| f.into_pyerr(py))?;
+        Ok(Self { index })
+    }
+
+    /// Number of segments (every level and departure).
+    fn __len__(&self) -> usize {
+        self.index.n_segments()
+    }
+
+    /// The table's v-infinity levels, km/s, ascending.
+    #[getter]
+    fn levels_kms(&self) -> Vec<f64> {
+        self.index.levels_kms.clone()
+    }
+}
+
+fn count(name: &str, v: i64) -> Outcome<usize> {
+    if v >= 1 { Ok(v as usize) } else { Err(bad(name, v, "expected an integer >= 1")) }
+}
+
+/// Beam search of chains over the segments of `index` (see `moonhop.chains.search`; the
+/// rules are those of `moonhop_chains::search`). The start: the Moon's solar phase
+/// `theta_deg`, `epoch_days`, and the incoming vector `vinf_local_kms` (local basis, km/s)
+/// or a release speed `vinf_kms`. `families`: the allowed names (already resolved from a
+/// pattern). Returns a dict of leg columns with a `chain` column (index of the chain, best
+/// first) and per chain `score`, `tof_days_total`, `dv_kms_total`.
+#[pyfunction]
+#[pyo3(signature = (index, theta_deg, epoch_days=0.0, vinf_kms=None, vinf_local_kms=None, max_legs=3, min_legs=1, min_alt_km=100.0, vinf_tol_kms=0.15, max_tof_days=None, max_leg_tof_days=None, families=None, objective="max_vinf", top=10, beam=200, monotone=false, max_dv_kms=None, max_total_dv_kms=None, min_final_vinf_kms=None, max_final_vinf_kms=None))]
+#[allow(clippy::too_many_arguments)]
+pub fn search_chains<'py>(
+    py: Python<'py>,
+    index: &Bound<'py, ChainIndex>,
+    theta_deg: f64,
+    epoch_days: f64,
+    vinf_kms: Option<f64>,
+    vinf_local_kms: Option<(f64, f64)>,
+    max_legs: i64,
+    min_legs: i64,
+    min_alt_km: f64,
+    vinf_tol_kms: f64,
+    max_tof_days: Option<f64>,
+    max_leg_tof_days: Option<f64>,
+    families: Option<Vec<String>>,
+    objective: &str,
+    top: i64,
+    beam: i64,
+    monotone: bool,
+    max_dv_kms: Option<f64>,
+    max_total_dv_kms: Option<f64>,
+    min_final_vinf_kms: Option<f64>,
+    max_final_vinf_kms: Option<f64>,
+) -> PyResult<Bound<'py, PyDict>> {
+    use moonhop_chains::search::{Objective, SearchOptions, Start, search};
+    let checked = (|| -> Outcome<(Start, SearchOptions)> {
+        let start = Start {
+            theta_deg,
+            epoch_days,
+            vinf_local_kms: vinf_local_kms.map(|(r, v)| [r, v]),
+            vinf_kms: vinf_kms.unwrap_or(f64::NAN),
+        };
+        let opt = SearchOptions {
+            max_legs: count("max_legs", max_legs)?,
+            min_legs: count("min_legs", min_legs)?,
+            min_alt_km,
+            vinf_tol_kms,
+            max_tof_days,
+            max_leg_tof_days,
+            families,
+            objective: Objective::parse(objective).map_err(from_chain)?,
+            top: count("top", top)?,
+            beam: count("beam", beam)?,
+            monotone,
+            max_dv_kms,
+            max_total_dv_kms,
+            min_final_vinf_kms,
+            max_final_vinf_kms,
+        };
+        Ok((start, opt))
+    })();
+    let (start, opt) = checked.map_err(|f| f.into_pyerr(py))?;
+    let idx = &index.get().index;
+    let found = py.detach(|| guarded(|| search(idx, &start, &opt).map_err(from_chain))).map_err(|f| f.into_pyerr(py))?;
+    let legs: Vec<(usize, &moonhop_chains::search::ChainLeg)> =
+        found.iter().enumerate().flat_map(|(c, ch)| ch.legs.iter().map(move |l| (c, l))).collect();
+    let d = PyDict::new(py);
+    let col = |f: &dyn Fn(&moonhop_chains::search::ChainLeg) -> f64| -> Vec<f64> { legs.iter().map(|(_, l)| f(l)).collect() };
+    d.set_item("chain", legs.iter().map(|(c, _)| *c as i64).collect::<Vec<i64>>())?;
+    d.set_item("name", legs.iter().map(|(_, l)| l.name.as_str()).collect::<Vec<&str>>())?;
+    put_f64(&d, "vinf_kms", col(&|l| l.vinf_kms))?;
+    put_f64(&d, "theta0_deg", col(&|l| l.theta0_deg))?;
+    d.set_item("departure", legs.iter().map(|(_, l)| l.departure.as_char().to_string()).collect::<Vec<String>>())?;
+    put_f64(&d, "lat0_deg", col(&|l| l.lat0_deg))?;
+    put_f64(&d, "tof_days", col(&|l| l.tof_days))?;
+    put_f64(&d, "vinf_f_kms", col(&|l| l.vinf_f_kms))?;
+    d.set_item("arrival", legs.iter().map(|(_, l)| l.arrival.as_char().to_string()).collect::<Vec<String>>())?;
+    put_f64(&d, "lat_f_deg", col(&|l| l.lat_f_deg))?;
+    put_f64(&d, "theta_f_deg", col(&|l| l.theta_f_deg))?;
+    put_f64(&d, "epoch_days", col(&|l| l.epoch_days))?;
+    d.set_item("branch_id", legs.iter().map(|(_, l)| l.branch_id).collect::<Vec<u64>>())?;
+    put_f64(&d, "flyby_dv_kms", col(&|l| l.flyby_dv_kms))?;
+    put_f64(&d, "score", found.iter().map(|c| c.score).collect())?;
+    put_f64(&d, "tof_days_total", found.iter().map(|c| c.tof_days).collect())?;
+    put_f64(&d, "dv_kms_total", found.iter().map(|c| c.dv_kms).collect())?;
+    Ok(d)
+}

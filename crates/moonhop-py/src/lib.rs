@@ -487,5 +487,7 @@ fn _moonhop(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(chains::flybys, m)?)?;
     m.add_function(wrap_pyfunction!(chains::max_bend, m)?)?;
     m.add_function(wrap_pyfunction!(chains::optimize_chain, m)?)?;
+    m.add_class::<chains::ChainIndex>()?;
+    m.add_function(wrap_pyfunction!(chains::search_chains, m)?)?;
     Ok(())
 }
