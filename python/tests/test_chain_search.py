@@ -276,3 +276,72 @@ def test_budget_and_window_arguments_are_checked(db: Database) -> None:
                {"min_final_vinf_kms": 2.0, "max_final_vinf_kms": 1.0}):
         with pytest.raises(InvalidInputError):
             db.chains(enc, **kw)
+
+
+# --- the CLI gives the same chains -------------------------------------------------------------
+
+_REPO = os.path.dirname(os.path.dirname(_HERE))
+
+
+@pytest.fixture(scope="module")
+def moonhop_bin() -> str:
+    """The `moonhop` binary of this checkout, built (or found up to date) by cargo."""
+    import shutil
+    import subprocess
+
+    if shutil.which("cargo") is None:
+        pytest.skip("cargo is not installed")
+    target = os.environ.get("CARGO_TARGET_DIR", os.path.join(_REPO, "target"))
+    p = subprocess.run(["cargo", "build", "--release", "-q", "-p", "moonhop-cli"], cwd=_REPO, capture_output=True,
+                       text=True, timeout=3600)
+    assert p.returncode == 0, p.stderr
+    return os.path.join(target, "release", "moonhop")
+
+
+def cli_chains(moonhop_bin: str, *args: str) -> Any:
+    import json
+    import subprocess
+
+    p = subprocess.run([moonhop_bin, "chain", os.path.join(_REPO, "data", "moonhop-default.parquet"), "--json", *args],
+                       capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    return json.loads(p.stdout)
+
+
+def assert_cli_same(out: Any, got: Any) -> None:
+    assert len(out["chains"]) == len(got) > 0
+    for cj, c in zip(out["chains"], got):
+        assert cj["names"] == c.names
+        for lj, leg in zip(cj["legs"], c.legs.iter_rows(named=True)):
+            for col in _COLS:
+                if isinstance(leg[col], float):
+                    assert abs(lj[col] - leg[col]) <= LEG_TOL, col
+                else:
+                    assert lj[col] == leg[col], col
+        fb = c.flybys
+        assert [f["leg"] for f in cj["flybys"]] == fb["leg"].to_list()
+        for fj, dv in zip(cj["flybys"], fb["powered_dv_kms"].to_list()):
+            assert (fj["powered_dv_kms"] is None and math.isnan(dv)) or abs(fj["powered_dv_kms"] - dv) <= 1e-12
+
+
+def test_cli_and_python_give_the_same_chains(db: Database, moonhop_bin: str) -> None:
+    out = cli_chains(moonhop_bin, "--theta-deg", "77", "--vinf-local", "0.85,-0.3", "--max-legs", "3", "--families", "B*",
+                     "--min-alt-km", "200", "--vinf-tol-kms", "0.1", "--max-dv-kms", "0.1", "--objective", "min_dv",
+                     "--top", "5", "--beam", "100")
+    got = db.chains(Encounter(theta_deg=77.0, vinf_local_kms=(0.85, -0.3)), max_legs=3, families="B*", min_alt_km=200.0,
+                    vinf_tol_kms=0.1, max_dv_kms=0.1, objective="min_dv", top=5, beam=100)
+    assert_cli_same(out, got)
+
+
+def test_cli_starts_after_a_family_leg_as_python_does(db: Database, moonhop_bin: str) -> None:
+    from moonhop import Transfer
+    from moonhop.database import arrival_phase_deg
+
+    out = cli_chains(moonhop_bin, "--start-family", "Bii", "--start-vinf-kms", "0.9", "--start-theta0-deg", "60",
+                     "--max-legs", "2", "--objective", "max_vinf", "--top", "4")
+    c = db.candidates("Bii", 0.9, 60.0).filter(pl.col("name") == "Bii").row(0, named=True)
+    leg = Transfer(name="Bii", vinf_kms=0.9, theta0_deg=60.0, departure=c["departure"], lat0_deg=c["lat0_deg"],
+                   tof_days=c["tof_days"], vinf_f_kms=c["vinf_f_kms"], arrival=c["arrival"], lat_f_deg=c["lat_f_deg"],
+                   theta_f_deg=float(arrival_phase_deg(60.0, c["tof_days"])))
+    assert abs(out["start"]["tof_days"] - leg.tof_days) <= LEG_TOL
+    assert_cli_same(out, db.chains(leg, max_legs=2, objective="max_vinf", top=4))

@@ -5,6 +5,7 @@
 //! `error: ...` on stderr and an exit code from [`error::exit_code`]: 2 for bad input,
 //! 1 for a failed computation.
 
+mod chain;
 mod db;
 mod error;
 mod propagate;
@@ -39,6 +40,8 @@ enum Command {
     Query(db::QueryArgs),
     /// Re-propagate every row at a tighter rtol and report miss and Jacobi-drift quantiles.
     Validate(db::ValidateArgs),
+    /// Search chains of database legs linked by lunar flybys (ballistic, or powered within a budget).
+    Chain(chain::ChainArgs),
 }
 
 fn run(cli: &Cli) -> anyhow::Result<()> {
@@ -50,6 +53,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         Command::Info(args) => db::run_info(args),
         Command::Query(args) => db::run_query(args),
         Command::Validate(args) => db::run_validate(args),
+        Command::Chain(args) => chain::run_chain(args),
     }
 }
 

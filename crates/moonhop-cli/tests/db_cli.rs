@@ -214,3 +214,51 @@ fn failures_are_one_line_and_leave_outputs_alone() {
     ok(&["build", "--config", cfg_s, "--out", s2.to_str().unwrap(), "--shard", "2/2"]);
     assert!(ok(&["merge", merged.to_str().unwrap(), s1.to_str().unwrap(), s2.to_str().unwrap()]).starts_with("wrote"));
 }
+
+fn shipped_db() -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/moonhop-default.parquet").to_str().unwrap().to_string()
+}
+
+#[test]
+fn chain_prints_tables_and_json_and_names_bad_flags() {
+    let db = shipped_db();
+    let text = ok(&["chain", &db, "--theta-deg", "0", "--vinf-kms", "0.9", "--max-legs", "2", "--top", "2"]);
+    assert_eq!(text.matches("\nchain ").count(), 2, "{text}");
+    assert!(text.contains("vinf_f_kms") && text.contains("dv_m_s"), "{text}");
+    let out: serde_json::Value = serde_json::from_str(&ok(&[
+        "chain", &db, "--theta-deg", "37", "--vinf-local", "0.3,-0.5", "--vinf-tol-kms", "0", "--max-dv-kms", "0.08",
+        "--objective", "min_dv", "--json",
+    ]))
+    .unwrap();
+    let chains = out["chains"].as_array().unwrap();
+    assert!(!chains.is_empty());
+    // Powered flybys within the budget, cheapest first.
+    let totals: Vec<f64> = chains.iter().map(|c| c["total_dv_kms"].as_f64().unwrap()).collect();
+    assert!(totals.windows(2).all(|w| w[0] <= w[1] + 1e-12), "{totals:?}");
+    for c in chains {
+        for f in c["flybys"].as_array().unwrap() {
+            assert!(f["powered_dv_kms"].as_f64().unwrap() <= 0.08 + 1e-12);
+        }
+    }
+    let base = ["chain", db.as_str(), "--theta-deg", "0", "--vinf-kms", "0.9"];
+    for (extra, flag) in [
+        (&["--max-legs", "0"][..], "--max-legs"),
+        (&["--min-legs", "5"], "--min-legs"),
+        (&["--objective", "fastest"], "--objective"),
+        (&["--min-alt-km", "-1"], "--min-alt-km"),
+        (&["--vinf-tol-kms", "nan"], "--vinf-tol-kms"),
+        (&["--max-dv-kms", "-0.1"], "--max-dv-kms"),
+        (&["--families", "[BC"], "--families"),
+        (&["--vinf-local", "1"], "--vinf-local"),
+        (&["--start-family", "Bii"], "--theta-deg"),
+    ] {
+        let args: Vec<&str> = base.iter().copied().chain(extra.iter().copied()).collect();
+        let o = run(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        let e = fails(&args);
+        assert!(e.contains(flag), "{args:?}: {e}");
+    }
+    let e = fails(&["chain", &db, "--start-family", "Bii", "--start-vinf-kms", "0.8", "--start-theta0-deg", "60"]);
+    assert!(e.contains("--start-vinf-kms") && e.contains("0.9"), "{e}");
+    assert!(fails(&["chain", &db, "--start-family", "Zoo", "--start-vinf-kms", "0.9", "--start-theta0-deg", "60"]).contains("--start-family"));
+}

@@ -1,0 +1,379 @@
+//! `moonhop chain`: chains of database legs linked by lunar flybys (crate `moonhop-chains`).
+
+use moonhop_chains::flyby;
+use moonhop_chains::search::{self, FoundChain, Objective, SearchOptions, Start};
+use moonhop_chains::segments::{BranchIndex, BranchRows, Hit};
+use moonhop_chains::ChainError;
+use moonhop_core::Subscript;
+use moonhop_db::{DbError, query};
+use std::path::PathBuf;
+
+/// A start leg's speed must equal a table level within this, km/s.
+const LEVEL_MATCH_KMS: f64 = 1e-9;
+
+/// Arguments of `moonhop chain`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ChainArgs {
+    /// Database file.
+    pub db: PathBuf,
+    /// Start at an encounter: the Moon's solar phase angle there, deg.
+    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
+    pub theta_deg: Option<f64>,
+    /// The encounter's v-infinity, km/s: a release in any direction (without --vinf-local).
+    #[arg(long, value_name = "KM_S", allow_negative_numbers = true)]
+    pub vinf_kms: Option<f64>,
+    /// The encounter's incoming v-infinity vector in the Moon's (Rhat, Vhat) basis, km/s.
+    #[arg(long, value_name = "R,V", allow_hyphen_values = true)]
+    pub vinf_local: Option<String>,
+    /// Start after a family leg: its name (the leg interpolated on its branch; the shortest
+    /// when several).
+    #[arg(long, value_name = "NAME")]
+    pub start_family: Option<String>,
+    /// The start leg's departure v-infinity: a table level, km/s.
+    #[arg(long, value_name = "KM_S", allow_negative_numbers = true)]
+    pub start_vinf_kms: Option<f64>,
+    /// The start leg's theta0, deg.
+    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
+    pub start_theta0_deg: Option<f64>,
+    /// Most legs after the start.
+    #[arg(long, default_value_t = 3)]
+    pub max_legs: usize,
+    /// Fewest legs of a chain shown.
+    #[arg(long, default_value_t = 1)]
+    pub min_legs: usize,
+    /// max_vinf, min_vinf, min_tof or min_dv.
+    #[arg(long, default_value = "max_vinf")]
+    pub objective: String,
+    /// Lowest flyby periapsis altitude, km.
+    #[arg(long, default_value_t = 100.0, allow_negative_numbers = true)]
+    pub min_alt_km: f64,
+    /// Largest speed mismatch of a ballistic flyby, km/s.
+    #[arg(long, default_value_t = 0.15, allow_negative_numbers = true)]
+    pub vinf_tol_kms: f64,
+    /// Powered flybys: largest periapsis impulse of one flyby, km/s.
+    #[arg(long, value_name = "KM_S", allow_negative_numbers = true)]
+    pub max_dv_kms: Option<f64>,
+    /// Powered flybys: largest sum of a chain's impulses, km/s.
+    #[arg(long, value_name = "KM_S", allow_negative_numbers = true)]
+    pub max_total_dv_kms: Option<f64>,
+    /// Allowed leg families: a glob or a regex, as `moonhop query --family`.
+    #[arg(long, value_name = "PATTERN")]
+    pub families: Option<String>,
+    /// Chains shown.
+    #[arg(long, default_value_t = 10)]
+    pub top: usize,
+    /// Partial chains kept per depth.
+    #[arg(long, default_value_t = 200)]
+    pub beam: usize,
+    /// Print a JSON array of chains instead of tables.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn bad(flag: &'static str, value: impl std::fmt::Display, reason: impl Into<String>) -> anyhow::Error {
+    DbError::InvalidArgument { name: flag, value: value.to_string(), reason: reason.into() }.into()
+}
+
+/// The CLI flag of a search option (for errors from `moonhop-chains`).
+fn flag_of(name: &str) -> &'static str {
+    match name {
+        "max_legs" => "--max-legs",
+        "min_legs" => "--min-legs",
+        "top" => "--top",
+        "beam" => "--beam",
+        "min_alt_km" => "--min-alt-km",
+        "vinf_tol_kms" => "--vinf-tol-kms",
+        "max_dv_kms" => "--max-dv-kms",
+        "max_total_dv_kms" => "--max-total-dv-kms",
+        "theta_deg" => "--theta-deg",
+        "vinf_local_kms" => "--vinf-local",
+        _ => "--vinf-kms",
+    }
+}
+
+fn from_chain(e: ChainError) -> anyhow::Error {
+    match e {
+        ChainError::InvalidInput { name, value, reason } => bad(flag_of(name), value, reason),
+        ChainError::UnknownObjective(o) => bad("--objective", o, "expected one of max_vinf, min_vinf, min_tof, min_dv"),
+        other => other.into(),
+    }
+}
+
+fn rows_of(db: &moonhop_db::Database) -> BranchRows {
+    let r = &db.rows;
+    BranchRows {
+        name: r.iter().map(|t| t.name.clone()).collect(),
+        branch_id: r.iter().map(|t| t.branch_id).collect(),
+        branch_seq: r.iter().map(|t| t.branch_seq).collect(),
+        vinf_kms: r.iter().map(|t| t.vinf_kms).collect(),
+        theta0_deg: r.iter().map(|t| t.theta0_deg).collect(),
+        departure: r.iter().map(|t| t.departure).collect(),
+        lat0_deg: r.iter().map(|t| t.lat0_deg).collect(),
+        tof_days: r.iter().map(|t| t.tof_days).collect(),
+        vinf_f_kms: r.iter().map(|t| t.vinf_f_kms).collect(),
+        arrival: r.iter().map(|t| t.arrival).collect(),
+        lat_f_deg: r.iter().map(|t| t.lat_f_deg).collect(),
+        status: r.iter().map(|t| t.status).collect(),
+    }
+}
+
+fn finite(flag: &'static str, v: f64) -> anyhow::Result<f64> {
+    if v.is_finite() { Ok(v) } else { Err(bad(flag, v, "must be finite")) }
+}
+
+fn parse_vector(s: &str) -> anyhow::Result<[f64; 2]> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    let nums: Vec<f64> = parts.iter().filter_map(|p| p.parse::<f64>().ok()).filter(|x| x.is_finite()).collect();
+    if parts.len() != 2 || nums.len() != 2 {
+        return Err(bad("--vinf-local", s, "expected two finite numbers R,V (km/s)"));
+    }
+    if nums[0] == 0.0 && nums[1] == 0.0 {
+        return Err(bad("--vinf-local", s, "must not be zero"));
+    }
+    Ok([nums[0], nums[1]])
+}
+
+/// The start leg of `--start-family` and the encounter after it.
+fn start_leg(index: &BranchIndex, name: &str, vinf_kms: f64, theta0_deg: f64) -> anyhow::Result<(Hit, Subscript, usize, Start)> {
+    finite("--start-theta0-deg", theta0_deg)?;
+    let levels = || index.levels_kms.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(", ");
+    let level = index
+        .level_index(vinf_kms, LEVEL_MATCH_KMS)
+        .ok_or_else(|| bad("--start-vinf-kms", vinf_kms, format!("not a table level (levels: {})", levels())))?;
+    if !index.names.iter().any(|n| n == name) {
+        return Err(bad("--start-family", name, "no such family in the database"));
+    }
+    let mask = index.name_mask(&[name]);
+    let mut best: Option<(Hit, Subscript)> = None;
+    for dep in Subscript::BOTH {
+        for h in index.at(level, dep, theta0_deg, Some(&mask)) {
+            let key = |x: &Hit| (x.tof_days, index.rows.branch_id[x.row]);
+            if best.as_ref().is_none_or(|(b, _)| key(&h).partial_cmp(&key(b)).is_some_and(|o| o.is_lt())) {
+                best = Some((h, dep));
+            }
+        }
+    }
+    let (h, dep) = best.ok_or_else(|| bad("--start-theta0-deg", theta0_deg, format!("family {name} has no leg there at {vinf_kms} km/s")))?;
+    let arrival = index.rows.arrival[h.row];
+    let theta_f = search::arrival_phase_deg(theta0_deg, h.tof_days);
+    let start = Start::after_arrival(theta_f, h.vinf_f_kms, h.lat_f_deg, arrival, h.tof_days);
+    Ok((h, dep, level, start))
+}
+
+/// `moonhop chain`.
+pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
+    let objective = Objective::parse(&args.objective).map_err(from_chain)?;
+    let encounter = args.theta_deg.is_some() || args.vinf_kms.is_some() || args.vinf_local.is_some();
+    let family = args.start_family.is_some() || args.start_vinf_kms.is_some() || args.start_theta0_deg.is_some();
+    if encounter == family {
+        return Err(bad(
+            "--theta-deg",
+            args.theta_deg.map_or("none".into(), |t| t.to_string()),
+            "start at an encounter (--theta-deg with --vinf-kms or --vinf-local) or after a family leg \
+             (--start-family, --start-vinf-kms, --start-theta0-deg), one of the two",
+        ));
+    }
+    let families = args.families.as_deref().map(query::family_pattern).transpose().map_err(|e| match e {
+        DbError::InvalidArgument { value, reason, .. } => bad("--families", value, reason),
+        other => other.into(),
+    })?;
+    let vector = args.vinf_local.as_deref().map(parse_vector).transpose()?;
+    let opt = SearchOptions {
+        max_legs: args.max_legs,
+        min_legs: args.min_legs,
+        min_alt_km: args.min_alt_km,
+        vinf_tol_kms: args.vinf_tol_kms,
+        families: None,
+        objective,
+        top: args.top,
+        beam: args.beam,
+        max_dv_kms: args.max_dv_kms,
+        max_total_dv_kms: args.max_total_dv_kms,
+        ..SearchOptions::default()
+    };
+    opt.validate().map_err(from_chain)?;
+    let start_enc = if encounter {
+        let theta = finite("--theta-deg", args.theta_deg.ok_or_else(|| bad("--theta-deg", "none", "an encounter needs its phase"))?)?;
+        let speed = match (args.vinf_kms, vector) {
+            (Some(v), _) if !(v.is_finite() && v > 0.0) => return Err(bad("--vinf-kms", v, "must be positive and finite")),
+            (Some(v), Some(x)) if (x[0].hypot(x[1]) - v).abs() > 1e-9 * v.max(1.0) => {
+                return Err(bad("--vinf-kms", v, format!("disagrees with |--vinf-local| = {}", x[0].hypot(x[1]))));
+            }
+            (_, Some(x)) => x[0].hypot(x[1]),
+            (Some(v), None) => v,
+            (None, None) => return Err(bad("--vinf-kms", "none", "an encounter needs --vinf-kms or --vinf-local")),
+        };
+        Some(Start { theta_deg: theta, epoch_days: 0.0, vinf_local_kms: vector, vinf_kms: speed })
+    } else {
+        None
+    };
+    let db = moonhop_db::read(&args.db)?;
+    let index = BranchIndex::new(rows_of(&db))?;
+    let mut start_row = None;
+    let start = match start_enc {
+        Some(s) => s,
+        None => {
+            let name = args.start_family.as_deref().ok_or_else(|| bad("--start-family", "none", "a start leg needs its family"))?;
+            let v = args.start_vinf_kms.ok_or_else(|| bad("--start-vinf-kms", "none", "a start leg needs its level"))?;
+            let t = args.start_theta0_deg.ok_or_else(|| bad("--start-theta0-deg", "none", "a start leg needs its theta0"))?;
+            let (h, dep, level, s) = start_leg(&index, name, v, t)?;
+            start_row = Some((name.to_string(), index.levels_kms[level], t.rem_euclid(360.0), dep, h, s));
+            s
+        }
+    };
+    let names: Option<Vec<String>> = families.map(|re| index.names.iter().filter(|n| re.is_match(n)).cloned().collect());
+    let opt = SearchOptions { families: names, ..opt };
+    let found = search::search(&index, &start, &opt).map_err(from_chain)?;
+    if found.is_empty() {
+        eprintln!("note: no chain found from this start");
+    }
+    let start_json = start_row.as_ref().map(|(name, lv, th, dep, h, s)| {
+        serde_json::json!({
+            "name": name, "vinf_kms": lv, "theta0_deg": th, "departure": dep.as_char().to_string(),
+            "lat0_deg": h.lat0_deg, "tof_days": h.tof_days, "vinf_f_kms": h.vinf_f_kms,
+            "arrival": index.rows.arrival[h.row].as_char().to_string(), "lat_f_deg": h.lat_f_deg,
+            "theta_f_deg": s.theta_deg, "branch_id": index.rows.branch_id[h.row],
+        })
+    });
+    if args.json {
+        let chains: Vec<serde_json::Value> = found.iter().map(|c| chain_json(c, &start, args.min_alt_km)).collect();
+        let out = serde_json::json!({ "start": start_json, "chains": chains });
+        return crate::db::print(&(serde_json::to_string(&out)? + "\n"));
+    }
+    let mut text = String::new();
+    if let Some(s) = &start_json {
+        text.push_str(&format!(
+            "start leg {} at {} km/s, theta0 {:.4} deg: arrives {:.6} km/s at theta {:.4} deg after {:.4} d\n",
+            s["name"].as_str().unwrap_or(""),
+            s["vinf_kms"],
+            s["theta0_deg"].as_f64().unwrap_or(f64::NAN),
+            s["vinf_f_kms"].as_f64().unwrap_or(f64::NAN),
+            s["theta_f_deg"].as_f64().unwrap_or(f64::NAN),
+            s["tof_days"].as_f64().unwrap_or(f64::NAN)
+        ));
+    }
+    for (k, c) in found.iter().enumerate() {
+        text.push_str(&chain_text(k, c, &start, args.min_alt_km));
+    }
+    crate::db::print(&text)
+}
+
+/// One flyby before leg `k` of a chain.
+struct FlybyRow {
+    leg: usize,
+    theta_deg: f64,
+    f: flyby::Flyby,
+}
+
+fn flybys(c: &FoundChain, start: &Start, min_alt_km: f64) -> Vec<FlybyRow> {
+    let mut out = Vec::new();
+    let mut vin = start.vinf_local_kms;
+    for (k, l) in c.legs.iter().enumerate() {
+        if let Some(a) = vin {
+            let b = search::vinf_local(l.vinf_kms, l.lat0_deg, l.departure);
+            if let Ok(f) = flyby::flyby(a, b, min_alt_km) {
+                out.push(FlybyRow { leg: k, theta_deg: l.theta0_deg, f });
+            }
+        }
+        vin = Some(search::vinf_local(l.vinf_f_kms, l.lat_f_deg, l.arrival));
+    }
+    out
+}
+
+fn chain_json(c: &FoundChain, start: &Start, min_alt_km: f64) -> serde_json::Value {
+    let legs: Vec<serde_json::Value> = c
+        .legs
+        .iter()
+        .enumerate()
+        .map(|(k, l)| {
+            serde_json::json!({
+                "leg": k, "name": l.name, "vinf_kms": l.vinf_kms, "theta0_deg": l.theta0_deg,
+                "departure": l.departure.as_char().to_string(), "lat0_deg": l.lat0_deg, "tof_days": l.tof_days,
+                "vinf_f_kms": l.vinf_f_kms, "arrival": l.arrival.as_char().to_string(), "lat_f_deg": l.lat_f_deg,
+                "theta_f_deg": l.theta_f_deg, "epoch_days": l.epoch_days, "branch_id": l.branch_id,
+            })
+        })
+        .collect();
+    let rows = flybys(c, start, min_alt_km);
+    let fb: Vec<serde_json::Value> = rows
+        .iter()
+        .map(|r| {
+            serde_json::json!({
+                "leg": r.leg, "theta_deg": r.theta_deg, "vinf_in_kms": r.f.vin_kms, "vinf_out_kms": r.f.vout_kms,
+                "mismatch_kms": r.f.vout_kms - r.f.vin_kms, "bend_deg": r.f.bend_rad.to_degrees(),
+                "max_bend_deg": r.f.max_bend_rad.to_degrees(), "rp_km": r.f.rp_km, "alt_km": r.f.alt_km(),
+                "feasible": r.f.feasible, "powered_dv_kms": r.f.dv_or_nan(),
+            })
+        })
+        .collect();
+    serde_json::json!({
+        "names": c.legs.iter().map(|l| l.name.as_str()).collect::<Vec<_>>(),
+        "tof_days": c.tof_days,
+        "vinf_final_kms": c.legs.last().map_or(f64::NAN, |l| l.vinf_f_kms),
+        "total_dv_kms": total_dv_kms(&rows),
+        "legs": legs,
+        "flybys": fb,
+    })
+}
+
+/// Sum of the powered-flyby impulses, km/s (NaN when a bend needs a lower periapsis).
+fn total_dv_kms(rows: &[FlybyRow]) -> f64 {
+    rows.iter().map(|r| r.f.dv_or_nan()).sum()
+}
+
+fn chain_text(k: usize, c: &FoundChain, start: &Start, min_alt_km: f64) -> String {
+    let names: Vec<&str> = c.legs.iter().map(|l| l.name.as_str()).collect();
+    let vf = c.legs.last().map_or(f64::NAN, |l| l.vinf_f_kms);
+    let fb = flybys(c, start, min_alt_km);
+    let mut s = format!(
+        "\nchain {k}: {} | {} legs, TOF {:.3} d, final v-infinity {:.6} km/s, flyby dv {:.1} m/s\n",
+        names.join(" > "),
+        c.legs.len(),
+        c.tof_days,
+        vf,
+        total_dv_kms(&fb) * 1000.0
+    );
+    s.push_str(&format!(
+        "{:>3} {:<10} {:>8} {:>10} {:>3} {:>10} {:>10} {:>10} {:>3} {:>10} {:>10} {:>10}\n",
+        "leg", "name", "vinf_kms", "theta0_deg", "dep", "lat0_deg", "tof_days", "vinf_f_kms", "arr", "lat_f_deg", "theta_f_deg", "epoch_days"
+    ));
+    for (j, l) in c.legs.iter().enumerate() {
+        s.push_str(&format!(
+            "{:>3} {:<10} {:>8.3} {:>10.4} {:>3} {:>10.5} {:>10.4} {:>10.6} {:>3} {:>10.4} {:>10.4} {:>10.4}\n",
+            j,
+            l.name,
+            l.vinf_kms,
+            l.theta0_deg,
+            l.departure.as_char(),
+            l.lat0_deg,
+            l.tof_days,
+            l.vinf_f_kms,
+            l.arrival.as_char(),
+            l.lat_f_deg,
+            l.theta_f_deg,
+            l.epoch_days
+        ));
+    }
+    if !fb.is_empty() {
+        s.push_str(&format!(
+            "{:>3} {:>10} {:>11} {:>12} {:>12} {:>9} {:>12} {:>10} {:>8} {:>9}\n",
+            "leg", "theta_deg", "vinf_in_kms", "vinf_out_kms", "mismatch_kms", "bend_deg", "max_bend_deg", "alt_km", "feasible", "dv_m_s"
+        ));
+        for r in fb {
+            s.push_str(&format!(
+                "{:>3} {:>10.4} {:>11.6} {:>12.6} {:>12.6} {:>9.3} {:>12.3} {:>10.1} {:>8} {:>9.1}\n",
+                r.leg,
+                r.theta_deg,
+                r.f.vin_kms,
+                r.f.vout_kms,
+                r.f.vout_kms - r.f.vin_kms,
+                r.f.bend_rad.to_degrees(),
+                r.f.max_bend_rad.to_degrees(),
+                r.f.alt_km(),
+                r.f.feasible,
+                r.f.dv_or_nan() * 1000.0
+            ));
+        }
+    }
+    s
+}
