@@ -42,6 +42,12 @@ OBJECTIVES = ("max_vinf", "min_vinf", "min_tof", "min_dv")
 
 _LEG_COLS = ["name", "vinf_kms", "theta0_deg", "departure", "lat0_deg", "tof_days", "vinf_f_kms", "arrival",
              "lat_f_deg", "theta_f_deg", "epoch_days", "branch_id", "status", "miss_km"]
+_LEG_SCHEMA: Dict[str, Any] = {
+    "leg": pl.Int64, "name": pl.String, "vinf_kms": pl.Float64, "theta0_deg": pl.Float64, "departure": pl.String,
+    "lat0_deg": pl.Float64, "tof_days": pl.Float64, "vinf_f_kms": pl.Float64, "arrival": pl.String,
+    "lat_f_deg": pl.Float64, "theta_f_deg": pl.Float64, "epoch_days": pl.Float64, "branch_id": pl.Int64,
+    "status": pl.String, "miss_km": pl.Float64, "table_name": pl.String,
+}
 
 
 @dataclass(frozen=True)
@@ -205,13 +211,20 @@ def search(
         max_tof_days=None if max_tof_days is None else real("max_tof_days", max_tof_days),
         max_leg_tof_days=None if max_leg_tof_days is None else real("max_leg_tof_days", max_leg_tof_days),
         families=names, objective=objective, top=int(top), beam=int(beam), monotone=bool(monotone), **budgets)
-    cols = [res[c] for c in ("name", "vinf_kms", "theta0_deg", "departure", "lat0_deg", "tof_days", "vinf_f_kms",
-                             "arrival", "lat_f_deg", "theta_f_deg", "epoch_days", "branch_id")]
+    n_chains = len(res["score"])
+    if n_chains == 0:
+        return Chains()
     chain_of = np.asarray(res["chain"], dtype=np.int64)
-    legs: List[List[Tuple[Any, ...]]] = [[] for _ in range(len(res["score"]))]
-    for k in range(len(chain_of)):
-        legs[int(chain_of[k])].append(tuple(c[k].item() if hasattr(c[k], "item") else c[k] for c in cols))
-    return Chains([_chain(db, first, enc, legs_k, min_alt_km, vinf_tol_kms) for legs_k in legs])
+    leg_no = np.arange(len(chain_of), dtype=np.int64) - np.searchsorted(chain_of, chain_of, side="left")
+    table = pl.DataFrame({
+        "chain": chain_of, "leg": leg_no, **{c: res[c] for c in _LEG_COLS[:11]},
+        "branch_id": np.asarray(res["branch_id"], dtype=np.int64),
+        "status": ["interpolated"] * len(chain_of), "miss_km": np.full(len(chain_of), np.nan),
+        "table_name": res["name"],
+    }, schema_overrides=_LEG_SCHEMA)
+    parts = table.partition_by("chain", maintain_order=True, include_key=False)
+    return Chains([Chain(db=db, start=first, encounter=enc, legs=part, min_alt_km=min_alt_km,
+                         vinf_tol_kms=vinf_tol_kms) for part in parts])
 
 
 def _chain(db: Database, first: Optional[Transfer], enc: Encounter, legs: Sequence[Tuple[Any, ...]],
@@ -221,9 +234,7 @@ def _chain(db: Database, first: Optional[Transfer], enc: Encounter, legs: Sequen
     for k, r in enumerate(rows):
         r["status"] = status[k] if status else "interpolated"
         r["miss_km"] = miss[k] if miss else float("nan")
-    df = pl.DataFrame(rows, schema={c: t for c, t in zip(_LEG_COLS, [pl.String, pl.Float64, pl.Float64, pl.String,
-                      pl.Float64, pl.Float64, pl.Float64, pl.String, pl.Float64, pl.Float64, pl.Float64, pl.Int64,
-                      pl.String, pl.Float64])}, orient="row") if rows else pl.DataFrame(schema={c: pl.Float64 for c in _LEG_COLS})
+    df = pl.DataFrame(rows, schema={c: _LEG_SCHEMA[c] for c in _LEG_COLS}, orient="row") if rows else pl.DataFrame(schema={c: pl.Float64 for c in _LEG_COLS})
     df = df.with_row_index("leg").with_columns(pl.col("leg").cast(pl.Int64))
     df = df.with_columns(pl.Series("table_name", table_names if table_names is not None else df["name"].to_list(),
                                    dtype=pl.String))

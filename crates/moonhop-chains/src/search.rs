@@ -286,7 +286,8 @@ fn leg_speed_range(level_kms: f64) -> (f64, f64) {
     (lo, hi)
 }
 
-// A partial chain: its last leg and the state at its last encounter (an arena of nodes).
+// A partial chain kept by the search (an arena of nodes): its last leg and the state at its
+// last encounter.
 #[derive(Debug, Clone)]
 struct Node {
     parent: Option<usize>,
@@ -300,14 +301,43 @@ struct Node {
     depth: usize,
 }
 
+// A candidate leg at one depth, compact: most are discarded by the beam.
+#[derive(Debug, Clone, Copy)]
+struct Child {
+    parent: usize,
+    row: usize,
+    level: usize,
+    dep: Subscript,
+    lat0_deg: f64,
+    tof_days: f64,
+    vinf_f_kms: f64,
+    lat_f_deg: f64,
+    /// Total TOF and impulse of the chain with this leg.
+    tof: f64,
+    dv: f64,
+    /// `dv` is exact (else a lower bound, refined on demand for `min_dv`).
+    dv_exact: bool,
+    flyby_dv: f64,
+}
+
+fn score(objective: Objective, vmag: f64, tof: f64, dv: f64) -> f64 {
+    match objective {
+        Objective::MaxVinf => -vmag,
+        Objective::MinVinf => vmag,
+        Objective::MinTof => tof,
+        Objective::MinDv => dv,
+    }
+}
+
 impl Node {
     fn score(&self, objective: Objective) -> f64 {
-        match objective {
-            Objective::MaxVinf => -self.vmag,
-            Objective::MinVinf => self.vmag,
-            Objective::MinTof => self.tof,
-            Objective::MinDv => self.dv,
-        }
+        score(objective, self.vmag, self.tof, self.dv)
+    }
+}
+
+impl Child {
+    fn score(&self, objective: Objective) -> f64 {
+        score(objective, self.vinf_f_kms, self.tof, self.dv)
     }
 }
 
@@ -362,7 +392,7 @@ impl Searcher<'_> {
         self.index.levels_kms.iter().enumerate().any(|(k, &l)| reach[legs][k] && self.level_ok(v, l, per))
     }
 
-    fn children(&self, nodes: &[Node], at: usize, hits: &mut Vec<Hit>, out: &mut Vec<Node>) {
+    fn children(&self, nodes: &[Node], at: usize, hits: &mut Vec<Hit>, out: &mut Vec<Child>) {
         let node = &nodes[at];
         let opt = self.opt;
         let rows = &self.index.rows;
@@ -372,6 +402,10 @@ impl Searcher<'_> {
         for level in self.levels(node.vmag, node.vin.is_some(), total - node.dv) {
             let lv = self.index.levels_kms[level];
             let max_bend = flyby::max_bend_rad(0.5 * (node.vmag + lv), self.rp_min_km);
+            // Ballistic min_dv: a lower bound now, the exact impulse only for the candidates
+            // that can make the beam (see `select`).
+            let lazy = self.budget.is_none() && opt.objective == Objective::MinDv && node.vin.is_some();
+            let lower = if lazy { cheapest_dv_kms(node.vmag, lv, self.rp_min_km) } else { 0.0 };
             for dep in Subscript::BOTH {
                 hits.clear();
                 self.index.segments(level, dep).at(rows, node.theta, self.mask.as_deref(), hits);
@@ -385,9 +419,9 @@ impl Searcher<'_> {
                     {
                         continue;
                     }
-                    let vout = vinf_local(lv, h.lat0_deg, dep);
                     let mut dv = 0.0;
                     if let Some(vin) = node.vin {
+                        let vout = vinf_local(lv, h.lat0_deg, dep);
                         let bend = flyby::bend_rad(vin, vout);
                         if self.budget.is_some() {
                             // Cheap rejection first: more bend than the lowest periapsis gives.
@@ -399,62 +433,111 @@ impl Searcher<'_> {
                             if !(dv <= per && node.dv + dv <= total) {
                                 continue;
                             }
-                        } else {
-                            if !(bend <= max_bend) {
-                                continue;
-                            }
-                            if opt.objective == Objective::MinDv {
-                                dv = flyby::flyby(vin, vout, opt.min_alt_km).map_or(f64::INFINITY, |f| f.dv_kms);
-                            }
+                        } else if !(bend <= max_bend) {
+                            continue;
                         }
                     }
-                    let a = h.row;
-                    let arrival = rows.arrival[a];
-                    let theta_f = arrival_phase_deg(node.theta, h.tof_days);
-                    let leg = ChainLeg {
-                        row: a,
-                        name: String::new(), // filled in for the returned chains only
-                        branch_id: rows.branch_id[a],
-                        vinf_kms: lv,
-                        theta0_deg: node.theta,
-                        departure: dep,
+                    out.push(Child {
+                        parent: at,
+                        row: h.row,
+                        level,
+                        dep,
                         lat0_deg: h.lat0_deg,
                         tof_days: h.tof_days,
                         vinf_f_kms: h.vinf_f_kms,
-                        arrival,
                         lat_f_deg: h.lat_f_deg,
-                        theta_f_deg: theta_f,
-                        epoch_days: node.epoch,
-                        flyby_dv_kms: dv,
-                    };
-                    out.push(Node {
-                        parent: Some(at),
-                        theta: theta_f,
-                        epoch: node.epoch + h.tof_days,
-                        vin: Some(vinf_local(h.vinf_f_kms, h.lat_f_deg, arrival)),
-                        vmag: h.vinf_f_kms,
                         tof: node.tof + h.tof_days,
-                        dv: node.dv + dv,
-                        depth: node.depth + 1,
-                        leg: Some(leg),
+                        dv: node.dv + if lazy { lower } else { dv },
+                        dv_exact: !lazy,
+                        flyby_dv: dv,
                     });
                 }
             }
         }
     }
-}
 
-/// Sorts `ids` (indices into `nodes`) by `key` then position, keeping only the first `keep`.
-fn best(nodes: &[Node], ids: &mut Vec<usize>, keep: usize, key: impl Fn(&Node) -> (f64, f64)) {
-    let cmp = |&a: &usize, &b: &usize| {
-        let (ka, kb) = (key(&nodes[a]), key(&nodes[b]));
-        ka.0.total_cmp(&kb.0).then(ka.1.total_cmp(&kb.1)).then(a.cmp(&b))
-    };
-    if ids.len() > keep {
-        ids.select_nth_unstable_by(keep, cmp);
-        ids.truncate(keep);
+    /// The exact impulse of a child's flyby (ballistic min_dv), stored in the child.
+    fn refine_dv(&self, nodes: &[Node], c: &mut Child) {
+        if c.dv_exact {
+            return;
+        }
+        let p = &nodes[c.parent];
+        let vout = vinf_local(self.index.levels_kms[c.level], c.lat0_deg, c.dep);
+        let dv = p.vin.map_or(0.0, |vin| flyby::flyby(vin, vout, self.opt.min_alt_km).map_or(f64::INFINITY, |f| f.dv_kms));
+        c.flyby_dv = dv;
+        c.dv = p.dv + dv;
+        c.dv_exact = true;
     }
-    ids.sort_unstable_by(cmp);
+
+    /// The `keep` best of `ids` by (score, total TOF, generation order), in that order. With
+    /// lower bounds (ballistic min_dv), candidates are refined in the order of their bounds
+    /// until no unrefined bound can beat the `keep`-th best exact score.
+    fn select(&self, nodes: &[Node], children: &mut [Child], mut ids: Vec<usize>, keep: usize) -> Vec<usize> {
+        let obj = self.opt.objective;
+        let cmp = |c: &[Child], a: usize, b: usize| {
+            let (x, y) = (&c[a], &c[b]);
+            x.score(obj).total_cmp(&y.score(obj)).then(x.tof.total_cmp(&y.tof)).then(a.cmp(&b))
+        };
+        if ids.iter().any(|&k| !children[k].dv_exact) {
+            ids.sort_unstable_by(|&a, &b| cmp(children, a, b));
+            let mut kept: Vec<usize> = Vec::with_capacity(keep + 1);
+            for &k in &ids {
+                // `kept` is sorted: its last is the keep-th best exact score; every later
+                // bound is at least this one.
+                if kept.len() >= keep && !children[k].dv_exact && children[kept[keep - 1]].dv < children[k].dv {
+                    break;
+                }
+                self.refine_dv(nodes, &mut children[k]);
+                let at = kept.partition_point(|&j| cmp(children, j, k).is_lt());
+                kept.insert(at, k);
+                kept.truncate(keep);
+            }
+            return kept;
+        }
+        if ids.len() > keep {
+            ids.select_nth_unstable_by(keep, |&a, &b| cmp(children, a, b));
+            ids.truncate(keep);
+        }
+        ids.sort_unstable_by(|&a, &b| cmp(children, a, b));
+        ids
+    }
+
+    /// Adds a chosen child to the arena; returns its index.
+    fn push(&self, nodes: &mut Vec<Node>, c: &Child) -> usize {
+        let rows = &self.index.rows;
+        let p = &nodes[c.parent];
+        let arrival = rows.arrival[c.row];
+        let theta_f = arrival_phase_deg(p.theta, c.tof_days);
+        let leg = ChainLeg {
+            row: c.row,
+            name: rows.name[c.row].clone(),
+            branch_id: rows.branch_id[c.row],
+            vinf_kms: self.index.levels_kms[c.level],
+            theta0_deg: p.theta,
+            departure: c.dep,
+            lat0_deg: c.lat0_deg,
+            tof_days: c.tof_days,
+            vinf_f_kms: c.vinf_f_kms,
+            arrival,
+            lat_f_deg: c.lat_f_deg,
+            theta_f_deg: theta_f,
+            epoch_days: p.epoch,
+            flyby_dv_kms: c.flyby_dv,
+        };
+        let node = Node {
+            parent: Some(c.parent),
+            theta: theta_f,
+            epoch: p.epoch + c.tof_days,
+            vin: Some(vinf_local(c.vinf_f_kms, c.lat_f_deg, arrival)),
+            vmag: c.vinf_f_kms,
+            tof: c.tof,
+            dv: c.dv,
+            depth: p.depth + 1,
+            leg: Some(leg),
+        };
+        nodes.push(node);
+        nodes.len() - 1
+    }
 }
 
 /// Searches chains from `start` over the segments of `index` (module docs).
@@ -494,35 +577,34 @@ pub fn search(index: &BranchIndex, start: &Start, opt: &SearchOptions) -> Result
     let mut frontier = vec![0usize];
     let mut done: Vec<usize> = Vec::new();
     let mut hits = Vec::new();
-    let objective = opt.objective;
+    let mut children: Vec<Child> = Vec::new();
     for depth in 0..opt.max_legs {
-        let first = nodes.len();
-        let mut fresh = Vec::new();
+        children.clear();
         for &at in &frontier {
-            s.children(&nodes, at, &mut hits, &mut fresh);
+            s.children(&nodes, at, &mut hits, &mut children);
         }
-        if fresh.is_empty() {
+        if children.is_empty() {
             break;
         }
-        nodes.extend(fresh);
-        let children: Vec<usize> = (first..nodes.len()).collect();
         let left = opt.max_legs - (depth + 1);
-        let in_window = |n: &Node| window.is_none_or(|(lo, hi)| n.vmag >= lo && n.vmag <= hi);
         if depth + 1 >= opt.min_legs {
-            let mut ok: Vec<usize> = children.iter().copied().filter(|&k| in_window(&nodes[k])).collect();
-            best(&nodes, &mut ok, opt.top, |n| (n.score(objective), n.tof));
-            done.extend(ok);
+            let in_window = |c: &Child| window.is_none_or(|(lo, hi)| c.vinf_f_kms >= lo && c.vinf_f_kms <= hi);
+            let ok: Vec<usize> = (0..children.len()).filter(|&k| in_window(&children[k])).collect();
+            for k in s.select(&nodes, &mut children, ok, opt.top) {
+                let id = s.push(&mut nodes, &children[k]);
+                done.push(id);
+            }
         }
         if left == 0 {
             break;
         }
-        let mut next: Vec<usize> = match &reach {
-            None => children,
-            Some(r) => children.into_iter().filter(|&k| s.can_reach(nodes[k].vmag, left, r)).collect(),
+        let next: Vec<usize> = match &reach {
+            None => (0..children.len()).collect(),
+            Some(r) => (0..children.len()).filter(|&k| s.can_reach(children[k].vinf_f_kms, left, r)).collect(),
         };
-        best(&nodes, &mut next, opt.beam, |n| (n.score(objective), n.tof));
-        frontier = next;
+        frontier = s.select(&nodes, &mut children, next, opt.beam).iter().map(|&k| s.push(&mut nodes, &children[k])).collect();
     }
+    let objective = opt.objective;
     // Fewer legs first among equal scores.
     done.sort_by(|&a, &b| {
         let (na, nb) = (&nodes[a], &nodes[b]);
@@ -533,17 +615,15 @@ pub fn search(index: &BranchIndex, start: &Start, opt: &SearchOptions) -> Result
             .then(a.cmp(&b))
     });
     done.truncate(opt.top);
-    Ok(done.iter().map(|&k| chain_of(index, &nodes, k, objective)).collect())
+    Ok(done.iter().map(|&k| chain_of(&nodes, k, objective)).collect())
 }
 
-fn chain_of(index: &BranchIndex, nodes: &[Node], last: usize, objective: Objective) -> FoundChain {
+fn chain_of(nodes: &[Node], last: usize, objective: Objective) -> FoundChain {
     let mut legs = Vec::new();
     let mut at = Some(last);
     while let Some(k) = at {
         if let Some(leg) = &nodes[k].leg {
-            let mut leg = leg.clone();
-            leg.name = index.rows.name[leg.row].clone();
-            legs.push(leg);
+            legs.push(leg.clone());
         }
         at = nodes[k].parent;
     }
