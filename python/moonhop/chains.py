@@ -407,10 +407,11 @@ class Chain:
             raise InvalidInputError("invalid chain: no legs to optimise")
         enc = self.encounter
         args = self.db._corrector_args()
+        guess = self._start_guesses()
         res = _moonhop.optimize_chain(
             enc.theta_deg, float(enc.vinf_kms or 0.0), list(enc.vinf_local_kms) if enc.vinf_local_kms else None,
-            list(L["departure"]), [float(x) for x in L["vinf_kms"]], [float(x) for x in L["theta0_deg"]],
-            [float(x) for x in L["lat0_deg"]], [float(x) for x in L["tof_days"]], min_alt_km=alt,
+            list(L["departure"]), [g[0] for g in guess], [g[1] for g in guess], [g[2] for g in guess],
+            [g[3] for g in guess], min_alt_km=alt,
             capture_orbit_km=cap, min_final_vinf_kms=min_final_vinf_kms, epoch_window_days=win,
             max_iterations=max_iterations, miss_tol_km=args["miss_tol_km"], rtol=args["rtol"],
             impact_alt_km=float(args.get("impact_alt_km", 100.0)))
@@ -431,13 +432,13 @@ class Chain:
                        miss=[float(x) for x in g["miss_km"]] + [float("nan")] * len(rest),
                        table_names=list(L["table_name"]))
         fb = res["flybys"]
-        k = np.asarray(fb["leg"], dtype=np.int64)
+        at = np.asarray(fb["leg"], dtype=np.int64)
         vin = np.hypot(fb["vinf_in_r_kms"], fb["vinf_in_v_kms"])
         vout = np.hypot(fb["vinf_out_r_kms"], fb["vinf_out_v_kms"])
         cl = chain.legs
         chain._flybys = pl.DataFrame({
-            "leg": k, "epoch_days": cl["epoch_days"].to_numpy()[k] if n else np.zeros(0),
-            "theta_deg": cl["theta0_deg"].to_numpy()[k] if n else np.zeros(0),
+            "leg": at, "epoch_days": cl["epoch_days"].to_numpy()[at] if n else np.zeros(0),
+            "theta_deg": cl["theta0_deg"].to_numpy()[at] if n else np.zeros(0),
             "vinf_in_kms": vin, "vinf_out_kms": vout, "mismatch_kms": vout - vin,
             "bend_deg": np.degrees(fb["bend_rad"]), "max_bend_deg": np.degrees(fb["max_bend_rad"]),
             "rp_km": fb["rp_km"], "alt_km": np.asarray(fb["rp_km"]) - flyby.R_MOON_KM,
@@ -490,6 +491,32 @@ class Chain:
         return _chain(self.db, self.start, self.encounter, out, self.min_alt_km, self.vinf_tol_kms, refined=True,
                       status=status, miss=miss, table_names=list(L["table_name"]))
 
+
+    def _start_guesses(self) -> List[Tuple[float, float, float, float]]:
+        """(v-infinity, theta0, lat0, TOF) per leg for the optimiser's start point: leg by leg
+        at the exact phase that the corrected legs before it give, each re-interpolated on its
+        branch there and continued in v-infinity to the incoming speed (as :meth:`refine`;
+        the release speed for the first leg of a release), or, where that fails, corrected at
+        its table level; a leg that converges neither way keeps its table values, and so do
+        the legs after it."""
+        args = self.db._corrector_args()
+        theta = self.encounter.theta_deg % 360.0
+        v_in: Optional[float] = self.encounter.vinf_kms
+        out: List[Tuple[float, float, float, float]] = []
+        for k, r in enumerate(self.legs.iter_rows(named=True)):
+            level, lat0, tof0 = self._guess(r, theta)
+            for target in ([v_in] if v_in else []) + [level]:
+                res = _moonhop.correct([level], [theta], [r["departure"]], [lat0], [tof0], vinf_to_kms=[target], **args)
+                if res["status"][0] == "converged":
+                    break
+            if res["status"][0] != "converged":
+                out.append((float(r["vinf_kms"]), float(r["theta0_deg"]), float(r["lat0_deg"]), float(r["tof_days"])))
+                out.extend((float(x["vinf_kms"]), float(x["theta0_deg"]), float(x["lat0_deg"]), float(x["tof_days"]))
+                           for x in self.legs.slice(k + 1).iter_rows(named=True))
+                return out
+            out.append((float(res["vinf_kms"][0]), theta, float(res["lat0_deg"][0]), float(res["tof_days"][0])))
+            theta, v_in = float(res["theta_f_deg"][0]), float(res["vinf_f_kms"][0])
+        return out
 
     def _guess(self, r: Mapping[str, Any], theta: float) -> Tuple[float, float, float]:
         """(v-infinity level, lat0, TOF) of the leg's branch re-interpolated at `theta` (the

@@ -331,7 +331,10 @@ impl Optimizer<'_> {
         let mut theta = self.theta_start(&x);
         for (k, g) in self.p.legs.iter().enumerate() {
             let v = self.speed(k, &x);
-            let leg = solve_leg(g.subscript, g.vinf_kms, g.theta0_rad, g.lat_rad, g.tof_s, &self.s.corrector)
+            // The guess's phase taken to the turn of the chain's (phases are not reduced).
+            let tau = std::f64::consts::TAU;
+            let theta_guess = g.theta0_rad + tau * ((theta - g.theta0_rad) / tau).round();
+            let leg = solve_leg(g.subscript, g.vinf_kms, theta_guess, g.lat_rad, g.tof_s, &self.s.corrector)
                 .and_then(|at_guess| continue_leg(&at_guess, v, theta, &self.s.corrector));
             match leg {
                 Ok(l) => {
@@ -350,7 +353,16 @@ impl Optimizer<'_> {
         let mut theta = self.theta_start(&x);
         for (k, b) in base.legs.iter().enumerate() {
             let v = self.speed(k, &x);
-            let l = continue_leg(b, v, theta, &self.s.corrector).ok()?;
+            // One correction from the first-order prediction (with continuation's guard
+            // against a branch jump), continuation in steps only where that fails.
+            let (lat, tof) = b.predict(v, theta);
+            let direct = solve_leg(b.subscript, v, theta, lat, tof, &self.s.corrector)
+                .ok()
+                .filter(|l| crate::leg::accepts(b, l, lat, tof));
+            let l = match direct {
+                Some(l) => l,
+                None => continue_leg(b, v, theta, &self.s.corrector).ok()?,
+            };
             theta = l.theta0_rad + w_synodic() * l.tof_s;
             legs.push(l);
         }
