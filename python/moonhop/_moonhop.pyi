@@ -4,7 +4,7 @@ Units: km, km/s, days, degrees. Arrays are 1-D float64 numpy arrays unless state
 """
 
 import os
-from typing import Any, Dict, List, Optional, Sequence, Union
+from typing import Any, Dict, List, Optional, Sequence, Union, final
 
 import numpy as np
 import numpy.typing as npt
@@ -18,6 +18,7 @@ __all__ = [
     "build",
     "bend",
     "build_plan",
+    "ChainIndex",
     "constants",
     "flybys",
     "max_bend",
@@ -26,6 +27,7 @@ __all__ = [
     "merge",
     "propagate",
     "propagate_final",
+    "search_chains",
     "solve",
 ]
 
@@ -152,11 +154,12 @@ def optimize_chain(
     """Minimum-delta-v chain of a fixed sequence of legs (SCP with Clarabel); see
     ``moonhop.chains.Chain.optimize``."""
 
+@final
 class ChainIndex:
     """The branch segments of a table, built once from its columns (``moonhop_chains::segments``)."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         name: Sequence[str],
         branch_id: npt.NDArray[np.uint64],
         branch_seq: npt.NDArray[np.uint32],
@@ -169,7 +172,7 @@ class ChainIndex:
         arrival: Sequence[str],
         lat_f_deg: npt.NDArray[np.float64],
         status: Sequence[str],
-    ) -> None: ...
+    ) -> "ChainIndex": ...
     def __len__(self) -> int: ...
     @property
     def levels_kms(self) -> List[float]:
