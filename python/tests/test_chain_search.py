@@ -345,3 +345,17 @@ def test_cli_starts_after_a_family_leg_as_python_does(db: Database, moonhop_bin:
                    theta_f_deg=float(arrival_phase_deg(60.0, c["tof_days"])))
     assert abs(out["start"]["tof_days"] - leg.tof_days) <= LEG_TOL
     assert_cli_same(out, db.chains(leg, max_legs=2, objective="max_vinf", top=4))
+
+
+def test_min_dv_ranks_ballistic_flybys_by_their_powered_impulse(db: Database) -> None:
+    """The search refines impulses lazily (in the order of a lower bound): its best five must
+    be the five cheapest of every candidate, costed here with scipy."""
+    enc = Encounter(theta_deg=123.0, vinf_local_kms=(0.7, 0.55))
+    every = db.chains(enc, max_legs=1, objective="max_vinf", top=100_000, beam=100_000)
+    costs = sorted((powered_dv(np.asarray(enc.vinf_local_kms), local(c.legs["vinf_kms"][0], c.legs["lat0_deg"][0],
+                                                                       c.legs["departure"][0])[0], 100.0),
+                    c.legs.select(_COLS).rows()) for c in every)
+    costs = [x for x in costs if not math.isnan(x[0])]
+    assert len(costs) > 20
+    got = db.chains(enc, max_legs=1, objective="min_dv", top=5)
+    assert [c.legs.select(_COLS).rows() for c in got] == [x[1] for x in costs[:5]]
