@@ -154,10 +154,22 @@ pub fn accepts(from: &Leg, next: &Leg, lat_pred: f64, tof_pred: f64) -> bool {
 /// corrector, steps of at most one [`step_norm`] unit, halved when the corrector fails or
 /// lands farther from the predictor than half the predicted move (plus 1e-3 deg or day).
 pub fn continue_leg(from: &Leg, vinf_kms: f64, theta0_rad: f64, cfg: &CorrectorConfig) -> Result<Leg, LegFailure> {
+    continue_leg_within(from, vinf_kms, theta0_rad, cfg, 400)
+}
+
+/// [`continue_leg`] with at most `max_solves` corrections: a trial point of an optimiser
+/// that the continuation cannot reach quickly is better rejected than chased.
+pub fn continue_leg_within(
+    from: &Leg,
+    vinf_kms: f64,
+    theta0_rad: f64,
+    cfg: &CorrectorConfig,
+    max_solves: usize,
+) -> Result<Leg, LegFailure> {
     let mut cur = *from;
     let mut frac_step = 1.0f64;
     let mut last_err;
-    for _ in 0..400 {
+    for _ in 0..max_solves {
         let (dv, dth) = (vinf_kms - cur.vinf_kms, theta0_rad - cur.theta0_rad);
         let dist = step_norm(dv, dth);
         if dist == 0.0 {

@@ -16,21 +16,25 @@
 //! arrival speed are linearised with the leg sensitivities; the subproblem
 //!
 //! ```text
-//! min  sum t_j + M_b sum sigma_j + M_e sigma_e + cap'(x) dx
+//! min  sum t_j + M_b sum sigma_j + M_e sigma_e + cap'(x) dx + dx' B dx / 2
 //! s.t. (t_j, s_j + ds_j dx) in SOC(2)           (t_j >= |linearised impulse|)
 //!      g_j + dg_j dx <= sigma_j, sigma_j >= 0  (altitude, softened)
 //!      X - (p + dp dx) <= sigma_e, sigma_e >= 0 (escape floor, softened)
 //!      |dx_i| <= trust_i, bounds on vinf and the epoch window
 //! ```
 //!
-//! is a second-order-cone program solved with Clarabel. Every leg is then re-corrected at the
-//! new point and the step is accepted or the trust region shrunk by the ratio of the true to
-//! the predicted decrease of the merit. Outcomes are data ([`Status`]), and the best point
-//! found is always returned.
+//! is a second-order-cone program solved with Clarabel, with the quadratic term
+//! `dx' B dx / 2` of a damped-BFGS estimate `B` of the Lagrangian's curvature in `x` (updated
+//! from every evaluated trial point with the subproblem's multipliers; zero until the first
+//! pair), so that a minimum that is not at a vertex of the linearised model is reached without
+//! zig-zagging along the trust region's corners. Every leg is then re-corrected at the new
+//! point and the step is accepted or the trust region shrunk by the ratio of the true to the
+//! predicted decrease of the merit. Outcomes are data ([`Status`]), and the best point found is
+//! always returned.
 
 use crate::error::{ChainError, Result, finite, invalid, non_negative, positive};
 use crate::flyby::{CaptureOrbit, Flyby, flyby_unchecked};
-use crate::leg::{Leg, LegFailure, continue_leg, solve_leg};
+use crate::leg::{Leg, LegFailure, continue_leg, continue_leg_within, solve_leg};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SecondOrderConeT, SolverStatus, SupportedConeT,
@@ -48,6 +52,9 @@ const EPOCH_TRUST_DAYS_PER_KMS: f64 = 20.0;
 /// Predicted decreases of the merit below this (km/s) are within the noise of the leg
 /// corrections and of the conic solver.
 const NOISE_KMS: f64 = 1e-8;
+/// Most corrections spent continuing one leg to a trial point; a step the continuation
+/// cannot follow within them is rejected (the trust region shrinks) rather than chased.
+const TRIAL_SOLVES: usize = 24;
 /// Violations below this (rad, km/s) count as satisfied.
 const FEASIBILITY_TOL: f64 = 1e-7;
 
@@ -185,6 +192,59 @@ struct Point {
     flybys: Vec<(usize, Flyby)>,
     capture: Option<(f64, f64)>,
     merit: f64,
+}
+
+/// A chain's linearised subproblem without its trust region (see [`Optimizer::model`]).
+struct Model {
+    /// Linear costs of the variables `dx | t | sigma | sigma_e`.
+    q: Vec<f64>,
+    /// Rows of the nonnegative cone (`b - A z >= 0`).
+    nonneg: Vec<(Vec<f64>, f64)>,
+    /// The two rows of each flyby's second-order cone.
+    socs: Vec<[(Vec<f64>, f64); 2]>,
+    /// The merit's constant part (the capture burn at the point).
+    constant: f64,
+}
+
+/// Damped BFGS update (Powell's modification, Nocedal & Wright, Procedure 18.2) of the
+/// curvature `b` from the step `s` and the change `y` of the Lagrangian's gradient; keeps `b`
+/// positive definite. Before the first update (`started` false) `b` is first set to the scaled
+/// identity `(y.y / s.y) I`. Returns whether `b` was updated.
+fn bfgs_update(b: &mut [Vec<f64>], s: &[f64], y: &[f64], started: bool) -> bool {
+    let n = s.len();
+    let dot = |a: &[f64], c: &[f64]| a.iter().zip(c).map(|(p, q)| p * q).sum::<f64>();
+    let ss = dot(s, s);
+    let sy = dot(s, y);
+    if !(ss > 0.0) || !sy.is_finite() {
+        return false;
+    }
+    if !started {
+        if !(sy > 0.0) {
+            return false;
+        }
+        let scale = dot(y, y) / sy;
+        for (i, r) in b.iter_mut().enumerate() {
+            r.iter_mut().for_each(|v| *v = 0.0);
+            r[i] = scale;
+        }
+    }
+    let bs: Vec<f64> = (0..n).map(|i| dot(&b[i], s)).collect();
+    let sbs = dot(s, &bs);
+    if !(sbs > 0.0) {
+        return false;
+    }
+    let theta = if sy >= 0.2 * sbs { 1.0 } else { 0.8 * sbs / (sbs - sy) };
+    let r: Vec<f64> = (0..n).map(|i| theta * y[i] + (1.0 - theta) * bs[i]).collect();
+    let sr = dot(s, &r);
+    if !(sr > 0.0) {
+        return false;
+    }
+    for i in 0..n {
+        for j in 0..n {
+            b[i][j] += r[i] * r[j] / sr - bs[i] * bs[j] / sbs;
+        }
+    }
+    true
 }
 
 /// Where each unknown lives.
@@ -361,7 +421,7 @@ impl Optimizer<'_> {
                 .filter(|l| crate::leg::accepts(b, l, lat, tof));
             let l = match direct {
                 Some(l) => l,
-                None => continue_leg(b, v, theta, &self.s.corrector).ok()?,
+                None => continue_leg_within(b, v, theta, &self.s.corrector, TRIAL_SOLVES).ok()?,
             };
             theta = l.theta0_rad + w_synodic() * l.tof_s;
             legs.push(l);
@@ -395,9 +455,9 @@ impl Optimizer<'_> {
         out
     }
 
-    /// Solves the convex subproblem at `pt` with trust radius `trust` (km/s); returns the step
-    /// and the model's merit.
-    fn subproblem(&self, pt: &Point, trust: f64) -> Option<(Vec<f64>, f64)> {
+    /// The linearised problem at `pt`: costs and the constraint rows (without the trust
+    /// region), in Clarabel's form `A z + s = b`, `s` in the cones.
+    fn model(&self, pt: &Point) -> Model {
         let n = self.layout.n;
         let d = self.derivatives(pt);
         let nf = pt.flybys.len();
@@ -444,12 +504,12 @@ impl Optimizer<'_> {
         let a = pt.legs[last].arrival_local;
         let p_last = a[0].hypot(a[1]);
         let dp = combine([a[0] / p_last, a[1] / p_last], &d[last].darr, [0.0; 2], None);
-        let mut model_const = 0.0;
+        let mut constant = 0.0;
         if let Some((dv, slope)) = pt.capture {
             for i in 0..n {
                 q[i] += slope * dp[i];
             }
-            model_const += dv;
+            constant += dv;
         }
         if let Some(floor) = self.p.min_final_vinf_kms {
             q[ise] = PENALTY_ESCAPE;
@@ -463,6 +523,33 @@ impl Optimizer<'_> {
             rs[ise] = -1.0;
             nonneg.push((rs, 0.0));
         }
+        Model { q, nonneg, socs, constant }
+    }
+
+    /// The gradient in `x` of the subproblem's Lagrangian with the multipliers `y` (Clarabel's
+    /// dual `z`, model rows first), evaluated on the model at some point: `q + A^T y` restricted
+    /// to the `dx` columns. Differences of it between two points give the curvature.
+    fn lagrangian_gradient(&self, m: &Model, y: &[f64]) -> Vec<f64> {
+        let n = self.layout.n;
+        let mut g = m.q[..n].to_vec();
+        let soc_rows = m.socs.iter().flat_map(|s| s.iter());
+        for ((r, _), yr) in m.nonneg.iter().chain(soc_rows).zip(y) {
+            for i in 0..n {
+                g[i] += yr * r[i];
+            }
+        }
+        g
+    }
+
+    /// Solves the convex subproblem `m` at `pt` with trust radius `trust` (km/s) and the
+    /// curvature `hess` (n x n, positive semi-definite) of the Lagrangian in `x`; returns the
+    /// step, the model's merit and the multipliers of the model's rows (in
+    /// [`Optimizer::lagrangian_gradient`]'s order).
+    fn subproblem(&self, pt: &Point, m: &Model, trust: f64, hess: &[Vec<f64>]) -> Option<(Vec<f64>, f64, Vec<f64>)> {
+        let n = self.layout.n;
+        let nz = m.q.len();
+        let row = || vec![0.0; nz];
+        let mut nonneg = m.nonneg.clone();
         // Trust region and bounds.
         for k in 0..pt.legs.len() {
             if let Some(i) = self.layout.vinf[k] {
@@ -487,10 +574,14 @@ impl Optimizer<'_> {
             r[i] = -1.0;
             nonneg.push((r, t.min(e - lo).max(0.0)));
         }
-        // A tiny proximal term keeps the step unique where the model is flat.
+        // The curvature, plus a tiny proximal term that keeps the step unique where the
+        // model is flat.
         let mut pdiag = vec![vec![0.0; nz]; nz];
-        for (i, r) in pdiag.iter_mut().enumerate().take(n) {
-            r[i] = 1e-9;
+        for i in 0..n {
+            for j in 0..n {
+                pdiag[i][j] = hess[i][j];
+            }
+            pdiag[i][i] += 1e-9;
         }
         let mut a_rows: Vec<Vec<f64>> = Vec::new();
         let mut b = Vec::new();
@@ -499,14 +590,15 @@ impl Optimizer<'_> {
             b.push(*bi);
         }
         let mut cones: Vec<SupportedConeT<f64>> = vec![NonnegativeConeT(nonneg.len())];
-        for s in &socs {
+        for s in &m.socs {
             for (r, bi) in s {
                 a_rows.push(r.clone());
                 b.push(*bi);
             }
             cones.push(SecondOrderConeT(2));
         }
-        let pm = CscMatrix::from(&pdiag);
+        // Clarabel reads the upper triangle of P.
+        let pm = CscMatrix::from(&pdiag).to_triu();
         let am = CscMatrix::from(&a_rows);
         let settings = DefaultSettings {
             verbose: false,
@@ -515,18 +607,30 @@ impl Optimizer<'_> {
             tol_feas: 1e-12,
             ..DefaultSettings::default()
         };
-        let mut solver = DefaultSolver::new(&pm, &q, &am, &b, &cones, settings).ok()?;
+        let mut solver = DefaultSolver::new(&pm, &m.q, &am, &b, &cones, settings).ok()?;
         solver.solve();
         if !matches!(solver.solution.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
             return None;
         }
         let z = &solver.solution.x;
+        let dx = &z[..n];
         // The model's merit (without the proximal term).
-        let mut model = model_const;
+        let mut model = m.constant;
         for i in 0..nz {
-            model += q[i] * z[i];
+            model += m.q[i] * z[i];
         }
-        Some((z[..n].to_vec(), model))
+        for i in 0..n {
+            for j in 0..n {
+                model += 0.5 * dx[i] * hess[i][j] * dx[j];
+            }
+        }
+        // Multipliers of the model's rows: its nonnegative rows come first, then (after the
+        // trust rows) the cones.
+        let y = &solver.solution.z;
+        let k = m.nonneg.len();
+        let mut duals = y[..k].to_vec();
+        duals.extend_from_slice(&y[nonneg.len()..]);
+        Some((dx.to_vec(), model, duals))
     }
 
     fn run(&self) -> Solution {
@@ -549,6 +653,12 @@ impl Optimizer<'_> {
         let mut history = vec![pt.merit];
         let mut trust = self.s.trust_kms;
         let mut iterations = 0;
+        let n = self.layout.n;
+        // Quasi-Newton curvature of the Lagrangian in x (damped BFGS); none until a first
+        // pair of points has been seen, so the first subproblem is linear.
+        let mut hess = vec![vec![0.0; n]; n];
+        let mut curved = false;
+        let mut model = self.model(&pt);
         let status = loop {
             if iterations >= self.s.max_iterations {
                 break Status::MaxIterations;
@@ -557,21 +667,32 @@ impl Optimizer<'_> {
                 break Status::TrustRegionCollapsed;
             }
             iterations += 1;
-            let Some((dx, model)) = self.subproblem(&pt, trust) else {
+            let Some((dx, predicted_merit, duals)) = self.subproblem(&pt, &model, trust, &hess) else {
                 trust *= 0.25;
                 continue;
             };
-            let predicted = pt.merit - model;
+            let predicted = pt.merit - predicted_merit;
             let stationary = if self.violation(&pt) <= FEASIBILITY_TOL { Status::Converged } else { Status::Infeasible };
             if predicted <= self.s.tol_kms {
                 break stationary;
             }
             let x: Vec<f64> = pt.x.iter().zip(&dx).map(|(a, b)| a + b).collect();
-            let step = dx.iter().take(self.layout.n).fold(0.0f64, |m, v| m.max(v.abs()));
-            match self.point_at(x, &pt) {
-                Some(next) if pt.merit - next.merit >= 0.1 * predicted => {
+            let step = dx.iter().take(n).fold(0.0f64, |m, v| m.max(v.abs()));
+            let trial = self.point_at(x, &pt);
+            let trial_model = trial.as_ref().map(|t| self.model(t));
+            // Curvature from every evaluated trial point, accepted or not.
+            if let (Some(t), Some(tm)) = (&trial, &trial_model) {
+                let g1 = self.lagrangian_gradient(tm, &duals);
+                let g0 = self.lagrangian_gradient(&model, &duals);
+                let sv: Vec<f64> = t.x.iter().zip(&pt.x).map(|(a, b)| a - b).collect();
+                let yv: Vec<f64> = g1.iter().zip(&g0).map(|(a, b)| a - b).collect();
+                curved |= bfgs_update(&mut hess, &sv, &yv, curved);
+            }
+            match (trial, trial_model) {
+                (Some(next), Some(next_model)) if pt.merit - next.merit >= 0.1 * predicted => {
                     let ratio = (pt.merit - next.merit) / predicted;
                     pt = next;
+                    model = next_model;
                     history.push(pt.merit);
                     if ratio > 0.75 && step >= 0.5 * trust {
                         trust = (trust * 2.0).min(1.0);
@@ -606,5 +727,46 @@ impl Optimizer<'_> {
             v = v.max(floor - a[0].hypot(a[1]));
         }
         v
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::bfgs_update;
+
+    fn mul(b: &[Vec<f64>], s: &[f64]) -> Vec<f64> {
+        b.iter().map(|r| r.iter().zip(s).map(|(p, q)| p * q).sum()).collect()
+    }
+
+    /// On a quadratic with Hessian `a`, each update meets the secant equation `B s = y` of its
+    /// step; negative curvature is damped and `B` stays symmetric positive definite.
+    #[test]
+    fn bfgs_meets_the_secant_equation_and_stays_positive_definite() {
+        let a = [[4.0, 1.0, 0.5], [1.0, 3.0, -0.2], [0.5, -0.2, 2.0]];
+        let mut b = vec![vec![0.0; 3]; 3];
+        let mut started = false;
+        let steps = [[1.0, 0.0, 0.0], [0.3, 1.0, 0.0], [0.1, -0.4, 1.0], [0.5, 0.5, 0.5]];
+        for s in steps {
+            let y: Vec<f64> = a.iter().map(|r| r.iter().zip(&s).map(|(p, q)| p * q).sum()).collect();
+            started |= bfgs_update(&mut b, &s, &y, started);
+            let bs = mul(&b, &s);
+            for i in 0..3 {
+                assert!((bs[i] - y[i]).abs() < 1e-12, "secant: {bs:?} vs {y:?}");
+            }
+        }
+        // Negative curvature along a step is damped, not copied: B stays positive definite
+        // (its leading minors stay positive).
+        bfgs_update(&mut b, &[1.0, 1.0, 0.0], &[-5.0, -5.0, 0.0], true);
+        let m1 = b[0][0];
+        let m2 = b[0][0] * b[1][1] - b[0][1] * b[1][0];
+        let m3 = b[0][0] * (b[1][1] * b[2][2] - b[1][2] * b[2][1]) - b[0][1] * (b[1][0] * b[2][2] - b[1][2] * b[2][0])
+            + b[0][2] * (b[1][0] * b[2][1] - b[1][1] * b[2][0]);
+        assert!(m1 > 0.0 && m2 > 0.0 && m3 > 0.0, "B = {b:?}");
+        // Symmetric.
+        for i in 0..3 {
+            for j in 0..3 {
+                assert!((b[i][j] - b[j][i]).abs() < 1e-12);
+            }
+        }
     }
 }
