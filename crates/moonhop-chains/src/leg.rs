@@ -154,18 +154,19 @@ pub fn accepts(from: &Leg, next: &Leg, lat_pred: f64, tof_pred: f64) -> bool {
 /// corrector, steps of at most one [`step_norm`] unit, halved when the corrector fails or
 /// lands farther from the predictor than half the predicted move (plus 1e-3 deg or day).
 pub fn continue_leg(from: &Leg, vinf_kms: f64, theta0_rad: f64, cfg: &CorrectorConfig) -> Result<Leg, LegFailure> {
-    continue_leg_within(from, vinf_kms, theta0_rad, cfg, 400)
+    continue_leg_within(from, vinf_kms, theta0_rad, cfg, 400).map_err(|(e, _)| e)
 }
 
 /// [`continue_leg`] with at most `max_solves` corrections: a trial point of an optimiser
-/// that the continuation cannot reach quickly is better rejected than chased.
+/// that the continuation cannot reach quickly is better rejected than chased. On failure,
+/// also the farthest leg reached on the way (`from` itself if no step succeeded).
 pub fn continue_leg_within(
     from: &Leg,
     vinf_kms: f64,
     theta0_rad: f64,
     cfg: &CorrectorConfig,
     max_solves: usize,
-) -> Result<Leg, LegFailure> {
+) -> Result<Leg, (LegFailure, Leg)> {
     let mut cur = *from;
     let mut frac_step = 1.0f64;
     let mut last_err;
@@ -189,10 +190,20 @@ pub fn continue_leg_within(
         }
         frac_step *= 0.5;
         if frac_step * MAX_STEP < MIN_STEP {
-            return Err(last_err);
+            return Err((last_err, cur));
         }
     }
-    Err(Status::MaxIterations)
+    Err((Status::MaxIterations, cur))
+}
+
+/// How far `reached` got from `from` toward `(vinf_kms, theta0_rad)`, as a fraction of the
+/// way in [`step_norm`] (0 when the target is `from` itself).
+pub fn fraction_reached(from: &Leg, reached: &Leg, vinf_kms: f64, theta0_rad: f64) -> f64 {
+    let total = step_norm(vinf_kms - from.vinf_kms, theta0_rad - from.theta0_rad);
+    if total == 0.0 {
+        return 0.0;
+    }
+    (step_norm(reached.vinf_kms - from.vinf_kms, reached.theta0_rad - from.theta0_rad) / total).min(1.0)
 }
 
 #[cfg(test)]
@@ -264,5 +275,24 @@ mod tests {
         // Corrected again from its own values: the same point.
         let again = solve_leg(far.subscript, 1.25, far.theta0_rad, far.lat_rad, far.tof_s, &c).unwrap();
         assert!((again.lat_rad - far.lat_rad).abs() < 1e-10 && (again.tof_s - far.tof_s).abs() < 1e-4);
+    }
+
+    /// Out of corrections before the target: the failure says how far the branch was
+    /// followed, with a corrected leg on the straight way there.
+    #[test]
+    fn a_continuation_out_of_budget_reports_how_far_it_got() {
+        let leg = leg_a();
+        let c = cfg();
+        let (v, th) = (1.25, 62f64.to_radians());
+        let (status, reached) = continue_leg_within(&leg, v, th, &c, 2).unwrap_err();
+        assert_eq!(status, Status::MaxIterations);
+        // Two unit steps of a way of hypot(0.05 / 0.02, 2 / 2) = 2.69 units.
+        let f = fraction_reached(&leg, &reached, v, th);
+        assert!((f - 2.0 / 2.5f64.hypot(1.0)).abs() < 1e-9, "fraction {f}");
+        assert!(reached.miss_km < 1e-6);
+        let along = (reached.vinf_kms - leg.vinf_kms) / (v - leg.vinf_kms);
+        assert!((along - (reached.theta0_rad - leg.theta0_rad) / (th - leg.theta0_rad)).abs() < 1e-9);
+        // With enough corrections the same call arrives.
+        assert!(continue_leg_within(&leg, v, th, &c, 400).is_ok());
     }
 }

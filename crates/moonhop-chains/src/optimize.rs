@@ -34,7 +34,7 @@
 
 use crate::error::{ChainError, Result, finite, invalid, non_negative, positive};
 use crate::flyby::{CaptureOrbit, Flyby, flyby_unchecked};
-use crate::leg::{Leg, LegFailure, continue_leg, continue_leg_within, solve_leg};
+use crate::leg::{Leg, LegFailure, continue_leg, continue_leg_within, fraction_reached, solve_leg};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SecondOrderConeT, SolverStatus, SupportedConeT,
@@ -407,8 +407,9 @@ impl Optimizer<'_> {
         Ok(self.finish(x, legs))
     }
 
-    /// The chain at `x`, each leg continued from `base`'s.
-    fn point_at(&self, x: Vec<f64>, base: &Point) -> Option<Point> {
+    /// The chain at `x`, each leg continued from `base`'s; or, when a leg cannot follow, the
+    /// fraction of its way that it reached.
+    fn point_at(&self, x: Vec<f64>, base: &Point) -> std::result::Result<Point, f64> {
         let mut legs: Vec<Leg> = Vec::with_capacity(base.legs.len());
         let mut theta = self.theta_start(&x);
         for (k, b) in base.legs.iter().enumerate() {
@@ -421,12 +422,13 @@ impl Optimizer<'_> {
                 .filter(|l| crate::leg::accepts(b, l, lat, tof));
             let l = match direct {
                 Some(l) => l,
-                None => continue_leg_within(b, v, theta, &self.s.corrector, TRIAL_SOLVES).ok()?,
+                None => continue_leg_within(b, v, theta, &self.s.corrector, TRIAL_SOLVES)
+                    .map_err(|(_, reached)| fraction_reached(b, &reached, v, theta))?,
             };
             theta = l.theta0_rad + w_synodic() * l.tof_s;
             legs.push(l);
         }
-        Some(self.finish(x, legs))
+        Ok(self.finish(x, legs))
     }
 
     /// Chain rule through the phase recursion.
@@ -678,7 +680,10 @@ impl Optimizer<'_> {
             }
             let x: Vec<f64> = pt.x.iter().zip(&dx).map(|(a, b)| a + b).collect();
             let step = dx.iter().take(n).fold(0.0f64, |m, v| m.max(v.abs()));
-            let trial = self.point_at(x, &pt);
+            let (trial, reached) = match self.point_at(x, &pt) {
+                Ok(t) => (Some(t), 1.0),
+                Err(f) => (None, f),
+            };
             let trial_model = trial.as_ref().map(|t| self.model(t));
             // Curvature from every evaluated trial point, accepted or not.
             if let (Some(t), Some(tm)) = (&trial, &trial_model) {
@@ -688,6 +693,7 @@ impl Optimizer<'_> {
                 let yv: Vec<f64> = g1.iter().zip(&g0).map(|(a, b)| a - b).collect();
                 curved |= bfgs_update(&mut hess, &sv, &yv, curved);
             }
+            let trial_lost = trial.is_none();
             match (trial, trial_model) {
                 (Some(next), Some(next_model)) if pt.merit - next.merit >= 0.1 * predicted => {
                     let ratio = (pt.merit - next.merit) / predicted;
@@ -702,6 +708,9 @@ impl Optimizer<'_> {
                 // corrector's and the conic solver's own errors: a rejected step there ends
                 // the run where it stands.
                 _ if predicted <= NOISE_KMS => break stationary,
+                // A leg that could not follow the step (its family folds or ends there): the
+                // next step stays inside the part of the way that it reached.
+                _ if trial_lost => trust = step.min(trust) * (0.8 * reached).clamp(0.25, 0.5),
                 _ => trust = 0.5 * step.min(trust),
             }
         };
