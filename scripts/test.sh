@@ -15,6 +15,9 @@ fi
   "maturin>=1.9,<2" "numpy>=2" "scipy>=1.13" "polars>=1.0" "pytest>=8" "mypy>=1.10" \
   "distributed>=2026.8" "matplotlib>=3.11" "hypothesis>=6"
 
+echo "== One build of the dependencies =="
+bash scripts/check-features.sh
+
 echo "== Rust tests =="
 cargo test --release --workspace --exclude moonhop-py
 

@@ -1,0 +1,3 @@
+// Cargo resolves `[build-dependencies]` only for a package with a build script; this one
+// exists for that alone.
+fn main() {}
