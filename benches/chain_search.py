@@ -7,7 +7,7 @@ Run from the repository root, pinned to one core:
 For start encounters at several solar phases (v-infinity 0.9 km/s, free direction, and from a
 database leg), it times ``Database.chains(max_legs=4)`` (the Rust search plus the Python
 ``Chain`` objects) for each objective, the bare Rust search (``_moonhop.search_chains``), and
-the former pure-Python search kept as the reference in ``python/tests/test_chain_search.py``
+the former pure-Python search kept as the reference in ``tests/python/test_chain_search.py``
 (the same chains; the ratio is printed). The branch index is built once and timed
 separately.
 """

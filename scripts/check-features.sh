@@ -10,7 +10,7 @@ trap 'rm -rf "$tmp"' EXIT
 resolve() {  # name, cargo tree arguments...
   local out="$tmp/$1"
   shift
-  cargo tree "$@" -f '{p} [{f}]' --prefix none --locked 2>/dev/null |
+  cargo tree "$@" -f '{p} [{f}]' --prefix none --locked -q |
     sed 's/ (\*)$//; s/ (proc-macro)//; s/ ([^)]*)$//' | sort -u >"$out"
 }
 resolve cli -p moonhop-cli -e no-dev

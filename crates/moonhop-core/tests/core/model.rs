@@ -2,9 +2,7 @@
 //! the Jacobi integral, time reversibility, central finite differences, bisection, and
 //! transfers solved independently with heyoka.
 
-mod common;
-
-use common::{CASE_A, CASE_B};
+use crate::common::{CASE_A, CASE_B};
 use moonhop_core::constants::{A_MOON, MU_EARTH, SECONDS_PER_DAY};
 use moonhop_core::dynamics::SunEarth;
 use moonhop_core::frames::{self, Frame};
@@ -23,7 +21,7 @@ fn tol() -> Tolerances {
     Tolerances::default()
 }
 
-fn miss(case: &common::Case) -> (f64, usize) {
+fn miss(case: &crate::common::Case) -> (f64, usize) {
     let d = case.departure();
     let (s, stats) = propagate::final_state(&d.state_se_rot(), case.tof_s(), &tol()).unwrap();
     let m = moon_se_rot(d.theta0_rad, case.tof_s());

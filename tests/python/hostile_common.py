@@ -4,7 +4,7 @@ tiny build configs, the hostile values, and the limits of a run.
 The corpus is bounded for the test command: a fixed seed (``derandomize=True``) and
 ``MOONHOP_HYPOTHESIS_EXAMPLES`` examples per Python entry point (default 150). A longer run:
 
-    MOONHOP_HYPOTHESIS_EXAMPLES=5000 .venv/bin/python -m pytest -q python/tests/test_hostile_*.py
+    MOONHOP_HYPOTHESIS_EXAMPLES=5000 .venv/bin/python -m pytest -q tests/python/test_hostile_*.py
 """
 
 from __future__ import annotations

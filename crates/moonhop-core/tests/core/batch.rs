@@ -1,9 +1,7 @@
 //! Tests of the batched final states: agreement with the scalar path (itself validated
 //! against scipy and heyoka), the Jacobi integral per lane, reversibility, per-entry errors.
 
-mod common;
-
-use common::{CASE_A, CASE_B};
+use crate::common::{CASE_A, CASE_B};
 use moonhop_core::batch::{SunEarthLanes, final_states, final_states_from, final_states_with};
 use moonhop_core::constants::SECONDS_PER_DAY;
 use moonhop_core::dynamics::SunEarth;

@@ -279,7 +279,7 @@ fn config_errors_name_the_key() {
 
 #[test]
 fn the_default_config_is_data_default_build_toml() {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/default-build.toml");
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/default-build.toml");
     assert_eq!(BuildConfig::from_file(&p).unwrap(), BuildConfig::default());
     BuildConfig::default().validate().unwrap();
     // Missing keys take the default values.

@@ -15,7 +15,7 @@ const LAT_MATCH_DEG: f64 = 1e-2;
 const TOF_MATCH_DAYS: f64 = 1e-2;
 
 fn data(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../data").join(name)
 }
 
 #[test]

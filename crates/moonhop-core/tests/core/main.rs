@@ -1,0 +1,6 @@
+//! Integration tests of moonhop-core.
+//! One test binary for the crate (one link); each file is a module.
+
+mod common;
+mod batch;
+mod model;
