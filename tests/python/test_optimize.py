@@ -97,9 +97,12 @@ def legs_at(chain: Chain, speeds: List[float]) -> Optional[List[dict]]:
     return out
 
 
-def slsqp_capture(chain: Chain) -> Tuple[float, np.ndarray]:
-    """min sum |s_j| + capture burn over the free speeds (legs 1..n-1), epigraph form:
-    variables (v_1..v_{n-1}, t_1..t_{n-1}), t_j >= +-s_j, bend margins >= 0."""
+def slsqp(chain: Chain, floor: Optional[float] = None, spread_kms: float = 0.0) -> Tuple[float, np.ndarray]:
+    """min sum |s_j| (+ the capture burn, or subject to a final v-infinity >= `floor`) over the
+    free speeds (legs 1..n-1), epigraph form: variables (v_1..v_{n-1}, t_1..t_{n-1}),
+    t_j >= +-s_j, bend margins >= 0. With `spread_kms`, the best of the runs started from every
+    point of the grid {v - spread, v, v + spread} around the chain's speeds (the problem is not
+    convex: one run can stop at a worse local minimum)."""
     n = chain.legs.height
     v_start = float(chain.encounter.vinf_kms)
     rp_min = R_MOON + ALT_KM
@@ -117,24 +120,39 @@ def slsqp_capture(chain: Chain) -> Tuple[float, np.ndarray]:
                 sk, mk = signed_impulse(a, b, rp_min)
                 s.append(sk)
                 m.append(mk)
-            cache[key] = (s, m, capture_dv(legs[-1]["vinf_f_kms"]))
+            cache[key] = (s, m, float(legs[-1]["vinf_f_kms"]))
         return cache[key]
 
-    x0v = np.array([float(x) for x in chain.legs["vinf_kms"][1:]])
-    s0, _, _ = evaluate(x0v)
-    x0 = np.concatenate([x0v, np.abs(s0) + 1e-3])
+    def extra(v_final: float) -> float:
+        return capture_dv(v_final) if floor is None else 0.0
+
+    centre = np.array([float(x) for x in chain.legs["vinf_kms"][1:]])
     nv = n - 1
     cons = [
         {"type": "ineq", "fun": lambda x: np.array([x[nv + j] - evaluate(x[:nv])[0][j] for j in range(nv)])},
         {"type": "ineq", "fun": lambda x: np.array([x[nv + j] + evaluate(x[:nv])[0][j] for j in range(nv)])},
         {"type": "ineq", "fun": lambda x: np.array(evaluate(x[:nv])[1])},
     ]
+    if floor is not None:
+        cons.append({"type": "ineq", "fun": lambda x: np.array([evaluate(x[:nv])[2] - floor])})
     # A box of +-BOX_KMS around the start keeps SLSQP's line searches on the legs' branches.
-    bounds = [(v - BOX_KMS, v + BOX_KMS) for v in x0v] + [(0.0, None)] * nv
-    res = minimize(lambda x: float(np.sum(x[nv:])) + evaluate(x[:nv])[2], x0, method="SLSQP", constraints=cons,
-                   bounds=bounds, options={"ftol": 1e-12, "maxiter": 200, "eps": 1e-7})
-    s, _, cap = evaluate(res.x[:nv])
-    return float(np.sum(np.abs(s)) + cap), res.x[:nv]
+    bounds = [(v - BOX_KMS, v + BOX_KMS) for v in centre] + [(0.0, None)] * nv
+    best: Optional[Tuple[float, np.ndarray]] = None
+    offsets = (-spread_kms, 0.0, spread_kms) if spread_kms else (0.0,)
+    for off in itertools.product(offsets, repeat=nv):
+        x0v = centre + np.array(off)
+        s0, _, _ = evaluate(x0v)
+        x0 = np.concatenate([x0v, np.abs(s0) + 1e-3])
+        res = minimize(lambda x: float(np.sum(x[nv:])) + extra(evaluate(x[:nv])[2]), x0, method="SLSQP",
+                       constraints=cons, bounds=bounds, options={"ftol": 1e-12, "maxiter": 200, "eps": 1e-7})
+        s, _, v_final = evaluate(res.x[:nv])
+        if floor is not None and v_final < floor - 1e-6:
+            continue  # this run did not reach a feasible point
+        total = float(np.sum(np.abs(s)) + extra(v_final))
+        if best is None or total < best[0]:
+            best = (total, res.x[:nv])
+    assert best is not None, "no SLSQP run reached a feasible point"
+    return best
 
 
 def capture_chain(db: Database, legs: int) -> Chain:
@@ -159,7 +177,7 @@ def test_val_scipy_slsqp_optimum_equals_the_chain_optimiser(db: Database, n_legs
     chain = capture_chain(db, n_legs)
     opt = chain.optimize(objective="capture", capture_orbit_km=CAPTURE, min_alt_km=ALT_KM)
     assert opt.optimization is not None and opt.optimization["status"] == "converged", opt.optimization
-    ref_total, ref_v = slsqp_capture(chain)
+    ref_total, ref_v = slsqp(chain)
     total = opt.optimization["total_dv_kms"]
     # Both optima inside the reference's box (not on its edge), so they are the same local problem.
     start = np.array([float(x) for x in chain.legs["vinf_kms"][1:]])
@@ -242,3 +260,22 @@ def test_bad_input_raises_and_statuses_are_data(db: Database) -> None:
     assert far.legs.height == chain.legs.height
     one = chain.optimize(max_iterations=1)
     assert one.optimization["status"] in ("max_iterations", "converged")
+
+
+@pytest.mark.parametrize("n_legs", [2, 3])
+def test_val_scipy_slsqp_escape_optimum_with_powered_flybys(db: Database, n_legs: int) -> None:
+    """A final v-infinity floor above what the chain reaches ballistically: the optimum must
+    burn at the flybys (a non-zero, non-vertex optimum), and equal SLSQP's."""
+    chain = capture_chain(db, n_legs)
+    floor = float(chain.refine().final_vinf_kms) + 0.02
+    opt = chain.optimize(objective="escape", min_final_vinf_kms=floor, min_alt_km=ALT_KM)
+    assert opt.optimization is not None and opt.optimization["status"] == "converged", opt.optimization
+    total = opt.optimization["total_dv_kms"]
+    ref_total, ref_v = slsqp(chain, floor=floor, spread_kms=0.05)
+    assert total > 1e-3, total  # at least 1 m/s: not a ballistic chain
+    assert opt.final_vinf_kms >= floor - 1e-7
+    start = np.array([float(x) for x in chain.legs["vinf_kms"][1:]])
+    got = np.array([float(x) for x in opt.legs["vinf_kms"][1:]])
+    assert np.all(np.abs(got - start) < BOX_KMS - 1e-3) and np.all(np.abs(ref_v - start) < BOX_KMS - 1e-3), (got, ref_v)
+    assert abs(total - ref_total) < OPTIMUM_TOL_KMS, (total, ref_total, list(got), ref_v)
+    assert float(opt.flybys["powered_dv_kms"].sum()) == pytest.approx(total, abs=1e-12)
