@@ -4,7 +4,7 @@ Units: km, km/s, days, degrees. Arrays are 1-D float64 numpy arrays unless state
 """
 
 import os
-from typing import Any, Dict, List, Optional, Sequence, Union, final
+from typing import Any, Dict, List, Optional, Sequence, Tuple, Union, final
 
 import numpy as np
 import numpy.typing as npt
@@ -174,6 +174,8 @@ class ChainIndex:
         status: Sequence[str],
     ) -> "ChainIndex": ...
     def __len__(self) -> int: ...
+    def on_branch(self, vinf_kms: float, departure: str, theta0_deg: float, branch_id: int, lat0_deg: float,
+                  tof_days: float) -> Optional[Tuple[float, float, float]]: ...
     @property
     def levels_kms(self) -> List[float]:
         """The table's v-infinity levels, km/s, ascending."""

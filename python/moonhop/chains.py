@@ -521,17 +521,13 @@ class Chain:
     def _guess(self, r: Mapping[str, Any], theta: float) -> Tuple[float, float, float]:
         """(v-infinity level, lat0, TOF) of the leg's branch re-interpolated at `theta` (the
         refined phase can differ from the searched one by degrees), nearest to the searched
-        leg; the searched values when the branch does not reach `theta`."""
-        level = self.db.nearest_level(float(r["vinf_kms"]))
-        seg = self.db.segments(level, r["departure"])
-        if len(seg):
-            h = seg.at(theta)
-            on = np.nonzero(seg.branch_id[seg.row_a[h.seg]] == r["branch_id"])[0]
-            if len(on):
-                d = np.abs(h.tof_days[on] - r["tof_days"]) + 0.1 * np.abs(h.lat0_deg[on] - r["lat0_deg"])
-                j = on[int(np.argmin(d))]
-                return level, float(h.lat0_deg[j]), float(h.tof_days[j])
-        return float(r["vinf_kms"]), float(r["lat0_deg"]), float(r["tof_days"])
+        leg; the searched values when the branch does not reach `theta`
+        (``moonhop_chains::segments::BranchIndex::on_branch``)."""
+        hit = self.db.chain_index.on_branch(float(r["vinf_kms"]), r["departure"], float(theta), int(r["branch_id"]),
+                                            float(r["lat0_deg"]), float(r["tof_days"]))
+        if hit is None:
+            return float(r["vinf_kms"]), float(r["lat0_deg"]), float(r["tof_days"])
+        return float(hit[0]), float(hit[1]), float(hit[2])
 
 
 class Chains(List[Chain]):

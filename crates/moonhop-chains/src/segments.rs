@@ -293,6 +293,33 @@ impl BranchIndex {
         self.segments(level, dep).at(&self.rows, theta0_deg, allowed, &mut out);
         out
     }
+
+    /// A known leg's branch re-interpolated at another phase: on the level nearest
+    /// `vinf_kms` (the lower one of two equally near), the points of branch `branch_id`
+    /// (departure `dep`) at `theta0_deg`, and of those (a fold gives several) the nearest to
+    /// the leg's `(lat0_deg, tof_days)` by `|dTOF| days + 0.1 |dlat| deg`. Returns the level
+    /// (km/s) and the hit; `None` when the branch does not reach `theta0_deg` there. This is
+    /// the guess from which a chain's leg is re-solved at its exact incoming phase.
+    pub fn on_branch(
+        &self,
+        vinf_kms: f64,
+        dep: Subscript,
+        theta0_deg: f64,
+        branch_id: u64,
+        lat0_deg: f64,
+        tof_days: f64,
+    ) -> Option<(f64, Hit)> {
+        let level = self.level_index(vinf_kms, f64::INFINITY)?;
+        let score = |h: &Hit| (h.tof_days - tof_days).abs() + 0.1 * (h.lat0_deg - lat0_deg).abs();
+        self.at(level, dep, theta0_deg, None)
+            .into_iter()
+            .filter(|h| self.rows.branch_id[h.row] == branch_id)
+            .fold(None, |best: Option<Hit>, h| match best {
+                Some(b) if score(&b) <= score(&h) => Some(b),
+                _ => Some(h),
+            })
+            .map(|h| (self.levels_kms[level], h))
+    }
 }
 
 #[cfg(test)]
@@ -408,5 +435,52 @@ pub(crate) mod tests {
         assert!(BranchIndex::new(t.clone()).unwrap().segments(0, Subscript::Inward).is_empty());
         t.tof_days.pop();
         assert!(matches!(BranchIndex::new(t), Err(ChainError::ColumnLength { column: "tof_days", .. })));
+    }
+
+    /// A leg's branch followed to another phase: interpolated on the nearest level, the
+    /// nearer of a fold's two points, nothing where the branch does not reach.
+    #[test]
+    fn a_branch_is_followed_to_another_phase() {
+        let idx = BranchIndex::new(table(10.0, 1.0, 5)).unwrap();
+        // Level 0.9 is the nearest to 0.95 (and the only one).
+        let (level, h) = idx.on_branch(0.95, Subscript::Inward, 11.5, 7, 10.0, 10.0).unwrap();
+        assert_eq!(level, 0.9);
+        assert!((h.tof_days - 11.5).abs() < 1e-12 && (h.lat0_deg - 11.5).abs() < 1e-12);
+        // Outside the branch's theta0 range, on another branch, or the other departure: none.
+        assert!(idx.on_branch(0.9, Subscript::Inward, 20.0, 7, 10.0, 10.0).is_none());
+        assert!(idx.on_branch(0.9, Subscript::Inward, 11.5, 9, 10.0, 10.0).is_none());
+        assert!(idx.on_branch(0.9, Subscript::Outward, 11.5, 7, 10.0, 10.0).is_none());
+        // A fold: the branch goes 10 -> 14 deg and back to 11 deg (TOF still rising); at
+        // 12.5 deg it has two points, TOF 12.5 and 15.5 d: the nearer to the leg is taken.
+        let mut t = table(10.0, 1.0, 5);
+        t.name.truncate(5);
+        for col in [&mut t.theta0_deg, &mut t.lat0_deg, &mut t.tof_days, &mut t.vinf_f_kms, &mut t.lat_f_deg] {
+            col.truncate(5);
+        }
+        t.branch_id.truncate(5);
+        t.branch_seq.truncate(5);
+        t.vinf_kms.truncate(5);
+        t.departure.truncate(5);
+        t.arrival.truncate(5);
+        t.status.truncate(5);
+        for (k, th) in [(5u32, 13.0), (6, 12.0), (7, 11.0)] {
+            t.name.push("Bii".into());
+            t.branch_id.push(7);
+            t.branch_seq.push(k);
+            t.vinf_kms.push(0.9);
+            t.theta0_deg.push(th);
+            t.departure.push(Subscript::Inward);
+            t.lat0_deg.push(10.0 + k as f64);
+            t.tof_days.push(10.0 + k as f64);
+            t.vinf_f_kms.push(0.8);
+            t.arrival.push(Subscript::Inward);
+            t.lat_f_deg.push(0.0);
+            t.status.push(Status::Converged);
+        }
+        let idx = BranchIndex::new(t).unwrap();
+        let (_, near) = idx.on_branch(0.9, Subscript::Inward, 12.5, 7, 12.0, 12.0).unwrap();
+        assert!((near.tof_days - 12.5).abs() < 1e-12, "{near:?}");
+        let (_, far) = idx.on_branch(0.9, Subscript::Inward, 12.5, 7, 16.0, 16.0).unwrap();
+        assert!((far.tof_days - 15.5).abs() < 1e-12, "{far:?}");
     }
 }

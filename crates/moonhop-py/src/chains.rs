@@ -313,6 +313,26 @@ impl ChainIndex {
     fn levels_kms(&self) -> Vec<f64> {
         self.index.levels_kms.clone()
     }
+
+    /// A known leg's branch at another phase (`moonhop_chains::segments::BranchIndex::on_branch`):
+    /// `(level_kms, lat0_deg, tof_days)`, or None where the branch does not reach `theta0_deg`.
+    #[pyo3(signature = (vinf_kms, departure, theta0_deg, branch_id, lat0_deg, tof_days))]
+    fn on_branch(
+        &self,
+        py: Python<'_>,
+        vinf_kms: f64,
+        departure: &str,
+        theta0_deg: f64,
+        branch_id: u64,
+        lat0_deg: f64,
+        tof_days: f64,
+    ) -> PyResult<Option<(f64, f64, f64)>> {
+        let dep = Subscript::parse(departure).map_err(|e| Failure::from(e).context("departure").into_pyerr(py))?;
+        Ok(self
+            .index
+            .on_branch(vinf_kms, dep, theta0_deg, branch_id, lat0_deg, tof_days)
+            .map(|(level, h)| (level, h.lat0_deg, h.tof_days)))
+    }
 }
 
 fn count(name: &str, v: i64) -> Outcome<usize> {
