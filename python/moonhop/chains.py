@@ -227,10 +227,28 @@ def search(
                          vinf_tol_kms=vinf_tol_kms) for part in parts])
 
 
-def _chain(db: Database, first: Optional[Transfer], enc: Encounter, legs: Sequence[Tuple[Any, ...]],
+#: A leg on its way into a :class:`Chain`: the first twelve columns of ``_LEG_COLS`` by name.
+_Leg = Dict[str, Any]
+
+
+def _leg(res: Mapping[str, Any], k: int, theta0_deg: float, epoch_days: float, branch_id: int) -> _Leg:
+    """Leg `k` of a dict of corrector columns (``_moonhop.correct``, ``optimize_chain``)."""
+    return {"name": res["name"][k], "vinf_kms": float(res["vinf_kms"][k]), "theta0_deg": theta0_deg,
+            "departure": res["departure"][k], "lat0_deg": float(res["lat0_deg"][k]),
+            "tof_days": float(res["tof_days"][k]), "vinf_f_kms": float(res["vinf_f_kms"][k]),
+            "arrival": res["arrival"][k], "lat_f_deg": float(res["lat_f_deg"][k]),
+            "theta_f_deg": float(res["theta_f_deg"][k]), "epoch_days": epoch_days, "branch_id": branch_id}
+
+
+def _table_legs(legs: pl.DataFrame) -> List[_Leg]:
+    """The rows of a chain's legs table as legs (the first twelve columns)."""
+    return [{c: x[c] for c in _LEG_COLS[:12]} for x in legs.iter_rows(named=True)]
+
+
+def _chain(db: Database, first: Optional[Transfer], enc: Encounter, legs: Sequence[_Leg],
            min_alt_km: float, vinf_tol_kms: float, refined: bool = False, status: Optional[List[str]] = None,
            miss: Optional[List[float]] = None, table_names: Optional[List[str]] = None) -> "Chain":
-    rows = [dict(zip(_LEG_COLS[:12], leg)) for leg in legs]
+    rows = [{c: leg[c] for c in _LEG_COLS[:12]} for leg in legs]
     for k, r in enumerate(rows):
         r["status"] = status[k] if status else "interpolated"
         r["miss_km"] = miss[k] if miss else float("nan")
@@ -418,15 +436,13 @@ class Chain:
         shift = float(res["epoch_shift_days"])
         enc2 = replace(enc, theta_deg=float(arrival_phase_deg(enc.theta_deg, shift)), epoch_days=enc.epoch_days + shift)
         g = res["legs"]
-        legs: List[Tuple[Any, ...]] = []
+        legs: List[_Leg] = []
         epoch = enc2.epoch_days
         for k in range(len(g["name"])):
-            legs.append((g["name"][k], float(g["vinf_kms"][k]), float(g["theta0_deg"][k]), g["departure"][k],
-                         float(g["lat0_deg"][k]), float(g["tof_days"][k]), float(g["vinf_f_kms"][k]), g["arrival"][k],
-                         float(g["lat_f_deg"][k]), float(g["theta_f_deg"][k]), epoch, int(L["branch_id"][k])))
+            legs.append(_leg(g, k, float(g["theta0_deg"][k]), epoch, int(L["branch_id"][k])))
             epoch += float(g["tof_days"][k])
         n = len(legs)
-        rest = [tuple(x[c] for c in _LEG_COLS[:12]) for x in L.slice(n).iter_rows(named=True)]
+        rest = _table_legs(L.slice(n))
         status = [str(x) for x in g["status"]] + [res["lost_status"] or "not_solved"] * len(rest)
         chain = _chain(self.db, self.start, enc2, legs + rest, alt, self.vinf_tol_kms, refined=True, status=status,
                        miss=[float(x) for x in g["miss_km"]] + [float("nan")] * len(rest),
@@ -465,7 +481,7 @@ class Chain:
         prev_theta = self.encounter.theta_deg % 360.0
         prev_v: Optional[float] = self.encounter.vinf_kms
         epoch = self.encounter.epoch_days
-        out: List[Tuple[Any, ...]] = []
+        out: List[_Leg] = []
         status: List[str] = []
         miss: List[float] = []
         args = self.db._corrector_args()
@@ -476,18 +492,15 @@ class Chain:
                                    vinf_to_kms=[target], threads=threads, **args)
             st = res["status"][0]
             if st != "converged":
-                rest = [tuple(x[c] for c in _LEG_COLS[:12]) for x in L.slice(k).iter_rows(named=True)]
+                rest = _table_legs(L.slice(k))
                 return _chain(self.db, self.start, self.encounter, out + rest, self.min_alt_km, self.vinf_tol_kms,
                               refined=True, status=status + [st] * len(rest), miss=miss + [float("nan")] * len(rest),
                               table_names=list(L["table_name"]))
-            g = {c: (res[c][0]) for c in res}
-            leg = (g["name"], float(g["vinf_kms"]), prev_theta, g["departure"], float(g["lat0_deg"]), float(g["tof_days"]),
-                   float(g["vinf_f_kms"]), g["arrival"], float(g["lat_f_deg"]), float(g["theta_f_deg"]), epoch,
-                   int(r["branch_id"]))
+            leg = _leg(res, 0, prev_theta, epoch, int(r["branch_id"]))
             out.append(leg)
             status.append("converged")
-            miss.append(float(g["miss_km"]))
-            prev_theta, prev_v, epoch = leg[9], leg[6], epoch + leg[5]
+            miss.append(float(res["miss_km"][0]))
+            prev_theta, prev_v, epoch = leg["theta_f_deg"], leg["vinf_f_kms"], epoch + leg["tof_days"]
         return _chain(self.db, self.start, self.encounter, out, self.min_alt_km, self.vinf_tol_kms, refined=True,
                       status=status, miss=miss, table_names=list(L["table_name"]))
 
