@@ -127,10 +127,12 @@ def max_bend(vinf_kms: npt.NDArray[np.float64], min_alt_km: float) -> npt.NDArra
     """Largest bend (rad) at each speed (km/s) with periapsis altitude ``min_alt_km`` (km)."""
 
 def flybys(
-    vinf_in: npt.NDArray[np.float64], vinf_out: npt.NDArray[np.float64], min_alt_km: float = 100.0
-) -> Dict[str, npt.NDArray[np.float64]]:
-    """Flyby columns of each pair of (n, 2) vectors: ``bend_rad``, ``max_bend_mean_rad``,
-    ``rp_mean_km``, ``max_bend_rad``, ``rp_km``, ``dv_kms`` (NaN where infeasible)."""
+    vinf_in: npt.NDArray[np.float64], vinf_out: npt.NDArray[np.float64], min_alt_km: float = 100.0,
+    vinf_tol_kms: float = 1e-3,
+) -> Dict[str, npt.NDArray[Any]]:
+    """Flyby columns of each pair of (n, 2) vectors: ``mismatch_kms``, ``bend_rad``,
+    ``max_bend_mean_rad``, ``rp_mean_km``, ``ballistic`` (the SPEC §5 test within
+    ``vinf_tol_kms``), ``max_bend_rad``, ``rp_km``, ``dv_kms``."""
 
 def optimize_chain(
     theta_start_deg: float,

@@ -62,7 +62,7 @@ def _vectors(name: str, v: Vectors) -> "npt.NDArray[np.float64]":
     return a
 
 
-def _pair(vinf_in: Vectors, vinf_out: Vectors, min_alt_km: float):  # type: ignore[no-untyped-def]
+def _pair(vinf_in: Vectors, vinf_out: Vectors, min_alt_km: float, vinf_tol_kms: float = 1e-3):  # type: ignore[no-untyped-def]
     a = _vectors("vinf_in", vinf_in)
     b = _vectors("vinf_out", vinf_out)
     if a.shape[0] != b.shape[0] and 1 not in (a.shape[0], b.shape[0]):
@@ -72,7 +72,10 @@ def _pair(vinf_in: Vectors, vinf_out: Vectors, min_alt_km: float):  # type: igno
         raise InvalidInputError(f"invalid min_alt_km = {min_alt_km}: must be finite and >= 0")
     if np.any(np.hypot(a[:, 0], a[:, 1]) <= 0.0) or np.any(np.hypot(b[:, 0], b[:, 1]) <= 0.0):
         raise InvalidInputError("invalid v-infinity: magnitudes must be positive")
-    return a, b, _moonhop.flybys(np.ascontiguousarray(a), np.ascontiguousarray(b), float(min_alt_km))
+    if not (np.isfinite(vinf_tol_kms) and vinf_tol_kms >= 0.0):
+        raise InvalidInputError(f"invalid vinf_tol_kms = {vinf_tol_kms}: must be finite and >= 0")
+    return a, b, _moonhop.flybys(np.ascontiguousarray(a), np.ascontiguousarray(b), float(min_alt_km),
+                                 float(vinf_tol_kms))
 
 
 def check(vinf_in: Vectors, vinf_out: Vectors, min_alt_km: float = 100.0, vinf_tol_kms: float = 1e-3) -> pl.DataFrame:
@@ -84,19 +87,16 @@ def check(vinf_in: Vectors, vinf_out: Vectors, min_alt_km: float = 100.0, vinf_t
     the mean speed; inf for no bend) and ``feasible`` (speeds agree within ``vinf_tol_kms`` and
     the bend is reachable without going below ``min_alt_km``).
     """
-    a, b, f = _pair(vinf_in, vinf_out, min_alt_km)
-    if not (np.isfinite(vinf_tol_kms) and vinf_tol_kms >= 0.0):
-        raise InvalidInputError(f"invalid vinf_tol_kms = {vinf_tol_kms}: must be finite and >= 0")
-    mismatch = np.hypot(b[:, 0], b[:, 1]) - np.hypot(a[:, 0], a[:, 1])
-    delta, max_bend, rp = f["bend_rad"], f["max_bend_mean_rad"], f["rp_mean_km"]
+    _, _, f = _pair(vinf_in, vinf_out, min_alt_km, vinf_tol_kms)
+    rp = np.asarray(f["rp_mean_km"])
     return pl.DataFrame(
         {
-            "mismatch_kms": mismatch,
-            "bend_deg": np.degrees(delta),
-            "max_bend_deg": np.degrees(max_bend),
+            "mismatch_kms": f["mismatch_kms"],
+            "bend_deg": np.degrees(f["bend_rad"]),
+            "max_bend_deg": np.degrees(f["max_bend_mean_rad"]),
             "rp_km": rp,
             "alt_km": rp - R_MOON_KM,
-            "feasible": (np.abs(mismatch) <= vinf_tol_kms) & (delta <= max_bend * (1.0 + 1e-12)),
+            "feasible": np.asarray(f["ballistic"], dtype=bool),
         }
     )
 

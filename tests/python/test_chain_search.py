@@ -320,8 +320,13 @@ def assert_cli_same(out: Any, got: Any) -> None:
                     assert lj[col] == leg[col], col
         fb = c.flybys
         assert [f["leg"] for f in cj["flybys"]] == fb["leg"].to_list()
-        for fj, dv in zip(cj["flybys"], fb["powered_dv_kms"].to_list()):
-            assert (fj["powered_dv_kms"] is None and math.isnan(dv)) or abs(fj["powered_dv_kms"] - dv) <= 1e-12
+        for fj, f in zip(cj["flybys"], fb.iter_rows(named=True)):
+            for col in ("theta_deg", "vinf_in_kms", "vinf_out_kms", "mismatch_kms", "bend_deg", "max_bend_deg", "rp_km",
+                        "alt_km", "powered_dv_kms"):
+                a, b = fj[col], f[col]
+                # JSON has no NaN or inf: serde_json writes null.
+                assert (a is None and not math.isfinite(b)) or abs(a - b) <= 1e-9 * max(1.0, abs(b)), (col, a, b)
+            assert fj["feasible"] == f["feasible"]
 
 
 def test_cli_and_python_give_the_same_chains(db: Database, moonhop_bin: str) -> None:

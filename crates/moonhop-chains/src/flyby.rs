@@ -43,6 +43,13 @@ pub fn max_bend_rad(vinf_kms: f64, rp_km: f64) -> f64 {
     2.0 * (1.0 / (1.0 + rp_km * vinf_kms * vinf_kms / MU_MOON)).asin()
 }
 
+/// The largest bend (rad) of the ballistic test (SPEC §5) between speeds `vin_kms` and
+/// `vout_kms`: the one-speed formula at their mean, periapsis radius `rp_km`. The search, the
+/// chain tables of the CLI and Python all apply this one rule.
+pub fn mean_speed_max_bend_rad(vin_kms: f64, vout_kms: f64, rp_km: f64) -> f64 {
+    max_bend_rad(0.5 * (vin_kms + vout_kms), rp_km)
+}
+
 /// Periapsis radius (km) of a flyby at speed `vinf_kms` that bends by `bend_rad`:
 /// `muM / v^2 (1 / sin(delta / 2) - 1)`; infinite for no bend.
 pub fn required_rp_km(vinf_kms: f64, bend_rad: f64) -> f64 {
@@ -147,6 +154,28 @@ impl Flyby {
     /// Periapsis altitude of the flyby, km (infinite for no bend).
     pub fn alt_km(&self) -> f64 {
         self.rp_km - R_MOON
+    }
+
+    /// `|vout| - |vin|`, km/s.
+    pub fn mismatch_kms(&self) -> f64 {
+        self.vout_kms - self.vin_kms
+    }
+
+    /// The ballistic test's largest bend at `rp_min_km` ([`mean_speed_max_bend_rad`]), rad.
+    pub fn max_bend_mean_rad(&self) -> f64 {
+        mean_speed_max_bend_rad(self.vin_kms, self.vout_kms, self.rp_min_km)
+    }
+
+    /// Periapsis radius of the one-speed flyby at the mean speed that gives the bend, km
+    /// (infinite for no bend).
+    pub fn rp_mean_km(&self) -> f64 {
+        required_rp_km(0.5 * (self.vin_kms + self.vout_kms), self.bend_rad)
+    }
+
+    /// The ballistic test (SPEC §5): the speeds agree within `vinf_tol_kms` and the bend is
+    /// at most [`Self::max_bend_mean_rad`] (to 1e-12 relative).
+    pub fn ballistic(&self, vinf_tol_kms: f64) -> bool {
+        self.mismatch_kms().abs() <= vinf_tol_kms && self.bend_rad <= self.max_bend_mean_rad() * (1.0 + 1e-12)
     }
 
     /// The impulse as a user sees it: `dv_kms` when feasible, NaN when the bend cannot be

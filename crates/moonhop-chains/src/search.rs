@@ -401,7 +401,7 @@ impl Searcher<'_> {
         let (per, total) = self.budget.unwrap_or((f64::INFINITY, f64::INFINITY));
         for level in self.levels(node.vmag, node.vin.is_some(), total - node.dv) {
             let lv = self.index.levels_kms[level];
-            let max_bend = flyby::max_bend_rad(0.5 * (node.vmag + lv), self.rp_min_km);
+            let max_bend = flyby::mean_speed_max_bend_rad(node.vmag, lv, self.rp_min_km);
             // Ballistic min_dv: a lower bound now, the exact impulse only for the candidates
             // that can make the beam (see `select`).
             let lazy = self.budget.is_none() && opt.objective == Objective::MinDv && node.vin.is_some();

@@ -5,6 +5,7 @@ use moonhop_chains::search::{self, FoundChain, Objective, SearchOptions, Start};
 use moonhop_chains::segments::{BranchIndex, BranchRows, Hit};
 use moonhop_chains::ChainError;
 use moonhop_core::Subscript;
+use moonhop_core::constants::R_MOON;
 use moonhop_db::{DbError, query};
 use std::path::PathBuf;
 
@@ -236,7 +237,7 @@ pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
         })
     });
     if args.json {
-        let chains: Vec<serde_json::Value> = found.iter().map(|c| chain_json(c, &start, args.min_alt_km)).collect();
+        let chains: Vec<serde_json::Value> = found.iter().map(|c| chain_json(c, &start, args.min_alt_km, args.vinf_tol_kms)).collect();
         let out = serde_json::json!({ "start": start_json, "chains": chains });
         return crate::db::print(&(serde_json::to_string(&out)? + "\n"));
     }
@@ -253,7 +254,7 @@ pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
         ));
     }
     for (k, c) in found.iter().enumerate() {
-        text.push_str(&chain_text(k, c, &start, args.min_alt_km));
+        text.push_str(&chain_text(k, c, &start, args.min_alt_km, args.vinf_tol_kms));
     }
     crate::db::print(&text)
 }
@@ -280,7 +281,10 @@ fn flybys(c: &FoundChain, start: &Start, min_alt_km: f64) -> Vec<FlybyRow> {
     out
 }
 
-fn chain_json(c: &FoundChain, start: &Start, min_alt_km: f64) -> serde_json::Value {
+/// A chain's legs and flybys. The flyby columns are those of Python's `Chain.flybys`: the
+/// ballistic test of SPEC §5 within `vinf_tol_kms` (`feasible`, with the one-speed bend limit
+/// and periapsis at the mean speed) and the two-speed powered flyby's impulse.
+fn chain_json(c: &FoundChain, start: &Start, min_alt_km: f64, vinf_tol_kms: f64) -> serde_json::Value {
     let legs: Vec<serde_json::Value> = c
         .legs
         .iter()
@@ -300,9 +304,10 @@ fn chain_json(c: &FoundChain, start: &Start, min_alt_km: f64) -> serde_json::Val
         .map(|r| {
             serde_json::json!({
                 "leg": r.leg, "theta_deg": r.theta_deg, "vinf_in_kms": r.f.vin_kms, "vinf_out_kms": r.f.vout_kms,
-                "mismatch_kms": r.f.vout_kms - r.f.vin_kms, "bend_deg": r.f.bend_rad.to_degrees(),
-                "max_bend_deg": r.f.max_bend_rad.to_degrees(), "rp_km": r.f.rp_km, "alt_km": r.f.alt_km(),
-                "feasible": r.f.feasible, "powered_dv_kms": r.f.dv_or_nan(),
+                "mismatch_kms": r.f.mismatch_kms(), "bend_deg": r.f.bend_rad.to_degrees(),
+                "max_bend_deg": r.f.max_bend_mean_rad().to_degrees(), "rp_km": r.f.rp_mean_km(),
+                "alt_km": r.f.rp_mean_km() - R_MOON, "feasible": r.f.ballistic(vinf_tol_kms),
+                "powered_dv_kms": r.f.dv_or_nan(),
             })
         })
         .collect();
@@ -321,7 +326,7 @@ fn total_dv_kms(rows: &[FlybyRow]) -> f64 {
     rows.iter().map(|r| r.f.dv_or_nan()).sum()
 }
 
-fn chain_text(k: usize, c: &FoundChain, start: &Start, min_alt_km: f64) -> String {
+fn chain_text(k: usize, c: &FoundChain, start: &Start, min_alt_km: f64, vinf_tol_kms: f64) -> String {
     let names: Vec<&str> = c.legs.iter().map(|l| l.name.as_str()).collect();
     let vf = c.legs.last().map_or(f64::NAN, |l| l.vinf_f_kms);
     let fb = flybys(c, start, min_alt_km);
@@ -366,11 +371,11 @@ fn chain_text(k: usize, c: &FoundChain, start: &Start, min_alt_km: f64) -> Strin
                 r.theta_deg,
                 r.f.vin_kms,
                 r.f.vout_kms,
-                r.f.vout_kms - r.f.vin_kms,
+                r.f.mismatch_kms(),
                 r.f.bend_rad.to_degrees(),
-                r.f.max_bend_rad.to_degrees(),
-                r.f.alt_km(),
-                r.f.feasible,
+                r.f.max_bend_mean_rad().to_degrees(),
+                r.f.rp_mean_km() - R_MOON,
+                r.f.ballistic(vinf_tol_kms),
                 r.f.dv_or_nan() * 1000.0
             ));
         }

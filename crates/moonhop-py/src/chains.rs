@@ -41,16 +41,18 @@ pub fn bend<'py>(py: Python<'py>, a: PyReadonlyArray2<'py, f64>, b: PyReadonlyAr
 }
 
 /// The flyby columns of every pair `(vinf_in[k], vinf_out[k])` (local basis, km/s; the lists
-/// have equal lengths): `bend_rad`, `max_bend_mean_rad` and `rp_mean_km` (the one-speed
-/// formulas at the mean speed), `max_bend_rad` and `rp_km` (the two-speed powered flyby at
-/// `min_alt_km`), `dv_kms` (its periapsis impulse, NaN where the bend needs a lower periapsis).
+/// have equal lengths): `mismatch_kms`, `bend_rad`, `max_bend_mean_rad` and `rp_mean_km` (the
+/// ballistic test's one-speed formulas at the mean speed), `ballistic` (that test within
+/// `vinf_tol_kms`), `max_bend_rad` and `rp_km` (the two-speed powered flyby at `min_alt_km`),
+/// `dv_kms` (its periapsis impulse, NaN where the bend needs a lower periapsis).
 #[pyfunction]
-#[pyo3(signature = (vinf_in, vinf_out, min_alt_km=100.0))]
+#[pyo3(signature = (vinf_in, vinf_out, min_alt_km=100.0, vinf_tol_kms=1e-3))]
 pub fn flybys<'py>(
     py: Python<'py>,
     vinf_in: PyReadonlyArray2<'py, f64>,
     vinf_out: PyReadonlyArray2<'py, f64>,
     min_alt_km: f64,
+    vinf_tol_kms: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
     let rows = (|| -> Outcome<Vec<flyby::Flyby>> {
         let a = pairs("vinf_in", &vinf_in)?;
@@ -62,11 +64,12 @@ pub fn flybys<'py>(
     })()
     .map_err(|f| f.into_pyerr(py))?;
     let d = PyDict::new(py);
-    let rp_min = R_MOON + min_alt_km;
     let col = |f: &dyn Fn(&flyby::Flyby) -> f64| -> Vec<f64> { rows.iter().map(f).collect() };
+    put_f64(&d, "mismatch_kms", col(&|f| f.mismatch_kms()))?;
     put_f64(&d, "bend_rad", col(&|f| f.bend_rad))?;
-    put_f64(&d, "max_bend_mean_rad", col(&|f| flyby::max_bend_rad(0.5 * (f.vin_kms + f.vout_kms), rp_min)))?;
-    put_f64(&d, "rp_mean_km", col(&|f| flyby::required_rp_km(0.5 * (f.vin_kms + f.vout_kms), f.bend_rad)))?;
+    put_f64(&d, "max_bend_mean_rad", col(&|f| f.max_bend_mean_rad()))?;
+    put_f64(&d, "rp_mean_km", col(&|f| f.rp_mean_km()))?;
+    d.set_item("ballistic", PyArray1::from_vec(py, rows.iter().map(|f| f.ballistic(vinf_tol_kms)).collect::<Vec<bool>>()))?;
     put_f64(&d, "max_bend_rad", col(&|f| f.max_bend_rad))?;
     put_f64(&d, "rp_km", col(&|f| f.rp_km))?;
     put_f64(&d, "dv_kms", col(&|f| f.dv_or_nan()))?;
