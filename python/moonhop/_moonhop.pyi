@@ -15,6 +15,11 @@ __all__ = [
     "InvalidInputError",
     "MoonhopError",
     "NotFoundError",
+    "FamilyPattern",
+    "MAX_VINF_KMS",
+    "SCHEMA_VERSION",
+    "coverage_deg",
+    "schema",
     "build",
     "bend",
     "build_plan",
@@ -32,6 +37,16 @@ __all__ = [
 ]
 
 __version__: str
+#: The newest schema version of a database (``moonhop_db::SCHEMA_VERSION``).
+SCHEMA_VERSION: int
+#: Largest v-infinity level a database holds, km/s (``moonhop_db::config::MAX_VINF_KMS``).
+MAX_VINF_KMS: float
+
+def coverage_deg(theta0_deg: Sequence[float], max_gap_deg: float) -> float:
+    """Degrees of theta0 covered by the angles (neighbours at most ``max_gap_deg`` apart)."""
+
+def schema() -> List[Dict[str, Any]]:
+    """The database columns in file order: ``name``, ``type``, ``unit``, ``nullable``, ``description``."""
 
 class MoonhopError(Exception):
     """Base class of every error raised by moonhop."""
@@ -153,6 +168,15 @@ def optimize_chain(
 ) -> Dict[str, Any]:
     """Minimum-delta-v chain of a fixed sequence of legs (SCP with Clarabel); see
     ``moonhop.chains.Chain.optimize``."""
+
+@final
+class FamilyPattern:
+    """A compiled family pattern (``moonhop_families::pattern``): globs and ``re:`` regexes on
+    the whole name; a name matches when any of ``patterns`` does."""
+
+    def __new__(cls, patterns: Sequence[str]) -> "FamilyPattern": ...
+    def fullmatch(self, name: str) -> Optional[str]: ...
+    def select(self, names: Sequence[str]) -> List[str]: ...
 
 @final
 class ChainIndex:

@@ -11,11 +11,9 @@ database columns (units in the names: km, km/s, days, degrees).
 
 from __future__ import annotations
 
-import fnmatch
 import json
 import math
 import os
-import re
 from dataclasses import dataclass, field
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
@@ -29,25 +27,21 @@ from ._moonhop import InvalidInputError, NotFoundError
 
 __all__ = ["Database", "InvalidTypeError", "Transfer", "SCHEMA_VERSION"]
 
-#: The newest schema version this package reads.
-SCHEMA_VERSION = 2
-#: Largest v-infinity level a database holds, km/s (the build's limit, ``MAX_VINF_KMS`` of
-#: crates/moonhop-db/src/config.rs); queries and exact transfers above it are refused.
-MAX_VINF_KMS = 5.0
+#: The newest schema version this package reads (``moonhop_db::SCHEMA_VERSION``).
+SCHEMA_VERSION: int = _moonhop.SCHEMA_VERSION
+#: Largest v-infinity level a database holds, km/s (the build's limit,
+#: ``moonhop_db::config::MAX_VINF_KMS``); queries and exact transfers above it are refused.
+MAX_VINF_KMS: float = _moonhop.MAX_VINF_KMS
 
 _C = _moonhop.constants()
 #: Rate of the Moon's solar phase angle, deg/day (wM - wS).
 PHASE_RATE_DEG_DAY: float = math.degrees(_C["w_moon_rad_s"] - _C["w_sun_rad_s"]) * _C["seconds_per_day"]
 
-_COLUMNS: Dict[str, Any] = {
-    "name": pl.String, "branch_id": pl.UInt64, "branch_seq": pl.UInt32, "revs": pl.UInt32,
-    "rev_days": pl.List(pl.Float64), "vinf_kms": pl.Float64, "theta0_deg": pl.Float64,
-    "departure": pl.String, "lat0_deg": pl.Float64, "tof_days": pl.Float64,
-    "vinf_f_kms": pl.Float64, "arrival": pl.String, "lat_f_deg": pl.Float64,
-    "theta_f_deg": pl.Float64, "miss_km": pl.Float64, "perigee_km": pl.Float64,
-    "apogee_km": pl.Float64, "apogee_angle_deg": pl.Float64, "jacobi": pl.Float64,
-    "mirrored": pl.Boolean, "status": pl.String, "iterations": pl.UInt32,
-}
+#: Polars type of each column type of the schema (``_moonhop.schema()``).
+_DTYPES: Dict[str, Any] = {"str": pl.String, "u64": pl.UInt64, "u32": pl.UInt32, "f64": pl.Float64,
+                           "bool": pl.Boolean, "list[f64]": pl.List(pl.Float64)}
+#: The database columns and their polars types, in file order (``moonhop_db::schema::COLUMNS``).
+_COLUMNS: Dict[str, Any] = {c["name"]: _DTYPES[c["type"]] for c in _moonhop.schema()}
 
 Range = Tuple[float, float]
 PathLike = Union[str, "os.PathLike[str]"]
@@ -252,25 +246,18 @@ def _check_sub(name: str, s: Optional[str]) -> Optional[str]:
     raise InvalidInputError(f"invalid {name} = {s!r}: expected 'i' or 'o'")
 
 
-def name_pattern(pattern: Union[str, Sequence[str]]) -> "re.Pattern[str]":
-    """A family-name pattern as a regex: a glob (``B*ii``, ``?Dio``), a ``re:`` regex
-    (``re:^B+ii$``), or a list of either (any of them), matched against the whole name."""
+def name_pattern(pattern: Union[str, Sequence[str]]) -> "_moonhop.FamilyPattern":
+    """A family-name pattern, compiled by the Rust pattern language (``moonhop_families::pattern``,
+    the same as ``moonhop query --family``): a glob (``B*ii``, ``?Dio``, ``[BC]Doo``), a regex
+    (``re:B+ii``, or any pattern holding one of ``^$.+()|{}\\``), or a list of either (any of
+    them), always matched against the whole name. ``fullmatch(name)`` returns the name or None,
+    ``select(names)`` the matching names, sorted."""
     if not isinstance(pattern, (str, list, tuple)):
         raise InvalidInputError(f"invalid family pattern {pattern!r}: expected a string or a list of strings")
     pats = [pattern] if isinstance(pattern, str) else list(pattern)
-    if not pats or not all(isinstance(p, str) and p for p in pats):
+    if not all(isinstance(p, str) for p in pats):
         raise InvalidInputError(f"invalid family pattern {pattern!r}: expected non-empty strings")
-    parts = []
-    for p in pats:
-        if p.startswith("re:"):
-            try:
-                re.compile(p[3:])
-            except re.error as e:
-                raise InvalidInputError(f"invalid family regex {p!r}: {e}") from None
-            parts.append(f"(?:{p[3:]})")
-        else:
-            parts.append(f"(?:{fnmatch.translate(p)})")
-    return re.compile("|".join(parts))
+    return _moonhop.FamilyPattern(pats)
 
 
 class Database:
@@ -370,7 +357,7 @@ class Database:
             pl.col("vinf_f_kms").min().alias("vinf_f_min_kms"),
             pl.col("vinf_f_kms").max().alias("vinf_f_max_kms"),
         )
-        cov = [_coverage(np.asarray(t), gap) for t in out["_th"].to_list()]
+        cov = [_moonhop.coverage_deg(t, gap) for t in out["_th"].to_list()]
         return (out.drop("_th").with_columns(pl.Series("theta0_coverage_deg", cov))
                 .sort(["vinf_kms", "departure", "name"]))
 
@@ -416,8 +403,7 @@ class Database:
 
     def family_names(self, pattern: Union[str, Sequence[str]]) -> List[str]:
         """The family names of the table that match ``pattern`` (:func:`name_pattern`), sorted."""
-        rx = name_pattern(pattern)
-        return sorted(n for n in self._df["name"].unique().to_list() if rx.fullmatch(n))
+        return name_pattern(pattern).select(self._df["name"].unique().to_list())
 
     # -- exact transfers ---------------------------------------------------------------------
 
@@ -469,7 +455,8 @@ class Database:
             seg = self.segments(level, dep)
             if not len(seg):
                 continue
-            h = seg.at(th, seg.name_mask(rx))
+            names = seg.name.astype(str)
+            h = seg.at(th, np.isin(names, rx.select(np.unique(names).tolist())))
             a = seg.row_a[h.seg]
             frames.append(pl.DataFrame({
                 "name": seg.name[a].astype(str), "branch_id": seg.branch_id[a].astype(np.uint64),
@@ -503,7 +490,7 @@ class Database:
         df = pl.DataFrame(out).with_columns(pl.Series("branch_id", c["branch_id"].to_numpy()),
                                             pl.lit(th % 360.0).alias("theta0_deg"))
         df = df.filter((pl.col("status") == "converged")
-                       & pl.col("name").is_in([n for n in df["name"].unique().to_list() if rx.fullmatch(n)]))
+                       & pl.col("name").is_in(rx.select(df["name"].unique().to_list())))
         df = df.with_columns(_key=(pl.col("lat0_deg") * 1e5).round(0), _kt=(pl.col("tof_days") * 1e4).round(0))
         return df.unique(subset=["departure", "_key", "_kt"], keep="first", maintain_order=True).drop("_key", "_kt")
 
@@ -584,11 +571,3 @@ def _intervals(theta_sorted: np.ndarray, max_gap: float) -> List[Tuple[float, fl
     if len(spans) > 1 and theta_sorted[0] + 360.0 - theta_sorted[-1] <= max_gap:
         spans = [(spans[-1][0], spans[0][1])] + spans[1:-1]
     return spans
-
-
-def _coverage(theta_sorted: np.ndarray, max_gap: float) -> float:
-    """Degrees of the circle covered by sorted angles whose neighbours lie within max_gap."""
-    if len(theta_sorted) < 2:
-        return 0.0
-    gaps = np.diff(np.concatenate([theta_sorted, theta_sorted[:1] + 360.0]))
-    return float(np.sum(gaps[gaps <= max_gap]))

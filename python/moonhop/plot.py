@@ -195,8 +195,11 @@ def _styles(n: int) -> List[Tuple[Any, str]]:
     return [(cmap(i % k), markers[(i // k) % len(markers)]) for i in range(n)]
 
 
-def _revs(name: str) -> int:
-    """Revolutions of a family name: its capital letters minus one (SPEC §3)."""
+def _revs(name: str, rows: pl.DataFrame) -> int:
+    """Revolutions of a family: the table's ``revs`` column; for a hand-made table without it,
+    the name's capital letters minus one (SPEC §3)."""
+    if "revs" in rows.columns and rows.height:
+        return int(rows["revs"][0])
     return max(sum(ch.isupper() for ch in name) - 1, 0)
 
 
@@ -385,7 +388,7 @@ def coverage(
 
     ax = _axes(ax, (8.0, 0.28 * len(groups) + 1.6))
     plt = _pyplot()
-    revs = sorted({_revs(g[0]) for g in groups})
+    revs = sorted({_revs(g[0], g[2]) for g in groups})
     cmap = plt.get_cmap("viridis")
     colour = {r: cmap(0.85 * i / max(len(revs) - 1, 1)) for i, r in enumerate(revs)}
     seen = set()
@@ -394,7 +397,7 @@ def coverage(
         for (_bid,), branch in sub.group_by(["branch_id"], maintain_order=True):
             arcs += _intervals(branch["theta0_deg"].to_numpy(), gap_deg)
         spans = [(lo, max(hi - lo, min_width_deg) if hi == lo else hi - lo) for lo, hi in _union(arcs)]
-        r = _revs(name)
+        r = _revs(name, sub)
         kw = {"facecolors": colour[r], "edgecolor": "none"}
         kw.update(bar_kw)
         label = f"{r} rev" if r not in seen else "_nolegend_"

@@ -306,7 +306,8 @@ def test_regress_query_negative_vinf_is_bad_input() -> None:
 def test_regress_query_theta0_range_is_taken_mod_360() -> None:
     r = run(["query", str(DEFAULT_DB), "--theta0-deg", "400:410", "--vinf-kms", "0.9", "--json"])
     assert r.returncode == 0, r.stderr
-    rows = json.loads(r.stdout)
+    out = json.loads(r.stdout)  # the envelope: fields, then one array per row
+    rows = [dict(zip([f["name"] for f in out["fields"]], row)) for row in out["data"]]
     assert rows and all(40 <= row["theta0_deg"] <= 50 for row in rows)
 
 

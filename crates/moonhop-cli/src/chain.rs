@@ -56,9 +56,10 @@ pub struct ChainArgs {
     /// Powered flybys: largest sum of a chain's impulses, km/s.
     #[arg(long, value_name = "KM_S", allow_negative_numbers = true)]
     pub max_total_dv_kms: Option<f64>,
-    /// Allowed leg families: a glob or a regex, as `moonhop query --family`.
+    /// Allowed leg families: a pattern as `moonhop query --family` (whole-name glob or regex);
+    /// repeat the flag for a list (any of them matches).
     #[arg(long, value_name = "PATTERN")]
-    pub families: Option<String>,
+    pub families: Vec<String>,
     /// Chains shown.
     #[arg(long, default_value_t = 10)]
     pub top: usize,
@@ -173,10 +174,14 @@ pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
              (--start-family, --start-vinf-kms, --start-theta0-deg), one of the two",
         ));
     }
-    let families = args.families.as_deref().map(query::family_pattern).transpose().map_err(|e| match e {
-        DbError::InvalidArgument { value, reason, .. } => bad("--families", value, reason),
-        other => other.into(),
-    })?;
+    let families = if args.families.is_empty() {
+        None
+    } else {
+        Some(query::family_patterns("--families", &args.families).map_err(|e| match e {
+            DbError::InvalidArgument { value, reason, .. } => bad("--families", value, reason),
+            other => other.into(),
+        })?)
+    };
     let vector = args.vinf_local.as_deref().map(parse_vector).transpose()?;
     let opt = SearchOptions {
         max_legs: args.max_legs,
@@ -221,7 +226,7 @@ pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
             s
         }
     };
-    let names: Option<Vec<String>> = families.map(|re| index.names.iter().filter(|n| re.is_match(n)).cloned().collect());
+    let names: Option<Vec<String>> = families.map(|p| p.select(index.names.iter().map(String::as_str)));
     let opt = SearchOptions { families: names, ..opt };
     let found = search::search(&index, &start, &opt).map_err(from_chain)?;
     if found.is_empty() {

@@ -62,10 +62,11 @@ pub struct InfoArgs {
 pub struct QueryArgs {
     /// Database file.
     pub db: PathBuf,
-    /// Family name: a glob on the whole name (`Doo`, `*oo`, `B?io`, `[BC]Doo`), or a regular
-    /// expression when it holds one of ^$.+()|{}\ or starts with `re:` (searched anywhere).
+    /// Family name pattern, matched against the whole name: a glob (`Doo`, `*oo`, `B?io`,
+    /// `[BC]Doo`), or a regular expression when it starts with `re:` or holds one of
+    /// ^$.+()|{}\ (`re:B+ii`, `re:.*Do.*`). Repeat the flag for a list (any of them matches).
     #[arg(long, value_name = "PATTERN", allow_hyphen_values = true)]
-    pub family: Option<String>,
+    pub family: Vec<String>,
     /// Departure v-infinity level, km/s, in (0, 5] (matched within 1e-9).
     #[arg(long, value_name = "KM_S", allow_hyphen_values = true)]
     pub vinf_kms: Option<f64>,
@@ -82,7 +83,8 @@ pub struct QueryArgs {
     /// Arrival subscript: i or o.
     #[arg(long, value_name = "i|o", allow_hyphen_values = true)]
     pub arrival: Option<String>,
-    /// Print a JSON array of records (one object per row, every column) instead of a table.
+    /// Print a JSON envelope instead of a table: signature, schema_version, model, config_hash,
+    /// count, fields (name, type, unit) and data (one array per row, in field order).
     #[arg(long)]
     pub json: bool,
 }
@@ -187,7 +189,7 @@ fn subscript(flag: &str, s: &Option<String>) -> anyhow::Result<Option<Subscript>
 /// `moonhop query`.
 pub fn run_query(args: &QueryArgs) -> anyhow::Result<()> {
     let q = Query {
-        family: args.family.as_deref().map(query::family_pattern).transpose()?,
+        family: if args.family.is_empty() { None } else { Some(query::family_patterns("--family", &args.family)?) },
         vinf_kms: args.vinf_kms,
         theta0_deg: args.theta0_deg.as_deref().map(|s| query::parse_range("--theta0-deg", s)).transpose()?,
         tof_days: args.tof_days.as_deref().map(|s| query::parse_range("--tof-days", s)).transpose()?,
@@ -201,8 +203,8 @@ pub fn run_query(args: &QueryArgs) -> anyhow::Result<()> {
         eprintln!("note: no rows of {} match the filters", args.db.display());
     }
     if args.json {
-        let recs: Vec<schema::Record> = rows.iter().map(|t| schema::Record::from(*t)).collect();
-        print(&(serde_json::to_string(&recs)? + "\n"))
+        let out = schema::envelope("moonhop query", Some(&db.meta.config_hash), &rows);
+        print(&(serde_json::to_string(&out)? + "\n"))
     } else {
         print(&query::to_table(&rows))
     }

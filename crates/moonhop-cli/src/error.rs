@@ -42,24 +42,6 @@ pub fn under_flag(e: CoreError) -> anyhow::Error {
     }
 }
 
-/// True if a model error comes from the input rather than from the computation
-/// (every variant listed explicitly, so that a new one must be classified).
-pub fn is_input_error(e: &CoreError) -> bool {
-    match e {
-        CoreError::InvalidInput { .. } | CoreError::UnknownSubscript(_) | CoreError::UnknownFrame(_) => true,
-        CoreError::Integration(ode) => match ode {
-            OdeError::InvalidTolerance { .. }
-            | OdeError::InvalidOption { .. }
-            | OdeError::InvalidTimeSpan { .. }
-            | OdeError::NonFiniteInitialState { .. } => true,
-            OdeError::NonFiniteState { .. }
-            | OdeError::StepSizeTooSmall { .. }
-            | OdeError::MaxStepsExceeded { .. }
-            | OdeError::OutsideStep { .. } => false,
-        },
-    }
-}
-
 /// The exit code of `err`: [`EXIT_INPUT`] for bad input anywhere in its chain, else
 /// [`EXIT_FAILURE`].
 pub fn exit_code(err: &anyhow::Error) -> u8 {
@@ -68,13 +50,13 @@ pub fn exit_code(err: &anyhow::Error) -> u8 {
             return EXIT_INPUT;
         }
         if let Some(core) = cause.downcast_ref::<CoreError>() {
-            return if is_input_error(core) { EXIT_INPUT } else { EXIT_FAILURE };
+            return if core.is_input_error() { EXIT_INPUT } else { EXIT_FAILURE };
         }
         if let Some(db) = cause.downcast_ref::<moonhop_db::DbError>() {
             return if db.is_input_error() { EXIT_INPUT } else { EXIT_FAILURE };
         }
         if let Some(ode) = cause.downcast_ref::<OdeError>() {
-            return if is_input_error(&CoreError::Integration(ode.clone())) { EXIT_INPUT } else { EXIT_FAILURE };
+            return if CoreError::Integration(ode.clone()).is_input_error() { EXIT_INPUT } else { EXIT_FAILURE };
         }
     }
     EXIT_FAILURE

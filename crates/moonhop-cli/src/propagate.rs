@@ -3,10 +3,9 @@
 use crate::error::{InputError, under_flag};
 use anyhow::Context;
 use moonhop_core::constants::SECONDS_PER_DAY;
-use moonhop_core::frames::se_rot_to_eci;
-use moonhop_core::globe::{decompose_arrival, moon_eci};
+use moonhop_core::globe::decompose_arrival;
 use moonhop_core::jacobi::jacobi;
-use moonhop_core::propagate::final_state;
+use moonhop_core::propagate::final_eci;
 use moonhop_core::{Departure, Subscript, Tolerances};
 use serde::Serialize;
 
@@ -103,9 +102,8 @@ pub fn compute(args: &Args) -> anyhow::Result<Report> {
     let (dep, tol) = prepare(args)?;
     let tof_s = args.tof_days * SECONDS_PER_DAY;
     let y0 = dep.state_se_rot();
-    let (yf, stats) = final_state(&y0, tof_s, &tol).context("propagation failed")?;
-    let s = se_rot_to_eci(tof_s, &yf);
-    let m = moon_eci(dep.theta0_rad, tof_s);
+    let end = final_eci(&dep, tof_s, false, &tol).context("propagation failed")?;
+    let s = end.state;
     let arr = decompose_arrival(dep.theta0_rad, tof_s, &s);
     Ok(Report {
         vinf_kms: args.vinf_kms,
@@ -118,12 +116,12 @@ pub fn compute(args: &Args) -> anyhow::Result<Report> {
         y_km: s[1],
         vx_kms: s[2],
         vy_kms: s[3],
-        miss_km: (s[0] - m[0]).hypot(s[1] - m[1]),
+        miss_km: end.miss_km,
         vinf_f_kms: arr.vinf_kms,
         arrival: arr.subscript.as_char().to_string(),
         lat_f_deg: arr.lat_rad.to_degrees(),
         theta_f_deg: arr.theta_rad.to_degrees(),
-        steps: stats.accepted,
+        steps: end.steps,
         jacobi_km2_s2: jacobi(&y0),
     })
 }

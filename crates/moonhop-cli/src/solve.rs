@@ -4,7 +4,7 @@ use crate::error::{InputError, under_flag};
 use anyhow::Context;
 use moonhop_core::{Departure, Subscript};
 use moonhop_db::{query, schema};
-use moonhop_families::{FamilyError, ScanConfig, Status, solve};
+use moonhop_families::{FamilyError, ScanConfig, SolveFilter, solve};
 
 /// Arguments of `moonhop solve`.
 #[derive(Debug, clap::Args)]
@@ -33,7 +33,7 @@ pub struct Args {
     /// Keep transfers that pass below the impact altitude (status earth_impact).
     #[arg(long)]
     pub keep_impacts: bool,
-    /// Print JSON records instead of a table.
+    /// Print a JSON envelope (as `moonhop query --json`) instead of a table.
     #[arg(long)]
     pub json: bool,
 }
@@ -63,19 +63,15 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
                 InputError::of_setting(name, value, reason).into()
             }
             FamilyError::Core(c) => c.into(),
+            other @ FamilyError::InvalidPattern { .. } => anyhow::Error::new(other),
         });
     }
     let dep = Departure::new(args.vinf_kms, args.theta0_deg.to_radians(), sub, 0.0).map_err(under_flag)?;
     let rows = solve(&dep, &cfg).map_err(|e| anyhow::anyhow!(e))?;
-    let rows: Vec<_> = rows
-        .into_iter()
-        .filter(|t| args.keep_impacts || t.status != Status::EarthImpact)
-        .filter(|t| args.max_revs.is_none_or(|m| t.revs <= m))
-        .collect();
+    let rows = SolveFilter { keep_impacts: args.keep_impacts, max_revs: args.max_revs }.apply(rows);
     let refs: Vec<_> = rows.iter().collect();
     let out = if args.json {
-        let recs: Vec<schema::Record> = refs.iter().map(|t| schema::Record::from(*t)).collect();
-        serde_json::to_string(&recs)? + "\n"
+        serde_json::to_string(&schema::envelope("moonhop solve", None, &refs))? + "\n"
     } else {
         query::to_table(&refs)
     };

@@ -62,6 +62,26 @@ fn finished_parts(dir: &Path) -> Vec<PathBuf> {
         .collect()
 }
 
+/// The rows of a `--json` envelope as objects (field names as keys), after checking the
+/// envelope: its count, its fields (every database column, with units) and the config hash.
+fn records(text: &str, config_hash: Option<&str>) -> Vec<serde_json::Map<String, serde_json::Value>> {
+    let v: serde_json::Value = serde_json::from_str(text).unwrap();
+    assert_eq!(v["schema_version"], moonhop_db::SCHEMA_VERSION);
+    assert!(v["model"].as_str().unwrap().contains("CR3BP"));
+    if let Some(h) = config_hash {
+        assert_eq!(v["config_hash"], h);
+    }
+    let fields: Vec<&str> = v["fields"].as_array().unwrap().iter().map(|f| f["name"].as_str().unwrap()).collect();
+    let want: Vec<&str> = moonhop_db::schema::columns().iter().map(|(n, _)| *n).collect();
+    assert_eq!(fields, want);
+    assert_eq!(v["fields"][5]["unit"], "km/s", "vinf_kms");
+    let data = v["data"].as_array().unwrap();
+    assert_eq!(v["count"].as_u64().unwrap() as usize, data.len());
+    data.iter()
+        .map(|row| fields.iter().zip(row.as_array().unwrap()).map(|(f, x)| (f.to_string(), x.clone())).collect())
+        .collect()
+}
+
 #[test]
 fn regress_a_killed_build_resumes_from_its_parts() {
     let d = scratch("kill");
@@ -127,14 +147,12 @@ fn subcommands_report_query_and_validate_a_database() {
     let text = ok(&["info", db_s]);
     assert!(text.contains("family") && text.contains("theta0_cov"), "{text}");
 
-    // Query: every row as JSON records; filters narrow it.
-    let all: Vec<serde_json::Value> = serde_json::from_str(&ok(&["query", db_s, "--json"])).unwrap();
+    // Query: every row in a JSON envelope (fields with units, then data); filters narrow it.
+    let all = records(&ok(&["query", db_s, "--json"]), Some(info["config_hash"].as_str().unwrap()));
     assert_eq!(all.len() as u64, rows);
     assert!(all[0]["rev_days"].is_array() && all[0]["status"].is_string());
     let name = all[0]["name"].as_str().unwrap().to_string();
-    let some: Vec<serde_json::Value> =
-        serde_json::from_str(&ok(&["query", db_s, "--json", "--family", &name, "--theta0-deg", "0:180", "--tof-days", ":100"]))
-            .unwrap();
+    let some = records(&ok(&["query", db_s, "--json", "--family", &name, "--theta0-deg", "0:180", "--tof-days", ":100"]), None);
     assert!(some.iter().all(|r| r["name"] == name.as_str() && r["theta0_deg"].as_f64().unwrap() <= 180.0));
     assert!(!some.is_empty());
     let table = ok(&["query", db_s, "--vinf-kms", "1.2", "--departure", "o", "--family", "*o?"]);

@@ -12,7 +12,15 @@ fn val_heyoka_solve_json_contains_transfer_b_once() {
     let out = moonhop(&["solve", "--vinf-kms", "1.2", "--theta0-deg", "60", "--departure", "i", "--max-tof-days", "100", "--json"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    let rows = v.as_array().unwrap();
+    // The envelope of `moonhop query --json`: fields, then one array per row.
+    let fields: Vec<String> = v["fields"].as_array().unwrap().iter().map(|f| f["name"].as_str().unwrap().to_string()).collect();
+    let rows: Vec<serde_json::Value> = v["data"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| serde_json::Value::Object(fields.iter().cloned().zip(r.as_array().unwrap().iter().cloned()).collect()))
+        .collect();
+    assert_eq!(v["count"].as_u64().unwrap() as usize, rows.len());
     let hits: Vec<_> = rows
         .iter()
         .filter(|r| {

@@ -100,6 +100,30 @@ pub fn final_states_from(deps: &[Departure], tofs_s: &[f64], tol: &Tolerances) -
     final_states(&y0s, tofs_s, tol)
 }
 
+/// Entries per call of the batched integrator when work is split between threads: the chunks,
+/// not the threads, decide which entries share lanes, so that results do not depend on the
+/// number of threads (lanes differ from the scalar path at rounding level).
+pub const CHUNK: usize = 256;
+
+/// The index ranges of `n` entries in chunks of [`CHUNK`], in order.
+pub fn chunks(n: usize) -> Vec<std::ops::Range<usize>> {
+    (0..n).step_by(CHUNK).map(|a| a..(a + CHUNK).min(n)).collect()
+}
+
+/// As [`final_states_from`], each end in `eci` with its distance to the Moon (no STM).
+pub fn final_eci_from(
+    deps: &[Departure],
+    tofs_s: &[f64],
+    tol: &Tolerances,
+) -> Result<Vec<Result<crate::propagate::FinalEci>>> {
+    let out = final_states_from(deps, tofs_s, tol)?;
+    Ok(out
+        .into_iter()
+        .zip(deps.iter().zip(tofs_s))
+        .map(|(r, (dep, &tof_s))| r.map(|(y, stats)| crate::propagate::FinalEci::from_se_rot(dep, tof_s, &y, stats.accepted)))
+        .collect())
+}
+
 /// As [`final_states`] with a chosen instruction set (one this CPU lacks falls back to
 /// [`Isa::Portable`]); for tests and benchmarks.
 pub fn final_states_with(

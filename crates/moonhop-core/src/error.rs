@@ -19,6 +19,42 @@ pub enum CoreError {
     Integration(#[from] OdeError),
 }
 
+/// Who is to blame for an error: the one classification the CLI (exit codes) and the Python
+/// binding (exception classes) share.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ErrorKind {
+    /// Bad input: an argument, a tolerance, a time span or an initial state.
+    Input,
+    /// The integrator gave up on valid input (step underflow, step budget, a non-finite state).
+    Integration,
+    /// A broken internal invariant (a dense-output request outside its step).
+    Internal,
+}
+
+impl CoreError {
+    /// Classifies the error (every variant listed explicitly, so that a new one must be).
+    pub fn kind(&self) -> ErrorKind {
+        match self {
+            Self::InvalidInput { .. } | Self::UnknownSubscript(_) | Self::UnknownFrame(_) => ErrorKind::Input,
+            Self::Integration(ode) => match ode {
+                OdeError::InvalidTolerance { .. }
+                | OdeError::InvalidOption { .. }
+                | OdeError::InvalidTimeSpan { .. }
+                | OdeError::NonFiniteInitialState { .. } => ErrorKind::Input,
+                OdeError::NonFiniteState { .. } | OdeError::StepSizeTooSmall { .. } | OdeError::MaxStepsExceeded { .. } => {
+                    ErrorKind::Integration
+                }
+                OdeError::OutsideStep { .. } => ErrorKind::Internal,
+            },
+        }
+    }
+
+    /// True if the error comes from the input rather than from the computation.
+    pub fn is_input_error(&self) -> bool {
+        self.kind() == ErrorKind::Input
+    }
+}
+
 /// Result alias of this crate.
 pub type Result<T> = std::result::Result<T, CoreError>;
 

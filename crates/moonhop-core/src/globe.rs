@@ -59,6 +59,19 @@ pub fn moon_se_rot(theta0_rad: f64, t_s: f64) -> [f64; 4] {
     [A_MOON * c, A_MOON * s, -w * A_MOON * s, w * A_MOON * c]
 }
 
+/// Distance to the Moon, km, of an `eci` state at `t_s` after a departure at `theta0_rad`.
+pub fn miss_eci_km(theta0_rad: f64, t_s: f64, state_eci: &[f64; 4]) -> f64 {
+    let m = moon_eci(theta0_rad, t_s);
+    (state_eci[0] - m[0]).hypot(state_eci[1] - m[1])
+}
+
+/// Distance to the Moon, km, of a `se-rot` state at `t_s` after a departure at `theta0_rad`
+/// (equal to [`miss_eci_km`] of the same state in `eci`, to rounding).
+pub fn miss_se_rot_km(theta0_rad: f64, t_s: f64, state_se_rot: &[f64; 4]) -> f64 {
+    let m = moon_se_rot(theta0_rad, t_s);
+    (state_se_rot[0] - m[0]).hypot(state_se_rot[1] - m[1])
+}
+
 /// The Moon's solar phase angle at `t_s`, in [0, 2 pi).
 pub fn solar_phase(theta0_rad: f64, t_s: f64) -> f64 {
     (theta0_rad + w_synodic() * t_s).rem_euclid(std::f64::consts::TAU)

@@ -21,7 +21,7 @@ pub mod globe;
 pub mod jacobi;
 pub mod propagate;
 
-pub use error::{CoreError, Result};
+pub use error::{CoreError, ErrorKind, Result};
 pub use frames::Frame;
 pub use globe::{Arrival, Departure, Subscript};
 pub use propagate::{EventConfig, EventLog, Stop, Tolerances};

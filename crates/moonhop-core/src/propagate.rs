@@ -103,6 +103,41 @@ pub fn final_state_stm(y0: &[f64; 4], tof_s: f64, tol: &Tolerances) -> Result<([
     Ok((s, m, stats))
 }
 
+/// The end of a propagation from a departure, in `eci`: state, distance to the Moon, accepted
+/// steps and (when asked for) the `eci` STM `d final_i / d initial_j`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FinalEci {
+    /// `(x, y, vx, vy)`, km and km/s.
+    pub state: [f64; 4],
+    /// Distance to the Moon at the end, km.
+    pub miss_km: f64,
+    /// Accepted steps.
+    pub steps: usize,
+    /// The `eci` STM, when asked for.
+    pub stm: Option<[[f64; 4]; 4]>,
+}
+
+impl FinalEci {
+    /// The `eci` form of a `se-rot` final state `y` reached at `tof_s` from `dep`.
+    pub fn from_se_rot(dep: &crate::Departure, tof_s: f64, y: &[f64; 4], steps: usize) -> Self {
+        let state = se_rot_to_eci(tof_s, y);
+        Self { state, miss_km: crate::globe::miss_eci_km(dep.theta0_rad, tof_s, &state), steps, stm: None }
+    }
+}
+
+/// Propagates `dep` for `tof_s` (with the STM when `stm`) and returns the end in `eci`.
+pub fn final_eci(dep: &crate::Departure, tof_s: f64, stm: bool, tol: &Tolerances) -> Result<FinalEci> {
+    let y0 = dep.state_se_rot();
+    if stm {
+        let (y, phi, stats) = final_state_stm(&y0, tof_s, tol)?;
+        let stm = Some(crate::frames::stm_se_rot_to_eci(tof_s, &phi));
+        Ok(FinalEci { stm, ..FinalEci::from_se_rot(dep, tof_s, &y, stats.accepted) })
+    } else {
+        let (y, stats) = final_state(&y0, tof_s, tol)?;
+        Ok(FinalEci::from_se_rot(dep, tof_s, &y, stats.accepted))
+    }
+}
+
 fn sample_generic<S: OdeSystem<N>, const N: usize>(
     sys: S,
     y0: [f64; N],

@@ -190,3 +190,30 @@ fn whole_call_errors_and_empty_batch() {
     let bad = Tolerances { max_steps: 0, ..tol };
     assert!(matches!(final_states(&[y0], &[1.0], &bad), Err(CoreError::InvalidInput { name: "max_steps", .. })));
 }
+
+#[test]
+fn chunks_cover_every_entry_once_in_order() {
+    use moonhop_core::batch::{CHUNK, chunks};
+    assert!(chunks(0).is_empty());
+    assert_eq!(chunks(1), [0..1]);
+    assert_eq!(chunks(CHUNK), [0..CHUNK]);
+    let c = chunks(2 * CHUNK + 7);
+    assert_eq!(c, [0..CHUNK, CHUNK..2 * CHUNK, 2 * CHUNK..2 * CHUNK + 7]);
+}
+
+#[test]
+fn batched_eci_ends_agree_with_the_scalar_path() {
+    let deps: Vec<Departure> = (0..5)
+        .map(|k| Departure::new(0.9 + 0.05 * k as f64, (20.0 * k as f64).to_radians(), Subscript::Outward, -0.2).unwrap())
+        .collect();
+    let tofs: Vec<f64> = (0..5).map(|k| (10.0 + 5.0 * k as f64) * SECONDS_PER_DAY).collect();
+    let tol = Tolerances::default();
+    let out = moonhop_core::batch::final_eci_from(&deps, &tofs, &tol).unwrap();
+    for ((r, d), &t) in out.iter().zip(&deps).zip(&tofs) {
+        let lane = r.as_ref().unwrap();
+        let scalar = moonhop_core::propagate::final_eci(d, t, false, &tol).unwrap();
+        // Integration accuracy, not bits (ARCHITECTURE "Batched propagation").
+        assert!((lane.miss_km - scalar.miss_km).abs() < 1e-6, "{} vs {}", lane.miss_km, scalar.miss_km);
+        assert!((lane.state[0] - scalar.state[0]).abs() < 1e-6);
+    }
+}

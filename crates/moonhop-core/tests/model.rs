@@ -315,3 +315,47 @@ fn bad_inputs_are_errors() {
     let o: Options<4> = Options::new(1e-9, [1e-9; 4]);
     assert!(o.validate().is_ok());
 }
+
+#[test]
+fn val_heyoka_final_eci_ends_at_the_moon_in_both_frames() {
+    for case in [&CASE_A, &CASE_B] {
+        let d = case.departure();
+        let end = propagate::final_eci(&d, case.tof_s(), false, &tol()).unwrap();
+        assert!(end.miss_km < MISS_TOL_KM, "miss {} km", end.miss_km);
+        let (y, stats) = propagate::final_state(&d.state_se_rot(), case.tof_s(), &tol()).unwrap();
+        let se_rot = moonhop_core::globe::miss_se_rot_km(d.theta0_rad, case.tof_s(), &y);
+        // The same point seen in two frames: equal to rounding of ~4e5 km coordinates.
+        assert!((se_rot - end.miss_km).abs() < 1e-6, "{se_rot} vs {}", end.miss_km);
+        assert_eq!(end.steps, stats.accepted);
+        assert!(end.stm.is_none());
+        let with_stm = propagate::final_eci(&d, case.tof_s(), true, &tol()).unwrap();
+        assert_eq!(with_stm.state, end.state, "the STM follows the state's steps");
+        assert!(with_stm.stm.is_some());
+    }
+}
+
+#[test]
+fn errors_are_classified_input_integration_or_internal() {
+    use moonhop_core::ErrorKind;
+    use moonhop_ode::OdeError;
+    let input = [
+        CoreError::InvalidInput { name: "vinf_kms", value: -1.0, reason: "r" },
+        CoreError::UnknownSubscript("x".into()),
+        CoreError::UnknownFrame("y".into()),
+        Departure::new(1.0, 0.0, Subscript::Inward, 0.0)
+            .map(|d| propagate::final_state(&d.state_se_rot(), 1.0, &Tolerances { rtol: -1.0, ..tol() }))
+            .unwrap()
+            .unwrap_err(),
+    ];
+    for e in &input {
+        assert_eq!(e.kind(), ErrorKind::Input, "{e}");
+        assert!(e.is_input_error());
+    }
+    let budget = CoreError::Integration(OdeError::MaxStepsExceeded { t: 1.0, max_steps: 5 });
+    assert_eq!(budget.kind(), ErrorKind::Integration);
+    assert!(!budget.is_input_error());
+    let tiny = CoreError::Integration(OdeError::StepSizeTooSmall { t: 1.0, h: 1e-300 });
+    assert_eq!(tiny.kind(), ErrorKind::Integration);
+    let outside = CoreError::Integration(OdeError::OutsideStep { t: 3.0, t_lo: 0.0, t_hi: 1.0 });
+    assert_eq!(outside.kind(), ErrorKind::Internal);
+}

@@ -164,48 +164,73 @@ pub fn compute_item(config: &BuildConfig, item: &WorkItem) -> Result<Vec<Transfe
     let mut rows: Vec<Transfer> = branches
         .into_iter()
         .flat_map(|b| b.members)
-        .filter(|t| config.max_revs.is_none_or(|m| t.revs <= m))
+        .filter(|t| moonhop_families::SolveFilter { keep_impacts: true, max_revs: config.max_revs }.keeps(t))
         .collect();
     sort_rows(&mut rows);
     Ok(rows)
 }
 
 /// Most worker threads a build or a validation accepts.
-pub const MAX_THREADS: usize = 1024;
+pub use moonhop_families::threads::MAX_THREADS;
 
 /// A pool of `threads` workers (0: one per core), at most [`MAX_THREADS`].
 pub(crate) fn pool(threads: usize) -> Result<rayon::ThreadPool> {
-    if threads > MAX_THREADS {
-        return Err(DbError::InvalidArgument {
-            name: "--threads",
-            value: threads.to_string(),
-            reason: format!("must lie in [1, {MAX_THREADS}]"),
-        });
-    }
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .thread_name(|i| format!("moonhop-build-{i}"))
-        .build()
-        .map_err(|e| DbError::Table(format!("cannot start {threads} threads: {e}")))
+    use moonhop_families::threads::PoolError;
+    moonhop_families::threads::pool(threads, "moonhop-build").map_err(|e| match e {
+        PoolError::TooMany { .. } => {
+            DbError::InvalidArgument { name: "--threads", value: threads.to_string(), reason: e.to_string() }
+        }
+        PoolError::Spawn { .. } => DbError::Table(e.to_string()),
+    })
 }
 
-/// Is `meta` the output of this build (same config, same shard, same items)?
+/// What an existing output file means for a build: the rules of `moonhop build`, public so
+/// that `moonhop.build_plan` (Python) reports them without building.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OutputStatus {
+    /// No file there.
+    Absent,
+    /// The file already holds this very build (same config hash, kind, shard and items).
+    UpToDate,
+    /// A file that `force` replaces.
+    Replace,
+}
+
+impl OutputStatus {
+    /// `absent`, `up_to_date` or `replace`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Absent => "absent",
+            Self::UpToDate => "up_to_date",
+            Self::Replace => "replace",
+        }
+    }
+}
+
+/// Is `meta` the output of this build (same config, kind, shard and items)?
 fn is_this_output(meta: &Metadata, hash: &str, shard: Option<Shard>, ids: &[u64]) -> bool {
     let shard = shard.filter(|s| s.n > 1);
-    meta.config_hash == hash && meta.shard == shard && meta.items == ids
+    let kind = if shard.is_some() { FileKind::Shard } else { FileKind::Database };
+    meta.config_hash == hash && meta.kind == kind && meta.shard == shard && meta.items == ids
 }
 
-/// Checks an existing output against this build. Returns true when it is already this build.
-fn check_output(out: &Path, hash: &str, shard: Option<Shard>, ids: &[u64], force: bool) -> Result<bool> {
+/// What the existing `out` means for the build of `config` (or of its `shard`): up to date,
+/// absent, or replaced (`force`); without `force`, a file of another config, of other items or
+/// that is not a moonhop database is refused.
+pub fn output_status(config: &BuildConfig, out: &Path, shard: Option<Shard>, force: bool) -> Result<OutputStatus> {
+    let ids: Vec<u64> =
+        config.work_items().into_iter().filter(|it| shard.is_none_or(|s| s.owns(it.id))).map(|it| it.id).collect();
+    check_output(out, &config.hash(), shard, &ids, force)
+}
+
+/// [`output_status`] for the work items `ids` of a config of hash `hash`.
+fn check_output(out: &Path, hash: &str, shard: Option<Shard>, ids: &[u64], force: bool) -> Result<OutputStatus> {
     if !out.exists() {
-        return Ok(false);
+        return Ok(OutputStatus::Absent);
     }
     match io::read_metadata(out) {
-        Ok(meta) if is_this_output(&meta, hash, shard, ids) => Ok(!force),
-        Ok(meta) if force => {
-            let _ = meta;
-            Ok(false)
-        }
+        Ok(meta) if is_this_output(&meta, hash, shard, ids) && !force => Ok(OutputStatus::UpToDate),
+        Ok(_) if force => Ok(OutputStatus::Replace),
         Ok(meta) if meta.config_hash != hash => {
             Err(DbError::ConfigMismatch { path: out.to_path_buf(), found: meta.config_hash, expected: hash.to_string() })
         }
@@ -214,11 +239,11 @@ fn check_output(out: &Path, hash: &str, shard: Option<Shard>, ids: &[u64], force
             value: out.display().to_string(),
             reason: format!(
                 "exists with this config but holds {} (items {:?}); use --force to replace it",
-                meta.shard.map(|s| format!("shard {s}")).unwrap_or_else(|| "the full build".into()),
+                meta.shard.map(|s| format!("shard {s}")).unwrap_or_else(|| format!("a {}", meta.kind.as_str())),
                 meta.items
             ),
         }),
-        Err(_) if force => Ok(false),
+        Err(_) if force => Ok(OutputStatus::Replace),
         Err(e) => Err(DbError::InvalidArgument {
             name: "--out",
             value: out.display().to_string(),
@@ -297,7 +322,7 @@ pub fn build(config: &BuildConfig, out: &Path, opts: &BuildOptions) -> Result<Bu
     let _lock = OutputLock::acquire(out)?;
     remove_stale_temporaries(out);
     let shard = opts.shard.filter(|s| s.n > 1);
-    if check_output(out, &hash, shard, &ids, opts.force)? {
+    if check_output(out, &hash, shard, &ids, opts.force)? == OutputStatus::UpToDate {
         let db = io::read(out)?;
         if !opts.keep_parts {
             // Parts left by a build killed between writing `out` and removing them.

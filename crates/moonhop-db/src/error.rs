@@ -112,7 +112,7 @@ impl DbError {
         match self {
             Self::Config { .. } | Self::ConfigMismatch { .. } | Self::Merge { .. } | Self::InvalidArgument { .. } => true,
             Self::NotFound { .. } | Self::Corrupt { .. } | Self::Foreign { .. } | Self::FutureSchema { .. } => true,
-            Self::Family(FamilyError::InvalidInput { .. }) => true,
+            Self::Family(FamilyError::InvalidInput { .. } | FamilyError::InvalidPattern { .. }) => true,
             Self::Family(FamilyError::Core(_)) | Self::Core(_) => false,
             Self::Io { .. } | Self::Table(_) | Self::Locked { .. } => false,
         }

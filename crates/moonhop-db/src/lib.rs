@@ -19,7 +19,7 @@ pub mod query;
 pub mod schema;
 pub mod validate;
 
-pub use build::{BuildOptions, BuildSummary, build, merge};
+pub use build::{BuildOptions, BuildSummary, OutputStatus, build, merge, output_status};
 pub use config::{BuildConfig, Shard, WorkItem};
 pub use error::{DbError, Result};
 pub use info::Info;

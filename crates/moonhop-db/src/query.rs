@@ -1,15 +1,12 @@
 //! Row filters of `moonhop query`.
 //!
-//! Family patterns: a pattern with a regex metacharacter (`^ $ . + ( ) | { } \`) or the prefix
-//! `re:` is a regular expression, searched anywhere in the name (anchor it with `^...$`);
-//! otherwise it is a glob matched against the whole name (`*` any run, `?` one letter,
-//! `[BC]`/`[!A]` a class), so a plain name such as `Doo` matches exactly that family.
+//! Family patterns are the language of [`moonhop_families::pattern`] (globs and `re:` regexes
+//! on the whole name, lists); this module only reports their errors under the CLI's flag.
 
 use crate::config::MAX_VINF_KMS;
 use crate::error::{DbError, Result};
 use moonhop_core::Subscript;
-use moonhop_families::Transfer;
-use regex::Regex;
+use moonhop_families::{FamilyError, FamilyPattern, Transfer};
 
 /// `vinf_kms` matches a level within this, km/s.
 pub const VINF_MATCH_KMS: f64 = 1e-9;
@@ -18,7 +15,7 @@ pub const VINF_MATCH_KMS: f64 = 1e-9;
 #[derive(Debug, Clone, Default)]
 pub struct Query {
     /// Family name pattern.
-    pub family: Option<Regex>,
+    pub family: Option<FamilyPattern>,
     /// Departure v-infinity level, km/s.
     pub vinf_kms: Option<f64>,
     /// theta0 range, deg; `lo > hi` wraps through 0 (e.g. 350:10).
@@ -35,53 +32,17 @@ fn bad(name: &'static str, value: &str, reason: impl Into<String>) -> DbError {
     DbError::InvalidArgument { name, value: value.to_string(), reason: reason.into() }
 }
 
-/// Compiles a family pattern (see the module docs).
-pub fn family_pattern(pattern: &str) -> Result<Regex> {
-    if pattern.is_empty() || pattern == "re:" {
-        return Err(bad("--family", pattern, "empty pattern: give a name, glob or regex"));
-    }
-    let one_line = |e: regex::Error| e.to_string().lines().last().unwrap_or("").trim().to_string();
-    if let Some(re) = pattern.strip_prefix("re:") {
-        return Regex::new(re).map_err(|e| bad("--family", pattern, one_line(e)));
-    }
-    if pattern.chars().any(|c| "^$.+()|{}\\".contains(c)) {
-        return Regex::new(pattern).map_err(|e| bad("--family", pattern, one_line(e)));
-    }
-    let mut re = String::from("^");
-    let mut chars = pattern.chars().peekable();
-    while let Some(c) = chars.next() {
-        match c {
-            '*' => re.push_str(".*"),
-            '?' => re.push('.'),
-            '[' => {
-                let mut class = String::from("[");
-                if chars.peek() == Some(&'!') {
-                    chars.next();
-                    class.push('^');
-                }
-                let mut closed = false;
-                for d in chars.by_ref() {
-                    if d == ']' {
-                        closed = true;
-                        break;
-                    }
-                    if d == '[' {
-                        class.push('\\');
-                    }
-                    class.push(d);
-                }
-                if !closed || class.len() <= 1 || class == "[^" {
-                    return Err(bad("--family", pattern, "unclosed or empty [...] in glob"));
-                }
-                class.push(']');
-                re.push_str(&class);
-            }
-            ']' => return Err(bad("--family", pattern, "']' without '[' in glob")),
-            c => re.push_str(&regex::escape(&c.to_string())),
-        }
-    }
-    re.push('$');
-    Regex::new(&re).map_err(|e| bad("--family", pattern, one_line(e)))
+/// Compiles a family pattern ([`moonhop_families::pattern`]); errors name `--family`.
+pub fn family_pattern(pattern: &str) -> Result<FamilyPattern> {
+    family_patterns("--family", &[pattern])
+}
+
+/// Compiles a list of family patterns (any of them matches); errors name `flag`.
+pub fn family_patterns<S: AsRef<str>>(flag: &'static str, patterns: &[S]) -> Result<FamilyPattern> {
+    FamilyPattern::any_of(patterns).map_err(|e| match e {
+        FamilyError::InvalidPattern { pattern, reason } => DbError::InvalidArgument { name: flag, value: pattern, reason },
+        other => other.into(),
+    })
 }
 
 /// Parses `LO:HI`: finite numbers, either side empty for an open end (returned as -inf/inf).

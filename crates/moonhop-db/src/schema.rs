@@ -8,40 +8,209 @@ use crate::error::{Result, table_err};
 use moonhop_core::Subscript;
 use moonhop_families::{Status, Transfer};
 use polars::prelude::*;
-use serde::Serialize;
 use std::cmp::Ordering;
 
 /// Version of the on-disk contract. Bump it on any change to columns, types or metadata keys
 /// that an older reader would misread.
 pub const SCHEMA_VERSION: u32 = 2;
 
-/// The columns, in file order, with their types.
+/// The storage type of a column.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ColumnType {
+    /// UTF-8 string.
+    Str,
+    /// Unsigned 64-bit integer.
+    U64,
+    /// Unsigned 32-bit integer.
+    U32,
+    /// 64-bit float.
+    F64,
+    /// Boolean.
+    Bool,
+    /// List of 64-bit floats.
+    ListF64,
+}
+
+impl ColumnType {
+    /// The name of the type in `SCHEMA.md` and `_moonhop.schema()`: `str`, `u64`, `u32`, `f64`,
+    /// `bool`, `list[f64]`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Str => "str",
+            Self::U64 => "u64",
+            Self::U32 => "u32",
+            Self::F64 => "f64",
+            Self::Bool => "bool",
+            Self::ListF64 => "list[f64]",
+        }
+    }
+
+    /// The Parquet (polars) type.
+    pub fn dtype(self) -> DataType {
+        match self {
+            Self::Str => DataType::String,
+            Self::U64 => DataType::UInt64,
+            Self::U32 => DataType::UInt32,
+            Self::F64 => DataType::Float64,
+            Self::Bool => DataType::Boolean,
+            Self::ListF64 => DataType::List(Box::new(DataType::Float64)),
+        }
+    }
+}
+
+/// One column of the schema: its name (units in it), type, unit, whether it may hold nulls, and
+/// what it means.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Col {
+    /// Column name.
+    pub name: &'static str,
+    /// Storage type.
+    pub ty: ColumnType,
+    /// Unit (`km`, `km/s`, `d`, `deg`, `km^2/s^2`), empty for names, counts and flags.
+    pub unit: &'static str,
+    /// May hold nulls (every other column is non-null).
+    pub nullable: bool,
+    /// What it holds.
+    pub description: &'static str,
+}
+
+/// The columns, in file order: the one list that the writer, the reader, `SCHEMA.md` (a test
+/// compares its table with [`markdown_table`]), the `--json` envelopes and the Python side
+/// (`_moonhop.schema()`) follow.
+pub const COLUMNS: [Col; 22] = [
+    Col { name: "name", ty: ColumnType::Str, unit: "", nullable: false, description: "family name, one letter per revolution then departure and arrival subscripts (SPEC §3), e.g. `BDoo`" },
+    Col { name: "branch_id", ty: ColumnType::U64, unit: "", nullable: false, description: "id of the continuation branch that produced the row: `item * 1_000_000 + k` (work item, then branch in seed order)" },
+    Col { name: "branch_seq", ty: ColumnType::U32, unit: "", nullable: false, description: "position of the row along its branch, from the backward end (0, 1, 2, …): consecutive members of a branch are neighbours on the continuation curve, so interpolating between them follows the family through folds in theta0 (where sorting by `theta0_deg` would not) and across 360°" },
+    Col { name: "revs", ty: ColumnType::U32, unit: "", nullable: false, description: "revolutions: letters in the name minus one" },
+    Col { name: "rev_days", ty: ColumnType::ListF64, unit: "d", nullable: false, description: "duration of each revolution, days (sums to `tof_days`)" },
+    Col { name: "vinf_kms", ty: ColumnType::F64, unit: "km/s", nullable: false, description: "departure v-infinity, km/s (one of the config's levels, exactly)" },
+    Col { name: "theta0_deg", ty: ColumnType::F64, unit: "deg", nullable: false, description: "solar phase angle at departure, deg, in [0, 360)" },
+    Col { name: "departure", ty: ColumnType::Str, unit: "", nullable: false, description: "`i` (inward, lon = -90°) or `o` (outward, lon = +90°)" },
+    Col { name: "lat0_deg", ty: ColumnType::F64, unit: "deg", nullable: false, description: "departure latitude on the v-infinity globe, deg" },
+    Col { name: "tof_days", ty: ColumnType::F64, unit: "d", nullable: false, description: "time of flight, days" },
+    Col { name: "vinf_f_kms", ty: ColumnType::F64, unit: "km/s", nullable: false, description: "arrival v-infinity, km/s" },
+    Col { name: "arrival", ty: ColumnType::Str, unit: "", nullable: false, description: "arrival subscript, `i` or `o`" },
+    Col { name: "lat_f_deg", ty: ColumnType::F64, unit: "deg", nullable: false, description: "arrival latitude, deg" },
+    Col { name: "theta_f_deg", ty: ColumnType::F64, unit: "deg", nullable: false, description: "solar phase angle at arrival, deg, in [0, 360)" },
+    Col { name: "miss_km", ty: ColumnType::F64, unit: "km", nullable: false, description: "miss distance at arrival after correction, km (a build's corrector iterates to a tenth of the config's `miss_tol_km`, so that a re-propagation at a tighter tolerance still meets `miss_tol_km`)" },
+    Col { name: "perigee_km", ty: ColumnType::F64, unit: "km", nullable: false, description: "lowest perigee (or end-point radius), km" },
+    Col { name: "apogee_km", ty: ColumnType::F64, unit: "km", nullable: false, description: "highest apogee, km" },
+    Col { name: "apogee_angle_deg", ty: ColumnType::F64, unit: "deg", nullable: true, description: "angle of the highest apogee in `se-rot` from the Earth→Sun direction, counter-clockwise, deg; null when no apogee lies above the lunar orbit" },
+    Col { name: "jacobi", ty: ColumnType::F64, unit: "km^2/s^2", nullable: false, description: "Jacobi constant (SPEC §1), km²/s²" },
+    Col { name: "mirrored", ty: ColumnType::Bool, unit: "", nullable: false, description: "true for a 180° image never re-corrected in the full model (the build re-corrects every mirrored seed, so its databases hold none)" },
+    Col { name: "status", ty: ColumnType::Str, unit: "", nullable: false, description: "corrector outcome: `converged`, `earth_impact` (converged, but the perigee is below `R_EARTH + impact_alt_km`), `max_iterations`, `singular`, `integration_failed`, `out_of_range`" },
+    Col { name: "iterations", ty: ColumnType::U32, unit: "", nullable: false, description: "Newton iterations of the last correction" },
+];
+
+/// The columns, in file order, with their Parquet types.
 pub fn columns() -> Vec<(&'static str, DataType)> {
-    use DataType::*;
-    vec![
-        ("name", String),
-        ("branch_id", UInt64),
-        ("branch_seq", UInt32),
-        ("revs", UInt32),
-        ("rev_days", List(Box::new(Float64))),
-        ("vinf_kms", Float64),
-        ("theta0_deg", Float64),
-        ("departure", String),
-        ("lat0_deg", Float64),
-        ("tof_days", Float64),
-        ("vinf_f_kms", Float64),
-        ("arrival", String),
-        ("lat_f_deg", Float64),
-        ("theta_f_deg", Float64),
-        ("miss_km", Float64),
-        ("perigee_km", Float64),
-        ("apogee_km", Float64),
-        ("apogee_angle_deg", Float64),
-        ("jacobi", Float64),
-        ("mirrored", Boolean),
-        ("status", String),
-        ("iterations", UInt32),
-    ]
+    COLUMNS.iter().map(|c| (c.name, c.ty.dtype())).collect()
+}
+
+/// The value of one column of a row (see [`cell`]).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Cell<'a> {
+    /// A string column.
+    Str(std::borrow::Cow<'a, str>),
+    /// A `u64` column.
+    U64(u64),
+    /// A `u32` column.
+    U32(u32),
+    /// A float column; NaN is null in a nullable column.
+    F64(f64),
+    /// A boolean column.
+    Bool(bool),
+    /// A list column.
+    ListF64(&'a [f64]),
+}
+
+/// The value of column `name` of `t` (`None` for a name that is not a column): the one
+/// mapping of [`Transfer`] fields onto columns.
+pub fn cell<'a>(t: &'a Transfer, name: &str) -> Option<Cell<'a>> {
+    use std::borrow::Cow::{Borrowed, Owned};
+    Some(match name {
+        "name" => Cell::Str(Borrowed(&t.name)),
+        "branch_id" => Cell::U64(t.branch_id),
+        "branch_seq" => Cell::U32(t.branch_seq),
+        "revs" => Cell::U32(t.revs),
+        "rev_days" => Cell::ListF64(&t.rev_days),
+        "vinf_kms" => Cell::F64(t.vinf_kms),
+        "theta0_deg" => Cell::F64(t.theta0_deg),
+        "departure" => Cell::Str(Owned(sub_str(t.departure))),
+        "lat0_deg" => Cell::F64(t.lat0_deg),
+        "tof_days" => Cell::F64(t.tof_days),
+        "vinf_f_kms" => Cell::F64(t.vinf_f_kms),
+        "arrival" => Cell::Str(Owned(sub_str(t.arrival))),
+        "lat_f_deg" => Cell::F64(t.lat_f_deg),
+        "theta_f_deg" => Cell::F64(t.theta_f_deg),
+        "miss_km" => Cell::F64(t.miss_km),
+        "perigee_km" => Cell::F64(t.perigee_km),
+        "apogee_km" => Cell::F64(t.apogee_km),
+        "apogee_angle_deg" => Cell::F64(t.apogee_angle_deg),
+        "jacobi" => Cell::F64(t.jacobi),
+        "mirrored" => Cell::Bool(t.mirrored),
+        "status" => Cell::Str(Borrowed(t.status.as_str())),
+        "iterations" => Cell::U32(t.iterations),
+        _ => return None,
+    })
+}
+
+/// The values of column `c` of `rows`, by [`cell`] (every name of [`COLUMNS`] has one).
+pub fn cells<'a>(rows: &'a [Transfer], c: &Col) -> Vec<Cell<'a>> {
+    rows.iter().filter_map(|t| cell(t, c.name)).collect()
+}
+
+/// The column table of `SCHEMA.md` (Markdown), made from [`COLUMNS`].
+pub fn markdown_table() -> String {
+    let mut s = String::from("| column | type | unit | meaning |\n| --- | --- | --- | --- |\n");
+    for c in &COLUMNS {
+        let ty = if c.nullable { format!("{}, nullable", c.ty.as_str()) } else { c.ty.as_str().to_string() };
+        s.push_str(&format!("| `{}` | {} | {} | {} |\n", c.name, ty, c.unit, c.description));
+    }
+    s
+}
+
+/// The model every database row lives in (SPEC §1), named in the `--json` envelopes.
+pub const MODEL: &str = "planar Sun-Earth CR3BP, Earth-centred, massless Moon on a circular orbit (SPEC §1)";
+
+/// The rows as a JSON envelope in the manner of JPL's three-body API: `signature` (source and
+/// version), `schema_version`, `model`, `config_hash` (null without a database), `count`,
+/// `fields` (name, type, unit, nullable, description, from [`COLUMNS`]) and `data` (one array a
+/// row, in field order; NaN is null).
+pub fn envelope(source: &str, config_hash: Option<&str>, rows: &[&Transfer]) -> serde_json::Value {
+    use serde_json::{Value, json};
+    let fields: Vec<Value> = COLUMNS
+        .iter()
+        .map(|c| json!({"name": c.name, "type": c.ty.as_str(), "unit": c.unit, "nullable": c.nullable, "description": c.description}))
+        .collect();
+    let data: Vec<Value> = rows
+        .iter()
+        .map(|t| {
+            Value::Array(
+                COLUMNS
+                    .iter()
+                    .filter_map(|c| cell(t, c.name))
+                    .map(|v| match v {
+                        Cell::Str(x) => Value::from(x.into_owned()),
+                        Cell::U64(x) => Value::from(x),
+                        Cell::U32(x) => Value::from(x),
+                        Cell::F64(x) => Value::from(x),
+                        Cell::Bool(x) => Value::from(x),
+                        Cell::ListF64(x) => Value::from(x.to_vec()),
+                    })
+                    .collect(),
+            )
+        })
+        .collect();
+    json!({
+        "signature": {"source": source, "version": env!("CARGO_PKG_VERSION")},
+        "schema_version": SCHEMA_VERSION,
+        "model": MODEL,
+        "config_hash": config_hash,
+        "count": rows.len(),
+        "fields": fields,
+        "data": data,
+    })
 }
 
 /// Every corrector status; `status` holds [`Status::as_str`] of one of them.
@@ -89,47 +258,42 @@ fn sub_str(s: Subscript) -> String {
     s.as_char().to_string()
 }
 
-/// Builds the table of `rows` (in the given order). A NaN `apogee_angle_deg` (no apogee above
-/// the lunar orbit) is stored as null.
+/// Builds the table of `rows` (in the given order), the columns of [`COLUMNS`] by [`cell`]. A
+/// NaN in a nullable column (`apogee_angle_deg`: no apogee above the lunar orbit) is stored as
+/// null.
 pub fn to_dataframe(rows: &[Transfer]) -> Result<DataFrame> {
     let n = rows.len();
-    let f = |name: &str, get: &dyn Fn(&Transfer) -> f64| Column::new(name.into(), rows.iter().map(get).collect::<Vec<f64>>());
-    let mut rev = ListPrimitiveChunkedBuilder::<Float64Type>::new(
-        "rev_days".into(),
-        n,
-        rows.iter().map(|t| t.rev_days.len()).sum(),
-        DataType::Float64,
-    );
-    for t in rows {
-        rev.append_slice(&t.rev_days);
+    let mut cols = Vec::with_capacity(COLUMNS.len());
+    for c in &COLUMNS {
+        let v = cells(rows, c);
+        let name: PlSmallStr = c.name.into();
+        let column = match c.ty {
+            ColumnType::Str => Column::new(name, v.iter().filter_map(|x| if let Cell::Str(s) = x { Some(s.as_ref()) } else { None }).collect::<Vec<&str>>()),
+            ColumnType::U64 => Column::new(name, v.iter().filter_map(|x| if let Cell::U64(u) = x { Some(*u) } else { None }).collect::<Vec<u64>>()),
+            ColumnType::U32 => Column::new(name, v.iter().filter_map(|x| if let Cell::U32(u) = x { Some(*u) } else { None }).collect::<Vec<u32>>()),
+            ColumnType::Bool => Column::new(name, v.iter().filter_map(|x| if let Cell::Bool(b) = x { Some(*b) } else { None }).collect::<Vec<bool>>()),
+            ColumnType::F64 => {
+                let f: Vec<f64> = v.iter().filter_map(|x| if let Cell::F64(f) = x { Some(*f) } else { None }).collect();
+                if c.nullable {
+                    Column::new(name, f.iter().map(|x| (!x.is_nan()).then_some(*x)).collect::<Vec<Option<f64>>>())
+                } else {
+                    Column::new(name, f)
+                }
+            }
+            ColumnType::ListF64 => {
+                let lists: Vec<&[f64]> = v.iter().filter_map(|x| if let Cell::ListF64(l) = x { Some(*l) } else { None }).collect();
+                let mut b = ListPrimitiveChunkedBuilder::<Float64Type>::new(name, n, lists.iter().map(|l| l.len()).sum(), DataType::Float64);
+                for l in &lists {
+                    b.append_slice(l);
+                }
+                b.finish().into_series().into_column()
+            }
+        };
+        if column.len() != n {
+            return Err(crate::error::DbError::Table(format!("column '{}' has no value for every row", c.name)));
+        }
+        cols.push(column);
     }
-    let cols = vec![
-        Column::new("name".into(), rows.iter().map(|t| t.name.as_str()).collect::<Vec<&str>>()),
-        Column::new("branch_id".into(), rows.iter().map(|t| t.branch_id).collect::<Vec<u64>>()),
-        Column::new("branch_seq".into(), rows.iter().map(|t| t.branch_seq).collect::<Vec<u32>>()),
-        Column::new("revs".into(), rows.iter().map(|t| t.revs).collect::<Vec<u32>>()),
-        rev.finish().into_series().into_column(),
-        f("vinf_kms", &|t| t.vinf_kms),
-        f("theta0_deg", &|t| t.theta0_deg),
-        Column::new("departure".into(), rows.iter().map(|t| sub_str(t.departure)).collect::<Vec<String>>()),
-        f("lat0_deg", &|t| t.lat0_deg),
-        f("tof_days", &|t| t.tof_days),
-        f("vinf_f_kms", &|t| t.vinf_f_kms),
-        Column::new("arrival".into(), rows.iter().map(|t| sub_str(t.arrival)).collect::<Vec<String>>()),
-        f("lat_f_deg", &|t| t.lat_f_deg),
-        f("theta_f_deg", &|t| t.theta_f_deg),
-        f("miss_km", &|t| t.miss_km),
-        f("perigee_km", &|t| t.perigee_km),
-        f("apogee_km", &|t| t.apogee_km),
-        Column::new(
-            "apogee_angle_deg".into(),
-            rows.iter().map(|t| (!t.apogee_angle_deg.is_nan()).then_some(t.apogee_angle_deg)).collect::<Vec<Option<f64>>>(),
-        ),
-        f("jacobi", &|t| t.jacobi),
-        Column::new("mirrored".into(), rows.iter().map(|t| t.mirrored).collect::<Vec<bool>>()),
-        Column::new("status".into(), rows.iter().map(|t| t.status.as_str()).collect::<Vec<&str>>()),
-        Column::new("iterations".into(), rows.iter().map(|t| t.iterations).collect::<Vec<u32>>()),
-    ];
     DataFrame::new(n, cols).map_err(table_err)
 }
 
@@ -243,62 +407,6 @@ pub fn from_dataframe(df: &DataFrame) -> std::result::Result<Vec<Transfer>, Stri
         });
     }
     Ok(out)
-}
-
-/// One row as a JSON record (column names as keys; NaN becomes null).
-#[derive(Debug, Clone, Serialize)]
-pub struct Record<'a> {
-    pub name: &'a str,
-    pub branch_id: u64,
-    pub branch_seq: u32,
-    pub revs: u32,
-    pub rev_days: &'a [f64],
-    pub vinf_kms: f64,
-    pub theta0_deg: f64,
-    pub departure: String,
-    pub lat0_deg: f64,
-    pub tof_days: f64,
-    pub vinf_f_kms: f64,
-    pub arrival: String,
-    pub lat_f_deg: f64,
-    pub theta_f_deg: f64,
-    pub miss_km: f64,
-    pub perigee_km: f64,
-    pub apogee_km: f64,
-    pub apogee_angle_deg: Option<f64>,
-    pub jacobi: f64,
-    pub mirrored: bool,
-    pub status: &'static str,
-    pub iterations: u32,
-}
-
-impl<'a> From<&'a Transfer> for Record<'a> {
-    fn from(t: &'a Transfer) -> Self {
-        Self {
-            name: &t.name,
-            branch_id: t.branch_id,
-            branch_seq: t.branch_seq,
-            revs: t.revs,
-            rev_days: &t.rev_days,
-            vinf_kms: t.vinf_kms,
-            theta0_deg: t.theta0_deg,
-            departure: sub_str(t.departure),
-            lat0_deg: t.lat0_deg,
-            tof_days: t.tof_days,
-            vinf_f_kms: t.vinf_f_kms,
-            arrival: sub_str(t.arrival),
-            lat_f_deg: t.lat_f_deg,
-            theta_f_deg: t.theta_f_deg,
-            miss_km: t.miss_km,
-            perigee_km: t.perigee_km,
-            apogee_km: t.apogee_km,
-            apogee_angle_deg: (!t.apogee_angle_deg.is_nan()).then_some(t.apogee_angle_deg),
-            jacobi: t.jacobi,
-            mirrored: t.mirrored,
-            status: t.status.as_str(),
-            iterations: t.iterations,
-        }
-    }
 }
 
 /// Bit-for-bit equality of two row lists (NaN equal to itself), for determinism checks.

@@ -9,7 +9,7 @@
 use crate::error::Result;
 use crate::io::Database;
 use moonhop_core::constants::SECONDS_PER_DAY;
-use moonhop_core::globe::moon_se_rot;
+use moonhop_core::globe::miss_se_rot_km;
 use moonhop_core::jacobi::jacobi;
 use moonhop_core::propagate::final_state;
 use moonhop_core::{Departure, Tolerances};
@@ -104,8 +104,7 @@ pub fn check_row(t: &Transfer, tol: &Tolerances) -> Result<(f64, f64)> {
     let y0 = dep.state_se_rot();
     let tof_s = t.tof_days * SECONDS_PER_DAY;
     let (y, _) = final_state(&y0, tof_s, tol)?;
-    let m = moon_se_rot(th, tof_s);
-    Ok(((y[0] - m[0]).hypot(y[1] - m[1]), jacobi(&y) - jacobi(&y0)))
+    Ok((miss_se_rot_km(th, tof_s, &y), jacobi(&y) - jacobi(&y0)))
 }
 
 /// Validates every row, in parallel on `threads` workers (0: one per core).

@@ -332,7 +332,9 @@ fn family_patterns_are_globs_or_regexes() {
     assert!(m("[BC]Doo", "CDoo"));
     assert!(!m("[!BC]Doo", "CDoo"));
     assert!(m("^B.*oo$", "BCDoo"));
-    assert!(m("re:Do", "BDoo"));
+    // A regex matches the whole name, as in Python (it used to be searched anywhere).
+    assert!(!m("re:Do", "BDoo"));
+    assert!(m("re:.*Do.*", "BDoo"));
     assert!(m("D(o|i)o", "Dio"));
     for bad in ["[BC", "(", "re:(", "]x", "[]"] {
         match query::family_pattern(bad) {
@@ -380,4 +382,56 @@ fn coverage_counts_small_gaps_only() {
     assert_eq!(c(&[359.0, 0.5]), 1.5);
     let full: Vec<f64> = (0..360).map(f64::from).collect();
     assert_eq!(c(&full), 360.0);
+}
+
+#[test]
+fn schema_md_holds_the_column_table() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("SCHEMA.md");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let (start, end) = ("<!-- columns:", "<!-- end of columns -->");
+    let a = text.find(start).expect("SCHEMA.md: no columns marker");
+    let a = a + text[a..].find('\n').unwrap() + 1;
+    let b = text.find(end).expect("SCHEMA.md: no end-of-columns marker");
+    let table = schema::markdown_table();
+    if std::env::var_os("MOONHOP_BLESS").is_some() {
+        std::fs::write(&path, format!("{}{}{}", &text[..a], table, &text[b..])).unwrap();
+        return;
+    }
+    assert_eq!(&text[a..b], table, "SCHEMA.md's column table differs from schema::COLUMNS (MOONHOP_BLESS=1 rewrites it)");
+    // Every column is in the table once, in file order, and every name carries its unit.
+    let names: Vec<&str> = table.lines().skip(2).map(|l| l.split('`').nth(1).unwrap()).collect();
+    assert_eq!(names, schema::columns().iter().map(|(n, _)| *n).collect::<Vec<_>>());
+    for c in &schema::COLUMNS {
+        let suffix = match c.unit {
+            "km" => "_km",
+            "km/s" => "_kms",
+            "deg" => "_deg",
+            "d" => "_days",
+            _ => "",
+        };
+        assert!(c.name.ends_with(suffix), "{} ({})", c.name, c.unit);
+    }
+}
+
+#[test]
+fn the_writer_and_the_json_envelope_follow_the_column_table() {
+    let v = rows(5);
+    let df = schema::to_dataframe(&v).unwrap();
+    let got: Vec<(String, polars::prelude::DataType)> =
+        df.schema().iter().map(|(n, t)| (n.to_string(), t.clone())).collect();
+    let want: Vec<(String, polars::prelude::DataType)> = schema::columns().into_iter().map(|(n, t)| (n.to_string(), t)).collect();
+    assert_eq!(got, want);
+    assert_eq!(schema::from_dataframe(&df).unwrap().len(), 5);
+    let refs: Vec<_> = v.iter().collect();
+    let e = schema::envelope("test", Some("abc"), &refs);
+    assert_eq!(e["count"], 5);
+    assert_eq!(e["config_hash"], "abc");
+    assert_eq!(e["fields"].as_array().unwrap().len(), schema::COLUMNS.len());
+    let row0 = e["data"][0].as_array().unwrap();
+    assert_eq!(row0.len(), schema::COLUMNS.len());
+    assert_eq!(row0[0], v[0].name.as_str());
+    assert_eq!(row0[6].as_f64().unwrap(), v[0].theta0_deg);
+    assert_eq!(e["fields"][6]["name"], "theta0_deg");
+    assert_eq!(e["fields"][6]["unit"], "deg");
+    assert!(schema::cell(&v[0], "no_such_column").is_none());
 }

@@ -9,6 +9,9 @@ pub enum FamilyError {
     /// An input is out of its documented range or not finite.
     #[error("invalid {name} = {value}: {reason}")]
     InvalidInput { name: &'static str, value: f64, reason: String },
+    /// A family pattern that does not compile ([`crate::pattern`]).
+    #[error("invalid family pattern {pattern:?}: {reason}")]
+    InvalidPattern { pattern: String, reason: String },
     /// The model rejected an input.
     #[error(transparent)]
     Core(#[from] CoreError),

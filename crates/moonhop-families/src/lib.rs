@@ -9,10 +9,14 @@ pub mod continuation;
 pub mod corrector;
 mod error;
 pub mod naming;
+pub mod pattern;
 pub mod scan;
+pub mod threads;
 pub mod transfer;
+pub mod vinf;
 
 pub use corrector::{CorrectorConfig, Report, Status};
 pub use error::{FamilyError, Result};
-pub use scan::{ScanConfig, solve};
+pub use pattern::FamilyPattern;
+pub use scan::{ScanConfig, SolveFilter, solve};
 pub use transfer::Transfer;

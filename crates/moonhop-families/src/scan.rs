@@ -265,6 +265,28 @@ pub fn solve_from_seeds(dep: &Departure, seeds: &[Seed], cfg: &ScanConfig) -> Ve
     out
 }
 
+/// Which solutions of [`solve`] a caller keeps (`moonhop solve`, `moonhop.solve`, the build's
+/// `max_revs`): Earth impacts only with `keep_impacts`, at most `max_revs` revolutions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct SolveFilter {
+    /// Keep transfers of status [`Status::EarthImpact`].
+    pub keep_impacts: bool,
+    /// Drop transfers with more revolutions.
+    pub max_revs: Option<u32>,
+}
+
+impl SolveFilter {
+    /// Does the filter keep `t`?
+    pub fn keeps(&self, t: &Transfer) -> bool {
+        (self.keep_impacts || t.status != Status::EarthImpact) && self.max_revs.is_none_or(|m| t.revs <= m)
+    }
+
+    /// The rows it keeps, in order.
+    pub fn apply(&self, rows: impl IntoIterator<Item = Transfer>) -> Vec<Transfer> {
+        rows.into_iter().filter(|t| self.keeps(t)).collect()
+    }
+}
+
 /// Both departures at once (inward first).
 pub fn solve_both(vinf_kms: f64, theta0_rad: f64, cfg: &ScanConfig) -> Result<Vec<Transfer>> {
     let mut all = Vec::new();

@@ -58,6 +58,38 @@ pub struct Transfer {
     pub iterations: u32,
 }
 
+impl Transfer {
+    /// The row of a correction that did not give a transfer: the departure `dep` (its
+    /// v-infinity, theta0 and subscript), the corrector's last iterate (`report`: latitude,
+    /// TOF, miss, status, iterations), NaN in every column that needs a solution.
+    pub fn unsolved(dep: &Departure, report: &Report) -> Self {
+        Self {
+            name: String::new(),
+            branch_id: 0,
+            branch_seq: 0,
+            revs: 0,
+            rev_days: Vec::new(),
+            vinf_kms: dep.vinf_kms,
+            theta0_deg: dep.theta0_rad.to_degrees().rem_euclid(360.0),
+            departure: dep.subscript,
+            lat0_deg: report.lat_rad.to_degrees(),
+            tof_days: report.tof_s / SECONDS_PER_DAY,
+            vinf_f_kms: f64::NAN,
+            arrival: dep.subscript,
+            lat_f_deg: f64::NAN,
+            theta_f_deg: f64::NAN,
+            miss_km: report.miss_km,
+            perigee_km: f64::NAN,
+            apogee_km: f64::NAN,
+            apogee_angle_deg: f64::NAN,
+            jacobi: f64::NAN,
+            mirrored: false,
+            status: report.status,
+            iterations: report.iterations,
+        }
+    }
+}
+
 /// Builds the full description of a corrected transfer (one propagation with events).
 /// A perigee below `impact_radius_km` turns the status into [`Status::EarthImpact`].
 pub fn describe(dep: &Departure, report: &Report, tol: &Tolerances, impact_radius_km: f64) -> Option<Transfer> {

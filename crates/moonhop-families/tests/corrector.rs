@@ -74,3 +74,29 @@ fn singular_status_where_the_family_has_ended() {
     assert_eq!(r.status, Status::Singular, "{r:?}");
     assert!(r.miss_km > 100.0, "{r:?}");
 }
+
+#[test]
+fn a_guess_continued_in_vinf_is_a_transfer_at_the_new_level() {
+    use moonhop_core::constants::R_EARTH;
+    use moonhop_families::vinf::{Guess, correct_all};
+    let cfg = CorrectorConfig { miss_tol_km: 1e-4, ..CorrectorConfig::default() };
+    let g = |to: f64| Guess { dep: dep(LAT_A + 0.03), tof_s: (TOF_A - 0.5) * SECONDS_PER_DAY, vinf_to_kms: to };
+    let out = correct_all(&[g(1.2), g(1.23), g(1.17)], &cfg, 0.02, R_EARTH + 100.0);
+    assert_eq!(out[0].steps, 0);
+    assert!((out[0].transfer.lat0_deg - LAT_A).abs() < 1e-6);
+    for (o, v) in out.iter().zip([1.2, 1.23, 1.17]) {
+        let t = &o.transfer;
+        assert_eq!(t.status, Status::Converged, "{t:?}");
+        assert_eq!(t.vinf_kms, v);
+        // Independent of the corrector: a plain propagation of the row meets the Moon.
+        let d = Departure::new(v, 60f64.to_radians(), Subscript::Outward, t.lat0_deg.to_radians()).unwrap();
+        let end = moonhop_core::propagate::final_eci(&d, t.tof_days * SECONDS_PER_DAY, false, &cfg.tol).unwrap();
+        assert!(end.miss_km < 1e-3, "miss {} km at {v}", end.miss_km);
+    }
+    assert!(out[1].steps >= 2 && out[2].steps >= 2, "0.03 km/s takes at least two steps of 0.02");
+    // Not a guess of a transfer: the row keeps the status and NaN where nothing was computed.
+    let c1 = CorrectorConfig { max_iterations: 1, ..cfg };
+    let bad = correct_all(&[g(1.25)], &c1, 0.02, R_EARTH + 100.0);
+    assert_eq!(bad[0].transfer.status, Status::MaxIterations);
+    assert!(bad[0].transfer.vinf_f_kms.is_nan() && bad[0].transfer.name.is_empty());
+}

@@ -25,7 +25,23 @@ fn val_heyoka_solve_finds_the_reference_transfers() {
 }
 
 fn with_threads<T: Send>(n: usize, f: impl FnOnce() -> T + Send) -> T {
-    rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap().install(f)
+    moonhop_families::threads::on_pool(Some(n), f).unwrap()
+}
+
+#[test]
+fn the_solve_filter_drops_impacts_and_long_transfers_only() {
+    use moonhop_families::{Report, SolveFilter, Transfer};
+    let dep = Departure::new(1.2, 1.0, Subscript::Inward, 0.0).unwrap();
+    let row = |status: Status, revs: u32| {
+        let r = Report { status, lat_rad: 0.1, tof_s: 1e6, miss_km: 0.0, iterations: 3 };
+        Transfer { revs, ..Transfer::unsolved(&dep, &r) }
+    };
+    let all = vec![row(Status::Converged, 0), row(Status::EarthImpact, 0), row(Status::Converged, 2), row(Status::EarthImpact, 3)];
+    let kept = |f: SolveFilter| f.apply(all.clone()).iter().map(|t| (t.status, t.revs)).collect::<Vec<_>>();
+    assert_eq!(kept(SolveFilter { keep_impacts: true, max_revs: None }).len(), 4);
+    assert_eq!(kept(SolveFilter::default()), [(Status::Converged, 0), (Status::Converged, 2)]);
+    assert_eq!(kept(SolveFilter { keep_impacts: true, max_revs: Some(2) }), [(Status::Converged, 0), (Status::EarthImpact, 0), (Status::Converged, 2)]);
+    assert_eq!(kept(SolveFilter { keep_impacts: false, max_revs: Some(0) }), [(Status::Converged, 0)]);
 }
 
 #[test]

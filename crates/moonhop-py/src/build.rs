@@ -9,7 +9,7 @@
 
 use crate::errors::{Failure, guarded};
 use moonhop_db::info::Info;
-use moonhop_db::{BuildConfig, BuildOptions, FileKind, Shard};
+use moonhop_db::{BuildConfig, BuildOptions, Shard};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::collections::BTreeSet;
@@ -39,44 +39,6 @@ fn check_parent(out: &Path) -> Outcome<()> {
         }
         _ => Ok(()),
     }
-}
-
-/// What an existing `out` means for a build of `config` (the rules of `moonhop build`):
-/// `"absent"`, `"up_to_date"` (it holds this very build), or `"replace"` (with `force`).
-fn out_status(config: &BuildConfig, out: &Path, force: bool) -> Outcome<&'static str> {
-    check_parent(out)?;
-    if !out.exists() {
-        return Ok("absent");
-    }
-    let hash = config.hash();
-    let ids: Vec<u64> = config.work_items().iter().map(|it| it.id).collect();
-    let meta = match moonhop_db::io::read_metadata(out) {
-        Ok(m) => m,
-        Err(_) if force => return Ok("replace"),
-        Err(e) => {
-            return Err(Failure::Input(format!(
-                "invalid out '{}': exists and is not a moonhop database ({e}); use force=True to replace it",
-                out.display()
-            )));
-        }
-    };
-    let same = meta.config_hash == hash && meta.kind == FileKind::Database && meta.shard.is_none() && meta.items == ids;
-    if same && !force {
-        return Ok("up_to_date");
-    }
-    if force {
-        return Ok("replace");
-    }
-    if meta.config_hash != hash {
-        return Err(moonhop_db::DbError::ConfigMismatch { path: out.to_path_buf(), found: meta.config_hash, expected: hash }
-            .into());
-    }
-    Err(Failure::Input(format!(
-        "invalid out '{}': exists with this config but holds {} (items {:?}); use force=True to replace it",
-        out.display(),
-        meta.shard.map(|s| format!("shard {s}")).unwrap_or_else(|| format!("a {}", meta.kind.as_str())),
-        meta.items
-    )))
 }
 
 fn put_info(d: &Bound<'_, PyDict>, info: &Info) -> PyResult<()> {
@@ -116,7 +78,8 @@ pub fn build_plan<'py>(
         .detach(|| {
             guarded(|| {
                 let config = load_config(config_path.as_deref(), config_json.as_deref())?;
-                let status = out_status(&config, &out, force)?;
+                check_parent(&out)?;
+                let status = moonhop_db::output_status(&config, &out, None, force)?.as_str();
                 Ok((config, status))
             })
         })

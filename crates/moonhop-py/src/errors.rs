@@ -11,7 +11,7 @@
 //! Work that runs with the GIL released reports a [`Failure`], which holds no Python object;
 //! it becomes a `PyErr` once the GIL is held again ([`Failure::into_pyerr`]).
 
-use moonhop_core::CoreError;
+use moonhop_core::{CoreError, ErrorKind};
 use moonhop_db::DbError;
 use moonhop_ode::OdeError;
 use pyo3::exceptions::{PyException, PyFileNotFoundError, PyValueError};
@@ -102,20 +102,10 @@ impl Failure {
     /// Classifies a model error, every variant explicitly.
     pub fn from_core(e: &CoreError) -> Self {
         let msg = e.to_string();
-        match e {
-            CoreError::InvalidInput { .. } | CoreError::UnknownSubscript(_) | CoreError::UnknownFrame(_) => {
-                Self::Input(msg)
-            }
-            CoreError::Integration(ode) => match ode {
-                OdeError::InvalidTolerance { .. }
-                | OdeError::InvalidOption { .. }
-                | OdeError::InvalidTimeSpan { .. }
-                | OdeError::NonFiniteInitialState { .. } => Self::Input(msg),
-                OdeError::NonFiniteState { .. }
-                | OdeError::StepSizeTooSmall { .. }
-                | OdeError::MaxStepsExceeded { .. } => Self::Integration(msg),
-                OdeError::OutsideStep { .. } => Self::Internal(format!("internal error: {msg}")),
-            },
+        match e.kind() {
+            ErrorKind::Input => Self::Input(msg),
+            ErrorKind::Integration => Self::Integration(msg),
+            ErrorKind::Internal => Self::Internal(format!("internal error: {msg}")),
         }
     }
 
@@ -161,6 +151,16 @@ impl Failure {
 impl From<DbError> for Failure {
     fn from(e: DbError) -> Self {
         Self::from_db(&e)
+    }
+}
+
+impl From<moonhop_families::FamilyError> for Failure {
+    fn from(e: moonhop_families::FamilyError) -> Self {
+        use moonhop_families::FamilyError;
+        match e {
+            FamilyError::InvalidInput { .. } | FamilyError::InvalidPattern { .. } => Self::Input(e.to_string()),
+            FamilyError::Core(c) => Self::from_core(&c),
+        }
     }
 }
 

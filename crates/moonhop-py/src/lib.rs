@@ -12,25 +12,24 @@ mod build;
 mod chains;
 mod correct;
 mod errors;
+mod pattern;
+mod tables;
 
 use errors::{Failure, IntegrationError, MoonhopError, guarded};
 use moonhop_core::constants::SECONDS_PER_DAY;
-use moonhop_core::frames::{se_rot_to, se_rot_to_eci, stm_se_rot_to_eci};
-use moonhop_core::globe::moon_eci;
-use moonhop_core::propagate::{final_state, final_state_stm, sample, sample_stm};
+use moonhop_core::frames::{se_rot_to, stm_se_rot_to_eci};
+use moonhop_core::propagate::{FinalEci, final_eci, sample, sample_stm};
+use moonhop_families::threads::{MAX_THREADS, par_map_indices};
 use moonhop_core::{Departure, Frame, Subscript, Tolerances, jacobi::jacobi};
 use numpy::{PyArray1, PyReadonlyArray1};
 use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt};
-use rayon::prelude::*;
 
 /// Fewest samples of a trajectory (its two ends).
 const MIN_POINTS: i64 = 2;
 /// Most samples of a trajectory.
 const MAX_POINTS: i64 = 1_000_000;
-/// Most worker threads of one call.
-const MAX_THREADS: i64 = 1024;
 
 type Outcome<T> = Result<T, Failure>;
 
@@ -76,15 +75,8 @@ impl Leg {
 fn check_threads(threads: Option<i64>) -> Outcome<Option<usize>> {
     match threads {
         None => Ok(None),
-        Some(n) if (1..=MAX_THREADS).contains(&n) => Ok(Some(n as usize)),
-        Some(n) => Err(bad("threads", n, "must lie in [1, 1024]")),
-    }
-}
-
-fn from_family(e: moonhop_families::FamilyError) -> Failure {
-    match e {
-        moonhop_families::FamilyError::InvalidInput { .. } => Failure::Input(e.to_string()),
-        moonhop_families::FamilyError::Core(c) => Failure::from(c),
+        Some(n) if n >= 1 && n.unsigned_abs() <= MAX_THREADS as u64 => Ok(Some(n as usize)),
+        Some(n) => Err(bad("threads", n, &format!("must lie in [1, {MAX_THREADS}]"))),
     }
 }
 
@@ -138,61 +130,9 @@ fn trajectory(
     }
 }
 
-/// The final `eci` state of one entry of `propagate_final`.
-struct FinalRow {
-    state: [f64; 4],
-    miss_km: f64,
-    steps: usize,
-    stm: Option<[[f64; 4]; 4]>,
-}
-
-fn final_row(dep: &Departure, tof_days: f64, stm: bool, tol: &Tolerances) -> Outcome<FinalRow> {
-    let tof_s = tof_days * SECONDS_PER_DAY;
-    let y0 = dep.state_se_rot();
-    let (state, stm_eci, stats) = if stm {
-        let (s, phi, stats) = final_state_stm(&y0, tof_s, tol)?;
-        (se_rot_to_eci(tof_s, &s), Some(stm_se_rot_to_eci(tof_s, &phi)), stats)
-    } else {
-        let (s, stats) = final_state(&y0, tof_s, tol)?;
-        (se_rot_to_eci(tof_s, &s), None, stats)
-    };
-    let m = moon_eci(dep.theta0_rad, tof_s);
-    let miss_km = (state[0] - m[0]).hypot(state[1] - m[1]);
-    Ok(FinalRow { state, miss_km, steps: stats.accepted, stm: stm_eci })
-}
-
-/// Entries per call of the batched integrator in `propagate_final`.
-const BATCH_CHUNK: usize = 256;
-
-/// [`final_row`] without the STM for many entries, through `moonhop_core::batch`.
-fn final_rows_batched(deps: &[Departure], tofs_days: &[f64], tol: &Tolerances) -> Outcome<Vec<Outcome<FinalRow>>> {
-    let tofs_s: Vec<f64> = tofs_days.iter().map(|d| d * SECONDS_PER_DAY).collect();
-    let out = moonhop_core::batch::final_states_from(deps, &tofs_s, tol)?;
-    Ok(out
-        .into_iter()
-        .zip(deps.iter().zip(&tofs_s))
-        .map(|(r, (dep, &tof_s))| {
-            let (s, stats) = r?;
-            let state = se_rot_to_eci(tof_s, &s);
-            let m = moon_eci(dep.theta0_rad, tof_s);
-            let miss_km = (state[0] - m[0]).hypot(state[1] - m[1]);
-            Ok(FinalRow { state, miss_km, steps: stats.accepted, stm: None })
-        })
-        .collect())
-}
-
 /// Runs `f` on a local pool of `threads` workers, or on rayon's global pool.
 fn on_pool<T: Send>(threads: Option<usize>, f: impl FnOnce() -> T + Send) -> Outcome<T> {
-    match threads {
-        None => Ok(f()),
-        Some(n) => {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(n)
-                .build()
-                .map_err(|e| Failure::Internal(format!("cannot start {n} threads: {e}")))?;
-            Ok(pool.install(f))
-        }
-    }
+    moonhop_families::threads::on_pool(threads, f).map_err(|e| Failure::Internal(e.to_string()))
 }
 
 /// A latitude or TOF argument: one value for every entry, or one per entry.
@@ -367,21 +307,21 @@ fn propagate_final<'py>(
     })();
     let (deps, lats, tofs, threads, tol) = checked.map_err(|f| f.into_pyerr(py))?;
 
-    let rows: Vec<FinalRow> = py
+    let rows: Vec<FinalEci> = py
         .detach(|| {
             guarded(|| {
-                let results: Vec<Outcome<FinalRow>> = if stm || !simd {
-                    on_pool(threads, || {
-                        deps.par_iter().zip(tofs.par_iter()).map(|(dep, &tf)| final_row(dep, tf, stm, &tol)).collect()
-                    })?
+                let tofs_s: Vec<f64> = tofs.iter().map(|d| d * SECONDS_PER_DAY).collect();
+                let results: Vec<moonhop_core::Result<FinalEci>> = if stm || !simd {
+                    on_pool(threads, || par_map_indices(deps.len(), |k| final_eci(&deps[k], tofs_s[k], stm, &tol)))?
                 } else {
-                    // Without the STM: the lane-parallel integrator, in fixed chunks so that the
-                    // result does not depend on the number of threads.
-                    let chunks: Vec<Outcome<Vec<Outcome<FinalRow>>>> = on_pool(threads, || {
-                        deps.par_chunks(BATCH_CHUNK)
-                            .zip(tofs.par_chunks(BATCH_CHUNK))
-                            .map(|(d, t)| final_rows_batched(d, t, &tol))
-                            .collect()
+                    // Without the STM: the lane-parallel integrator, in the fixed chunks of
+                    // `batch::chunks` (the result does not depend on the number of threads).
+                    let ranges = moonhop_core::batch::chunks(deps.len());
+                    let chunks = on_pool(threads, || {
+                        par_map_indices(ranges.len(), |c| {
+                            let r = ranges[c].clone();
+                            moonhop_core::batch::final_eci_from(&deps[r.clone()], &tofs_s[r], &tol)
+                        })
                     })?;
                     let mut all = Vec::with_capacity(deps.len());
                     for c in chunks {
@@ -389,7 +329,11 @@ fn propagate_final<'py>(
                     }
                     all
                 };
-                results.into_iter().enumerate().map(|(i, r)| r.map_err(|f| f.context(&format!("entry {i}")))).collect()
+                results
+                    .into_iter()
+                    .enumerate()
+                    .map(|(i, r)| r.map_err(|e| Failure::from(e).context(&format!("entry {i}"))))
+                    .collect()
             })
         })
         .map_err(|f| f.into_pyerr(py))?;
@@ -427,7 +371,7 @@ fn solve<'py>(
     keep_impacts: bool,
     threads: Option<i64>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    use moonhop_families::{ScanConfig, Status};
+    use moonhop_families::ScanConfig;
     let checked = (|| -> Outcome<_> {
         let leg = Leg::new(vinf_kms, theta0_deg, &departure)?;
         let threads = check_threads(threads)?;
@@ -437,22 +381,20 @@ fn solve<'py>(
             }
         }
         let cfg = ScanConfig { lat_step_deg, max_tof_days, impact_alt_km, ..ScanConfig::default() };
-        cfg.validate().map_err(from_family)?;
+        cfg.validate().map_err(Failure::from)?;
         Ok((leg.at(0.0)?, cfg, threads))
     })();
     let (dep, cfg, threads) = checked.map_err(|f| f.into_pyerr(py))?;
     let rows = py
         .detach(|| {
             guarded(|| {
-                on_pool(threads, || moonhop_families::solve(&dep, &cfg))?.map_err(from_family)
+                on_pool(threads, || moonhop_families::solve(&dep, &cfg))?.map_err(Failure::from)
             })
         })
         .map_err(|f| f.into_pyerr(py))?;
-    let rows: Vec<_> = rows
-        .into_iter()
-        .filter(|t| keep_impacts || t.status != Status::EarthImpact)
-        .filter(|t| max_revs.is_none_or(|m| i64::from(t.revs) <= m))
-        .collect();
+    // A bound beyond u32 keeps every row, as the revolution count is a u32.
+    let max_revs = max_revs.map(|m| u32::try_from(m).unwrap_or(u32::MAX));
+    let rows = moonhop_families::SolveFilter { keep_impacts, max_revs }.apply(rows);
     correct::transfers_dict(py, &rows)
 }
 
@@ -488,6 +430,8 @@ fn _moonhop(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(chains::max_bend, m)?)?;
     m.add_function(wrap_pyfunction!(chains::optimize_chain, m)?)?;
     m.add_class::<chains::ChainIndex>()?;
+    m.add_class::<pattern::FamilyPattern>()?;
+    tables::register(m)?;
     m.add_function(wrap_pyfunction!(chains::search_chains, m)?)?;
     Ok(())
 }
