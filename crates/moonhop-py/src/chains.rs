@@ -88,30 +88,8 @@ pub fn max_bend<'py>(py: Python<'py>, vinf_kms: PyReadonlyArray1<'py, f64>, min_
 fn leg_row(leg: &moonhop_chains::leg::Leg, tol: &moonhop_core::Tolerances, impact_km: f64) -> Transfer {
     let dep = leg.departure();
     let report = Report { status: Status::Converged, lat_rad: leg.lat_rad, tof_s: leg.tof_s, miss_km: leg.miss_km, iterations: 0 };
-    describe(&dep, &report, tol, impact_km).unwrap_or_else(|| Transfer {
-        name: String::new(),
-        branch_id: 0,
-        branch_seq: 0,
-        revs: 0,
-        rev_days: Vec::new(),
-        vinf_kms: leg.vinf_kms,
-        theta0_deg: leg.theta0_rad.to_degrees().rem_euclid(360.0),
-        departure: leg.subscript,
-        lat0_deg: leg.lat_rad.to_degrees(),
-        tof_days: leg.tof_s / SECONDS_PER_DAY,
-        vinf_f_kms: f64::NAN,
-        arrival: leg.subscript,
-        lat_f_deg: f64::NAN,
-        theta_f_deg: f64::NAN,
-        miss_km: leg.miss_km,
-        perigee_km: f64::NAN,
-        apogee_km: f64::NAN,
-        apogee_angle_deg: f64::NAN,
-        jacobi: f64::NAN,
-        mirrored: false,
-        status: Status::IntegrationFailed,
-        iterations: 0,
-    })
+    describe(&dep, &report, tol, impact_km)
+        .unwrap_or_else(|| Transfer { status: Status::IntegrationFailed, ..Transfer::unsolved(&dep, &report) })
 }
 
 /// Optimises a fixed sequence of legs for minimum total impulse (SPEC §9).
