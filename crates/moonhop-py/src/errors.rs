@@ -13,7 +13,6 @@
 
 use moonhop_core::{CoreError, ErrorKind};
 use moonhop_db::DbError;
-use moonhop_ode::OdeError;
 use pyo3::exceptions::{PyException, PyFileNotFoundError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
