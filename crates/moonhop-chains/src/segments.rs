@@ -215,6 +215,58 @@ impl Segments {
     }
 }
 
+/// A closed arc of theta0: from `start_deg` (in [0, 360)) counter-clockwise over `len_deg`
+/// (in (0, 360]; 360 is the whole circle).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Arc {
+    pub start_deg: f64,
+    pub len_deg: f64,
+}
+
+impl Arc {
+    /// True when `theta_deg` lies on the arc (ends included).
+    pub fn contains(&self, theta_deg: f64) -> bool {
+        self.len_deg >= 360.0 || (theta_deg - self.start_deg).rem_euclid(360.0) <= self.len_deg
+    }
+}
+
+impl Segments {
+    /// The theta0 coverage of the segments whose start row is `allowed` (every segment
+    /// without a mask): the union of their closed theta0 intervals, as disjoint arcs sorted
+    /// by start. Segments of zero width are single angles and cover nothing.
+    pub fn coverage(&self, allowed: Option<&[bool]>) -> Vec<Arc> {
+        let mut arcs: Vec<(f64, f64)> = (0..self.len())
+            .filter(|&k| allowed.is_none_or(|m| m[self.row_a[k]]) && self.dtheta_deg[k] != 0.0)
+            .map(|k| {
+                let (a, d) = (self.theta_a_deg[k], self.dtheta_deg[k]);
+                if d > 0.0 { (a, a + d) } else { ((a + d).rem_euclid(360.0), (a + d).rem_euclid(360.0) - d) }
+            })
+            .collect();
+        arcs.sort_by(|x, y| x.0.total_cmp(&y.0));
+        let mut merged: Vec<(f64, f64)> = Vec::new();
+        for (a, b) in arcs {
+            match merged.last_mut() {
+                Some(last) if a <= last.1 => last.1 = last.1.max(b),
+                _ => merged.push((a, b)),
+            }
+        }
+        // An arc running past 360 swallows the first ones it reaches again.
+        while merged.len() > 1 {
+            let (first, last) = (merged[0], merged[merged.len() - 1]);
+            if first.0 + 360.0 > last.1 {
+                break;
+            }
+            let n = merged.len();
+            merged[n - 1].1 = last.1.max(first.1 + 360.0);
+            merged.remove(0);
+        }
+        merged
+            .into_iter()
+            .map(|(a, b)| Arc { start_deg: a, len_deg: (b - a).min(360.0) })
+            .collect()
+    }
+}
+
 /// The segments of every (v-infinity level, departure) of a table, built once.
 #[derive(Debug, Clone)]
 pub struct BranchIndex {
@@ -298,6 +350,20 @@ impl BranchIndex {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
+
+    /// Coverage: two overlapping segments and a disjoint one merge into two arcs; an arc
+    /// through 360 deg wraps; the mask removes segments.
+    #[test]
+    fn coverage_merges_and_wraps() {
+        let t = table(350.0, 4.0, 4); // members at 350, 354, 358, 362 (= 2) deg
+        let all = Segments::new(&t, &(0..t.len()).collect::<Vec<_>>());
+        let c = all.coverage(None);
+        assert_eq!(c.len(), 1, "{c:?}");
+        assert!((c[0].start_deg - 350.0).abs() < 1e-12 && (c[0].len_deg - 12.0).abs() < 1e-12, "{c:?}");
+        assert!(c[0].contains(1.0) && c[0].contains(350.0) && !c[0].contains(3.0) && !c[0].contains(349.0));
+        let none = vec![false; t.len()];
+        assert!(all.coverage(Some(&none)).is_empty());
+    }
 
     /// One branch (id 7) of `n` members at `th0 + k * step` deg, TOF `10 + k` days, plus a
     /// lone member of another branch; every row at 0.9 km/s, inward, converged.

@@ -1,0 +1,22 @@
+//! Real dates and the real ephemeris (SPEC §8): the bridge from a launch date to the tables.
+//!
+//! - [`time`]: ISO 8601 UTC dates and Unix times to TDB seconds past J2000 (hifitime, with
+//!   leap seconds), and back.
+//! - [`kernel`]: where the DE421 kernel is found (explicit path > `MOONHOP_EPHEMERIS` >
+//!   `skyfield_data/data/de421.bsp` in a Python environment).
+//! - [`ephemeris`]: the kernel read with anise's SPK reader; the geocentric Moon and Sun, the
+//!   Moon's orbital frame and the solar phase `theta0` of a departure at a date.
+//! - [`windows`]: the date intervals in which a family of the tables exists.
+//! - [`constants`]: the GM values of DE421, with their source.
+//!
+//! Units: km, s, km/s, rad inside; degrees and ISO dates at the edges, as everywhere.
+
+pub mod constants;
+pub mod ephemeris;
+mod error;
+pub mod kernel;
+pub mod time;
+pub mod windows;
+
+pub use ephemeris::{Ephemeris, Geometry, MoonFrame, State};
+pub use error::{EphemError, KERNEL_HINT, Result};
