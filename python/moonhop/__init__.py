@@ -40,6 +40,7 @@ from ._moonhop import (
 )
 from .build import BuildSummary, build
 from .database import Database, InvalidTypeError, Transfer, real, switch, text, whole
+from .dates import phase_at
 
 __all__ = [
     "BuildSummary",
@@ -53,6 +54,7 @@ __all__ = [
     "__version__",
     "constants",
     "flyby",
+    "phase_at",
     "propagate",
     "propagate_final",
     "solve",

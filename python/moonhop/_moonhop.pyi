@@ -20,9 +20,13 @@ __all__ = [
     "build_plan",
     "ChainIndex",
     "constants",
+    "Ephemeris",
+    "family_windows",
     "flybys",
     "max_bend",
     "optimize_chain",
+    "phase_dates",
+    "phase_unix_ns",
     "correct",
     "merge",
     "propagate",
@@ -202,6 +206,31 @@ def search_chains(
 ) -> Dict[str, Any]:
     """Beam search of chains over ``index``; leg columns with a ``chain`` column, and per
     chain ``score``, ``tof_days_total``, ``dv_kms_total``. See ``moonhop.chains.search``."""
+
+@final
+class Ephemeris:
+    """An opened DE kernel (``moonhop_ephem``): ``path``, else ``$MOONHOP_EPHEMERIS``, else
+    ``skyfield_data/data/de421.bsp`` under the first of ``search_dirs`` that has it."""
+
+    def __new__(cls, path: Optional[Union[str, "os.PathLike[str]"]] = None,
+                search_dirs: Sequence[Union[str, "os.PathLike[str]"]] = ...) -> "Ephemeris": ...
+    @property
+    def path(self) -> str:
+        """The kernel's path."""
+    @property
+    def range_utc(self) -> tuple[str, str]:
+        """The first and last dates covered, ISO 8601 UTC."""
+
+def phase_unix_ns(eph: Ephemeris, ns: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
+    """The solar phase (deg) at Unix times in nanoseconds (UTC)."""
+
+def phase_dates(eph: Ephemeris, dates: Sequence[str]) -> npt.NDArray[np.float64]:
+    """The solar phase (deg) at ISO 8601 dates."""
+
+def family_windows(eph: Ephemeris, index: ChainIndex, names: Sequence[str], vinf_kms: float,
+                   start: str, end: str) -> Dict[str, Any]:
+    """The launch windows of the families ``names`` at the level ``vinf_kms``, as columns
+    (see ``moonhop.dates.windows``)."""
 
 def build_plan(
     out: Union[str, "os.PathLike[str]"],

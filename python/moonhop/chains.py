@@ -99,6 +99,15 @@ class Encounter:
         return cls(theta_deg=theta, vinf_kms=vinf_kms, vinf_local_kms=vinf_local_kms, epoch_days=epoch_days)
 
     @classmethod
+    def at_date(cls, date: Any, vinf_kms: Optional[float] = None,
+                vinf_local_kms: Optional[Tuple[float, float]] = None, ephemeris: Optional[str] = None) -> "Encounter":
+        """The encounter at a real date (ISO 8601 UTC string or datetime, see
+        :mod:`moonhop.dates`): its phase is the DE421 solar phase there, its epoch 0."""
+        from .dates import phase_at
+
+        return cls.at_epoch(0.0, float(phase_at(date, ephemeris=ephemeris)), vinf_kms=vinf_kms, vinf_local_kms=vinf_local_kms)
+
+    @classmethod
     def after(cls, leg: Union[Transfer, Mapping[str, Any]], epoch_days: float = 0.0) -> "Encounter":
         """The arrival encounter of a leg (its arrival phase and v-infinity vector)."""
         t = leg if isinstance(leg, Transfer) else Transfer.from_row(leg)

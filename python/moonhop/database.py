@@ -545,6 +545,14 @@ class Database:
 
         return search(self, start, max_legs=max_legs, max_dv_kms=max_dv_kms, **kw)
 
+    def windows(self, family: Union[str, Sequence[str]], vinf_kms: float, start: Any, end: Any,
+                ephemeris: Optional[str] = None) -> pl.DataFrame:
+        """The date intervals in which the families matching ``family`` exist at the level
+        ``vinf_kms`` between the dates ``start`` and ``end``; see :func:`moonhop.dates.windows`."""
+        from .dates import windows
+
+        return windows(self, family, vinf_kms, start, end, ephemeris=ephemeris)
+
 
 def _check_vinf(name: str, vinf_kms: Any) -> float:
     v = real(name, vinf_kms)

@@ -9,7 +9,7 @@ use moonhop_db::{DbError, query};
 use std::path::PathBuf;
 
 /// A start leg's speed must equal a table level within this, km/s.
-const LEVEL_MATCH_KMS: f64 = 1e-9;
+pub(crate) const LEVEL_MATCH_KMS: f64 = 1e-9;
 
 /// Arguments of `moonhop chain`.
 #[derive(Debug, Clone, clap::Args)]
@@ -99,7 +99,7 @@ fn from_chain(e: ChainError) -> anyhow::Error {
     }
 }
 
-fn rows_of(db: &moonhop_db::Database) -> BranchRows {
+pub(crate) fn rows_of(db: &moonhop_db::Database) -> BranchRows {
     let r = &db.rows;
     BranchRows {
         name: r.iter().map(|t| t.name.clone()).collect(),

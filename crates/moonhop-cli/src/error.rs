@@ -73,6 +73,10 @@ pub fn exit_code(err: &anyhow::Error) -> u8 {
         if let Some(db) = cause.downcast_ref::<moonhop_db::DbError>() {
             return if db.is_input_error() { EXIT_INPUT } else { EXIT_FAILURE };
         }
+        // Dates, and a kernel that is missing or not a DE kernel: all the user's to fix.
+        if cause.downcast_ref::<moonhop_ephem::EphemError>().is_some() {
+            return EXIT_INPUT;
+        }
         if let Some(ode) = cause.downcast_ref::<OdeError>() {
             return if is_input_error(&CoreError::Integration(ode.clone())) { EXIT_INPUT } else { EXIT_FAILURE };
         }

@@ -7,6 +7,7 @@
 
 mod chain;
 mod db;
+mod ephem;
 mod error;
 mod propagate;
 mod solve;
@@ -42,6 +43,8 @@ enum Command {
     Validate(db::ValidateArgs),
     /// Search chains of database legs linked by lunar flybys (ballistic, or powered within a budget).
     Chain(chain::ChainArgs),
+    Phase(ephem::PhaseArgs),
+    Windows(ephem::WindowsArgs),
 }
 
 fn run(cli: &Cli) -> anyhow::Result<()> {
@@ -54,6 +57,8 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         Command::Query(args) => db::run_query(args),
         Command::Validate(args) => db::run_validate(args),
         Command::Chain(args) => chain::run_chain(args),
+        Command::Phase(args) => ephem::run_phase(args),
+        Command::Windows(args) => ephem::run_windows(args),
     }
 }
 

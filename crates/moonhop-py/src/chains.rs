@@ -244,7 +244,7 @@ pub fn optimize_chain<'py>(
 /// so that a search does not rebuild them).
 #[pyclass(name = "ChainIndex", module = "moonhop._moonhop", frozen)]
 pub struct ChainIndex {
-    index: moonhop_chains::segments::BranchIndex,
+    pub(crate) index: moonhop_chains::segments::BranchIndex,
 }
 
 fn subscripts(name: &str, v: &[String]) -> Outcome<Vec<Subscript>> {

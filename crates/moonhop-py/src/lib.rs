@@ -11,6 +11,7 @@
 mod build;
 mod chains;
 mod correct;
+mod ephem;
 mod errors;
 
 use errors::{Failure, IntegrationError, MoonhopError, guarded};
@@ -489,5 +490,9 @@ fn _moonhop(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(chains::optimize_chain, m)?)?;
     m.add_class::<chains::ChainIndex>()?;
     m.add_function(wrap_pyfunction!(chains::search_chains, m)?)?;
+    m.add_class::<ephem::Ephemeris>()?;
+    m.add_function(wrap_pyfunction!(ephem::phase_unix_ns, m)?)?;
+    m.add_function(wrap_pyfunction!(ephem::phase_dates, m)?)?;
+    m.add_function(wrap_pyfunction!(ephem::family_windows, m)?)?;
     Ok(())
 }

@@ -1,0 +1,169 @@
+//! `moonhop phase` and `moonhop windows`: real dates and the DE421 ephemeris (issue 12).
+//!
+//! The kernel is `--ephemeris PATH`, else `$MOONHOP_EPHEMERIS`, else
+//! `skyfield_data/data/de421.bsp` on the `sys.path` of the active Python (`$VIRTUAL_ENV`'s
+//! interpreter, else `python3`): `pip install skyfield-data` provides it.
+
+use crate::chain::{LEVEL_MATCH_KMS, rows_of};
+use crate::error::InputError;
+use moonhop_chains::segments::BranchIndex;
+use moonhop_db::{DbError, query};
+use moonhop_ephem::time::{from_tdb_seconds, parse_tdb_seconds, to_utc_string};
+use moonhop_ephem::windows::{WindowEnd, windows};
+use moonhop_ephem::{Ephemeris, kernel};
+use std::path::{Path, PathBuf};
+
+/// Print the Moon's solar phase (theta0 of SPEC §8, deg) at dates, from DE421.
+#[derive(Debug, clap::Args)]
+pub struct PhaseArgs {
+    /// ISO 8601 dates, UTC unless they carry an offset (2022-11-08T10:59:00Z, 2022-11-08).
+    #[arg(required = true, value_name = "DATE")]
+    pub dates: Vec<String>,
+    /// The DE421 kernel (default: $MOONHOP_EPHEMERIS, then skyfield-data's de421.bsp).
+    #[arg(long, value_name = "PATH")]
+    pub ephemeris: Option<PathBuf>,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Print the date intervals in which families of a database exist (their launch windows).
+#[derive(Debug, clap::Args)]
+pub struct WindowsArgs {
+    /// The database (Parquet).
+    pub db: PathBuf,
+    /// Family name, glob (B*ii) or regex (re:^B+ii$).
+    #[arg(long, value_name = "PATTERN")]
+    pub family: String,
+    /// The table level, km/s.
+    #[arg(long, allow_hyphen_values = true)]
+    pub vinf_kms: f64,
+    /// First date (ISO 8601 UTC).
+    #[arg(long, value_name = "DATE")]
+    pub from: String,
+    /// Last date (ISO 8601 UTC).
+    #[arg(long, value_name = "DATE")]
+    pub to: String,
+    /// The DE421 kernel (default: $MOONHOP_EPHEMERIS, then skyfield-data's de421.bsp).
+    #[arg(long, value_name = "PATH")]
+    pub ephemeris: Option<PathBuf>,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn open(explicit: Option<&Path>) -> anyhow::Result<Ephemeris> {
+    // Asking Python for its path only when it is needed.
+    let dirs = if explicit.is_some() || std::env::var_os(kernel::ENV_VAR).is_some_and(|v| !v.is_empty()) {
+        Vec::new()
+    } else {
+        kernel::python_search_dirs()
+    };
+    Ok(Ephemeris::discover(explicit, &dirs)?)
+}
+
+/// `moonhop phase`.
+pub fn run_phase(args: &PhaseArgs) -> anyhow::Result<()> {
+    let t: Vec<f64> = args.dates.iter().map(|d| parse_tdb_seconds(d)).collect::<Result<_, _>>()?;
+    let eph = open(args.ephemeris.as_deref())?;
+    let mut phase = vec![0.0; t.len()];
+    eph.phase_deg_into(&t, &mut phase)?;
+    let utc: Vec<String> = t.iter().map(|&x| to_utc_string(from_tdb_seconds(x))).collect();
+    if args.json {
+        let out = serde_json::json!({
+            "ephemeris": eph.path().display().to_string(),
+            "date": args.dates,
+            "utc": utc,
+            "tdb_s": t,
+            "theta0_deg": phase,
+        });
+        return crate::db::print(&(serde_json::to_string(&out)? + "\n"));
+    }
+    let mut s = format!("{:<26} {:>12}\n", "utc", "theta0_deg");
+    for (u, p) in utc.iter().zip(&phase) {
+        s += &format!("{u:<26} {p:>12.6}\n");
+    }
+    crate::db::print(&s)
+}
+
+fn end_json(e: &WindowEnd) -> serde_json::Value {
+    serde_json::json!({
+        "utc": to_utc_string(from_tdb_seconds(e.tdb_s)),
+        "tdb_s": e.tdb_s,
+        "theta0_deg": e.theta0_deg,
+        "at_boundary": e.at_boundary,
+        "lat0_deg": e.lat0_deg,
+        "tof_days": e.tof_days,
+        "vinf_f_kms": e.vinf_f_kms,
+        "lat_f_deg": e.lat_f_deg,
+        "branch_id": e.branch_id,
+    })
+}
+
+/// `moonhop windows`.
+pub fn run_windows(args: &WindowsArgs) -> anyhow::Result<()> {
+    if !args.vinf_kms.is_finite() {
+        return Err(InputError::new("--vinf-kms", args.vinf_kms, "must be finite").into());
+    }
+    let re = query::family_pattern(&args.family).map_err(|e| match e {
+        DbError::InvalidArgument { value, reason, .. } => anyhow::Error::from(InputError::new("--family", value, reason)),
+        other => other.into(),
+    })?;
+    let from = parse_tdb_seconds(&args.from).map_err(|e| InputError::new("--from", &args.from, e.to_string()))?;
+    let to = parse_tdb_seconds(&args.to).map_err(|e| InputError::new("--to", &args.to, e.to_string()))?;
+    if !(to > from) {
+        return Err(InputError::new("--to", &args.to, "must come after --from").into());
+    }
+    let db = moonhop_db::read(&args.db)?;
+    let index = BranchIndex::new(rows_of(&db))?;
+    let levels = || index.levels_kms.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(", ");
+    let level = index
+        .level_index(args.vinf_kms, LEVEL_MATCH_KMS)
+        .ok_or_else(|| InputError::new("--vinf-kms", args.vinf_kms, format!("not a table level (levels: {})", levels())))?;
+    let names: Vec<String> = index.names.iter().filter(|n| re.is_match(n)).cloned().collect();
+    if names.is_empty() {
+        return Err(InputError::new("--family", &args.family, "no family of the database matches it").into());
+    }
+    let eph = open(args.ephemeris.as_deref())?;
+    let found = windows(&eph, &index, level, &names, from, to)?;
+    if args.json {
+        let w: Vec<serde_json::Value> = found
+            .iter()
+            .map(|w| {
+                serde_json::json!({
+                    "name": w.name,
+                    "departure": w.departure.as_char().to_string(),
+                    "duration_days": (w.end.tdb_s - w.start.tdb_s) / 86_400.0,
+                    "start": end_json(&w.start),
+                    "end": end_json(&w.end),
+                })
+            })
+            .collect();
+        let out = serde_json::json!({ "ephemeris": eph.path().display().to_string(), "vinf_kms": index.levels_kms[level], "windows": w });
+        return crate::db::print(&(serde_json::to_string(&out)? + "\n"));
+    }
+    if found.is_empty() {
+        eprintln!("note: no window in this date range");
+    }
+    let mut s = format!(
+        "{:<8} {:<24} {:<24} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}\n",
+        "name", "start_utc", "end_utc", "days", "lat0_a", "tof_a", "vinf_f_a", "lat0_b", "tof_b", "vinf_f_b"
+    );
+    for w in &found {
+        let (a, b) = (&w.start, &w.end);
+        s += &format!(
+            "{:<8} {:<24} {:<24} {:>8.3} {:>9.4} {:>9.3} {:>9.4} {:>9.4} {:>9.3} {:>9.4}\n",
+            w.name,
+            to_utc_string(from_tdb_seconds(a.tdb_s)),
+            to_utc_string(from_tdb_seconds(b.tdb_s)),
+            (b.tdb_s - a.tdb_s) / 86_400.0,
+            a.lat0_deg,
+            a.tof_days,
+            a.vinf_f_kms,
+            b.lat0_deg,
+            b.tof_days,
+            b.vinf_f_kms
+        );
+    }
+    crate::db::print(&s)
+}

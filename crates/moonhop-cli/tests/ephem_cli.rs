@@ -1,0 +1,130 @@
+//! End-to-end tests of `moonhop phase` and `moonhop windows` (need de421.bsp: scripts/test.sh
+//! exports MOONHOP_EPHEMERIS; else the worktree's .venv with skyfield-data). They fail without it.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// A total lunar eclipse's greatest eclipse lies within this of phase 0 (full Moon), deg.
+const ECLIPSE_TOL_DEG: f64 = 1.0;
+
+fn kernel() -> PathBuf {
+    if let Some(p) = std::env::var_os("MOONHOP_EPHEMERIS").filter(|p| !p.is_empty()) {
+        return PathBuf::from(p);
+    }
+    let lib = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../.venv/lib");
+    let found = std::fs::read_dir(&lib)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .map(|e| e.path().join("site-packages/skyfield_data/data/de421.bsp"))
+        .find(|p| p.is_file());
+    found.unwrap_or_else(|| panic!("these tests need de421.bsp: set MOONHOP_EPHEMERIS or `pip install skyfield-data` into .venv"))
+}
+
+fn moonhop(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_moonhop")).args(args).output().expect("the moonhop binary runs")
+}
+
+fn json(args: &[&str]) -> serde_json::Value {
+    let out = moonhop(args);
+    assert!(out.status.success(), "stderr: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).expect("valid JSON")
+}
+
+fn fails_with(args: &[&str], code: i32, needle: &str) {
+    let out = moonhop(args);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(code), "{args:?}: {err}");
+    assert!(err.contains(needle), "{args:?}: {err}");
+    assert_eq!(err.trim().lines().count(), 1, "one line: {err}");
+}
+
+fn db() -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/moonhop-default.parquet").display().to_string()
+}
+
+#[test]
+fn val_phase_of_eclipses() {
+    let k = kernel();
+    let k = k.to_str().unwrap();
+    // Greatest eclipse of total lunar eclipses (NASA eclipse catalogue, F. Espenak).
+    let v = json(&["phase", "2022-11-08T10:59:11Z", "2021-05-26T11:18:43Z", "--ephemeris", k, "--json"]);
+    let th = v["theta0_deg"].as_array().unwrap();
+    assert_eq!(th.len(), 2);
+    for t in th {
+        let t = t.as_f64().unwrap();
+        assert!(t.min(360.0 - t) < ECLIPSE_TOL_DEG, "{t}");
+    }
+    assert_eq!(v["utc"][0], "2022-11-08T10:59:11.000Z");
+    let table = moonhop(&["phase", "2022-11-08", "--ephemeris", k]);
+    assert!(table.status.success());
+    assert!(String::from_utf8_lossy(&table.stdout).contains("2022-11-08T00:00:00.000Z"));
+}
+
+#[test]
+fn phase_bad_input() {
+    let k = kernel();
+    let k = k.to_str().unwrap();
+    fails_with(&["phase", "2022-13-01", "--ephemeris", k], 2, "invalid date");
+    fails_with(&["phase", "1850-01-01", "--ephemeris", k], 2, "outside the ephemeris kernel's range");
+    fails_with(&["phase", "2022-11-08", "--ephemeris", "/nonexistent/de421.bsp"], 2, "pip install skyfield-data");
+    let foreign = std::env::temp_dir().join(format!("moonhop-cli-foreign-{}.bsp", std::process::id()));
+    std::fs::write(&foreign, "hello").unwrap();
+    fails_with(&["phase", "2022-11-08", "--ephemeris", foreign.to_str().unwrap()], 2, "not a usable DE421 kernel");
+    std::fs::remove_file(&foreign).unwrap();
+    // No kernel anywhere: an empty environment variable path and no Python on PATH.
+    let out = Command::new(env!("CARGO_BIN_EXE_moonhop"))
+        .args(["phase", "2022-11-08"])
+        .env_remove("MOONHOP_EPHEMERIS")
+        .env_remove("VIRTUAL_ENV")
+        .env("PATH", "/nonexistent")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("no DE421 kernel found") && err.contains("pip install skyfield-data"), "{err}");
+}
+
+#[test]
+fn windows_json_and_phases() {
+    let k = kernel();
+    let k = k.to_str().unwrap();
+    let d = db();
+    let v = json(&[
+        "windows", &d, "--family", "Dii", "--vinf-kms", "0.6", "--from", "2026-01-01", "--to", "2026-04-01", "--ephemeris", k, "--json",
+    ]);
+    let w = v["windows"].as_array().unwrap();
+    assert!(!w.is_empty());
+    let mut last = f64::NEG_INFINITY;
+    for x in w {
+        let (a, b) = (&x["start"], &x["end"]);
+        let (ta, tb) = (a["tdb_s"].as_f64().unwrap(), b["tdb_s"].as_f64().unwrap());
+        assert!(tb > ta && ta >= last, "{x}");
+        last = ta;
+        assert_eq!(x["name"], "Dii");
+        // Each end's phase is the phase of its date (the `phase` subcommand).
+        for e in [a, b] {
+            let p = json(&["phase", e["utc"].as_str().unwrap(), "--ephemeris", k, "--json"]);
+            let diff = (p["theta0_deg"][0].as_f64().unwrap() - e["theta0_deg"].as_f64().unwrap() + 180.0).rem_euclid(360.0) - 180.0;
+            // The printed date is rounded to the millisecond: 1.4e-7 deg of phase.
+            assert!(diff.abs() < 1e-5, "{diff}");
+        }
+    }
+}
+
+#[test]
+fn windows_bad_input() {
+    let k = kernel();
+    let k = k.to_str().unwrap();
+    let d = db();
+    let base = |v: &str, fam: &str, from: &str, to: &str| -> Vec<String> {
+        ["windows", &d, "--family", fam, "--vinf-kms", v, "--from", from, "--to", to, "--ephemeris", k].iter().map(|s| s.to_string()).collect()
+    };
+    let run = |a: Vec<String>, needle: &str| fails_with(&a.iter().map(String::as_str).collect::<Vec<_>>(), 2, needle);
+    run(base("0.75", "Dii", "2026-01-01", "2026-02-01"), "not a table level");
+    run(base("0.6", "Zzz", "2026-01-01", "2026-02-01"), "no family");
+    run(base("0.6", "Dii", "2026-02-01", "2026-01-01"), "must come after --from");
+    run(base("0.6", "Dii", "2026-02-30", "2026-03-01"), "invalid --from");
+    run(base("NaN", "Dii", "2026-01-01", "2026-02-01"), "--vinf-kms");
+    run(base("0.6", "Dii", "1850-01-01", "2026-02-01"), "outside the ephemeris kernel's range");
+}
