@@ -17,10 +17,7 @@ from __future__ import annotations
 import argparse
 import datetime as dt
 import os
-import statistics
 import sys
-import time
-from typing import Any, Callable, List
 
 import numpy as np
 
@@ -28,16 +25,9 @@ import moonhop
 
 _REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(_REPO, "python", "tests"))
+sys.path.insert(0, os.path.join(_REPO, "benches"))
 import ephem_reference as ref  # noqa: E402  (the independent jplephem computation of the tests)
-
-
-def median_s(f: Callable[[], Any], repeats: int) -> float:
-    times: List[float] = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        f()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+from chain_optimize import median_time  # noqa: E402
 
 
 def main() -> None:
@@ -51,8 +41,8 @@ def main() -> None:
     s = rng.integers(lo, hi, size=a.n)
     dates = s.astype("datetime64[s]")
     moonhop.phase_at(dates[:20_000])  # opens the kernel, builds the UTC table
-    t_moonhop = median_s(lambda: moonhop.phase_at(dates), a.repeats)
-    t_peer = median_s(lambda: ref.phase_deg(s.astype(np.float64)), max(1, a.repeats // 2))
+    t_moonhop = median_time(lambda: moonhop.phase_at(dates), a.repeats)
+    t_peer = median_time(lambda: ref.phase_deg(s.astype(np.float64)), max(1, a.repeats // 2))
     diff = np.max(np.abs(ref.wrap180(moonhop.phase_at(dates) - ref.phase_deg(s.astype(np.float64)))))
     print(f"phase_at, {a.n} random dates 1950-2049 (datetime64), {os.cpu_count()} cores")
     print(f"  moonhop:          median {t_moonhop * 1e3:8.1f} ms  {a.n / t_moonhop:12.3e} dates/s")

@@ -100,6 +100,14 @@ impl Geometry {
     }
 }
 
+fn same_length(n_in: usize, n_out: usize) -> Result<()> {
+    if n_in == n_out {
+        Ok(())
+    } else {
+        Err(EphemError::InvalidInput { name: "out", value: n_out.to_string(), reason: "must have as many entries as the dates" })
+    }
+}
+
 /// One Chebyshev (type 2) segment of the kernel, copied out of the file.
 ///
 /// NOTE: anise reads and validates the file (DAF records, summaries, segment trailers); the
@@ -314,13 +322,7 @@ impl Ephemeris {
     /// The solar phase (deg, in [0, 360)) at every epoch of `tdb_s`, into `out` (same length);
     /// the first bad epoch stops it with its error.
     pub fn phase_deg_into(&self, tdb_s: &[TdbSeconds], out: &mut [f64]) -> Result<()> {
-        if tdb_s.len() != out.len() {
-            return Err(EphemError::InvalidInput {
-                name: "out",
-                value: out.len().to_string(),
-                reason: "must have as many entries as the epochs",
-            });
-        }
+        same_length(tdb_s.len(), out.len())?;
         for (t, o) in tdb_s.iter().zip(out.iter_mut()) {
             *o = self.geometry(*t)?.phase_deg();
         }
@@ -354,13 +356,7 @@ impl Ephemeris {
 
     /// The solar phase (deg) at Unix times in nanoseconds (UTC), into `out` (same length).
     pub fn phase_deg_unix_ns_into(&self, ns: &[i64], out: &mut [f64]) -> Result<()> {
-        if ns.len() != out.len() {
-            return Err(EphemError::InvalidInput {
-                name: "out",
-                value: out.len().to_string(),
-                reason: "must have as many entries as the dates",
-            });
-        }
+        same_length(ns.len(), out.len())?;
         self.tdb_from_unix_ns_into(ns, out);
         for o in out.iter_mut() {
             *o = self.geometry(*o)?.phase_deg();

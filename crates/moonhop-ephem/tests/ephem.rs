@@ -154,3 +154,78 @@ fn unparsable_date_is_an_error() {
     let e = parse_tdb_seconds("2022-11-08T10:99:00Z").unwrap_err();
     assert!(matches!(e, EphemError::UnparsableDate { .. }), "{e}");
 }
+
+/// A table whose family "Bii" covers theta0 in [10, 40] deg (one branch, members 1 deg
+/// apart) and "Coo" covers [350, 365] (through 360), at 0.9 km/s.
+fn synthetic_table() -> moonhop_chains::segments::BranchIndex {
+    use moonhop_chains::segments::{BranchIndex, BranchRows};
+    use moonhop_core::Subscript;
+    use moonhop_families::Status;
+    let mut t = BranchRows::default();
+    let mut push = |name: &str, bid: u64, seq: u32, th: f64, dep: Subscript| {
+        t.name.push(name.into());
+        t.branch_id.push(bid);
+        t.branch_seq.push(seq);
+        t.vinf_kms.push(0.9);
+        t.theta0_deg.push(th.rem_euclid(360.0));
+        t.departure.push(dep);
+        t.lat0_deg.push(th); // linear in theta0, to check the interpolated ends
+        t.tof_days.push(50.0 + th / 10.0);
+        t.vinf_f_kms.push(0.8);
+        t.arrival.push(dep);
+        t.lat_f_deg.push(-th);
+        t.status.push(Status::Converged);
+    };
+    for k in 0..=30 {
+        push("Bii", 1, k, 10.0 + k as f64, Subscript::Inward);
+    }
+    for k in 0..=15 {
+        push("Coo", 2, k, 350.0 + k as f64, Subscript::Outward);
+    }
+    BranchIndex::new(t).unwrap()
+}
+
+/// Windows of an analytic coverage: every end at a coverage boundary is within the bisection
+/// tolerance of 10 or 40 deg (or 350 / 5), the family is absent a minute outside and present a
+/// minute inside, and the interpolated lat0 equals the boundary angle (lat0 = theta0 in the table).
+#[test]
+fn regress_windows_of_synthetic_coverage() {
+    let e = eph();
+    let idx = synthetic_table();
+    let (from, to) = (parse_tdb_seconds("2026-01-01").unwrap(), parse_tdb_seconds("2026-03-01").unwrap());
+    let w = moonhop_ephem::windows::windows(&e, &idx, 0, &["Bii", "Coo"], from, to).unwrap();
+    let inside = |name: &str, th: f64| match name {
+        "Bii" => (10.0..=40.0).contains(&th),
+        _ => th >= 350.0 || th <= 5.0,
+    };
+    let (n_b, n_c) = (w.iter().filter(|x| x.name == "Bii").count(), w.iter().filter(|x| x.name == "Coo").count());
+    // ~59 days: the phase goes round twice.
+    assert!((2..=3).contains(&n_b) && (2..=3).contains(&n_c), "{n_b} {n_c}");
+    for x in &w {
+        for (end, sign) in [(&x.start, -1.0), (&x.end, 1.0)] {
+            let th = e.phase_deg(end.tdb_s).unwrap();
+            assert!((th - end.theta0_deg).abs() < 1e-12);
+            assert!(inside(&x.name, th), "{x:?}");
+            let unwrapped = if x.name == "Coo" && th < 180.0 { th + 360.0 } else { th };
+            assert!((end.lat0_deg - unwrapped).abs() < 1e-6, "{x:?}");
+            if !end.at_boundary {
+                assert!(end.tdb_s == from || end.tdb_s == to);
+                continue;
+            }
+            let bounds: &[f64] = if x.name == "Bii" { &[10.0, 40.0] } else { &[350.0, 5.0] };
+            assert!(bounds.iter().any(|b| dist_deg(th, *b) < 1e-5), "{th}");
+            let out = e.phase_deg(end.tdb_s + sign * 60.0).unwrap();
+            let inn = e.phase_deg(end.tdb_s - sign * 60.0).unwrap();
+            assert!(!inside(&x.name, out) && inside(&x.name, inn), "{x:?}");
+        }
+        let days = (x.end.tdb_s - x.start.tdb_s) / 86_400.0;
+        let width = if x.name == "Bii" { 30.0 } else { 15.0 };
+        // 11-15 deg/day.
+        if x.start.at_boundary && x.end.at_boundary {
+            assert!(days > width / 15.5 && days < width / 10.5, "{days}");
+        }
+    }
+    // Bad input.
+    assert!(moonhop_ephem::windows::windows(&e, &idx, 0, &["Bii"], to, from).is_err());
+    assert!(moonhop_ephem::windows::windows(&e, &idx, 3, &["Bii"], from, to).is_err());
+}
