@@ -22,8 +22,9 @@ MAX_SEGMENT_DEG = 5.0
 MAX_SEGMENT_TOF_DAYS = 5.0
 #: A window end lies within 0.01 s of the coverage boundary: 1.4e-6 deg of phase; margin.
 BOUNDARY_TOL_DEG = 1e-4
-#: Offset of the "just inside / just outside" probes, s (~0.01 deg of phase).
-PROBE_S = 60.0
+#: Offset of the "just inside / just outside" probes, s (~7e-5 deg of phase: gaps between
+#: segments of the shipped table can be much narrower than a degree).
+PROBE_S = 0.5
 START, END = "2026-01-01T00:00:00Z", "2026-07-01T00:00:00Z"
 
 
@@ -62,6 +63,8 @@ def unix_s(utc: str) -> float:
     return (dt.datetime.fromisoformat(utc.replace("Z", "")) - dt.datetime(1970, 1, 1)).total_seconds()
 
 
+# Dii at 0.6 km/s covers every phase (one window, cut by the range); ABBio has a few windows,
+# Coo many, some minutes long.
 @pytest.mark.parametrize("name,vinf", [("Dii", 0.6), ("ABBio", 0.9), ("Coo", 0.9)])
 def test_window_ends_are_coverage_boundaries(db: moonhop.Database, name: str, vinf: float) -> None:
     if name not in db.family_names(name):
@@ -86,8 +89,11 @@ def test_window_ends_are_coverage_boundaries(db: moonhop.Database, name: str, vi
             out = t - PROBE_S if side == "start" else t + PROBE_S
             inside = t + PROBE_S if side == "start" else t - PROBE_S
             th_out, th_in = ref.phase_deg(np.array([out, inside]))
-            assert not covered(cov, float(th_out)), (side, r)
             assert covered(cov, float(th_in)), (side, r)
+            if covered(cov, float(th_out)):
+                # Only where the gap to the neighbouring window is narrower than the probe.
+                other = "end" if side == "start" else "start"
+                assert any(abs(unix_s(q[f"{other}_utc"]) - t) < PROBE_S for q in rows if q is not r), (side, r)
             # The branch values at a boundary are those of the table member there.
             assert np.isfinite(r[f"{side}_lat0_deg"]) and np.isfinite(r[f"{side}_tof_days"])
         # Inside a window the family exists; the midpoint's phase is covered.
@@ -101,7 +107,7 @@ def test_window_ends_are_coverage_boundaries(db: moonhop.Database, name: str, vi
 
 
 def test_window_end_values_match_the_table_member(db: moonhop.Database) -> None:
-    name, vinf = "Dii", 0.6
+    name, vinf = "ABBio", 0.9
     df = db.transfers.filter((pl.col("name") == name) & (pl.col("vinf_kms") == vinf) & (pl.col("status") == "converged"))
     w = db.windows(name, vinf, START, END).filter(pl.col("start_at_boundary"))
     assert w.height > 0

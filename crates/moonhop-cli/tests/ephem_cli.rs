@@ -91,7 +91,7 @@ fn windows_json_and_phases() {
     let k = k.to_str().unwrap();
     let d = db();
     let v = json(&[
-        "windows", &d, "--family", "Dii", "--vinf-kms", "0.6", "--from", "2026-01-01", "--to", "2026-04-01", "--ephemeris", k, "--json",
+        "windows", &d, "--family", "ABBio", "--vinf-kms", "0.9", "--from", "2026-01-01", "--to", "2026-04-01", "--ephemeris", k, "--json",
     ]);
     let w = v["windows"].as_array().unwrap();
     assert!(!w.is_empty());
@@ -101,7 +101,7 @@ fn windows_json_and_phases() {
         let (ta, tb) = (a["tdb_s"].as_f64().unwrap(), b["tdb_s"].as_f64().unwrap());
         assert!(tb > ta && ta >= last, "{x}");
         last = ta;
-        assert_eq!(x["name"], "Dii");
+        assert_eq!(x["name"], "ABBio");
         // Each end's phase is the phase of its date (the `phase` subcommand).
         for e in [a, b] {
             let p = json(&["phase", e["utc"].as_str().unwrap(), "--ephemeris", k, "--json"]);
