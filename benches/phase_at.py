@@ -8,8 +8,9 @@ Run from the repository root (the kernel from skyfield-data, or ``MOONHOP_EPHEME
 Input: ``n`` random UTC dates 1950-2049 as a ``datetime64[s]`` array. moonhop converts UTC to
 TDB with the leap seconds and evaluates DE421 (Rust, all cores); the peer converts with the
 leap-second table in numpy and evaluates the Chebyshev series with jplephem (numpy, one core).
-Prints the median time of each, the dates per second and the ratio, and the largest difference
-between the two results.
+Prints the median time of each, the dates per second and the ratio, moonhop's CPU time (which,
+unlike the wall time, does not count other processes on a shared machine), and the largest
+difference between the two results.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import argparse
 import datetime as dt
 import os
 import sys
+import time
 
 import numpy as np
 
@@ -43,11 +45,17 @@ def main() -> None:
     moonhop.phase_at(dates[:20_000])  # opens the kernel, builds the UTC table
     t_moonhop = median_time(lambda: moonhop.phase_at(dates), a.repeats)
     t_peer = median_time(lambda: ref.phase_deg(s.astype(np.float64)), max(1, a.repeats // 2))
+    c0 = time.process_time()
+    moonhop.phase_at(dates)
+    cpu = time.process_time() - c0
     diff = np.max(np.abs(ref.wrap180(moonhop.phase_at(dates) - ref.phase_deg(s.astype(np.float64)))))
     print(f"phase_at, {a.n} random dates 1950-2049 (datetime64), {os.cpu_count()} cores")
     print(f"  moonhop:          median {t_moonhop * 1e3:8.1f} ms  {a.n / t_moonhop:12.3e} dates/s")
     print(f"  jplephem (numpy): median {t_peer * 1e3:8.1f} ms  {a.n / t_peer:12.3e} dates/s")
     print(f"  ratio jplephem / moonhop: {t_peer / t_moonhop:.2f}")
+    # On a shared machine the wall time counts other processes' work; CPU time does not.
+    print(f"  moonhop CPU time (all threads): {cpu * 1e3:.1f} ms = {a.n / cpu:.3e} dates per CPU-second "
+          f"(load average {os.getloadavg()[0]:.1f})")
     print(f"  largest difference: {diff:.2e} deg")
 
 
