@@ -4,3 +4,4 @@
 mod cli;
 mod db_cli;
 mod solve_cli;
+mod ephem_cli;
