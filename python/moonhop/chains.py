@@ -236,6 +236,15 @@ def search(
                          vinf_tol_kms=vinf_tol_kms) for part in parts])
 
 
+def _real_pair(name: str, value: Any, expected: str) -> Tuple[float, float]:
+    """Two real numbers given as a pair (``(lo, hi)``, ``(periapsis, apoapsis)``), checked."""
+    try:
+        a, b = value
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"invalid {name} = {value!r}: expected {expected}") from None
+    return real(name, a), real(name, b)
+
+
 #: A leg on its way into a :class:`Chain`: the first twelve columns of ``_LEG_COLS`` by name.
 _Leg = Dict[str, Any]
 
@@ -413,20 +422,8 @@ class Chain:
             min_final_vinf_kms = real("min_final_vinf_kms", min_final_vinf_kms)
         elif min_final_vinf_kms is not None:
             raise InvalidInputError("min_final_vinf_kms needs objective='escape'")
-        cap = None
-        if capture_orbit_km is not None:
-            try:
-                p, a = capture_orbit_km
-            except (TypeError, ValueError):
-                raise InvalidInputError(f"invalid capture_orbit_km = {capture_orbit_km!r}: expected (periapsis, apoapsis)") from None
-            cap = (real("capture periapsis", p), real("capture apoapsis", a))
-        win = None
-        if epoch_window_days is not None:
-            try:
-                lo, hi = epoch_window_days
-            except (TypeError, ValueError):
-                raise InvalidInputError(f"invalid epoch_window_days = {epoch_window_days!r}: expected (lo, hi)") from None
-            win = (real("epoch_window_days", lo), real("epoch_window_days", hi))
+        cap = None if capture_orbit_km is None else _real_pair("capture_orbit_km", capture_orbit_km, "(periapsis, apoapsis)")
+        win = None if epoch_window_days is None else _real_pair("epoch_window_days", epoch_window_days, "(lo, hi)")
         if isinstance(max_iterations, bool) or not isinstance(max_iterations, int):
             raise InvalidInputError(f"invalid max_iterations = {max_iterations!r}: expected an integer")
         L = self.legs

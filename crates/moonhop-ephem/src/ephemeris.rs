@@ -186,6 +186,8 @@ pub struct Ephemeris {
 
 /// Batches of at least this many dates convert through [`time::UtcTable`].
 pub const TABLE_MIN_DATES: usize = 10_000;
+/// Dates per parallel work item of [`Ephemeris::phase_deg_unix_ns`].
+pub const PHASE_CHUNK: usize = 65_536;
 
 impl std::fmt::Debug for Ephemeris {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -352,6 +354,17 @@ impl Ephemeris {
                 *o = time::tdb_from_unix_ns(*n);
             }
         }
+    }
+
+    /// The solar phase (deg) at Unix times in nanoseconds (UTC), in parallel chunks of
+    /// [`PHASE_CHUNK`] dates (fixed, so the result does not depend on the thread count).
+    pub fn phase_deg_unix_ns(&self, ns: &[i64]) -> Result<Vec<f64>> {
+        use rayon::prelude::*;
+        let mut out = vec![0.0; ns.len()];
+        out.par_chunks_mut(PHASE_CHUNK)
+            .zip(ns.par_chunks(PHASE_CHUNK))
+            .try_for_each(|(o, n)| self.phase_deg_unix_ns_into(n, o))?;
+        Ok(out)
     }
 
     /// The solar phase (deg) at Unix times in nanoseconds (UTC), into `out` (same length).

@@ -10,11 +10,8 @@ use moonhop_ephem::{EphemError, Ephemeris as Kernel};
 use numpy::{PyArray1, PyReadonlyArray1};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use rayon::prelude::*;
 use std::path::PathBuf;
 
-/// Dates per parallel work item (fixed, so results do not depend on the thread count).
-const CHUNK: usize = 65_536;
 /// Tolerance on v-infinity when matching a table level, km/s.
 const LEVEL_TOL_KMS: f64 = 1e-9;
 
@@ -71,21 +68,14 @@ impl Ephemeris {
 }
 
 
-/// The solar phase (deg) at Unix times in nanoseconds (UTC), in parallel chunks.
+/// The solar phase (deg) at Unix times in nanoseconds (UTC) (`Ephemeris::phase_deg_unix_ns`).
 #[pyfunction]
 pub fn phase_unix_ns<'py>(py: Python<'py>, eph: &Bound<'py, Ephemeris>, ns: PyReadonlyArray1<'py, i64>) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let ns = ns.as_array().to_vec();
     let k = &eph.get().kernel;
     let out = py
         .detach(|| {
-            guarded(|| {
-                let mut out = vec![0.0; ns.len()];
-                out.par_chunks_mut(CHUNK)
-                    .zip(ns.par_chunks(CHUNK))
-                    .try_for_each(|(o, n)| k.phase_deg_unix_ns_into(n, o))
-                    .map_err(Failure::from)?;
-                Ok(out)
-            })
+            guarded(|| k.phase_deg_unix_ns(&ns).map_err(Failure::from))
         })
         .map_err(|f| f.into_pyerr(py))?;
     Ok(PyArray1::from_vec(py, out))
