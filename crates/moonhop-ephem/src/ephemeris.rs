@@ -301,6 +301,11 @@ impl Ephemeris {
     /// The geocentric Moon state and Sun position at `tdb_s`.
     pub fn geometry(&self, tdb_s: TdbSeconds) -> Result<Geometry> {
         self.check_epoch(tdb_s)?;
+        Ok(self.geometry_unchecked(tdb_s))
+    }
+
+    /// [`Self::geometry`] for an epoch the caller has checked (a propagation's right-hand side).
+    pub(crate) fn geometry_unchecked(&self, tdb_s: TdbSeconds) -> Geometry {
         let (rm, vm) = self.moon.eval::<true>(tdb_s);
         let (re, ve) = self.earth.eval::<true>(tdb_s);
         let (rb, _) = self.emb.eval::<false>(tdb_s);
@@ -308,7 +313,15 @@ impl Ephemeris {
         let moon = State { r_km: sub(rm, re), v_kms: sub(vm, ve) };
         // Sun - Earth = (Sun - SSB) - (EMB - SSB) - (Earth - EMB).
         let sun_r_km = sub(sub(rs, rb), re);
-        Ok(Geometry { moon, sun_r_km })
+        Geometry { moon, sun_r_km }
+    }
+
+    /// The geocentric Sun alone at a checked epoch, km.
+    pub(crate) fn sun_unchecked(&self, tdb_s: TdbSeconds) -> Vec3 {
+        let (re, _) = self.earth.eval::<false>(tdb_s);
+        let (rb, _) = self.emb.eval::<false>(tdb_s);
+        let (rs, _) = self.sun.eval::<false>(tdb_s);
+        sub(sub(rs, rb), re)
     }
 
     /// The NAIF ids of the segments read (Moon, Earth, Earth-Moon barycentre, Sun).

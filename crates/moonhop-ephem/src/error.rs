@@ -27,12 +27,18 @@ pub enum EphemError {
     /// A number that must be finite (or in range) and is not.
     #[error("invalid {name} = {value}: {reason}")]
     InvalidInput { name: &'static str, value: String, reason: &'static str },
+    /// A table leg asked for at a date whose solar phase is not the leg's theta0.
+    #[error("the date's solar phase is {phase_deg:.3} deg but the leg's theta0 is {theta0_deg:.3} deg (more than {max_deg} deg apart): take the family's leg at the date's phase")]
+    PhaseMismatch { phase_deg: f64, theta0_deg: f64, max_deg: f64 },
+    /// The propagation failed (step budget, non-finite state).
+    #[error("ephemeris propagation failed: {reason}")]
+    Integration { reason: String },
 }
 
 impl EphemError {
     /// True for errors caused by the caller's input (dates, numbers), false for kernel problems.
     pub fn is_input_error(&self) -> bool {
-        matches!(self, Self::UnparsableDate { .. } | Self::OutOfRange { .. } | Self::InvalidInput { .. })
+        matches!(self, Self::UnparsableDate { .. } | Self::OutOfRange { .. } | Self::InvalidInput { .. } | Self::PhaseMismatch { .. })
     }
 }
 

@@ -7,14 +7,22 @@
 //! - [`ephemeris`]: the kernel read with anise's SPK reader; the geocentric Moon and Sun, the
 //!   Moon's orbital frame and the solar phase `theta0` of a departure at a date.
 //! - [`windows`]: the date intervals in which a family of the tables exists.
+//! - [`bodies`]: the Moon and Sun a leg feels: DE421, the tables' model laid at a date, and the
+//!   blend of the two (the homotopy of a re-convergence).
+//! - [`propagate`]: the Earth–Moon–Sun point-mass force model in 3-D, with velocity
+//!   sensitivities and events (crossings of the Moon's distance, apsides).
+//! - [`leg`]: a table leg re-converged in DE421 in (lat0, beta, TOF), massless Moon.
 //! - [`constants`]: the GM values of DE421, with their source.
 //!
 //! Units: km, s, km/s, rad inside; degrees and ISO dates at the edges, as everywhere.
 
+pub mod bodies;
 pub mod constants;
 pub mod ephemeris;
 mod error;
 pub mod kernel;
+pub mod leg;
+pub mod propagate;
 pub mod time;
 pub mod windows;
 

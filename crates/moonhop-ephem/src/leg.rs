@@ -1,0 +1,577 @@
+//! A table leg re-converged in the real ephemeris (SPEC §8, massless Moon).
+//!
+//! The leg departs from the Moon's centre at the date,
+//! `v0 = vM + vinf [cos(beta) (cos(lat) sin(lon) Rhat + sin(lat) Vhat) + sin(beta) Hhat]`, and must
+//! end at the Moon: the residual is the miss vector `r(TOF) - rM(TOF)` (3), the unknowns
+//! `(lat0, beta, TOF)` (3); the Jacobian comes from the velocity sensitivities
+//! ([`crate::propagate::fly`]) and `d miss / d TOF = v(TOF) - vM(TOF)`.
+//!
+//! The corrector is a Newton iteration inside a trust region (steps capped in degrees and days,
+//! the region grown on success and cut on any step that does not reduce the miss), because the
+//! table leg flown unchanged misses the real Moon by 10^4–10^6 km and a plain Newton step from
+//! there can land on another family. When the direct correction fails or ends in another
+//! family, the leg is continued from the model to DE421 in the homotopy parameter `s`
+//! ([`crate::bodies::Blend`]): at `s = 0` the table leg is a solution of the model laid at the
+//! date ([`crate::bodies::ModelBodies::at`]); `s` grows with step control, each step predicted
+//! by a secant and corrected.
+//!
+//! The result is named as the tables name their legs (SPEC §3), with the Moon's instantaneous
+//! distance in place of `aM`: revolution breaks at the crossings of `|r| = |rM(t)|` in the
+//! arrival's direction and at the apsides on the wrong side of it.
+
+use crate::bodies::{Bodies, Blend, ModelBodies, RealBodies};
+use crate::ephemeris::{Ephemeris, Geometry, MoonFrame, Vec3, dot};
+use crate::error::{EphemError, Result};
+use crate::propagate::{Flown, Force, fly};
+use crate::time::TdbSeconds;
+use moonhop_core::constants::{A_MOON, R_EARTH, SECONDS_PER_DAY};
+use moonhop_core::propagate::{Apsis, Crossing};
+use moonhop_core::{Subscript, Tolerances};
+use moonhop_families::naming;
+
+/// Largest difference between the date's solar phase and the table leg's theta0, deg: beyond
+/// it the leg is not a guess at that date (look the family up at the date's phase instead).
+pub const MAX_PHASE_MISMATCH_DEG: f64 = 2.0;
+/// Longest leg, days (the tables stop at 180 d; room for the TOF to grow).
+pub const MAX_TOF_DAYS: f64 = 240.0;
+
+/// A leg of the tables, the start of a re-convergence.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TableLeg {
+    pub name: String,
+    pub vinf_kms: f64,
+    pub departure: Subscript,
+    pub theta0_deg: f64,
+    pub lat0_deg: f64,
+    pub tof_days: f64,
+    pub vinf_f_kms: f64,
+}
+
+/// Settings of the re-convergence.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Settings {
+    /// Converged when the miss is below this, km.
+    pub miss_tol_km: f64,
+    /// Budget of Newton iterations of one correction.
+    pub max_iterations: usize,
+    /// Largest step at trust radius 1: lat0 and beta in deg, TOF in days.
+    pub step_deg: f64,
+    pub step_days: f64,
+    /// Smallest homotopy step before giving up.
+    pub min_ds: f64,
+    /// Integration tolerances.
+    pub tol: Tolerances,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Self { miss_tol_km: 1e-4, max_iterations: 40, step_deg: 1.0, step_days: 1.0, min_ds: 1.0 / 1024.0, tol: Tolerances::default() }
+    }
+}
+
+/// How a re-convergence ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Status {
+    /// Converged; same family as the table leg; perigee above the Earth's surface.
+    Converged,
+    /// Converged, but named differently (another arrival subscript or revolution count).
+    FamilyChanged,
+    /// Converged, but its perigee is inside the Earth.
+    Impact,
+    /// No solution found (the best point is reported).
+    Failed,
+}
+
+impl Status {
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Converged => "converged",
+            Self::FamilyChanged => "family_changed",
+            Self::Impact => "impact",
+            Self::Failed => "failed",
+        }
+    }
+}
+
+/// Which way the solution was reached.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Method {
+    /// Newton in DE421 from the table values.
+    Direct,
+    /// Continuation from the model to DE421 in this many accepted steps.
+    Homotopy { steps: usize },
+}
+
+/// A re-converged leg.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EphemerisLeg {
+    pub status: Status,
+    pub method: Method,
+    /// The family name of the solution (SPEC §3, see the module's notes); the table's when failed.
+    pub name: String,
+    pub departure_tdb_s: TdbSeconds,
+    pub lat0_deg: f64,
+    pub beta_deg: f64,
+    pub tof_days: f64,
+    /// Final distance to the Moon, km.
+    pub miss_km: f64,
+    /// Departure state, geocentric ICRF, km and km/s.
+    pub r0_km: Vec3,
+    pub v0_kms: Vec3,
+    /// Arrival excess velocity, ICRF, km/s, its magnitude and its angles in the arrival's
+    /// Moon frame (SPEC §8: `beta_f = asin(vinf_f . Hhat / |vinf_f|)`).
+    pub vinf_f_icrf_kms: Vec3,
+    pub vinf_f_kms: f64,
+    pub lat_f_deg: f64,
+    pub beta_f_deg: f64,
+    pub arrival: Subscript,
+    /// Lowest perigee along the leg, km (infinite when the leg has none).
+    pub min_perigee_km: f64,
+    /// Newton iterations spent in all.
+    pub iterations: usize,
+    /// Changes from the table: lat0 (deg), TOF (days), arrival v-infinity (km/s).
+    pub d_lat0_deg: f64,
+    pub d_tof_days: f64,
+    pub d_vinf_f_kms: f64,
+}
+
+/// The unknowns.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct X {
+    lat: f64,
+    beta: f64,
+    tof_s: f64,
+}
+
+impl X {
+    fn axpy(self, k: f64, d: [f64; 3]) -> Self {
+        Self { lat: self.lat + k * d[0], beta: self.beta + k * d[1], tof_s: self.tof_s + k * d[2] }
+    }
+    fn minus(self, o: Self) -> [f64; 3] {
+        [self.lat - o.lat, self.beta - o.beta, self.tof_s - o.tof_s]
+    }
+}
+
+/// One leg's residual and Jacobian.
+struct Eval {
+    miss: Vec3,
+    jac: [[f64; 3]; 3],
+    flown: Flown,
+    moon_f: Geometry,
+}
+
+fn norm(a: Vec3) -> f64 {
+    dot(a, a).sqrt()
+}
+
+/// The departure direction and its derivatives in lat and beta.
+fn direction(f: &MoonFrame, sin_lon: f64, lat: f64, beta: f64) -> [Vec3; 3] {
+    let (sl, cl) = lat.sin_cos();
+    let (sb, cb) = beta.sin_cos();
+    let comb = |r: f64, v: f64, h: f64| -> Vec3 {
+        [r * f.r_hat[0] + v * f.v_hat[0] + h * f.h_hat[0], r * f.r_hat[1] + v * f.v_hat[1] + h * f.h_hat[1], r * f.r_hat[2] + v * f.v_hat[2] + h * f.h_hat[2]]
+    };
+    [
+        comb(cb * cl * sin_lon, cb * sl, sb),
+        comb(-cb * sl * sin_lon, cb * cl, 0.0),
+        comb(-sb * cl * sin_lon, -sb * sl, cb),
+    ]
+}
+
+/// The problem at one homotopy point.
+struct Problem<'a, B: Bodies> {
+    force: Force<'a, B>,
+    vinf_kms: f64,
+    sin_lon: f64,
+    max_tof_s: f64,
+    tol: Tolerances,
+}
+
+impl<B: Bodies> Problem<'_, B> {
+    fn departure(&self, x: X) -> ([f64; 6], [Vec3; 3]) {
+        let g = self.force.bodies.geometry(0.0);
+        let d = direction(&g.moon_frame(), self.sin_lon, x.lat, x.beta);
+        let m = g.moon;
+        let v = self.vinf_kms;
+        (
+            [m.r_km[0], m.r_km[1], m.r_km[2], m.v_kms[0] + v * d[0][0], m.v_kms[1] + v * d[0][1], m.v_kms[2] + v * d[0][2]],
+            d,
+        )
+    }
+
+    fn eval(&self, x: X, events: bool) -> Result<Eval> {
+        if !(x.tof_s > 0.0 && x.tof_s <= self.max_tof_s && x.lat.abs() <= std::f64::consts::FRAC_PI_2 && x.beta.abs() <= std::f64::consts::FRAC_PI_2) {
+            return Err(EphemError::InvalidInput { name: "leg", value: format!("{x:?}"), reason: "outside lat, beta in [-90, 90] deg, 0 < TOF <= the longest leg" });
+        }
+        let (y0, d) = self.departure(x);
+        let flown = fly(&self.force, y0, x.tof_s, &self.tol, events)?;
+        let y = &flown.y;
+        let g = self.force.bodies.geometry(x.tof_s);
+        let miss = [y[0] - g.moon.r_km[0], y[1] - g.moon.r_km[1], y[2] - g.moon.r_km[2]];
+        let mut jac = [[0.0; 3]; 3];
+        for i in 0..3 {
+            // X = dr/dv0 (row i), times dv0/dlat and dv0/dbeta.
+            let row = [y[6 + 3 * i], y[7 + 3 * i], y[8 + 3 * i]];
+            jac[i][0] = self.vinf_kms * dot(row, d[1]);
+            jac[i][1] = self.vinf_kms * dot(row, d[2]);
+            jac[i][2] = y[3 + i] - g.moon.v_kms[i];
+        }
+        Ok(Eval { miss, jac, flown, moon_f: g })
+    }
+
+    /// Newton in a trust region from `x`; the last point evaluated, its evaluation, whether it
+    /// converged, and the iterations spent.
+    fn correct(&self, x: X, set: &Settings, max_iterations: usize) -> (X, Option<Eval>, bool, usize) {
+        let Ok(mut e) = self.eval(x, false) else { return (x, None, false, 0) };
+        let (mut x, mut radius, mut it) = (x, 1.0_f64, 0);
+        let scale = [set.step_deg.to_radians(), set.step_deg.to_radians(), set.step_days * SECONDS_PER_DAY];
+        while it < max_iterations {
+            let f = norm(e.miss);
+            if f < set.miss_tol_km {
+                return (x, Some(e), true, it);
+            }
+            it += 1;
+            let Some(d) = solve3(e.jac, e.miss) else { break };
+            let big = (0..3).map(|k| d[k].abs() / scale[k]).fold(0.0, f64::max);
+            let k = if big > radius { radius / big } else { 1.0 };
+            let xt = x.axpy(-k, d);
+            match self.eval(xt, false) {
+                Ok(et) if norm(et.miss) < f => {
+                    (x, e) = (xt, et);
+                    if k == 1.0 || big * k >= 0.99 * radius {
+                        radius = (2.0 * radius).min(16.0);
+                    }
+                }
+                _ => {
+                    // A quarter of the step tried (in units of the step scale).
+                    radius = 0.25 * big * k;
+                    if radius < 1e-9 {
+                        break;
+                    }
+                }
+            }
+        }
+    let ok = norm(e.miss) < set.miss_tol_km;
+        (x, Some(e), ok, it)
+    }
+}
+
+/// `J d = r` by Gaussian elimination with partial pivoting; `None` when singular.
+fn solve3(mut a: [[f64; 3]; 3], mut b: Vec3) -> Option<Vec3> {
+    for c in 0..3 {
+        let p = (c..3).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))?;
+        if !(a[p][c].abs() > 0.0) || !a[p][c].is_finite() {
+            return None;
+        }
+        a.swap(c, p);
+        b.swap(c, p);
+        for r in c + 1..3 {
+            let m = a[r][c] / a[c][c];
+            for k in c..3 {
+                a[r][k] -= m * a[c][k];
+            }
+            b[r] -= m * b[c];
+        }
+    }
+    let mut x = [0.0; 3];
+    for c in (0..3).rev() {
+        let s: f64 = (c + 1..3).map(|k| a[c][k] * x[k]).sum();
+        x[c] = (b[c] - s) / a[c][c];
+    }
+    x.iter().all(|v| v.is_finite()).then_some(x)
+}
+
+/// The family name of a flown leg (see the module's notes) and its lowest perigee, km.
+fn name_of(flown: &Flown, departure: Subscript, arrival: Subscript, tof_s: f64) -> (String, f64) {
+    let crossings: Vec<Crossing> =
+        flown.crossings.iter().map(|c| Crossing { t_s: c.t_s, outward: c.rising, moon_dist_km: f64::NAN, phase_err_rad: f64::NAN }).collect();
+    // NOTE: the naming rule compares apsides with aM; scaling each apsis by aM / |rM(t)| makes
+    // it compare with the Moon's distance at that time instead.
+    let apsides: Vec<Apsis> =
+        flown.apsides.iter().map(|a| Apsis { t_s: a.t_s, r_km: a.r_km * A_MOON / a.moon_r_km, perigee: a.rising, pos_km: [f64::NAN; 2] }).collect();
+    let breaks = naming::revolution_breaks(&crossings, &apsides, arrival, tof_s);
+    let name = naming::family_name(&naming::revolution_days(&breaks, tof_s), departure, arrival);
+    let perigee = flown.apsides.iter().filter(|a| a.rising).map(|a| a.r_km).fold(f64::INFINITY, f64::min);
+    (name, perigee)
+}
+
+fn check_table(leg: &TableLeg) -> Result<()> {
+    let bad = |name: &'static str, v: f64, reason: &'static str| Err(EphemError::InvalidInput { name, value: v.to_string(), reason });
+    if !(leg.vinf_kms.is_finite() && leg.vinf_kms > 0.0) {
+        return bad("vinf_kms", leg.vinf_kms, "must be finite and > 0");
+    }
+    if !(leg.lat0_deg.is_finite() && leg.lat0_deg.abs() <= 90.0) {
+        return bad("lat0_deg", leg.lat0_deg, "must be in [-90, 90]");
+    }
+    if !(leg.tof_days.is_finite() && leg.tof_days > 0.0 && leg.tof_days <= MAX_TOF_DAYS) {
+        return bad("tof_days", leg.tof_days, "must be in (0, 240]");
+    }
+    if !leg.theta0_deg.is_finite() {
+        return bad("theta0_deg", leg.theta0_deg, "must be finite");
+    }
+    if !leg.vinf_f_kms.is_finite() {
+        return bad("vinf_f_kms", leg.vinf_f_kms, "must be finite");
+    }
+    Ok(())
+}
+
+/// Re-converges the table leg `leg` departing at `t0_tdb_s` in DE421 (massless Moon).
+pub fn reconverge(eph: &Ephemeris, t0_tdb_s: TdbSeconds, leg: &TableLeg, set: &Settings) -> Result<EphemerisLeg> {
+    check_table(leg)?;
+    let real = RealBodies::new(eph, t0_tdb_s, MAX_TOF_DAYS)?;
+    let g0 = real.geometry(0.0);
+    let phase = g0.phase_deg();
+    let off = (phase - leg.theta0_deg + 540.0).rem_euclid(360.0) - 180.0;
+    if off.abs() > MAX_PHASE_MISMATCH_DEG {
+        return Err(EphemError::PhaseMismatch { phase_deg: phase, theta0_deg: leg.theta0_deg, max_deg: MAX_PHASE_MISMATCH_DEG });
+    }
+    let model = ModelBodies::at(&g0);
+    Ok(reconverge_between(&model, &real, t0_tdb_s, leg, set))
+}
+
+/// Re-converges `leg` in `real`, continuing from `model` where the direct correction fails
+/// (the general form of [`reconverge`], for any pair of body sources).
+pub fn reconverge_between<M: Bodies, R: Bodies>(model: &M, real: &R, t0_tdb_s: TdbSeconds, leg: &TableLeg, set: &Settings) -> EphemerisLeg {
+    let x0 = X { lat: leg.lat0_deg.to_radians(), beta: 0.0, tof_s: leg.tof_days * SECONDS_PER_DAY };
+    let at = |s: f64| Blend { model, real, s };
+    let mut spent = 0;
+    // 1. Direct, in DE421.
+    let b1 = at(1.0);
+    let p1 = problem(&b1, leg, set);
+    let (xd, _, ok, it) = p1.correct(x0, set, set.max_iterations);
+    spent += it;
+    let direct = ok.then(|| finish(&p1, xd, leg, t0_tdb_s, Method::Direct, 0)).flatten();
+    if let Some(d) = &direct {
+        if d.status == Status::Converged {
+            return EphemerisLeg { iterations: spent, ..d.clone() };
+        }
+    }
+    // 2. Homotopy from the model.
+    let (mut s, mut ds, mut steps) = (0.0_f64, 0.25_f64, 0);
+    let b0 = at(0.0);
+    let (mut x, _, ok0, it) = problem(&b0, leg, set).correct(x0, set, set.max_iterations);
+    spent += it;
+    let mut prev: Option<(f64, X)> = None;
+    let mut reached = ok0;
+    while reached && s < 1.0 {
+        let st = (s + ds).min(1.0);
+        let guess = match prev {
+            Some((sp, xp)) => x.axpy((st - s) / (s - sp), x.minus(xp)),
+            None => x,
+        };
+        let b = at(st);
+        let (xn, _, ok, it) = problem(&b, leg, set).correct(guess, set, 12);
+        spent += it;
+        if ok {
+            prev = Some((s, x));
+            (s, x) = (st, xn);
+            steps += 1;
+            ds = (1.5 * ds).min(0.5);
+        } else {
+            ds *= 0.5;
+            if ds < set.min_ds {
+                reached = false;
+            }
+        }
+    }
+    let homotopy = if reached { finish(&p1, x, leg, t0_tdb_s, Method::Homotopy { steps }, spent) } else { None };
+    // The homotopy follows the family from the table; the direct solution is the fallback.
+    let best = homotopy.or(direct);
+    match best {
+        Some(b) => EphemerisLeg { iterations: spent, ..b },
+        None => failed(&p1, x0, leg, t0_tdb_s, spent),
+    }
+}
+
+fn problem<'a, B: Bodies>(b: &'a B, leg: &TableLeg, set: &Settings) -> Problem<'a, B> {
+    Problem {
+        force: Force { bodies: b, gm: b.gm(), moon_gravity: false },
+        vinf_kms: leg.vinf_kms,
+        sin_lon: leg.departure.sin_lon(),
+        max_tof_s: MAX_TOF_DAYS * SECONDS_PER_DAY,
+        tol: set.tol,
+    }
+}
+
+/// The description of a converged point (with events); `None` if it cannot be flown again.
+fn finish<B: Bodies>(p: &Problem<'_, B>, x: X, leg: &TableLeg, t0: TdbSeconds, method: Method, iterations: usize) -> Option<EphemerisLeg> {
+    let e = p.eval(x, true).ok()?;
+    Some(describe(p, x, &e, leg, t0, method, iterations, true))
+}
+
+fn failed<B: Bodies>(p: &Problem<'_, B>, x: X, leg: &TableLeg, t0: TdbSeconds, iterations: usize) -> EphemerisLeg {
+    match p.eval(x, true) {
+        Ok(e) => describe(p, x, &e, leg, t0, Method::Direct, iterations, false),
+        Err(_) => {
+            let (y0, _) = p.departure(x);
+            EphemerisLeg {
+                status: Status::Failed,
+                method: Method::Direct,
+                name: leg.name.clone(),
+                departure_tdb_s: t0,
+                lat0_deg: leg.lat0_deg,
+                beta_deg: 0.0,
+                tof_days: leg.tof_days,
+                miss_km: f64::NAN,
+                r0_km: [y0[0], y0[1], y0[2]],
+                v0_kms: [y0[3], y0[4], y0[5]],
+                vinf_f_icrf_kms: [f64::NAN; 3],
+                vinf_f_kms: f64::NAN,
+                lat_f_deg: f64::NAN,
+                beta_f_deg: f64::NAN,
+                arrival: leg.departure,
+                min_perigee_km: f64::NAN,
+                iterations,
+                d_lat0_deg: 0.0,
+                d_tof_days: 0.0,
+                d_vinf_f_kms: f64::NAN,
+            }
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn describe<B: Bodies>(p: &Problem<'_, B>, x: X, e: &Eval, leg: &TableLeg, t0: TdbSeconds, method: Method, iterations: usize, converged: bool) -> EphemerisLeg {
+    let y = &e.flown.y;
+    let m = e.moon_f.moon;
+    let vf = [y[3] - m.v_kms[0], y[4] - m.v_kms[1], y[5] - m.v_kms[2]];
+    let f = e.moon_f.moon_frame();
+    let (vr, vv, vh) = (dot(vf, f.r_hat), dot(vf, f.v_hat), dot(vf, f.h_hat));
+    let speed = norm(vf);
+    let arrival = if vr > 0.0 { Subscript::Outward } else { Subscript::Inward };
+    let (name, perigee) = name_of(&e.flown, leg.departure, arrival, x.tof_s);
+    let status = if !converged {
+        Status::Failed
+    } else if perigee < R_EARTH {
+        Status::Impact
+    } else if name != leg.name {
+        Status::FamilyChanged
+    } else {
+        Status::Converged
+    };
+    let (y0, _) = p.departure(x);
+    let lat0_deg = x.lat.to_degrees();
+    let tof_days = x.tof_s / SECONDS_PER_DAY;
+    EphemerisLeg {
+        status,
+        method,
+        name: if converged { name } else { leg.name.clone() },
+        departure_tdb_s: t0,
+        lat0_deg,
+        beta_deg: x.beta.to_degrees(),
+        tof_days,
+        miss_km: norm(e.miss),
+        r0_km: [y0[0], y0[1], y0[2]],
+        v0_kms: [y0[3], y0[4], y0[5]],
+        vinf_f_icrf_kms: vf,
+        vinf_f_kms: speed,
+        lat_f_deg: vv.atan2(vr.abs()).to_degrees(),
+        beta_f_deg: (vh / speed).clamp(-1.0, 1.0).asin().to_degrees(),
+        arrival,
+        min_perigee_km: perigee,
+        iterations,
+        d_lat0_deg: lat0_deg - leg.lat0_deg,
+        d_tof_days: tof_days - leg.tof_days,
+        d_vinf_f_kms: speed - leg.vinf_f_kms,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bodies::ModelBodies;
+    use moonhop_core::Departure;
+    use moonhop_families::corrector::{CorrectorConfig, correct};
+    use moonhop_families::transfer::describe as describe_2d;
+
+    /// A transfer of the planar model, corrected tightly by the tables' own corrector.
+    fn table_leg(vinf: f64, theta0_deg: f64, dep: Subscript, lat0_deg: f64, tof_days: f64) -> TableLeg {
+        let d = Departure::new(vinf, theta0_deg.to_radians(), dep, lat0_deg.to_radians()).unwrap();
+        let cfg = CorrectorConfig { miss_tol_km: 1e-7, ..CorrectorConfig::default() };
+        let rep = correct(&d, tof_days * SECONDS_PER_DAY, &cfg);
+        let t = describe_2d(&d.with_lat(rep.lat_rad), &rep, &cfg.tol, R_EARTH).unwrap();
+        assert!(t.miss_km < 1e-6, "{t:?}");
+        TableLeg { name: t.name, vinf_kms: vinf, departure: dep, theta0_deg, lat0_deg: t.lat0_deg, tof_days: t.tof_days, vinf_f_kms: t.vinf_f_kms }
+    }
+
+    /// Built by construction: bodies that are exactly the model, laid in an arbitrary 3-D
+    /// orientation. The planar table leg must come back unchanged (to 1e-6 deg and 1e-6 d),
+    /// in the plane (beta = 0), with the same name and arrival speed, in one direct correction.
+    #[test]
+    fn val_model_geometry_returns_the_table_leg() {
+        for (vinf, th, dep, lat, tof) in [(0.6, 0.0, Subscript::Inward, 0.164479, 51.155786), (0.6, 21.724966, Subscript::Outward, 18.810071, 88.506803)] {
+            let leg = table_leg(vinf, th, dep, lat, tof);
+            let m = ModelBodies::new([0.4, -0.5, 0.77], [0.2, 0.9, -0.1], th.to_radians());
+            let r = reconverge_between(&m, &m, 0.0, &leg, &Settings::default());
+            assert_eq!(r.status, Status::Converged, "{r:?}");
+            assert_eq!(r.method, Method::Direct);
+            assert_eq!(r.name, leg.name);
+            assert!(r.d_lat0_deg.abs() < 1e-6 && r.d_tof_days.abs() < 1e-6 && r.beta_deg.abs() < 1e-6, "{r:?}");
+            assert!(r.d_vinf_f_kms.abs() < 1e-8 && r.beta_f_deg.abs() < 1e-6, "{r:?}");
+        }
+    }
+
+    /// The homotopy's two ends: with a "real" source that differs from the model (the model's
+    /// Moon on an orbit tilted by 3 deg), the leg is continued and still meets that Moon.
+    #[test]
+    fn val_homotopy_follows_a_tilted_moon() {
+        let leg = table_leg(0.6, 0.0, Subscript::Inward, 0.164479, 51.155786);
+        let m = ModelBodies::new([0.0, 0.0, 1.0], [1.0, 0.0, 0.0], 0.0);
+        let t = 3.0_f64.to_radians();
+        // Same phase and anti-Sun axis, plane tilted about it.
+        let tilted = ModelBodies::new([0.0, -t.sin(), t.cos()], [1.0, 0.0, 0.0], 0.0);
+        let r = reconverge_between(&m, &tilted, 0.0, &leg, &Settings::default());
+        assert!(matches!(r.status, Status::Converged | Status::FamilyChanged), "{r:?}");
+        assert!(r.miss_km < 1e-4);
+        // Independent of the corrector's own bookkeeping: fly the result again, plainly.
+        let f = Force { bodies: &tilted, gm: tilted.gm(), moon_gravity: false };
+        let y0 = [r.r0_km[0], r.r0_km[1], r.r0_km[2], r.v0_kms[0], r.v0_kms[1], r.v0_kms[2]];
+        let y = crate::propagate::states_at(&f, y0, &[r.tof_days * SECONDS_PER_DAY], &Settings::default().tol).unwrap()[0];
+        let mr = tilted.geometry(r.tof_days * SECONDS_PER_DAY).moon.r_km;
+        assert!(norm([y[0] - mr[0], y[1] - mr[1], y[2] - mr[2]]) < 1e-3);
+    }
+
+    #[test]
+    fn solve3_solves() {
+        let a = [[2.0, 1.0, 0.0], [1.0, 3.0, 1.0], [0.0, 1.0, 4.0]];
+        let x = solve3(a, [1.0, 2.0, 3.0]).unwrap();
+        for i in 0..3 {
+            assert!(((0..3).map(|j| a[i][j] * x[j]).sum::<f64>() - [1.0, 2.0, 3.0][i]).abs() < 1e-14);
+        }
+        assert!(solve3([[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [0.0, 0.0, 1.0]], [1.0, 1.0, 1.0]).is_none());
+    }
+}
+
+#[cfg(test)]
+mod de421 {
+    use super::*;
+    use crate::time::parse_tdb_seconds;
+
+    /// The kernel the test command exports (scripts/test.sh); its absence is a failure.
+    pub(crate) fn kernel() -> Ephemeris {
+        let p = std::env::var_os("MOONHOP_EPHEMERIS").expect("MOONHOP_EPHEMERIS must name de421.bsp (scripts/test.sh sets it)");
+        Ephemeris::open(std::path::Path::new(&p)).unwrap()
+    }
+
+    #[test]
+    fn val_table_leg_meets_the_real_moon() {
+        let eph = kernel();
+        let t0 = parse_tdb_seconds("2025-03-14T06:59:00Z").unwrap();
+        let th = eph.phase_deg(t0).unwrap();
+        let leg = TableLeg { name: "Bii".into(), vinf_kms: 0.6, departure: Subscript::Inward, theta0_deg: th, lat0_deg: 0.164479, tof_days: 51.155786, vinf_f_kms: 1.002871 };
+        let r = reconverge(&eph, t0, &leg, &Settings::default()).unwrap();
+        assert_eq!((r.status, r.name.as_str()), (Status::Converged, "Bii"), "{r:?}");
+        // Flown again without sensitivities: it meets the DE421 Moon.
+        let real = RealBodies::new(&eph, t0, MAX_TOF_DAYS).unwrap();
+        let f = Force { bodies: &real, gm: real.gm(), moon_gravity: false };
+        let t = r.tof_days * SECONDS_PER_DAY;
+        let y = crate::propagate::states_at(&f, [r.r0_km[0], r.r0_km[1], r.r0_km[2], r.v0_kms[0], r.v0_kms[1], r.v0_kms[2]], &[t], &Settings::default().tol).unwrap()[0];
+        let m = eph.geometry(t0 + t).unwrap().moon;
+        assert!(norm([y[0] - m.r_km[0], y[1] - m.r_km[1], y[2] - m.r_km[2]]) < 1e-3);
+        let vf = [y[3] - m.v_kms[0], y[4] - m.v_kms[1], y[5] - m.v_kms[2]];
+        assert!((norm(vf) - r.vinf_f_kms).abs() < 1e-9);
+        // A date far from the leg's phase is refused.
+        let far = TableLeg { theta0_deg: th + 10.0, ..leg };
+        assert!(matches!(reconverge(&eph, t0, &far, &Settings::default()), Err(EphemError::PhaseMismatch { .. })));
+    }
+}

@@ -1,0 +1,295 @@
+//! The ephemeris force model (SPEC §8) and its propagation in 3-D, with sensitivities.
+//!
+//!     r'' = -muE r/|r|^3 - muS ((r - rS)/|r - rS|^3 + rS/|rS|^3)
+//!           [- muM ((r - rM)/|r - rM|^3 + rM/|rM|^3)   with the Moon's gravity]
+//!
+//! geocentric, ICRF axes, time in seconds from the departure, the bodies from a [`Bodies`].
+//! The sensitivities to the initial velocity, `X = dr/dv0` and `Y = dv/dv0` (3 x 3 each), obey
+//! `X' = Y`, `Y' = G(r, t) X` with `G` the gravity gradient; they leave the step control to the
+//! state (`n_err = 6`). Events along a leg: the crossings of the Moon's instantaneous distance
+//! (`|r| = |rM(t)|`) and the apsides (`r . v = 0`), located on the dense output.
+
+use crate::bodies::{Bodies, Gm};
+use crate::ephemeris::{Vec3, dot};
+use crate::error::{EphemError, Result};
+use moonhop_core::Tolerances;
+use moonhop_ode::{Dop853, OdeSystem, Options, StepOutcome, roots::brent};
+
+/// Length of the state with its velocity sensitivities: r, v, X (row-major), Y (row-major).
+pub const SENS_LEN: usize = 24;
+/// Event location tolerance on the dense output, s.
+pub const EVENT_TOL_S: f64 = 1e-3;
+
+/// The force model: Earth, Sun and, optionally, the Moon as point masses.
+#[derive(Debug, Clone, Copy)]
+pub struct Force<'b, B: Bodies> {
+    pub bodies: &'b B,
+    pub gm: Gm,
+    pub moon_gravity: bool,
+}
+
+type Mat3 = [[f64; 3]; 3];
+
+/// `-mu d/|d|^3` and, when asked, its gradient `-mu (I/|d|^3 - 3 d d^T/|d|^5)` added in.
+#[inline(always)]
+fn point_mass(mu: f64, d: Vec3, a: &mut Vec3, g: Option<&mut Mat3>) {
+    let r2 = dot(d, d);
+    let r = r2.sqrt();
+    let k = mu / (r2 * r);
+    for i in 0..3 {
+        a[i] -= k * d[i];
+    }
+    if let Some(g) = g {
+        let k5 = 3.0 * k / r2;
+        for i in 0..3 {
+            for j in 0..3 {
+                g[i][j] += k5 * d[i] * d[j];
+            }
+            g[i][i] -= k;
+        }
+    }
+}
+
+impl<B: Bodies> Force<'_, B> {
+    /// The acceleration at `r` and time `t_s`; with `grad`, the gravity gradient into it.
+    #[inline]
+    pub fn acceleration(&self, t_s: f64, r: Vec3, mut grad: Option<&mut Mat3>) -> Vec3 {
+        let mut a = [0.0; 3];
+        point_mass(self.gm.earth, r, &mut a, grad.as_deref_mut());
+        let third = |mu: f64, p: Vec3, a: &mut Vec3, g: Option<&mut Mat3>| {
+            point_mass(mu, [r[0] - p[0], r[1] - p[1], r[2] - p[2]], a, g);
+            // The Earth's indirect acceleration toward the body (no gradient in r).
+            let pp = dot(p, p);
+            let k = mu / (pp * pp.sqrt());
+            for i in 0..3 {
+                a[i] -= k * p[i];
+            }
+        };
+        if self.moon_gravity {
+            let g = self.bodies.geometry(t_s);
+            third(self.gm.sun, g.sun_r_km, &mut a, grad.as_deref_mut());
+            third(self.gm.moon, g.moon.r_km, &mut a, grad);
+        } else {
+            third(self.gm.sun, self.bodies.sun_km(t_s), &mut a, grad);
+        }
+        a
+    }
+}
+
+/// The state alone (6).
+struct Plain<'f, 'b, B: Bodies>(&'f Force<'b, B>);
+
+impl<B: Bodies> OdeSystem<6> for Plain<'_, '_, B> {
+    fn rhs(&self, t: f64, y: &[f64; 6], dydt: &mut [f64; 6]) {
+        let a = self.0.acceleration(t, [y[0], y[1], y[2]], None);
+        dydt[..3].copy_from_slice(&y[3..6]);
+        dydt[3..].copy_from_slice(&a);
+    }
+}
+
+/// The state and its sensitivities to the initial velocity (24).
+struct WithSens<'f, 'b, B: Bodies>(&'f Force<'b, B>);
+
+impl<B: Bodies> OdeSystem<SENS_LEN> for WithSens<'_, '_, B> {
+    fn rhs(&self, t: f64, y: &[f64; SENS_LEN], dydt: &mut [f64; SENS_LEN]) {
+        let mut g = [[0.0; 3]; 3];
+        let a = self.0.acceleration(t, [y[0], y[1], y[2]], Some(&mut g));
+        dydt[..3].copy_from_slice(&y[3..6]);
+        dydt[3..6].copy_from_slice(&a);
+        // X' = Y; Y' = G X.
+        dydt[6..15].copy_from_slice(&y[15..24]);
+        for i in 0..3 {
+            for j in 0..3 {
+                dydt[15 + 3 * i + j] = g[i][0] * y[6 + j] + g[i][1] * y[9 + j] + g[i][2] * y[12 + j];
+            }
+        }
+    }
+}
+
+fn options<const N: usize>(tol: &Tolerances) -> Options<N> {
+    let mut atol = [1.0; N];
+    atol[..3].fill(tol.atol_km);
+    atol[3..6].fill(tol.atol_kms);
+    let mut o = Options::new(tol.rtol, atol);
+    o.n_err = 6;
+    o.max_steps = tol.max_steps;
+    o
+}
+
+fn ode(e: moonhop_ode::OdeError) -> EphemError {
+    EphemError::Integration { reason: e.to_string() }
+}
+
+/// The states at `times_s` (seconds from departure, ascending, >= 0) of the trajectory from
+/// `y0` (geocentric r in km, v in km/s).
+pub fn states_at<B: Bodies>(force: &Force<'_, B>, y0: [f64; 6], times_s: &[f64], tol: &Tolerances) -> Result<Vec<[f64; 6]>> {
+    if times_s.iter().any(|t| !(t.is_finite() && *t >= 0.0)) || times_s.windows(2).any(|w| w[1] < w[0]) {
+        return Err(EphemError::InvalidInput { name: "times", value: format!("{} values", times_s.len()), reason: "must be finite, >= 0 and ascending" });
+    }
+    if y0.iter().any(|x| !x.is_finite()) {
+        return Err(EphemError::InvalidInput { name: "state", value: format!("{y0:?}"), reason: "must be finite" });
+    }
+    let Some(&t_end) = times_s.last() else { return Ok(Vec::new()) };
+    let mut out = Vec::with_capacity(times_s.len());
+    let mut i = 0;
+    while i < times_s.len() && times_s[i] == 0.0 {
+        out.push(y0);
+        i += 1;
+    }
+    if i == times_s.len() {
+        return Ok(out);
+    }
+    let sys = Plain(force);
+    let mut st = Dop853::new(&sys, 0.0, y0, t_end, options(tol)).map_err(ode)?;
+    loop {
+        let done = st.step().map_err(ode)? == StepOutcome::ReachedEnd;
+        while i < times_s.len() && (times_s[i] <= st.t() || done) {
+            out.push(st.dense(times_s[i].min(st.t())).map_err(ode)?);
+            i += 1;
+        }
+        if done || i == times_s.len() {
+            return Ok(out);
+        }
+    }
+}
+
+/// An event along a leg.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Event {
+    /// Time from departure, s.
+    pub t_s: f64,
+    /// `|r|` there, km.
+    pub r_km: f64,
+    /// The Moon's distance from the Earth there, km.
+    pub moon_r_km: f64,
+    /// For a crossing: outward (`|r| - |rM|` increasing); for an apsis: a perigee.
+    pub rising: bool,
+}
+
+/// A leg flown with sensitivities.
+#[derive(Debug, Clone)]
+pub struct Flown {
+    /// The final state and sensitivities.
+    pub y: [f64; SENS_LEN],
+    /// Crossings of the Moon's distance (when events were asked for).
+    pub crossings: Vec<Event>,
+    /// Apsides (when events were asked for).
+    pub apsides: Vec<Event>,
+}
+
+/// Flies `y0` (r, v) for `tof_s` with the velocity sensitivities; with `events`, records the
+/// crossings of the Moon's distance and the apsides.
+pub fn fly<B: Bodies>(force: &Force<'_, B>, y0: [f64; 6], tof_s: f64, tol: &Tolerances, events: bool) -> Result<Flown> {
+    let mut y = [0.0; SENS_LEN];
+    y[..6].copy_from_slice(&y0);
+    y[15] = 1.0;
+    y[19] = 1.0;
+    y[23] = 1.0;
+    let sys = WithSens(force);
+    let mut st = Dop853::new(&sys, 0.0, y, tof_s, options(tol)).map_err(ode)?;
+    let (mut crossings, mut apsides) = (Vec::new(), Vec::new());
+    let gc = |t: f64, y: &[f64; SENS_LEN]| {
+        let m = force.bodies.geometry(t).moon.r_km;
+        dot([y[0], y[1], y[2]], [y[0], y[1], y[2]]).sqrt() - dot(m, m).sqrt()
+    };
+    let ga = |y: &[f64; SENS_LEN]| y[0] * y[3] + y[1] * y[4] + y[2] * y[5];
+    let (mut c0, mut a0) = (gc(0.0, &y), ga(&y));
+    loop {
+        let done = st.step().map_err(ode)? == StepOutcome::ReachedEnd;
+        if events {
+            let (t_prev, t) = (st.t_prev(), st.t());
+            let yt = *st.y();
+            let (c1, a1) = (gc(t, &yt), ga(&yt));
+            if c0 != 0.0 && c0.signum() != c1.signum() {
+                let tc = brent(|s| st.dense(s).map(|y| gc(s, &y)), t_prev, t, c0, c1, EVENT_TOL_S).map_err(ode)?;
+                crossings.push(event(force, tc, st.dense(tc).map_err(ode)?, c1 > c0));
+            }
+            if a0 != 0.0 && a0.signum() != a1.signum() {
+                let ta = brent(|s| st.dense(s).map(|y| ga(&y)), t_prev, t, a0, a1, EVENT_TOL_S).map_err(ode)?;
+                apsides.push(event(force, ta, st.dense(ta).map_err(ode)?, a1 > a0));
+            }
+            (c0, a0) = (c1, a1);
+        }
+        if done {
+            return Ok(Flown { y: *st.y(), crossings, apsides });
+        }
+    }
+}
+
+fn event<B: Bodies>(force: &Force<'_, B>, t_s: f64, y: [f64; SENS_LEN], rising: bool) -> Event {
+    let m = force.bodies.geometry(t_s).moon.r_km;
+    Event { t_s, r_km: dot([y[0], y[1], y[2]], [y[0], y[1], y[2]]).sqrt(), moon_r_km: dot(m, m).sqrt(), rising }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bodies::ModelBodies;
+
+    fn force(b: &ModelBodies, moon_gravity: bool) -> Force<'_, ModelBodies> {
+        Force { bodies: b, gm: Gm::MODEL, moon_gravity }
+    }
+
+    /// The sensitivities against central differences of the plain propagation.
+    #[test]
+    fn val_sensitivities_match_central_differences() {
+        let b = ModelBodies::new([0.1, 0.2, 1.0], [1.0, 0.0, 0.0], 0.7);
+        let tol = Tolerances::default();
+        let y0 = [3.0e5, 1.0e5, 2.0e4, -0.3, 0.9, 0.1];
+        let t = 20.0 * 86_400.0;
+        for moon in [false, true] {
+            let f = force(&b, moon);
+            let y = fly(&f, y0, t, &tol, false).unwrap().y;
+            let end = |dv: [f64; 3]| {
+                let mut y = y0;
+                for k in 0..3 {
+                    y[3 + k] += dv[k];
+                }
+                states_at(&f, y, &[t], &tol).unwrap()[0]
+            };
+            let h = 1e-6;
+            for j in 0..3 {
+                let mut e = [0.0; 3];
+                e[j] = h;
+                let (p, m) = (end(e), end([-e[0], -e[1], -e[2]]));
+                for i in 0..6 {
+                    let fd = (p[i] - m[i]) / (2.0 * h);
+                    let an = y[6 + 3 * i + j];
+                    assert!((fd - an).abs() <= 1e-5 * an.abs().max(1.0), "moon {moon} d y{i}/d v{j}: {an} vs {fd}");
+                }
+            }
+            assert!(y[..6].iter().zip(end([0.0; 3])).all(|(a, b)| (a - b).abs() <= 1e-6 * b.abs().max(1.0)));
+        }
+    }
+
+    /// Without the Sun and the Moon, the trajectory is a Kepler orbit: energy and angular
+    /// momentum conserved, and the apsides found where r . v changes sign.
+    #[test]
+    fn val_two_body_conserves_energy_and_finds_apsides() {
+        struct Far;
+        impl Bodies for Far {
+            fn geometry(&self, _t: f64) -> crate::ephemeris::Geometry {
+                crate::ephemeris::Geometry {
+                    moon: crate::ephemeris::State { r_km: [1e30, 0.0, 0.0], v_kms: [0.0, 1.0, 0.0] },
+                    sun_r_km: [1e30, 0.0, 0.0],
+                }
+            }
+            fn gm(&self) -> Gm {
+                Gm { earth: 398_600.0, moon: 0.0, sun: 0.0 }
+            }
+        }
+        let f = Force { bodies: &Far, gm: Far.gm(), moon_gravity: false };
+        let y0 = [7000.0, 0.0, 0.0, 0.0, 9.0, 1.0];
+        let energy = |y: &[f64]| 0.5 * dot([y[3], y[4], y[5]], [y[3], y[4], y[5]]) - 398_600.0 / dot([y[0], y[1], y[2]], [y[0], y[1], y[2]]).sqrt();
+        let fl = fly(&f, y0, 5.0 * 86_400.0, &Tolerances::default(), true).unwrap();
+        assert!((energy(&fl.y) / energy(&y0) - 1.0).abs() < 1e-10);
+        // Period from the vis-viva semi-major axis; apogees half a period after each perigee.
+        let a = -398_600.0 / (2.0 * energy(&y0));
+        let period = std::f64::consts::TAU * (a.powi(3) / 398_600.0).sqrt();
+        let apo: Vec<f64> = fl.apsides.iter().filter(|e| !e.rising).map(|e| e.t_s).collect();
+        assert!(!apo.is_empty());
+        for (k, t) in apo.iter().enumerate() {
+            assert!((t - (k as f64 + 0.5) * period).abs() < 1e-2, "apogee {k} at {t}, period {period}");
+        }
+    }
+}
