@@ -31,7 +31,7 @@ from ._moonhop import InvalidInputError
 if TYPE_CHECKING:
     from .database import Database
 
-__all__ = ["ephemeris", "phase_at", "windows", "DateLike"]
+__all__ = ["ephemeris", "phase_at", "next_date_with_phase", "windows", "DateLike"]
 
 #: One date, or many (see the module's docstring).
 DateLike = Union[str, _dt.datetime, _dt.date, np.datetime64, Any]
@@ -139,6 +139,15 @@ def phase_at(date: DateLike, ephemeris: Optional[Union[str, "os.PathLike[str]"]]
         raise InvalidInputError("invalid date nan: expected an ISO 8601 string, a datetime or a datetime64")
     raise InvalidInputError(
         f"invalid date {date!r}: expected an ISO 8601 string, a datetime, a date, a numpy datetime64 or a sequence of them")
+
+
+def next_date_with_phase(theta0_deg: float, after: DateLike, ephemeris: Optional[Union[str, "os.PathLike[str]"]] = None) -> str:
+    """The first date (ISO 8601 UTC) at or after ``after`` whose solar phase is
+    ``theta0_deg`` (deg, to 0.01 s of date): when a table leg at that phase flies as tabled."""
+    from .database import real
+
+    th = real("theta0_deg", theta0_deg)
+    return str(_moonhop.next_date_with_phase(_open_ephemeris(ephemeris), _date_text("after", after), th))
 
 
 def _date_text(name: str, d: Any) -> str:

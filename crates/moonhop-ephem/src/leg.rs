@@ -329,6 +329,14 @@ pub fn reconverge(eph: &Ephemeris, t0_tdb_s: TdbSeconds, leg: &TableLeg, set: &S
     Ok(reconverge_between(&model, &real, t0_tdb_s, leg, set))
 }
 
+/// Re-converges many legs (each at its own departure epoch) in parallel; the first bad input,
+/// in the order given, is the error.
+pub fn reconverge_many(eph: &Ephemeris, legs: &[(TdbSeconds, TableLeg)], set: &Settings) -> Result<Vec<EphemerisLeg>> {
+    use rayon::prelude::*;
+    let out: Vec<Result<EphemerisLeg>> = legs.par_iter().map(|(t0, leg)| reconverge(eph, *t0, leg, set)).collect();
+    out.into_iter().collect()
+}
+
 /// Re-converges `leg` in `real`, continuing from `model` where the direct correction fails
 /// (the general form of [`reconverge`], for any pair of body sources).
 pub fn reconverge_between<M: Bodies, R: Bodies>(model: &M, real: &R, t0_tdb_s: TdbSeconds, leg: &TableLeg, set: &Settings) -> EphemerisLeg {
@@ -551,6 +559,20 @@ mod de421 {
     pub(crate) fn kernel() -> Ephemeris {
         let p = std::env::var_os("MOONHOP_EPHEMERIS").expect("MOONHOP_EPHEMERIS must name de421.bsp (scripts/test.sh sets it)");
         Ephemeris::open(std::path::Path::new(&p)).unwrap()
+    }
+
+    /// The next date of a phase: its phase is the one asked for, and a minute earlier the
+    /// phase had not reached it; it comes within a synodic month.
+    #[test]
+    fn val_next_date_with_phase() {
+        let eph = kernel();
+        let from = parse_tdb_seconds("2031-07-02T00:00:00Z").unwrap();
+        for th in [0.0, 90.0, 181.5, 359.9] {
+            let t = crate::windows::next_date_with_phase(&eph, from, th).unwrap();
+            let rel = |t: f64| moonhop_chains::segments::wrap180_deg(eph.phase_deg(t).unwrap() - th);
+            assert!(rel(t).abs() < 1e-5 && rel(t - 60.0) < 0.0, "{th}: {} {}", rel(t), rel(t - 60.0));
+            assert!(t >= from && t - from < 30.5 * 86_400.0);
+        }
     }
 
     #[test]

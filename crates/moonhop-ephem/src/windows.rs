@@ -137,6 +137,34 @@ pub fn windows<S: AsRef<str>>(
     Ok(out)
 }
 
+/// The first date at or after `from_tdb_s` at which the solar phase is `theta0_deg`, to
+/// [`DATE_TOL_S`] (the inside end of the bisection: its phase has just reached `theta0_deg`).
+/// The phase comes round within a synodic month; a kernel that ends before it does is an
+/// out-of-range error.
+pub fn next_date_with_phase(eph: &Ephemeris, from_tdb_s: TdbSeconds, theta0_deg: f64) -> Result<TdbSeconds> {
+    if !theta0_deg.is_finite() {
+        return Err(EphemError::InvalidInput { name: "theta0_deg", value: theta0_deg.to_string(), reason: "must be finite" });
+    }
+    eph.check_epoch(from_tdb_s)?;
+    // A synodic month is 29.5 d on average; the real one varies by less than a day.
+    let to = from_tdb_s + 32.0 * DAY_S;
+    eph.check_epoch(to)?;
+    let s = Samples::new(eph, from_tdb_s, to)?;
+    let p0 = s.phase[0];
+    let mut level = theta0_deg + 360.0 * ((p0 - theta0_deg) / 360.0).floor();
+    if level == p0 {
+        return Ok(from_tdb_s);
+    }
+    while level < p0 {
+        level += 360.0;
+    }
+    let k = s.phase.windows(2).position(|w| w[0] < level && level <= w[1]).ok_or_else(|| EphemError::ForeignKernel {
+        path: eph.path().to_path_buf(),
+        reason: format!("the solar phase does not reach {theta0_deg} deg within 32 days of TDB {from_tdb_s} s"),
+    })?;
+    bisect(eph, s.t[k], s.t[k + 1], level, s.phase[k], true)
+}
+
 /// The phase sampled over the range, unwrapped (continuous, increasing).
 struct Samples {
     t: Vec<TdbSeconds>,

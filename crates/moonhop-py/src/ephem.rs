@@ -7,7 +7,7 @@ use crate::errors::{Failure, guarded};
 use crate::{Outcome, put_f64};
 use moonhop_ephem::time::{parse_tdb_seconds, to_utc_string, from_tdb_seconds};
 use moonhop_ephem::{EphemError, Ephemeris as Kernel};
-use numpy::{PyArray1, PyReadonlyArray1};
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::path::PathBuf;
@@ -24,7 +24,9 @@ pub fn from_ephem(e: &EphemError) -> Failure {
         EphemError::ForeignKernel { .. }
         | EphemError::UnparsableDate { .. }
         | EphemError::OutOfRange { .. }
-        | EphemError::InvalidInput { .. } => Failure::Input(msg),
+        | EphemError::InvalidInput { .. }
+        | EphemError::PhaseMismatch { .. } => Failure::Input(msg),
+        EphemError::Integration { .. } => Failure::Integration(msg),
     }
 }
 
@@ -143,4 +145,158 @@ pub fn family_windows<'py>(
         d.set_item(format!("{side}_branch_id"), ends.iter().map(|e| e.branch_id).collect::<Vec<u64>>())?;
     }
     Ok(d)
+}
+
+fn subscript(s: &str) -> Outcome<moonhop_core::Subscript> {
+    moonhop_core::Subscript::parse(s).map_err(|e| Failure::Input(e.to_string()))
+}
+
+fn same_len(name: &str, n: usize, m: usize) -> Outcome<()> {
+    if n == m { Ok(()) } else { Err(Failure::Input(format!("{name} has {m} entries, expected {n} (one per leg)"))) }
+}
+
+fn put_vec3(py: Python<'_>, d: &Bound<'_, PyDict>, key: &str, v: Vec<[f64; 3]>) -> PyResult<()> {
+    let flat: Vec<f64> = v.iter().flatten().copied().collect();
+    let a = PyArray1::from_vec(py, flat).reshape([v.len(), 3])?;
+    d.set_item(key, a)
+}
+
+/// Table legs re-converged in DE421 (massless Moon) at their departure dates (ISO 8601), in
+/// parallel (`moonhop_ephem::leg::reconverge_many`): one entry per leg, as columns.
+#[pyfunction]
+#[pyo3(signature = (eph, dates, names, vinf_kms, departures, theta0_deg, lat0_deg, tof_days, vinf_f_kms, miss_tol_km=None))]
+#[allow(clippy::too_many_arguments)]
+pub fn ephemeris_legs<'py>(
+    py: Python<'py>,
+    eph: &Bound<'py, Ephemeris>,
+    dates: Vec<String>,
+    names: Vec<String>,
+    vinf_kms: Vec<f64>,
+    departures: Vec<String>,
+    theta0_deg: Vec<f64>,
+    lat0_deg: Vec<f64>,
+    tof_days: Vec<f64>,
+    vinf_f_kms: Vec<f64>,
+    miss_tol_km: Option<f64>,
+) -> PyResult<Bound<'py, PyDict>> {
+    use moonhop_ephem::leg::{Method, Settings, TableLeg, reconverge_many};
+    let k = &eph.get().kernel;
+    let legs = py
+        .detach(|| {
+            guarded(|| {
+                let n = dates.len();
+                for (name, m) in [("names", names.len()), ("vinf_kms", vinf_kms.len()), ("departures", departures.len()), ("theta0_deg", theta0_deg.len()),
+                    ("lat0_deg", lat0_deg.len()), ("tof_days", tof_days.len()), ("vinf_f_kms", vinf_f_kms.len())] {
+                    same_len(name, n, m)?;
+                }
+                let mut set = Settings::default();
+                if let Some(m) = miss_tol_km {
+                    if !(m.is_finite() && m > 0.0) {
+                        return Err(Failure::Input(format!("invalid miss_tol_km = {m}: must be finite and > 0")));
+                    }
+                    set.miss_tol_km = m;
+                }
+                let mut input = Vec::with_capacity(n);
+                for i in 0..n {
+                    let leg = TableLeg {
+                        name: names[i].clone(),
+                        vinf_kms: vinf_kms[i],
+                        departure: subscript(&departures[i])?,
+                        theta0_deg: theta0_deg[i],
+                        lat0_deg: lat0_deg[i],
+                        tof_days: tof_days[i],
+                        vinf_f_kms: vinf_f_kms[i],
+                    };
+                    input.push((parse_tdb_seconds(&dates[i])?, leg));
+                }
+                Ok(reconverge_many(k, &input, &set)?)
+            })
+        })
+        .map_err(|f| f.into_pyerr(py))?;
+    let d = PyDict::new(py);
+    let col = |f: fn(&moonhop_ephem::leg::EphemerisLeg) -> f64| -> Vec<f64> { legs.iter().map(f).collect() };
+    d.set_item("date", legs.iter().map(|l| to_utc_string(from_tdb_seconds(l.departure_tdb_s))).collect::<Vec<_>>())?;
+    d.set_item("status", legs.iter().map(|l| l.status.name()).collect::<Vec<_>>())?;
+    d.set_item("method", legs.iter().map(|l| if l.method == Method::Direct { "direct" } else { "homotopy" }).collect::<Vec<_>>())?;
+    d.set_item("homotopy_steps", legs.iter().map(|l| match l.method { Method::Homotopy { steps } => steps, Method::Direct => 0 }).collect::<Vec<_>>())?;
+    d.set_item("name", legs.iter().map(|l| l.name.clone()).collect::<Vec<_>>())?;
+    d.set_item("arrival", legs.iter().map(|l| l.arrival.as_char().to_string()).collect::<Vec<_>>())?;
+    d.set_item("iterations", legs.iter().map(|l| l.iterations).collect::<Vec<_>>())?;
+    for (key, f) in [
+        ("lat0_deg", (|l| l.lat0_deg) as fn(&moonhop_ephem::leg::EphemerisLeg) -> f64),
+        ("beta_deg", |l| l.beta_deg),
+        ("tof_days", |l| l.tof_days),
+        ("miss_km", |l| l.miss_km),
+        ("vinf_f_kms", |l| l.vinf_f_kms),
+        ("lat_f_deg", |l| l.lat_f_deg),
+        ("beta_f_deg", |l| l.beta_f_deg),
+        ("min_perigee_km", |l| l.min_perigee_km),
+        ("d_lat0_deg", |l| l.d_lat0_deg),
+        ("d_tof_days", |l| l.d_tof_days),
+        ("d_vinf_f_kms", |l| l.d_vinf_f_kms),
+    ] {
+        put_f64(&d, key, col(f))?;
+    }
+    put_vec3(py, &d, "r0_km", legs.iter().map(|l| l.r0_km).collect())?;
+    put_vec3(py, &d, "v0_kms", legs.iter().map(|l| l.v0_kms).collect())?;
+    put_vec3(py, &d, "vinf_f_icrf_kms", legs.iter().map(|l| l.vinf_f_icrf_kms).collect())?;
+    Ok(d)
+}
+
+/// States (n, 6: km, km/s, geocentric ICRF) at `times_s` seconds after `date` of the
+/// trajectory from `r0_km`, `v0_kms` in DE421, with or without the Moon's gravity; and the
+/// Moon's states at the same times.
+#[pyfunction]
+#[pyo3(signature = (eph, date, r0_km, v0_kms, times_s, moon_gravity=false))]
+#[allow(clippy::type_complexity)]
+pub fn ephemeris_states<'py>(
+    py: Python<'py>,
+    eph: &Bound<'py, Ephemeris>,
+    date: String,
+    r0_km: [f64; 3],
+    v0_kms: [f64; 3],
+    times_s: Vec<f64>,
+    moon_gravity: bool,
+) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>)> {
+    use moonhop_ephem::bodies::{Bodies, RealBodies};
+    use moonhop_ephem::propagate::{Force, states_at};
+    let k = &eph.get().kernel;
+    let (states, moon) = py
+        .detach(|| {
+            guarded(|| {
+                let t0 = parse_tdb_seconds(&date)?;
+                let last = times_s.iter().copied().fold(0.0, f64::max);
+                let real = RealBodies::new(k, t0, last / 86_400.0)?;
+                let f = Force { bodies: &real, gm: real.gm(), moon_gravity };
+                let y0 = [r0_km[0], r0_km[1], r0_km[2], v0_kms[0], v0_kms[1], v0_kms[2]];
+                let s = states_at(&f, y0, &times_s, &moonhop_core::Tolerances::default())?;
+                let m: Vec<[f64; 6]> = times_s
+                    .iter()
+                    .map(|t| {
+                        let g = real.geometry(*t).moon;
+                        [g.r_km[0], g.r_km[1], g.r_km[2], g.v_kms[0], g.v_kms[1], g.v_kms[2]]
+                    })
+                    .collect();
+                Ok((s, m))
+            })
+        })
+        .map_err(|f| f.into_pyerr(py))?;
+    let arr = |v: Vec<[f64; 6]>| -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let n = v.len();
+        Ok(PyArray1::from_vec(py, v.into_iter().flatten().collect()).reshape([n, 6])?)
+    };
+    Ok((arr(states)?, arr(moon)?))
+}
+
+/// The first date (ISO 8601 UTC) at or after `after` whose solar phase is `theta0_deg`.
+#[pyfunction]
+pub fn next_date_with_phase(py: Python<'_>, eph: &Bound<'_, Ephemeris>, after: String, theta0_deg: f64) -> PyResult<String> {
+    let k = &eph.get().kernel;
+    py.detach(|| {
+        guarded(|| {
+            let t = moonhop_ephem::windows::next_date_with_phase(k, parse_tdb_seconds(&after)?, theta0_deg)?;
+            Ok(to_utc_string(from_tdb_seconds(t)))
+        })
+    })
+    .map_err(|f| f.into_pyerr(py))
 }

@@ -438,5 +438,8 @@ fn _moonhop(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(ephem::phase_unix_ns, m)?)?;
     m.add_function(wrap_pyfunction!(ephem::phase_dates, m)?)?;
     m.add_function(wrap_pyfunction!(ephem::family_windows, m)?)?;
+    m.add_function(wrap_pyfunction!(ephem::ephemeris_legs, m)?)?;
+    m.add_function(wrap_pyfunction!(ephem::ephemeris_states, m)?)?;
+    m.add_function(wrap_pyfunction!(ephem::next_date_with_phase, m)?)?;
     Ok(())
 }
