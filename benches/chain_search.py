@@ -44,7 +44,7 @@ def main() -> None:
     args = ap.parse_args()
     ref_search = None
     if not args.no_reference:
-        sys.path.insert(0, os.path.join(_REPO, "python", "tests"))
+        sys.path.insert(0, os.path.join(_REPO, "tests", "python"))
         from test_chain_search import ref_search  # type: ignore[no-redef]
     t0 = time.perf_counter()
     db = moonhop.Database.default()

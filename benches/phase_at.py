@@ -26,7 +26,7 @@ import numpy as np
 import moonhop
 
 _REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, os.path.join(_REPO, "python", "tests"))
+sys.path.insert(0, os.path.join(_REPO, "tests", "python"))
 sys.path.insert(0, os.path.join(_REPO, "benches"))
 import ephem_reference as ref  # noqa: E402  (the independent jplephem computation of the tests)
 from chain_optimize import median_time  # noqa: E402

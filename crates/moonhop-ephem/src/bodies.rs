@@ -43,11 +43,46 @@ pub trait Bodies: Sync {
     fn gm(&self) -> Gm;
 }
 
+/// Node spacing of the Sun's table, s.
+pub const SUN_TABLE_STEP_S: f64 = 6.0 * 3600.0;
+
+/// The geocentric Sun tabulated at [`SUN_TABLE_STEP_S`] (positions and velocities from the
+/// kernel) and read by cubic Hermite interpolation: ~10x cheaper than the three Chebyshev series
+/// it replaces in every right-hand side. Its error is dominated by the Earth's monthly motion
+/// about the barycentre (4,700 km at 2 pi / 27.3 d): `(w h)^4 / 384 x 4,700 km ~ 1e-4 km`, far
+/// below what moves a trajectory (the Sun's tidal acceleration changes by ~4e-17 km/s^2 per
+/// metre); `val_sun_table_matches_the_kernel` bounds it at 1e-3 km.
+#[derive(Debug, Clone)]
+struct SunTable {
+    r: Vec<Vec3>,
+    v: Vec<Vec3>,
+}
+
+impl SunTable {
+    fn new(eph: &Ephemeris, t0: TdbSeconds, span_s: f64) -> Self {
+        let n = (span_s / SUN_TABLE_STEP_S).ceil() as usize + 2;
+        let (r, v) = (0..n).map(|k| eph.sun_state_unchecked((t0 + k as f64 * SUN_TABLE_STEP_S).min(eph.range_tdb_s().1))).unzip();
+        Self { r, v }
+    }
+
+    #[inline]
+    fn at(&self, t_s: f64) -> Vec3 {
+        let h = SUN_TABLE_STEP_S;
+        let k = ((t_s / h).max(0.0) as usize).min(self.r.len() - 2);
+        let u = t_s / h - k as f64;
+        let (u2, u3) = (u * u, u * u * u);
+        let (h00, h10, h01, h11) = (2.0 * u3 - 3.0 * u2 + 1.0, (u3 - 2.0 * u2 + u) * h, 3.0 * u2 - 2.0 * u3, (u3 - u2) * h);
+        let (p0, m0, p1, m1) = (self.r[k], self.v[k], self.r[k + 1], self.v[k + 1]);
+        [0, 1, 2].map(|i| h00 * p0[i] + h10 * m0[i] + h01 * p1[i] + h11 * m1[i])
+    }
+}
+
 /// DE421 from a departure epoch.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct RealBodies<'a> {
     eph: &'a Ephemeris,
     t0_tdb_s: TdbSeconds,
+    sun: SunTable,
 }
 
 impl<'a> RealBodies<'a> {
@@ -59,7 +94,7 @@ impl<'a> RealBodies<'a> {
         }
         eph.check_epoch(t0_tdb_s)?;
         eph.check_epoch(t0_tdb_s + max_days * 86_400.0)?;
-        Ok(Self { eph, t0_tdb_s })
+        Ok(Self { eph, t0_tdb_s, sun: SunTable::new(eph, t0_tdb_s, max_days * 86_400.0) })
     }
 
     /// The departure epoch, TDB seconds past J2000.
@@ -73,7 +108,7 @@ impl Bodies for RealBodies<'_> {
         self.eph.geometry_unchecked(self.t0_tdb_s + t_s)
     }
     fn sun_km(&self, t_s: f64) -> Vec3 {
-        self.eph.sun_unchecked(self.t0_tdb_s + t_s)
+        self.sun.at(t_s)
     }
     fn gm(&self) -> Gm {
         Gm::DE421
@@ -121,6 +156,10 @@ impl Bodies for ModelBodies {
         let moon = State { r_km: self.in_plane(A_MOON * cm, A_MOON * sm), v_kms: self.in_plane(-wm * A_MOON * sm, wm * A_MOON * cm) };
         Geometry { moon, sun_r_km: self.in_plane(-A_SUN * cs, -A_SUN * ss) }
     }
+    fn sun_km(&self, t_s: f64) -> Vec3 {
+        let (ss, cs) = (w_sun() * t_s).sin_cos();
+        self.in_plane(-A_SUN * cs, -A_SUN * ss)
+    }
     fn gm(&self) -> Gm {
         Gm::MODEL
     }
@@ -158,6 +197,22 @@ impl<M: Bodies, R: Bodies> Bodies for Blend<'_, M, R> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The Sun's table against the kernel's Chebyshev series, at off-node times over 240 d.
+    #[test]
+    fn val_sun_table_matches_the_kernel() {
+        let eph = crate::leg::tests_kernel();
+        let t0 = 7.0e8;
+        let b = RealBodies::new(&eph, t0, 240.0).unwrap();
+        let mut worst: f64 = 0.0;
+        for k in 0..5000 {
+            let t = k as f64 * 240.0 * 86_400.0 / 5000.0 + 1234.5;
+            let (a, e) = (b.sun_km(t), eph.geometry(t0 + t).unwrap().sun_r_km);
+            worst = worst.max(dot([a[0] - e[0], a[1] - e[1], a[2] - e[2]], [a[0] - e[0], a[1] - e[1], a[2] - e[2]]).sqrt());
+        }
+        assert!(worst < 1e-3, "{worst} km");
+        assert!(worst > 0.0);
+    }
 
     /// The model laid in 3-D is SPEC §1's model: the Moon's phase advances at wM - wS, its
     /// distance is aM, and it starts at the given phase from the anti-Sun axis.

@@ -316,13 +316,14 @@ impl Ephemeris {
         Geometry { moon, sun_r_km }
     }
 
-    /// The geocentric Sun alone at a checked epoch, km.
-    pub(crate) fn sun_unchecked(&self, tdb_s: TdbSeconds) -> Vec3 {
-        let (re, _) = self.earth.eval::<false>(tdb_s);
-        let (rb, _) = self.emb.eval::<false>(tdb_s);
-        let (rs, _) = self.sun.eval::<false>(tdb_s);
-        sub(sub(rs, rb), re)
+    /// The geocentric Sun's position (km) and velocity (km/s) at a checked epoch.
+    pub(crate) fn sun_state_unchecked(&self, tdb_s: TdbSeconds) -> (Vec3, Vec3) {
+        let (re, ve) = self.earth.eval::<true>(tdb_s);
+        let (rb, vb) = self.emb.eval::<true>(tdb_s);
+        let (rs, vs) = self.sun.eval::<true>(tdb_s);
+        (sub(sub(rs, rb), re), sub(sub(vs, vb), ve))
     }
+
 
     /// The NAIF ids of the segments read (Moon, Earth, Earth-Moon barycentre, Sun).
     pub fn bodies(&self) -> [i32; 4] {

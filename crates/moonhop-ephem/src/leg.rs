@@ -9,11 +9,16 @@
 //! The corrector is a Newton iteration inside a trust region (steps capped in degrees and days,
 //! the region grown on success and cut on any step that does not reduce the miss), because the
 //! table leg flown unchanged misses the real Moon by 10^4–10^6 km and a plain Newton step from
-//! there can land on another family. When the direct correction fails or ends in another
-//! family, the leg is continued from the model to DE421 in the homotopy parameter `s`
-//! ([`crate::bodies::Blend`]): at `s = 0` the table leg is a solution of the model laid at the
-//! date ([`crate::bodies::ModelBodies::at`]); `s` grows with step control, each step predicted
-//! by a secant and corrected.
+//! there can land on another family. By default the leg is first continued from the model to
+//! DE421 in the homotopy parameter `s` ([`crate::bodies::Blend`]): at `s = 0` the table leg is
+//! a solution of the model laid at the date ([`crate::bodies::ModelBodies::at`]); `s` grows
+//! from [`Settings::first_ds`] with step control, each step predicted by a secant and corrected
+//! to [`Settings::stone_miss_km`] (to the full tolerance at `s = 1`). Where the homotopy fails
+//! or ends in another family, the direct correction in DE421 from the table values is tried,
+//! and the solution of the table's family is kept. Measured on 80 random legs (benches/
+//! ephemeris_leg.py): homotopy first needs a median 10 iterations, direct first 17, for the
+//! same outcomes; larger first steps (0.5, 1) change family twice as often.
+//! Far from the Moon (miss above [`SWITCH_KM`]) the propagations run at [`COARSE_RTOL`].
 //!
 //! The result is named as the tables name their legs (SPEC §3), with the Moon's instantaneous
 //! distance in place of `aM`: revolution breaks at the crossings of `|r| = |rM(t)|` in the
@@ -35,6 +40,13 @@ pub const MAX_PHASE_MISMATCH_DEG: f64 = 2.0;
 /// Longest leg, days (the tables stop at 180 d; room for the TOF to grow).
 pub const MAX_TOF_DAYS: f64 = 240.0;
 
+/// Relative tolerance of the propagations while the miss is above [`SWITCH_KM`].
+pub const COARSE_RTOL: f64 = 1e-10;
+/// Miss below which the corrector flies at the settings' tolerance, km.
+pub const SWITCH_KM: f64 = 10.0;
+/// A miss tolerance this loose (km) is judged on the coarse propagations.
+pub const COARSE_ENOUGH_KM: f64 = 0.1;
+
 /// A leg of the tables, the start of a re-convergence.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TableLeg {
@@ -52,8 +64,18 @@ pub struct TableLeg {
 pub struct Settings {
     /// Converged when the miss is below this, km.
     pub miss_tol_km: f64,
-    /// Budget of Newton iterations of one correction.
+    /// Budget of Newton iterations of one correction (the model's, at the homotopy's start).
     pub max_iterations: usize,
+    /// ... of the direct correction in DE421, from the table values.
+    pub direct_iterations: usize,
+    /// ... of each homotopy step.
+    pub step_iterations: usize,
+    /// Miss accepted at the homotopy's intermediate points (s < 1), km.
+    pub stone_miss_km: f64,
+    /// First homotopy step.
+    pub first_ds: f64,
+    /// Try the homotopy before the direct correction.
+    pub homotopy_first: bool,
     /// Largest step at trust radius 1: lat0 and beta in deg, TOF in days.
     pub step_deg: f64,
     pub step_days: f64,
@@ -65,7 +87,19 @@ pub struct Settings {
 
 impl Default for Settings {
     fn default() -> Self {
-        Self { miss_tol_km: 1e-4, max_iterations: 40, step_deg: 1.0, step_days: 1.0, min_ds: 1.0 / 1024.0, tol: Tolerances::default() }
+        Self {
+            miss_tol_km: 1e-4,
+            max_iterations: 40,
+            direct_iterations: 12,
+            step_iterations: 8,
+            stone_miss_km: 1.0,
+            first_ds: 0.25,
+            homotopy_first: true,
+            step_deg: 1.0,
+            step_days: 1.0,
+            min_ds: 1.0 / 64.0,
+            tol: Tolerances::default(),
+        }
     }
 }
 
@@ -199,12 +233,13 @@ impl<B: Bodies> Problem<'_, B> {
         )
     }
 
-    fn eval(&self, x: X, events: bool) -> Result<Eval> {
+    fn eval(&self, x: X, events: bool, fine: bool) -> Result<Eval> {
         if !(x.tof_s > 0.0 && x.tof_s <= self.max_tof_s && x.lat.abs() <= std::f64::consts::FRAC_PI_2 && x.beta.abs() <= std::f64::consts::FRAC_PI_2) {
             return Err(EphemError::InvalidInput { name: "leg", value: format!("{x:?}"), reason: "outside lat, beta in [-90, 90] deg, 0 < TOF <= the longest leg" });
         }
         let (y0, d) = self.departure(x);
-        let flown = fly(&self.force, y0, x.tof_s, &self.tol, events)?;
+        let tol = if fine { self.tol } else { Tolerances { rtol: COARSE_RTOL.max(self.tol.rtol), ..self.tol } };
+        let flown = fly(&self.force, y0, x.tof_s, &tol, events)?;
         let y = &flown.y;
         let g = self.force.bodies.geometry(x.tof_s);
         let miss = [y[0] - g.moon.r_km[0], y[1] - g.moon.r_km[1], y[2] - g.moon.r_km[2]];
@@ -221,21 +256,35 @@ impl<B: Bodies> Problem<'_, B> {
 
     /// Newton in a trust region from `x`; the last point evaluated, its evaluation, whether it
     /// converged, and the iterations spent.
-    fn correct(&self, x: X, set: &Settings, max_iterations: usize) -> (X, Option<Eval>, bool, usize) {
-        let Ok(mut e) = self.eval(x, false) else { return (x, None, false, 0) };
+    fn correct(&self, x: X, set: &Settings, miss_tol_km: f64, max_iterations: usize) -> (X, Option<Eval>, bool, usize) {
+        // Far from the Moon the iterates only need the direction of the step: they are flown
+        // at COARSE_RTOL, and at the settings' tolerance from SWITCH_KM on.
+        let mut fine = false;
+        let Ok(mut e) = self.eval(x, false, fine) else { return (x, None, false, 0) };
         let (mut x, mut radius, mut it) = (x, 1.0_f64, 0);
         let scale = [set.step_deg.to_radians(), set.step_deg.to_radians(), set.step_days * SECONDS_PER_DAY];
-        while it < max_iterations {
-            let f = norm(e.miss);
-            if f < set.miss_tol_km {
+        let done = |e: &Eval, fine: bool| norm(e.miss) < miss_tol_km && (fine || miss_tol_km >= COARSE_ENOUGH_KM);
+        loop {
+            if !fine && norm(e.miss) < SWITCH_KM && miss_tol_km < COARSE_ENOUGH_KM {
+                fine = true;
+                match self.eval(x, false, true) {
+                    Ok(ef) => e = ef,
+                    Err(_) => return (x, None, false, it),
+                }
+            }
+            if done(&e, fine) {
                 return (x, Some(e), true, it);
             }
+            if it >= max_iterations {
+                break;
+            }
+            let f = norm(e.miss);
             it += 1;
             let Some(d) = solve3(e.jac, e.miss) else { break };
             let big = (0..3).map(|k| d[k].abs() / scale[k]).fold(0.0, f64::max);
             let k = if big > radius { radius / big } else { 1.0 };
             let xt = x.axpy(-k, d);
-            match self.eval(xt, false) {
+            match self.eval(xt, false, fine) {
                 Ok(et) if norm(et.miss) < f => {
                     (x, e) = (xt, et);
                     if k == 1.0 || big * k >= 0.99 * radius {
@@ -251,7 +300,7 @@ impl<B: Bodies> Problem<'_, B> {
                 }
             }
         }
-    let ok = norm(e.miss) < set.miss_tol_km;
+        let ok = done(&e, fine);
         (x, Some(e), ok, it)
     }
 }
@@ -343,48 +392,58 @@ pub fn reconverge_between<M: Bodies, R: Bodies>(model: &M, real: &R, t0_tdb_s: T
     let x0 = X { lat: leg.lat0_deg.to_radians(), beta: 0.0, tof_s: leg.tof_days * SECONDS_PER_DAY };
     let at = |s: f64| Blend { model, real, s };
     let mut spent = 0;
-    // 1. Direct, in DE421.
     let b1 = at(1.0);
     let p1 = problem(&b1, leg, set);
-    let (xd, _, ok, it) = p1.correct(x0, set, set.max_iterations);
-    spent += it;
-    let direct = ok.then(|| finish(&p1, xd, leg, t0_tdb_s, Method::Direct, 0)).flatten();
-    if let Some(d) = &direct {
-        if d.status == Status::Converged {
-            return EphemerisLeg { iterations: spent, ..d.clone() };
+    // Newton in DE421 from the table values.
+    let direct = |spent: &mut usize| -> Option<EphemerisLeg> {
+        let (xd, _, ok, it) = p1.correct(x0, set, set.miss_tol_km, set.direct_iterations);
+        *spent += it;
+        ok.then(|| finish(&p1, xd, leg, t0_tdb_s, Method::Direct, 0)).flatten()
+    };
+    // Continuation from the model (s = 0) to DE421 (s = 1).
+    let homotopy = |spent: &mut usize| -> Option<EphemerisLeg> {
+        let (mut s, mut ds, mut steps) = (0.0_f64, set.first_ds, 0);
+        let b0 = at(0.0);
+        let (mut x, _, ok0, it) = problem(&b0, leg, set).correct(x0, set, set.stone_miss_km, set.max_iterations);
+        *spent += it;
+        let mut prev: Option<(f64, X)> = None;
+        if !ok0 {
+            return None;
         }
-    }
-    // 2. Homotopy from the model.
-    let (mut s, mut ds, mut steps) = (0.0_f64, 0.25_f64, 0);
-    let b0 = at(0.0);
-    let (mut x, _, ok0, it) = problem(&b0, leg, set).correct(x0, set, set.max_iterations);
-    spent += it;
-    let mut prev: Option<(f64, X)> = None;
-    let mut reached = ok0;
-    while reached && s < 1.0 {
-        let st = (s + ds).min(1.0);
-        let guess = match prev {
-            Some((sp, xp)) => x.axpy((st - s) / (s - sp), x.minus(xp)),
-            None => x,
-        };
-        let b = at(st);
-        let (xn, _, ok, it) = problem(&b, leg, set).correct(guess, set, 12);
-        spent += it;
-        if ok {
-            prev = Some((s, x));
-            (s, x) = (st, xn);
-            steps += 1;
-            ds = (1.5 * ds).min(0.5);
-        } else {
-            ds *= 0.5;
-            if ds < set.min_ds {
-                reached = false;
+        while s < 1.0 {
+            let st = (s + ds).min(1.0);
+            let guess = match prev {
+                Some((sp, xp)) => x.axpy((st - s) / (s - sp), x.minus(xp)),
+                None => x,
+            };
+            let b = at(st);
+            let tol = if st < 1.0 { set.stone_miss_km } else { set.miss_tol_km };
+            let (xn, _, ok, it) = problem(&b, leg, set).correct(guess, set, tol, set.step_iterations);
+            *spent += it;
+            if ok {
+                prev = Some((s, x));
+                (s, x) = (st, xn);
+                steps += 1;
+                ds = (1.5 * ds).min(0.5);
+            } else {
+                ds *= 0.5;
+                if ds < set.min_ds {
+                    return None;
+                }
             }
         }
-    }
-    let homotopy = if reached { finish(&p1, x, leg, t0_tdb_s, Method::Homotopy { steps }, spent) } else { None };
+        finish(&p1, x, leg, t0_tdb_s, Method::Homotopy { steps }, 0)
+    };
+    let same = |l: &Option<EphemerisLeg>| l.as_ref().is_some_and(|l| l.status == Status::Converged);
     // The homotopy follows the family from the table; the direct solution is the fallback.
-    let best = homotopy.or(direct);
+    let (first, second) = if set.homotopy_first {
+        let h = homotopy(&mut spent);
+        if same(&h) { (h, None) } else { (h, direct(&mut spent)) }
+    } else {
+        let d = direct(&mut spent);
+        if same(&d) { (d, None) } else { (homotopy(&mut spent), d) }
+    };
+    let best = if same(&second) && !same(&first) { second } else { first.or(second) };
     match best {
         Some(b) => EphemerisLeg { iterations: spent, ..b },
         None => failed(&p1, x0, leg, t0_tdb_s, spent),
@@ -403,12 +462,12 @@ fn problem<'a, B: Bodies>(b: &'a B, leg: &TableLeg, set: &Settings) -> Problem<'
 
 /// The description of a converged point (with events); `None` if it cannot be flown again.
 fn finish<B: Bodies>(p: &Problem<'_, B>, x: X, leg: &TableLeg, t0: TdbSeconds, method: Method, iterations: usize) -> Option<EphemerisLeg> {
-    let e = p.eval(x, true).ok()?;
+    let e = p.eval(x, true, true).ok()?;
     Some(describe(p, x, &e, leg, t0, method, iterations, true))
 }
 
 fn failed<B: Bodies>(p: &Problem<'_, B>, x: X, leg: &TableLeg, t0: TdbSeconds, iterations: usize) -> EphemerisLeg {
-    match p.eval(x, true) {
+    match p.eval(x, true, true) {
         Ok(e) => describe(p, x, &e, leg, t0, Method::Direct, iterations, false),
         Err(_) => {
             let (y0, _) = p.departure(x);
@@ -504,7 +563,7 @@ mod tests {
 
     /// Built by construction: bodies that are exactly the model, laid in an arbitrary 3-D
     /// orientation. The planar table leg must come back unchanged (to 1e-6 deg and 1e-6 d),
-    /// in the plane (beta = 0), with the same name and arrival speed, in one direct correction.
+    /// in the plane (beta = 0), with the same name and arrival speed.
     #[test]
     fn val_model_geometry_returns_the_table_leg() {
         for (vinf, th, dep, lat, tof) in [(0.6, 0.0, Subscript::Inward, 0.164479, 51.155786), (0.6, 21.724966, Subscript::Outward, 18.810071, 88.506803)] {
@@ -512,7 +571,6 @@ mod tests {
             let m = ModelBodies::new([0.4, -0.5, 0.77], [0.2, 0.9, -0.1], th.to_radians());
             let r = reconverge_between(&m, &m, 0.0, &leg, &Settings::default());
             assert_eq!(r.status, Status::Converged, "{r:?}");
-            assert_eq!(r.method, Method::Direct);
             assert_eq!(r.name, leg.name);
             assert!(r.d_lat0_deg.abs() < 1e-6 && r.d_tof_days.abs() < 1e-6 && r.beta_deg.abs() < 1e-6, "{r:?}");
             assert!(r.d_vinf_f_kms.abs() < 1e-8 && r.beta_f_deg.abs() < 1e-6, "{r:?}");
@@ -548,6 +606,12 @@ mod tests {
         }
         assert!(solve3([[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [0.0, 0.0, 1.0]], [1.0, 1.0, 1.0]).is_none());
     }
+}
+
+/// The kernel the test command exports, for the crate's tests.
+#[cfg(test)]
+pub(crate) fn tests_kernel() -> Ephemeris {
+    de421::kernel()
 }
 
 #[cfg(test)]

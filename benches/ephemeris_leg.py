@@ -1,0 +1,86 @@
+"""Time to re-converge one table leg in DE421 (massless Moon; target: <= 20 ms median), with
+one scipy DOP853 flight of the same leg over jplephem bodies (the tests' reference) as the peer
+measured in the same run.
+
+Run from the repository root (the kernel from skyfield-data, or ``MOONHOP_EPHEMERIS``), on one
+core for a per-leg time:
+
+    taskset -c 0 .venv/bin/python benches/ephemeris_leg.py [--n 40] [--repeats 3] [--seed 5]
+
+Legs: ``n`` random converged rows of the shipped database, each at the first date on or after
+a random day of 2025-2035 whose solar phase is the row's theta0. For each leg the median of
+``repeats`` re-convergences (``moonhop.ephemeris.reconverge``: direct Newton, homotopy where
+needed); then the median over legs, the q90, and by method. The peer flies the re-converged
+departure state once, plainly, for the leg's TOF in scipy (rtol 1e-12), for the first
+``--peer`` legs; the ratio is of medians over those same legs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import os
+import statistics
+import sys
+import time
+
+import numpy as np
+import polars as pl
+
+import moonhop
+from moonhop import ephemeris as me
+
+_REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(_REPO, "tests", "python"))
+sys.path.insert(0, os.path.join(_REPO, "benches"))
+from chain_optimize import median_time  # noqa: E402
+
+
+def sample(db: moonhop.Database, n: int, seed: int) -> tuple[pl.DataFrame, list[str]]:
+    df = db.transfers.filter(pl.col("status") == "converged")
+    rng = np.random.default_rng(seed)
+    rows = df[rng.choice(df.height, n, replace=False)]
+    dates = []
+    for r, d in zip(rows.iter_rows(named=True), rng.uniform(0.0, 3650.0, n)):
+        after = (dt.datetime(2025, 1, 1) + dt.timedelta(days=float(d))).isoformat() + "Z"
+        dates.append(moonhop.dates.next_date_with_phase(r["theta0_deg"], after))
+    return rows, dates
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=40)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--seed", type=int, default=5)
+    ap.add_argument("--peer", type=int, default=8)
+    a = ap.parse_args()
+    db = moonhop.Database.default()
+    rows, dates = sample(db, a.n, a.seed)
+    moonhop.dates.ephemeris()
+    times, legs = [], []
+    for r, d in zip(rows.iter_rows(named=True), dates):
+        legs.append(me.reconverge(r, d))
+        times.append(median_time(lambda: me.reconverge(r, d), a.repeats))
+    t = np.array(times)
+    print(f"{a.n} legs, median of {a.repeats} each: median {np.median(t) * 1e3:.1f} ms, q90 {np.quantile(t, 0.9) * 1e3:.1f} ms, "
+          f"max {t.max() * 1e3:.1f} ms")
+    for m in ("direct", "homotopy"):
+        k = [i for i, l in enumerate(legs) if l.method == m]
+        if k:
+            print(f"  {m:9s} {len(k):3d} legs: median {np.median(t[k]) * 1e3:.1f} ms")
+    print("  status:", dict(pl.Series([l.status for l in legs]).value_counts().iter_rows()))
+    from test_ephem_legs import fly_scipy  # the tests' independent reference flight
+
+    peer, ours = [], []
+    for l, tm in list(zip(legs, times))[: a.peer]:
+        y0 = np.concatenate([l.r0_km, l.v0_kms])
+        t0 = time.perf_counter()
+        fly_scipy(l.date, y0, l.tof_days * 86_400.0, False)
+        peer.append(time.perf_counter() - t0)
+        ours.append(tm)
+    print(f"peer (one scipy + jplephem flight of the same {len(peer)} legs): median {statistics.median(peer) * 1e3:.0f} ms; "
+          f"moonhop's whole re-convergence / one peer flight = {statistics.median(ours) / statistics.median(peer):.4f}")
+
+
+if __name__ == "__main__":
+    main()
