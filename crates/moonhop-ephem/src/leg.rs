@@ -366,13 +366,18 @@ fn check_table(leg: &TableLeg) -> Result<()> {
 
 /// Re-converges the table leg `leg` departing at `t0_tdb_s` in DE421 (massless Moon).
 pub fn reconverge(eph: &Ephemeris, t0_tdb_s: TdbSeconds, leg: &TableLeg, set: &Settings) -> Result<EphemerisLeg> {
+    reconverge_with(eph, t0_tdb_s, leg, set, MAX_PHASE_MISMATCH_DEG)
+}
+
+/// [`reconverge`] accepting a date whose phase is up to `max_mismatch_deg` from the leg's theta0.
+pub fn reconverge_with(eph: &Ephemeris, t0_tdb_s: TdbSeconds, leg: &TableLeg, set: &Settings, max_mismatch_deg: f64) -> Result<EphemerisLeg> {
     check_table(leg)?;
     let real = RealBodies::new(eph, t0_tdb_s, MAX_TOF_DAYS)?;
     let g0 = real.geometry(0.0);
     let phase = g0.phase_deg();
     let off = (phase - leg.theta0_deg + 540.0).rem_euclid(360.0) - 180.0;
-    if off.abs() > MAX_PHASE_MISMATCH_DEG {
-        return Err(EphemError::PhaseMismatch { phase_deg: phase, theta0_deg: leg.theta0_deg, max_deg: MAX_PHASE_MISMATCH_DEG });
+    if off.abs() > max_mismatch_deg {
+        return Err(EphemError::PhaseMismatch { phase_deg: phase, theta0_deg: leg.theta0_deg, max_deg: max_mismatch_deg });
     }
     let model = ModelBodies::at(&g0);
     Ok(reconverge_between(&model, &real, t0_tdb_s, leg, set))

@@ -12,16 +12,21 @@
 //! - [`propagate`]: the Earth–Moon–Sun point-mass force model in 3-D, with velocity
 //!   sensitivities and events (crossings of the Moon's distance, apsides).
 //! - [`leg`]: a table leg re-converged in DE421 in (lat0, beta, TOF), massless Moon.
+//! - [`chain`]: a model chain's legs re-converged one after the other in DE421, patched-conic
+//!   flybys between them.
+//! - [`orientation`]: the ecliptic and lunar poles, for inclinations.
 //! - [`constants`]: the GM values of DE421, with their source.
 //!
 //! Units: km, s, km/s, rad inside; degrees and ISO dates at the edges, as everywhere.
 
 pub mod bodies;
+pub mod chain;
 pub mod constants;
 pub mod ephemeris;
 mod error;
 pub mod kernel;
 pub mod leg;
+pub mod orientation;
 pub mod propagate;
 pub mod time;
 pub mod windows;

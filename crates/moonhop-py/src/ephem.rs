@@ -179,7 +179,7 @@ pub fn ephemeris_legs<'py>(
     vinf_f_kms: Vec<f64>,
     miss_tol_km: Option<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    use moonhop_ephem::leg::{Method, Settings, TableLeg, reconverge_many};
+    use moonhop_ephem::leg::{Settings, TableLeg, reconverge_many};
     let k = &eph.get().kernel;
     let legs = py
         .detach(|| {
@@ -213,34 +213,7 @@ pub fn ephemeris_legs<'py>(
             })
         })
         .map_err(|f| f.into_pyerr(py))?;
-    let d = PyDict::new(py);
-    let col = |f: fn(&moonhop_ephem::leg::EphemerisLeg) -> f64| -> Vec<f64> { legs.iter().map(f).collect() };
-    d.set_item("date", legs.iter().map(|l| to_utc_string(from_tdb_seconds(l.departure_tdb_s))).collect::<Vec<_>>())?;
-    d.set_item("status", legs.iter().map(|l| l.status.name()).collect::<Vec<_>>())?;
-    d.set_item("method", legs.iter().map(|l| if l.method == Method::Direct { "direct" } else { "homotopy" }).collect::<Vec<_>>())?;
-    d.set_item("homotopy_steps", legs.iter().map(|l| match l.method { Method::Homotopy { steps } => steps, Method::Direct => 0 }).collect::<Vec<_>>())?;
-    d.set_item("name", legs.iter().map(|l| l.name.clone()).collect::<Vec<_>>())?;
-    d.set_item("arrival", legs.iter().map(|l| l.arrival.as_char().to_string()).collect::<Vec<_>>())?;
-    d.set_item("iterations", legs.iter().map(|l| l.iterations).collect::<Vec<_>>())?;
-    for (key, f) in [
-        ("lat0_deg", (|l| l.lat0_deg) as fn(&moonhop_ephem::leg::EphemerisLeg) -> f64),
-        ("beta_deg", |l| l.beta_deg),
-        ("tof_days", |l| l.tof_days),
-        ("miss_km", |l| l.miss_km),
-        ("vinf_f_kms", |l| l.vinf_f_kms),
-        ("lat_f_deg", |l| l.lat_f_deg),
-        ("beta_f_deg", |l| l.beta_f_deg),
-        ("min_perigee_km", |l| l.min_perigee_km),
-        ("d_lat0_deg", |l| l.d_lat0_deg),
-        ("d_tof_days", |l| l.d_tof_days),
-        ("d_vinf_f_kms", |l| l.d_vinf_f_kms),
-    ] {
-        put_f64(&d, key, col(f))?;
-    }
-    put_vec3(py, &d, "r0_km", legs.iter().map(|l| l.r0_km).collect())?;
-    put_vec3(py, &d, "v0_kms", legs.iter().map(|l| l.v0_kms).collect())?;
-    put_vec3(py, &d, "vinf_f_icrf_kms", legs.iter().map(|l| l.vinf_f_icrf_kms).collect())?;
-    Ok(d)
+    leg_columns(py, &legs)
 }
 
 /// States (n, 6: km, km/s, geocentric ICRF) at `times_s` seconds after `date` of the
@@ -299,4 +272,102 @@ pub fn next_date_with_phase(py: Python<'_>, eph: &Bound<'_, Ephemeris>, after: S
         })
     })
     .map_err(|f| f.into_pyerr(py))
+}
+
+fn leg_columns<'py>(py: Python<'py>, legs: &[moonhop_ephem::leg::EphemerisLeg]) -> PyResult<Bound<'py, PyDict>> {
+    use moonhop_ephem::leg::Method;
+    let d = PyDict::new(py);
+    let col = |f: fn(&moonhop_ephem::leg::EphemerisLeg) -> f64| -> Vec<f64> { legs.iter().map(f).collect() };
+    d.set_item("date", legs.iter().map(|l| to_utc_string(from_tdb_seconds(l.departure_tdb_s))).collect::<Vec<_>>())?;
+    d.set_item("status", legs.iter().map(|l| l.status.name()).collect::<Vec<_>>())?;
+    d.set_item("method", legs.iter().map(|l| if l.method == Method::Direct { "direct" } else { "homotopy" }).collect::<Vec<_>>())?;
+    d.set_item("homotopy_steps", legs.iter().map(|l| match l.method { Method::Homotopy { steps } => steps, Method::Direct => 0 }).collect::<Vec<_>>())?;
+    d.set_item("name", legs.iter().map(|l| l.name.clone()).collect::<Vec<_>>())?;
+    d.set_item("arrival", legs.iter().map(|l| l.arrival.as_char().to_string()).collect::<Vec<_>>())?;
+    d.set_item("iterations", legs.iter().map(|l| l.iterations).collect::<Vec<_>>())?;
+    for (key, f) in [
+        ("lat0_deg", (|l| l.lat0_deg) as fn(&moonhop_ephem::leg::EphemerisLeg) -> f64),
+        ("beta_deg", |l| l.beta_deg),
+        ("tof_days", |l| l.tof_days),
+        ("miss_km", |l| l.miss_km),
+        ("vinf_f_kms", |l| l.vinf_f_kms),
+        ("lat_f_deg", |l| l.lat_f_deg),
+        ("beta_f_deg", |l| l.beta_f_deg),
+        ("min_perigee_km", |l| l.min_perigee_km),
+        ("d_lat0_deg", |l| l.d_lat0_deg),
+        ("d_tof_days", |l| l.d_tof_days),
+        ("d_vinf_f_kms", |l| l.d_vinf_f_kms),
+    ] {
+        put_f64(&d, key, col(f))?;
+    }
+    put_vec3(py, &d, "r0_km", legs.iter().map(|l| l.r0_km).collect())?;
+    put_vec3(py, &d, "v0_kms", legs.iter().map(|l| l.v0_kms).collect())?;
+    put_vec3(py, &d, "vinf_f_icrf_kms", legs.iter().map(|l| l.vinf_f_icrf_kms).collect())?;
+    Ok(d)
+}
+
+/// A model chain at a start date in DE421: its legs re-converged one after the other
+/// (massless Moon), patched-conic flybys between them (`moonhop_ephem::chain::patched`).
+/// Returns {"legs": columns, "flybys": columns, "lost_leg": int or None}.
+#[pyfunction]
+#[pyo3(signature = (eph, start, names, vinf_kms, departures, theta0_deg, lat0_deg, tof_days, vinf_f_kms, min_alt_km))]
+#[allow(clippy::too_many_arguments)]
+pub fn ephemeris_chain<'py>(
+    py: Python<'py>,
+    eph: &Bound<'py, Ephemeris>,
+    start: String,
+    names: Vec<String>,
+    vinf_kms: Vec<f64>,
+    departures: Vec<String>,
+    theta0_deg: Vec<f64>,
+    lat0_deg: Vec<f64>,
+    tof_days: Vec<f64>,
+    vinf_f_kms: Vec<f64>,
+    min_alt_km: f64,
+) -> PyResult<Bound<'py, PyDict>> {
+    use moonhop_ephem::chain::patched;
+    use moonhop_ephem::leg::{Settings, TableLeg};
+    let k = &eph.get().kernel;
+    let p = py
+        .detach(|| {
+            guarded(|| {
+                let n = names.len();
+                for (name, m) in [("vinf_kms", vinf_kms.len()), ("departures", departures.len()), ("theta0_deg", theta0_deg.len()),
+                    ("lat0_deg", lat0_deg.len()), ("tof_days", tof_days.len()), ("vinf_f_kms", vinf_f_kms.len())] {
+                    same_len(name, n, m)?;
+                }
+                let mut legs = Vec::with_capacity(n);
+                for i in 0..n {
+                    legs.push(TableLeg {
+                        name: names[i].clone(),
+                        vinf_kms: vinf_kms[i],
+                        departure: subscript(&departures[i])?,
+                        theta0_deg: theta0_deg[i],
+                        lat0_deg: lat0_deg[i],
+                        tof_days: tof_days[i],
+                        vinf_f_kms: vinf_f_kms[i],
+                    });
+                }
+                Ok(patched(k, parse_tdb_seconds(&start)?, &legs, min_alt_km, &Settings::default())?)
+            })
+        })
+        .map_err(|f| f.into_pyerr(py))?;
+    let d = PyDict::new(py);
+    d.set_item("legs", leg_columns(py, &p.legs)?)?;
+    let fb = PyDict::new(py);
+    let norm = |v: [f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    fb.set_item("date", p.flybys.iter().map(|f| to_utc_string(from_tdb_seconds(f.tdb_s))).collect::<Vec<_>>())?;
+    put_f64(&fb, "vinf_in_kms", p.flybys.iter().map(|f| norm(f.vin)).collect())?;
+    put_f64(&fb, "vinf_out_kms", p.flybys.iter().map(|f| norm(f.vout)).collect())?;
+    put_f64(&fb, "bend_deg", p.flybys.iter().map(|f| f.bend_deg).collect())?;
+    put_f64(&fb, "alt_km", p.flybys.iter().map(|f| f.alt_km).collect())?;
+    put_f64(&fb, "dv_kms", p.flybys.iter().map(|f| f.dv_kms).collect())?;
+    fb.set_item("feasible", p.flybys.iter().map(|f| f.feasible).collect::<Vec<_>>())?;
+    put_f64(&fb, "incl_lunar_equator_deg", p.flybys.iter().map(|f| f.incl_lunar_equator_deg).collect())?;
+    put_f64(&fb, "incl_ecliptic_deg", p.flybys.iter().map(|f| f.incl_ecliptic_deg).collect())?;
+    put_vec3(py, &fb, "vinf_in_icrf_kms", p.flybys.iter().map(|f| f.vin).collect())?;
+    put_vec3(py, &fb, "vinf_out_icrf_kms", p.flybys.iter().map(|f| f.vout).collect())?;
+    d.set_item("flybys", fb)?;
+    d.set_item("lost_leg", p.lost_leg)?;
+    Ok(d)
 }

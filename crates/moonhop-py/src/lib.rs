@@ -441,5 +441,6 @@ fn _moonhop(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(ephem::ephemeris_legs, m)?)?;
     m.add_function(wrap_pyfunction!(ephem::ephemeris_states, m)?)?;
     m.add_function(wrap_pyfunction!(ephem::next_date_with_phase, m)?)?;
+    m.add_function(wrap_pyfunction!(ephem::ephemeris_chain, m)?)?;
     Ok(())
 }

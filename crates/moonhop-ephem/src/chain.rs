@@ -1,0 +1,105 @@
+//! Chains in the real ephemeris (SPEC §8, issue 12 part 4, patched conics).
+//!
+//! [`patched`]: the legs of a model chain re-converged one after the other in DE421 (massless
+//! Moon, [`crate::leg::reconverge_with`]), each departing when the previous one really
+//! arrives; the flybys between them are patched conics (`moonhop_chains::flyby`, in the plane
+//! of the real incoming and outgoing v-infinity vectors, their 3-D angle the bend). A flyby's
+//! impulse is what the real ephemeris asks on top of the ballistic legs; the hyperbola's plane
+//! (normal `vin x vout`) gives its inclination to the lunar equator and the ecliptic.
+//! Not here yet: the same chain with the Moon's gravity (multiple shooting between lunar
+//! periapses).
+
+use crate::ephemeris::{Ephemeris, Vec3, cross, dot};
+use crate::error::{EphemError, Result};
+use crate::leg::{EphemerisLeg, Settings as LegSettings, Status as LegStatus, TableLeg, reconverge_with};
+use crate::orientation::{angle_deg, ecliptic_pole, moon_pole};
+use crate::time::TdbSeconds;
+use moonhop_core::constants::SECONDS_PER_DAY;
+
+/// Largest phase difference accepted between a leg's table theta0 and the real phase when the
+/// previous leg arrives, deg (the homotopy's model start absorbs it).
+pub const CHAIN_PHASE_MISMATCH_DEG: f64 = 8.0;
+
+// ---------------------------------------------------------------------------------------
+// 1. The patched chain.
+
+/// A flyby between two massless legs, patched conic.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PatchedFlyby {
+    /// Epoch (TDB s past J2000).
+    pub tdb_s: TdbSeconds,
+    /// Incoming and outgoing v-infinity (ICRF, km/s).
+    pub vin: Vec3,
+    pub vout: Vec3,
+    pub bend_deg: f64,
+    /// Periapsis altitude the bend needs, km, and the impulse there (at the lowest allowed
+    /// altitude when it needs less), km/s.
+    pub alt_km: f64,
+    pub dv_kms: f64,
+    pub feasible: bool,
+    /// Inclination of the hyperbola's plane to the lunar equator and to the ecliptic, deg.
+    pub incl_lunar_equator_deg: f64,
+    pub incl_ecliptic_deg: f64,
+}
+
+/// The model chain's legs re-converged in DE421 one after the other.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Patched {
+    pub legs: Vec<EphemerisLeg>,
+    pub flybys: Vec<PatchedFlyby>,
+    /// Index of the first leg that did not re-converge (the chain stops there).
+    pub lost_leg: Option<usize>,
+}
+
+/// The flyby between two v-infinity vectors (3-D), by the planar patched conic of
+/// `moonhop_chains::flyby` in the plane of the two vectors.
+pub fn patched_flyby(tdb_s: TdbSeconds, vin: Vec3, vout: Vec3, min_alt_km: f64) -> Result<PatchedFlyby> {
+    let (a, b) = (dot(vin, vin).sqrt(), dot(vout, vout).sqrt());
+    let bend = angle_deg(vin, vout).to_radians();
+    let f = moonhop_chains::flyby::flyby([a, 0.0], [b * bend.cos(), b * bend.sin()], min_alt_km)
+        .map_err(|e| EphemError::InvalidInput { name: "flyby", value: e.to_string(), reason: "not a flyby" })?;
+    let h = cross(vin, vout);
+    let (incl_eq, incl_ecl) = if dot(h, h) > 0.0 { (angle_deg(h, moon_pole(tdb_s)), angle_deg(h, ecliptic_pole())) } else { (f64::NAN, f64::NAN) };
+    Ok(PatchedFlyby {
+        tdb_s,
+        vin,
+        vout,
+        bend_deg: bend.to_degrees(),
+        alt_km: f.alt_km(),
+        dv_kms: f.dv_kms,
+        feasible: f.feasible,
+        incl_lunar_equator_deg: incl_eq,
+        incl_ecliptic_deg: incl_ecl,
+    })
+}
+
+/// Re-converges `legs` (a model chain: each leg's theta0 the previous arrival's phase) from
+/// `start_tdb_s`, each departing at the previous one's real arrival.
+pub fn patched(eph: &Ephemeris, start_tdb_s: TdbSeconds, legs: &[TableLeg], min_alt_km: f64, set: &LegSettings) -> Result<Patched> {
+    if legs.is_empty() {
+        return Err(EphemError::InvalidInput { name: "legs", value: "0".into(), reason: "a chain needs at least one leg" });
+    }
+    if !(min_alt_km.is_finite() && min_alt_km >= 0.0) {
+        return Err(EphemError::InvalidInput { name: "min_alt_km", value: min_alt_km.to_string(), reason: "must be finite and >= 0" });
+    }
+    let mut t = start_tdb_s;
+    let mut out: Vec<EphemerisLeg> = Vec::new();
+    let mut flybys = Vec::new();
+    let mut lost = None;
+    for (k, leg) in legs.iter().enumerate() {
+        let r = reconverge_with(eph, t, leg, set, CHAIN_PHASE_MISMATCH_DEG)?;
+        if let Some(prev) = out.last() {
+            let m = eph.geometry(t)?.moon;
+            let vout = [r.v0_kms[0] - m.v_kms[0], r.v0_kms[1] - m.v_kms[1], r.v0_kms[2] - m.v_kms[2]];
+            flybys.push(patched_flyby(t, prev.vinf_f_icrf_kms, vout, min_alt_km)?);
+        }
+        let ok = matches!(r.status, LegStatus::Converged | LegStatus::FamilyChanged);
+        t += r.tof_days * SECONDS_PER_DAY;
+        out.push(r);
+        if !ok {
+            lost = Some(k);
+            break;
+        }
+    }
+    Ok(Patched { legs: out, flybys, lost_leg: lost })
+}
