@@ -357,6 +357,13 @@ class Chain:
         })
         return pl.concat([head, chk, pl.DataFrame({"powered_dv_kms": dv})], how="horizontal")
 
+    def to_ephemeris(self, date: Any, min_alt_km: Optional[float] = None, ephemeris: Optional[str] = None) -> Any:
+        """This chain flown in DE421 from ``date``: its legs re-converged one after the other,
+        patched-conic flybys; see :class:`moonhop.ephemeris.EphemerisChain`."""
+        from .ephemeris import chain
+
+        return chain(self, date, min_alt_km=min_alt_km, ephemeris=ephemeris)
+
     def plot(self, frame: str = "se-rot", ax: Any = None, **kw: Any) -> Any:
         """Draw the chain with :func:`moonhop.plot.chain` (needs ``moonhop[plot]``); returns
         the matplotlib Axes."""

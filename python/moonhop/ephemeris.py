@@ -33,7 +33,7 @@ from . import _moonhop
 from ._moonhop import InvalidInputError
 from .dates import DateLike, _date_text, _open_ephemeris
 
-__all__ = ["EphemerisLeg", "reconverge", "reconverge_many", "states", "LEG_FIELDS"]
+__all__ = ["EphemerisLeg", "EphemerisChain", "chain", "reconverge", "reconverge_many", "states", "LEG_FIELDS"]
 
 PathLike = Union[str, "os.PathLike[str]"]
 
@@ -149,3 +149,87 @@ def states(date: DateLike, r0_km: Any, v0_kms: Any, t_days: Any, moon_gravity: b
     keys = ("x_km", "y_km", "z_km", "vx_kms", "vy_kms", "vz_kms")
     cols = {"t_days": t} | {k: y[:, i] for i, k in enumerate(keys)} | {"moon_" + k: m[:, i] for i, k in enumerate(keys)}
     return pl.DataFrame(cols)
+
+
+@dataclass(frozen=True)
+class EphemerisChain:
+    """A model chain flown in DE421 from a start date (:meth:`moonhop.chains.Chain.to_ephemeris`):
+    its legs re-converged one after the other with a massless Moon, each departing when the
+    previous one really arrives, and patched-conic flybys between them (the bend is the 3-D
+    angle between the real incoming and outgoing v-infinity vectors).
+
+    ``legs``: one row per leg (the columns of :func:`reconverge_many`, plus ``leg`` and
+    ``table_name``). ``flybys``: one row per flyby between legs: ``leg`` (the leg it starts),
+    ``date``, ``vinf_in_kms``, ``vinf_out_kms``, ``bend_deg``, ``alt_km`` (the periapsis the
+    bend needs), ``dv_kms`` (the periapsis impulse, at ``min_alt_km`` where the bend needs a
+    lower periapsis), ``feasible``, ``incl_lunar_equator_deg``, ``incl_ecliptic_deg`` (of the
+    hyperbola's plane), ``model_dv_kms`` (the same flyby's impulse in the model chain) and the
+    ICRF vectors. ``lost_leg``: the first leg that did not re-converge (the chain stops there)."""
+
+    date: str
+    legs: pl.DataFrame
+    flybys: pl.DataFrame
+    lost_leg: Optional[int]
+    min_alt_km: float
+    ephemeris: Optional[str] = None
+
+    @property
+    def ok(self) -> bool:
+        """Every leg re-converged in its own family and every flyby reachable above ``min_alt_km``."""
+        return (self.lost_leg is None and bool((self.legs["status"] == "converged").all())
+                and bool(self.flybys["feasible"].all()))
+
+    @property
+    def total_dv_kms(self) -> float:
+        """Sum of the flyby impulses in DE421, km/s."""
+        return float(self.flybys["dv_kms"].sum()) if self.flybys.height else 0.0
+
+    @property
+    def model_dv_kms(self) -> float:
+        """Sum of the same flybys' impulses in the model chain, km/s."""
+        return float(self.flybys["model_dv_kms"].sum()) if self.flybys.height else 0.0
+
+    @property
+    def extra_dv_kms(self) -> float:
+        """What the real ephemeris costs on top of the model, km/s."""
+        return self.total_dv_kms - self.model_dv_kms
+
+    def trajectory(self, n_per_leg: int = 200) -> pl.DataFrame:
+        """The chain's trajectory in DE421: ``leg``, ``date`` of the leg's departure, ``t_days``
+        (from the leg's departure) and the geocentric ICRF states of the spacecraft and the Moon
+        (see :func:`states`), ``n_per_leg`` points per leg."""
+        out = []
+        for r in self.legs.iter_rows(named=True):
+            if r["status"] == "failed":
+                break
+            tr = states(r["date"], r["r0_km"], r["v0_kms"], np.linspace(0.0, r["tof_days"], n_per_leg), ephemeris=self.ephemeris)
+            out.append(tr.with_columns(pl.lit(r["leg"]).alias("leg"), pl.lit(r["date"]).alias("date")))
+        return pl.concat(out).select("leg", "date", pl.exclude("leg", "date")) if out else pl.DataFrame()
+
+
+def chain(c: Any, date: DateLike, min_alt_km: Optional[float] = None, ephemeris: Optional[PathLike] = None) -> EphemerisChain:
+    """The model chain ``c`` (a :class:`moonhop.chains.Chain`) flown in DE421 from ``date``; see
+    :class:`EphemerisChain`. The first leg's theta0 should be the date's solar phase (search the
+    chain from ``Encounter.at_date(date, ...)``); each later leg may differ from the real phase at
+    its departure by up to 8 deg (the re-convergence starts from the model at the real phase)."""
+    from .database import real
+
+    legs = c.legs
+    if legs.height == 0:
+        raise InvalidInputError("invalid chain: it has no legs")
+    alt = real("min_alt_km", c.min_alt_km if min_alt_km is None else min_alt_km)
+    eph = _open_ephemeris(ephemeris)
+    name, vinf, dep, th, lat, tof, vf = _columns(legs.to_dicts())
+    out = _moonhop.ephemeris_chain(eph, _date_text("date", date), [str(n) for n in name], [float(v) for v in vinf],
+                                   [str(d) for d in dep], [float(x) for x in th], [float(x) for x in lat],
+                                   [float(x) for x in tof], [float(x) for x in vf], alt)
+    lg = pl.DataFrame({k: (v.tolist() if k in _VECTORS else v) for k, v in out["legs"].items()})
+    lg = lg.with_columns(pl.Series("leg", legs["leg"].to_list()[: lg.height], dtype=pl.Int64),
+                         pl.Series("table_name", legs["name"].to_list()[: lg.height])).select("leg", "table_name", pl.exclude("leg", "table_name"))
+    fb = pl.DataFrame({k: (v.tolist() if k.endswith("_icrf_kms") else v) for k, v in out["flybys"].items()})
+    model = c.flybys.filter(pl.col("leg") >= 1).select("leg", pl.col("powered_dv_kms").alias("model_dv_kms"))
+    fb = fb.with_columns(pl.Series("leg", list(range(1, fb.height + 1)), dtype=pl.Int64)).join(model, on="leg", how="left")
+    fb = fb.select("leg", pl.exclude("leg"))
+    p = None if ephemeris is None else os.fspath(ephemeris)
+    return EphemerisChain(date=str(lg["date"][0]) if lg.height else _date_text("date", date), legs=lg, flybys=fb,
+                          lost_leg=out["lost_leg"], min_alt_km=alt, ephemeris=p)
