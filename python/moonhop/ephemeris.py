@@ -8,7 +8,8 @@ default). The corrector is a trust-region Newton; where it fails or lands on ano
 continues the leg from the model (laid on the real Moon's orbital plane at the date) to DE421
 in a homotopy parameter. All of it runs in Rust (``moonhop-ephem``); this module converts.
 
-Each re-converged leg is a row: ``date`` (departure, ISO 8601 UTC), ``status``
+Each re-converged leg is a row: ``date`` (departure, ISO 8601 UTC, to the millisecond),
+``tdb_s`` (the same, exactly: TDB seconds past J2000), ``status``
 (``converged``; ``family_changed``: converged but named differently, e.g. another arrival
 subscript or revolution count; ``impact``: its perigee is inside the Earth; ``failed``),
 ``method`` (``direct`` or ``homotopy``) and ``homotopy_steps``, ``name`` (of the solution),
@@ -58,6 +59,7 @@ class EphemerisLeg:
     """One table leg re-converged in DE421 (see the module's docstring for the fields)."""
 
     date: str
+    tdb_s: float
     status: str
     method: str
     homotopy_steps: int
@@ -160,7 +162,7 @@ class EphemerisChain:
 
     ``legs``: one row per leg (the columns of :func:`reconverge_many`, plus ``leg`` and
     ``table_name``). ``flybys``: one row per flyby between legs: ``leg`` (the leg it starts),
-    ``date``, ``vinf_in_kms``, ``vinf_out_kms``, ``bend_deg``, ``alt_km`` (the periapsis the
+    ``date``, ``tdb_s``, ``vinf_in_kms``, ``vinf_out_kms``, ``bend_deg``, ``alt_km`` (the periapsis the
     bend needs), ``dv_kms`` (the periapsis impulse, at ``min_alt_km`` where the bend needs a
     lower periapsis), ``feasible``, ``incl_lunar_equator_deg``, ``incl_ecliptic_deg`` (of the
     hyperbola's plane), ``model_dv_kms`` (the same flyby's impulse in the model chain) and the

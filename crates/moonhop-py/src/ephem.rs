@@ -279,6 +279,7 @@ fn leg_columns<'py>(py: Python<'py>, legs: &[moonhop_ephem::leg::EphemerisLeg]) 
     let d = PyDict::new(py);
     let col = |f: fn(&moonhop_ephem::leg::EphemerisLeg) -> f64| -> Vec<f64> { legs.iter().map(f).collect() };
     d.set_item("date", legs.iter().map(|l| to_utc_string(from_tdb_seconds(l.departure_tdb_s))).collect::<Vec<_>>())?;
+    put_f64(&d, "tdb_s", legs.iter().map(|l| l.departure_tdb_s).collect())?;
     d.set_item("status", legs.iter().map(|l| l.status.name()).collect::<Vec<_>>())?;
     d.set_item("method", legs.iter().map(|l| if l.method == Method::Direct { "direct" } else { "homotopy" }).collect::<Vec<_>>())?;
     d.set_item("homotopy_steps", legs.iter().map(|l| match l.method { Method::Homotopy { steps } => steps, Method::Direct => 0 }).collect::<Vec<_>>())?;
@@ -357,6 +358,7 @@ pub fn ephemeris_chain<'py>(
     let fb = PyDict::new(py);
     let norm = |v: [f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
     fb.set_item("date", p.flybys.iter().map(|f| to_utc_string(from_tdb_seconds(f.tdb_s))).collect::<Vec<_>>())?;
+    put_f64(&fb, "tdb_s", p.flybys.iter().map(|f| f.tdb_s).collect())?;
     put_f64(&fb, "vinf_in_kms", p.flybys.iter().map(|f| norm(f.vin)).collect())?;
     put_f64(&fb, "vinf_out_kms", p.flybys.iter().map(|f| norm(f.vout)).collect())?;
     put_f64(&fb, "bend_deg", p.flybys.iter().map(|f| f.bend_deg).collect())?;
