@@ -39,7 +39,9 @@ from ._moonhop import (
     constants,
 )
 from .build import BuildSummary, build
-from .database import Database, InvalidTypeError, Transfer, real, switch, text, whole
+from ._checks import InvalidTypeError, real, switch, text, whole
+from ._transfer import Transfer
+from .database import Database
 from .dates import phase_at
 
 __all__ = [

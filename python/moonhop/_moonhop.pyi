@@ -17,6 +17,7 @@ __all__ = [
     "NotFoundError",
     "FamilyPattern",
     "MAX_VINF_KMS",
+    "MISS_TOL_FRACTION",
     "SCHEMA_VERSION",
     "coverage_deg",
     "schema",
@@ -45,6 +46,9 @@ __version__: str
 SCHEMA_VERSION: int
 #: Largest v-infinity level a database holds, km/s (``moonhop_db::config::MAX_VINF_KMS``).
 MAX_VINF_KMS: float
+#: The corrector's miss tolerance of exact transfers as a fraction of the table's
+#: (``moonhop_chains::exact::MISS_TOL_FRACTION``).
+MISS_TOL_FRACTION: float
 
 def coverage_deg(theta0_deg: Sequence[float], max_gap_deg: float) -> float:
     """Degrees of theta0 covered by the angles (neighbours at most ``max_gap_deg`` apart)."""
@@ -206,6 +210,18 @@ class ChainIndex:
     def __len__(self) -> int: ...
     def on_branch(self, vinf_kms: float, departure: str, theta0_deg: float, branch_id: int, lat0_deg: float,
                   tof_days: float) -> Optional[Tuple[float, float, float]]: ...
+    def candidates(self, families: FamilyPattern, vinf_kms: float, theta0_deg: float,
+                   departure: Optional[str] = None) -> Dict[str, Any]:
+        """Interpolated guesses on the level nearest ``vinf_kms`` (``moonhop_chains::exact``)."""
+    def solutions(self, families: FamilyPattern, vinf_kms: float, theta0_deg: float, departure: Optional[str] = None,
+                  rtol: Optional[float] = None, miss_tol_km: Optional[float] = None,
+                  threads: Optional[int] = None) -> Dict[str, Any]:
+        """Every corrected solution (database columns plus ``vinf_steps``); the table's tolerances."""
+    def transfer(self, families: FamilyPattern, family: str, vinf_kms: float, theta0_deg: float,
+                 departure: Optional[str] = None, tof_days: Optional[float] = None, rtol: Optional[float] = None,
+                 miss_tol_km: Optional[float] = None) -> Dict[str, Any]:
+        """The one transfer (TOF nearest ``tof_days``, else the shortest) as a one-row dict;
+        ``InvalidInputError`` listing the covered theta0 arcs when there is none."""
     @property
     def levels_kms(self) -> List[float]:
         """The table's v-infinity levels, km/s, ascending."""

@@ -23,7 +23,7 @@ from typing import Any, Dict, List, Mapping, Optional, Tuple, Union
 
 from . import _moonhop
 from ._moonhop import InvalidInputError
-from .database import InvalidTypeError, switch, whole
+from ._checks import InvalidTypeError, switch, whole
 
 __all__ = ["BuildSummary", "build"]
 

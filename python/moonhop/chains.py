@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import TYPE_CHECKING, Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import polars as pl
@@ -32,7 +32,11 @@ import polars as pl
 from . import _moonhop, flyby
 from .flyby import bend_rad, max_bend_rad
 from ._moonhop import IntegrationError, InvalidInputError
-from .database import Database, Transfer, arrival_phase_deg, real, vinf_local
+from ._checks import real
+from ._transfer import Transfer, arrival_phase_deg, vinf_local
+
+if TYPE_CHECKING:
+    from .database import Database
 
 __all__ = ["Chain", "Chains", "Encounter", "OBJECTIVES", "escapes", "search"]
 

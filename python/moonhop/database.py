@@ -14,16 +14,24 @@ from __future__ import annotations
 import json
 import math
 import os
-from dataclasses import dataclass, field
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
-import numpy as np
-import numpy.typing as npt
 import polars as pl
 
 from . import _moonhop
-from ._branches import Segments
 from ._moonhop import InvalidInputError, NotFoundError
+
+# Defined in modules below this one (which moonhop.chains and the others import instead of this
+# one), re-exported under their former names.
+from ._checks import InvalidTypeError as InvalidTypeError
+from ._checks import real as real
+from ._checks import switch as switch
+from ._checks import text as text
+from ._checks import whole as whole
+from ._transfer import PHASE_RATE_DEG_DAY as PHASE_RATE_DEG_DAY
+from ._transfer import Transfer as Transfer
+from ._transfer import arrival_phase_deg as arrival_phase_deg
+from ._transfer import vinf_local as vinf_local
 
 __all__ = ["Database", "InvalidTypeError", "Transfer", "SCHEMA_VERSION"]
 
@@ -33,133 +41,20 @@ SCHEMA_VERSION: int = _moonhop.SCHEMA_VERSION
 #: ``moonhop_db::config::MAX_VINF_KMS``); queries and exact transfers above it are refused.
 MAX_VINF_KMS: float = _moonhop.MAX_VINF_KMS
 
-_C = _moonhop.constants()
-#: Rate of the Moon's solar phase angle, deg/day (wM - wS).
-PHASE_RATE_DEG_DAY: float = math.degrees(_C["w_moon_rad_s"] - _C["w_sun_rad_s"]) * _C["seconds_per_day"]
-
 #: Polars type of each column type of the schema (``_moonhop.schema()``).
 _DTYPES: Dict[str, Any] = {"str": pl.String, "u64": pl.UInt64, "u32": pl.UInt32, "f64": pl.Float64,
                            "bool": pl.Boolean, "list[f64]": pl.List(pl.Float64)}
 #: The database columns and their polars types, in file order (``moonhop_db::schema::COLUMNS``).
 _COLUMNS: Dict[str, Any] = {c["name"]: _DTYPES[c["type"]] for c in _moonhop.schema()}
 
+#: The columns of :meth:`Database.candidates` and their polars types.
+_CANDIDATES: Dict[str, Any] = {
+    "name": pl.String, "branch_id": pl.UInt64, "departure": pl.String, "vinf_kms": pl.Float64,
+    "theta0_deg": pl.Float64, "lat0_deg": pl.Float64, "tof_days": pl.Float64, "vinf_f_kms": pl.Float64,
+    "lat_f_deg": pl.Float64, "arrival": pl.String}
+
 Range = Tuple[float, float]
 PathLike = Union[str, "os.PathLike[str]"]
-
-
-def vinf_local(vinf_kms: Any, lat_deg: Any, subscript: Any) -> npt.NDArray[np.float64]:
-    """v-infinity vectors in the Moon's local (Rhat, Vhat) basis, km/s, shape (n, 2) (SPEC §2):
-    ``v [cos(lat) sin(lon), sin(lat)]`` with lon = +90 deg for ``o`` and -90 deg for ``i``."""
-    v = np.atleast_1d(np.asarray(vinf_kms, dtype=np.float64))
-    lat = np.radians(np.atleast_1d(np.asarray(lat_deg, dtype=np.float64)))
-    sub = np.atleast_1d(np.asarray(subscript))
-    s = np.where(sub == "o", 1.0, -1.0)
-    out: npt.NDArray[np.float64] = np.stack([v * np.cos(lat) * s, v * np.sin(lat)], axis=-1)
-    return out
-
-
-def arrival_phase_deg(theta0_deg: Any, tof_days: Any) -> Any:
-    """Solar phase angle of the Moon after ``tof_days`` (SPEC §5), deg in [0, 360)."""
-    return (np.asarray(theta0_deg) + PHASE_RATE_DEG_DAY * np.asarray(tof_days)) % 360.0
-
-
-def _local_to_eci(phase_rad: float, v: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-    """(Rhat, Vhat) components to ``eci`` at a Moon angle ``phase_rad`` in that frame."""
-    c, s = math.cos(phase_rad), math.sin(phase_rad)
-    return np.array([v[0] * c - v[1] * s, v[0] * s + v[1] * c])
-
-
-@dataclass(frozen=True)
-class Transfer:
-    """One exact Moon-to-Moon transfer (a database row, or re-corrected at any theta0).
-
-    Angles in degrees, v-infinity in km/s, times in days, distances in km. ``status`` is the
-    corrector's outcome (``converged`` for a solution). The v-infinity vectors are in the Moon's
-    local (Rhat, Vhat) basis at departure and arrival (:attr:`vinf_out_local_kms`,
-    :attr:`vinf_in_local_kms`) and in the leg's ``eci`` frame (:attr:`vinf_out_eci_kms`,
-    :attr:`vinf_in_eci_kms`).
-    """
-
-    name: str
-    vinf_kms: float
-    theta0_deg: float
-    departure: str
-    lat0_deg: float
-    tof_days: float
-    vinf_f_kms: float
-    arrival: str
-    lat_f_deg: float
-    theta_f_deg: float
-    miss_km: float = float("nan")
-    perigee_km: float = float("nan")
-    apogee_km: float = float("nan")
-    jacobi: float = float("nan")
-    revs: int = 0
-    rev_days: Tuple[float, ...] = ()
-    status: str = "converged"
-    iterations: int = 0
-    branch_id: int = 0
-    extra: Dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
-
-    @classmethod
-    def from_row(cls, row: Mapping[str, Any]) -> "Transfer":
-        """A transfer from a row (dict of database columns)."""
-        known = {k: row[k] for k in cls.__dataclass_fields__ if k in row and k != "extra"}
-        if "rev_days" in known:
-            known["rev_days"] = tuple(known["rev_days"] or ())
-        missing = [k for k in ("name", "vinf_kms", "theta0_deg", "departure", "lat0_deg", "tof_days") if k not in row]
-        if missing:
-            raise InvalidInputError(f"invalid transfer row: missing {', '.join(missing)}")
-        for k in ("vinf_f_kms", "lat_f_deg", "theta_f_deg"):
-            known.setdefault(k, float("nan"))
-        known.setdefault("arrival", "")
-        for k in ("revs", "iterations", "branch_id"):
-            if k in known:
-                known[k] = int(known[k])
-        return cls(**known, extra={k: v for k, v in row.items() if k not in cls.__dataclass_fields__})
-
-    @property
-    def converged(self) -> bool:
-        """True for a solution (status ``converged``)."""
-        return self.status == "converged"
-
-    @property
-    def vinf_out_local_kms(self) -> npt.NDArray[np.float64]:
-        """Departure v-infinity in the Moon's (Rhat, Vhat) basis, km/s, shape (2,)."""
-        out: npt.NDArray[np.float64] = vinf_local(self.vinf_kms, self.lat0_deg, self.departure)[0]
-        return out
-
-    @property
-    def vinf_in_local_kms(self) -> npt.NDArray[np.float64]:
-        """Arrival v-infinity in the Moon's (Rhat, Vhat) basis at arrival, km/s, shape (2,)."""
-        out: npt.NDArray[np.float64] = vinf_local(self.vinf_f_kms, self.lat_f_deg, self.arrival)[0]
-        return out
-
-    @property
-    def vinf_out_eci_kms(self) -> npt.NDArray[np.float64]:
-        """Departure v-infinity in the leg's ``eci`` frame (Sun on -x at departure), km/s."""
-        return _local_to_eci(math.radians(self.theta0_deg), self.vinf_out_local_kms)
-
-    @property
-    def vinf_in_eci_kms(self) -> npt.NDArray[np.float64]:
-        """Arrival v-infinity in the leg's ``eci`` frame, km/s."""
-        phase = math.radians(self.theta0_deg) + _C["w_moon_rad_s"] * self.tof_days * _C["seconds_per_day"]
-        return _local_to_eci(phase, self.vinf_in_local_kms)
-
-    def propagate(self, n_points: int = 500, frame: str = "eci", rtol: Optional[float] = None) -> pl.DataFrame:
-        """Sample the trajectory: ``n_points`` from departure to arrival in ``frame`` (``eci``,
-        ``se-rot`` or ``moon-rot``); columns ``t_days``, ``x_km``, ``y_km``, ``vx_kms``,
-        ``vy_kms`` (see :func:`moonhop.propagate`)."""
-        from . import propagate
-
-        return propagate(self.vinf_kms, self.theta0_deg, self.departure, self.lat0_deg, self.tof_days,
-                         n_points=n_points, frame=frame, rtol=rtol)
-
-    def to_dict(self) -> Dict[str, Any]:
-        """The transfer as a dict of database columns."""
-        d = {k: getattr(self, k) for k in self.__dataclass_fields__ if k != "extra"}
-        d["rev_days"] = list(self.rev_days)
-        return d
 
 
 #: What reading a damaged Parquet file can raise: polars' errors, and its Rust panics
@@ -180,52 +75,6 @@ def _json_object(metadata: Mapping[str, str], key: str) -> Dict[str, Any]:
 
 def _one_line(e: BaseException) -> str:
     return " ".join(str(e).split())
-
-
-class InvalidTypeError(InvalidInputError, TypeError):
-    """An argument of the wrong type: an :class:`InvalidInputError` (so a ``MoonhopError`` and a
-    ``ValueError``) that is also a ``TypeError``, as Python's own wrong-type errors are."""
-
-
-InvalidTypeError.__module__ = "moonhop"
-
-
-def real(name: str, x: Any) -> float:
-    """``x`` as a float, or :class:`InvalidTypeError` naming the argument."""
-    if isinstance(x, (bool, np.bool_)) or (isinstance(x, np.ndarray) and x.ndim > 0):
-        raise InvalidTypeError(f"invalid {name} = {x!r}: expected a number")
-    try:
-        return float(x)
-    except (TypeError, ValueError, OverflowError):
-        raise InvalidTypeError(f"invalid {name} = {x!r}: expected a number") from None
-
-
-#: Whole-number arguments travel as 64-bit integers.
-_I64 = 2**63
-
-
-def whole(name: str, x: Any) -> int:
-    """``x`` as an int (not a bool, not a float), or :class:`InvalidTypeError` naming the
-    argument (:class:`moonhop.InvalidInputError` beyond 64 bits)."""
-    if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, np.integer)):
-        raise InvalidTypeError(f"invalid {name} = {x!r}: expected a whole number")
-    if not -_I64 <= int(x) < _I64:
-        raise InvalidInputError(f"invalid {name} = {x!r}: out of range")
-    return int(x)
-
-
-def text(name: str, x: Any) -> str:
-    """``x`` if it is a string, else :class:`InvalidTypeError` naming the argument."""
-    if not isinstance(x, str):
-        raise InvalidTypeError(f"invalid {name} = {x!r}: expected a string")
-    return x
-
-
-def switch(name: str, x: Any) -> bool:
-    """``x`` if it is a bool (Python or numpy), else :class:`InvalidTypeError`."""
-    if not isinstance(x, (bool, np.bool_)):
-        raise InvalidTypeError(f"invalid {name} = {x!r}: expected True or False")
-    return bool(x)
 
 
 def _check_range(name: str, r: Optional[Range]) -> Optional[Range]:
@@ -278,7 +127,6 @@ class Database:
         self.tolerances: Dict[str, float] = _json_object(self.metadata, "tolerances")
         self.config: str = self.metadata.get("config", "")
         self.config_hash: str = self.metadata.get("config_hash", "")
-        self._segments: Dict[Tuple[float, str], Segments] = {}
         self._chain_index: Optional[_moonhop.ChainIndex] = None
         self.levels: List[float] = sorted(set(self._df["vinf_kms"].to_list()))
 
@@ -407,14 +255,6 @@ class Database:
 
     # -- exact transfers ---------------------------------------------------------------------
 
-    def segments(self, vinf_kms: float, departure: str) -> Segments:
-        """The branch segments of one level (cached)."""
-        key = (float(vinf_kms), departure)
-        if key not in self._segments:
-            rows = self._df.filter((pl.col("vinf_kms") == key[0]) & (pl.col("departure") == departure))
-            self._segments[key] = Segments(rows)
-        return self._segments[key]
-
     @property
     def chain_index(self) -> "_moonhop.ChainIndex":
         """The branch segments of every level and departure, in Rust, for :meth:`chains`
@@ -432,42 +272,28 @@ class Database:
         """The table level closest to ``vinf_kms`` (km/s)."""
         return min(self.levels, key=lambda v: (abs(v - vinf_kms), v))
 
+    def _table_tolerances(self) -> Dict[str, Any]:
+        """The table's ``rtol`` and ``miss_tol_km`` (None where its metadata does not say)."""
+        return {"rtol": self.tolerances.get("rtol"), "miss_tol_km": self.tolerances.get("miss_tol_km")}
+
     def _corrector_args(self) -> Dict[str, Any]:
+        """The corrector's ``rtol`` and ``miss_tol_km`` for re-corrections of this table's
+        transfers (``_moonhop.correct``): the table's rtol and a fraction of its miss
+        tolerance (``moonhop_chains::exact::MISS_TOL_FRACTION``)."""
         rtol = self.tolerances.get("rtol")
         miss = self.tolerances.get("miss_tol_km", 1e-3)
-        return {"rtol": rtol, "miss_tol_km": 0.1 * miss}
+        return {"rtol": rtol, "miss_tol_km": _moonhop.MISS_TOL_FRACTION * miss}
 
     def candidates(self, name: Union[str, Sequence[str]], vinf_kms: float, theta0_deg: float,
                    departure: Optional[str] = None) -> pl.DataFrame:
         """Interpolated guesses at ``theta0_deg`` for every branch segment of the families
         matching ``name`` at the table level nearest ``vinf_kms``: columns ``name``,
         ``branch_id``, ``departure``, ``vinf_kms`` (the level), ``theta0_deg``, ``lat0_deg``,
-        ``tof_days``, ``vinf_f_kms``, ``lat_f_deg``, ``arrival``. Not corrected."""
+        ``tof_days``, ``vinf_f_kms``, ``lat_f_deg``, ``arrival``, sorted by TOF then branch.
+        Not corrected (``moonhop_chains::exact``)."""
         v, th = _check_vinf_theta(vinf_kms, theta0_deg)
         _check_sub("departure", departure)
-        rx = name_pattern(name)
-        level = self.nearest_level(v)
-        schema = {"name": pl.String, "branch_id": pl.UInt64, "departure": pl.String, "vinf_kms": pl.Float64,
-                  "theta0_deg": pl.Float64, "lat0_deg": pl.Float64, "tof_days": pl.Float64,
-                  "vinf_f_kms": pl.Float64, "lat_f_deg": pl.Float64, "arrival": pl.String}
-        frames = []
-        for dep in ("i", "o") if departure is None else (departure,):
-            seg = self.segments(level, dep)
-            if not len(seg):
-                continue
-            names = seg.name.astype(str)
-            h = seg.at(th, np.isin(names, rx.select(np.unique(names).tolist())))
-            a = seg.row_a[h.seg]
-            frames.append(pl.DataFrame({
-                "name": seg.name[a].astype(str), "branch_id": seg.branch_id[a].astype(np.uint64),
-                "departure": [dep] * len(a), "vinf_kms": np.full(len(a), level),
-                "theta0_deg": np.full(len(a), th % 360.0), "lat0_deg": h.lat0_deg, "tof_days": h.tof_days,
-                "vinf_f_kms": h.vinf_f_kms, "lat_f_deg": h.lat_f_deg,
-                "arrival": seg.rows["arrival"].to_numpy()[a].astype(str),
-            }, schema=schema))
-        if not frames:
-            return pl.DataFrame(schema=schema)
-        return pl.concat(frames).sort(["tof_days", "branch_id"])
+        return pl.DataFrame(self.chain_index.candidates(name_pattern(name), v, th, departure), schema=_CANDIDATES)
 
     def solutions(self, name: Union[str, Sequence[str]], vinf_kms: float, theta0_deg: float,
                   departure: Optional[str] = None, threads: Optional[int] = None) -> pl.DataFrame:
@@ -475,24 +301,12 @@ class Database:
         ``theta0_deg`` (deg): the branch guesses of :meth:`candidates`, re-corrected by the
         Rust corrector (continued in v-infinity from the nearest table level when ``vinf_kms``
         is not a level). Database columns plus ``vinf_steps``; only converged solutions whose
-        name still matches, duplicates (two segments converging to one solution) dropped."""
-        c = self.candidates(name, vinf_kms, theta0_deg, departure)
-        rx = name_pattern(name)
-        th = float(theta0_deg)
-        if c.height == 0:
-            return pl.DataFrame(_moonhop.correct([], [], [], [], []))
-        out = _moonhop.correct(
-            c["vinf_kms"].to_list(), c["theta0_deg"].to_list(), c["departure"].to_list(),
-            c["lat0_deg"].to_list(), c["tof_days"].to_list(),
-            vinf_to_kms=[float(vinf_kms)] * c.height, threads=threads, **self._corrector_args(),
-        )
-        # The corrector works in radians; report the theta0 asked for, not its round trip.
-        df = pl.DataFrame(out).with_columns(pl.Series("branch_id", c["branch_id"].to_numpy()),
-                                            pl.lit(th % 360.0).alias("theta0_deg"))
-        df = df.filter((pl.col("status") == "converged")
-                       & pl.col("name").is_in(rx.select(df["name"].unique().to_list())))
-        df = df.with_columns(_key=(pl.col("lat0_deg") * 1e5).round(0), _kt=(pl.col("tof_days") * 1e4).round(0))
-        return df.unique(subset=["departure", "_key", "_kt"], keep="first", maintain_order=True).drop("_key", "_kt")
+        name still matches, duplicates (two segments converging to one solution) dropped
+        (``moonhop_chains::exact``)."""
+        v, th = _check_vinf_theta(vinf_kms, theta0_deg)
+        _check_sub("departure", departure)
+        return pl.DataFrame(self.chain_index.solutions(name_pattern(name), v, th, departure, threads=threads,
+                                                       **self._table_tolerances()))
 
     def transfer(self, name: str, vinf_kms: float, theta0_deg: float, departure: Optional[str] = None,
                  tof_days: Optional[float] = None) -> Transfer:
@@ -502,26 +316,17 @@ class Database:
         one with TOF closest to ``tof_days`` (days) if given, else the shortest.
 
         Raises :class:`moonhop.InvalidInputError` when the family has no solution there (the
-        message lists the theta0 ranges where it has)."""
+        message lists the theta0 ranges where its branches reach at the nearest level)."""
         if not isinstance(name, str) or not name:
             raise InvalidInputError(f"invalid name = {name!r}: expected a family name such as 'Bii'")
         if not self._df["name"].is_in([name]).any() and not any(c in name for c in "*?[") and not name.startswith("re:"):
             raise InvalidInputError(f"unknown family {name!r} (not in this database; see Database.families())")
-        sols = self.solutions(name, vinf_kms, theta0_deg, departure)
-        if sols.height == 0:
-            level = self.nearest_level(float(vinf_kms))
-            rows = self.query(name=name, vinf_kms=level, departure=departure)
-            spans = _intervals(np.sort(rows["theta0_deg"].to_numpy()), 2.0)
-            have = ", ".join(f"[{a:.1f}, {b:.1f}]" for a, b in spans[:8]) + (" ..." if len(spans) > 8 else "")
-            raise InvalidInputError(
-                f"family {name!r} has no solution at vinf_kms = {vinf_kms}, theta0_deg = {theta0_deg}"
-                f" (at {level} km/s it covers theta0 in: {have or 'nothing'})")
-        if tof_days is not None:
-            tof = real("tof_days", tof_days)
-            sols = sols.with_columns(_d=(pl.col("tof_days") - tof).abs()).sort("_d").drop("_d")
-        else:
-            sols = sols.sort("tof_days")
-        return Transfer.from_row(sols.row(0, named=True))
+        v, th = _check_vinf_theta(vinf_kms, theta0_deg)
+        _check_sub("departure", departure)
+        rx = name_pattern(name)
+        tof = None if tof_days is None else real("tof_days", tof_days)
+        row = self.chain_index.transfer(rx, name, v, th, departure, tof, **self._table_tolerances())
+        return Transfer.from_row(pl.DataFrame(row).row(0, named=True))
 
     # -- chains ------------------------------------------------------------------------------
 
@@ -565,17 +370,3 @@ def _check_range_wrapping(name: str, r: Range) -> Range:
     if hi - lo >= 360.0:
         return 0.0, 360.0
     return lo % 360.0, hi % 360.0
-
-
-def _intervals(theta_sorted: np.ndarray, max_gap: float) -> List[Tuple[float, float]]:
-    """Intervals (deg) covered by sorted angles whose neighbours lie within max_gap (an
-    interval through 360 deg is given as (a, b) with a > b)."""
-    if len(theta_sorted) == 0:
-        return []
-    cuts = np.nonzero(np.diff(theta_sorted) > max_gap)[0]
-    starts = np.concatenate([[0], cuts + 1])
-    ends = np.concatenate([cuts, [len(theta_sorted) - 1]])
-    spans = [(float(theta_sorted[a]), float(theta_sorted[b])) for a, b in zip(starts, ends)]
-    if len(spans) > 1 and theta_sorted[0] + 360.0 - theta_sorted[-1] <= max_gap:
-        spans = [(spans[-1][0], spans[0][1])] + spans[1:-1]
-    return spans

@@ -26,6 +26,7 @@ import numpy.typing as npt
 import polars as pl
 
 from . import _moonhop
+from ._checks import real
 from ._moonhop import InvalidInputError
 
 if TYPE_CHECKING:
@@ -162,7 +163,6 @@ def windows(db: "Database", family: Any, vinf_kms: float, start: DateLike, end: 
     coverage, located to 0.01 s on the inside; false: the window is cut by ``start``/``end``),
     ``lat0_deg``, ``tof_days``, ``vinf_f_kms``, ``lat_f_deg`` (interpolated along the branch
     segment that ends there) and ``branch_id``; then ``duration_days``."""
-    from .database import real
 
     v = real("vinf_kms", vinf_kms)
     if not math.isfinite(v):

@@ -34,7 +34,7 @@ import polars as pl
 
 from . import propagate
 from ._moonhop import InvalidInputError, constants
-from .database import real, text
+from ._checks import real, text
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes

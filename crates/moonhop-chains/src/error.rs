@@ -1,6 +1,7 @@
-//! Errors of the chain engine: bad input only; outcomes of the optimiser are data
+//! Errors of the chain engine: bad input, and an exact transfer that does not exist; outcomes of the optimiser are data
 //! ([`crate::optimize::Status`]).
 
+use crate::segments::Arc;
 use moonhop_core::CoreError;
 
 /// What can go wrong before an algorithm starts.
@@ -18,6 +19,11 @@ pub enum ChainError {
     /// A chain without legs.
     #[error("invalid legs: a chain needs at least one leg")]
     NoLegs,
+    /// A family without a solution at a (v-infinity, theta0) (`exact::BranchIndex::transfer`):
+    /// the level searched (none for an empty table) and the theta0 arcs its segments cover
+    /// there.
+    #[error("{}", crate::exact::no_solution_message(family, *vinf_kms, *theta0_deg, *level_kms, covered))]
+    NoSolution { family: String, vinf_kms: f64, theta0_deg: f64, level_kms: Option<f64>, covered: Vec<Arc> },
     /// The model rejected an input.
     #[error(transparent)]
     Core(#[from] CoreError),

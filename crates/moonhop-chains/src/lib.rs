@@ -10,6 +10,9 @@
 //!   second-order-cone subproblem solved by Clarabel inside a trust region.
 //! - [`segments`]: branch segments of a transfer table (linear interpolation along
 //!   continuation branches, folds and the 360° wrap), indexed by start angle.
+//! - [`exact`]: exact transfers at any (v-infinity, theta0): the candidates interpolated on
+//!   the nearest level, re-corrected and continued in v-infinity, filtered, deduplicated and
+//!   chosen, or where the family has solutions when it has none there.
 //! - [`search`]: the beam search of chains over those segments, ballistic or with a
 //!   powered-flyby budget, ranked by final v-infinity, time of flight or estimated delta-v.
 //!
@@ -17,6 +20,7 @@
 //! s, km/s, rad inside; days and degrees only at the edges.
 
 pub mod error;
+pub mod exact;
 pub mod flyby;
 pub mod leg;
 pub mod optimize;

@@ -26,6 +26,11 @@ pub const MAX_SEGMENT_DEG: f64 = 5.0;
 pub const MAX_SEGMENT_TOF_DAYS: f64 = 5.0;
 /// Slack of the lookup window, deg (so that a start exactly `width` away is looked at).
 const WINDOW_SLACK_DEG: f64 = 1e-9;
+/// Gap below which [`BranchIndex::coverage`] joins two intervals, deg.
+// NOTE: a segment's interval ends at `start + dtheta`, which can differ from the next
+// segment's start (the end row's angle) by rounding; without the slack, consecutive segments
+// would be listed as separate arcs. `Segments::coverage` (the date windows) has none.
+pub const TOUCH_DEG: f64 = 1e-9;
 
 /// An angle (deg) in [-180, 180).
 pub fn wrap180_deg(x: f64) -> f64 {
@@ -231,40 +236,49 @@ impl Arc {
 }
 
 impl Segments {
+    /// The closed theta0 intervals `(from, to)` (deg, `from` in [0, 360), `to` > `from`, may
+    /// pass 360) of the segments whose start row is `allowed` (every one without a mask);
+    /// segments of zero width are single angles and are left out.
+    fn intervals<'a>(&'a self, allowed: Option<&'a [bool]>) -> impl Iterator<Item = (f64, f64)> + 'a {
+        (0..self.len()).filter(move |&k| allowed.is_none_or(|m| m[self.row_a[k]]) && self.dtheta_deg[k] != 0.0).map(|k| {
+            let (a, d) = (self.theta_a_deg[k], self.dtheta_deg[k]);
+            if d > 0.0 { (a, a + d) } else { ((a + d).rem_euclid(360.0), (a + d).rem_euclid(360.0) - d) }
+        })
+    }
+
     /// The theta0 coverage of the segments whose start row is `allowed` (every segment
     /// without a mask): the union of their closed theta0 intervals, as disjoint arcs sorted
     /// by start. Segments of zero width are single angles and cover nothing.
     pub fn coverage(&self, allowed: Option<&[bool]>) -> Vec<Arc> {
-        let mut arcs: Vec<(f64, f64)> = (0..self.len())
-            .filter(|&k| allowed.is_none_or(|m| m[self.row_a[k]]) && self.dtheta_deg[k] != 0.0)
-            .map(|k| {
-                let (a, d) = (self.theta_a_deg[k], self.dtheta_deg[k]);
-                if d > 0.0 { (a, a + d) } else { ((a + d).rem_euclid(360.0), (a + d).rem_euclid(360.0) - d) }
-            })
-            .collect();
-        arcs.sort_by(|x, y| x.0.total_cmp(&y.0));
-        let mut merged: Vec<(f64, f64)> = Vec::new();
-        for (a, b) in arcs {
-            match merged.last_mut() {
-                Some(last) if a <= last.1 => last.1 = last.1.max(b),
-                _ => merged.push((a, b)),
-            }
-        }
-        // An arc running past 360 swallows the first ones it reaches again.
-        while merged.len() > 1 {
-            let (first, last) = (merged[0], merged[merged.len() - 1]);
-            if first.0 + 360.0 > last.1 {
-                break;
-            }
-            let n = merged.len();
-            merged[n - 1].1 = last.1.max(first.1 + 360.0);
-            merged.remove(0);
-        }
-        merged
-            .into_iter()
-            .map(|(a, b)| Arc { start_deg: a, len_deg: (b - a).min(360.0) })
-            .collect()
+        union_of(self.intervals(allowed).collect(), 0.0)
     }
+}
+
+/// The union of closed intervals `(from, to)` (deg, `from` in [0, 360)) as disjoint arcs
+/// sorted by start; intervals at most `touch_deg` apart count as touching.
+fn union_of(mut arcs: Vec<(f64, f64)>, touch_deg: f64) -> Vec<Arc> {
+    arcs.sort_by(|x, y| x.0.total_cmp(&y.0));
+    let mut merged: Vec<(f64, f64)> = Vec::new();
+    for (a, b) in arcs {
+        match merged.last_mut() {
+            Some(last) if a <= last.1 + touch_deg => last.1 = last.1.max(b),
+            _ => merged.push((a, b)),
+        }
+    }
+    // An arc running past 360 swallows the first ones it reaches again.
+    while merged.len() > 1 {
+        let (first, last) = (merged[0], merged[merged.len() - 1]);
+        if first.0 + 360.0 > last.1 + touch_deg {
+            break;
+        }
+        let n = merged.len();
+        merged[n - 1].1 = last.1.max(first.1 + 360.0);
+        merged.remove(0);
+    }
+    merged
+        .into_iter()
+        .map(|(a, b)| Arc { start_deg: a, len_deg: (b - a).min(360.0) })
+        .collect()
 }
 
 /// The segments of every (v-infinity level, departure) of a table, built once.
@@ -339,6 +353,18 @@ impl BranchIndex {
         self.name_id.iter().map(|&k| by_name[k as usize]).collect()
     }
 
+    /// The theta0 coverage of level `level` for the departure `dep` (both without one) and
+    /// the rows `allowed`, for people to read: the union of the segments' intervals (as
+    /// [`Segments::coverage`]) over both departures, where intervals that touch to within
+    /// [`TOUCH_DEG`] are one arc.
+    pub fn coverage(&self, level: usize, dep: Option<Subscript>, allowed: Option<&[bool]>) -> Vec<Arc> {
+        let deps = match dep {
+            Some(d) => vec![d],
+            None => Subscript::BOTH.to_vec(),
+        };
+        union_of(deps.into_iter().flat_map(|d| self.segments(level, d).intervals(allowed)).collect(), TOUCH_DEG)
+    }
+
     /// Every segment of level `level` and departure `dep` containing `theta0_deg`, interpolated.
     pub fn at(&self, level: usize, dep: Subscript, theta0_deg: f64, allowed: Option<&[bool]>) -> Vec<Hit> {
         let mut out = Vec::new();
@@ -390,6 +416,47 @@ pub(crate) mod tests {
         assert!(c[0].contains(1.0) && c[0].contains(350.0) && !c[0].contains(3.0) && !c[0].contains(349.0));
         let none = vec![false; t.len()];
         assert!(all.coverage(Some(&none)).is_empty());
+    }
+
+    /// Consecutive segments touch: the coverage for people to read is one arc although
+    /// `start + dtheta` misses the next start by rounding; both departures are joined.
+    #[test]
+    fn touching_segments_are_one_arc() {
+        let mut t = table(10.1, 0.2, 40); // Bii at 10.1, 10.3, ..., 17.9 deg, inward
+        let exact = Segments::new(&t, &(0..t.len()).collect::<Vec<_>>()).coverage(None);
+        let idx = BranchIndex::new(t.clone()).unwrap();
+        let c = idx.coverage(0, None, None);
+        assert!(exact.len() > 1, "the table must exercise the rounding: {exact:?}");
+        assert_eq!(c.len(), 1, "{c:?}");
+        assert!((c[0].start_deg - 10.1).abs() < 1e-12 && (c[0].len_deg - 7.8).abs() < 1e-9, "{c:?}");
+        // An outward branch from 17.9 deg on continues the arc; alone it is its own.
+        for k in 0..40 {
+            push_member(&mut t, "Bii", 107, k, 0.9, 17.9 + 0.2 * k as f64, Subscript::Outward, 10.0 + k as f64);
+        }
+        let idx = BranchIndex::new(t).unwrap();
+        let both = idx.coverage(0, None, None);
+        assert_eq!(both.len(), 1, "{both:?}");
+        assert!((both[0].len_deg - 15.6).abs() < 1e-9, "{both:?}");
+        let out = idx.coverage(0, Some(Subscript::Outward), None);
+        assert!(out.len() == 1 && (out[0].start_deg - 17.9).abs() < 1e-9, "{out:?}");
+    }
+
+    /// Appends a converged member of branch `bid` at `vinf_kms`: name `name`, arrival `i`,
+    /// latitudes 0, arrival speed 0.8 km/s.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn push_member(t: &mut BranchRows, name: &str, bid: u64, seq: u32, vinf_kms: f64, th: f64, dep: Subscript, tof: f64) {
+        t.name.push(name.into());
+        t.branch_id.push(bid);
+        t.branch_seq.push(seq);
+        t.vinf_kms.push(vinf_kms);
+        t.theta0_deg.push(th);
+        t.departure.push(dep);
+        t.lat0_deg.push(0.0);
+        t.tof_days.push(tof);
+        t.vinf_f_kms.push(0.8);
+        t.arrival.push(Subscript::Inward);
+        t.lat_f_deg.push(0.0);
+        t.status.push(Status::Converged);
     }
 
     /// One branch (id 7) of `n` members at `th0 + k * step` deg, TOF `10 + k` days, plus a

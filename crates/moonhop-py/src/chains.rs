@@ -2,10 +2,12 @@
 //! basis as `(n, 2)` arrays) and the GIL released around the optimisation.
 
 use crate::errors::{Failure, guarded};
-use crate::{Outcome, bad, check_finite, put_f64, tolerances};
+use crate::pattern::FamilyPattern;
+use crate::{Outcome, bad, check_finite, check_threads, on_pool, put_f64, tolerances};
 use moonhop_chains::ChainError;
+use moonhop_chains::exact::{Candidate, Request, Settings, Solution};
 use moonhop_chains::flyby::{self, CaptureOrbit};
-use moonhop_chains::optimize::{LegGuess, Problem, Settings, Start, optimize};
+use moonhop_chains::optimize::{self, LegGuess, Problem, Start, optimize};
 use moonhop_core::Subscript;
 use moonhop_core::constants::{R_EARTH, R_MOON, SECONDS_PER_DAY};
 use moonhop_families::transfer::describe;
@@ -128,7 +130,7 @@ pub fn optimize_chain<'py>(
     rtol: Option<f64>,
     impact_alt_km: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let checked = (|| -> Outcome<(Problem, Settings)> {
+    let checked = (|| -> Outcome<(Problem, optimize::Settings)> {
         check_finite("theta_start_deg", theta_start_deg)?;
         let n = departure.len();
         for (name, v) in [("vinf_kms", &vinf_kms), ("theta0_deg", &theta0_deg), ("lat0_deg", &lat0_deg), ("tof_days", &tof_days)] {
@@ -174,11 +176,11 @@ pub fn optimize_chain<'py>(
             min_final_vinf_kms,
             epoch_window_days,
         };
-        let settings = Settings {
+        let settings = optimize::Settings {
             max_iterations: max_iterations as u32,
             trust_kms,
             corrector: CorrectorConfig { miss_tol_km, tol, ..CorrectorConfig::default() },
-            ..Settings::default()
+            ..optimize::Settings::default()
         };
         Ok((problem, settings))
     })();
@@ -289,6 +291,68 @@ impl ChainIndex {
         self.index.n_segments()
     }
 
+    /// The interpolated guesses at `theta0_deg` on the level nearest `vinf_kms` of the
+    /// families `families` (`moonhop_chains::exact`, `BranchIndex::candidates`): columns
+    /// `name`, `branch_id`, `departure`, `vinf_kms` (the level), `theta0_deg` (in [0, 360)),
+    /// `lat0_deg`, `tof_days`, `vinf_f_kms`, `lat_f_deg`, `arrival`.
+    #[pyo3(signature = (families, vinf_kms, theta0_deg, departure=None))]
+    fn candidates<'py>(&self, py: Python<'py>, families: &Bound<'py, FamilyPattern>, vinf_kms: f64, theta0_deg: f64,
+                       departure: Option<&str>) -> PyResult<Bound<'py, PyDict>> {
+        let c = request(families, vinf_kms, theta0_deg, departure)
+            .and_then(|req| self.index.candidates(&req).map_err(from_chain))
+            .map_err(|f| f.into_pyerr(py))?;
+        let rows = &self.index.rows;
+        let col = |f: &dyn Fn(&Candidate) -> f64| -> Vec<f64> { c.iter().map(f).collect() };
+        let d = PyDict::new(py);
+        d.set_item("name", c.iter().map(|x| rows.name[x.row].as_str()).collect::<Vec<&str>>())?;
+        d.set_item("branch_id", PyArray1::from_vec(py, c.iter().map(|x| rows.branch_id[x.row]).collect::<Vec<u64>>()))?;
+        d.set_item("departure", c.iter().map(|x| x.departure.as_char().to_string()).collect::<Vec<String>>())?;
+        put_f64(&d, "vinf_kms", col(&|x| x.level_kms))?;
+        put_f64(&d, "theta0_deg", col(&|x| x.theta0_deg))?;
+        put_f64(&d, "lat0_deg", col(&|x| x.lat0_deg))?;
+        put_f64(&d, "tof_days", col(&|x| x.tof_days))?;
+        put_f64(&d, "vinf_f_kms", col(&|x| x.vinf_f_kms))?;
+        put_f64(&d, "lat_f_deg", col(&|x| x.lat_f_deg))?;
+        d.set_item("arrival", c.iter().map(|x| rows.arrival[x.row].as_char().to_string()).collect::<Vec<String>>())?;
+        Ok(d)
+    }
+
+    /// Every solution of the families `families` at exactly `vinf_kms` and `theta0_deg`
+    /// (`BranchIndex::solutions`), corrected at the table's `rtol` and a tenth of its
+    /// `miss_tol_km` on `threads` workers: the database columns plus `vinf_steps`.
+    #[pyo3(signature = (families, vinf_kms, theta0_deg, departure=None, rtol=None, miss_tol_km=None, threads=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn solutions<'py>(&self, py: Python<'py>, families: &Bound<'py, FamilyPattern>, vinf_kms: f64, theta0_deg: f64,
+                      departure: Option<&str>, rtol: Option<f64>, miss_tol_km: Option<f64>,
+                      threads: Option<i64>) -> PyResult<Bound<'py, PyDict>> {
+        let checked = (|| -> Outcome<_> {
+            Ok((request(families, vinf_kms, theta0_deg, departure)?, table_settings(rtol, miss_tol_km)?, check_threads(threads)?))
+        })();
+        let (req, settings, threads) = checked.map_err(|f| f.into_pyerr(py))?;
+        let idx = &self.index;
+        let sols = py
+            .detach(|| guarded(|| on_pool(threads, || idx.solutions(&req, &settings).map_err(from_chain))?))
+            .map_err(|f| f.into_pyerr(py))?;
+        solutions_dict(py, &sols)
+    }
+
+    /// The one transfer of `BranchIndex::transfer` (TOF nearest `tof_days`, else the
+    /// shortest) as a one-row dict of `solutions`' columns; `InvalidInputError` naming `family`
+    /// and the theta0 arcs covered at the level when there is none.
+    #[pyo3(signature = (families, family, vinf_kms, theta0_deg, departure=None, tof_days=None, rtol=None, miss_tol_km=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn transfer<'py>(&self, py: Python<'py>, families: &Bound<'py, FamilyPattern>, family: &str, vinf_kms: f64,
+                     theta0_deg: f64, departure: Option<&str>, tof_days: Option<f64>, rtol: Option<f64>,
+                     miss_tol_km: Option<f64>) -> PyResult<Bound<'py, PyDict>> {
+        let checked = (|| -> Outcome<_> { Ok((request(families, vinf_kms, theta0_deg, departure)?, table_settings(rtol, miss_tol_km)?)) })();
+        let (req, settings) = checked.map_err(|f| f.into_pyerr(py))?;
+        let idx = &self.index;
+        let sol = py
+            .detach(|| guarded(|| idx.transfer(&req, family, tof_days, &settings).map_err(from_chain)))
+            .map_err(|f| f.into_pyerr(py))?;
+        solutions_dict(py, std::slice::from_ref(&sol))
+    }
+
     /// The table's v-infinity levels, km/s, ascending.
     #[getter]
     fn levels_kms(&self) -> Vec<f64> {
@@ -314,6 +378,26 @@ impl ChainIndex {
             .on_branch(vinf_kms, dep, theta0_deg, branch_id, lat0_deg, tof_days)
             .map(|(level, h)| (level, h.lat0_deg, h.tof_days)))
     }
+}
+
+/// An exact-transfer request (`moonhop_chains::exact::Request`; both departures without one).
+fn request<'a>(families: &'a Bound<'_, FamilyPattern>, vinf_kms: f64, theta0_deg: f64, departure: Option<&str>) -> Outcome<Request<'a>> {
+    let departure = departure.map(|d| Subscript::parse(d).map_err(|e| Failure::from(e).context("departure"))).transpose()?;
+    Ok(Request { families: &families.get().pattern, vinf_kms, theta0_deg, departure })
+}
+
+/// The corrector settings of a table of tolerance `rtol` and miss tolerance `miss_tol_km`.
+fn table_settings(rtol: Option<f64>, miss_tol_km: Option<f64>) -> Outcome<Settings> {
+    Settings::for_table(tolerances(rtol)?, miss_tol_km).map_err(from_chain)
+}
+
+/// The database columns of `sols` plus `vinf_steps` (`branch_id` as a uint64 array).
+fn solutions_dict<'py>(py: Python<'py>, sols: &[Solution]) -> PyResult<Bound<'py, PyDict>> {
+    let rows: Vec<Transfer> = sols.iter().map(|s| s.transfer.clone()).collect();
+    let d = crate::correct::transfers_dict(py, &rows)?;
+    d.set_item("branch_id", PyArray1::from_vec(py, rows.iter().map(|t| t.branch_id).collect::<Vec<u64>>()))?;
+    d.set_item("vinf_steps", sols.iter().map(|s| s.vinf_steps).collect::<Vec<u32>>())?;
+    Ok(d)
 }
 
 fn count(name: &str, v: i64) -> Outcome<usize> {

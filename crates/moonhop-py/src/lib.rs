@@ -431,6 +431,7 @@ fn _moonhop(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(chains::max_bend, m)?)?;
     m.add_function(wrap_pyfunction!(chains::optimize_chain, m)?)?;
     m.add_class::<chains::ChainIndex>()?;
+    m.add("MISS_TOL_FRACTION", moonhop_chains::exact::MISS_TOL_FRACTION)?;
     m.add_class::<pattern::FamilyPattern>()?;
     tables::register(m)?;
     m.add_function(wrap_pyfunction!(chains::search_chains, m)?)?;

@@ -8,7 +8,7 @@ use pyo3::prelude::*;
 /// A compiled family pattern (a glob or `re:` regex, or a list of them, on the whole name).
 #[pyclass(name = "FamilyPattern", module = "moonhop._moonhop", frozen)]
 pub struct FamilyPattern {
-    pattern: Pattern,
+    pub(crate) pattern: Pattern,
 }
 
 #[pymethods]

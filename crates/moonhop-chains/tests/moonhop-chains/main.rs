@@ -1,0 +1,5 @@
+//! Integration tests of moonhop-chains.
+//! One test binary for the crate (one link); each file is a module.
+
+mod exact;
+mod optimize;
