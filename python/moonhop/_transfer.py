@@ -2,8 +2,7 @@
 the Moon's local basis (SPEC §2) and the arrival phase (SPEC §5).
 
 Below :mod:`moonhop.database` and :mod:`moonhop.chains`, which both use it: it imports no other
-module of the package but the compiled one (:meth:`Transfer.propagate` reaches
-:func:`moonhop.propagate` when called, once the package is loaded)."""
+module of the package but the compiled one and :mod:`moonhop._propagate`."""
 
 from __future__ import annotations
 
@@ -17,6 +16,7 @@ import polars as pl
 
 from . import _moonhop
 from ._moonhop import InvalidInputError
+from ._propagate import propagate
 
 __all__ = ["PHASE_RATE_DEG_DAY", "Transfer", "arrival_phase_deg", "vinf_local"]
 
@@ -129,8 +129,6 @@ class Transfer:
         """Sample the trajectory: ``n_points`` from departure to arrival in ``frame`` (``eci``,
         ``se-rot`` or ``moon-rot``); columns ``t_days``, ``x_km``, ``y_km``, ``vx_kms``,
         ``vy_kms`` (see :func:`moonhop.propagate`)."""
-        from . import propagate
-
         return propagate(self.vinf_kms, self.theta0_deg, self.departure, self.lat0_deg, self.tof_days,
                          n_points=n_points, frame=frame, rtol=rtol)
 
@@ -139,3 +137,7 @@ class Transfer:
         d = {k: getattr(self, k) for k in self.__dataclass_fields__ if k != "extra"}
         d["rev_days"] = list(self.rev_days)
         return d
+
+
+# Its public name in pickles and reprs (moonhop.database.Transfer, its former one, still resolves).
+Transfer.__module__ = "moonhop"

@@ -33,6 +33,7 @@ from . import _moonhop, flyby
 from .flyby import bend_rad, max_bend_rad
 from ._moonhop import IntegrationError, InvalidInputError
 from ._checks import real
+from ._propagate import propagate
 from ._transfer import Transfer, arrival_phase_deg, vinf_local
 
 if TYPE_CHECKING:
@@ -601,7 +602,6 @@ def escapes(
     ``departure``, ``lat_deg``, ``bend_deg``, ``max_bend_deg``, ``days_to_distance``,
     ``r_final_km``, sorted by ``days_to_distance``.
     """
-    from . import propagate
 
     lat_step_deg, min_alt_km = real("lat_step_deg", lat_step_deg), real("min_alt_km", min_alt_km)
     distance_km, within_days = real("distance_km", distance_km), real("within_days", within_days)

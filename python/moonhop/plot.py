@@ -32,9 +32,9 @@ import numpy as np
 import numpy.typing as npt
 import polars as pl
 
-from . import propagate
 from ._moonhop import InvalidInputError, constants
 from ._checks import real, text
+from ._propagate import propagate
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
