@@ -210,6 +210,8 @@ class ChainIndex:
     def __len__(self) -> int: ...
     def on_branch(self, vinf_kms: float, departure: str, theta0_deg: float, branch_id: int, lat0_deg: float,
                   tof_days: float) -> Optional[Tuple[float, float, float]]: ...
+    def nearest_level(self, vinf_kms: float) -> Optional[float]:
+        """The level nearest ``vinf_kms`` (the lower of two equally near); None without rows."""
     def candidates(self, families: FamilyPattern, vinf_kms: float, theta0_deg: float,
                    departure: Optional[str] = None) -> Dict[str, Any]:
         """Interpolated guesses on the level nearest ``vinf_kms`` (``moonhop_chains::exact``)."""

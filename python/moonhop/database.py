@@ -269,8 +269,12 @@ class Database:
         return self._chain_index
 
     def nearest_level(self, vinf_kms: float) -> float:
-        """The table level closest to ``vinf_kms`` (km/s)."""
-        return min(self.levels, key=lambda v: (abs(v - vinf_kms), v))
+        """The table level closest to ``vinf_kms`` (km/s; the lower of two equally near), the
+        level whose branches :meth:`candidates` interpolates (``moonhop_chains::exact``)."""
+        level = self.chain_index.nearest_level(real("vinf_kms", vinf_kms))
+        if level is None:
+            raise InvalidInputError("this database has no rows, so no v-infinity level")
+        return level
 
     def _table_tolerances(self) -> Dict[str, Any]:
         """The table's ``rtol`` and ``miss_tol_km`` (None where its metadata does not say)."""

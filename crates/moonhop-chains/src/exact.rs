@@ -106,12 +106,6 @@ fn same_key(t: &Transfer) -> (Subscript, i64, i64) {
 }
 
 impl BranchIndex {
-    /// Index of the level nearest `vinf_kms` (the lower of two equally near); `None` for a
-    /// table without rows.
-    pub fn nearest_level(&self, vinf_kms: f64) -> Option<usize> {
-        self.level_index(vinf_kms, f64::INFINITY)
-    }
-
     /// The interpolated guesses of `req` (step 1 of the module docs); none for a table
     /// without rows.
     pub fn candidates(&self, req: &Request<'_>) -> Result<Vec<Candidate>> {
@@ -281,8 +275,9 @@ mod tests {
         assert_eq!(c.len(), 1);
         assert_eq!((c[0].level_kms, c[0].departure, c[0].theta0_deg), (0.9, Subscript::Inward, 11.5));
         assert!((c[0].tof_days - 11.5).abs() < 1e-12);
-        // 1.0 is as near to 0.9 as to 1.1: the lower.
+        // 1.0 is (to rounding) as near to 0.9 as to 1.1: the lower; NaN: the lowest.
         assert_eq!(idx.candidates(&req(1.0)).unwrap()[0].level_kms, 0.9);
+        assert_eq!(idx.nearest_level(f64::NAN), Some(0));
         assert_eq!(idx.candidates(&req(1.05)).unwrap()[0].level_kms, 1.1);
         let none = FamilyPattern::new("Cii").unwrap();
         assert!(idx.candidates(&Request { families: &none, ..req(0.9) }).unwrap().is_empty());

@@ -333,11 +333,16 @@ impl BranchIndex {
         self.segments.iter().map(Segments::len).sum()
     }
 
+    /// Index of the level nearest `vinf_kms` (the lower of two equally near, the lowest for
+    /// NaN); `None` for a table without rows.
+    pub fn nearest_level(&self, vinf_kms: f64) -> Option<usize> {
+        (0..self.levels_kms.len())
+            .min_by(|&a, &b| (self.levels_kms[a] - vinf_kms).abs().total_cmp(&(self.levels_kms[b] - vinf_kms).abs()))
+    }
+
     /// Index of the level equal to `vinf_kms` within `tol_kms`, if any (the nearest).
     pub fn level_index(&self, vinf_kms: f64, tol_kms: f64) -> Option<usize> {
-        let k = (0..self.levels_kms.len()).min_by(|&a, &b| {
-            (self.levels_kms[a] - vinf_kms).abs().total_cmp(&(self.levels_kms[b] - vinf_kms).abs())
-        })?;
+        let k = self.nearest_level(vinf_kms)?;
         ((self.levels_kms[k] - vinf_kms).abs() <= tol_kms).then_some(k)
     }
 

@@ -1,6 +1,6 @@
 //! Re-correction of a guess and continuation in v-infinity at fixed theta0: what
-//! `Database.transfer`, `Database.solutions` and `Chain.refine` run (through the binding's
-//! `correct`).
+//! `Database.transfer` and `Database.solutions` run (through `moonhop_chains::exact`) and
+//! `Chain.refine` (through the binding's `correct`).
 //!
 //! A guess (lat, TOF) at the v-infinity of a table level is corrected there (Newton, SPEC §4),
 //! then walked to the v-infinity wanted: secant predictor on (lat, TOF) through the last two

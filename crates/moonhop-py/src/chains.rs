@@ -291,6 +291,12 @@ impl ChainIndex {
         self.index.n_segments()
     }
 
+    /// The table level nearest `vinf_kms` (km/s; the lower of two equally near), None for a
+    /// table without rows (`BranchIndex::nearest_level`).
+    fn nearest_level(&self, vinf_kms: f64) -> Option<f64> {
+        self.index.nearest_level(vinf_kms).map(|l| self.index.levels_kms[l])
+    }
+
     /// The interpolated guesses at `theta0_deg` on the level nearest `vinf_kms` of the
     /// families `families` (`moonhop_chains::exact`, `BranchIndex::candidates`): columns
     /// `name`, `branch_id`, `departure`, `vinf_kms` (the level), `theta0_deg` (in [0, 360)),

@@ -1,5 +1,6 @@
 //! Re-correction of transfers from guesses (`correct`), optionally continued in v-infinity from
-//! the level of the guess to another one: what `Database.transfer` and `Chain.refine` run.
+//! the level of the guess to another one: what `Chain.refine` and the optimiser's start guesses
+//! run (`Database.transfer` goes through `ChainIndex.transfer`, `moonhop_chains::exact`).
 //!
 //! The algorithm is `moonhop_families::vinf` (correction, continuation in v-infinity, the rows
 //! of failed entries); this module checks the arguments, releases the GIL and converts. An
