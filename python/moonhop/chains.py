@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import TYPE_CHECKING, Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import polars as pl
@@ -32,7 +32,12 @@ import polars as pl
 from . import _moonhop, flyby
 from .flyby import bend_rad, max_bend_rad
 from ._moonhop import IntegrationError, InvalidInputError
-from .database import Database, Transfer, arrival_phase_deg, real, vinf_local
+from ._checks import real
+from ._propagate import propagate
+from ._transfer import Transfer, arrival_phase_deg, vinf_local
+
+if TYPE_CHECKING:
+    from .database import Database
 
 __all__ = ["Chain", "Chains", "Encounter", "OBJECTIVES", "escapes", "search"]
 
@@ -604,7 +609,6 @@ def escapes(
     ``departure``, ``lat_deg``, ``bend_deg``, ``max_bend_deg``, ``days_to_distance``,
     ``r_final_km``, sorted by ``days_to_distance``.
     """
-    from . import propagate
 
     lat_step_deg, min_alt_km = real("lat_step_deg", lat_step_deg), real("min_alt_km", min_alt_km)
     distance_km, within_days = real("distance_km", distance_km), real("within_days", within_days)
