@@ -28,6 +28,10 @@ __all__ = [
     "constants",
     "Ephemeris",
     "family_windows",
+    "ephemeris_legs",
+    "ephemeris_states",
+    "ephemeris_chain",
+    "next_date_with_phase",
     "flybys",
     "max_bend",
     "optimize_chain",
@@ -277,6 +281,25 @@ def family_windows(eph: Ephemeris, index: ChainIndex, names: Sequence[str], vinf
                    start: str, end: str) -> Dict[str, Any]:
     """The launch windows of the families ``names`` at the level ``vinf_kms``, as columns
     (see ``moonhop.dates.windows``)."""
+
+def ephemeris_legs(eph: Ephemeris, dates: Sequence[str], names: Sequence[str], vinf_kms: Sequence[float],
+                   departures: Sequence[str], theta0_deg: Sequence[float], lat0_deg: Sequence[float],
+                   tof_days: Sequence[float], vinf_f_kms: Sequence[float],
+                   miss_tol_km: Optional[float] = None) -> Dict[str, Any]:
+    """Table legs re-converged in DE421 at their dates, as columns (see ``moonhop.ephemeris``)."""
+
+def ephemeris_states(eph: Ephemeris, date: str, r0_km: Sequence[float], v0_kms: Sequence[float],
+                     times_s: Sequence[float], moon_gravity: bool = False
+                     ) -> Tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """States (n, 6) of a trajectory in DE421 and of the Moon at ``times_s`` after ``date``."""
+
+def ephemeris_chain(eph: Ephemeris, start: str, names: Sequence[str], vinf_kms: Sequence[float],
+                    departures: Sequence[str], theta0_deg: Sequence[float], lat0_deg: Sequence[float],
+                    tof_days: Sequence[float], vinf_f_kms: Sequence[float], min_alt_km: float) -> Dict[str, Any]:
+    """A model chain's legs re-converged one after the other in DE421, patched flybys."""
+
+def next_date_with_phase(eph: Ephemeris, after: str, theta0_deg: float) -> str:
+    """The first date at or after ``after`` whose solar phase is ``theta0_deg``."""
 
 def build_plan(
     out: Union[str, "os.PathLike[str]"],

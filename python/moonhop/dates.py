@@ -145,8 +145,6 @@ def phase_at(date: DateLike, ephemeris: Optional[Union[str, "os.PathLike[str]"]]
 def next_date_with_phase(theta0_deg: float, after: DateLike, ephemeris: Optional[Union[str, "os.PathLike[str]"]] = None) -> str:
     """The first date (ISO 8601 UTC) at or after ``after`` whose solar phase is
     ``theta0_deg`` (deg, to 0.01 s of date): when a table leg at that phase flies as tabled."""
-    from .database import real
-
     th = real("theta0_deg", theta0_deg)
     return str(_moonhop.next_date_with_phase(_open_ephemeris(ephemeris), _date_text("after", after), th))
 

@@ -31,6 +31,7 @@ import numpy.typing as npt
 import polars as pl
 
 from . import _moonhop
+from ._checks import real
 from ._moonhop import InvalidInputError
 from .dates import DateLike, _date_text, _open_ephemeris
 
@@ -214,8 +215,6 @@ def chain(c: Any, date: DateLike, min_alt_km: Optional[float] = None, ephemeris:
     :class:`EphemerisChain`. The first leg's theta0 should be the date's solar phase (search the
     chain from ``Encounter.at_date(date, ...)``); each later leg may differ from the real phase at
     its departure by up to 8 deg (the re-convergence starts from the model at the real phase)."""
-    from .database import real
-
     legs = c.legs
     if legs.height == 0:
         raise InvalidInputError("invalid chain: it has no legs")
