@@ -16,7 +16,8 @@ subscript or revolution count; ``impact``: its perigee is inside the Earth; ``fa
 ``lat0_deg``, ``beta_deg`` (out of the Moon's orbital plane), ``tof_days``, ``miss_km``, the
 departure state ``r0_km``, ``v0_kms`` (geocentric ICRF), the arrival excess velocity
 ``vinf_f_icrf_kms`` (ICRF), ``vinf_f_kms``, ``lat_f_deg``, ``beta_f_deg``, ``arrival``,
-``min_perigee_km``, ``iterations``, and the changes from the table ``d_lat0_deg``,
+``min_perigee_km``, ``theta_f_deg`` (the real solar phase at the arrival), ``arrival_date``,
+``iterations``, and the changes from the table ``d_lat0_deg``,
 ``d_tof_days``, ``d_vinf_f_kms``.
 """
 
@@ -77,6 +78,8 @@ class EphemerisLeg:
     beta_f_deg: float
     arrival: str
     min_perigee_km: float
+    theta_f_deg: float
+    arrival_date: str
     iterations: int
     d_lat0_deg: float
     d_tof_days: float
@@ -161,19 +164,23 @@ class EphemerisChain:
     previous one really arrives, and patched-conic flybys between them (the bend is the 3-D
     angle between the real incoming and outgoing v-infinity vectors).
 
-    ``legs``: one row per leg (the columns of :func:`reconverge_many`, plus ``leg`` and
-    ``table_name``). ``flybys``: one row per flyby between legs: ``leg`` (the leg it starts),
+    ``legs``: one row per leg (the columns of :func:`reconverge_many`, plus ``leg``,
+    ``table_name`` and ``table_theta0_deg``: the table leg it started from, the model chain's
+    for the first leg, the same family's at the real arrival phase of the previous leg after). ``flybys``: one row per flyby between legs: ``leg`` (the leg it starts),
     ``date``, ``tdb_s``, ``vinf_in_kms``, ``vinf_out_kms``, ``bend_deg``, ``alt_km`` (the periapsis the
     bend needs), ``dv_kms`` (the periapsis impulse, at ``min_alt_km`` where the bend needs a
     lower periapsis), ``feasible``, ``incl_lunar_equator_deg``, ``incl_ecliptic_deg`` (of the
     hyperbola's plane), ``model_dv_kms`` (the same flyby's impulse in the model chain) and the
-    ICRF vectors. ``lost_leg``: the first leg that did not re-converge (the chain stops there)."""
+    ICRF vectors. ``lost_leg``: the first leg that did not re-converge (the chain stops there:
+    the leg failed or changed family, or its real departure phase drifted more than 8 deg from
+    the model's), ``lost_reason`` says which."""
 
     date: str
     legs: pl.DataFrame
     flybys: pl.DataFrame
     lost_leg: Optional[int]
     min_alt_km: float
+    lost_reason: Optional[str] = None
     ephemeris: Optional[str] = None
 
     @property
@@ -220,17 +227,44 @@ def chain(c: Any, date: DateLike, min_alt_km: Optional[float] = None, ephemeris:
         raise InvalidInputError("invalid chain: it has no legs")
     alt = real("min_alt_km", c.min_alt_km if min_alt_km is None else min_alt_km)
     eph = _open_ephemeris(ephemeris)
-    name, vinf, dep, th, lat, tof, vf = _columns(legs.to_dicts())
-    out = _moonhop.ephemeris_chain(eph, _date_text("date", date), [str(n) for n in name], [float(v) for v in vinf],
-                                   [str(d) for d in dep], [float(x) for x in th], [float(x) for x in lat],
-                                   [float(x) for x in tof], [float(x) for x in vf], alt)
+    start = _date_text("date", date)
+
+    def run(rows: List[Any]) -> Any:
+        name, vinf, dep, th, lat, tof, vf = _columns(rows)
+        return _moonhop.ephemeris_chain(eph, start, [str(n) for n in name], [float(v) for v in vinf],
+                                        [str(d) for d in dep], [float(x) for x in th], [float(x) for x in lat],
+                                        [float(x) for x in tof], [float(x) for x in vf], alt)
+
+    # Each later leg departs at the real arrival of the one before, whose phase drifts from the
+    # model's: the leg is the same family's table leg at that real phase (Database.transfer,
+    # nearest the model's TOF), re-converged there.
+    model = legs.to_dicts()
+    rows: List[Any] = [model[0]]
+    out = run(rows)
+    for k in range(1, len(model)):
+        if out["lost_leg"] is not None:
+            break
+        m = model[k]
+        theta = float(out["legs"]["theta_f_deg"][k - 1])
+        try:
+            t = c.db.transfer(m["name"], m["vinf_kms"], theta, departure=m["departure"], tof_days=m["tof_days"])
+        except InvalidInputError as e:
+            out["lost_leg"], out["lost_reason"] = k, f"leg {k}: no {m['name']} leg at the real phase {theta:.3f} deg ({e})"
+            break
+        rows.append(t)
+        out = run(rows)
+    if out["lost_leg"] is None and len(rows) < len(model):
+        out["lost_leg"] = len(rows)
     lg = pl.DataFrame({k: (v.tolist() if k in _VECTORS else v) for k, v in out["legs"].items()})
+    used = [float(_field(r, "theta0_deg")) for r in rows][: lg.height]
     lg = lg.with_columns(pl.Series("leg", legs["leg"].to_list()[: lg.height], dtype=pl.Int64),
-                         pl.Series("table_name", legs["name"].to_list()[: lg.height])).select("leg", "table_name", pl.exclude("leg", "table_name"))
+                         pl.Series("table_name", legs["name"].to_list()[: lg.height]),
+                         pl.Series("table_theta0_deg", used, dtype=pl.Float64))
+    lg = lg.select("leg", "table_name", "table_theta0_deg", pl.exclude("leg", "table_name", "table_theta0_deg"))
     fb = pl.DataFrame({k: (v.tolist() if k.endswith("_icrf_kms") else v) for k, v in out["flybys"].items()})
     model = c.flybys.filter(pl.col("leg") >= 1).select("leg", pl.col("powered_dv_kms").alias("model_dv_kms"))
     fb = fb.with_columns(pl.Series("leg", list(range(1, fb.height + 1)), dtype=pl.Int64)).join(model, on="leg", how="left")
     fb = fb.select("leg", pl.exclude("leg"))
     p = None if ephemeris is None else os.fspath(ephemeris)
     return EphemerisChain(date=str(lg["date"][0]) if lg.height else _date_text("date", date), legs=lg, flybys=fb,
-                          lost_leg=out["lost_leg"], min_alt_km=alt, ephemeris=p)
+                          lost_leg=out["lost_leg"], min_alt_km=alt, lost_reason=out["lost_reason"], ephemeris=p)

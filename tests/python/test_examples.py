@@ -75,3 +75,33 @@ def test_capture_example(tmp_path) -> None:  # type: ignore[no-untyped-def]
     assert o["status"] == "converged", o
     assert o["total_dv_kms"] <= dv[1] + 1e-6
     assert o["total_dv_kms"] == pytest.approx(sum(o["flyby_dv_kms"]) + o["capture_dv_kms"], abs=1e-12)
+
+
+def test_artemis_i_example(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """Both chains from the Artemis I launch day, flown in DE421: every leg re-converged in its
+    own family, departing at the real Moon (jplephem) when the previous leg arrives; the printed
+    costs add up, and the capture burn is the hand formula at the real arrival v-infinity."""
+    pytest.importorskip("jplephem")
+    from test_ephem_legs import _close_kernel, bodies  # noqa: F401
+
+    out = run("artemis_i.py", str(tmp_path))
+    assert "Escape" in out and "Capture burn" in out
+    s = json.loads((tmp_path / "artemis_i.json").read_text())
+    assert s["date"] == "2022-11-16T06:47:44Z"
+    for key in ("escape", "capture"):
+        c = s[key]
+        assert c["dates"][0].startswith("2022-11-16T06:47:44")
+        assert all(st == "converged" for st in c["status"]) and all(c["flyby_feasible"])
+        rm, _, _ = bodies(c["dates"][0])(0.0)
+        assert np.linalg.norm(np.array(c["r0_km"][0]) - rm) < 1e-6
+        for k in range(1, len(c["tdb_s"])):
+            assert c["tdb_s"][k] - c["tdb_s"][k - 1] == pytest.approx(c["tof_days"][k - 1] * 86_400.0, abs=1e-6)
+        assert c["total_dv_kms"] == pytest.approx(sum(c["flyby_dv_kms"]), abs=1e-12)
+        assert c["extra_dv_kms"] == pytest.approx(c["total_dv_kms"] - c["model_dv_kms"], abs=1e-12)
+    v = s["escape"]["vinf_f_kms"]
+    assert max(v) > 0.9, v
+    mu, rp, ra = 4902.800066, 1737.4 + 100.0, 1737.4 + 10_000.0
+    c = s["capture"]
+    burn = lambda x: math.sqrt(x * x + 2 * mu / rp) - math.sqrt(mu * (2 / rp - 2 / (rp + ra)))  # noqa: E731
+    assert c["capture_dv_kms"] == pytest.approx(burn(c["vinf_f_kms"][-1]), rel=1e-12)
+    assert c["model_capture_dv_kms"] == pytest.approx(burn(c["model_vinf_f_kms"][-1]), rel=1e-12)

@@ -47,8 +47,9 @@ pub struct PatchedFlyby {
 pub struct Patched {
     pub legs: Vec<EphemerisLeg>,
     pub flybys: Vec<PatchedFlyby>,
-    /// Index of the first leg that did not re-converge (the chain stops there).
+    /// Index of the first leg that did not re-converge (the chain stops there), and why.
     pub lost_leg: Option<usize>,
+    pub lost_reason: Option<String>,
 }
 
 /// The flyby between two v-infinity vectors (3-D), by the planar patched conic of
@@ -86,8 +87,19 @@ pub fn patched(eph: &Ephemeris, start_tdb_s: TdbSeconds, legs: &[TableLeg], min_
     let mut out: Vec<EphemerisLeg> = Vec::new();
     let mut flybys = Vec::new();
     let mut lost = None;
+    let mut reason = None;
     for (k, leg) in legs.iter().enumerate() {
-        let r = reconverge_with(eph, t, leg, set, CHAIN_PHASE_MISMATCH_DEG)?;
+        let r = match reconverge_with(eph, t, leg, set, CHAIN_PHASE_MISMATCH_DEG) {
+            Ok(r) => r,
+            // A later leg whose real departure phase has drifted away from the model's: the
+            // chain does not survive the real ephemeris there.
+            Err(e @ EphemError::PhaseMismatch { .. }) if k > 0 => {
+                lost = Some(k);
+                reason = Some(format!("leg {k}: {e}"));
+                break;
+            }
+            Err(e) => return Err(e),
+        };
         if let Some(prev) = out.last() {
             let m = eph.geometry(t)?.moon;
             let vout = [r.v0_kms[0] - m.v_kms[0], r.v0_kms[1] - m.v_kms[1], r.v0_kms[2] - m.v_kms[2]];
@@ -98,8 +110,9 @@ pub fn patched(eph: &Ephemeris, start_tdb_s: TdbSeconds, legs: &[TableLeg], min_
         out.push(r);
         if !ok {
             lost = Some(k);
+            reason = Some(format!("leg {k}: {}", out[k].status.name()));
             break;
         }
     }
-    Ok(Patched { legs: out, flybys, lost_leg: lost })
+    Ok(Patched { legs: out, flybys, lost_leg: lost, lost_reason: reason })
 }

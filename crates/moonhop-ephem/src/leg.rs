@@ -159,6 +159,8 @@ pub struct EphemerisLeg {
     pub lat_f_deg: f64,
     pub beta_f_deg: f64,
     pub arrival: Subscript,
+    /// The real solar phase at the arrival, deg (NaN when failed): the theta0 of a next leg.
+    pub theta_f_deg: f64,
     /// Lowest perigee along the leg, km (infinite when the leg has none).
     pub min_perigee_km: f64,
     /// Newton iterations spent in all.
@@ -492,6 +494,7 @@ fn failed<B: Bodies>(p: &Problem<'_, B>, x: X, leg: &TableLeg, t0: TdbSeconds, i
                 lat_f_deg: f64::NAN,
                 beta_f_deg: f64::NAN,
                 arrival: leg.departure,
+                theta_f_deg: f64::NAN,
                 min_perigee_km: f64::NAN,
                 iterations,
                 d_lat0_deg: 0.0,
@@ -540,6 +543,7 @@ fn describe<B: Bodies>(p: &Problem<'_, B>, x: X, e: &Eval, leg: &TableLeg, t0: T
         lat_f_deg: vv.atan2(vr.abs()).to_degrees(),
         beta_f_deg: (vh / speed).clamp(-1.0, 1.0).asin().to_degrees(),
         arrival,
+        theta_f_deg: e.moon_f.phase_deg(),
         min_perigee_km: perigee,
         iterations,
         d_lat0_deg: lat0_deg - leg.lat0_deg,

@@ -1,7 +1,9 @@
 //! The ephemeris force model (SPEC §8) and its propagation in 3-D, with sensitivities.
 //!
-//!     r'' = -muE r/|r|^3 - muS ((r - rS)/|r - rS|^3 + rS/|rS|^3)
-//!           [- muM ((r - rM)/|r - rM|^3 + rM/|rM|^3)   with the Moon's gravity]
+//! ```text
+//! r'' = -muE r/|r|^3 - muS ((r - rS)/|r - rS|^3 + rS/|rS|^3)
+//!       [- muM ((r - rM)/|r - rM|^3 + rM/|rM|^3)   with the Moon's gravity]
+//! ```
 //!
 //! geocentric, ICRF axes, time in seconds from the departure, the bodies from a [`Bodies`].
 //! The sensitivities to the initial velocity, `X = dr/dv0` and `Y = dv/dv0` (3 x 3 each), obey

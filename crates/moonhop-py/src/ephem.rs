@@ -280,6 +280,7 @@ fn leg_columns<'py>(py: Python<'py>, legs: &[moonhop_ephem::leg::EphemerisLeg]) 
     let col = |f: fn(&moonhop_ephem::leg::EphemerisLeg) -> f64| -> Vec<f64> { legs.iter().map(f).collect() };
     d.set_item("date", legs.iter().map(|l| to_utc_string(from_tdb_seconds(l.departure_tdb_s))).collect::<Vec<_>>())?;
     put_f64(&d, "tdb_s", legs.iter().map(|l| l.departure_tdb_s).collect())?;
+    d.set_item("arrival_date", legs.iter().map(|l| to_utc_string(from_tdb_seconds(l.departure_tdb_s + l.tof_days * 86_400.0))).collect::<Vec<_>>())?;
     d.set_item("status", legs.iter().map(|l| l.status.name()).collect::<Vec<_>>())?;
     d.set_item("method", legs.iter().map(|l| if l.method == Method::Direct { "direct" } else { "homotopy" }).collect::<Vec<_>>())?;
     d.set_item("homotopy_steps", legs.iter().map(|l| match l.method { Method::Homotopy { steps } => steps, Method::Direct => 0 }).collect::<Vec<_>>())?;
@@ -295,6 +296,7 @@ fn leg_columns<'py>(py: Python<'py>, legs: &[moonhop_ephem::leg::EphemerisLeg]) 
         ("lat_f_deg", |l| l.lat_f_deg),
         ("beta_f_deg", |l| l.beta_f_deg),
         ("min_perigee_km", |l| l.min_perigee_km),
+        ("theta_f_deg", |l| l.theta_f_deg),
         ("d_lat0_deg", |l| l.d_lat0_deg),
         ("d_tof_days", |l| l.d_tof_days),
         ("d_vinf_f_kms", |l| l.d_vinf_f_kms),
@@ -309,7 +311,7 @@ fn leg_columns<'py>(py: Python<'py>, legs: &[moonhop_ephem::leg::EphemerisLeg]) 
 
 /// A model chain at a start date in DE421: its legs re-converged one after the other
 /// (massless Moon), patched-conic flybys between them (`moonhop_ephem::chain::patched`).
-/// Returns {"legs": columns, "flybys": columns, "lost_leg": int or None}.
+/// Returns {"legs": columns, "flybys": columns, "lost_leg": int or None, "lost_reason": str or None}.
 #[pyfunction]
 #[pyo3(signature = (eph, start, names, vinf_kms, departures, theta0_deg, lat0_deg, tof_days, vinf_f_kms, min_alt_km))]
 #[allow(clippy::too_many_arguments)]
@@ -371,5 +373,6 @@ pub fn ephemeris_chain<'py>(
     put_vec3(py, &fb, "vinf_out_icrf_kms", p.flybys.iter().map(|f| f.vout).collect())?;
     d.set_item("flybys", fb)?;
     d.set_item("lost_leg", p.lost_leg)?;
+    d.set_item("lost_reason", p.lost_reason)?;
     Ok(d)
 }

@@ -1,0 +1,118 @@
+"""Chains for a CubeSat released on the Artemis I launch day, flown in the real ephemeris.
+
+The launch date of a rideshare is fixed: here 2022-11-16T06:47:44Z. Its solar phase (DE421)
+fixes which legs of the tables exist; this example searches two chains from it, both starting
+from a release at the Moon:
+
+- an escape (in the spirit of NEA Scout): released at 0.6 km/s, a chain of legs that raises
+  v-infinity leg by leg;
+- a capture in the LunaH-Map style: released at 1.2 km/s, a chain that lowers the arrival
+  v-infinity, then a burn into a 100 km x 10,000 km lunar orbit.
+
+Each chain is refined to exact ballistic flybys in the model, then flown in DE421
+(``Chain.to_ephemeris``): its legs re-converged one after the other in 3-D (massless Moon),
+each departing when the previous one really arrives, the flybys patched conics between the
+real v-infinity vectors. The example prints what the real ephemeris costs on top of the model:
+the flyby impulses (zero in the model) and, for the capture, the change of the capture burn.
+
+Run from anywhere:  python examples/artemis_i.py [--out DIR] [--date ISO]
+It prints the chains and writes DIR/artemis_i.json. Needs DE421 (``pip install skyfield-data``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+from typing import Any, Dict, Optional
+
+import polars as pl
+
+import moonhop
+from moonhop.chains import Encounter
+
+LAUNCH = "2022-11-16T06:47:44Z"
+MIN_ALT_KM = 100.0
+PERI_ALT_KM, APO_ALT_KM = 100.0, 10_000.0
+
+
+def capture_dv_kms(vinf_kms: float) -> float:
+    """Burn at a 100 km periapsis from a hyperbola of ``vinf_kms`` into the 100 x 10,000 km orbit."""
+    c = moonhop.constants()
+    mu, r_moon = c["mu_moon_km3_s2"], c["r_moon_km"]
+    rp, ra = r_moon + PERI_ALT_KM, r_moon + APO_ALT_KM
+    return math.sqrt(vinf_kms**2 + 2 * mu / rp) - math.sqrt(mu * (2 / rp - 2 / (rp + ra)))
+
+
+def first_flyable(found: Any, date: str) -> Optional[Any]:
+    """The first refined chain whose every leg re-converges in DE421 in its own family with
+    flybys above 100 km, with its ephemeris version."""
+    for chain in found.refine(only_ok=True):
+        eph = chain.to_ephemeris(date)
+        if eph.ok:
+            return chain, eph
+        why = eph.lost_reason or "a leg changes family or a flyby needs a periapsis below 100 km"
+        print(f"  {' > '.join(chain.names)} does not survive DE421 ({why})")
+    return None
+
+
+def report(title: str, chain: Any, eph: Any) -> Dict[str, Any]:
+    print(f"\n== {title}: {' > '.join(chain.names)} (model) -> {' > '.join(eph.legs['name'].to_list())} (DE421)")
+    print(chain.legs.select("leg", "name", "theta0_deg", "vinf_kms", "lat0_deg", "tof_days", "vinf_f_kms"))
+    print(eph.legs.select("leg", "date", "name", "status", "method", "lat0_deg", "beta_deg", "tof_days", "d_tof_days",
+                          "vinf_f_kms", "d_vinf_f_kms"))
+    print(eph.flybys.select("leg", "date", "vinf_in_kms", "vinf_out_kms", "bend_deg", "alt_km", "dv_kms", "model_dv_kms",
+                            "feasible", "incl_lunar_equator_deg", "incl_ecliptic_deg"))
+    print(f"Flyby impulses: {eph.total_dv_kms * 1e3:.1f} m/s in DE421, {eph.model_dv_kms * 1e3:.1f} m/s in the model: "
+          f"the real ephemeris costs {eph.extra_dv_kms * 1e3:.1f} m/s on top")
+    return {
+        "model_names": chain.names, "names": eph.legs["name"].to_list(), "status": eph.legs["status"].to_list(),
+        "dates": eph.legs["date"].to_list(), "tdb_s": eph.legs["tdb_s"].to_list(), "tof_days": eph.legs["tof_days"].to_list(),
+        "model_tof_days": chain.legs["tof_days"].to_list(), "r0_km": eph.legs["r0_km"].to_list(),
+        "v0_kms": eph.legs["v0_kms"].to_list(), "vinf_f_kms": eph.legs["vinf_f_kms"].to_list(),
+        "model_vinf_f_kms": chain.legs["vinf_f_kms"].to_list(), "flyby_dv_kms": eph.flybys["dv_kms"].to_list(),
+        "model_flyby_dv_kms": eph.flybys["model_dv_kms"].to_list(), "flyby_feasible": eph.flybys["feasible"].to_list(),
+        "total_dv_kms": eph.total_dv_kms, "model_dv_kms": eph.model_dv_kms, "extra_dv_kms": eph.extra_dv_kms,
+    }
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default=os.path.join("out", "examples"), help="output directory")
+    ap.add_argument("--date", default=LAUNCH, help="release date (ISO 8601 UTC)")
+    args = ap.parse_args()
+    os.makedirs(args.out, exist_ok=True)
+    pl.Config.set_tbl_width_chars(180)
+    pl.Config.set_tbl_cols(14)
+
+    db = moonhop.Database.default()
+    theta = moonhop.phase_at(args.date)
+    print(f"Release {args.date}: the Moon's solar phase in DE421 is {theta:.3f} deg")
+    out: Dict[str, Any] = {"date": args.date, "theta0_deg": theta}
+
+    esc = first_flyable(db.chains(Encounter.at_date(args.date, vinf_kms=0.6), max_legs=3, min_legs=2, objective="max_vinf",
+                                  monotone=True, top=30, min_alt_km=MIN_ALT_KM), args.date)
+    if esc is None:
+        print("no escape chain re-converges in DE421 from this date")
+        return 1
+    out["escape"] = report("Escape (v-infinity raised from 0.6 km/s)", *esc)
+
+    cap = first_flyable(db.chains(Encounter.at_date(args.date, vinf_kms=1.2), max_legs=3, min_legs=2, objective="min_vinf",
+                                  monotone=True, top=30, min_alt_km=MIN_ALT_KM), args.date)
+    if cap is None:
+        print("no capture chain re-converges in DE421 from this date")
+        return 1
+    c = out["capture"] = report("Capture (v-infinity lowered from 1.2 km/s)", *cap)
+    burn_model, burn_real = capture_dv_kms(c["model_vinf_f_kms"][-1]), capture_dv_kms(c["vinf_f_kms"][-1])
+    c["capture_dv_kms"], c["model_capture_dv_kms"] = burn_real, burn_model
+    print(f"Capture burn into {PERI_ALT_KM:.0f} x {APO_ALT_KM:.0f} km: {burn_model * 1e3:.1f} m/s in the model, "
+          f"{burn_real * 1e3:.1f} m/s in DE421 (arrival v-inf {c['model_vinf_f_kms'][-1]:.3f} -> {c['vinf_f_kms'][-1]:.3f} km/s); "
+          f"with the flyby impulses the real ephemeris costs {(burn_real - burn_model + c['extra_dv_kms']) * 1e3:+.1f} m/s")
+    with open(os.path.join(args.out, "artemis_i.json"), "w") as f:
+        json.dump(out, f, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
