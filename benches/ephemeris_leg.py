@@ -13,6 +13,9 @@ a random day of 2025-2035 whose solar phase is the row's theta0. For each leg th
 needed); then the median over legs, the q90, and by method. The peer flies the re-converged
 departure state once, plainly, for the leg's TOF in scipy (rtol 1e-12), for the first
 ``--peer`` legs; the ratio is of medians over those same legs.
+
+Then a 3-leg chain from the Artemis I launch day (the escape of examples/artemis_i.py) flown in
+DE421 with ``Chain.to_ephemeris`` (patched conics), median of ``repeats``.
 """
 
 from __future__ import annotations
@@ -55,6 +58,7 @@ def main() -> None:
     ap.add_argument("--peer", type=int, default=8)
     a = ap.parse_args()
     db = moonhop.Database.default()
+    chain_time(db, max(a.repeats, 3))
     rows, dates = sample(db, a.n, a.seed)
     moonhop.dates.ephemeris()
     times, legs = [], []
@@ -80,6 +84,20 @@ def main() -> None:
         ours.append(tm)
     print(f"peer (one scipy + jplephem flight of the same {len(peer)} legs): median {statistics.median(peer) * 1e3:.0f} ms; "
           f"moonhop's whole re-convergence / one peer flight = {statistics.median(ours) / statistics.median(peer):.4f}")
+
+
+def chain_time(db: moonhop.Database, repeats: int) -> None:
+    from moonhop.chains import Encounter
+
+    date = "2022-11-16T06:47:44Z"
+    found = db.chains(Encounter.at_date(date, vinf_kms=0.6), max_legs=3, min_legs=3, objective="max_vinf",
+                      monotone=True, top=30, min_alt_km=100.0)
+    for c in found.refine(only_ok=True):
+        if c.to_ephemeris(date).ok:
+            t = median_time(lambda: c.to_ephemeris(date), repeats)
+            print(f"3-leg chain {' > '.join(c.names)} from {date} in DE421: median {t * 1e3:.0f} ms")
+            return
+    print("no 3-leg chain from the Artemis I date survives DE421")
 
 
 if __name__ == "__main__":

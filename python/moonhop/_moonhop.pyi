@@ -295,7 +295,9 @@ def ephemeris_states(eph: Ephemeris, date: str, r0_km: Sequence[float], v0_kms: 
 
 def ephemeris_chain(eph: Ephemeris, start: str, names: Sequence[str], vinf_kms: Sequence[float],
                     departures: Sequence[str], theta0_deg: Sequence[float], lat0_deg: Sequence[float],
-                    tof_days: Sequence[float], vinf_f_kms: Sequence[float], min_alt_km: float) -> Dict[str, Any]:
+                    tof_days: Sequence[float], vinf_f_kms: Sequence[float], min_alt_km: float,
+                    index: Optional[ChainIndex] = None, rtol: Optional[float] = None,
+                    miss_tol_km: Optional[float] = None) -> Dict[str, Any]:
     """A model chain's legs re-converged one after the other in DE421, patched flybys."""
 
 def next_date_with_phase(eph: Ephemeris, after: str, theta0_deg: float) -> str:

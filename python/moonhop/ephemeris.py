@@ -227,36 +227,15 @@ def chain(c: Any, date: DateLike, min_alt_km: Optional[float] = None, ephemeris:
         raise InvalidInputError("invalid chain: it has no legs")
     alt = real("min_alt_km", c.min_alt_km if min_alt_km is None else min_alt_km)
     eph = _open_ephemeris(ephemeris)
-    start = _date_text("date", date)
-
-    def run(rows: List[Any]) -> Any:
-        name, vinf, dep, th, lat, tof, vf = _columns(rows)
-        return _moonhop.ephemeris_chain(eph, start, [str(n) for n in name], [float(v) for v in vinf],
-                                        [str(d) for d in dep], [float(x) for x in th], [float(x) for x in lat],
-                                        [float(x) for x in tof], [float(x) for x in vf], alt)
-
+    name, vinf, dep, th, lat, tof, vf = _columns(legs.to_dicts())
     # Each later leg departs at the real arrival of the one before, whose phase drifts from the
-    # model's: the leg is the same family's table leg at that real phase (Database.transfer,
-    # nearest the model's TOF), re-converged there.
-    model = legs.to_dicts()
-    rows: List[Any] = [model[0]]
-    out = run(rows)
-    for k in range(1, len(model)):
-        if out["lost_leg"] is not None:
-            break
-        m = model[k]
-        theta = float(out["legs"]["theta_f_deg"][k - 1])
-        try:
-            t = c.db.transfer(m["name"], m["vinf_kms"], theta, departure=m["departure"], tof_days=m["tof_days"])
-        except InvalidInputError as e:
-            out["lost_leg"], out["lost_reason"] = k, f"leg {k}: no {m['name']} leg at the real phase {theta:.3f} deg ({e})"
-            break
-        rows.append(t)
-        out = run(rows)
-    if out["lost_leg"] is None and len(rows) < len(model):
-        out["lost_leg"] = len(rows)
+    # model's: Rust takes it as its family's table leg at that real phase.
+    out = _moonhop.ephemeris_chain(eph, _date_text("date", date), [str(n) for n in name], [float(v) for v in vinf],
+                                   [str(d) for d in dep], [float(x) for x in th], [float(x) for x in lat],
+                                   [float(x) for x in tof], [float(x) for x in vf], alt, index=c.db.chain_index,
+                                   **c.db._table_tolerances())
     lg = pl.DataFrame({k: (v.tolist() if k in _VECTORS else v) for k, v in out["legs"].items()})
-    used = [float(_field(r, "theta0_deg")) for r in rows][: lg.height]
+    used = out["table_theta0_deg"][: lg.height]
     lg = lg.with_columns(pl.Series("leg", legs["leg"].to_list()[: lg.height], dtype=pl.Int64),
                          pl.Series("table_name", legs["name"].to_list()[: lg.height]),
                          pl.Series("table_theta0_deg", used, dtype=pl.Float64))

@@ -14,7 +14,10 @@ use crate::error::{EphemError, Result};
 use crate::leg::{EphemerisLeg, Settings as LegSettings, Status as LegStatus, TableLeg, reconverge_with};
 use crate::orientation::{angle_deg, ecliptic_pole, moon_pole};
 use crate::time::TdbSeconds;
+use moonhop_chains::exact::{Request, Settings as ExactSettings};
+use moonhop_chains::segments::BranchIndex;
 use moonhop_core::constants::SECONDS_PER_DAY;
+use moonhop_families::pattern::FamilyPattern;
 
 /// Largest phase difference accepted between a leg's table theta0 and the real phase when the
 /// previous leg arrives, deg (the homotopy's model start absorbs it).
@@ -46,6 +49,8 @@ pub struct PatchedFlyby {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Patched {
     pub legs: Vec<EphemerisLeg>,
+    /// The table leg each one started from.
+    pub table_legs: Vec<TableLeg>,
     pub flybys: Vec<PatchedFlyby>,
     /// Index of the first leg that did not re-converge (the chain stops there), and why.
     pub lost_leg: Option<usize>,
@@ -75,9 +80,49 @@ pub fn patched_flyby(tdb_s: TdbSeconds, vin: Vec3, vout: Vec3, min_alt_km: f64) 
 }
 
 /// Re-converges `legs` (a model chain: each leg's theta0 the previous arrival's phase) from
-/// `start_tdb_s`, each departing at the previous one's real arrival.
+/// `start_tdb_s`, each departing at the previous one's real arrival, unchanged.
 pub fn patched(eph: &Ephemeris, start_tdb_s: TdbSeconds, legs: &[TableLeg], min_alt_km: f64, set: &LegSettings) -> Result<Patched> {
-    if legs.is_empty() {
+    patched_by(eph, start_tdb_s, legs.len(), min_alt_km, set, |k, _| Ok(legs[k].clone()))
+}
+
+/// Re-converges the model chain `legs` from `start_tdb_s` with every later leg taken from the
+/// table at the real arrival phase of the one before: the same family, departure and
+/// v-infinity, the solution nearest the model's TOF (`BranchIndex::transfer`). A family
+/// without a solution there loses the chain at that leg.
+pub fn patched_on_table(
+    eph: &Ephemeris,
+    index: &BranchIndex,
+    exact: &ExactSettings,
+    start_tdb_s: TdbSeconds,
+    legs: &[TableLeg],
+    min_alt_km: f64,
+    set: &LegSettings,
+) -> Result<Patched> {
+    patched_by(eph, start_tdb_s, legs.len(), min_alt_km, set, |k, prev| {
+        let m = &legs[k];
+        let Some(prev) = prev else { return Ok(m.clone()) };
+        let pat = FamilyPattern::new(&m.name).map_err(|e| e.to_string())?;
+        let req = Request { families: &pat, vinf_kms: m.vinf_kms, theta0_deg: prev.theta_f_deg, departure: Some(m.departure) };
+        let t = index.transfer(&req, &m.name, Some(m.tof_days), exact).map_err(|e| format!("no {} leg at the real phase: {e}", m.name))?.transfer;
+        Ok(TableLeg {
+            name: t.name,
+            vinf_kms: t.vinf_kms,
+            departure: t.departure,
+            theta0_deg: t.theta0_deg,
+            lat0_deg: t.lat0_deg,
+            tof_days: t.tof_days,
+            vinf_f_kms: t.vinf_f_kms,
+        })
+    })
+}
+
+/// The chain of `n` legs from `start_tdb_s`, leg `k` given by `next(k, the previous re-converged
+/// leg)`, or the reason the chain stops there.
+fn patched_by<F>(eph: &Ephemeris, start_tdb_s: TdbSeconds, n: usize, min_alt_km: f64, set: &LegSettings, mut next: F) -> Result<Patched>
+where
+    F: FnMut(usize, Option<&EphemerisLeg>) -> std::result::Result<TableLeg, String>,
+{
+    if n == 0 {
         return Err(EphemError::InvalidInput { name: "legs", value: "0".into(), reason: "a chain needs at least one leg" });
     }
     if !(min_alt_km.is_finite() && min_alt_km >= 0.0) {
@@ -85,11 +130,20 @@ pub fn patched(eph: &Ephemeris, start_tdb_s: TdbSeconds, legs: &[TableLeg], min_
     }
     let mut t = start_tdb_s;
     let mut out: Vec<EphemerisLeg> = Vec::new();
+    let mut used = Vec::new();
     let mut flybys = Vec::new();
     let mut lost = None;
     let mut reason = None;
-    for (k, leg) in legs.iter().enumerate() {
-        let r = match reconverge_with(eph, t, leg, set, CHAIN_PHASE_MISMATCH_DEG) {
+    for k in 0..n {
+        let leg = match next(k, out.last()) {
+            Ok(l) => l,
+            Err(why) => {
+                lost = Some(k);
+                reason = Some(format!("leg {k}: {why}"));
+                break;
+            }
+        };
+        let r = match reconverge_with(eph, t, &leg, set, CHAIN_PHASE_MISMATCH_DEG) {
             Ok(r) => r,
             // A later leg whose real departure phase has drifted away from the model's: the
             // chain does not survive the real ephemeris there.
@@ -108,11 +162,12 @@ pub fn patched(eph: &Ephemeris, start_tdb_s: TdbSeconds, legs: &[TableLeg], min_
         let ok = matches!(r.status, LegStatus::Converged | LegStatus::FamilyChanged);
         t += r.tof_days * SECONDS_PER_DAY;
         out.push(r);
+        used.push(leg);
         if !ok {
             lost = Some(k);
             reason = Some(format!("leg {k}: {}", out[k].status.name()));
             break;
         }
     }
-    Ok(Patched { legs: out, flybys, lost_leg: lost, lost_reason: reason })
+    Ok(Patched { legs: out, table_legs: used, flybys, lost_leg: lost, lost_reason: reason })
 }

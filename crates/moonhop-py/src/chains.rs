@@ -393,7 +393,7 @@ fn request<'a>(families: &'a Bound<'_, FamilyPattern>, vinf_kms: f64, theta0_deg
 }
 
 /// The corrector settings of a table of tolerance `rtol` and miss tolerance `miss_tol_km`.
-fn table_settings(rtol: Option<f64>, miss_tol_km: Option<f64>) -> Outcome<Settings> {
+pub(crate) fn table_settings(rtol: Option<f64>, miss_tol_km: Option<f64>) -> Outcome<Settings> {
     Settings::for_table(tolerances(rtol)?, miss_tol_km).map_err(from_chain)
 }
 

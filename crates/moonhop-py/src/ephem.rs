@@ -310,10 +310,12 @@ fn leg_columns<'py>(py: Python<'py>, legs: &[moonhop_ephem::leg::EphemerisLeg]) 
 }
 
 /// A model chain at a start date in DE421: its legs re-converged one after the other
-/// (massless Moon), patched-conic flybys between them (`moonhop_ephem::chain::patched`).
+/// (massless Moon), patched-conic flybys between them (`moonhop_ephem::chain::patched`; with
+/// the table's `index`, every later leg its family's table leg at the real arrival phase,
+/// `patched_on_table`, re-corrected with the table's `rtol` and miss tolerance).
 /// Returns {"legs": columns, "flybys": columns, "lost_leg": int or None, "lost_reason": str or None}.
 #[pyfunction]
-#[pyo3(signature = (eph, start, names, vinf_kms, departures, theta0_deg, lat0_deg, tof_days, vinf_f_kms, min_alt_km))]
+#[pyo3(signature = (eph, start, names, vinf_kms, departures, theta0_deg, lat0_deg, tof_days, vinf_f_kms, min_alt_km, index=None, rtol=None, miss_tol_km=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn ephemeris_chain<'py>(
     py: Python<'py>,
@@ -327,10 +329,14 @@ pub fn ephemeris_chain<'py>(
     tof_days: Vec<f64>,
     vinf_f_kms: Vec<f64>,
     min_alt_km: f64,
+    index: Option<&Bound<'py, ChainIndex>>,
+    rtol: Option<f64>,
+    miss_tol_km: Option<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    use moonhop_ephem::chain::patched;
+    use moonhop_ephem::chain::{patched, patched_on_table};
     use moonhop_ephem::leg::{Settings, TableLeg};
     let k = &eph.get().kernel;
+    let table = index.map(|i| &i.get().index);
     let p = py
         .detach(|| {
             guarded(|| {
@@ -351,12 +357,20 @@ pub fn ephemeris_chain<'py>(
                         vinf_f_kms: vinf_f_kms[i],
                     });
                 }
-                Ok(patched(k, parse_tdb_seconds(&start)?, &legs, min_alt_km, &Settings::default())?)
+                let t0 = parse_tdb_seconds(&start)?;
+                Ok(match table {
+                    Some(ix) => {
+                        let exact = crate::chains::table_settings(rtol, miss_tol_km)?;
+                        patched_on_table(k, ix, &exact, t0, &legs, min_alt_km, &Settings::default())?
+                    }
+                    None => patched(k, t0, &legs, min_alt_km, &Settings::default())?,
+                })
             })
         })
         .map_err(|f| f.into_pyerr(py))?;
     let d = PyDict::new(py);
     d.set_item("legs", leg_columns(py, &p.legs)?)?;
+    d.set_item("table_theta0_deg", p.table_legs.iter().map(|l| l.theta0_deg).collect::<Vec<_>>())?;
     let fb = PyDict::new(py);
     let norm = |v: [f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
     fb.set_item("date", p.flybys.iter().map(|f| to_utc_string(from_tdb_seconds(f.tdb_s))).collect::<Vec<_>>())?;
