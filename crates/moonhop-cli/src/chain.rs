@@ -6,7 +6,11 @@ use moonhop_chains::segments::{BranchIndex, BranchRows, Hit};
 use moonhop_chains::ChainError;
 use moonhop_core::Subscript;
 use moonhop_core::constants::R_MOON;
+use moonhop_chains::exact::Settings as ExactSettings;
+use moonhop_core::Tolerances;
 use moonhop_db::{DbError, query};
+use moonhop_ephem::chain::{Patched, patched_on_table};
+use moonhop_ephem::leg::{Settings as LegSettings, TableLeg};
 use std::path::PathBuf;
 
 /// A start leg's speed must equal a table level within this, km/s.
@@ -67,6 +71,14 @@ pub struct ChainArgs {
     /// Partial chains kept per depth.
     #[arg(long, default_value_t = 200)]
     pub beam: usize,
+    /// Start at the Moon at a real date (ISO 8601 UTC) instead of --theta-deg: its DE421 solar
+    /// phase; every chain found is then also flown in DE421 from that date (legs re-converged
+    /// one after the other, patched-conic flybys, the cost on top of the model).
+    #[arg(long, value_name = "DATE")]
+    pub date: Option<String>,
+    /// DE421 kernel for --date (default: $MOONHOP_EPHEMERIS, then skyfield-data's).
+    #[arg(long, value_name = "PATH")]
+    pub ephemeris: Option<PathBuf>,
     /// Print a JSON array of chains instead of tables.
     #[arg(long)]
     pub json: bool,
@@ -165,7 +177,24 @@ fn start_leg(index: &BranchIndex, name: &str, vinf_kms: f64, theta0_deg: f64) ->
 /// `moonhop chain`.
 pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
     let objective = Objective::parse(&args.objective).map_err(from_chain)?;
-    let encounter = args.theta_deg.is_some() || args.vinf_kms.is_some() || args.vinf_local.is_some();
+    if args.date.is_some() && args.theta_deg.is_some() {
+        return Err(bad("--date", args.date.as_deref().unwrap_or(""), "give --theta-deg or --date, not both"));
+    }
+    if args.date.is_none() && args.ephemeris.is_some() {
+        return Err(bad("--ephemeris", args.ephemeris.as_ref().map_or(String::new(), |p| p.display().to_string()), "needs --date"));
+    }
+    // The kernel and the date's phase, first: a bad date or no kernel fails before the search.
+    let dated = match &args.date {
+        Some(d) => {
+            let eph = crate::ephem::open(args.ephemeris.as_deref())?;
+            let t0 = moonhop_ephem::time::parse_tdb_seconds(d)?;
+            let theta = eph.phase_deg(t0)?;
+            Some((eph, t0, theta))
+        }
+        None => None,
+    };
+    let theta_arg = args.theta_deg.or(dated.as_ref().map(|d| d.2));
+    let encounter = theta_arg.is_some() || args.vinf_kms.is_some() || args.vinf_local.is_some();
     let family = args.start_family.is_some() || args.start_vinf_kms.is_some() || args.start_theta0_deg.is_some();
     if encounter == family {
         return Err(bad(
@@ -199,7 +228,7 @@ pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
     };
     opt.validate().map_err(from_chain)?;
     let start_enc = if encounter {
-        let theta = finite("--theta-deg", args.theta_deg.ok_or_else(|| bad("--theta-deg", "none", "an encounter needs its phase"))?)?;
+        let theta = finite("--theta-deg", theta_arg.ok_or_else(|| bad("--theta-deg", "none", "an encounter needs its phase (--theta-deg or --date)"))?)?;
         let speed = match (args.vinf_kms, vector) {
             (Some(v), _) if !(v.is_finite() && v > 0.0) => return Err(bad("--vinf-kms", v, "must be positive and finite")),
             (Some(v), Some(x)) if (x[0].hypot(x[1]) - v).abs() > 1e-9 * v.max(1.0) => {
@@ -241,8 +270,43 @@ pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
             "theta_f_deg": s.theta_deg, "branch_id": index.rows.branch_id[h.row],
         })
     });
+    // Each chain flown in DE421 from the date.
+    let flown: Vec<Option<Patched>> = match &dated {
+        Some((eph, t0, _)) => {
+            let exact = ExactSettings::for_table(Tolerances::with_rtol(db.meta.config.rtol), Some(db.meta.config.miss_tol_km)).map_err(from_chain)?;
+            let mut out = Vec::with_capacity(found.len());
+            for c in &found {
+                let legs: Vec<TableLeg> = c
+                    .legs
+                    .iter()
+                    .map(|l| TableLeg {
+                        name: l.name.clone(),
+                        vinf_kms: l.vinf_kms,
+                        departure: l.departure,
+                        theta0_deg: l.theta0_deg,
+                        lat0_deg: l.lat0_deg,
+                        tof_days: l.tof_days,
+                        vinf_f_kms: l.vinf_f_kms,
+                    })
+                    .collect();
+                out.push(Some(patched_on_table(eph, &index, &exact, *t0, &legs, args.min_alt_km, &LegSettings::default())?));
+            }
+            out
+        }
+        None => vec![None; found.len()],
+    };
     if args.json {
-        let chains: Vec<serde_json::Value> = found.iter().map(|c| chain_json(c, &start, args.min_alt_km, args.vinf_tol_kms)).collect();
+        let chains: Vec<serde_json::Value> = found
+            .iter()
+            .zip(&flown)
+            .map(|(c, e)| {
+                let mut j = chain_json(c, &start, args.min_alt_km, args.vinf_tol_kms);
+                if let Some(p) = e {
+                    j["ephemeris"] = ephemeris_json(p);
+                }
+                j
+            })
+            .collect();
         let out = serde_json::json!({ "start": start_json, "chains": chains });
         return crate::db::print(&(serde_json::to_string(&out)? + "\n"));
     }
@@ -258,10 +322,92 @@ pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
             s["tof_days"].as_f64().unwrap_or(f64::NAN)
         ));
     }
-    for (k, c) in found.iter().enumerate() {
+    if let (Some(d), Some((eph, _, theta))) = (&args.date, &dated) {
+        text.push_str(&format!("start {d}: solar phase {theta:.4} deg in {}\n", eph.path().display()));
+    }
+    for (k, (c, e)) in found.iter().zip(&flown).enumerate() {
         text.push_str(&chain_text(k, c, &start, args.min_alt_km, args.vinf_tol_kms));
+        if let Some(p) = e {
+            text.push_str(&ephemeris_text(p));
+        }
     }
     crate::db::print(&text)
+}
+
+/// Sum of the patched flybys' impulses in DE421, km/s.
+fn ephemeris_dv_kms(p: &Patched) -> f64 {
+    p.flybys.iter().map(|f| f.dv_kms).sum()
+}
+
+fn utc(tdb_s: f64) -> String {
+    moonhop_ephem::time::to_utc_string(moonhop_ephem::time::from_tdb_seconds(tdb_s))
+}
+
+/// A chain flown in DE421 (`moonhop_ephem::chain::patched_on_table`), as JSON.
+fn ephemeris_json(p: &Patched) -> serde_json::Value {
+    let legs: Vec<serde_json::Value> = p
+        .legs
+        .iter()
+        .zip(&p.table_legs)
+        .enumerate()
+        .map(|(k, (l, t))| {
+            serde_json::json!({
+                "leg": k, "date": utc(l.departure_tdb_s), "tdb_s": l.departure_tdb_s, "table_name": t.name,
+                "table_theta0_deg": t.theta0_deg, "name": l.name, "status": l.status.name(), "lat0_deg": l.lat0_deg,
+                "beta_deg": l.beta_deg, "tof_days": l.tof_days, "miss_km": l.miss_km, "vinf_f_kms": l.vinf_f_kms,
+                "lat_f_deg": l.lat_f_deg, "beta_f_deg": l.beta_f_deg, "theta_f_deg": l.theta_f_deg,
+                "d_lat0_deg": l.d_lat0_deg, "d_tof_days": l.d_tof_days, "d_vinf_f_kms": l.d_vinf_f_kms,
+                "r0_km": l.r0_km, "v0_kms": l.v0_kms, "vinf_f_icrf_kms": l.vinf_f_icrf_kms,
+            })
+        })
+        .collect();
+    let fb: Vec<serde_json::Value> = p
+        .flybys
+        .iter()
+        .enumerate()
+        .map(|(k, f)| {
+            serde_json::json!({
+                "leg": k + 1, "date": utc(f.tdb_s), "tdb_s": f.tdb_s, "bend_deg": f.bend_deg, "alt_km": f.alt_km,
+                "dv_kms": f.dv_kms, "feasible": f.feasible, "incl_lunar_equator_deg": f.incl_lunar_equator_deg,
+                "incl_ecliptic_deg": f.incl_ecliptic_deg, "vinf_in_icrf_kms": f.vin, "vinf_out_icrf_kms": f.vout,
+            })
+        })
+        .collect();
+    serde_json::json!({
+        "legs": legs, "flybys": fb, "lost_leg": p.lost_leg, "lost_reason": p.lost_reason, "total_dv_kms": ephemeris_dv_kms(p),
+    })
+}
+
+/// A chain flown in DE421, as text under its model tables.
+fn ephemeris_text(p: &Patched) -> String {
+    let mut t = String::from("  in DE421:\n  leg  date                      name         status          tof_days   d_tof_d  beta_deg  vinf_f_kms\n");
+    for (k, l) in p.legs.iter().enumerate() {
+        t.push_str(&format!(
+            "  {k:>3}  {:<24}  {:<11}  {:<14}  {:>9.4}  {:>8.4}  {:>8.3}  {:>10.6}\n",
+            utc(l.departure_tdb_s),
+            l.name,
+            l.status.name(),
+            l.tof_days,
+            l.d_tof_days,
+            l.beta_deg,
+            l.vinf_f_kms
+        ));
+    }
+    for (k, f) in p.flybys.iter().enumerate() {
+        t.push_str(&format!(
+            "  flyby before leg {}: bend {:.3} deg, periapsis altitude {:.1} km, impulse {:.2} m/s{}\n",
+            k + 1,
+            f.bend_deg,
+            f.alt_km,
+            f.dv_kms * 1e3,
+            if f.feasible { "" } else { " (needs a lower periapsis)" }
+        ));
+    }
+    match (&p.lost_reason, p.lost_leg) {
+        (Some(r), _) => t.push_str(&format!("  lost: {r}\n")),
+        (None, _) => t.push_str(&format!("  flyby impulses in DE421: {:.2} m/s\n", ephemeris_dv_kms(p) * 1e3)),
+    }
+    t
 }
 
 /// One flyby before leg `k` of a chain.

@@ -52,7 +52,7 @@ pub struct WindowsArgs {
     pub json: bool,
 }
 
-fn open(explicit: Option<&Path>) -> anyhow::Result<Ephemeris> {
+pub(crate) fn open(explicit: Option<&Path>) -> anyhow::Result<Ephemeris> {
     // Asking Python for its path only when it is needed.
     let dirs = if explicit.is_some() || std::env::var_os(kernel::ENV_VAR).is_some_and(|v| !v.is_empty()) {
         Vec::new()

@@ -128,3 +128,40 @@ fn windows_bad_input() {
     run(base("NaN", "Dii", "2026-01-01", "2026-02-01"), "--vinf-kms");
     run(base("0.6", "Dii", "1850-01-01", "2026-02-01"), "outside the ephemeris kernel's range");
 }
+
+/// `moonhop chain --date`: the search starts at the date's phase and every chain is flown in
+/// DE421 from the date, each leg departing when the previous one arrives; JSON and tables agree.
+#[test]
+fn chain_date_flies_in_de421() {
+    let k = kernel();
+    let k = k.to_str().unwrap();
+    let d = db();
+    let date = "2022-11-16T06:47:44Z";
+    let phase = json(&["phase", date, "--ephemeris", k, "--json"])["theta0_deg"][0].as_f64().unwrap();
+    let v = json(&["chain", &d, "--date", date, "--vinf-kms", "0.6", "--max-legs", "2", "--top", "3", "--ephemeris", k, "--json"]);
+    let chains = v["chains"].as_array().unwrap();
+    assert!(!chains.is_empty());
+    for c in chains {
+        assert!((c["legs"][0]["theta0_deg"].as_f64().unwrap() - phase).abs() < 1e-9);
+        let e = &c["ephemeris"];
+        let legs = e["legs"].as_array().unwrap();
+        assert!(legs[0]["date"].as_str().unwrap().starts_with("2022-11-16T06:47:44"));
+        for w in legs.windows(2) {
+            let t = w[0]["tdb_s"].as_f64().unwrap() + w[0]["tof_days"].as_f64().unwrap() * 86_400.0;
+            assert!((w[1]["tdb_s"].as_f64().unwrap() - t).abs() < 1e-6);
+            // The later leg is the family's table leg at the real arrival phase.
+            let drift = (w[1]["table_theta0_deg"].as_f64().unwrap() - w[0]["theta_f_deg"].as_f64().unwrap() + 180.0).rem_euclid(360.0) - 180.0;
+            assert!(drift.abs() < 1e-6, "{drift}");
+        }
+        let fb = e["flybys"].as_array().unwrap();
+        assert_eq!(fb.len(), legs.len() - 1);
+        let total: f64 = fb.iter().map(|f| f["dv_kms"].as_f64().unwrap()).sum();
+        assert!((e["total_dv_kms"].as_f64().unwrap() - total).abs() < 1e-12);
+    }
+    let text = String::from_utf8(moonhop(&["chain", &d, "--date", date, "--vinf-kms", "0.6", "--max-legs", "2", "--top", "1", "--ephemeris", k]).stdout).unwrap();
+    assert!(text.contains("in DE421:") && text.contains("solar phase"), "{text}");
+    fails_with(&["chain", &d, "--date", date, "--theta-deg", "10", "--vinf-kms", "0.6", "--ephemeris", k], 2, "--date");
+    fails_with(&["chain", &d, "--theta-deg", "10", "--vinf-kms", "0.6", "--ephemeris", k], 2, "--ephemeris");
+    fails_with(&["chain", &d, "--date", "2022-13-45", "--vinf-kms", "0.6", "--ephemeris", k], 2, "invalid date");
+    fails_with(&["chain", &d, "--date", "2070-01-01", "--vinf-kms", "0.6", "--ephemeris", k], 2, "outside");
+}
