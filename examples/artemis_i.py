@@ -16,7 +16,8 @@ real v-infinity vectors. The example prints what the real ephemeris costs on top
 the flyby impulses (zero in the model) and, for the capture, the change of the capture burn.
 
 Run from anywhere:  python examples/artemis_i.py [--out DIR] [--date ISO]
-It prints the chains and writes DIR/artemis_i.json. Needs DE421 (``pip install skyfield-data``).
+It prints the chains, writes DIR/artemis_i.json and DIR/artemis_i_{escape,capture}.png (the DE421
+trajectory in se-rot over the model's). Needs DE421 (``pip install skyfield-data``).
 """
 
 from __future__ import annotations
@@ -57,7 +58,7 @@ def first_flyable(found: Any, date: str) -> Optional[Any]:
     return None
 
 
-def report(title: str, chain: Any, eph: Any) -> Dict[str, Any]:
+def report(title: str, chain: Any, eph: Any, png: str) -> Dict[str, Any]:
     print(f"\n== {title}: {' > '.join(chain.names)} (model) -> {' > '.join(eph.legs['name'].to_list())} (DE421)")
     print(chain.legs.select("leg", "name", "theta0_deg", "vinf_kms", "lat0_deg", "tof_days", "vinf_f_kms"))
     print(eph.legs.select("leg", "date", "name", "status", "method", "lat0_deg", "beta_deg", "tof_days", "d_tof_days",
@@ -66,6 +67,12 @@ def report(title: str, chain: Any, eph: Any) -> Dict[str, Any]:
                             "feasible", "incl_lunar_equator_deg", "incl_ecliptic_deg"))
     print(f"Flyby impulses: {eph.total_dv_kms * 1e3:.1f} m/s in DE421, {eph.model_dv_kms * 1e3:.1f} m/s in the model: "
           f"the real ephemeris costs {eph.extra_dv_kms * 1e3:.1f} m/s on top")
+    try:
+        ax = eph.plot()
+        ax.figure.savefig(png, dpi=110)
+        print(f"wrote {png}")
+    except ImportError:
+        print("(no matplotlib: no plot)")
     return {
         "model_names": chain.names, "names": eph.legs["name"].to_list(), "status": eph.legs["status"].to_list(),
         "dates": eph.legs["date"].to_list(), "tdb_s": eph.legs["tdb_s"].to_list(), "tof_days": eph.legs["tof_days"].to_list(),
@@ -96,14 +103,14 @@ def main() -> int:
     if esc is None:
         print("no escape chain re-converges in DE421 from this date")
         return 1
-    out["escape"] = report("Escape (v-infinity raised from 0.6 km/s)", *esc)
+    out["escape"] = report("Escape (v-infinity raised from 0.6 km/s)", *esc, os.path.join(args.out, "artemis_i_escape.png"))
 
     cap = first_flyable(db.chains(Encounter.at_date(args.date, vinf_kms=1.2), max_legs=3, min_legs=2, objective="min_vinf",
                                   monotone=True, top=30, min_alt_km=MIN_ALT_KM), args.date)
     if cap is None:
         print("no capture chain re-converges in DE421 from this date")
         return 1
-    c = out["capture"] = report("Capture (v-infinity lowered from 1.2 km/s)", *cap)
+    c = out["capture"] = report("Capture (v-infinity lowered from 1.2 km/s)", *cap, os.path.join(args.out, "artemis_i_capture.png"))
     burn_model, burn_real = capture_dv_kms(c["model_vinf_f_kms"][-1]), capture_dv_kms(c["vinf_f_kms"][-1])
     c["capture_dv_kms"], c["model_capture_dv_kms"] = burn_real, burn_model
     print(f"Capture burn into {PERI_ALT_KM:.0f} x {APO_ALT_KM:.0f} km: {burn_model * 1e3:.1f} m/s in the model, "

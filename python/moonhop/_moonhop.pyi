@@ -31,6 +31,7 @@ __all__ = [
     "ephemeris_legs",
     "ephemeris_states",
     "ephemeris_chain",
+    "ephemeris_se_rot",
     "next_date_with_phase",
     "flybys",
     "max_bend",
@@ -299,6 +300,9 @@ def ephemeris_chain(eph: Ephemeris, start: str, names: Sequence[str], vinf_kms: 
                     index: Optional[ChainIndex] = None, rtol: Optional[float] = None,
                     miss_tol_km: Optional[float] = None) -> Dict[str, Any]:
     """A model chain's legs re-converged one after the other in DE421, patched flybys."""
+
+def ephemeris_se_rot(eph: Ephemeris, tdb_s: Sequence[float], r_km: Sequence[Sequence[float]]) -> npt.NDArray[np.float64]:
+    """Geocentric ICRF positions (n, 3) at TDB epochs in the real se-rot frame."""
 
 def next_date_with_phase(eph: Ephemeris, after: str, theta0_deg: float) -> str:
     """The first date at or after ``after`` whose solar phase is ``theta0_deg``."""

@@ -182,6 +182,8 @@ class EphemerisChain:
     min_alt_km: float
     lost_reason: Optional[str] = None
     ephemeris: Optional[str] = None
+    #: The model chain it was flown from.
+    model: Any = None
 
     @property
     def ok(self) -> bool:
@@ -206,15 +208,31 @@ class EphemerisChain:
 
     def trajectory(self, n_per_leg: int = 200) -> pl.DataFrame:
         """The chain's trajectory in DE421: ``leg``, ``date`` of the leg's departure, ``t_days``
-        (from the leg's departure) and the geocentric ICRF states of the spacecraft and the Moon
-        (see :func:`states`), ``n_per_leg`` points per leg."""
+        (from the leg's departure), ``tdb_s`` (the epoch, TDB seconds past J2000) and the
+        geocentric ICRF states of the spacecraft and the Moon (see :func:`states`),
+        ``n_per_leg`` points per leg."""
         out = []
         for r in self.legs.iter_rows(named=True):
             if r["status"] == "failed":
                 break
             tr = states(r["date"], r["r0_km"], r["v0_kms"], np.linspace(0.0, r["tof_days"], n_per_leg), ephemeris=self.ephemeris)
-            out.append(tr.with_columns(pl.lit(r["leg"]).alias("leg"), pl.lit(r["date"]).alias("date")))
-        return pl.concat(out).select("leg", "date", pl.exclude("leg", "date")) if out else pl.DataFrame()
+            out.append(tr.with_columns(pl.lit(r["leg"]).alias("leg"), pl.lit(r["date"]).alias("date"),
+                                       (pl.col("t_days") * 86_400.0 + r["tdb_s"]).alias("tdb_s")))
+        return pl.concat(out).select("leg", "date", "tdb_s", pl.exclude("leg", "date", "tdb_s")) if out else pl.DataFrame()
+
+    def se_rot(self, n_per_leg: int = 500) -> pl.DataFrame:
+        """:meth:`trajectory` in the real ``se-rot`` frame (Earth at the origin, the Sun on -x,
+        z the normal of the Earth-Sun orbit): ``leg``, ``tdb_s``, ``x_km``, ``y_km``, ``z_km``."""
+        tr = self.trajectory(n_per_leg)
+        r = np.column_stack([tr["x_km"].to_numpy(), tr["y_km"].to_numpy(), tr["z_km"].to_numpy()])
+        p = _moonhop.ephemeris_se_rot(_open_ephemeris(self.ephemeris), tr["tdb_s"].to_list(), r.tolist())
+        return pl.DataFrame({"leg": tr["leg"], "tdb_s": tr["tdb_s"], "x_km": p[:, 0], "y_km": p[:, 1], "z_km": p[:, 2]})
+
+    def plot(self, ax: Any = None, **kw: Any) -> Any:
+        """The DE421 trajectory in ``se-rot`` over the model chain's (:func:`moonhop.plot.ephemeris_chain`)."""
+        from . import plot
+
+        return plot.ephemeris_chain(self, ax=ax, **kw)
 
 
 def chain(c: Any, date: DateLike, min_alt_km: Optional[float] = None, ephemeris: Optional[PathLike] = None) -> EphemerisChain:
@@ -246,4 +264,4 @@ def chain(c: Any, date: DateLike, min_alt_km: Optional[float] = None, ephemeris:
     fb = fb.select("leg", pl.exclude("leg"))
     p = None if ephemeris is None else os.fspath(ephemeris)
     return EphemerisChain(date=str(lg["date"][0]) if lg.height else _date_text("date", date), legs=lg, flybys=fb,
-                          lost_leg=out["lost_leg"], min_alt_km=alt, lost_reason=out["lost_reason"], ephemeris=p)
+                          lost_leg=out["lost_leg"], min_alt_km=alt, lost_reason=out["lost_reason"], ephemeris=p, model=c)

@@ -39,7 +39,7 @@ from ._propagate import propagate
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
-__all__ = ["chain", "coverage", "flyby_dv", "globe", "tof_vs_theta0", "trajectory", "vinf_f_vs_theta0", "vs_theta0"]
+__all__ = ["chain", "coverage", "ephemeris_chain", "flyby_dv", "globe", "tof_vs_theta0", "trajectory", "vinf_f_vs_theta0", "vs_theta0"]
 
 _C = constants()
 A_MOON_KM: float = _C["a_moon_km"]
@@ -696,6 +696,58 @@ def chain(
     ax.set_title(f"Chain of {len(rows)} legs, {frame}"
                  + (", first departure on +x" if frame == "eci" and rotate_departure else "")
                  + "  (○ departure, ★ flyby, ■ arrival)", fontsize="medium")
+    if legend:
+        ax.legend(fontsize="small", loc="best")
+    return ax
+
+
+def ephemeris_chain(
+    e: Any,
+    n_points: int = 1000,
+    km_per_unit: float = 1e6,
+    show_model: bool = True,
+    legend: bool = True,
+    ax: Optional["Axes"] = None,
+    **line_kw: Any,
+) -> "Axes":
+    """A chain flown in DE421 (:class:`moonhop.ephemeris.EphemerisChain`) in the real ``se-rot``
+    frame (Earth at the origin, the Sun on -x, the plane of the Earth-Sun orbit; projected on
+    it), over the model chain it came from in the model's ``se-rot`` (grey, dashed).
+
+    Args:
+        e: the EphemerisChain (``Chain.to_ephemeris``).
+        n_points: samples per leg (>= 2).
+        km_per_unit: km per axis unit (default 10^6 km).
+        show_model: draw the model chain (:func:`chain`) underneath.
+        legend: draw a legend.
+        ax: Axes to draw into; a new figure when None.
+        **line_kw: passed to :meth:`matplotlib.axes.Axes.plot` for every DE421 leg.
+
+    Returns:
+        The Axes; the DE421 legs are the lines with gid ``"moonhop-ephemeris"``, in leg order.
+    """
+    n = int(_positive("n_points", n_points))
+    if n < 2:
+        raise InvalidInputError(f"invalid n_points = {n_points}: must be >= 2")
+    km_per_unit = _positive("km_per_unit", km_per_unit)
+    ax = _axes(ax, (7.5, 7.5))
+    model = getattr(e, "model", None)
+    if show_model and model is not None:
+        chain(model.legs, frame="se-rot", n_points=n, km_per_unit=km_per_unit, legend=False, ax=ax,
+              color="0.6", ls="--", lw=0.9)
+    else:
+        _scene(ax, km_per_unit, True, True)
+    p = e.se_rot(n)
+    colours = _styles(max(int(p["leg"].max()) + 1, 1)) if p.height else []
+    for k, rows in p.group_by("leg", maintain_order=True):
+        leg = int(k[0])
+        kw: Dict[str, Any] = {"lw": 1.4, "color": colours[leg][0]}
+        kw.update(line_kw)
+        r = e.legs.filter(pl.col("leg") == leg).row(0, named=True)
+        ax.plot(rows["x_km"].to_numpy() / km_per_unit, rows["y_km"].to_numpy() / km_per_unit, gid="moonhop-ephemeris",
+                label=f"leg {leg}: {r['name']} in DE421 ({r['status']}), {r['tof_days']:.1f} d", zorder=4, **kw)
+    ax.set_title(f"{' > '.join(e.legs['name'].to_list())} from {e.date[:10]} in DE421, se-rot"
+                 + (" (model dashed)" if show_model and model is not None else ""), fontsize="medium")
     if legend:
         ax.legend(fontsize="small", loc="best")
     return ax

@@ -108,3 +108,37 @@ def test_a_date_far_from_the_chain_phase_is_refused(chain) -> None:  # type: ign
         c.to_ephemeris("not a date")
     with pytest.raises(moonhop.InvalidInputError):
         c.to_ephemeris(DATE, min_alt_km=-1.0)
+
+
+def test_plot_and_se_rot(chain, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """The DE421 trajectory in the real se-rot frame: the Earth-Sun line on -x at every epoch
+    (jplephem's Sun, rotated here), and the plot draws one line per leg over the model's."""
+    pytest.importorskip("matplotlib")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from jplephem.spk import SPK
+
+    from ephem_reference import J2000_JD, kernel_path
+
+    _, e = chain
+    p = e.se_rot(30)
+    tr = e.trajectory(30)
+    k = SPK.open(kernel_path())
+    try:
+        for i in (0, 17, 45):
+            t = float(tr["tdb_s"][i])
+            re = k[3, 399].compute(J2000_JD, t / 86_400.0)
+            s = k[0, 10].compute(J2000_JD, t / 86_400.0) - k[0, 3].compute(J2000_JD, t / 86_400.0) - re
+            x = -s / np.linalg.norm(s)
+            r = np.array([tr["x_km"][i], tr["y_km"][i], tr["z_km"][i]])
+            assert p["x_km"][i] == pytest.approx(float(r @ x), abs=1e-3)
+            assert math.hypot(p["x_km"][i], p["y_km"][i], p["z_km"][i]) == pytest.approx(float(np.linalg.norm(r)), rel=1e-12)
+    finally:
+        k.close()
+    ax = e.plot()
+    lines = [ln for ln in ax.get_lines() if ln.get_gid() == "moonhop-ephemeris"]
+    assert len(lines) == e.legs.height
+    assert any(ln.get_gid() == "moonhop-trajectory" for ln in ax.get_lines())
+    ax.figure.savefig(tmp_path / "eph.png")
+    assert (tmp_path / "eph.png").stat().st_size > 10_000

@@ -88,6 +88,8 @@ def test_artemis_i_example(tmp_path) -> None:  # type: ignore[no-untyped-def]
     assert "Escape" in out and "Capture burn" in out
     s = json.loads((tmp_path / "artemis_i.json").read_text())
     assert s["date"] == "2022-11-16T06:47:44Z"
+    for png in ("artemis_i_escape.png", "artemis_i_capture.png"):
+        assert (tmp_path / png).stat().st_size > 20_000
     for key in ("escape", "capture"):
         c = s[key]
         assert c["dates"][0].startswith("2022-11-16T06:47:44")

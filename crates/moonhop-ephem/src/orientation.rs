@@ -1,7 +1,8 @@
 //! Reference directions for reporting inclinations (SPEC §8): the ecliptic pole and the Moon's
 //! spin pole, in ICRF axes.
 
-use crate::ephemeris::Vec3;
+use crate::ephemeris::{Ephemeris, Vec3, cross, dot, unit};
+use crate::error::{EphemError, Result};
 use crate::time::TdbSeconds;
 
 /// Obliquity of the ecliptic at J2000, deg (IAU 2006: 84381.406 arcsec).
@@ -33,16 +34,64 @@ pub fn moon_pole(tdb_s: TdbSeconds) -> Vec3 {
     [dec.cos() * ra.cos(), dec.cos() * ra.sin(), dec.sin()]
 }
 
+/// The real counterpart of the tables' `se-rot` frame at `tdb_s` (Earth at the origin, the Sun
+/// on -x): `x` the anti-Sun direction, `z` the normal of the Earth-Sun orbit (`rS x vS`, the
+/// ecliptic to ~1e-3 deg), `y = z x x`; rows of the rotation from ICRF.
+pub fn se_rot_axes(eph: &Ephemeris, tdb_s: TdbSeconds) -> Result<[Vec3; 3]> {
+    eph.check_epoch(tdb_s)?;
+    let (rs, vs) = eph.sun_state_unchecked(tdb_s);
+    let x = unit([-rs[0], -rs[1], -rs[2]]);
+    let z = unit(cross(rs, vs));
+    Ok([x, cross(z, x), z])
+}
+
+/// Geocentric ICRF positions (km) at TDB epochs in the real `se-rot` frame ([`se_rot_axes`]).
+pub fn to_se_rot(eph: &Ephemeris, tdb_s: &[TdbSeconds], r_km: &[Vec3]) -> Result<Vec<Vec3>> {
+    if tdb_s.len() != r_km.len() {
+        return Err(EphemError::InvalidInput { name: "positions", value: r_km.len().to_string(), reason: "must have as many entries as the epochs" });
+    }
+    tdb_s
+        .iter()
+        .zip(r_km)
+        .map(|(t, r)| {
+            let a = se_rot_axes(eph, *t)?;
+            Ok([dot(a[0], *r), dot(a[1], *r), dot(a[2], *r)])
+        })
+        .collect()
+}
+
 /// Angle between two vectors, deg in [0, 180].
 pub fn angle_deg(a: Vec3, b: Vec3) -> f64 {
-    let c = crate::ephemeris::cross(a, b);
-    let s = crate::ephemeris::dot(c, c).sqrt();
-    s.atan2(crate::ephemeris::dot(a, b)).to_degrees()
+    let c = cross(a, b);
+    dot(c, c).sqrt().atan2(dot(a, b)).to_degrees()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The real se-rot axes: orthonormal, right-handed, the Sun on -x, and z within 0.01 deg of
+    /// the J2000 ecliptic pole (the Earth-Moon barycentre's orbit, seen from the Earth, wobbles
+    /// by the Moon's pull: a few arcseconds).
+    #[test]
+    fn val_se_rot_axes() {
+        let eph = crate::leg::tests_kernel();
+        for k in 0..50 {
+            let t = (k as f64 - 25.0) * 37.3 * 86_400.0 * 10.0;
+            let a = se_rot_axes(&eph, t).unwrap();
+            for i in 0..3 {
+                for j in 0..3 {
+                    let want = if i == j { 1.0 } else { 0.0 };
+                    assert!((dot(a[i], a[j]) - want).abs() < 1e-12);
+                }
+            }
+            assert!((dot(cross(a[0], a[1]), a[2]) - 1.0).abs() < 1e-12);
+            let s = eph.geometry(t).unwrap().sun_r_km;
+            let p = to_se_rot(&eph, &[t], &[s]).unwrap()[0];
+            assert!(p[0] < -1.4e8 && p[1].abs() < 1e-3 && p[2].abs() < 1e-3, "{p:?}");
+            assert!(angle_deg(a[2], ecliptic_pole()) < 0.01, "{}", angle_deg(a[2], ecliptic_pole()));
+        }
+    }
 
     /// Cassini's laws: the lunar equator stays inclined by ~1.54 deg to the ecliptic (the
     /// nutation terms move the pole by < 0.1 deg).

@@ -390,3 +390,20 @@ pub fn ephemeris_chain<'py>(
     d.set_item("lost_reason", p.lost_reason)?;
     Ok(d)
 }
+
+/// Geocentric ICRF positions (n, 3; km) at TDB epochs in the real `se-rot` frame
+/// (`moonhop_ephem::orientation::to_se_rot`: Sun on -x, z the Earth-Sun orbit's normal).
+#[pyfunction]
+pub fn ephemeris_se_rot<'py>(
+    py: Python<'py>,
+    eph: &Bound<'py, Ephemeris>,
+    tdb_s: Vec<f64>,
+    r_km: Vec<[f64; 3]>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let k = &eph.get().kernel;
+    let out = py
+        .detach(|| guarded(|| Ok(moonhop_ephem::orientation::to_se_rot(k, &tdb_s, &r_km)?)))
+        .map_err(|f| f.into_pyerr(py))?;
+    let n = out.len();
+    Ok(PyArray1::from_vec(py, out.into_iter().flatten().collect()).reshape([n, 3])?)
+}

@@ -443,5 +443,6 @@ fn _moonhop(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(ephem::ephemeris_states, m)?)?;
     m.add_function(wrap_pyfunction!(ephem::next_date_with_phase, m)?)?;
     m.add_function(wrap_pyfunction!(ephem::ephemeris_chain, m)?)?;
+    m.add_function(wrap_pyfunction!(ephem::ephemeris_se_rot, m)?)?;
     Ok(())
 }
