@@ -21,7 +21,6 @@ DE421 with ``Chain.to_ephemeris`` (patched conics), median of ``repeats``.
 from __future__ import annotations
 
 import argparse
-import datetime as dt
 import os
 import statistics
 import sys
@@ -39,17 +38,6 @@ sys.path.insert(0, os.path.join(_REPO, "benches"))
 from chain_optimize import median_time  # noqa: E402
 
 
-def sample(db: moonhop.Database, n: int, seed: int) -> tuple[pl.DataFrame, list[str]]:
-    df = db.transfers.filter(pl.col("status") == "converged")
-    rng = np.random.default_rng(seed)
-    rows = df[rng.choice(df.height, n, replace=False)]
-    dates = []
-    for r, d in zip(rows.iter_rows(named=True), rng.uniform(0.0, 3650.0, n)):
-        after = (dt.datetime(2025, 1, 1) + dt.timedelta(days=float(d))).isoformat() + "Z"
-        dates.append(moonhop.dates.next_date_with_phase(r["theta0_deg"], after))
-    return rows, dates
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=40)
@@ -59,7 +47,9 @@ def main() -> None:
     a = ap.parse_args()
     db = moonhop.Database.default()
     chain_time(db, max(a.repeats, 3))
-    rows, dates = sample(db, a.n, a.seed)
+    from test_ephem_legs import sample_legs  # the tests' sample: random legs at dates of their phase
+
+    rows, dates = sample_legs(db, a.n, a.seed, max_tof_days=float("inf"))
     moonhop.dates.ephemeris()
     times, legs = [], []
     for r, d in zip(rows.iter_rows(named=True), dates):

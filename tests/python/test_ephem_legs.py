@@ -112,8 +112,10 @@ def db() -> moonhop.Database:
     return moonhop.Database.default()
 
 
-def sample_legs(db: moonhop.Database, n: int, seed: int) -> Tuple[pl.DataFrame, list]:
-    df = db.transfers.filter((pl.col("status") == "converged") & (pl.col("tof_days") <= 100.0))
+def sample_legs(db: moonhop.Database, n: int, seed: int, max_tof_days: float = 100.0) -> Tuple[pl.DataFrame, list]:
+    """``n`` random converged rows, each at the first date on or after a random day of
+    2025-2035 whose solar phase is the row's theta0 (also benches/ephemeris_leg.py's sample)."""
+    df = db.transfers.filter((pl.col("status") == "converged") & (pl.col("tof_days") <= max_tof_days))
     rng = np.random.default_rng(seed)
     rows = df[rng.choice(df.height, n, replace=False)]
     dates = []
