@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 from typing import Any, Dict, Optional
 
@@ -40,10 +39,7 @@ PERI_ALT_KM, APO_ALT_KM = 100.0, 10_000.0
 
 def capture_dv_kms(vinf_kms: float) -> float:
     """Burn at a 100 km periapsis from a hyperbola of ``vinf_kms`` into the 100 x 10,000 km orbit."""
-    c = moonhop.constants()
-    mu, r_moon = c["mu_moon_km3_s2"], c["r_moon_km"]
-    rp, ra = r_moon + PERI_ALT_KM, r_moon + APO_ALT_KM
-    return math.sqrt(vinf_kms**2 + 2 * mu / rp) - math.sqrt(mu * (2 / rp - 2 / (rp + ra)))
+    return float(moonhop.flyby.capture_dv(vinf_kms, PERI_ALT_KM, APO_ALT_KM))
 
 
 def first_flyable(found: Any, date: str) -> Optional[Any]:

@@ -35,6 +35,7 @@ __all__ = [
     "next_date_with_phase",
     "flybys",
     "max_bend",
+    "capture_dv",
     "optimize_chain",
     "phase_dates",
     "phase_unix_ns",
@@ -150,6 +151,9 @@ def correct(
 
 def bend(a: npt.NDArray[np.float64], b: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
     """Angles (rad) between the rows of two (n, 2) arrays of v-infinity vectors."""
+
+def capture_dv(vinf_kms: npt.NDArray[np.float64], peri_alt_km: float, apo_alt_km: float) -> npt.NDArray[np.float64]:
+    """Periapsis burn (km/s) from each hyperbola into the lunar orbit of those altitudes."""
 
 def max_bend(vinf_kms: npt.NDArray[np.float64], min_alt_km: float) -> npt.NDArray[np.float64]:
     """Largest bend (rad) at each speed (km/s) with periapsis altitude ``min_alt_km`` (km)."""

@@ -48,6 +48,15 @@ def max_bend_rad(vinf_kms: "npt.ArrayLike", min_alt_km: float) -> "npt.NDArray[n
     return out.reshape(v.shape)
 
 
+def capture_dv(vinf_kms: "npt.ArrayLike", peri_alt_km: float, apo_alt_km: float) -> "npt.NDArray[np.float64]":
+    """Burn (km/s) at periapsis from a hyperbola of excess speed ``vinf_kms`` (km/s) into the
+    lunar orbit of periapsis and apoapsis altitudes ``peri_alt_km``, ``apo_alt_km`` (km above
+    the Moon's mean radius): ``sqrt(v^2 + 2 muM/rp) - sqrt(muM (2/rp - 2/(rp + ra)))`` (SPEC §5)."""
+    v = np.asarray(vinf_kms, dtype=np.float64)
+    out = np.asarray(_moonhop.capture_dv(np.ascontiguousarray(v.reshape(-1)), float(peri_alt_km), float(apo_alt_km)))
+    return out.reshape(v.shape)
+
+
 def _vectors(name: str, v: Vectors) -> "npt.NDArray[np.float64]":
     try:
         a = np.asarray(v, dtype=np.float64)

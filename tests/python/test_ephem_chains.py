@@ -142,3 +142,12 @@ def test_plot_and_se_rot(chain, tmp_path) -> None:  # type: ignore[no-untyped-de
     assert any(ln.get_gid() == "moonhop-trajectory" for ln in ax.get_lines())
     ax.figure.savefig(tmp_path / "eph.png")
     assert (tmp_path / "eph.png").stat().st_size > 10_000
+
+
+def test_capture_dv_is_the_hand_formula() -> None:
+    mu, rp, ra = 4902.800066, 1737.4 + 100.0, 1737.4 + 10_000.0
+    v = np.array([0.2, 0.8, 1.4])
+    want = np.sqrt(v * v + 2 * mu / rp) - math.sqrt(mu * (2 / rp - 2 / (rp + ra)))
+    assert np.allclose(moonhop.flyby.capture_dv(v, 100.0, 10_000.0), want, rtol=1e-14)
+    with pytest.raises(moonhop.InvalidInputError):
+        moonhop.flyby.capture_dv(v, 100.0, 50.0)

@@ -86,6 +86,14 @@ pub fn max_bend<'py>(py: Python<'py>, vinf_kms: PyReadonlyArray1<'py, f64>, min_
     Ok(PyArray1::from_vec(py, vinf_kms.as_array().iter().map(|&v| flyby::max_bend_rad(v, rp)).collect()))
 }
 
+/// Burn at periapsis (km/s) from a hyperbola of excess speed `vinf_kms` (each) into the lunar
+/// orbit of periapsis and apoapsis altitudes `peri_alt_km`, `apo_alt_km` (`CaptureOrbit::dv_kms`).
+#[pyfunction]
+pub fn capture_dv<'py>(py: Python<'py>, vinf_kms: PyReadonlyArray1<'py, f64>, peri_alt_km: f64, apo_alt_km: f64) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let orbit = CaptureOrbit::new(peri_alt_km, apo_alt_km).map_err(|e| from_chain(e).into_pyerr(py))?;
+    Ok(PyArray1::from_vec(py, vinf_kms.as_array().iter().map(|&v| orbit.dv_kms(v).0).collect()))
+}
+
 /// The row of a leg of the optimised chain (its full description, or the departure with NaN).
 fn leg_row(leg: &moonhop_chains::leg::Leg, tol: &moonhop_core::Tolerances, impact_km: f64) -> Transfer {
     let dep = leg.departure();

@@ -429,6 +429,7 @@ fn _moonhop(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(chains::bend, m)?)?;
     m.add_function(wrap_pyfunction!(chains::flybys, m)?)?;
     m.add_function(wrap_pyfunction!(chains::max_bend, m)?)?;
+    m.add_function(wrap_pyfunction!(chains::capture_dv, m)?)?;
     m.add_function(wrap_pyfunction!(chains::optimize_chain, m)?)?;
     m.add_class::<chains::ChainIndex>()?;
     m.add("MISS_TOL_FRACTION", moonhop_chains::exact::MISS_TOL_FRACTION)?;
