@@ -43,7 +43,7 @@ pub const MAX_TOF_DAYS: f64 = 240.0;
 /// Relative tolerance of the propagations while the miss is above [`SWITCH_KM`].
 pub const COARSE_RTOL: f64 = 1e-10;
 /// Miss below which the corrector flies at the settings' tolerance, km.
-pub const SWITCH_KM: f64 = 10.0;
+pub const SWITCH_KM: f64 = 1.0;
 /// A miss tolerance this loose (km) is judged on the coarse propagations.
 pub const COARSE_ENOUGH_KM: f64 = 0.1;
 
@@ -194,6 +194,8 @@ struct Eval {
     jac: [[f64; 3]; 3],
     flown: Flown,
     moon_f: Geometry,
+    /// Flown at the settings' tolerance with events (ready to be described).
+    final_quality: bool,
 }
 
 fn norm(a: Vec3) -> f64 {
@@ -253,7 +255,7 @@ impl<B: Bodies> Problem<'_, B> {
             jac[i][1] = self.vinf_kms * dot(row, d[2]);
             jac[i][2] = y[3 + i] - g.moon.v_kms[i];
         }
-        Ok(Eval { miss, jac, flown, moon_f: g })
+        Ok(Eval { miss, jac, flown, moon_f: g, final_quality: fine && events })
     }
 
     /// Newton in a trust region from `x`; the last point evaluated, its evaluation, whether it
@@ -269,7 +271,7 @@ impl<B: Bodies> Problem<'_, B> {
         loop {
             if !fine && norm(e.miss) < SWITCH_KM && miss_tol_km < COARSE_ENOUGH_KM {
                 fine = true;
-                match self.eval(x, false, true) {
+                match self.eval(x, true, true) {
                     Ok(ef) => e = ef,
                     Err(_) => return (x, None, false, it),
                 }
@@ -286,7 +288,7 @@ impl<B: Bodies> Problem<'_, B> {
             let big = (0..3).map(|k| d[k].abs() / scale[k]).fold(0.0, f64::max);
             let k = if big > radius { radius / big } else { 1.0 };
             let xt = x.axpy(-k, d);
-            match self.eval(xt, false, fine) {
+            match self.eval(xt, fine, fine) {
                 Ok(et) if norm(et.miss) < f => {
                     (x, e) = (xt, et);
                     if k == 1.0 || big * k >= 0.99 * radius {
@@ -403,9 +405,9 @@ pub fn reconverge_between<M: Bodies, R: Bodies>(model: &M, real: &R, t0_tdb_s: T
     let p1 = problem(&b1, leg, set);
     // Newton in DE421 from the table values.
     let direct = |spent: &mut usize| -> Option<EphemerisLeg> {
-        let (xd, _, ok, it) = p1.correct(x0, set, set.miss_tol_km, set.direct_iterations);
+        let (xd, ed, ok, it) = p1.correct(x0, set, set.miss_tol_km, set.direct_iterations);
         *spent += it;
-        ok.then(|| finish(&p1, xd, leg, t0_tdb_s, Method::Direct, 0)).flatten()
+        ok.then(|| finish(&p1, xd, ed, leg, t0_tdb_s, Method::Direct, 0)).flatten()
     };
     // Continuation from the model (s = 0) to DE421 (s = 1).
     let homotopy = |spent: &mut usize| -> Option<EphemerisLeg> {
@@ -414,6 +416,7 @@ pub fn reconverge_between<M: Bodies, R: Bodies>(model: &M, real: &R, t0_tdb_s: T
         let (mut x, _, ok0, it) = problem(&b0, leg, set).correct(x0, set, set.stone_miss_km, set.max_iterations);
         *spent += it;
         let mut prev: Option<(f64, X)> = None;
+        let mut last: Option<Eval> = None;
         if !ok0 {
             return None;
         }
@@ -425,11 +428,12 @@ pub fn reconverge_between<M: Bodies, R: Bodies>(model: &M, real: &R, t0_tdb_s: T
             };
             let b = at(st);
             let tol = if st < 1.0 { set.stone_miss_km } else { set.miss_tol_km };
-            let (xn, _, ok, it) = problem(&b, leg, set).correct(guess, set, tol, set.step_iterations);
+            let (xn, en, ok, it) = problem(&b, leg, set).correct(guess, set, tol, set.step_iterations);
             *spent += it;
             if ok {
                 prev = Some((s, x));
                 (s, x) = (st, xn);
+                last = en;
                 steps += 1;
                 ds = (1.5 * ds).min(0.5);
             } else {
@@ -439,7 +443,7 @@ pub fn reconverge_between<M: Bodies, R: Bodies>(model: &M, real: &R, t0_tdb_s: T
                 }
             }
         }
-        finish(&p1, x, leg, t0_tdb_s, Method::Homotopy { steps }, 0)
+        finish(&p1, x, last, leg, t0_tdb_s, Method::Homotopy { steps }, 0)
     };
     let same = |l: &Option<EphemerisLeg>| l.as_ref().is_some_and(|l| l.status == Status::Converged);
     // The homotopy follows the family from the table; the direct solution is the fallback.
@@ -468,8 +472,12 @@ fn problem<'a, B: Bodies>(b: &'a B, leg: &TableLeg, set: &Settings) -> Problem<'
 }
 
 /// The description of a converged point (with events); `None` if it cannot be flown again.
-fn finish<B: Bodies>(p: &Problem<'_, B>, x: X, leg: &TableLeg, t0: TdbSeconds, method: Method, iterations: usize) -> Option<EphemerisLeg> {
-    let e = p.eval(x, true, true).ok()?;
+/// `e`: the corrector's last evaluation at `x`, reused when it was flown at full quality.
+fn finish<B: Bodies>(p: &Problem<'_, B>, x: X, e: Option<Eval>, leg: &TableLeg, t0: TdbSeconds, method: Method, iterations: usize) -> Option<EphemerisLeg> {
+    let e = match e {
+        Some(e) if e.final_quality => e,
+        _ => p.eval(x, true, true).ok()?,
+    };
     Some(describe(p, x, &e, leg, t0, method, iterations, true))
 }
 
