@@ -26,10 +26,10 @@ pub const MAX_SEGMENT_DEG: f64 = 5.0;
 pub const MAX_SEGMENT_TOF_DAYS: f64 = 5.0;
 /// Slack of the lookup window, deg (so that a start exactly `width` away is looked at).
 const WINDOW_SLACK_DEG: f64 = 1e-9;
-/// Gap below which [`BranchIndex::coverage`] joins two intervals, deg.
+/// Gap below which [`Segments::coverage`] and [`BranchIndex::coverage`] join two intervals, deg.
 // NOTE: a segment's interval ends at `start + dtheta`, which can differ from the next
 // segment's start (the end row's angle) by rounding; without the slack, consecutive segments
-// would be listed as separate arcs. `Segments::coverage` (the date windows) has none.
+// would be separate arcs (and a date window cut in two there).
 pub const TOUCH_DEG: f64 = 1e-9;
 
 /// An angle (deg) in [-180, 180).
@@ -250,7 +250,7 @@ impl Segments {
     /// without a mask): the union of their closed theta0 intervals, as disjoint arcs sorted
     /// by start. Segments of zero width are single angles and cover nothing.
     pub fn coverage(&self, allowed: Option<&[bool]>) -> Vec<Arc> {
-        union_of(self.intervals(allowed).collect(), 0.0)
+        union_of(self.intervals(allowed).collect(), TOUCH_DEG)
     }
 }
 
@@ -360,8 +360,8 @@ impl BranchIndex {
 
     /// The theta0 coverage of level `level` for the departure `dep` (both without one) and
     /// the rows `allowed`, for people to read: the union of the segments' intervals (as
-    /// [`Segments::coverage`]) over both departures, where intervals that touch to within
-    /// [`TOUCH_DEG`] are one arc.
+    /// [`Segments::coverage`], intervals touching to within [`TOUCH_DEG`] one arc) over both
+    /// departures.
     pub fn coverage(&self, level: usize, dep: Option<Subscript>, allowed: Option<&[bool]>) -> Vec<Arc> {
         let deps = match dep {
             Some(d) => vec![d],
@@ -428,10 +428,15 @@ pub(crate) mod tests {
     #[test]
     fn touching_segments_are_one_arc() {
         let mut t = table(10.1, 0.2, 40); // Bii at 10.1, 10.3, ..., 17.9 deg, inward
-        let exact = Segments::new(&t, &(0..t.len()).collect::<Vec<_>>()).coverage(None);
+        let segs = Segments::new(&t, &(0..t.len()).collect::<Vec<_>>());
+        let raw: Vec<(f64, f64)> = segs.intervals(None).collect();
+        let mut ends: Vec<(f64, f64)> = raw.clone();
+        ends.sort_by(|x, y| x.0.total_cmp(&y.0));
+        assert!(ends.windows(2).any(|w| w[1].0 > w[0].1), "the table must exercise the rounding: {ends:?}");
+        assert!(union_of(raw, 0.0).len() > 1, "exact touches only would split it");
+        assert_eq!(segs.coverage(None).len(), 1, "the date windows' coverage is one arc too");
         let idx = BranchIndex::new(t.clone()).unwrap();
         let c = idx.coverage(0, None, None);
-        assert!(exact.len() > 1, "the table must exercise the rounding: {exact:?}");
         assert_eq!(c.len(), 1, "{c:?}");
         assert!((c[0].start_deg - 10.1).abs() < 1e-12 && (c[0].len_deg - 7.8).abs() < 1e-9, "{c:?}");
         // An outward branch from 17.9 deg on continues the arc; alone it is its own.
