@@ -181,6 +181,8 @@ class EphemerisChain:
     lost_leg: Optional[int]
     min_alt_km: float
     lost_reason: Optional[str] = None
+    #: Sum of the flyby impulses in DE421, km/s.
+    total_dv_kms: float = 0.0
     ephemeris: Optional[str] = None
     #: The model chain it was flown from.
     model: Any = None
@@ -191,10 +193,6 @@ class EphemerisChain:
         return (self.lost_leg is None and bool((self.legs["status"] == "converged").all())
                 and bool(self.flybys["feasible"].all()))
 
-    @property
-    def total_dv_kms(self) -> float:
-        """Sum of the flyby impulses in DE421, km/s."""
-        return float(self.flybys["dv_kms"].sum()) if self.flybys.height else 0.0
 
     @property
     def model_dv_kms(self) -> float:
@@ -264,4 +262,5 @@ def chain(c: Any, date: DateLike, min_alt_km: Optional[float] = None, ephemeris:
     fb = fb.select("leg", pl.exclude("leg"))
     p = None if ephemeris is None else os.fspath(ephemeris)
     return EphemerisChain(date=str(lg["date"][0]) if lg.height else _date_text("date", date), legs=lg, flybys=fb,
-                          lost_leg=out["lost_leg"], min_alt_km=alt, lost_reason=out["lost_reason"], ephemeris=p, model=c)
+                          lost_leg=out["lost_leg"], min_alt_km=alt, lost_reason=out["lost_reason"],
+                          total_dv_kms=float(out["total_dv_kms"]), ephemeris=p, model=c)

@@ -334,11 +334,6 @@ pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
     crate::db::print(&text)
 }
 
-/// Sum of the patched flybys' impulses in DE421, km/s.
-fn ephemeris_dv_kms(p: &Patched) -> f64 {
-    p.flybys.iter().map(|f| f.dv_kms).sum()
-}
-
 fn utc(tdb_s: f64) -> String {
     moonhop_ephem::time::to_utc_string(moonhop_ephem::time::from_tdb_seconds(tdb_s))
 }
@@ -374,7 +369,7 @@ fn ephemeris_json(p: &Patched) -> serde_json::Value {
         })
         .collect();
     serde_json::json!({
-        "legs": legs, "flybys": fb, "lost_leg": p.lost_leg, "lost_reason": p.lost_reason, "total_dv_kms": ephemeris_dv_kms(p),
+        "legs": legs, "flybys": fb, "lost_leg": p.lost_leg, "lost_reason": p.lost_reason, "total_dv_kms": p.flyby_dv_kms(),
     })
 }
 
@@ -405,7 +400,7 @@ fn ephemeris_text(p: &Patched) -> String {
     }
     match (&p.lost_reason, p.lost_leg) {
         (Some(r), _) => t.push_str(&format!("  lost: {r}\n")),
-        (None, _) => t.push_str(&format!("  flyby impulses in DE421: {:.2} m/s\n", ephemeris_dv_kms(p) * 1e3)),
+        (None, _) => t.push_str(&format!("  flyby impulses in DE421: {:.2} m/s\n", p.flyby_dv_kms() * 1e3)),
     }
     t
 }

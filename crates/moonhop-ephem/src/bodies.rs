@@ -96,11 +96,6 @@ impl<'a> RealBodies<'a> {
         eph.check_epoch(t0_tdb_s + max_days * 86_400.0)?;
         Ok(Self { eph, t0_tdb_s, sun: SunTable::new(eph, t0_tdb_s, max_days * 86_400.0) })
     }
-
-    /// The departure epoch, TDB seconds past J2000.
-    pub fn t0_tdb_s(&self) -> TdbSeconds {
-        self.t0_tdb_s
-    }
 }
 
 impl Bodies for RealBodies<'_> {

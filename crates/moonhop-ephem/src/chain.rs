@@ -57,6 +57,13 @@ pub struct Patched {
     pub lost_reason: Option<String>,
 }
 
+impl Patched {
+    /// Sum of the flyby impulses, km/s.
+    pub fn flyby_dv_kms(&self) -> f64 {
+        self.flybys.iter().map(|f| f.dv_kms).sum()
+    }
+}
+
 /// The flyby between two v-infinity vectors (3-D), by the planar patched conic of
 /// `moonhop_chains::flyby` in the plane of the two vectors.
 pub fn patched_flyby(tdb_s: TdbSeconds, vin: Vec3, vout: Vec3, min_alt_km: f64) -> Result<PatchedFlyby> {

@@ -155,6 +155,36 @@ fn same_len(name: &str, n: usize, m: usize) -> Outcome<()> {
     if n == m { Ok(()) } else { Err(Failure::Input(format!("{name} has {m} entries, expected {n} (one per leg)"))) }
 }
 
+/// Table legs from their columns (all as long as `names`).
+fn table_legs(
+    names: &[String],
+    vinf_kms: &[f64],
+    departures: &[String],
+    theta0_deg: &[f64],
+    lat0_deg: &[f64],
+    tof_days: &[f64],
+    vinf_f_kms: &[f64],
+) -> Outcome<Vec<moonhop_ephem::leg::TableLeg>> {
+    let n = names.len();
+    for (name, m) in [("vinf_kms", vinf_kms.len()), ("departures", departures.len()), ("theta0_deg", theta0_deg.len()),
+        ("lat0_deg", lat0_deg.len()), ("tof_days", tof_days.len()), ("vinf_f_kms", vinf_f_kms.len())] {
+        same_len(name, n, m)?;
+    }
+    (0..n)
+        .map(|i| {
+            Ok(moonhop_ephem::leg::TableLeg {
+                name: names[i].clone(),
+                vinf_kms: vinf_kms[i],
+                departure: subscript(&departures[i])?,
+                theta0_deg: theta0_deg[i],
+                lat0_deg: lat0_deg[i],
+                tof_days: tof_days[i],
+                vinf_f_kms: vinf_f_kms[i],
+            })
+        })
+        .collect()
+}
+
 fn put_vec3(py: Python<'_>, d: &Bound<'_, PyDict>, key: &str, v: Vec<[f64; 3]>) -> PyResult<()> {
     let flat: Vec<f64> = v.iter().flatten().copied().collect();
     let a = PyArray1::from_vec(py, flat).reshape([v.len(), 3])?;
@@ -179,16 +209,12 @@ pub fn ephemeris_legs<'py>(
     vinf_f_kms: Vec<f64>,
     miss_tol_km: Option<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    use moonhop_ephem::leg::{Settings, TableLeg, reconverge_many};
+    use moonhop_ephem::leg::{Settings, reconverge_many};
     let k = &eph.get().kernel;
     let legs = py
         .detach(|| {
             guarded(|| {
-                let n = dates.len();
-                for (name, m) in [("names", names.len()), ("vinf_kms", vinf_kms.len()), ("departures", departures.len()), ("theta0_deg", theta0_deg.len()),
-                    ("lat0_deg", lat0_deg.len()), ("tof_days", tof_days.len()), ("vinf_f_kms", vinf_f_kms.len())] {
-                    same_len(name, n, m)?;
-                }
+                same_len("names", dates.len(), names.len())?;
                 let mut set = Settings::default();
                 if let Some(m) = miss_tol_km {
                     if !(m.is_finite() && m > 0.0) {
@@ -196,19 +222,9 @@ pub fn ephemeris_legs<'py>(
                     }
                     set.miss_tol_km = m;
                 }
-                let mut input = Vec::with_capacity(n);
-                for i in 0..n {
-                    let leg = TableLeg {
-                        name: names[i].clone(),
-                        vinf_kms: vinf_kms[i],
-                        departure: subscript(&departures[i])?,
-                        theta0_deg: theta0_deg[i],
-                        lat0_deg: lat0_deg[i],
-                        tof_days: tof_days[i],
-                        vinf_f_kms: vinf_f_kms[i],
-                    };
-                    input.push((parse_tdb_seconds(&dates[i])?, leg));
-                }
+                let legs = table_legs(&names, &vinf_kms, &departures, &theta0_deg, &lat0_deg, &tof_days, &vinf_f_kms)?;
+                let dates = dates.iter().map(|d| parse_tdb_seconds(d)).collect::<Result<Vec<_>, _>>()?;
+                let input: Vec<_> = dates.into_iter().zip(legs).collect();
                 Ok(reconverge_many(k, &input, &set)?)
             })
         })
@@ -334,29 +350,13 @@ pub fn ephemeris_chain<'py>(
     miss_tol_km: Option<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
     use moonhop_ephem::chain::{patched, patched_on_table};
-    use moonhop_ephem::leg::{Settings, TableLeg};
+    use moonhop_ephem::leg::Settings;
     let k = &eph.get().kernel;
     let table = index.map(|i| &i.get().index);
     let p = py
         .detach(|| {
             guarded(|| {
-                let n = names.len();
-                for (name, m) in [("vinf_kms", vinf_kms.len()), ("departures", departures.len()), ("theta0_deg", theta0_deg.len()),
-                    ("lat0_deg", lat0_deg.len()), ("tof_days", tof_days.len()), ("vinf_f_kms", vinf_f_kms.len())] {
-                    same_len(name, n, m)?;
-                }
-                let mut legs = Vec::with_capacity(n);
-                for i in 0..n {
-                    legs.push(TableLeg {
-                        name: names[i].clone(),
-                        vinf_kms: vinf_kms[i],
-                        departure: subscript(&departures[i])?,
-                        theta0_deg: theta0_deg[i],
-                        lat0_deg: lat0_deg[i],
-                        tof_days: tof_days[i],
-                        vinf_f_kms: vinf_f_kms[i],
-                    });
-                }
+                let legs = table_legs(&names, &vinf_kms, &departures, &theta0_deg, &lat0_deg, &tof_days, &vinf_f_kms)?;
                 let t0 = parse_tdb_seconds(&start)?;
                 Ok(match table {
                     Some(ix) => {
@@ -387,7 +387,8 @@ pub fn ephemeris_chain<'py>(
     put_vec3(py, &fb, "vinf_out_icrf_kms", p.flybys.iter().map(|f| f.vout).collect())?;
     d.set_item("flybys", fb)?;
     d.set_item("lost_leg", p.lost_leg)?;
-    d.set_item("lost_reason", p.lost_reason)?;
+    d.set_item("lost_reason", p.lost_reason.clone())?;
+    d.set_item("total_dv_kms", p.flyby_dv_kms())?;
     Ok(d)
 }
 
