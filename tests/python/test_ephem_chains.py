@@ -1,7 +1,7 @@
 """Chains in DE421 (issue 12 part 4, patched conics): Chain.to_ephemeris against jplephem and
 the tests' own flyby formulas.
 
-The Moon's states come from jplephem on the same kernel (test_ephem_legs.bodies), the powered
+The Moon's states come from jplephem on the same kernel (moon_tdb here), the powered
 flyby impulse from test_optimize.signed_impulse (SPEC §5 written out there), the ecliptic's
 pole from the J2000 obliquity written here.
 """
@@ -17,7 +17,7 @@ import pytest
 import moonhop
 from moonhop.chains import Encounter
 
-from test_ephem_legs import _close_kernel, bodies, fly_scipy  # noqa: F401  (the fixture closes jplephem)
+from test_ephem_legs import _close_kernel, fly_scipy  # noqa: F401  (the fixture closes jplephem)
 from test_optimize import signed_impulse
 
 DATE = "2022-11-16T06:47:44Z"
