@@ -2,7 +2,7 @@
 //!
 //! ```text
 //! cargo run --release -p moonhop-benches --bin throughput -- \
-//!     --transfer a|b --mode scalar|batch [--rtol 1e-12] [--batch 64] [--isa auto|portable|avx2|avx512]
+//!     --transfer a|b --mode scalar|batch|scalar-stm|batch-stm [--rtol 1e-12] [--batch 64] [--isa auto|portable|avx2|avx512]
 //!     [--repeats 7] [--target-s 0.3] [--spread-deg 0]
 //! ```
 //!
@@ -12,13 +12,14 @@
 //! a reference. `--rtol` sets `Tolerances::with_rtol`. `--spread-deg D` spreads the batch's
 //! departure latitudes evenly over `lat ± D` (entry 0 keeps the transfer's own latitude, whose
 //! final state is printed), so that lanes take different steps and are refilled at different
-//! times; the steps printed are then the mean over the batch.
+//! times; the steps printed are then the mean over the batch. The `-stm` modes propagate the
+//! state with its STM (`final_state_stm`, `batch::final_states_stm`).
 
 use moonhop_benches::cases;
 use moonhop_core::Tolerances;
-use moonhop_core::batch::final_states_with;
+use moonhop_core::batch::{final_states_stm_with, final_states_with};
 use moonhop_core::frames::se_rot_to_eci;
-use moonhop_core::propagate::final_state;
+use moonhop_core::propagate::{final_state, final_state_stm};
 use moonhop_ode::batch::Isa;
 use std::f64::consts::FRAC_PI_2;
 use std::hint::black_box;
@@ -71,7 +72,7 @@ fn parse() -> Result<Args, String> {
             other => return Err(format!("unknown flag {other}")),
         }
     }
-    if !["scalar", "batch"].contains(&a.mode.as_str()) {
+    if !["scalar", "batch", "scalar-stm", "batch-stm"].contains(&a.mode.as_str()) {
         return Err(format!("unknown mode {}", a.mode));
     }
     if a.batch == 0 || a.repeats == 0 {
@@ -119,7 +120,8 @@ fn main() -> ExitCode {
     };
     let tol = Tolerances::with_rtol(args.rtol);
     let y0 = case.departure.state_se_rot();
-    let (state, steps, median, rates) = if args.mode == "scalar" {
+    let stm = args.mode.ends_with("-stm");
+    let (state, steps, median, rates) = if args.mode.starts_with("scalar") {
         let (s, st) = match final_state(&y0, case.tof_s, &tol) {
             Ok(v) => v,
             Err(e) => {
@@ -129,7 +131,11 @@ fn main() -> ExitCode {
         };
         let (m, r) = measure(
             || {
-                black_box(final_state(black_box(&y0), black_box(case.tof_s), &tol).ok());
+                if stm {
+                    black_box(final_state_stm(black_box(&y0), black_box(case.tof_s), &tol).ok());
+                } else {
+                    black_box(final_state(black_box(&y0), black_box(case.tof_s), &tol).ok());
+                }
             },
             1,
             args.repeats,
@@ -167,7 +173,11 @@ fn main() -> ExitCode {
         let first = (first.0, moonhop_ode::Stats { accepted: mean_steps, ..first.1 });
         let (m, r) = measure(
             || {
-                black_box(final_states_with(args.isa, black_box(&y0s), black_box(&tofs), &tol).ok());
+                if stm {
+                    black_box(final_states_stm_with(args.isa, black_box(&y0s), black_box(&tofs), &tol).ok());
+                } else {
+                    black_box(final_states_with(args.isa, black_box(&y0s), black_box(&tofs), &tol).ok());
+                }
             },
             args.batch,
             args.repeats,
@@ -183,9 +193,9 @@ fn main() -> ExitCode {
          {:.17e}, {:.17e}]}}",
         args.transfer,
         args.mode,
-        if args.mode == "scalar" { "scalar" } else { args.isa.name() },
+        if args.mode.starts_with("scalar") { "scalar" } else { args.isa.name() },
         args.rtol,
-        if args.mode == "scalar" { 1 } else { args.batch },
+        if args.mode.starts_with("scalar") { 1 } else { args.batch },
         args.spread_deg,
         median,
         rates.join(", "),

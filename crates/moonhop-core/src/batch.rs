@@ -14,6 +14,7 @@
 use crate::constants::{A_SUN, MU_EARTH, MU_SUN, w_sun};
 use crate::error::{CoreError, Result};
 use crate::globe::Departure;
+use crate::dynamics::{STM_LEN, split_stm, with_identity_stm};
 use crate::propagate::Tolerances;
 use moonhop_ode::Stats;
 use moonhop_ode::batch::{Arith, BatchJob, BatchSystem, Isa, integrate_batch_with};
@@ -81,6 +82,185 @@ impl BatchSystem<4> for SunEarthLanes {
     }
 }
 
+/// The state and its STM ([`crate::dynamics::SunEarthStm`]: `y[4 + 4 i + j]` holds
+/// `dS_i(t)/dS_j(0)`) for lanes of states: the acceleration of [`SunEarthLanes`] and the
+/// gravity gradient of [`crate::dynamics::SunEarth::gravity_gradient`], with the one division
+/// of [`SunEarthLanes`] serving every inverse power (`1/r^2`, `1/d^3`, `1/d^2`).
+#[derive(Debug, Clone, Copy)]
+pub struct SunEarthStmLanes(pub SunEarthLanes);
+
+impl Default for SunEarthStmLanes {
+    fn default() -> Self {
+        Self(SunEarthLanes::new())
+    }
+}
+
+impl BatchSystem<STM_LEN> for SunEarthStmLanes {
+    #[inline(always)]
+    fn rhs_lanes<M: Arith, const L: usize>(&self, _t: &[f64; L], s: &[[f64; L]; STM_LEN], d: &mut [[f64; L]; STM_LEN]) {
+        let sys = &self.0;
+        for l in 0..L {
+            let ([ax, ay], [gxx, gxy, gyy]) = accel_gradient::<M>(sys, s[0][l], s[1][l]);
+            d[0][l] = s[2][l];
+            d[1][l] = s[3][l];
+            d[2][l] = M::mul_add(sys.two_w, s[3][l], ax);
+            d[3][l] = M::mul_add(-sys.two_w, s[2][l], ay);
+            for j in 0..4 {
+                let (p0, p1, p2, p3) = (s[4 + j][l], s[8 + j][l], s[12 + j][l], s[16 + j][l]);
+                d[4 + j][l] = p2;
+                d[8 + j][l] = p3;
+                d[12 + j][l] = M::mul_add(gxx, p0, M::mul_add(gxy, p1, sys.two_w * p3));
+                d[16 + j][l] = M::mul_add(gxy, p0, M::mul_add(gyy, p1, -sys.two_w * p2));
+            }
+        }
+    }
+}
+
+/// Length of a state with two tangent vectors ([`SunEarthTangentLanes`]).
+pub const TANGENTS_LEN: usize = 12;
+
+/// The state and two tangent vectors `Phi(t) u_k` (`y[4 + 4 k + i]` is component `i` of
+/// tangent `k`) for lanes of states: what a corrector needs of the STM when it varies two
+/// directions of the initial state only, at a little over half the work of the full STM.
+#[derive(Debug, Clone, Copy)]
+pub struct SunEarthTangentLanes(pub SunEarthLanes);
+
+impl Default for SunEarthTangentLanes {
+    fn default() -> Self {
+        Self(SunEarthLanes::new())
+    }
+}
+
+/// The acceleration and the gravity gradient (`[gxx, gxy, gyy]`, with `wS^2 I`) of one lane:
+/// the equations of [`SunEarthLanes`] with the one division serving every inverse power.
+#[inline(always)]
+fn accel_gradient<M: Arith>(sys: &SunEarthLanes, x: f64, y: f64) -> ([f64; 2], [f64; 3]) {
+    const INV_AS2: f64 = 1.0 / (A_SUN * A_SUN);
+    const AS3: f64 = A_SUN * A_SUN * A_SUN;
+    let r2 = M::mul_add(x, x, y * y);
+    let r = r2.sqrt();
+    let q = M::mul_add(2.0 * A_SUN, x, r2) * INV_AS2;
+    let sq = 1.0 + q;
+    let rsq = sq.sqrt();
+    let p = sq * rsq; // (d/aS)^3
+    let r3 = r2 * r;
+    let den_s = AS3 * p * (1.0 + p);
+    let inv = 1.0 / (r3 * den_s);
+    let mu_e_r3 = MU_EARTH * den_s * inv;
+    let k_s = -sys.mu_s * q * M::mul_add(q, 3.0 + q, 3.0) * r3 * inv; // muS f / d^3
+    let inv_d3 = (1.0 + p) * r3 * inv; // 1/(aS^3 p)
+    let mu_s_d3 = sys.mu_s * inv_d3;
+    let inv_r2 = r * den_s * inv;
+    let inv_d2 = A_SUN * rsq * inv_d3;
+    let base = sys.mu_e_over_as3 - mu_e_r3;
+    let dx = x + A_SUN;
+    let ax = M::mul_add(x, base, -k_s * dx);
+    let ay = y * (base - k_s);
+    // Gravity gradient (with wS^2 I folded into `diag`), as `SunEarth::gradient_from`.
+    let diag = sys.mu_e_over_as3 - k_s;
+    let e3 = 3.0 * mu_e_r3 * inv_r2;
+    let gs = 3.0 * mu_s_d3 * inv_d2;
+    let gxx = M::mul_add(e3 * x, x, -mu_e_r3) + M::mul_add(gs * dx, dx, diag);
+    let gxy = M::mul_add(e3 * x, y, gs * dx * y);
+    let gyy = M::mul_add(e3 * y, y, -mu_e_r3) + M::mul_add(gs * y, y, diag);
+    ([ax, ay], [gxx, gxy, gyy])
+}
+
+impl BatchSystem<TANGENTS_LEN> for SunEarthTangentLanes {
+    #[inline(always)]
+    fn rhs_lanes<M: Arith, const L: usize>(&self, _t: &[f64; L], s: &[[f64; L]; TANGENTS_LEN], d: &mut [[f64; L]; TANGENTS_LEN]) {
+        let sys = &self.0;
+        for l in 0..L {
+            let ([ax, ay], [gxx, gxy, gyy]) = accel_gradient::<M>(sys, s[0][l], s[1][l]);
+            d[0][l] = s[2][l];
+            d[1][l] = s[3][l];
+            d[2][l] = M::mul_add(sys.two_w, s[3][l], ax);
+            d[3][l] = M::mul_add(-sys.two_w, s[2][l], ay);
+            for k in 0..2 {
+                let o = 4 + 4 * k;
+                let (p0, p1, p2, p3) = (s[o][l], s[o + 1][l], s[o + 2][l], s[o + 3][l]);
+                d[o][l] = p2;
+                d[o + 1][l] = p3;
+                d[o + 2][l] = M::mul_add(gxx, p0, M::mul_add(gxy, p1, sys.two_w * p3));
+                d[o + 3][l] = M::mul_add(gxy, p0, M::mul_add(gyy, p1, -sys.two_w * p2));
+            }
+        }
+    }
+}
+
+/// Final `se-rot` state, the two propagated tangents `Phi(T) u_k` and the work counters.
+pub type FinalStateTangents = ([f64; 4], [[f64; 4]; 2], Stats);
+
+/// Every `se-rot` state `y0s[k]` with the two tangents `dirs[k]` (initial-state directions),
+/// from 0 to `tofs_s[k]`, through the lane-parallel integrator: `Phi(T) u` without the rest of
+/// the STM. Errors per entry as in [`final_states`]; each entry's numbers depend on its own
+/// input only.
+pub fn final_states_tangents(
+    y0s: &[[f64; 4]],
+    dirs: &[[[f64; 4]; 2]],
+    tofs_s: &[f64],
+    tol: &Tolerances,
+) -> Result<Vec<Result<FinalStateTangents>>> {
+    final_states_tangents_with(Isa::detect(), y0s, dirs, tofs_s, tol)
+}
+
+/// As [`final_states_tangents`] with a chosen instruction set; for tests and benchmarks.
+pub fn final_states_tangents_with(
+    isa: Isa,
+    y0s: &[[f64; 4]],
+    dirs: &[[[f64; 4]; 2]],
+    tofs_s: &[f64],
+    tol: &Tolerances,
+) -> Result<Vec<Result<FinalStateTangents>>> {
+    if dirs.len() != y0s.len() {
+        return Err(CoreError::InvalidInput { name: "dirs.len", value: dirs.len() as f64, reason: "must equal the number of initial states" });
+    }
+    let packed: Vec<[f64; TANGENTS_LEN]> = y0s
+        .iter()
+        .zip(dirs)
+        .map(|(y, u)| {
+            let mut p = [0.0; TANGENTS_LEN];
+            p[..4].copy_from_slice(y);
+            p[4..8].copy_from_slice(&u[0]);
+            p[8..].copy_from_slice(&u[1]);
+            p
+        })
+        .collect();
+    let jobs = jobs_for(y0s, tofs_s, tol, |k| packed[k])?;
+    let done = integrate_batch_with(isa, &SunEarthTangentLanes::default(), &jobs.0, &tol.options_variational())?;
+    Ok(answer(jobs.1, tofs_s, done, |(y, st)| {
+        let s = [y[0], y[1], y[2], y[3]];
+        let u = [[y[4], y[5], y[6], y[7]], [y[8], y[9], y[10], y[11]]];
+        (s, u, st)
+    }))
+}
+
+/// Final `se-rot` state, its STM and the work counters of one propagation.
+pub type FinalStateStm = ([f64; 4], [[f64; 4]; 4], Stats);
+
+/// The batched counterpart of [`crate::propagate::final_state_stm`]: every `se-rot` state
+/// `y0s[k]` and its STM from 0 to `tofs_s[k]`, the STM on the steps the state needs; errors per
+/// entry as in [`final_states`]. Each entry's result depends on its own input only (lanes never
+/// mix), so any grouping of entries into calls gives the same numbers on one machine.
+pub fn final_states_stm(y0s: &[[f64; 4]], tofs_s: &[f64], tol: &Tolerances) -> Result<Vec<Result<FinalStateStm>>> {
+    final_states_stm_with(Isa::detect(), y0s, tofs_s, tol)
+}
+
+/// As [`final_states_stm`] with a chosen instruction set; for tests and benchmarks.
+pub fn final_states_stm_with(
+    isa: Isa,
+    y0s: &[[f64; 4]],
+    tofs_s: &[f64],
+    tol: &Tolerances,
+) -> Result<Vec<Result<FinalStateStm>>> {
+    let jobs = jobs_for(y0s, tofs_s, tol, |k| with_identity_stm(&y0s[k]))?;
+    let done = integrate_batch_with(isa, &SunEarthStmLanes::default(), &jobs.0, &tol.options_stm())?;
+    Ok(answer(jobs.1, tofs_s, done, |(y, st)| {
+        let (s, m) = split_stm(&y);
+        (s, m, st)
+    }))
+}
+
 /// Final `se-rot` state and work counters of one propagation.
 pub type FinalState = ([f64; 4], Stats);
 
@@ -132,6 +312,19 @@ pub fn final_states_with(
     tofs_s: &[f64],
     tol: &Tolerances,
 ) -> Result<Vec<Result<FinalState>>> {
+    let jobs = jobs_for(y0s, tofs_s, tol, |k| y0s[k])?;
+    let done = integrate_batch_with(isa, &SunEarthLanes::new(), &jobs.0, &tol.options())?;
+    Ok(answer(jobs.1, tofs_s, done, |r| r))
+}
+
+/// The jobs of a batch (entries with a non-finite TOF are answered without running) and, per
+/// entry, whether it runs.
+fn jobs_for<const N: usize>(
+    y0s: &[[f64; 4]],
+    tofs_s: &[f64],
+    tol: &Tolerances,
+    initial: impl Fn(usize) -> [f64; N],
+) -> Result<(Vec<BatchJob<N>>, Vec<bool>)> {
     tol.validate()?;
     if y0s.len() != tofs_s.len() {
         return Err(CoreError::InvalidInput {
@@ -140,29 +333,37 @@ pub fn final_states_with(
             reason: "must equal the number of initial states",
         });
     }
-    // Entries with a non-finite TOF are answered here, as `final_state` does; the rest run.
     let mut jobs = Vec::with_capacity(y0s.len());
-    let mut slot = Vec::with_capacity(y0s.len());
-    for (y0, &tof) in y0s.iter().zip(tofs_s) {
+    let mut runs = Vec::with_capacity(y0s.len());
+    for (k, &tof) in tofs_s.iter().enumerate() {
+        runs.push(tof.is_finite());
         if tof.is_finite() {
-            slot.push(Some(jobs.len()));
-            jobs.push(BatchJob { t0: 0.0, y0: *y0, t_end: tof });
-        } else {
-            slot.push(None);
+            jobs.push(BatchJob { t0: 0.0, y0: initial(k), t_end: tof });
         }
     }
-    let mut done = integrate_batch_with(isa, &SunEarthLanes::new(), &jobs, &tol.options())?.into_iter();
-    let out = slot
-        .iter()
+    Ok((jobs, runs))
+}
+
+/// One answer per entry from the results of the jobs that ran (as `final_state` answers a
+/// non-finite TOF).
+fn answer<const N: usize, T>(
+    runs: Vec<bool>,
+    tofs_s: &[f64],
+    done: Vec<moonhop_ode::batch::JobResult<N>>,
+    map: impl Fn(([f64; N], Stats)) -> T,
+) -> Vec<Result<T>> {
+    let mut done = done.into_iter();
+    runs.iter()
         .zip(tofs_s)
-        .map(|(s, &tof)| match s {
-            Some(_) => {
-                done.next().map_or(Err(CoreError::InvalidInput { name: "job", value: tof, reason: "lost" }), |r| {
-                    r.map_err(CoreError::from)
-                })
+        .map(|(&run, &tof)| {
+            if run {
+                done.next()
+                    .map_or(Err(CoreError::InvalidInput { name: "job", value: tof, reason: "lost" }), |r| {
+                        r.map(&map).map_err(CoreError::from)
+                    })
+            } else {
+                Err(CoreError::InvalidInput { name: "tof", value: tof, reason: "must be finite" })
             }
-            None => Err(CoreError::InvalidInput { name: "tof", value: tof, reason: "must be finite" }),
         })
-        .collect();
-    Ok(out)
+        .collect()
 }

@@ -73,7 +73,13 @@ impl Tolerances {
     /// Options for the state with its STM: the error norm sees the state only, so the STM is
     /// integrated on the steps the state needs.
     pub fn options_stm(&self) -> Options<STM_LEN> {
-        let mut atol = [1.0; STM_LEN];
+        self.options_variational()
+    }
+
+    /// Options for the state followed by `N - 4` variational components that stay out of the
+    /// error norm (so they follow the steps the state needs).
+    pub fn options_variational<const N: usize>(&self) -> Options<N> {
+        let mut atol = [1.0; N];
         atol[..4].copy_from_slice(&[self.atol_km, self.atol_km, self.atol_kms, self.atol_kms]);
         let mut o = Options::new(self.rtol, atol);
         o.max_steps = self.max_steps;

@@ -18,8 +18,8 @@ use crate::io::{self, FileKind, Metadata};
 use crate::schema::sort_rows;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use moonhop_families::Transfer;
-use moonhop_families::continuation::build_level;
-use rayon::prelude::*;
+use moonhop_families::continuation::build_level_in;
+use moonhop_families::rounds::{Rounds, Task};
 use std::collections::BTreeSet;
 use std::fs::{File, OpenOptions, TryLockError};
 use std::path::{Path, PathBuf};
@@ -159,8 +159,15 @@ fn part_id(path: &Path) -> Option<u64> {
 /// Computes the rows of one work item: every branch of the level, branch ids
 /// `id * 1_000_000 + k`, rows with more than `max_revs` revolutions dropped, sorted.
 pub fn compute_item(config: &BuildConfig, item: &WorkItem) -> Result<Vec<Transfer>> {
+    let r = Rounds::new(config.engine(), config.tolerances());
+    r.block_on(compute_item_in(&r, config, item))
+}
+
+/// [`compute_item`] as a task of [`Rounds`], so that the work items of a build advance together
+/// (their propagations share the rounds' batches).
+pub async fn compute_item_in(r: &Rounds, config: &BuildConfig, item: &WorkItem) -> Result<Vec<Transfer>> {
     let level = config.level_config();
-    let branches = build_level(item.vinf_kms, item.departure, &level, item.id * BRANCH_ID_STRIDE)?;
+    let branches = build_level_in(r, item.vinf_kms, item.departure, &level, item.id * BRANCH_ID_STRIDE).await?;
     let mut rows: Vec<Transfer> = branches
         .into_iter()
         .flat_map(|b| b.members)
@@ -350,16 +357,22 @@ pub fn build(config: &BuildConfig, out: &Path, opts: &BuildOptions) -> Result<Bu
 
     let pb = progress_bar(items.len(), opts.progress);
     pb.inc(reused as u64);
-    let results: Vec<Result<()>> = pool(opts.threads)?.install(|| {
-        todo.par_iter()
-            .map(|item| {
-                let rows = compute_item(config, item)?;
+    // Every item advances in the same rounds; each part is written as its item finishes, so a
+    // killed build keeps the items it finished.
+    let mut results: Vec<Result<()>> = Vec::with_capacity(todo.len());
+    pool(opts.threads)?.install(|| {
+        let r = Rounds::new(config.engine(), config.tolerances());
+        let tasks: Vec<Task<'_, Result<Vec<Transfer>>>> =
+            todo.iter().map(|item| Box::pin(compute_item_in(&r, config, item)) as Task<'_, _>).collect();
+        r.run(tasks, |k, rows| {
+            let item = todo[k];
+            results.push(rows.and_then(|rows| {
                 let meta = Metadata::new(config, FileKind::Part, vec![item.id], None);
                 io::write(&part_path(&dir, item.id), &rows, &meta)?;
                 pb.inc(1);
                 Ok(())
-            })
-            .collect()
+            }));
+        });
     });
     pb.finish_and_clear();
     results.into_iter().collect::<Result<Vec<()>>>()?;

@@ -9,6 +9,7 @@ use crate::error::{DbError, Result, config_err, io_err};
 use moonhop_core::constants::R_EARTH;
 use moonhop_core::{Subscript, Tolerances};
 use moonhop_families::continuation::{ContinuationConfig, LevelConfig};
+use moonhop_families::rounds::Engine;
 use moonhop_families::{CorrectorConfig, ScanConfig};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
@@ -57,6 +58,10 @@ pub struct BuildConfig {
     /// Largest continuation step (scaled units: deg of latitude, days, deg of theta0); it bounds
     /// the theta0 spacing of a branch's rows.
     pub ds_max: f64,
+    /// How the corrections and continuation steps propagate: `"batched"` (the lane-parallel
+    /// integrator; bytes reproducible on one instruction set) or `"scalar"` (one propagation at
+    /// a time; bytes reproducible on every machine).
+    pub integrator: String,
 }
 
 impl Default for BuildConfig {
@@ -75,6 +80,7 @@ impl Default for BuildConfig {
             mirror_seeds: true,
             reseed_scans: 4,
             ds_max: 1.0,
+            integrator: "batched".into(),
         }
     }
 }
@@ -178,6 +184,9 @@ impl BuildConfig {
         if self.reseed_scans > 64 {
             return Err(config_err("reseed_scans", format!("{} is more than 64", self.reseed_scans)));
         }
+        if !["batched", "scalar"].contains(&self.integrator.as_str()) {
+            return Err(config_err("integrator", format!("{:?} is neither \"batched\" nor \"scalar\"", self.integrator)));
+        }
         // Backstop: the engine's own checks.
         self.level_config().scan.validate().map_err(|e| config_err("scan", e.to_string()))?;
         Ok(())
@@ -203,6 +212,11 @@ impl BuildConfig {
     /// Integration tolerances of the build.
     pub fn tolerances(&self) -> Tolerances {
         Tolerances::with_rtol(self.rtol)
+    }
+
+    /// The integrator of the corrections and continuation steps (call after [`Self::validate`]).
+    pub fn engine(&self) -> Engine {
+        if self.integrator == "scalar" { Engine::Scalar } else { Engine::Batched }
     }
 
     /// The engine's level settings for this config.

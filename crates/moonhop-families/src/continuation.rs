@@ -8,14 +8,14 @@
 //! that lands farther than [`ContinuationConfig::max_jump`] × ds from the predictor is refused,
 //! which keeps the branch from jumping silently to a neighbouring one (SPEC §7).
 
-use crate::corrector::{CorrectorConfig, Report, Status, evaluate};
+use crate::corrector::{CorrectorConfig, Eval, Report, Status};
+use crate::rounds::{Engine, Rounds, Task, join_all};
 use crate::error::Result;
-use crate::scan::{ScanConfig, solve_from_seeds};
-use crate::transfer::{Transfer, describe};
+use crate::scan::{ScanConfig, solve_from_seeds_in};
+use crate::transfer::Transfer;
 use moonhop_core::constants::{R_EARTH, SECONDS_PER_DAY};
 use moonhop_core::{Departure, Subscript};
 use nalgebra::{Matrix3, Vector3};
-use rayon::prelude::*;
 
 /// Settings of a continuation.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -81,19 +81,23 @@ pub struct Branch {
 
 type X = Vector3<f64>;
 
-/// Residual (km) and scaled Jacobian rows at X.
-fn eval_x(vinf: f64, sub: Subscript, x: &X, cc: &CorrectorConfig) -> Option<([f64; 2], [X; 2])> {
+/// The departure and TOF of a point X, or `None` outside the domain (|lat| > 90°, TOF ≤ 0).
+fn point(vinf: f64, sub: Subscript, x: &X) -> Option<(Departure, f64)> {
     if x[0].abs() > 90.0 || !(x[1] > 0.0) {
         return None;
     }
     let dep = Departure::new(vinf, x[2].to_radians(), sub, x[0].to_radians()).ok()?;
-    let e = evaluate(&dep, x[1] * SECONDS_PER_DAY, &cc.tol)?;
+    Some((dep, x[1] * SECONDS_PER_DAY))
+}
+
+/// Residual (km) and Jacobian rows in the scaled units of X (deg, days, deg).
+fn scaled(e: &Eval) -> ([f64; 2], [X; 2]) {
     let (dl, dt, dth) = (std::f64::consts::PI / 180.0, SECONDS_PER_DAY, std::f64::consts::PI / 180.0);
     let rows = [
         X::new(e.d_lat[0] * dl, e.d_tof[0] * dt, e.d_theta0[0] * dth),
         X::new(e.d_lat[1] * dl, e.d_tof[1] * dt, e.d_theta0[1] * dth),
     ];
-    Some((e.f, rows))
+    (e.f, rows)
 }
 
 fn tangent(rows: &[X; 2], prev: &X) -> Option<X> {
@@ -106,14 +110,24 @@ fn tangent(rows: &[X; 2], prev: &X) -> Option<X> {
     Some(if t.dot(prev) < 0.0 { -t } else { t })
 }
 
-/// Newton on the augmented system from the predictor; returns the corrected point and iterations.
-fn correct_arclength(vinf: f64, sub: Subscript, xp: &X, t: &X, cc: &CorrectorConfig, max_it: u32) -> Option<(X, f64, u32)> {
+/// Newton on the augmented system from the predictor; returns the corrected point, its miss,
+/// the iterations and the Jacobian rows there (the next tangent's).
+async fn correct_arclength(
+    r: &Rounds,
+    vinf: f64,
+    sub: Subscript,
+    xp: &X,
+    t: &X,
+    cc: &CorrectorConfig,
+    max_it: u32,
+) -> Option<(X, f64, u32, [X; 2])> {
     let mut x = *xp;
     for it in 0..=max_it {
-        let (f, rows) = eval_x(vinf, sub, &x, cc)?;
+        let (dep, tof) = point(vinf, sub, &x)?;
+        let (f, rows) = scaled(&r.eval(dep, tof).await?);
         let miss = f[0].hypot(f[1]);
         if miss < cc.miss_tol_km {
-            return Some((x, miss, it));
+            return Some((x, miss, it, rows));
         }
         if it == max_it {
             return None;
@@ -134,30 +148,35 @@ struct Traced {
     end: BranchEnd,
 }
 
-fn trace_direction(
+/// Settings of one walk.
+struct Walk<'a> {
     vinf: f64,
     sub: Subscript,
-    start: &Transfer,
-    sign: f64,
-    cc: &CorrectorConfig,
-    cfg: &ContinuationConfig,
+    cc: &'a CorrectorConfig,
+    cfg: &'a ContinuationConfig,
     max_tof_s: f64,
     impact_radius_km: f64,
-) -> Traced {
+}
+
+async fn trace_direction(r: &Rounds, w: &Walk<'_>, start: &Transfer, sign: f64) -> Traced {
+    let (cc, cfg) = (w.cc, w.cfg);
     let x0 = X::new(start.lat0_deg, start.tof_days, start.theta0_deg);
     let mut x = x0;
     let mut prev_t = X::new(0.0, 0.0, sign);
     let mut ds = cfg.ds_init;
     let mut members = Vec::new();
     let mut arclength = 0.0;
+    // The Jacobian rows at x: evaluated once at the start, then those of the corrector's last
+    // iterate (the same point).
+    let mut rows = match point(w.vinf, w.sub, &x) {
+        Some((dep, tof)) => r.eval(dep, tof).await.map(|e| scaled(&e).1),
+        None => None,
+    };
     loop {
         if members.len() >= cfg.max_points {
             return Traced { members, end: BranchEnd::MaxPoints };
         }
-        let Some((_, rows)) = eval_x(vinf, sub, &x, cc) else {
-            return Traced { members, end: BranchEnd::Lost };
-        };
-        let Some(t) = tangent(&rows, &prev_t) else {
+        let Some(t) = rows.as_ref().and_then(|rows| tangent(rows, &prev_t)) else {
             return Traced { members, end: BranchEnd::Lost };
         };
         let step = loop {
@@ -165,21 +184,22 @@ fn trace_direction(
                 break None;
             }
             let xp = x + t * ds;
-            match correct_arclength(vinf, sub, &xp, &t, cc, cfg.max_iterations) {
-                Some((xn, miss, it)) if (xn - xp).norm() <= cfg.max_jump * ds => break Some((xn, miss, it)),
+            match correct_arclength(r, w.vinf, w.sub, &xp, &t, cc, cfg.max_iterations).await {
+                Some((xn, miss, it, rn)) if (xn - xp).norm() <= cfg.max_jump * ds => break Some((xn, miss, it, rn)),
                 _ => ds *= 0.5,
             }
         };
-        let Some((xn, miss, it)) = step else {
+        let Some((xn, miss, it, rn)) = step else {
             return Traced { members, end: BranchEnd::Lost };
         };
+        rows = Some(rn);
         arclength += (xn - x).norm();
         prev_t = t;
         x = xn;
         if ds <= cfg.ds_max && it <= 3 {
             ds = (ds * 1.5).min(cfg.ds_max);
         }
-        if !(x[1] > 0.0) || x[1] * SECONDS_PER_DAY > max_tof_s {
+        if !(x[1] > 0.0) || x[1] * SECONDS_PER_DAY > w.max_tof_s {
             return Traced { members, end: BranchEnd::TofRange };
         }
         // Back at the start (theta0 modulo 360): the branch is a closed curve.
@@ -188,12 +208,12 @@ fn trace_direction(
         if arclength > 3.0 * cfg.ds_max && d.norm() < 0.75 * cfg.ds_max {
             return Traced { members, end: BranchEnd::Closed };
         }
-        let dep = Departure::new(vinf, x[2].to_radians(), sub, x[0].to_radians());
+        let dep = Departure::new(w.vinf, x[2].to_radians(), w.sub, x[0].to_radians());
         let Ok(dep) = dep else {
             return Traced { members, end: BranchEnd::Lost };
         };
         let rep = Report { status: Status::Converged, lat_rad: dep.lat_rad, tof_s: x[1] * SECONDS_PER_DAY, miss_km: miss, iterations: it };
-        let Some(tr) = describe(&dep, &rep, &cc.tol, impact_radius_km) else {
+        let Some(tr) = r.describe(dep, rep, w.impact_radius_km).await else {
             return Traced { members, end: BranchEnd::Lost };
         };
         let impact = tr.status == Status::EarthImpact;
@@ -204,13 +224,21 @@ fn trace_direction(
     }
 }
 
-/// Traces the branch through a converged transfer, both ways.
-pub fn trace(start: &Transfer, id: u64, scan: &ScanConfig, cfg: &ContinuationConfig) -> Branch {
+/// The branch through a converged transfer, traced both ways, as a task of [`Rounds`].
+pub async fn trace_in(r: &Rounds, start: &Transfer, id: u64, scan: &ScanConfig, cfg: &ContinuationConfig) -> Branch {
     let cc = CorrectorConfig { max_iterations: cfg.max_iterations, ..scan.corrector };
-    let max_tof_s = scan.max_tof_days * SECONDS_PER_DAY;
-    let impact = R_EARTH + scan.impact_alt_km;
-    let go = |sign| trace_direction(start.vinf_kms, start.departure, start, sign, &cc, cfg, max_tof_s, impact);
-    let (bwd, fwd) = rayon::join(|| go(-1.0), || go(1.0));
+    let w = Walk {
+        vinf: start.vinf_kms,
+        sub: start.departure,
+        cc: &cc,
+        cfg,
+        max_tof_s: scan.max_tof_days * SECONDS_PER_DAY,
+        impact_radius_km: R_EARTH + scan.impact_alt_km,
+    };
+    let both: Vec<Task<'_, Traced>> =
+        vec![Box::pin(trace_direction(r, &w, start, -1.0)), Box::pin(trace_direction(r, &w, start, 1.0))];
+    let mut both = join_all(both).await.into_iter();
+    let (Some(bwd), Some(fwd)) = (both.next(), both.next()) else { unreachable!("two directions") };
     let mut members: Vec<Transfer> = bwd.members.into_iter().rev().collect();
     members.push(start.clone());
     if fwd.end != BranchEnd::Closed || bwd.end != BranchEnd::Closed {
@@ -224,6 +252,12 @@ pub fn trace(start: &Transfer, id: u64, scan: &ScanConfig, cfg: &ContinuationCon
         m.branch_seq = k as u32;
     }
     Branch { id, members, ends: [bwd.end, fwd.end] }
+}
+
+/// Traces the branch through a converged transfer, both ways (scalar propagations).
+pub fn trace(start: &Transfer, id: u64, scan: &ScanConfig, cfg: &ContinuationConfig) -> Branch {
+    let r = Rounds::new(Engine::Scalar, scan.corrector.tol);
+    r.block_on(trace_in(&r, start, id, scan, cfg))
 }
 
 /// Does a branch pass through `t` (same theta0, latitude and TOF within tolerance)?
@@ -304,21 +338,27 @@ pub fn holes(branches: &[Branch], join_deg: f64) -> Vec<(f64, f64)> {
 /// Builds every branch of one (v-infinity, departure) level: seed scans at the configured theta0
 /// values in order, each seed not already on a branch traced (in parallel, kept in seed order,
 /// later seeds on an earlier branch dropped), then the mirrored seeds. `id_base` numbers the
-/// branches.
-pub fn build_level(vinf_kms: f64, sub: Subscript, cfg: &LevelConfig, id_base: u64) -> Result<Vec<Branch>> {
+/// branches. Propagations of corrections and continuation run on `engine`.
+pub fn build_level(vinf_kms: f64, sub: Subscript, cfg: &LevelConfig, id_base: u64, engine: Engine) -> Result<Vec<Branch>> {
+    let r = Rounds::new(engine, cfg.scan.corrector.tol);
+    r.block_on(build_level_in(&r, vinf_kms, sub, cfg, id_base))
+}
+
+/// [`build_level`] as a task of [`Rounds`], so that several levels advance in the same rounds.
+pub async fn build_level_in(r: &Rounds, vinf_kms: f64, sub: Subscript, cfg: &LevelConfig, id_base: u64) -> Result<Vec<Branch>> {
     cfg.scan.validate()?;
     let mut branches: Vec<Branch> = Vec::new();
     let mut next_id = id_base;
     let mut seeds_all: Vec<Transfer> = Vec::new();
     for &th in &cfg.seed_theta0_deg {
         let dep = Departure::new(vinf_kms, th.to_radians(), sub, 0.0)?;
-        let sols = crate::scan::solve(&dep, &cfg.scan)?;
+        let sols = crate::scan::solve_in(r, &dep, &cfg.scan).await?;
         let fresh: Vec<Transfer> = sols
             .into_iter()
             .filter(|s| s.status == Status::Converged && !branches.iter().any(|b| branch_contains(b, s)))
             .collect();
         seeds_all.extend(fresh.iter().cloned());
-        add_branches(&mut branches, &mut next_id, fresh, cfg);
+        add_branches(r, &mut branches, &mut next_id, fresh, cfg).await;
     }
     if cfg.mirror_seeds {
         let mirrored: Vec<Transfer> = seeds_all.iter().map(mirror).collect();
@@ -326,18 +366,19 @@ pub fn build_level(vinf_kms: f64, sub: Subscript, cfg: &LevelConfig, id_base: u6
             .iter()
             .filter_map(|m| Departure::new(vinf_kms, m.theta0_deg.to_radians(), sub, m.lat0_deg.to_radians()).ok().map(|d| (d, m.tof_days)))
             .collect();
-        let corrected: Vec<Transfer> = seeds
-            .par_iter()
-            .filter_map(|(d, tof)| {
-                let s = crate::scan::Seed { lat_rad: d.lat_rad, tof_s: tof * SECONDS_PER_DAY };
-                solve_from_seeds(d, &[s], &cfg.scan).into_iter().next()
+        let tasks: Vec<Task<'_, Option<Transfer>>> = seeds
+            .iter()
+            .map(|(d, tof)| {
+                let s = [crate::scan::Seed { lat_rad: d.lat_rad, tof_s: tof * SECONDS_PER_DAY }];
+                Box::pin(async move { solve_from_seeds_in(r, d, &s, &cfg.scan).await.into_iter().next() }) as Task<'_, _>
             })
             .collect();
+        let corrected: Vec<Transfer> = join_all(tasks).await.into_iter().flatten().collect();
         let fresh: Vec<Transfer> = corrected
             .into_iter()
             .filter(|s| s.status == Status::Converged && !branches.iter().any(|b| branch_contains(b, s)))
             .collect();
-        add_branches(&mut branches, &mut next_id, fresh, cfg);
+        add_branches(r, &mut branches, &mut next_id, fresh, cfg).await;
     }
     // Reseed in the widest holes; an angle already scanned is not scanned again.
     let join = 2.0 * cfg.continuation.ds_max.max(1.0);
@@ -353,19 +394,22 @@ pub fn build_level(vinf_kms: f64, sub: Subscript, cfg: &LevelConfig, id_base: u6
         };
         tried.push(th);
         let dep = Departure::new(vinf_kms, th.to_radians(), sub, 0.0)?;
-        let fresh: Vec<Transfer> = crate::scan::solve(&dep, &cfg.scan)?
+        let fresh: Vec<Transfer> = crate::scan::solve_in(r, &dep, &cfg.scan)
+            .await?
             .into_iter()
             .filter(|s| s.status == Status::Converged && !branches.iter().any(|b| branch_contains(b, s)))
             .collect();
-        add_branches(&mut branches, &mut next_id, fresh, cfg);
+        add_branches(r, &mut branches, &mut next_id, fresh, cfg).await;
     }
     Ok(branches)
 }
 
-fn add_branches(branches: &mut Vec<Branch>, next_id: &mut u64, fresh: Vec<Transfer>, cfg: &LevelConfig) {
-    // Trace every fresh seed in parallel, then keep them in seed order, dropping those whose seed
-    // lies on a branch kept before them.
-    let traced: Vec<Branch> = fresh.par_iter().map(|s| trace(s, 0, &cfg.scan, &cfg.continuation)).collect();
+async fn add_branches(r: &Rounds, branches: &mut Vec<Branch>, next_id: &mut u64, fresh: Vec<Transfer>, cfg: &LevelConfig) {
+    // Trace every fresh seed in the same rounds, then keep them in seed order, dropping those
+    // whose seed lies on a branch kept before them.
+    let tasks: Vec<Task<'_, Branch>> =
+        fresh.iter().map(|s| Box::pin(trace_in(r, s, 0, &cfg.scan, &cfg.continuation)) as Task<'_, Branch>).collect();
+    let traced = join_all(tasks).await;
     for (seed, mut b) in fresh.iter().zip(traced) {
         if branches.iter().any(|k| branch_contains(k, seed)) {
             continue;

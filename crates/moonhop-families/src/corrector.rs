@@ -9,6 +9,7 @@ use moonhop_core::constants::{SECONDS_PER_DAY, w_sun, w_synodic};
 use moonhop_core::dynamics::SunEarth;
 use moonhop_core::globe::moon_se_rot;
 use moonhop_core::propagate::final_state_stm;
+use crate::rounds::{Engine, Rounds};
 use moonhop_core::{Departure, Tolerances};
 
 /// Outcome of a correction.
@@ -101,16 +102,58 @@ pub(crate) fn evaluate(dep: &Departure, tof_s: f64, tol: &Tolerances) -> Option<
     Some(residual_columns(dep, &y0, &s, &phi, tof_s))
 }
 
+/// Entries per call of the batched integrator in [`evaluate_many`]: small enough that a round of
+/// a few dozen points still feeds every thread, large enough to fill the lanes. Results do not
+/// depend on it (each entry's numbers depend on its own input only).
+const EVAL_CHUNK: usize = 32;
+
+/// [`evaluate`] at many points at once: the state and the two directions the columns need
+/// (latitude, theta0; not the whole STM) run through the lane-parallel integrator
+/// (`moonhop_core::batch::final_states_tangents`), chunks in parallel on the current pool,
+/// results in order. The numbers differ from [`evaluate`]'s at rounding level (the batched
+/// integrator's arithmetic), not with the grouping or the number of threads.
+pub(crate) fn evaluate_many(points: &[(Departure, f64)], tol: &Tolerances) -> Vec<Option<Eval>> {
+    use rayon::prelude::*;
+    let chunks: Vec<&[(Departure, f64)]> = points.chunks(EVAL_CHUNK).collect();
+    chunks
+        .par_iter()
+        .flat_map_iter(|chunk| {
+            let y0s: Vec<[f64; 4]> = chunk.iter().map(|(d, _)| d.state_se_rot()).collect();
+            let dirs: Vec<[[f64; 4]; 2]> = chunk.iter().zip(&y0s).map(|((d, _), y0)| [d.dstate_dlat(), theta0_direction(y0)]).collect();
+            let tofs: Vec<f64> = chunk.iter().map(|p| p.1).collect();
+            match moonhop_core::batch::final_states_tangents(&y0s, &dirs, &tofs, tol) {
+                Ok(out) => chunk
+                    .iter()
+                    .zip(out)
+                    .map(|((dep, tof), r)| r.ok().map(|(s, u, _)| columns(dep, &s, [u[0][0], u[0][1]], [u[1][0], u[1][1]], *tof)))
+                    .collect::<Vec<_>>(),
+                Err(_) => (0..chunk.len()).map(|_| None).collect(),
+            }
+        })
+        .collect()
+}
+
 fn residual_columns(dep: &Departure, y0: &[f64; 4], s: &[f64; 4], phi: &[[f64; 4]; 4], tof_s: f64) -> Eval {
-    let m = moon_se_rot(dep.theta0_rad, tof_s);
     let dv = dep.dstate_dlat();
     let d_lat = [phi[0][2] * dv[2] + phi[0][3] * dv[3], phi[1][2] * dv[2] + phi[1][3] * dv[3]];
-    // Rotating the whole initial state by theta0: dy0/dtheta0 = (K r0, K v0), K(x, y) = (-y, x).
-    let dy0 = [-y0[1], y0[0], -y0[3], y0[2]];
+    let dy0 = theta0_direction(y0);
     let mut d_th = [0.0; 2];
     for (i, d) in d_th.iter_mut().enumerate() {
         *d = (0..4).map(|j| phi[i][j] * dy0[j]).sum::<f64>();
     }
+    columns(dep, s, d_lat, d_th, tof_s)
+}
+
+/// Rotating the whole initial state by theta0: `dy0/dtheta0 = (K r0, K v0)`, `K(x, y) = (-y, x)`.
+fn theta0_direction(y0: &[f64; 4]) -> [f64; 4] {
+    [-y0[1], y0[0], -y0[3], y0[2]]
+}
+
+/// The residual and its columns from the final state and the position parts of the propagated
+/// latitude and theta0 directions (`Phi(T) dy0/dlat`, `Phi(T) dy0/dtheta0`): the Moon's
+/// motion enters the TOF column, its rotation with theta0 the theta0 column (`- K rM(T)`).
+fn columns(dep: &Departure, s: &[f64; 4], d_lat: [f64; 2], mut d_th: [f64; 2], tof_s: f64) -> Eval {
+    let m = moon_se_rot(dep.theta0_rad, tof_s);
     d_th[0] -= -m[1];
     d_th[1] -= m[0];
     Eval { f: [s[0] - m[0], s[1] - m[1]], d_lat, d_tof: [s[2] - m[2], s[3] - m[3]], d_theta0: d_th }
@@ -187,11 +230,19 @@ fn norm2(v: [f64; 2]) -> f64 {
 /// Corrects `(lat, tof)` at the v-infinity, subscript and theta0 of `dep` (its latitude is the
 /// initial guess) so that the spacecraft meets the Moon.
 pub fn correct(dep: &Departure, tof_guess_s: f64, cfg: &CorrectorConfig) -> Report {
+    let rounds = Rounds::new(Engine::Scalar, cfg.tol);
+    rounds.block_on(correct_in(&rounds, dep, tof_guess_s, cfg))
+}
+
+/// [`correct`] as a task of [`Rounds`] (its propagations in the rounds' engine; `cfg.tol` is
+/// the rounds' own).
+pub async fn correct_in(rounds: &Rounds, dep: &Departure, tof_guess_s: f64, cfg: &CorrectorConfig) -> Report {
+    debug_assert_eq!(&cfg.tol, rounds.tol(), "one set of tolerances per run");
     let mut lat = dep.lat_rad;
     let mut tof = tof_guess_s;
     let mut it = 0;
     let report = |status, lat, tof, miss, it| Report { status, lat_rad: lat, tof_s: tof, miss_km: miss, iterations: it };
-    let Some(mut e) = evaluate(&dep.with_lat(lat), tof, &cfg.tol) else {
+    let Some(mut e) = rounds.eval(dep.with_lat(lat), tof).await else {
         return report(Status::IntegrationFailed, lat, tof, f64::NAN, 0);
     };
     let mut miss = norm2(e.f);
@@ -223,7 +274,7 @@ pub fn correct(dep: &Departure, tof_guess_s: f64, cfg: &CorrectorConfig) -> Repo
                 alpha *= 0.5;
                 continue;
             }
-            if let Some(ne) = evaluate(&dep.with_lat(nl), nt, &cfg.tol) {
+            if let Some(ne) = rounds.eval(dep.with_lat(nl), nt).await {
                 let nm = norm2(ne.f);
                 if nm < miss || nm < cfg.miss_tol_km {
                     accepted = Some((nl, nt, ne, nm));

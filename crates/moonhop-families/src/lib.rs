@@ -10,6 +10,7 @@ pub mod corrector;
 mod error;
 pub mod naming;
 pub mod pattern;
+pub mod rounds;
 pub mod scan;
 pub mod threads;
 pub mod transfer;

@@ -9,9 +9,10 @@
 //!
 //! Every seed is corrected; duplicates (the same transfer from two seeds) are merged.
 
-use crate::corrector::{CorrectorConfig, Status, correct};
+use crate::corrector::{CorrectorConfig, Status, correct_in};
+use crate::rounds::{Engine, Rounds, Task, join_all};
 use crate::error::{Result, invalid};
-use crate::transfer::{Transfer, describe};
+use crate::transfer::Transfer;
 use moonhop_core::constants::{A_MOON, R_EARTH, SECONDS_PER_DAY};
 use moonhop_core::propagate::{Approach, Crossing, EventConfig, Stop, propagate_events};
 use moonhop_core::{Departure, Subscript, Tolerances};
@@ -229,26 +230,43 @@ pub fn same_transfer(a: &Transfer, b: &Transfer) -> bool {
 /// latitude, duplicates merged. Transfers that pass below the impact radius are kept with status
 /// [`Status::EarthImpact`]; filter them if unwanted.
 pub fn solve(dep: &Departure, cfg: &ScanConfig) -> Result<Vec<Transfer>> {
+    let r = Rounds::new(Engine::Scalar, cfg.corrector.tol);
+    r.block_on(solve_in(&r, dep, cfg))
+}
+
+/// [`solve`] as a task of [`Rounds`]: the scan runs at once (in parallel), the corrections of
+/// its seeds in the rounds.
+pub async fn solve_in(r: &Rounds, dep: &Departure, cfg: &ScanConfig) -> Result<Vec<Transfer>> {
     let samples = scan(dep, cfg)?;
     let seeds = seeds(&samples, cfg);
-    Ok(solve_from_seeds(dep, &seeds, cfg))
+    Ok(solve_from_seeds_in(r, dep, &seeds, cfg).await)
 }
 
 /// Corrects seeds (in parallel), describes and deduplicates the converged ones.
 pub fn solve_from_seeds(dep: &Departure, seeds: &[Seed], cfg: &ScanConfig) -> Vec<Transfer> {
-    let ccfg = cfg.corrector();
+    let r = Rounds::new(Engine::Scalar, cfg.corrector.tol);
+    r.block_on(solve_from_seeds_in(&r, dep, seeds, cfg))
+}
+
+/// [`solve_from_seeds`] as a task of [`Rounds`]: every seed's correction advances in the same
+/// rounds.
+pub async fn solve_from_seeds_in(r: &Rounds, dep: &Departure, seeds: &[Seed], cfg: &ScanConfig) -> Vec<Transfer> {
+    let ccfg = &cfg.corrector();
     let t_max = cfg.max_tof_days * SECONDS_PER_DAY;
-    let tol = ccfg.tol;
-    let mut found: Vec<Transfer> = seeds
-        .par_iter()
-        .filter_map(|s| {
-            let r = correct(&dep.with_lat(s.lat_rad), s.tof_s, &ccfg);
-            if r.status != Status::Converged || r.tof_s > t_max {
-                return None;
-            }
-            describe(dep, &r, &tol, cfg.impact_radius_km())
+    let impact = cfg.impact_radius_km();
+    let tasks: Vec<Task<'_, Option<Transfer>>> = seeds
+        .iter()
+        .map(|s| {
+            Box::pin(async move {
+                let rep = correct_in(r, &dep.with_lat(s.lat_rad), s.tof_s, ccfg).await;
+                if rep.status != Status::Converged || rep.tof_s > t_max {
+                    return None;
+                }
+                r.describe(*dep, rep, impact).await
+            }) as Task<'_, Option<Transfer>>
         })
         .collect();
+    let mut found: Vec<Transfer> = join_all(tasks).await.into_iter().flatten().collect();
     found.sort_by(|a, b| a.tof_days.total_cmp(&b.tof_days).then(a.lat0_deg.total_cmp(&b.lat0_deg)));
     let mut out: Vec<Transfer> = Vec::with_capacity(found.len());
     for t in found {

@@ -2,11 +2,11 @@
 //! against scipy and heyoka), the Jacobi integral per lane, reversibility, per-entry errors.
 
 use crate::common::{CASE_A, CASE_B};
-use moonhop_core::batch::{SunEarthLanes, final_states, final_states_from, final_states_with};
+use moonhop_core::batch::{SunEarthLanes, final_states, final_states_from, final_states_stm_with, final_states_with};
 use moonhop_core::constants::SECONDS_PER_DAY;
 use moonhop_core::dynamics::SunEarth;
 use moonhop_core::jacobi::jacobi_reduced;
-use moonhop_core::propagate::{EventConfig, final_state, propagate_events};
+use moonhop_core::propagate::{EventConfig, final_state, final_state_stm, propagate_events};
 use moonhop_core::{CoreError, Departure, Subscript, Tolerances};
 use moonhop_ode::batch::{BatchSystem, Fused, Isa, Unfused};
 use moonhop_ode::{OdeError, OdeSystem};
@@ -213,5 +213,70 @@ fn batched_eci_ends_agree_with_the_scalar_path() {
         // Integration accuracy, not bits (ARCHITECTURE "Batched propagation").
         assert!((lane.miss_km - scalar.miss_km).abs() < 1e-6, "{} vs {}", lane.miss_km, scalar.miss_km);
         assert!((lane.state[0] - scalar.state[0]).abs() < 1e-6);
+    }
+}
+
+/// The batched STM against central differences of batched final states (a check independent
+/// of either STM) and against the scalar STM, on transfers (a) and (b), every instruction set.
+#[test]
+fn batched_stm_matches_central_differences_and_the_scalar_stm() {
+    let tol = Tolerances::with_rtol(1e-13);
+    for case in [&CASE_A, &CASE_B] {
+        let y0 = case.departure().state_se_rot();
+        let t = case.tof_s();
+        let (_, phi_scalar, _) = final_state_stm(&y0, t, &tol).unwrap();
+        for isa in isas() {
+            let (s, phi, st) = final_states_stm_with(isa, &[y0], &[t], &tol).unwrap().remove(0).unwrap();
+            let (s4, st4) = final_states_with(isa, &[y0], &[t], &tol).unwrap().remove(0).unwrap();
+            assert_eq!(st.accepted, st4.accepted, "the STM follows the state's steps");
+            assert!(pos_diff(&s, &s4) < 1e-9, "{isa:?}: state with STM {s:?} vs without {s4:?}");
+            // Central differences: steps of 1 m and 1 mm/s.
+            let hs = [1e-3, 1e-3, 1e-6, 1e-6];
+            for (j, &h) in hs.iter().enumerate() {
+                let (mut yp, mut ym) = (y0, y0);
+                yp[j] += h;
+                ym[j] -= h;
+                let out = final_states_with(isa, &[yp, ym], &[t, t], &tol).unwrap();
+                let (p, m) = (out[0].as_ref().unwrap().0, out[1].as_ref().unwrap().0);
+                for i in 0..4 {
+                    let fd = (p[i] - m[i]) / (2.0 * h);
+                    let scale = (0..4).map(|k| phi_scalar[i][k].abs() * hs[k] / h).fold(fd.abs(), f64::max);
+                    let e = (phi[i][j] - fd).abs() / scale;
+                    assert!(e < 1e-5, "{isa:?} {}: dS{i}/dS{j} {} vs differences {fd} (rel {e:.1e})", case.tof_days, phi[i][j]);
+                    let e = (phi[i][j] - phi_scalar[i][j]).abs() / scale;
+                    assert!(e < 1e-7, "{isa:?}: dS{i}/dS{j} {} vs scalar {} (rel {e:.1e})", phi[i][j], phi_scalar[i][j]);
+                }
+            }
+        }
+    }
+}
+
+/// Lanes never mix: an entry's result is bit for bit the same alone, among others of every
+/// length, at any position of the batch (what lets batches of any grouping stay deterministic).
+#[test]
+fn an_entry_gives_the_same_bits_alone_and_in_any_batch() {
+    let tol = Tolerances::with_rtol(1e-13);
+    let y0 = CASE_B.departure().state_se_rot();
+    let t = CASE_B.tof_s();
+    let others: Vec<([f64; 4], f64)> = (0..37)
+        .map(|k| {
+            let d = Departure::new(0.6 + 0.03 * k as f64, (11.0 * k as f64).to_radians(), Subscript::Outward, (-60.0 + 3.0 * k as f64).to_radians()).unwrap();
+            (d.state_se_rot(), (5.0 + 3.0 * k as f64) * SECONDS_PER_DAY)
+        })
+        .collect();
+    for isa in isas() {
+        let alone = final_states_stm_with(isa, &[y0], &[t], &tol).unwrap().remove(0).unwrap();
+        let alone4 = final_states_with(isa, &[y0], &[t], &tol).unwrap().remove(0).unwrap();
+        for (n, at) in [(3, 0), (8, 7), (17, 9), (38, 37)] {
+            let mut y0s: Vec<[f64; 4]> = others.iter().take(n - 1).map(|o| o.0).collect();
+            let mut tofs: Vec<f64> = others.iter().take(n - 1).map(|o| o.1).collect();
+            y0s.insert(at, y0);
+            tofs.insert(at, t);
+            let got = final_states_stm_with(isa, &y0s, &tofs, &tol).unwrap().remove(at).unwrap();
+            assert_eq!(got.0, alone.0, "{isa:?}: batch of {n}, at {at}");
+            assert_eq!(got.1, alone.1, "{isa:?}: batch of {n}, at {at}");
+            let got4 = final_states_with(isa, &y0s, &tofs, &tol).unwrap().remove(at).unwrap();
+            assert_eq!(got4.0, alone4.0, "{isa:?}: batch of {n}, at {at}");
+        }
     }
 }
