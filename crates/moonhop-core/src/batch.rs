@@ -17,7 +17,10 @@ use crate::globe::Departure;
 use crate::dynamics::{STM_LEN, split_stm, with_identity_stm};
 use crate::propagate::Tolerances;
 use moonhop_ode::Stats;
-use moonhop_ode::batch::{Arith, BatchJob, BatchSystem, Isa, integrate_batch_with};
+use crate::dynamics::SunEarth;
+use crate::propagate::{EventConfig, EventLog, Tracker};
+use moonhop_ode::batch::{Arith, BatchJob, BatchSystem, Isa, StepObserver, integrate_batch_observed, integrate_batch_with};
+use moonhop_ode::{Dop853, OdeError};
 
 /// The model of [`crate::dynamics::SunEarth`] (rotating frame, state `[x, y, vx, vy]`, km, km/s,
 /// s) for lanes of states.
@@ -366,4 +369,87 @@ fn answer<const N: usize, T>(
             }
         })
         .collect()
+}
+
+/// The batched counterpart of [`crate::propagate::propagate_events`]: every `se-rot` state
+/// `y0s[k]` from 0 to `t_ends_s[k]` (> 0, the Moon placed by `theta0s_rad[k]`) through the
+/// lane-parallel integrator, its events found on each accepted step by the same rules
+/// (`propagate::Tracker`), located on the dense output of that step re-taken by the scalar
+/// stepper ([`moonhop_ode::Dop853::replay_step`]) when a sign changes. Errors per entry.
+pub fn propagate_events_many(
+    y0s: &[[f64; 4]],
+    theta0s_rad: &[f64],
+    t_ends_s: &[f64],
+    tol: &Tolerances,
+    cfg: &EventConfig,
+) -> Result<Vec<Result<EventLog>>> {
+    if theta0s_rad.len() != y0s.len() {
+        return Err(CoreError::InvalidInput { name: "theta0s.len", value: theta0s_rad.len() as f64, reason: "must equal the number of initial states" });
+    }
+    let (jobs, runs) = jobs_for(y0s, t_ends_s, tol, |k| y0s[k])?;
+    // The trackers of the jobs that run, in job order.
+    let ran: Vec<usize> = (0..y0s.len()).filter(|&k| runs[k]).collect();
+    let mut obs = Events {
+        trackers: ran.iter().map(|&k| Tracker::new(&y0s[k], theta0s_rad[k], cfg)).collect(),
+        failed: vec![None; ran.len()],
+        opts: tol.options(),
+    };
+    let done = integrate_batch_observed(Isa::detect(), &SunEarthLanes::new(), &jobs, &tol.options(), &mut obs)?;
+    let mut logs = obs.trackers.into_iter().zip(obs.failed).zip(done).map(|((mut tr, failed), r)| {
+        if let Some(e) = failed {
+            return Err(CoreError::from(e));
+        }
+        match r {
+            Ok((_, stats)) => {
+                tr.log.stats = stats;
+                Ok(tr.log)
+            }
+            Err(e @ (OdeError::StepSizeTooSmall { .. } | OdeError::NonFiniteState { .. })) => {
+                if tr.broke_down() { Ok(tr.log) } else { Err(e.into()) }
+            }
+            Err(e) => Err(e.into()),
+        }
+    });
+    Ok((0..y0s.len())
+        .map(|k| {
+            if runs[k] {
+                logs.next().unwrap_or(Err(CoreError::InvalidInput { name: "job", value: k as f64, reason: "lost" }))
+            } else {
+                Err(CoreError::InvalidInput { name: "t_end", value: t_ends_s[k], reason: "must be finite" })
+            }
+        })
+        .collect())
+}
+
+/// The observer of [`propagate_events_many`]: one tracker per job.
+struct Events {
+    trackers: Vec<Tracker>,
+    failed: Vec<Option<OdeError>>,
+    opts: moonhop_ode::Options<4>,
+}
+
+impl StepObserver<4> for Events {
+    fn step(&mut self, job: usize, t0: f64, y0: &[f64; 4], t1: f64, y1: &[f64; 4]) -> bool {
+        let mut replay: Option<Dop853<SunEarth, 4>> = None;
+        let opts = self.opts;
+        let dense = |t: f64| -> std::result::Result<[f64; 4], OdeError> {
+            if t == t1 {
+                return Ok(*y1);
+            }
+            if t == t0 {
+                return Ok(*y0);
+            }
+            if replay.is_none() {
+                replay = Some(Dop853::replay_step(SunEarth::new(), t0, *y0, t1, opts)?);
+            }
+            replay.as_mut().map_or(Ok(*y1), |r| r.dense(t))
+        };
+        match self.trackers[job].step(t0, y0, t1, y1, dense) {
+            Ok(impact) => !impact,
+            Err(e) => {
+                self.failed[job] = Some(e);
+                false
+            }
+        }
+    }
 }

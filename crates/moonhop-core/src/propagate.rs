@@ -327,6 +327,144 @@ pub fn impact_parameter(theta0: f64, t_s: f64, s: &[f64; 4]) -> (f64, f64) {
     ((dx * dvy - dy * dvx) / v, dx.hypot(dy))
 }
 
+/// The events of one propagation, found step by step: the one home of the event rules, fed by
+/// the scalar stepper ([`propagate_events`]) and by the batched one
+/// ([`crate::batch::propagate_events_many`]).
+pub(crate) struct Tracker {
+    theta0_rad: f64,
+    cfg: EventConfig,
+    s_h: f64,
+    s_g: f64,
+    s_m: f64,
+    pub(crate) log: EventLog,
+}
+
+impl Tracker {
+    pub(crate) fn new(y0: &[f64; 4], theta0_rad: f64, cfg: &EventConfig) -> Self {
+        let sys = SunEarth::new();
+        let h0 = rdot(y0);
+        let (s_h, s_g, s_m);
+        if cfg.starts_at_moon {
+            // |r| leaves aM in the direction of the radial velocity; if tangential, of r . a + v^2.
+            let a = sys.acceleration(y0);
+            let second = y0[0] * a[0] + y0[1] * a[1] + y0[2] * y0[2] + y0[3] * y0[3];
+            s_h = sgn(h0, sgn(second, 1.0));
+            s_g = s_h;
+            s_m = 1.0;
+        } else {
+            s_h = sgn(h0, 1.0);
+            s_g = sgn(g_orbit(y0), 1.0);
+            s_m = sgn(moon_rate(theta0_rad, 0.0, y0), 1.0);
+        }
+        let log = EventLog {
+            crossings: Vec::new(),
+            apsides: Vec::new(),
+            approaches: Vec::new(),
+            stop: Stop::End,
+            t_s: 0.0,
+            state: *y0,
+            stats: Stats::default(),
+        };
+        Self { theta0_rad, cfg: *cfg, s_h, s_g, s_m, log }
+    }
+
+    /// Records the events of the accepted step `(t0, y0) -> (t1, y1)`; `dense(t)` interpolates
+    /// inside it. Returns true when the step ends in an Earth impact (the log is then final).
+    pub(crate) fn step<E>(
+        &mut self,
+        t0: f64,
+        y0: &[f64; 4],
+        t1: f64,
+        y1: &[f64; 4],
+        mut dense: impl FnMut(f64) -> std::result::Result<[f64; 4], E>,
+    ) -> std::result::Result<bool, E> {
+        let xtol = EVENT_TIME_TOL_S;
+        let theta0_rad = self.theta0_rad;
+        let log = &mut self.log;
+        let (s_h, s_g) = (self.s_h, self.s_g);
+        // Apsides.
+        let mut cuts: [(f64, f64); 3] = [(t0, s_g), (0.0, 0.0), (0.0, 0.0)];
+        let mut ncut = 1;
+        let h1 = rdot(y1);
+        let s_h1 = sgn(h1, s_h);
+        let mut impact: Option<(f64, f64)> = None;
+        if s_h1 != s_h {
+            let h_a = rdot(y0);
+            let ta = brent(|t| dense(t).map(|s| rdot(&s)), t0, t1, if h_a == 0.0 { s_h * 1e-300 } else { h_a }, h1, xtol)?;
+            let sa = dense(ta)?;
+            let r = sa[0].hypot(sa[1]);
+            let perigee = s_h < 0.0;
+            log.apsides.push(Apsis { t_s: ta, r_km: r, perigee, pos_km: [sa[0], sa[1]] });
+            cuts[ncut] = (ta, sgn(g_orbit(&sa), s_g));
+            ncut += 1;
+            if perigee && r < self.cfg.impact_radius_km {
+                impact = Some((ta, r));
+            }
+        }
+        self.s_h = s_h1;
+        let s_g1 = sgn(g_orbit(y1), cuts[ncut - 1].1);
+        cuts[ncut] = (t1, s_g1);
+        ncut += 1;
+
+        // Crossings on each monotone piece.
+        for w in 0..ncut - 1 {
+            let (ta, sa) = cuts[w];
+            let (tb, sb) = cuts[w + 1];
+            if sa != sb {
+                let ga = sa * 1e-300;
+                let gb = if w + 1 == ncut - 1 { g_orbit(y1) } else { sb * 1e-300 };
+                let gb = if gb == 0.0 { sb * 1e-300 } else { gb };
+                let tc = brent(|t| dense(t).map(|s| g_orbit(&s)), ta, tb, ga, gb, xtol)?;
+                let sc = dense(tc)?;
+                let m = moon_se_rot(theta0_rad, tc);
+                let dist = (sc[0] - m[0]).hypot(sc[1] - m[1]);
+                let phase = wrap_pi(sc[1].atan2(sc[0]) - m[1].atan2(m[0]));
+                log.crossings.push(Crossing { t_s: tc, outward: sb > 0.0, moon_dist_km: dist, phase_err_rad: phase });
+            }
+        }
+        self.s_g = s_g1;
+
+        // Closest approaches to the Moon.
+        if self.cfg.approaches {
+            let m1 = moon_rate(theta0_rad, t1, y1);
+            let s_m1 = sgn(m1, self.s_m);
+            if self.s_m < 0.0 && s_m1 > 0.0 {
+                let m0 = moon_rate(theta0_rad, t0, y0);
+                let m0 = if m0 < 0.0 { m0 } else { -1e-300 };
+                let tm = brent(|t| dense(t).map(|s| moon_rate(theta0_rad, t, &s)), t0, t1, m0, m1, xtol)?;
+                let sm = dense(tm)?;
+                let (b, dist) = impact_parameter(theta0_rad, tm, &sm);
+                log.approaches.push(Approach { t_s: tm, dist_km: dist, b_km: b });
+            }
+            self.s_m = s_m1;
+        }
+
+        if let Some((ti, r)) = impact {
+            log.crossings.retain(|c| c.t_s <= ti);
+            log.approaches.retain(|c| c.t_s <= ti);
+            log.stop = Stop::EarthImpact { t_s: ti, r_km: r };
+            log.t_s = ti;
+            log.state = dense(ti)?;
+            return Ok(true);
+        }
+        log.t_s = t1;
+        log.state = *y1;
+        Ok(false)
+    }
+
+    /// The integration broke down at the last accepted state (`log.state`): an Earth impact
+    /// when that state is next to the Earth (returns true), else a failure.
+    pub(crate) fn broke_down(&mut self) -> bool {
+        let s = self.log.state;
+        let r = s[0].hypot(s[1]);
+        if r < 2.0 * self.cfg.impact_radius_km.max(R_EARTH) {
+            self.log.stop = Stop::EarthImpact { t_s: self.log.t_s, r_km: r };
+            return true;
+        }
+        false
+    }
+}
+
 /// Propagates `y0` (`se-rot`) from 0 to `t_end_s` (> 0), recording crossings of `|r| = aM`,
 /// apsides, closest approaches to the Moon (`theta0_rad` places it) and Earth impacts.
 ///
@@ -344,121 +482,27 @@ pub fn propagate_events(
     positive("t_end", t_end_s)?;
     let sys = SunEarth::new();
     let mut st = Dop853::new(sys, 0.0, *y0, t_end_s, tol.options())?;
-    let mut log = EventLog {
-        crossings: Vec::new(),
-        apsides: Vec::new(),
-        approaches: Vec::new(),
-        stop: Stop::End,
-        t_s: 0.0,
-        state: *y0,
-        stats: Stats::default(),
-    };
-    let h0 = rdot(y0);
-    let (mut s_h, mut s_g, mut s_m);
-    if cfg.starts_at_moon {
-        // |r| leaves aM in the direction of the radial velocity; if tangential, of r . a + v^2.
-        let a = sys.acceleration(y0);
-        let second = y0[0] * a[0] + y0[1] * a[1] + y0[2] * y0[2] + y0[3] * y0[3];
-        s_h = sgn(h0, sgn(second, 1.0));
-        s_g = s_h;
-        s_m = 1.0;
-    } else {
-        s_h = sgn(h0, 1.0);
-        s_g = sgn(g_orbit(y0), 1.0);
-        s_m = sgn(moon_rate(theta0_rad, 0.0, y0), 1.0);
-    }
-    let xtol = EVENT_TIME_TOL_S;
+    let mut tr = Tracker::new(y0, theta0_rad, cfg);
     loop {
         let outcome = match st.step() {
             Ok(o) => o,
             Err(e @ (OdeError::StepSizeTooSmall { .. } | OdeError::NonFiniteState { .. })) => {
-                let s = st.y();
-                let r = s[0].hypot(s[1]);
-                if r < 2.0 * cfg.impact_radius_km.max(R_EARTH) {
-                    log.stop = Stop::EarthImpact { t_s: st.t(), r_km: r };
-                    log.t_s = st.t();
-                    log.state = *s;
-                    log.stats = st.stats();
-                    return Ok(log);
+                tr.log.t_s = st.t();
+                tr.log.state = *st.y();
+                if tr.broke_down() {
+                    tr.log.stats = st.stats();
+                    return Ok(tr.log);
                 }
                 return Err(e.into());
             }
             Err(e) => return Err(e.into()),
         };
         let (t0, t1) = (st.t_prev(), st.t());
-        let y1 = *st.y();
-
-        // Apsides.
-        let mut cuts: [(f64, f64); 3] = [(t0, s_g), (0.0, 0.0), (0.0, 0.0)];
-        let mut ncut = 1;
-        let h1 = rdot(&y1);
-        let s_h1 = sgn(h1, s_h);
-        let mut impact: Option<(f64, f64)> = None;
-        if s_h1 != s_h {
-            let h_a = rdot(st.y_prev());
-            let ta = brent(|t| st.dense(t).map(|s| rdot(&s)), t0, t1, if h_a == 0.0 { s_h * 1e-300 } else { h_a }, h1, xtol)?;
-            let sa = st.dense(ta)?;
-            let r = sa[0].hypot(sa[1]);
-            let perigee = s_h < 0.0;
-            log.apsides.push(Apsis { t_s: ta, r_km: r, perigee, pos_km: [sa[0], sa[1]] });
-            cuts[ncut] = (ta, sgn(g_orbit(&sa), s_g));
-            ncut += 1;
-            if perigee && r < cfg.impact_radius_km {
-                impact = Some((ta, r));
-            }
-        }
-        s_h = s_h1;
-        let s_g1 = sgn(g_orbit(&y1), cuts[ncut - 1].1);
-        cuts[ncut] = (t1, s_g1);
-        ncut += 1;
-
-        // Crossings on each monotone piece.
-        for w in 0..ncut - 1 {
-            let (ta, sa) = cuts[w];
-            let (tb, sb) = cuts[w + 1];
-            if sa != sb {
-                let ga = sa * 1e-300;
-                let gb = if w + 1 == ncut - 1 { g_orbit(&y1) } else { sb * 1e-300 };
-                let gb = if gb == 0.0 { sb * 1e-300 } else { gb };
-                let tc = brent(|t| st.dense(t).map(|s| g_orbit(&s)), ta, tb, ga, gb, xtol)?;
-                let sc = st.dense(tc)?;
-                let m = moon_se_rot(theta0_rad, tc);
-                let dist = (sc[0] - m[0]).hypot(sc[1] - m[1]);
-                let phase = wrap_pi(sc[1].atan2(sc[0]) - m[1].atan2(m[0]));
-                log.crossings.push(Crossing { t_s: tc, outward: sb > 0.0, moon_dist_km: dist, phase_err_rad: phase });
-            }
-        }
-        s_g = s_g1;
-
-        // Closest approaches to the Moon.
-        if cfg.approaches {
-            let m1 = moon_rate(theta0_rad, t1, &y1);
-            let s_m1 = sgn(m1, s_m);
-            if s_m < 0.0 && s_m1 > 0.0 {
-                let m0 = moon_rate(theta0_rad, t0, st.y_prev());
-                let m0 = if m0 < 0.0 { m0 } else { -1e-300 };
-                let tm = brent(|t| st.dense(t).map(|s| moon_rate(theta0_rad, t, &s)), t0, t1, m0, m1, xtol)?;
-                let sm = st.dense(tm)?;
-                let (b, dist) = impact_parameter(theta0_rad, tm, &sm);
-                log.approaches.push(Approach { t_s: tm, dist_km: dist, b_km: b });
-            }
-            s_m = s_m1;
-        }
-
-        if let Some((ti, r)) = impact {
-            log.crossings.retain(|c| c.t_s <= ti);
-            log.approaches.retain(|c| c.t_s <= ti);
-            log.stop = Stop::EarthImpact { t_s: ti, r_km: r };
-            log.t_s = ti;
-            log.state = st.dense(ti)?;
-            log.stats = st.stats();
-            return Ok(log);
-        }
-        if outcome == StepOutcome::ReachedEnd {
-            log.t_s = t1;
-            log.state = y1;
-            log.stats = st.stats();
-            return Ok(log);
+        let (y0, y1) = (*st.y_prev(), *st.y());
+        let impact = tr.step(t0, &y0, t1, &y1, |t| st.dense(t))?;
+        if impact || outcome == StepOutcome::ReachedEnd {
+            tr.log.stats = st.stats();
+            return Ok(tr.log);
         }
     }
 }

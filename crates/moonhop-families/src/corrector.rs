@@ -102,11 +102,6 @@ pub(crate) fn evaluate(dep: &Departure, tof_s: f64, tol: &Tolerances) -> Option<
     Some(residual_columns(dep, &y0, &s, &phi, tof_s))
 }
 
-/// Entries per call of the batched integrator in [`evaluate_many`]: small enough that a round of
-/// a few dozen points still feeds every thread, large enough to fill the lanes. Results do not
-/// depend on it (each entry's numbers depend on its own input only).
-const EVAL_CHUNK: usize = 32;
-
 /// [`evaluate`] at many points at once: the state and the two directions the columns need
 /// (latitude, theta0; not the whole STM) run through the lane-parallel integrator
 /// (`moonhop_core::batch::final_states_tangents`), chunks in parallel on the current pool,
@@ -114,7 +109,7 @@ const EVAL_CHUNK: usize = 32;
 /// integrator's arithmetic), not with the grouping or the number of threads.
 pub(crate) fn evaluate_many(points: &[(Departure, f64)], tol: &Tolerances) -> Vec<Option<Eval>> {
     use rayon::prelude::*;
-    let chunks: Vec<&[(Departure, f64)]> = points.chunks(EVAL_CHUNK).collect();
+    let chunks: Vec<&[(Departure, f64)]> = points.chunks(crate::rounds::chunk_len(points.len())).collect();
     chunks
         .par_iter()
         .flat_map_iter(|chunk| {

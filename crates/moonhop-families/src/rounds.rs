@@ -15,7 +15,7 @@
 //! every task's requests enter the round in the order it made them.
 
 use crate::corrector::{Eval, Report, evaluate, evaluate_many};
-use crate::transfer::{Transfer, describe};
+use crate::transfer::{Transfer, describe, describe_many};
 use moonhop_core::{Departure, Tolerances};
 use rayon::prelude::*;
 use std::cell::RefCell;
@@ -46,6 +46,14 @@ impl Engine {
     }
 }
 
+/// Entries per call of the batched integrator when `n` entries are shared among the current
+/// pool's threads: about four chunks per thread (so threads stay busy to the end), at least 16
+/// (the widest lanes) and at most 256 (lanes drain at the end of each call: longer calls waste
+/// less). Results do not depend on it: lanes never mix.
+pub(crate) fn chunk_len(n: usize) -> usize {
+    n.div_ceil(4 * rayon::current_num_threads().max(1)).clamp(16, 256)
+}
+
 /// A boxed task of a round.
 pub type Task<'a, T> = Pin<Box<dyn Future<Output = T> + 'a>>;
 
@@ -69,6 +77,11 @@ impl Rounds {
     /// Rounds whose propagations use `tol` and `engine`.
     pub fn new(engine: Engine, tol: Tolerances) -> Self {
         Self { engine, tol, queue: RefCell::new(Queue::default()) }
+    }
+
+    /// The engine of the propagations.
+    pub fn engine(&self) -> Engine {
+        self.engine
     }
 
     /// The integration tolerances of every request.
@@ -130,7 +143,10 @@ impl Rounds {
             Engine::Batched => evaluate_many(&evals, tol),
             Engine::Scalar => evals.par_iter().map(|(d, t)| evaluate(d, *t, tol)).collect(),
         };
-        let desc_out: Vec<Option<Transfer>> = descs.par_iter().map(|(d, r, imp)| describe(d, r, tol, *imp)).collect();
+        let desc_out: Vec<Option<Transfer>> = match self.engine {
+            Engine::Batched => describe_many(&descs, tol),
+            Engine::Scalar => descs.par_iter().map(|(d, r, imp)| describe(d, r, tol, *imp)).collect(),
+        };
         let mut q = self.queue.borrow_mut();
         q.round += 1;
         q.eval_out = eval_out.into_iter().map(Some).collect();

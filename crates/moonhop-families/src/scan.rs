@@ -15,7 +15,7 @@ use crate::error::{Result, invalid};
 use crate::transfer::Transfer;
 use moonhop_core::constants::{A_MOON, R_EARTH, SECONDS_PER_DAY};
 use moonhop_core::propagate::{Approach, Crossing, EventConfig, Stop, propagate_events};
-use moonhop_core::{Departure, Subscript, Tolerances};
+use moonhop_core::{Departure, Subscript};
 use rayon::prelude::*;
 
 /// Longest TOF a scan accepts, days.
@@ -132,20 +132,41 @@ pub fn lat_grid(step_deg: f64) -> Vec<f64> {
 
 /// Propagates every latitude of the grid (in parallel, results in grid order).
 pub fn scan(dep: &Departure, cfg: &ScanConfig) -> Result<Vec<LatSample>> {
+    scan_with(dep, cfg, Engine::Scalar)
+}
+
+/// [`scan`] with the propagations of `engine`.
+pub fn scan_with(dep: &Departure, cfg: &ScanConfig, engine: Engine) -> Result<Vec<LatSample>> {
     cfg.validate()?;
     let tol = cfg.corrector.tol;
     let t_end = cfg.max_tof_days * SECONDS_PER_DAY;
     let ev = EventConfig { impact_radius_km: cfg.impact_radius_km(), approaches: true, starts_at_moon: true };
-    Ok(lat_grid(cfg.lat_step_deg)
-        .into_par_iter()
-        .map(|lat| scan_one(&dep.with_lat(lat), t_end, &tol, &ev))
+    let grid = lat_grid(cfg.lat_step_deg);
+    if engine == Engine::Scalar {
+        return Ok(grid
+            .into_par_iter()
+            .map(|lat| sample(lat, propagate_events(&dep.with_lat(lat).state_se_rot(), dep.theta0_rad, t_end, &tol, &ev)))
+            .collect());
+    }
+    let chunks: Vec<&[f64]> = grid.chunks(crate::rounds::chunk_len(grid.len())).collect();
+    Ok(chunks
+        .par_iter()
+        .flat_map_iter(|lats| {
+            let y0s: Vec<[f64; 4]> = lats.iter().map(|&l| dep.with_lat(l).state_se_rot()).collect();
+            let logs = moonhop_core::batch::propagate_events_many(&y0s, &vec![dep.theta0_rad; lats.len()], &vec![t_end; lats.len()], &tol, &ev);
+            let logs: Vec<_> = match logs {
+                Ok(v) => v,
+                Err(e) => lats.iter().map(|_| Err(e.clone())).collect(),
+            };
+            lats.iter().zip(logs).map(|(&l, log)| sample(l, log)).collect::<Vec<_>>()
+        })
         .collect())
 }
 
-fn scan_one(dep: &Departure, t_end: f64, tol: &Tolerances, ev: &EventConfig) -> LatSample {
-    match propagate_events(&dep.state_se_rot(), dep.theta0_rad, t_end, tol, ev) {
+fn sample(lat_rad: f64, log: moonhop_core::Result<moonhop_core::propagate::EventLog>) -> LatSample {
+    match log {
         Ok(log) => LatSample {
-            lat_rad: dep.lat_rad,
+            lat_rad,
             crossings: log.crossings,
             approaches: log.approaches,
             impact_s: match log.stop {
@@ -154,7 +175,7 @@ fn scan_one(dep: &Departure, t_end: f64, tol: &Tolerances, ev: &EventConfig) -> 
             },
             ok: true,
         },
-        Err(_) => LatSample { lat_rad: dep.lat_rad, crossings: vec![], approaches: vec![], impact_s: None, ok: false },
+        Err(_) => LatSample { lat_rad, crossings: vec![], approaches: vec![], impact_s: None, ok: false },
     }
 }
 
@@ -237,7 +258,7 @@ pub fn solve(dep: &Departure, cfg: &ScanConfig) -> Result<Vec<Transfer>> {
 /// [`solve`] as a task of [`Rounds`]: the scan runs at once (in parallel), the corrections of
 /// its seeds in the rounds.
 pub async fn solve_in(r: &Rounds, dep: &Departure, cfg: &ScanConfig) -> Result<Vec<Transfer>> {
-    let samples = scan(dep, cfg)?;
+    let samples = scan_with(dep, cfg, r.engine())?;
     let seeds = seeds(&samples, cfg);
     Ok(solve_from_seeds_in(r, dep, &seeds, cfg).await)
 }

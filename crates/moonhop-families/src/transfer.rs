@@ -6,7 +6,7 @@ use moonhop_core::constants::{A_MOON, SECONDS_PER_DAY};
 use moonhop_core::frames::se_rot_to_eci;
 use moonhop_core::globe::decompose_arrival;
 use moonhop_core::jacobi::jacobi;
-use moonhop_core::propagate::{EventConfig, Stop, propagate_events};
+use moonhop_core::propagate::{EventConfig, EventLog, Stop, propagate_events};
 use moonhop_core::{Departure, Subscript, Tolerances};
 
 /// One solution: a transfer from the Moon to the Moon.
@@ -94,8 +94,41 @@ impl Transfer {
 /// A perigee below `impact_radius_km` turns the status into [`Status::EarthImpact`].
 pub fn describe(dep: &Departure, report: &Report, tol: &Tolerances, impact_radius_km: f64) -> Option<Transfer> {
     let d = dep.with_lat(report.lat_rad);
-    let cfg = EventConfig { impact_radius_km: 0.0, approaches: false, starts_at_moon: true };
-    let log = propagate_events(&d.state_se_rot(), d.theta0_rad, report.tof_s, tol, &cfg).ok()?;
+    let log = propagate_events(&d.state_se_rot(), d.theta0_rad, report.tof_s, tol, &DESCRIBE_EVENTS).ok()?;
+    from_log(dep, report, &log, impact_radius_km)
+}
+
+/// The events a description needs: crossings and apsides, no impact stop.
+const DESCRIBE_EVENTS: EventConfig = EventConfig { impact_radius_km: 0.0, approaches: false, starts_at_moon: true };
+
+/// [`describe`] of many corrected transfers (departure, report, impact radius) at once: the
+/// propagations with events through the lane-parallel integrator
+/// (`moonhop_core::batch::propagate_events_many`), chunks in parallel, results in order.
+pub fn describe_many(reqs: &[(Departure, Report, f64)], tol: &Tolerances) -> Vec<Option<Transfer>> {
+    use rayon::prelude::*;
+    let chunks: Vec<&[(Departure, Report, f64)]> = reqs.chunks(crate::rounds::chunk_len(reqs.len())).collect();
+    chunks
+        .par_iter()
+        .flat_map_iter(|chunk| {
+            let deps: Vec<Departure> = chunk.iter().map(|(d, r, _)| d.with_lat(r.lat_rad)).collect();
+            let y0s: Vec<[f64; 4]> = deps.iter().map(Departure::state_se_rot).collect();
+            let th: Vec<f64> = deps.iter().map(|d| d.theta0_rad).collect();
+            let tofs: Vec<f64> = chunk.iter().map(|(_, r, _)| r.tof_s).collect();
+            match moonhop_core::batch::propagate_events_many(&y0s, &th, &tofs, tol, &DESCRIBE_EVENTS) {
+                Ok(logs) => chunk
+                    .iter()
+                    .zip(logs)
+                    .map(|((d, r, imp), log)| log.ok().and_then(|log| from_log(d, r, &log, *imp)))
+                    .collect::<Vec<_>>(),
+                Err(_) => (0..chunk.len()).map(|_| None).collect(),
+            }
+        })
+        .collect()
+}
+
+/// The description from the propagation's events (`None` unless it reached the TOF).
+fn from_log(dep: &Departure, report: &Report, log: &EventLog, impact_radius_km: f64) -> Option<Transfer> {
+    let d = dep.with_lat(report.lat_rad);
     if log.stop != Stop::End {
         return None;
     }

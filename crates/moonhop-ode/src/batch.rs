@@ -63,6 +63,25 @@ pub trait BatchSystem<const N: usize> {
     fn rhs_lanes<M: Arith, const L: usize>(&self, t: &[f64; L], y: &[[f64; L]; N], dydt: &mut [[f64; L]; N]);
 }
 
+/// Sees every accepted step of every job of a batch (for event detection on the steps of the
+/// lane-parallel loop).
+pub trait StepObserver<const N: usize> {
+    /// Job `job` stepped from `(t0, y0)` to `(t1, y1)`; return `false` to stop it there (its
+    /// result is then `y1`).
+    fn step(&mut self, job: usize, t0: f64, y0: &[f64; N], t1: f64, y1: &[f64; N]) -> bool;
+}
+
+/// The observer that sees nothing (compiled away).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct NoObserver;
+
+impl<const N: usize> StepObserver<N> for NoObserver {
+    #[inline(always)]
+    fn step(&mut self, _job: usize, _t0: f64, _y0: &[f64; N], _t1: f64, _y1: &[f64; N]) -> bool {
+        true
+    }
+}
+
 /// One integration of a batch.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BatchJob<const N: usize> {
@@ -165,6 +184,17 @@ pub fn integrate_batch_with<S: BatchSystem<N>, const N: usize>(
     jobs: &[BatchJob<N>],
     opts: &Options<N>,
 ) -> Result<Vec<JobResult<N>>> {
+    integrate_batch_observed(isa, sys, jobs, opts, &mut NoObserver)
+}
+
+/// As [`integrate_batch_with`], showing every accepted step to `obs` (which may stop a job).
+pub fn integrate_batch_observed<S: BatchSystem<N>, O: StepObserver<N>, const N: usize>(
+    isa: Isa,
+    sys: &S,
+    jobs: &[BatchJob<N>],
+    opts: &Options<N>,
+    obs: &mut O,
+) -> Result<Vec<JobResult<N>>> {
     opts.validate()?;
     let isa = if isa.is_available() { isa } else { Isa::Portable };
     // Fewer jobs than lanes would leave most lanes idle: narrower loops for small batches.
@@ -175,27 +205,27 @@ pub fn integrate_batch_with<S: BatchSystem<N>, const N: usize>(
         // SAFETY: `is_available` checked that the CPU has these features.
         Isa::Avx512 => unsafe {
             if n >= LANES_AVX512 {
-                run_avx512::<S, N, LANES_AVX512>(sys, jobs, opts)
+                run_avx512::<S, O, N, LANES_AVX512>(sys, jobs, opts, obs)
             } else if n >= LANES {
-                run_avx512::<S, N, LANES>(sys, jobs, opts)
+                run_avx512::<S, O, N, LANES>(sys, jobs, opts, obs)
             } else {
-                run_avx512::<S, N, NARROW_LANES>(sys, jobs, opts)
+                run_avx512::<S, O, N, NARROW_LANES>(sys, jobs, opts, obs)
             }
         },
         #[cfg(target_arch = "x86_64")]
         // SAFETY: as above.
         Isa::Avx2Fma => unsafe {
             if n >= LANES {
-                run_avx2::<S, N, LANES>(sys, jobs, opts)
+                run_avx2::<S, O, N, LANES>(sys, jobs, opts, obs)
             } else {
-                run_avx2::<S, N, NARROW_LANES>(sys, jobs, opts)
+                run_avx2::<S, O, N, NARROW_LANES>(sys, jobs, opts, obs)
             }
         },
         _ => {
             if n >= LANES {
-                run::<S, N, LANES, Unfused>(sys, jobs, opts)
+                run::<S, O, N, LANES, Unfused>(sys, jobs, opts, obs)
             } else {
-                run::<S, N, NARROW_LANES, Unfused>(sys, jobs, opts)
+                run::<S, O, N, NARROW_LANES, Unfused>(sys, jobs, opts, obs)
             }
         }
     };
@@ -207,22 +237,24 @@ const NARROW_LANES: usize = 4;
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
-fn run_avx512<S: BatchSystem<N>, const N: usize, const L: usize>(
+fn run_avx512<S: BatchSystem<N>, O: StepObserver<N>, const N: usize, const L: usize>(
     sys: &S,
     jobs: &[BatchJob<N>],
     opts: &Options<N>,
+    obs: &mut O,
 ) -> Vec<JobResult<N>> {
-    run::<S, N, L, Fused>(sys, jobs, opts)
+    run::<S, O, N, L, Fused>(sys, jobs, opts, obs)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn run_avx2<S: BatchSystem<N>, const N: usize, const L: usize>(
+fn run_avx2<S: BatchSystem<N>, O: StepObserver<N>, const N: usize, const L: usize>(
     sys: &S,
     jobs: &[BatchJob<N>],
     opts: &Options<N>,
+    obs: &mut O,
 ) -> Vec<JobResult<N>> {
-    run::<S, N, L, Fused>(sys, jobs, opts)
+    run::<S, O, N, L, Fused>(sys, jobs, opts, obs)
 }
 
 // Step-size controller constants of dop853.f (as in `dop853.rs`).
@@ -251,10 +283,11 @@ struct Lanes<const N: usize, const L: usize> {
 }
 
 #[inline(always)]
-fn run<S: BatchSystem<N>, const N: usize, const L: usize, M: Arith>(
+fn run<S: BatchSystem<N>, O: StepObserver<N>, const N: usize, const L: usize, M: Arith>(
     sys: &S,
     jobs: &[BatchJob<N>],
     opts: &Options<N>,
+    obs: &mut O,
 ) -> Vec<JobResult<N>> {
     let mut results: Vec<Option<JobResult<N>>> = vec![None; jobs.len()];
     let mut next_job = 0usize;
@@ -469,10 +502,16 @@ fn run<S: BatchSystem<N>, const N: usize, const L: usize, M: Arith>(
                     h_new = dir * h_new.abs().min(h.abs());
                 }
                 h_new = dir * h_new.abs().min(opts.h_max);
+                let t_old = ln.t[l];
+                let y_old: [f64; N] = std::array::from_fn(|i| ln.y[i][l]);
                 ln.t[l] = if last[l] { ln.t_end[l] } else { ln.t[l] + h };
                 for i in 0..N {
                     ln.y[i][l] = y_new[i][l];
                     ln.f[i][l] = k[STAGES][i][l];
+                }
+                let y1: [f64; N] = std::array::from_fn(|i| ln.y[i][l]);
+                if !obs.step(ln.job[l], t_old, &y_old, ln.t[l], &y1) {
+                    last[l] = true; // stopped by the observer: done with this state
                 }
                 ln.last_rejected[l] = false;
                 ln.stats[l].accepted += 1;

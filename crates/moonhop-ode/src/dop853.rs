@@ -190,6 +190,27 @@ impl<S: OdeSystem<N>, const N: usize> Dop853<S, N> {
         Ok(s)
     }
 
+    /// One step from `(t0, y0)` to `t1` taken whatever its error estimate (the step another
+    /// integrator accepted), so that [`dense`](Self::dense) interpolates inside it: what lets
+    /// a caller of the batched integrator locate events on one lane's step.
+    pub fn replay_step(sys: S, t0: f64, y0: [f64; N], t1: f64, opts: Options<N>) -> Result<Self> {
+        let mut s = Self::new(sys, t0, y0, t1, Options { h_init: Some((t1 - t0).abs().max(f64::MIN_POSITIVE)), ..opts })?;
+        if s.finished {
+            return Ok(s);
+        }
+        let (y_new, _) = s.attempt(t1 - t0);
+        s.t_old = t0;
+        s.y_old = y0;
+        s.f_old = s.f;
+        s.t = t1;
+        s.y = y_new;
+        s.f = s.k[STAGES];
+        s.dense_ready = false;
+        s.stats.accepted += 1;
+        s.finished = true;
+        Ok(s)
+    }
+
     /// Hairer's starting-step heuristic (Solving ODEs I, §II.4, "Starting step size").
     fn initial_step(&mut self) -> f64 {
         let sk: [f64; N] = std::array::from_fn(|i| self.opts.atol[i] + self.opts.rtol * self.y[i].abs());

@@ -2,7 +2,7 @@
 //! against scipy and heyoka), the Jacobi integral per lane, reversibility, per-entry errors.
 
 use crate::common::{CASE_A, CASE_B};
-use moonhop_core::batch::{SunEarthLanes, final_states, final_states_from, final_states_stm_with, final_states_with};
+use moonhop_core::batch::{SunEarthLanes, final_states, final_states_from, final_states_stm_with, final_states_tangents_with, final_states_with};
 use moonhop_core::constants::SECONDS_PER_DAY;
 use moonhop_core::dynamics::SunEarth;
 use moonhop_core::jacobi::jacobi_reduced;
@@ -279,4 +279,75 @@ fn an_entry_gives_the_same_bits_alone_and_in_any_batch() {
             assert_eq!(got4.0, alone4.0, "{isa:?}: batch of {n}, at {at}");
         }
     }
+}
+
+/// The two propagated tangents equal the scalar STM times the directions.
+#[test]
+fn batched_tangents_are_the_stm_applied_to_the_directions() {
+    let tol = Tolerances::with_rtol(1e-13);
+    for case in [&CASE_A, &CASE_B] {
+        let dep = case.departure();
+        let y0 = dep.state_se_rot();
+        let dirs = [dep.dstate_dlat(), [-y0[1], y0[0], -y0[3], y0[2]]];
+        let (_, phi, _) = final_state_stm(&y0, case.tof_s(), &tol).unwrap();
+        for isa in isas() {
+            let (_, u, _) = final_states_tangents_with(isa, &[y0], &[dirs], &[case.tof_s()], &tol).unwrap().remove(0).unwrap();
+            for k in 0..2 {
+                let want: Vec<f64> = (0..4).map(|i| (0..4).map(|j| phi[i][j] * dirs[k][j]).sum()).collect();
+                let scale = want.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                for i in 0..4 {
+                    let e = (u[k][i] - want[i]).abs() / scale;
+                    assert!(e < 1e-7, "{isa:?} tangent {k} component {i}: {} vs {} ({e:.1e})", u[k][i], want[i]);
+                }
+            }
+        }
+    }
+}
+
+/// Events found on the batched integrator's steps agree with the scalar propagation's: the same
+/// crossings, apsides, approaches and stops, at the same times (to 1e-3 s; the steps differ at
+/// rounding level), on varied departures including Earth impacts.
+#[test]
+fn batched_events_agree_with_the_scalar_events() {
+    let tol = Tolerances::with_rtol(1e-13);
+    let mut y0s = vec![CASE_A.departure().state_se_rot(), CASE_B.departure().state_se_rot()];
+    let mut th = vec![CASE_A.departure().theta0_rad, CASE_B.departure().theta0_rad];
+    for k in 0..30 {
+        let sub = if k % 2 == 0 { Subscript::Outward } else { Subscript::Inward };
+        let d = Departure::new(0.5 + 0.05 * k as f64, (23.0 * k as f64).to_radians(), sub, (-85.0 + 5.7 * k as f64).to_radians()).unwrap();
+        y0s.push(d.state_se_rot());
+        th.push(d.theta0_rad);
+    }
+    let t_end = 150.0 * SECONDS_PER_DAY;
+    // Impacts below 12,000 km: transfer (b), perigees at ~10,600 km, is one.
+    let cfg = EventConfig { impact_radius_km: 12_000.0, ..EventConfig::departure() };
+    let got = moonhop_core::batch::propagate_events_many(&y0s, &th, &vec![t_end; y0s.len()], &tol, &cfg).unwrap();
+    let (mut impacts, mut events) = (0, 0);
+    for (k, g) in got.iter().enumerate() {
+        let want = propagate_events(&y0s[k], th[k], t_end, &tol, &cfg).unwrap();
+        let g = g.as_ref().unwrap();
+        let perigee = want.apsides.iter().filter(|a| a.perigee).map(|a| a.r_km).fold(f64::INFINITY, f64::min);
+        if perigee < 9_000.0 && !matches!(want.stop, moonhop_core::propagate::Stop::EarthImpact { .. }) {
+            continue; // close Earth passes amplify rounding chaotically (see above)
+        }
+        let times = |v: &[f64], w: &[f64], what: &str| {
+            assert_eq!(v.len(), w.len(), "entry {k}: {what} {v:?} vs {w:?}");
+            for (a, b) in v.iter().zip(w) {
+                assert!((a - b).abs() < 1e-3, "entry {k}: {what} at {a} s vs {b} s");
+            }
+        };
+        times(&g.crossings.iter().map(|c| c.t_s).collect::<Vec<_>>(), &want.crossings.iter().map(|c| c.t_s).collect::<Vec<_>>(), "crossings");
+        times(&g.apsides.iter().map(|c| c.t_s).collect::<Vec<_>>(), &want.apsides.iter().map(|c| c.t_s).collect::<Vec<_>>(), "apsides");
+        times(&g.approaches.iter().map(|c| c.t_s).collect::<Vec<_>>(), &want.approaches.iter().map(|c| c.t_s).collect::<Vec<_>>(), "approaches");
+        for (a, b) in g.approaches.iter().zip(&want.approaches) {
+            assert!((a.dist_km - b.dist_km).abs() < 1e-3 && (a.b_km - b.b_km).abs() < 1e-3, "entry {k}: {a:?} vs {b:?}");
+        }
+        assert_eq!(std::mem::discriminant(&g.stop), std::mem::discriminant(&want.stop), "entry {k}");
+        assert!((g.t_s - want.t_s).abs() < 1e-3, "entry {k}: stopped at {} vs {}", g.t_s, want.t_s);
+        assert!(pos_diff(&g.state, &want.state) < 1e-3, "entry {k}: end {:?} vs {:?}", g.state, want.state);
+        impacts += matches!(want.stop, moonhop_core::propagate::Stop::EarthImpact { .. }) as usize;
+        events += want.crossings.len() + want.apsides.len() + want.approaches.len();
+    }
+    assert!(impacts >= 1, "no Earth impact among the entries");
+    assert!(events >= 300, "only {events} events compared");
 }

@@ -3,7 +3,8 @@
 
 use moonhop_core::constants::R_EARTH;
 use moonhop_core::{Departure, Subscript};
-use moonhop_families::scan::{ScanConfig, solve};
+use moonhop_families::rounds::{Engine, Rounds};
+use moonhop_families::scan::{ScanConfig, solve_in};
 
 /// Agreement required on lat0, deg, and on TOF, days.
 const LAT_TOL_DEG: f64 = 1e-6;
@@ -37,8 +38,15 @@ fn reference() -> Vec<Ref> {
         .collect()
 }
 
+/// With either integrator of the rounds (the build's batched one and the scalar one).
 #[test]
 fn val_scipy_solve_finds_every_brute_force_transfer() {
+    for engine in [Engine::Scalar, Engine::Batched] {
+        solve_finds_every_brute_force_transfer(engine);
+    }
+}
+
+fn solve_finds_every_brute_force_transfer(engine: Engine) {
     let refs = reference();
     let cfg = ScanConfig { max_tof_days: 120.0, ..ScanConfig::default() };
     let impact_km = R_EARTH + cfg.impact_alt_km;
@@ -46,7 +54,8 @@ fn val_scipy_solve_finds_every_brute_force_transfer() {
     let mut extra = 0;
     let mut compared = 0;
     for sub in Subscript::BOTH {
-        let found = solve(&Departure::new(1.2, 60f64.to_radians(), sub, 0.0).unwrap(), &cfg).unwrap();
+        let r = Rounds::new(engine, cfg.corrector.tol);
+        let found = r.block_on(solve_in(&r, &Departure::new(1.2, 60f64.to_radians(), sub, 0.0).unwrap(), &cfg)).unwrap();
         // The engine does not follow trajectories through the Earth (perigee below R_E + 100 km).
         for r in refs.iter().filter(|r| r.sub == sub && r.perigee_km >= impact_km && r.tof_days <= 120.0) {
             compared += 1;
