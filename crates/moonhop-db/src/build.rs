@@ -177,6 +177,10 @@ pub async fn compute_item_in(r: &Rounds, config: &BuildConfig, item: &WorkItem) 
     Ok(rows)
 }
 
+/// Work items under way at once per thread of a build: enough that each round of propagations
+/// fills the integrator's lanes, few enough that a long build saves its items one after another.
+pub const ITEMS_UNDER_WAY_PER_THREAD: usize = 3;
+
 /// Most worker threads a build or a validation accepts.
 pub use moonhop_families::threads::MAX_THREADS;
 
@@ -357,14 +361,15 @@ pub fn build(config: &BuildConfig, out: &Path, opts: &BuildOptions) -> Result<Bu
 
     let pb = progress_bar(items.len(), opts.progress);
     pb.inc(reused as u64);
-    // Every item advances in the same rounds; each part is written as its item finishes, so a
-    // killed build keeps the items it finished.
+    // Items advance in the same rounds, at most `ITEMS_UNDER_WAY_PER_THREAD` per thread at once;
+    // each part is written as its item finishes, so a killed build keeps the items it finished.
     let mut results: Vec<Result<()>> = Vec::with_capacity(todo.len());
     pool(opts.threads)?.install(|| {
         let r = Rounds::new(config.engine(), config.tolerances());
         let tasks: Vec<Task<'_, Result<Vec<Transfer>>>> =
             todo.iter().map(|item| Box::pin(compute_item_in(&r, config, item)) as Task<'_, _>).collect();
-        r.run(tasks, |k, rows| {
+        let under_way = ITEMS_UNDER_WAY_PER_THREAD * rayon::current_num_threads().max(1);
+        r.run_at_most(tasks, under_way, |k, rows| {
             let item = todo[k];
             results.push(rows.and_then(|rows| {
                 let meta = Metadata::new(config, FileKind::Part, vec![item.id], None);

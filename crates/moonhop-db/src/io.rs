@@ -236,8 +236,43 @@ fn corrupt(path: &Path) -> impl Fn(PolarsError) -> DbError + '_ {
     move |e| DbError::Corrupt { path: path.to_path_buf(), reason: e.to_string().replace('\n', " ") }
 }
 
+/// Panics inside polars' reader while [`guarded`] runs: counted so that the panic hook stays
+/// quiet about them (they become [`DbError::Corrupt`]).
+static GUARDED_READS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// Runs a polars read of `path`, turning its errors and its panics (some damaged files make
+/// the decoder assert, on one of polars' own threads) into [`DbError::Corrupt`]. The panic hook
+/// keeps quiet about panics raised in polars' code while such a read runs; every other panic is
+/// reported as before.
+fn guarded<T>(path: &Path, f: impl FnOnce() -> PolarsResult<T>) -> Result<T> {
+    use std::sync::atomic::Ordering::SeqCst;
+    static HOOK: std::sync::Once = std::sync::Once::new();
+    HOOK.call_once(|| {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            let in_polars = info.location().is_some_and(|l| l.file().contains("polars"));
+            if !(in_polars && GUARDED_READS.load(SeqCst) > 0) {
+                previous(info);
+            }
+        }));
+    });
+    GUARDED_READS.fetch_add(1, SeqCst);
+    let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
+    GUARDED_READS.fetch_sub(1, SeqCst);
+    match out {
+        Ok(r) => r.map_err(corrupt(path)),
+        Err(p) => {
+            let msg = p.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| p.downcast_ref::<String>().cloned());
+            Err(DbError::Corrupt {
+                path: path.to_path_buf(),
+                reason: format!("the Parquet decoder failed ({})", msg.unwrap_or_else(|| "no message".into()).replace('\n', " ")),
+            })
+        }
+    }
+}
+
 fn reader_metadata(path: &Path, reader: &mut ParquetReader<File>) -> Result<Metadata> {
-    let fm = reader.get_metadata().map_err(corrupt(path))?;
+    let fm = guarded(path, || reader.get_metadata().cloned())?;
     let kv: Vec<(String, Option<String>)> =
         fm.key_value_metadata.iter().flatten().map(|k| (k.key.clone(), k.value.clone())).collect();
     Metadata::from_key_values(path, &kv)
@@ -253,7 +288,7 @@ pub fn read_metadata(path: &Path) -> Result<Metadata> {
 pub fn read_dataframe(path: &Path) -> Result<(DataFrame, Metadata)> {
     let mut reader = ParquetReader::new(open(path)?);
     let meta = reader_metadata(path, &mut reader)?;
-    let df = reader.finish().map_err(corrupt(path))?;
+    let df = guarded(path, || reader.finish())?;
     schema::check_columns(&df).map_err(|reason| DbError::Foreign { path: path.to_path_buf(), reason })?;
     Ok((df, meta))
 }

@@ -108,24 +108,42 @@ impl Rounds {
 
     /// Runs every task to its end, calling `done(k, value)` as task `k` finishes (on this
     /// thread, in the order they finish, which is deterministic).
-    pub fn run<'a, T: 'a>(&'a self, tasks: Vec<Task<'a, T>>, mut done: impl FnMut(usize, T)) {
+    pub fn run<'a, T: 'a>(&'a self, tasks: Vec<Task<'a, T>>, done: impl FnMut(usize, T)) {
+        let n = tasks.len();
+        self.run_at_most(tasks, n, done);
+    }
+
+    /// As [`Self::run`] with at most `max_live` tasks under way: the others start in order as
+    /// tasks finish (so that, in a build, work items finish one after another and their parts
+    /// are saved, instead of all at the end). A task's values do not depend on which tasks run
+    /// alongside it.
+    pub fn run_at_most<'a, T: 'a>(&'a self, tasks: Vec<Task<'a, T>>, max_live: usize, mut done: impl FnMut(usize, T)) {
         let mut tasks: Vec<Option<Task<'a, T>>> = tasks.into_iter().map(Some).collect();
         let mut cx = Context::from_waker(Waker::noop());
+        let mut started = max_live.max(1).min(tasks.len());
         loop {
             let mut live = false;
-            for (k, slot) in tasks.iter_mut().enumerate() {
+            let mut k = 0;
+            while k < started {
+                let slot = &mut tasks[k];
                 if let Some(t) = slot {
                     match t.as_mut().poll(&mut cx) {
                         Poll::Ready(v) => {
                             *slot = None;
                             done(k, v);
+                            // The next waiting task starts in this same pass.
+                            started = (started + 1).min(tasks.len());
                         }
                         Poll::Pending => live = true,
                     }
                 }
+                k += 1;
             }
             if !live {
-                return;
+                if started == tasks.len() {
+                    return;
+                }
+                continue;
             }
             self.answer_round();
         }
@@ -268,6 +286,20 @@ mod tests {
             r.run(vec![Box::pin(chain(&r, 3, 0.1)), Box::pin(chain(&r, 5, -0.2))], |k, v| got[k] = Some(v));
             assert_eq!(got[0].as_ref().unwrap(), &alone_a, "{engine:?}");
             assert_eq!(got[1].as_ref().unwrap(), &alone_b, "{engine:?}");
+            // At most one or two under way: the same values; with one, they finish in order.
+            for max_live in [1, 2] {
+                let mut got: Vec<(usize, Vec<[f64; 2]>)> = Vec::new();
+                let tasks: Vec<Task<'_, Vec<[f64; 2]>>> =
+                    vec![Box::pin(chain(&r, 5, -0.2)), Box::pin(chain(&r, 3, 0.1)), Box::pin(chain(&r, 4, -0.2))];
+                r.run_at_most(tasks, max_live, |k, v| got.push((k, v)));
+                if max_live == 1 {
+                    assert_eq!(got.iter().map(|g| g.0).collect::<Vec<_>>(), vec![0, 1, 2]);
+                }
+                got.sort_by_key(|g| g.0);
+                assert_eq!(got[0].1, alone_b, "{engine:?} max_live {max_live}");
+                assert_eq!(got[1].1, alone_a, "{engine:?} max_live {max_live}");
+                assert_eq!(got[2].1[..], alone_b[..4], "{engine:?} max_live {max_live}");
+            }
         }
     }
 }
