@@ -103,17 +103,17 @@ impl BatchSystem<STM_LEN> for SunEarthStmLanes {
     fn rhs_lanes<M: Arith, const L: usize>(&self, _t: &[f64; L], s: &[[f64; L]; STM_LEN], d: &mut [[f64; L]; STM_LEN]) {
         let sys = &self.0;
         for l in 0..L {
-            let ([ax, ay], [gxx, gxy, gyy]) = accel_gradient::<M>(sys, s[0][l], s[1][l]);
-            d[0][l] = s[2][l];
-            d[1][l] = s[3][l];
-            d[2][l] = M::mul_add(sys.two_w, s[3][l], ax);
-            d[3][l] = M::mul_add(-sys.two_w, s[2][l], ay);
+            let (acc, g) = accel_gradient::<M>(sys, s[0][l], s[1][l]);
+            let ds = state_rate::<M>(sys, acc, [s[2][l], s[3][l]]);
+            for i in 0..4 {
+                d[i][l] = ds[i];
+            }
+            // Column j of the STM is y[4 + j], y[8 + j], y[12 + j], y[16 + j].
             for j in 0..4 {
-                let (p0, p1, p2, p3) = (s[4 + j][l], s[8 + j][l], s[12 + j][l], s[16 + j][l]);
-                d[4 + j][l] = p2;
-                d[8 + j][l] = p3;
-                d[12 + j][l] = M::mul_add(gxx, p0, M::mul_add(gxy, p1, sys.two_w * p3));
-                d[16 + j][l] = M::mul_add(gxy, p0, M::mul_add(gyy, p1, -sys.two_w * p2));
+                let dp = column_rate::<M>(sys, g, [s[4 + j][l], s[8 + j][l], s[12 + j][l], s[16 + j][l]]);
+                for i in 0..4 {
+                    d[4 + 4 * i + j][l] = dp[i];
+                }
             }
         }
     }
@@ -174,21 +174,39 @@ impl BatchSystem<TANGENTS_LEN> for SunEarthTangentLanes {
     fn rhs_lanes<M: Arith, const L: usize>(&self, _t: &[f64; L], s: &[[f64; L]; TANGENTS_LEN], d: &mut [[f64; L]; TANGENTS_LEN]) {
         let sys = &self.0;
         for l in 0..L {
-            let ([ax, ay], [gxx, gxy, gyy]) = accel_gradient::<M>(sys, s[0][l], s[1][l]);
-            d[0][l] = s[2][l];
-            d[1][l] = s[3][l];
-            d[2][l] = M::mul_add(sys.two_w, s[3][l], ax);
-            d[3][l] = M::mul_add(-sys.two_w, s[2][l], ay);
+            let (acc, g) = accel_gradient::<M>(sys, s[0][l], s[1][l]);
+            let ds = state_rate::<M>(sys, acc, [s[2][l], s[3][l]]);
+            for i in 0..4 {
+                d[i][l] = ds[i];
+            }
+            // Tangent k is y[4 + 4k .. 8 + 4k].
             for k in 0..2 {
                 let o = 4 + 4 * k;
-                let (p0, p1, p2, p3) = (s[o][l], s[o + 1][l], s[o + 2][l], s[o + 3][l]);
-                d[o][l] = p2;
-                d[o + 1][l] = p3;
-                d[o + 2][l] = M::mul_add(gxx, p0, M::mul_add(gxy, p1, sys.two_w * p3));
-                d[o + 3][l] = M::mul_add(gxy, p0, M::mul_add(gyy, p1, -sys.two_w * p2));
+                let dp = column_rate::<M>(sys, g, [s[o][l], s[o + 1][l], s[o + 2][l], s[o + 3][l]]);
+                for i in 0..4 {
+                    d[o + i][l] = dp[i];
+                }
             }
         }
     }
+}
+
+/// The state's derivative `(v, a + Coriolis)` from the acceleration of [`accel_gradient`].
+#[inline(always)]
+fn state_rate<M: Arith>(sys: &SunEarthLanes, acc: [f64; 2], v: [f64; 2]) -> [f64; 4] {
+    [v[0], v[1], M::mul_add(sys.two_w, v[1], acc[0]), M::mul_add(-sys.two_w, v[0], acc[1])]
+}
+
+/// The derivative of one variational column `p = (dr, dv)`: `(dv, G dr + 2 wS K^T dv)`, with the
+/// gradient `[gxx, gxy, gyy]` of [`accel_gradient`].
+#[inline(always)]
+fn column_rate<M: Arith>(sys: &SunEarthLanes, g: [f64; 3], p: [f64; 4]) -> [f64; 4] {
+    [
+        p[2],
+        p[3],
+        M::mul_add(g[0], p[0], M::mul_add(g[1], p[1], sys.two_w * p[3])),
+        M::mul_add(g[1], p[0], M::mul_add(g[2], p[1], -sys.two_w * p[2])),
+    ]
 }
 
 /// Final `se-rot` state, the two propagated tangents `Phi(T) u_k` and the work counters.
