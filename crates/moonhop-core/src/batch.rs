@@ -1,4 +1,6 @@
-//! Batched final states: many propagations through one lane-parallel (SIMD) DOP853 loop.
+//! Batched propagations: many through one lane-parallel (SIMD) DOP853 loop — final states,
+//! with the STM or two tangents ([`final_states_stm`], [`final_states_tangents`]), and with
+//! events ([`propagate_events_many`]).
 //!
 //! [`final_states`] is the batched counterpart of [`crate::propagate::final_state`]: the same
 //! model, the same method and tolerances, one result per entry, with each entry's errors
@@ -9,7 +11,8 @@
 //! Results agree with the scalar path to integration accuracy, not bit for bit (fused
 //! multiply-adds, `err^(1/8)` by square roots, one division in the right-hand side instead of
 //! three); use the scalar path where bit-for-bit reproducibility across machines matters
-//! (database builds).
+//! (a database build with `integrator = "scalar"`). On one machine they are reproducible, and
+//! an entry's result does not depend on the other entries of its call.
 
 use crate::constants::{A_SUN, MU_EARTH, MU_SUN, w_sun};
 use crate::error::{CoreError, Result};
