@@ -4,12 +4,14 @@ former binaries refuse, is left out for it) and against this tree's scalar integ
 (`integrator = "scalar"`), in one run on one machine.
 
     python3 benches/build_speed.py --config data/default-build.toml \
-        --old-bin /path/to/old/release/moonhop [--threads 2] [--rounds 1] [--keep OUT.parquet]
+        --old-bin /path/to/old/release/moonhop [--threads 2] [--rounds 1] [--no-scalar] \
+        [--keep OUT.parquet] [--keep-old OLD.parquet]
 
 Builds the config with each binary in turn (the order alternates between rounds), each into a
 fresh temporary directory with `--force`, and prints per build the wall time, the peak RSS
 (`/usr/bin/time`) and the rows, then the median wall times and their ratios (old / new and
-scalar / new). `--keep` copies the last new build's output. Build the old binary with, e.g.,
+scalar / new). `--keep` and `--keep-old` copy the last new and old builds' outputs. Build the
+old binary with, e.g.,
 
     git worktree add /tmp/old <commit> && cp -a $CARGO_TARGET_DIR /tmp/old-target &&
     (cd /tmp/old && CARGO_TARGET_DIR=/tmp/old-target cargo build --release -p moonhop-cli)
@@ -64,6 +66,7 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--rounds", type=int, default=1)
     ap.add_argument("--keep", help="copy the last new build's output here")
+    ap.add_argument("--keep-old", help="copy the last old build's output here")
     a = ap.parse_args()
     runs = {"new": (a.new_bin, "")}
     if not a.no_scalar:
@@ -85,6 +88,8 @@ def main() -> None:
                     os.remove(last_new)
                 last_new = r["out"]
             else:
+                if k == "old" and a.keep_old:
+                    shutil.copy(r["out"], a.keep_old)
                 os.remove(r["out"])
     med = {k: statistics.median(v) for k, v in times.items()}
     print("median wall: " + ", ".join(f"{k} {v:.1f} s" for k, v in med.items()))

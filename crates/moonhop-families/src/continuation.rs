@@ -3,13 +3,20 @@
 //! one (v-infinity, departure) level.
 //!
 //! Predictor: `X + ds t`, `t` the unit null vector of the 2×3 Jacobian of `F = r(T) - rM(T)`,
-//! oriented along the previous tangent. Corrector: Newton on `[F(X); t.(X - X_pred)] = 0`.
+//! oriented along the previous tangent. Corrector: Newton on `[F(X); t.(X - X_pred)] = 0`; once
+//! an iterate is within 1e-2 km of the Moon and converging quadratically, its Newton
+//! step is taken without a further evaluation and the point's description measures the miss.
 //! Step control: the step grows after easy corrections and halves after failures; a correction
 //! that lands farther than [`ContinuationConfig::max_jump`] × ds from the predictor is refused,
 //! which keeps the branch from jumping silently to a neighbouring one (SPEC §7).
+//!
+//! Work that is not done twice: a branch's two directions are walked in the same rounds and, on
+//! a closed curve, stop where they meet; the seeds of one scan are traced together and a walk
+//! that passes through another seed stops the later one of the two ([`trace_seeds_in`]); each
+//! point's description runs in the same round as the first correction of the next step.
 
 use crate::corrector::{CorrectorConfig, Eval, Report, Status};
-use crate::rounds::{Engine, Rounds, Task, join_all};
+use crate::rounds::{Engine, Rounds, Task, join2, join_all};
 use crate::error::Result;
 use crate::scan::{ScanConfig, solve_from_seeds_in};
 use crate::transfer::Transfer;
@@ -110,24 +117,48 @@ fn tangent(rows: &[X; 2], prev: &X) -> Option<X> {
     Some(if t.dot(prev) < 0.0 { -t } else { t })
 }
 
-/// Newton on the augmented system from the predictor; returns the corrected point, its miss,
-/// the iterations and the Jacobian rows there (the next tangent's).
+/// A corrected continuation point: where, after how many Newton iterations, the Jacobian rows
+/// of the last evaluated iterate (the next tangent's), and whether the point itself was
+/// evaluated (`verified`) or is the last Newton step from an iterate that already converged
+/// quadratically (its description's propagation measures its miss).
+#[derive(Clone, Copy)]
+struct Step {
+    x: X,
+    iterations: u32,
+    rows: [X; 2],
+    verified: bool,
+}
+
+/// A Newton step from an iterate at most this far from the Moon (km), after a step that cut the
+/// miss a hundredfold, lands far inside the corrector's tolerance, so it is not evaluated again
+/// before its description (whose propagation measures the miss; Newton goes on when it is too
+/// large). Measured on the paper-scale level v-infinity 0.3 km/s, inward: the iterate's miss is
+/// at most 1e-2 km in half of the steps, and every one of those 14,589 steps met the 1e-4 km
+/// tolerance.
+const UNVERIFIED_STEP_MAX_MISS_KM: f64 = 1e-2;
+
+/// Newton on the augmented system `[F(X); t.(X - X_pred)] = 0` from `x` (the predictor, or a
+/// point to verify after `it0` iterations); `None` when it fails. With `allow_unverified`, the
+/// last step of a quadratically converging run is returned without its evaluation.
+#[allow(clippy::too_many_arguments)]
 async fn correct_arclength(
     r: &Rounds,
     vinf: f64,
     sub: Subscript,
+    x: &X,
     xp: &X,
     t: &X,
     cc: &CorrectorConfig,
-    max_it: u32,
-) -> Option<(X, f64, u32, [X; 2])> {
-    let mut x = *xp;
-    for it in 0..=max_it {
+    (it0, max_it, allow_unverified): (u32, u32, bool),
+) -> Option<Step> {
+    let mut x = *x;
+    let mut last_miss = f64::INFINITY;
+    for it in it0..=max_it {
         let (dep, tof) = point(vinf, sub, &x)?;
         let (f, rows) = scaled(&r.eval(dep, tof).await?);
         let miss = f[0].hypot(f[1]);
         if miss < cc.miss_tol_km {
-            return Some((x, miss, it, rows));
+            return Some(Step { x, iterations: it, rows, verified: true });
         }
         if it == max_it {
             return None;
@@ -139,6 +170,10 @@ async fn correct_arclength(
             return None;
         }
         x += dx;
+        if allow_unverified && miss <= UNVERIFIED_STEP_MAX_MISS_KM && miss < 1e-2 * last_miss {
+            return Some(Step { x, iterations: it + 1, rows, verified: false });
+        }
+        last_miss = miss;
     }
     None
 }
@@ -146,6 +181,51 @@ async fn correct_arclength(
 struct Traced {
     members: Vec<Transfer>,
     end: BranchEnd,
+}
+
+/// The last accepted point of each direction of one branch, so that on a closed curve the two
+/// walks stop where they meet instead of each walking the whole curve.
+#[derive(Default)]
+struct Frontier {
+    x: Option<X>,
+    t: X,
+    arclength: f64,
+    met: bool,
+}
+
+/// Seeds traced in the same rounds: when the walk of one passes through another, the later of
+/// the two in the list stops (its branch is the earlier one's, and would be dropped at the end).
+struct Claims<'a> {
+    seeds: &'a [Transfer],
+    cancelled: std::cell::RefCell<Vec<bool>>,
+}
+
+impl Claims<'_> {
+    fn cancelled(&self, k: usize) -> bool {
+        self.cancelled.borrow()[k]
+    }
+
+    /// The segment `a`–`b` of seed `k`'s walk against every other live seed.
+    fn claim(&self, k: usize, a: &Transfer, b: &Transfer) {
+        let mut c = self.cancelled.borrow_mut();
+        let seg = Branch { id: 0, members: vec![a.clone(), b.clone()], ends: [BranchEnd::Lost; 2] };
+        for (j, seed) in self.seeds.iter().enumerate() {
+            if c[k] {
+                return;
+            }
+            if j != k && !c[j] && branch_contains(&seg, seed) {
+                c[j.max(k)] = true;
+            }
+        }
+    }
+}
+
+/// Where a walk stands among the other walks of its round: its branch's other direction and,
+/// when several seeds are traced together, the claims on them.
+struct Company<'a> {
+    frontiers: &'a std::cell::RefCell<[Frontier; 2]>,
+    dir: usize,
+    claims: Option<(&'a Claims<'a>, usize)>,
 }
 
 /// Settings of one walk.
@@ -158,8 +238,9 @@ struct Walk<'a> {
     impact_radius_km: f64,
 }
 
-async fn trace_direction(r: &Rounds, w: &Walk<'_>, start: &Transfer, sign: f64) -> Traced {
+async fn trace_direction(r: &Rounds, w: &Walk<'_>, start: &Transfer, sign: f64, company: &Company<'_>) -> Traced {
     let (cc, cfg) = (w.cc, w.cfg);
+    let (dir, other) = (company.dir, 1 - company.dir);
     let x0 = X::new(start.lat0_deg, start.tof_days, start.theta0_deg);
     let mut x = x0;
     let mut prev_t = X::new(0.0, 0.0, sign);
@@ -167,40 +248,92 @@ async fn trace_direction(r: &Rounds, w: &Walk<'_>, start: &Transfer, sign: f64) 
     let mut members = Vec::new();
     let mut arclength = 0.0;
     // The Jacobian rows at x: evaluated once at the start, then those of the corrector's last
-    // iterate (the same point).
+    // iterate (at x, or one converged Newton step from it).
     let mut rows = match point(w.vinf, w.sub, &x) {
         Some((dep, tof)) => r.eval(dep, tof).await.map(|e| scaled(&e).1),
         None => None,
     };
+    let correct = |x: X, xp: X, t: X, it0: u32, allow_unverified: bool| async move {
+        correct_arclength(r, w.vinf, w.sub, &x, &xp, &t, cc, (it0, cfg.max_iterations, allow_unverified)).await
+    };
+    // The first correction of a step, when it ran alongside the last point's description.
+    let mut first: Option<Option<Step>> = None;
     loop {
+        if company.frontiers.borrow()[other].met {
+            return Traced { members, end: BranchEnd::Closed };
+        }
+        if company.claims.is_some_and(|(c, k)| c.cancelled(k)) {
+            return Traced { members, end: BranchEnd::Lost };
+        }
         if members.len() >= cfg.max_points {
             return Traced { members, end: BranchEnd::MaxPoints };
         }
         let Some(t) = rows.as_ref().and_then(|rows| tangent(rows, &prev_t)) else {
             return Traced { members, end: BranchEnd::Lost };
         };
+        let jump_ok = |s: &Step, xp: &X, ds: f64| (s.x - xp).norm() <= cfg.max_jump * ds;
         let step = loop {
             if ds < cfg.ds_min {
                 break None;
             }
             let xp = x + t * ds;
-            match correct_arclength(r, w.vinf, w.sub, &xp, &t, cc, cfg.max_iterations).await {
-                Some((xn, miss, it, rn)) if (xn - xp).norm() <= cfg.max_jump * ds => break Some((xn, miss, it, rn)),
+            let got = match first.take() {
+                Some(got) => got,
+                None => correct(xp, xp, t, 0, true).await,
+            };
+            match got {
+                Some(s) if jump_ok(&s, &xp, ds) => break Some((s, xp)),
                 _ => ds *= 0.5,
             }
         };
-        let Some((xn, miss, it, rn)) = step else {
+        let Some((mut s, xp)) = step else {
             return Traced { members, end: BranchEnd::Lost };
         };
-        rows = Some(rn);
+        let mut verify = !s.verified;
+        let tr = loop {
+            let xn = s.x;
+            if !(xn[1] > 0.0) || xn[1] * SECONDS_PER_DAY > w.max_tof_s {
+                return Traced { members, end: BranchEnd::TofRange };
+            }
+            let Some((dep, tof_s)) = point(w.vinf, w.sub, &xn) else {
+                return Traced { members, end: BranchEnd::Lost };
+            };
+            let rep = Report { status: Status::Converged, lat_rad: dep.lat_rad, tof_s, miss_km: f64::NAN, iterations: s.iterations };
+            // The description of this point and the first correction of the next step go in the
+            // same rounds; the correction is the one the next pass of the loop runs first (same
+            // tangent, same step), dropped when the branch ends here or the point moves.
+            let grown = if ds <= cfg.ds_max && s.iterations <= 3 { (ds * 1.5).min(cfg.ds_max) } else { ds };
+            let next_t = tangent(&s.rows, &t);
+            let described = r.describe(dep, rep, w.impact_radius_km);
+            let (tr, next) = match next_t {
+                Some(nt) if members.len() + 1 < cfg.max_points && grown >= cfg.ds_min => {
+                    let xq = xn + nt * grown;
+                    let (tr, got) = join2(described, correct(xq, xq, nt, 0, true)).await;
+                    (tr, Some(got))
+                }
+                _ => (described.await, None),
+            };
+            let Some(tr) = tr else {
+                return Traced { members, end: BranchEnd::Lost };
+            };
+            if !verify || tr.miss_km < cc.miss_tol_km {
+                first = next;
+                break tr;
+            }
+            // The unevaluated last step missed the tolerance: Newton goes on from it.
+            verify = false;
+            match correct(xn, xp, t, s.iterations, false).await {
+                Some(v) if jump_ok(&v, &xp, ds) => s = v,
+                _ => return Traced { members, end: BranchEnd::Lost },
+            }
+        };
+        let xn = s.x;
+        rows = Some(s.rows);
         arclength += (xn - x).norm();
         prev_t = t;
         x = xn;
-        if ds <= cfg.ds_max && it <= 3 {
+        if ds <= cfg.ds_max && s.iterations <= 3 {
             ds = (ds * 1.5).min(cfg.ds_max);
-        }
-        if !(x[1] > 0.0) || x[1] * SECONDS_PER_DAY > w.max_tof_s {
-            return Traced { members, end: BranchEnd::TofRange };
         }
         // Back at the start (theta0 modulo 360): the branch is a closed curve.
         let mut d = x - x0;
@@ -208,24 +341,46 @@ async fn trace_direction(r: &Rounds, w: &Walk<'_>, start: &Transfer, sign: f64) 
         if arclength > 3.0 * cfg.ds_max && d.norm() < 0.75 * cfg.ds_max {
             return Traced { members, end: BranchEnd::Closed };
         }
-        let dep = Departure::new(w.vinf, x[2].to_radians(), w.sub, x[0].to_radians());
-        let Ok(dep) = dep else {
-            return Traced { members, end: BranchEnd::Lost };
-        };
-        let rep = Report { status: Status::Converged, lat_rad: dep.lat_rad, tof_s: x[1] * SECONDS_PER_DAY, miss_km: miss, iterations: it };
-        let Some(tr) = r.describe(dep, rep, w.impact_radius_km).await else {
-            return Traced { members, end: BranchEnd::Lost };
+        // Or where the other direction stands, walking towards this one: the curve is closed
+        // and the two walks cover it; this point is kept and the walks end.
+        let met = {
+            let mut f = company.frontiers.borrow_mut();
+            let o = &f[other];
+            let met = o.x.is_some_and(|xo| {
+                let mut d = x - xo;
+                d[2] = (d[2] + 180.0).rem_euclid(360.0) - 180.0;
+                arclength + o.arclength > 3.0 * cfg.ds_max && d.norm() < 0.75 * cfg.ds_max && t.dot(&o.t) < -0.5
+            });
+            f[dir] = Frontier { x: Some(x), t, arclength, met };
+            met
         };
         let impact = tr.status == Status::EarthImpact;
+        if let Some((c, k)) = company.claims {
+            c.claim(k, members.last().unwrap_or(start), &tr);
+        }
         members.push(tr);
         if impact {
             return Traced { members, end: BranchEnd::EarthImpact };
+        }
+        if met {
+            return Traced { members, end: BranchEnd::Closed };
         }
     }
 }
 
 /// The branch through a converged transfer, traced both ways, as a task of [`Rounds`].
 pub async fn trace_in(r: &Rounds, start: &Transfer, id: u64, scan: &ScanConfig, cfg: &ContinuationConfig) -> Branch {
+    trace_claimed(r, start, id, scan, cfg, None).await
+}
+
+async fn trace_claimed(
+    r: &Rounds,
+    start: &Transfer,
+    id: u64,
+    scan: &ScanConfig,
+    cfg: &ContinuationConfig,
+    claims: Option<(&Claims<'_>, usize)>,
+) -> Branch {
     let cc = CorrectorConfig { max_iterations: cfg.max_iterations, ..scan.corrector };
     let w = Walk {
         vinf: start.vinf_kms,
@@ -235,16 +390,16 @@ pub async fn trace_in(r: &Rounds, start: &Transfer, id: u64, scan: &ScanConfig, 
         max_tof_s: scan.max_tof_days * SECONDS_PER_DAY,
         impact_radius_km: R_EARTH + scan.impact_alt_km,
     };
-    let both: Vec<Task<'_, Traced>> =
-        vec![Box::pin(trace_direction(r, &w, start, -1.0)), Box::pin(trace_direction(r, &w, start, 1.0))];
-    let mut both = join_all(both).await.into_iter();
-    let (Some(bwd), Some(fwd)) = (both.next(), both.next()) else { unreachable!("two directions") };
+    let frontiers = std::cell::RefCell::new([Frontier::default(), Frontier::default()]);
+    let (c0, c1) = (Company { frontiers: &frontiers, dir: 0, claims }, Company { frontiers: &frontiers, dir: 1, claims });
+    let (bwd, fwd) = join2(trace_direction(r, &w, start, -1.0, &c0), trace_direction(r, &w, start, 1.0, &c1)).await;
+    let met = frontiers.borrow().iter().any(|f| f.met);
     let mut members: Vec<Transfer> = bwd.members.into_iter().rev().collect();
     members.push(start.clone());
-    if fwd.end != BranchEnd::Closed || bwd.end != BranchEnd::Closed {
+    if met || fwd.end != BranchEnd::Closed || bwd.end != BranchEnd::Closed {
         members.extend(fwd.members);
     } else {
-        // A closed curve was walked twice; keep the forward walk only.
+        // Each walk went round the whole closed curve; keep the forward walk only.
         members = std::iter::once(start.clone()).chain(fwd.members).collect();
     }
     for (k, m) in members.iter_mut().enumerate() {
@@ -264,8 +419,11 @@ pub fn trace(start: &Transfer, id: u64, scan: &ScanConfig, cfg: &ContinuationCon
 pub fn branch_contains(branch: &Branch, t: &Transfer) -> bool {
     const LAT_TOL_DEG: f64 = 1e-3;
     const TOF_TOL_DAYS: f64 = 1e-3;
-    branch.members.windows(2).any(|w| {
-        let (a, b) = (&w[0], &w[1]);
+    // A closed branch also joins its last member to its first.
+    let closed = branch.ends == [BranchEnd::Closed; 2] && branch.members.len() > 2;
+    let wrap = closed.then(|| (&branch.members[branch.members.len() - 1], &branch.members[0]));
+    let mut segments = branch.members.windows(2).map(|w| (&w[0], &w[1])).chain(wrap);
+    segments.any(|(a, b)| {
         let mut dth = b.theta0_deg - a.theta0_deg;
         dth = (dth + 180.0).rem_euclid(360.0) - 180.0;
         let mut rel = t.theta0_deg - a.theta0_deg;
@@ -405,15 +563,7 @@ pub async fn build_level_in(r: &Rounds, vinf_kms: f64, sub: Subscript, cfg: &Lev
 }
 
 async fn add_branches(r: &Rounds, branches: &mut Vec<Branch>, next_id: &mut u64, fresh: Vec<Transfer>, cfg: &LevelConfig) {
-    // Trace every fresh seed in the same rounds, then keep them in seed order, dropping those
-    // whose seed lies on a branch kept before them.
-    let tasks: Vec<Task<'_, Branch>> =
-        fresh.iter().map(|s| Box::pin(trace_in(r, s, 0, &cfg.scan, &cfg.continuation)) as Task<'_, Branch>).collect();
-    let traced = join_all(tasks).await;
-    for (seed, mut b) in fresh.iter().zip(traced) {
-        if branches.iter().any(|k| branch_contains(k, seed)) {
-            continue;
-        }
+    for mut b in trace_seeds_in(r, &fresh, branches, &cfg.scan, &cfg.continuation).await {
         b.id = *next_id;
         for m in &mut b.members {
             m.branch_id = *next_id;
@@ -421,4 +571,31 @@ async fn add_branches(r: &Rounds, branches: &mut Vec<Branch>, next_id: &mut u64,
         *next_id += 1;
         branches.push(b);
     }
+}
+
+/// The branches through `seeds` (in order) that are new: a seed on a branch of `kept` or on
+/// the branch of an earlier seed gives none. The seeds are traced in the same rounds; when the
+/// walk of one passes through another, the later of the two stops, so no branch is traced twice
+/// (the walks of a branch's seeds cover its stretch between them once more at most). Ids are
+/// left at 0.
+pub async fn trace_seeds_in(r: &Rounds, seeds: &[Transfer], kept: &[Branch], scan: &ScanConfig, cfg: &ContinuationConfig) -> Vec<Branch> {
+    let on_kept: Vec<bool> = seeds.iter().map(|s| kept.iter().any(|k| branch_contains(k, s))).collect();
+    let claims = Claims { seeds, cancelled: std::cell::RefCell::new(on_kept) };
+    let tasks: Vec<Task<'_, Branch>> = seeds
+        .iter()
+        .enumerate()
+        .map(|(k, s)| match claims.cancelled(k) {
+            true => Box::pin(std::future::ready(Branch { id: 0, members: Vec::new(), ends: [BranchEnd::Lost; 2] })) as Task<'_, Branch>,
+            false => Box::pin(trace_claimed(r, s, 0, scan, cfg, Some((&claims, k)))),
+        })
+        .collect();
+    let traced = join_all(tasks).await;
+    let cancelled = claims.cancelled.into_inner();
+    let mut out: Vec<Branch> = Vec::new();
+    for ((seed, b), cancelled) in seeds.iter().zip(traced).zip(cancelled) {
+        if !cancelled && !out.iter().any(|k| branch_contains(k, seed)) {
+            out.push(b);
+        }
+    }
+    out
 }

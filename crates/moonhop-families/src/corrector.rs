@@ -151,7 +151,14 @@ fn columns(dep: &Departure, s: &[f64; 4], d_lat: [f64; 2], mut d_th: [f64; 2], t
     let m = moon_se_rot(dep.theta0_rad, tof_s);
     d_th[0] -= -m[1];
     d_th[1] -= m[0];
-    Eval { f: [s[0] - m[0], s[1] - m[1]], d_lat, d_tof: [s[2] - m[2], s[3] - m[3]], d_theta0: d_th }
+    Eval { f: miss_vector(dep.theta0_rad, tof_s, s), d_lat, d_tof: [s[2] - m[2], s[3] - m[3]], d_theta0: d_th }
+}
+
+/// The residual `r(T) - r_M(T)` (km, se-rot) of the final state `s` of a departure at
+/// `theta0_rad` after `tof_s`: what the corrector drives to zero, and a row's miss.
+pub(crate) fn miss_vector(theta0_rad: f64, tof_s: f64, s: &[f64; 4]) -> [f64; 2] {
+    let m = moon_se_rot(theta0_rad, tof_s);
+    [s[0] - m[0], s[1] - m[1]]
 }
 
 /// Partial derivatives at one point `(lat, TOF, vinf, theta0)` of a leg, in that order of

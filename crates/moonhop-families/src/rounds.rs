@@ -60,10 +60,22 @@ pub type Task<'a, T> = Pin<Box<dyn Future<Output = T> + 'a>>;
 #[derive(Default)]
 struct Queue {
     round: u64,
+    answered: Answered,
     evals: Vec<(Departure, f64)>,
     descs: Vec<(Departure, Report, f64)>,
     eval_out: Vec<Option<Option<Eval>>>,
     desc_out: Vec<Option<Option<Transfer>>>,
+}
+
+/// How many requests a run has answered, by kind.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Answered {
+    /// Rounds.
+    pub rounds: u64,
+    /// Evaluations (residual and Jacobian): the propagations of corrections and continuation.
+    pub evals: u64,
+    /// Descriptions: one propagation with events per row.
+    pub descriptions: u64,
 }
 
 /// The shared queue of one run: requests of the round being gathered, answers of the last.
@@ -82,6 +94,11 @@ impl Rounds {
     /// The engine of the propagations.
     pub fn engine(&self) -> Engine {
         self.engine
+    }
+
+    /// What this run has answered so far.
+    pub fn answered(&self) -> Answered {
+        self.queue.borrow().answered
     }
 
     /// The integration tolerances of every request.
@@ -167,6 +184,9 @@ impl Rounds {
         };
         let mut q = self.queue.borrow_mut();
         q.round += 1;
+        q.answered.rounds += 1;
+        q.answered.evals += eval_out.len() as u64;
+        q.answered.descriptions += desc_out.len() as u64;
         q.eval_out = eval_out.into_iter().map(Some).collect();
         q.desc_out = desc_out.into_iter().map(Some).collect();
     }
@@ -214,6 +234,32 @@ impl<Req: Unpin, Out: Unpin> Future for Ask<'_, Req, Out> {
             }
         }
     }
+}
+
+/// Two futures of different types advanced together; both values.
+pub async fn join2<A, B>(a: impl Future<Output = A>, b: impl Future<Output = B>) -> (A, B) {
+    let (mut a, mut b) = (std::pin::pin!(a), std::pin::pin!(b));
+    let (mut va, mut vb) = (None, None);
+    std::future::poll_fn(|cx| {
+        if va.is_none()
+            && let Poll::Ready(v) = a.as_mut().poll(cx)
+        {
+            va = Some(v);
+        }
+        if vb.is_none()
+            && let Poll::Ready(v) = b.as_mut().poll(cx)
+        {
+            vb = Some(v);
+        }
+        match (va.take(), vb.take()) {
+            (Some(x), Some(y)) => Poll::Ready((x, y)),
+            (x, y) => {
+                (va, vb) = (x, y);
+                Poll::Pending
+            }
+        }
+    })
+    .await
 }
 
 /// Every future of `futs`, advanced together; their values in order.

@@ -40,7 +40,8 @@ pub struct Transfer {
     pub lat_f_deg: f64,
     /// Solar phase angle at arrival, deg in [0, 360).
     pub theta_f_deg: f64,
-    /// Miss distance at arrival, km.
+    /// Miss distance at arrival, km: measured by the description's own propagation (for a row
+    /// without a solution, the corrector's last iterate).
     pub miss_km: f64,
     /// Lowest perigee, km (the smaller of the perigees and the end points' radii).
     pub perigee_km: f64,
@@ -133,6 +134,7 @@ fn from_log(dep: &Departure, report: &Report, log: &EventLog, impact_radius_km: 
         return None;
     }
     let eci = se_rot_to_eci(report.tof_s, &log.state);
+    let miss = crate::corrector::miss_vector(d.theta0_rad, report.tof_s, &log.state);
     let arr = decompose_arrival(d.theta0_rad, report.tof_s, &eci);
     let breaks = revolution_breaks(&log.crossings, &log.apsides, arr.subscript, report.tof_s);
     let rev_days = revolution_days(&breaks, report.tof_s);
@@ -166,7 +168,7 @@ fn from_log(dep: &Departure, report: &Report, log: &EventLog, impact_radius_km: 
         arrival: arr.subscript,
         lat_f_deg: arr.lat_rad.to_degrees(),
         theta_f_deg: arr.theta_rad.to_degrees(),
-        miss_km: report.miss_km,
+        miss_km: miss[0].hypot(miss[1]),
         perigee_km: perigee,
         apogee_km: apogee,
         apogee_angle_deg,

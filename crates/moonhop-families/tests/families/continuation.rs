@@ -4,7 +4,9 @@ use moonhop_core::constants::SECONDS_PER_DAY;
 use moonhop_core::globe::moon_se_rot;
 use moonhop_core::propagate::final_state;
 use moonhop_core::{Departure, Subscript, Tolerances};
-use moonhop_families::continuation::{ContinuationConfig, holes, trace};
+use moonhop_families::Transfer;
+use moonhop_families::continuation::{BranchEnd, ContinuationConfig, branch_contains, holes, trace, trace_in, trace_seeds_in};
+use moonhop_families::rounds::{Engine, Rounds};
 use moonhop_families::scan::{ScanConfig, solve};
 
 #[test]
@@ -43,4 +45,74 @@ fn branch_through_transfer_a_is_made_of_true_transfers() {
     assert!(h.windows(2).all(|w| w[0].1 >= w[1].1));
     let (c, w) = h[0];
     assert!(w > 250.0 && !(30.0..=90.0).contains(&c), "widest hole {w} deg at {c}");
+}
+
+/// The AAio family at v-infinity 0.9 km/s (inward departure, TOF about 24 d) exists at every
+/// theta0: its branch is a closed curve.
+fn closed_branch_seed(theta0_deg: f64) -> (Transfer, ScanConfig) {
+    let scan = ScanConfig { max_tof_days: 30.0, ..ScanConfig::default() };
+    let dep = Departure::new(0.9, theta0_deg.to_radians(), Subscript::Inward, 0.0).unwrap();
+    let sols = solve(&dep, &scan).unwrap();
+    let seed = sols.into_iter().find(|s| s.name == "AAio").expect("an AAio transfer");
+    (seed, scan)
+}
+
+/// Its two walks meet half way round and stop: the circle is walked once (one description per
+/// member, give or take the last steps), every theta0 gap is within ds_max (also across the
+/// meeting point and from the last member back to the first), every member's own miss is
+/// within the corrector's tolerance and every 10th meets the Moon when re-propagated alone.
+#[test]
+fn a_closed_branch_is_walked_once() {
+    let (seed, scan) = closed_branch_seed(0.0);
+    let cfg = ContinuationConfig::default();
+    let r = Rounds::new(Engine::Batched, scan.corrector.tol);
+    let b = r.block_on(trace_in(&r, &seed, 3, &scan, &cfg));
+    let n = b.members.len();
+    let done = r.answered();
+    eprintln!("{n} members, {done:?}");
+    assert_eq!(b.ends, [BranchEnd::Closed; 2]);
+    assert!((300..420).contains(&n), "{n} members for one circle at steps of at most 1 deg");
+    assert!(done.descriptions as f64 <= 1.05 * n as f64 + 4.0, "{done:?} for {n} members");
+    let gap = |a: &Transfer, b: &Transfer| ((b.theta0_deg - a.theta0_deg + 180.0).rem_euclid(360.0) - 180.0).abs();
+    for w in b.members.windows(2) {
+        assert!(gap(&w[0], &w[1]) <= cfg.ds_max + 1e-9, "theta0 gap {}", gap(&w[0], &w[1]));
+    }
+    assert!(gap(&b.members[n - 1], &b.members[0]) <= cfg.ds_max, "gap across the meeting point");
+    let mut th: Vec<f64> = b.members.iter().map(|m| m.theta0_deg).collect();
+    th.sort_by(f64::total_cmp);
+    assert!(th.windows(2).all(|w| w[1] - w[0] <= cfg.ds_max + 1e-9) && th[0] + 360.0 - th[n - 1] <= cfg.ds_max);
+    for (k, m) in b.members.iter().enumerate() {
+        assert!(m.miss_km < scan.corrector.miss_tol_km, "member {k} misses by {} km", m.miss_km);
+        assert_eq!((m.branch_id, m.branch_seq), (3, k as u32));
+        if k % 10 == 0 {
+            let d = Departure::new(m.vinf_kms, m.theta0_deg.to_radians(), m.departure, m.lat0_deg.to_radians()).unwrap();
+            let tof = m.tof_days * SECONDS_PER_DAY;
+            let (s, _) = final_state(&d.state_se_rot(), tof, &Tolerances::default()).unwrap();
+            let moon = moon_se_rot(d.theta0_rad, tof);
+            let miss = (s[0] - moon[0]).hypot(s[1] - moon[1]);
+            assert!(miss < 1e-3, "member at theta0 {} misses by {miss} km", m.theta0_deg);
+        }
+    }
+}
+
+/// Two seeds of that branch 20 deg apart, traced together, give one branch; the second seed's
+/// walks stop when the first's reaches it, so the circle is walked once plus at most the
+/// stretch between the seeds, twice (the second seed's two walks). A seed on a kept branch is
+/// not traced at all.
+#[test]
+fn seeds_on_one_branch_are_traced_once() {
+    let (a, scan) = closed_branch_seed(0.0);
+    let (b, _) = closed_branch_seed(20.0);
+    let cfg = ContinuationConfig::default();
+    let r = Rounds::new(Engine::Batched, scan.corrector.tol);
+    let out = r.block_on(trace_seeds_in(&r, &[a.clone(), b.clone()], &[], &scan, &cfg));
+    let done = r.answered();
+    assert_eq!(out.len(), 1, "one branch");
+    let n = out[0].members.len();
+    eprintln!("{n} members, {done:?}");
+    assert!(branch_contains(&out[0], &b));
+    assert!(done.descriptions as f64 <= 1.05 * n as f64 + 2.0 * 25.0 + 8.0, "{done:?} for {n} members");
+    let r = Rounds::new(Engine::Batched, scan.corrector.tol);
+    assert!(r.block_on(trace_seeds_in(&r, &[b], &out, &scan, &cfg)).is_empty());
+    assert_eq!(r.answered().evals, 0);
 }
