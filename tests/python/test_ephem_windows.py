@@ -63,9 +63,9 @@ def unix_s(utc: str) -> float:
     return (dt.datetime.fromisoformat(utc.replace("Z", "")) - dt.datetime(1970, 1, 1)).total_seconds()
 
 
-# Dii at 0.6 km/s covers every phase (one window, cut by the range); ABBio has a few windows,
-# Coo many, some minutes long.
-@pytest.mark.parametrize("name,vinf", [("Dii", 0.6), ("ABBio", 0.9), ("Coo", 0.9)])
+# Dii at 0.6 km/s covers every phase (one window, cut by the range); ACBio has a window per
+# synodic month, Coo several, some minutes long.
+@pytest.mark.parametrize("name,vinf", [("Dii", 0.6), ("ACBio", 0.9), ("Coo", 0.9)])
 def test_window_ends_are_coverage_boundaries(db: moonhop.Database, name: str, vinf: float) -> None:
     if name not in db.family_names(name):
         pytest.skip(f"{name} is not in this table")
@@ -107,7 +107,7 @@ def test_window_ends_are_coverage_boundaries(db: moonhop.Database, name: str, vi
 
 
 def test_window_end_values_match_the_table_member(db: moonhop.Database) -> None:
-    name, vinf = "ABBio", 0.9
+    name, vinf = "ACBio", 0.9
     df = db.transfers.filter((pl.col("name") == name) & (pl.col("vinf_kms") == vinf) & (pl.col("status") == "converged"))
     w = db.windows(name, vinf, START, END).filter(pl.col("start_at_boundary"))
     assert w.height > 0

@@ -92,7 +92,7 @@ pub const COLUMNS: [Col; 22] = [
     Col { name: "arrival", ty: ColumnType::Str, unit: "", nullable: false, description: "arrival subscript, `i` or `o`" },
     Col { name: "lat_f_deg", ty: ColumnType::F64, unit: "deg", nullable: false, description: "arrival latitude, deg" },
     Col { name: "theta_f_deg", ty: ColumnType::F64, unit: "deg", nullable: false, description: "solar phase angle at arrival, deg, in [0, 360)" },
-    Col { name: "miss_km", ty: ColumnType::F64, unit: "km", nullable: false, description: "miss distance at arrival after correction, km (a build's corrector iterates to a tenth of the config's `miss_tol_km`, so that a re-propagation at a tighter tolerance still meets `miss_tol_km`)" },
+    Col { name: "miss_km", ty: ColumnType::F64, unit: "km", nullable: false, description: "miss distance at arrival after correction, km, measured on the propagation that describes the row (a build's corrector iterates to a tenth of the config's `miss_tol_km`, so that a re-propagation at a tighter tolerance still meets `miss_tol_km`)" },
     Col { name: "perigee_km", ty: ColumnType::F64, unit: "km", nullable: false, description: "lowest perigee (or end-point radius), km" },
     Col { name: "apogee_km", ty: ColumnType::F64, unit: "km", nullable: false, description: "highest apogee, km" },
     Col { name: "apogee_angle_deg", ty: ColumnType::F64, unit: "deg", nullable: true, description: "angle of the highest apogee in `se-rot` from the Earth→Sun direction, counter-clockwise, deg; null when no apogee lies above the lunar orbit" },
