@@ -9,6 +9,16 @@ use moonhop_families::continuation::{BranchEnd, ContinuationConfig, branch_conta
 use moonhop_families::rounds::{Engine, Rounds};
 use moonhop_families::scan::{ScanConfig, solve};
 
+/// Re-propagated from its departure without the corrector, `m` meets the Moon within 1e-3 km.
+fn assert_meets_the_moon(m: &Transfer) {
+    let d = Departure::new(m.vinf_kms, m.theta0_deg.to_radians(), m.departure, m.lat0_deg.to_radians()).unwrap();
+    let tof = m.tof_days * SECONDS_PER_DAY;
+    let (s, _) = final_state(&d.state_se_rot(), tof, &Tolerances::default()).unwrap();
+    let moon = moon_se_rot(d.theta0_rad, tof);
+    let miss = (s[0] - moon[0]).hypot(s[1] - moon[1]);
+    assert!(miss < 1e-3, "member at theta0 {} misses by {miss} km", m.theta0_deg);
+}
+
 #[test]
 fn branch_through_transfer_a_is_made_of_true_transfers() {
     let scan = ScanConfig { max_tof_days: 120.0, ..ScanConfig::default() };
@@ -25,12 +35,7 @@ fn branch_through_transfer_a_is_made_of_true_transfers() {
     assert!(b.members.len() > 20);
     // Re-propagate every 10th member without the corrector: it must meet the Moon.
     for m in b.members.iter().step_by(10) {
-        let d = Departure::new(m.vinf_kms, m.theta0_deg.to_radians(), m.departure, m.lat0_deg.to_radians()).unwrap();
-        let tof = m.tof_days * SECONDS_PER_DAY;
-        let (s, _) = final_state(&d.state_se_rot(), tof, &Tolerances::default()).unwrap();
-        let moon = moon_se_rot(d.theta0_rad, tof);
-        let miss = (s[0] - moon[0]).hypot(s[1] - moon[1]);
-        assert!(miss < 1e-3, "member at theta0 {} misses by {miss} km", m.theta0_deg);
+        assert_meets_the_moon(m);
         assert_eq!(m.branch_id, 7);
     }
     // Consecutive members are close in theta0 (the step bound).
@@ -85,12 +90,7 @@ fn a_closed_branch_is_walked_once() {
         assert!(m.miss_km < scan.corrector.miss_tol_km, "member {k} misses by {} km", m.miss_km);
         assert_eq!((m.branch_id, m.branch_seq), (3, k as u32));
         if k % 10 == 0 {
-            let d = Departure::new(m.vinf_kms, m.theta0_deg.to_radians(), m.departure, m.lat0_deg.to_radians()).unwrap();
-            let tof = m.tof_days * SECONDS_PER_DAY;
-            let (s, _) = final_state(&d.state_se_rot(), tof, &Tolerances::default()).unwrap();
-            let moon = moon_se_rot(d.theta0_rad, tof);
-            let miss = (s[0] - moon[0]).hypot(s[1] - moon[1]);
-            assert!(miss < 1e-3, "member at theta0 {} misses by {miss} km", m.theta0_deg);
+            assert_meets_the_moon(m);
         }
     }
 }
