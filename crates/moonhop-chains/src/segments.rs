@@ -32,10 +32,7 @@ const WINDOW_SLACK_DEG: f64 = 1e-9;
 // would be separate arcs (and a date window cut in two there).
 pub const TOUCH_DEG: f64 = 1e-9;
 
-/// An angle (deg) in [-180, 180).
-pub fn wrap180_deg(x: f64) -> f64 {
-    (x + 180.0).rem_euclid(360.0) - 180.0
-}
+pub use moonhop_core::frames::wrap180_deg;
 
 /// A transfer table as columns (one entry per row, every column of equal length); the units
 /// of the database columns (km/s, deg, days).

@@ -115,3 +115,8 @@ pub fn stm_se_rot_to_eci(t_s: f64, phi_rot: &[[f64; 4]; 4]) -> [[f64; 4]; 4] {
     ];
     matmul4(&matmul4(&se_rot_to_eci_matrix(t_s), phi_rot), &t0_inv)
 }
+
+/// An angle (deg) in [-180, 180).
+pub fn wrap180_deg(x: f64) -> f64 {
+    (x + 180.0).rem_euclid(360.0) - 180.0
+}

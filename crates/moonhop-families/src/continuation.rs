@@ -21,6 +21,7 @@ use crate::error::Result;
 use crate::scan::{ScanConfig, solve_from_seeds_in};
 use crate::transfer::Transfer;
 use moonhop_core::constants::{R_EARTH, SECONDS_PER_DAY};
+use moonhop_core::frames::wrap180_deg;
 use moonhop_core::{Departure, Subscript};
 use nalgebra::{Matrix3, Vector3};
 
@@ -105,6 +106,12 @@ fn scaled(e: &Eval) -> ([f64; 2], [X; 2]) {
         X::new(e.d_lat[1] * dl, e.d_tof[1] * dt, e.d_theta0[1] * dth),
     ];
     (e.f, rows)
+}
+
+/// A difference of points with its theta0 component taken in [-180, 180) deg.
+fn theta_wrapped(mut d: X) -> X {
+    d[2] = wrap180_deg(d[2]);
+    d
 }
 
 fn tangent(rows: &[X; 2], prev: &X) -> Option<X> {
@@ -290,7 +297,7 @@ async fn trace_direction(r: &Rounds, w: &Walk<'_>, start: &Transfer, sign: f64, 
             return Traced { members, end: BranchEnd::Lost };
         };
         let mut verify = !s.verified;
-        let tr = loop {
+        let (tr, grown) = loop {
             let xn = s.x;
             if !(xn[1] > 0.0) || xn[1] * SECONDS_PER_DAY > w.max_tof_s {
                 return Traced { members, end: BranchEnd::TofRange };
@@ -302,6 +309,7 @@ async fn trace_direction(r: &Rounds, w: &Walk<'_>, start: &Transfer, sign: f64, 
             // The description of this point and the first correction of the next step go in the
             // same rounds; the correction is the one the next pass of the loop runs first (same
             // tangent, same step), dropped when the branch ends here or the point moves.
+            // The step grows after an easy correction.
             let grown = if ds <= cfg.ds_max && s.iterations <= 3 { (ds * 1.5).min(cfg.ds_max) } else { ds };
             let next_t = tangent(&s.rows, &t);
             let described = r.describe(dep, rep, w.impact_radius_km);
@@ -318,7 +326,7 @@ async fn trace_direction(r: &Rounds, w: &Walk<'_>, start: &Transfer, sign: f64, 
             };
             if !verify || tr.miss_km < cc.miss_tol_km {
                 first = next;
-                break tr;
+                break (tr, grown);
             }
             // The unevaluated last step missed the tolerance: Newton goes on from it.
             verify = false;
@@ -332,13 +340,9 @@ async fn trace_direction(r: &Rounds, w: &Walk<'_>, start: &Transfer, sign: f64, 
         arclength += (xn - x).norm();
         prev_t = t;
         x = xn;
-        if ds <= cfg.ds_max && s.iterations <= 3 {
-            ds = (ds * 1.5).min(cfg.ds_max);
-        }
+        ds = grown;
         // Back at the start (theta0 modulo 360): the branch is a closed curve.
-        let mut d = x - x0;
-        d[2] = (d[2] + 180.0).rem_euclid(360.0) - 180.0;
-        if arclength > 3.0 * cfg.ds_max && d.norm() < 0.75 * cfg.ds_max {
+        if arclength > 3.0 * cfg.ds_max && theta_wrapped(x - x0).norm() < 0.75 * cfg.ds_max {
             return Traced { members, end: BranchEnd::Closed };
         }
         // Or where the other direction stands, walking towards this one: the curve is closed
@@ -347,9 +351,7 @@ async fn trace_direction(r: &Rounds, w: &Walk<'_>, start: &Transfer, sign: f64, 
             let mut f = company.frontiers.borrow_mut();
             let o = &f[other];
             let met = o.x.is_some_and(|xo| {
-                let mut d = x - xo;
-                d[2] = (d[2] + 180.0).rem_euclid(360.0) - 180.0;
-                arclength + o.arclength > 3.0 * cfg.ds_max && d.norm() < 0.75 * cfg.ds_max && t.dot(&o.t) < -0.5
+                arclength + o.arclength > 3.0 * cfg.ds_max && theta_wrapped(x - xo).norm() < 0.75 * cfg.ds_max && t.dot(&o.t) < -0.5
             });
             f[dir] = Frontier { x: Some(x), t, arclength, met };
             met
@@ -424,10 +426,8 @@ pub fn branch_contains(branch: &Branch, t: &Transfer) -> bool {
     let wrap = closed.then(|| (&branch.members[branch.members.len() - 1], &branch.members[0]));
     let mut segments = branch.members.windows(2).map(|w| (&w[0], &w[1])).chain(wrap);
     segments.any(|(a, b)| {
-        let mut dth = b.theta0_deg - a.theta0_deg;
-        dth = (dth + 180.0).rem_euclid(360.0) - 180.0;
-        let mut rel = t.theta0_deg - a.theta0_deg;
-        rel = (rel + 180.0).rem_euclid(360.0) - 180.0;
+        let dth = wrap180_deg(b.theta0_deg - a.theta0_deg);
+        let rel = wrap180_deg(t.theta0_deg - a.theta0_deg);
         if dth == 0.0 {
             return rel.abs() < 1e-9 && (a.lat0_deg - t.lat0_deg).abs() < LAT_TOL_DEG;
         }
@@ -541,7 +541,7 @@ pub async fn build_level_in(r: &Rounds, vinf_kms: f64, sub: Subscript, cfg: &Lev
     // Reseed in the widest holes; an angle already scanned is not scanned again.
     let join = 2.0 * cfg.continuation.ds_max.max(1.0);
     let mut tried: Vec<f64> = cfg.seed_theta0_deg.clone();
-    let near = |t: f64, u: f64| ((t - u + 180.0).rem_euclid(360.0) - 180.0).abs() < 2.0;
+    let near = |t: f64, u: f64| wrap180_deg(t - u).abs() < 2.0;
     for _ in 0..cfg.reseed_scans {
         let Some(th) = holes(&branches, join)
             .into_iter()
