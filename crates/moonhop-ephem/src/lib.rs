@@ -28,6 +28,7 @@ pub mod kernel;
 pub mod leg;
 pub mod orientation;
 pub mod propagate;
+pub mod shoot;
 pub mod time;
 pub mod windows;
 

@@ -108,6 +108,50 @@ impl<B: Bodies> OdeSystem<SENS_LEN> for WithSens<'_, '_, B> {
     }
 }
 
+/// Length of the state with its full transition matrix: r, v, then the 6 x 6 matrix row-major.
+pub const STM_LEN: usize = 42;
+
+/// The state and its 6 x 6 transition matrix (42).
+struct WithStm<'f, 'b, B: Bodies>(&'f Force<'b, B>);
+
+impl<B: Bodies> OdeSystem<STM_LEN> for WithStm<'_, '_, B> {
+    fn rhs(&self, t: f64, y: &[f64; STM_LEN], dydt: &mut [f64; STM_LEN]) {
+        let mut g = [[0.0; 3]; 3];
+        let a = self.0.acceleration(t, [y[0], y[1], y[2]], Some(&mut g));
+        dydt[..3].copy_from_slice(&y[3..6]);
+        dydt[3..6].copy_from_slice(&a);
+        // Phi' = [[0, I], [G, 0]] Phi: rows 0-2 take rows 3-5, rows 3-5 are G times rows 0-2.
+        for j in 0..6 {
+            for i in 0..3 {
+                dydt[6 + 6 * i + j] = y[6 + 6 * (3 + i) + j];
+                dydt[6 + 6 * (3 + i) + j] = g[i][0] * y[6 + j] + g[i][1] * y[12 + j] + g[i][2] * y[18 + j];
+            }
+        }
+    }
+}
+
+/// The state at `t1_s` of the trajectory through `y0` at `t0_s` (either direction), and the
+/// transition matrix `d y(t1) / d y(t0)`.
+pub fn transition<B: Bodies>(force: &Force<'_, B>, y0: [f64; 6], t0_s: f64, t1_s: f64, tol: &Tolerances) -> Result<([f64; 6], [[f64; 6]; 6])> {
+    let mut y = [0.0; STM_LEN];
+    y[..6].copy_from_slice(&y0);
+    for i in 0..6 {
+        y[6 + 7 * i] = 1.0;
+    }
+    let yf = if t1_s == t0_s { y } else { moonhop_ode::integrate(WithStm(force), t0_s, y, t1_s, options(tol)).map_err(ode)?.0 };
+    let mut phi = [[0.0; 6]; 6];
+    for (i, row) in phi.iter_mut().enumerate() {
+        row.copy_from_slice(&yf[6 + 6 * i..12 + 6 * i]);
+    }
+    Ok(([yf[0], yf[1], yf[2], yf[3], yf[4], yf[5]], phi))
+}
+
+/// The right-hand side `(v, a)` of the state at `t_s`.
+pub fn rate<B: Bodies>(force: &Force<'_, B>, t_s: f64, y: &[f64; 6]) -> [f64; 6] {
+    let a = force.acceleration(t_s, [y[0], y[1], y[2]], None);
+    [y[3], y[4], y[5], a[0], a[1], a[2]]
+}
+
 fn options<const N: usize>(tol: &Tolerances) -> Options<N> {
     let mut atol = [1.0; N];
     atol[..3].fill(tol.atol_km);
@@ -261,6 +305,32 @@ mod tests {
                 }
             }
             assert!(y[..6].iter().zip(end([0.0; 3])).all(|(a, b)| (a - b).abs() <= 1e-6 * b.abs().max(1.0)));
+        }
+    }
+
+    /// The full transition matrix against central differences, forward and backward, with
+    /// the Moon's gravity.
+    #[test]
+    fn val_transition_matrix_matches_central_differences() {
+        let b = ModelBodies::new([0.1, 0.2, 1.0], [1.0, 0.0, 0.0], 0.7);
+        let f = force(&b, true);
+        let tol = Tolerances::default();
+        let y0 = [3.0e5, 1.0e5, 2.0e4, -0.3, 0.9, 0.1];
+        for (t0, t1) in [(1.0e5, 9.0e5), (9.0e5, 2.0e5)] {
+            let (_, phi) = transition(&f, y0, t0, t1, &tol).unwrap();
+            for j in 0..6 {
+                let h = if j < 3 { 1e-2 } else { 1e-7 };
+                let mut p = y0;
+                p[j] += h;
+                let mut m = y0;
+                m[j] -= h;
+                let (yp, _) = transition(&f, p, t0, t1, &tol).unwrap();
+                let (ym, _) = transition(&f, m, t0, t1, &tol).unwrap();
+                for i in 0..6 {
+                    let fd = (yp[i] - ym[i]) / (2.0 * h);
+                    assert!((fd - phi[i][j]).abs() <= 1e-5 * phi[i][j].abs().max(if i < 3 { 1.0 } else { 1e-6 }), "{t0}->{t1} d y{i}/d y0{j}: {} vs {fd}", phi[i][j]);
+                }
+            }
         }
     }
 

@@ -1,0 +1,1020 @@
+//! Chains flown with the Moon's gravity (SPEC §8, issue 12 part 4): multiple shooting between
+//! lunar periapses.
+//!
+//! The unknowns are the chain's lunar periapses — the release (`Start`), every flyby and the
+//! final encounter (`End`), each a position `rho` and velocities `u_in`, `u_out` relative to
+//! the Moon at an epoch `t` — and free states along every leg, at most
+//! [`Settings::segment_days`] apart at fixed epochs. Each segment is flown with its 6 x 6
+//! transition matrix away from the Moon (forward from a periapsis or a free state, backward
+//! from the periapsis that ends a leg) and must meet the next state: six defects. A periapsis
+//! has `rho . u = 0` on both sides; the release is at a fixed epoch and altitude with the first
+//! leg's v-infinity (`|u|^2 - 2 muM/|rho| = vinf^2`); a capture ends at the capture orbit's
+//! periapsis altitude. Every periapsis stays at or above `R_moon + min_alt_km`.
+//!
+//! 1. Restoration: minimum-norm Newton steps on the equalities (scaled unknowns, a step
+//!    limit and backtracking on the defects' norm) from the patched-conic chain
+//!    ([`crate::chain::Patched`]: hyperbolas at the flybys, free states on its massless legs)
+//!    to a chain that flies, whatever its impulses.
+//! 2. Sequential convex programming: the sum of the impulses `|u_out - u_in|` at the flybys
+//!    (plus `|u_in|` at a capture, the burn less a constant) minimised over the linearised
+//!    constraints in a box trust region, a second-order cone program solved by Clarabel; each
+//!    step is restored to feasibility and kept only if the true objective falls.
+
+use crate::bodies::{Bodies, Gm, RealBodies};
+use crate::chain::Patched;
+use crate::ephemeris::{Ephemeris, Vec3, cross, dot, unit};
+use crate::error::{EphemError, Result};
+use crate::orientation::{angle_deg, ecliptic_pole, moon_pole};
+use crate::propagate::{Force, rate, states_at, transition};
+use crate::time::TdbSeconds;
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SecondOrderConeT, SolverStatus, SupportedConeT, ZeroConeT,
+};
+use moonhop_core::Tolerances;
+use moonhop_core::constants::{R_MOON, SECONDS_PER_DAY};
+use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
+
+const MU: f64 = Gm::DE421.moon;
+/// Unknown slots per node: a (3), b (3), c (3), t (1). Periapsis: rho, u_in, u_out, t (s from
+/// the chain's start); free state: r, v, unused, unused.
+const SLOT: usize = 10;
+/// Velocity rows are multiplied by this (s), so that every row reads in km.
+const VEL_ROW_S: f64 = 1e5;
+/// Scales of the unknowns (the minimum-norm metric and the trust region's box).
+const FREE_POS_SCALE_KM: f64 = 1e3;
+const FREE_VEL_SCALE_KMS: f64 = 1e-2;
+const PERI_POS_SCALE_KM: f64 = 10.0;
+const PERI_VEL_SCALE_KMS: f64 = 1e-2;
+const PERI_TIME_SCALE_S: f64 = 600.0;
+/// Largest restoration step, in scaled units.
+const MAX_SCALED_STEP: f64 = 50.0;
+
+/// Options of [`shoot`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Settings {
+    /// Lowest periapsis altitude of every flyby and of the final encounter, km.
+    pub min_alt_km: f64,
+    /// Periapsis altitude of the release, km.
+    pub start_alt_km: f64,
+    /// Capture at the final encounter into an orbit of this periapsis altitude (km): the last
+    /// periapsis is put there and its speed minimised with the impulses.
+    pub capture_alt_km: Option<f64>,
+    /// Longest segment between two nodes, days.
+    pub segment_days: f64,
+    /// Feasible when every defect is below this, km (velocity rows: km/s times 1e5 s).
+    pub feas_tol_km: f64,
+    /// Newton iterations of one restoration.
+    pub restore_iterations: usize,
+    /// Iterations of the convex programming.
+    pub scp_iterations: usize,
+    pub tol: Tolerances,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Self {
+            min_alt_km: 100.0,
+            start_alt_km: 100.0,
+            capture_alt_km: None,
+            segment_days: 4.0,
+            feas_tol_km: 1e-3,
+            restore_iterations: 40,
+            scp_iterations: 40,
+            tol: Tolerances::default(),
+        }
+    }
+}
+
+/// How the shooting ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Status {
+    /// Flyable, and no step of the convex programming lowers the impulses any more.
+    Converged,
+    /// Flyable, the convex programming stopped at its iteration budget.
+    MaxIterations,
+    /// The restoration found no flyable chain near the patched one.
+    Infeasible,
+}
+
+impl Status {
+    pub fn name(self) -> &'static str {
+        match self {
+            Status::Converged => "converged",
+            Status::MaxIterations => "max_iterations",
+            Status::Infeasible => "infeasible",
+        }
+    }
+}
+
+/// What a node is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NodeKind {
+    Start,
+    Flyby,
+    End,
+    /// A free state along a leg, at a fixed epoch (s from the start).
+    Free,
+}
+
+/// A node of the solution: its epoch and geocentric ICRF state arriving and leaving (equal
+/// except at a flyby's impulse).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Node {
+    pub kind: NodeKind,
+    pub tdb_s: TdbSeconds,
+    pub y_in: [f64; 6],
+    pub y_out: [f64; 6],
+}
+
+/// A lunar periapsis of the solution.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Periapsis {
+    pub kind: NodeKind,
+    pub tdb_s: TdbSeconds,
+    pub alt_km: f64,
+    /// Impulse at the periapsis, km/s (zero at the release and the final encounter).
+    pub dv_kms: f64,
+    /// Speed relative to the Moon before and after, km/s (NaN where the chain has no side).
+    pub speed_in_kms: f64,
+    pub speed_out_kms: f64,
+    /// Osculating v-infinity before and after, km/s.
+    pub vinf_in_kms: f64,
+    pub vinf_out_kms: f64,
+    /// Inclination of the hyperbola's plane to the lunar equator and to the ecliptic, deg.
+    pub incl_lunar_equator_deg: f64,
+    pub incl_ecliptic_deg: f64,
+}
+
+/// A chain flown with the Moon's gravity.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Shot {
+    pub status: Status,
+    /// Restoration Newton steps and convex programs solved.
+    pub newton_steps: usize,
+    pub scp_steps: usize,
+    pub periapses: Vec<Periapsis>,
+    pub nodes: Vec<Node>,
+    /// Sum of the flyby impulses, km/s (without a capture burn).
+    pub flyby_dv_kms: f64,
+    /// Same, at the restored patched chain (before the convex programming).
+    pub restored_dv_kms: f64,
+    /// Largest defect left: position (km) and velocity (km/s).
+    pub max_pos_defect_km: f64,
+    pub max_vel_defect_kms: f64,
+}
+
+impl Shot {
+    /// The geocentric ICRF trajectory, `per_segment` samples per segment (and the last node),
+    /// flown forward from each node: (TDB s, state).
+    pub fn trajectory(&self, eph: &Ephemeris, per_segment: usize, tol: &Tolerances) -> Result<Vec<(TdbSeconds, [f64; 6])>> {
+        let n = per_segment.max(1);
+        let Some(first) = self.nodes.first() else { return Ok(Vec::new()) };
+        let total = self.nodes[self.nodes.len() - 1].tdb_s - first.tdb_s;
+        let bodies = RealBodies::new(eph, first.tdb_s, total / SECONDS_PER_DAY + 1.0)?;
+        let mut out = Vec::new();
+        for w in self.nodes.windows(2) {
+            let (a, b) = (&w[0], &w[1]);
+            let (t0, t1) = (a.tdb_s - first.tdb_s, b.tdb_s - first.tdb_s);
+            let times: Vec<f64> = (0..n).map(|i| (t1 - t0) * i as f64 / n as f64).collect();
+            let lb = Shifted { inner: &bodies, dt: t0 };
+            let f = Force { bodies: &lb, gm: Gm::DE421, moon_gravity: true };
+            for (t, y) in times.iter().zip(states_at(&f, a.y_out, &times, tol)?) {
+                out.push((a.tdb_s + t, y));
+            }
+        }
+        let last = self.nodes[self.nodes.len() - 1];
+        out.push((last.tdb_s, last.y_in));
+        Ok(out)
+    }
+}
+
+/// Bodies read `dt` seconds later (a leg flown from a later node of one table of bodies).
+struct Shifted<'a, B: Bodies> {
+    inner: &'a B,
+    dt: f64,
+}
+
+impl<B: Bodies> Bodies for Shifted<'_, B> {
+    fn geometry(&self, t_s: f64) -> crate::ephemeris::Geometry {
+        self.inner.geometry(t_s + self.dt)
+    }
+    fn sun_km(&self, t_s: f64) -> Vec3 {
+        self.inner.sun_km(t_s + self.dt)
+    }
+    fn gm(&self) -> Gm {
+        self.inner.gm()
+    }
+}
+
+fn norm(a: Vec3) -> f64 {
+    dot(a, a).sqrt()
+}
+fn add(a: Vec3, b: Vec3) -> Vec3 {
+    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+}
+fn sub(a: Vec3, b: Vec3) -> Vec3 {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+fn scale(k: f64, a: Vec3) -> Vec3 {
+    [k * a[0], k * a[1], k * a[2]]
+}
+/// Rodrigues' rotation of `a` about the unit axis `n` by `angle` (rad).
+fn rotate(a: Vec3, n: Vec3, angle: f64) -> Vec3 {
+    let (s, c) = angle.sin_cos();
+    let k = dot(n, a) * (1.0 - c);
+    let x = cross(n, a);
+    [a[0] * c + x[0] * s + n[0] * k, a[1] * c + x[1] * s + n[1] * k, a[2] * c + x[2] * s + n[2] * k]
+}
+fn v3(z: &[f64], i: usize) -> Vec3 {
+    [z[i], z[i + 1], z[i + 2]]
+}
+
+/// Half the turn of a hyperbola of v-infinity `v` and periapsis radius `rp`, rad.
+fn half_turn(v: f64, rp: f64) -> f64 {
+    (1.0 / (1.0 + rp * v * v / MU)).asin()
+}
+
+/// The periapsis (rho, unit velocity) of the hyperbola with asymptote directions `si` in and
+/// `so` out, turning about the unit normal `n` (counter-clockwise), radius `rp`.
+fn periapsis_of(si: Vec3, so: Vec3, n: Vec3, rp: f64) -> (Vec3, Vec3) {
+    let u = unit(add(si, so));
+    (scale(rp, cross(u, n)), u)
+}
+
+/// The plane through `s` nearest the plane of normal `h`: its unit normal.
+fn normal_through(s: Vec3, h: Vec3) -> Vec3 {
+    let hs = sub(h, scale(dot(h, s), s));
+    if norm(hs) > 1e-9 { unit(hs) } else { unit(cross(s, [0.0, 0.0, 1.0])) }
+}
+
+/// One equality row: value (km), sparse gradient over unknowns, and whether it is a velocity
+/// defect (for the report).
+struct Row {
+    c: f64,
+    g: Vec<(usize, f64)>,
+    vel: bool,
+}
+
+struct Lin {
+    eq: Vec<Row>,
+    max_pos: f64,
+    max_vel: f64,
+}
+
+impl Lin {
+    fn max_abs(&self) -> f64 {
+        self.eq.iter().map(|r| r.c.abs()).fold(0.0, f64::max)
+    }
+    fn sq(&self) -> f64 {
+        self.eq.iter().map(|r| r.c * r.c).sum()
+    }
+}
+
+struct Shooter<'a> {
+    real: RealBodies<'a>,
+    t0_tdb_s: TdbSeconds,
+    kinds: Vec<NodeKind>,
+    /// Fixed epochs of the free nodes (s from start; unused for periapses).
+    epochs: Vec<f64>,
+    vinf0_kms: f64,
+    r_min_km: f64,
+    r_start_km: f64,
+    r_capture_km: Option<f64>,
+    set: Settings,
+    /// The Moon's GM of the homotopy's current point, km^3/s^2.
+    mu: f64,
+    /// The periapses' positions held (the homotopy): no periapsis rows, `rho` fixed.
+    hold_rho: bool,
+}
+
+/// A node's state on one side, with how it depends on the unknowns.
+struct Side {
+    y: [f64; 6],
+    t: f64,
+    /// Slot offsets of the unknowns that move the position and the velocity one for one.
+    pos: usize,
+    vel: usize,
+    /// d y / d t when the epoch is an unknown (its slot is `o + 9`).
+    dydt: Option<[f64; 6]>,
+}
+
+impl Shooter<'_> {
+    fn n(&self) -> usize {
+        self.kinds.len()
+    }
+
+    fn force(&self) -> Force<'_, RealBodies<'_>> {
+        Force { bodies: &self.real, gm: Gm { moon: self.mu, ..Gm::DE421 }, moon_gravity: true }
+    }
+
+    /// The Moon's state and acceleration at `t` (s from start); the acceleration by central
+    /// differences of the kernel's velocity over +-60 s.
+    fn moon(&self, t: f64) -> ([f64; 6], Vec3) {
+        let g = self.real.geometry(t);
+        let (p, m) = (self.real.geometry(t + 60.0).moon.v_kms, self.real.geometry(t - 60.0).moon.v_kms);
+        let a = scale(1.0 / 120.0, sub(p, m));
+        let (r, v) = (g.moon.r_km, g.moon.v_kms);
+        ([r[0], r[1], r[2], v[0], v[1], v[2]], a)
+    }
+
+    fn side(&self, z: &[f64], j: usize, out: bool) -> Side {
+        let o = j * SLOT;
+        if self.kinds[j] == NodeKind::Free {
+            let y = [z[o], z[o + 1], z[o + 2], z[o + 3], z[o + 4], z[o + 5]];
+            return Side { y, t: self.epochs[j], pos: o, vel: o + 3, dydt: None };
+        }
+        let t = z[o + 9];
+        let (m, am) = self.moon(t);
+        let uo = if out { o + 6 } else { o + 3 };
+        let (rho, u) = (v3(z, o), v3(z, uo));
+        let y = [m[0] + rho[0], m[1] + rho[1], m[2] + rho[2], m[3] + u[0], m[4] + u[1], m[5] + u[2]];
+        let dydt = if self.kinds[j] == NodeKind::Start { None } else { Some([m[3], m[4], m[5], am[0], am[1], am[2]]) };
+        Side { y, t, pos: o, vel: uo, dydt }
+    }
+
+    /// The segments: (source node, source side out?, target node, target side out?).
+    fn segments(&self) -> Vec<(usize, bool, usize, bool)> {
+        let mut s = Vec::new();
+        for j in 0..self.n() - 1 {
+            if self.kinds[j + 1] == NodeKind::Free {
+                s.push((j, true, j + 1, false));
+            } else {
+                // Backward from the periapsis that ends the leg.
+                s.push((j + 1, false, j, true));
+            }
+        }
+        s
+    }
+
+    /// Every equality row at `z` (with gradients when asked).
+    fn linearise(&self, z: &[f64], grads: bool) -> Result<Lin> {
+        let segs = self.segments();
+        let tol = self.set.tol;
+        let force = self.force();
+        let flown: Vec<Result<([f64; 6], [[f64; 6]; 6], Side, Side)>> = segs
+            .par_iter()
+            .map(|&(a, a_out, b, b_out)| {
+                let sa = self.side(z, a, a_out);
+                let sb = self.side(z, b, b_out);
+                let (y, phi) = transition(&force, sa.y, sa.t, sb.t, &tol)?;
+                Ok((y, phi, sa, sb))
+            })
+            .collect();
+        let mut eq = Vec::new();
+        let (mut max_pos, mut max_vel) = (0.0f64, 0.0f64);
+        for f in flown {
+            let (y, phi, sa, sb) = f?;
+            // d y / d t of the source's epoch: Phi (dy0/dt - f(t0, y0)).
+            let ft = sa.dydt.map(|d| {
+                let fy = rate(&force, sa.t, &sa.y);
+                let w: [f64; 6] = std::array::from_fn(|k| d[k] - fy[k]);
+                let tslot = (sa.pos / SLOT) * SLOT + 9;
+                (tslot, w)
+            });
+            for i in 0..6 {
+                let vel = i >= 3;
+                let k = if vel { VEL_ROW_S } else { 1.0 };
+                let c = k * (y[i] - sb.y[i]);
+                if vel {
+                    max_vel = max_vel.max((y[i] - sb.y[i]).abs());
+                } else {
+                    max_pos = max_pos.max(c.abs());
+                }
+                let mut g = Vec::new();
+                if grads {
+                    for q in 0..3 {
+                        g.push((sa.pos + q, k * phi[i][q]));
+                        g.push((sa.vel + q, k * phi[i][3 + q]));
+                    }
+                    if let Some((ts, w)) = ft {
+                        g.push((ts, k * (0..6).map(|q| phi[i][q] * w[q]).sum::<f64>()));
+                    }
+                    // The target's state: -1 on its own component; its epoch moves the
+                    // target's state where it is a periapsis.
+                    let slot = if vel { sb.vel + i - 3 } else { sb.pos + i };
+                    g.push((slot, -k));
+                    if let Some(d) = sb.dydt {
+                        g.push(((sb.pos / SLOT) * SLOT + 9, -k * d[i]));
+                    }
+                }
+                eq.push(Row { c, g, vel });
+            }
+        }
+        // Periapsis rows: rho . u / |u| = 0 on each side the chain has.
+        for j in 0..self.n() {
+            let kind = self.kinds[j];
+            if kind == NodeKind::Free {
+                continue;
+            }
+            let o = j * SLOT;
+            if self.hold_rho {
+                if kind == NodeKind::Start {
+                    eq.push(self.energy_row(z, o, grads));
+                }
+                continue;
+            }
+            let rho = v3(z, o);
+            let mut sides = Vec::new();
+            if kind != NodeKind::Start {
+                sides.push(o + 3);
+            }
+            if kind != NodeKind::End {
+                sides.push(o + 6);
+            }
+            for uo in sides {
+                let u = v3(z, uo);
+                let un = norm(u);
+                let c = dot(rho, u) / un;
+                let mut g = Vec::new();
+                if grads {
+                    for q in 0..3 {
+                        g.push((o + q, u[q] / un));
+                        g.push((uo + q, rho[q] / un - c * u[q] / (un * un)));
+                    }
+                }
+                eq.push(Row { c, g, vel: false });
+            }
+            let r = norm(rho);
+            let fixed_r = match kind {
+                NodeKind::Start => Some(self.r_start_km),
+                NodeKind::End => self.r_capture_km,
+                _ => None,
+            };
+            if let Some(r0) = fixed_r {
+                let g = if grads { (0..3).map(|q| (o + q, rho[q] / r)).collect() } else { Vec::new() };
+                eq.push(Row { c: r - r0, g, vel: false });
+            }
+            if kind == NodeKind::Start {
+                eq.push(self.energy_row(z, o, grads));
+            }
+        }
+        Ok(Lin { eq, max_pos, max_vel })
+    }
+
+    /// The release's v-infinity: `(|u|^2/2 - muM/|rho| - vinf^2/2) / vinf`, km/s.
+    fn energy_row(&self, z: &[f64], o: usize, grads: bool) -> Row {
+        let (rho, u) = (v3(z, o), v3(z, o + 6));
+        let r = norm(rho);
+        let k = VEL_ROW_S / self.vinf0_kms;
+        let c = k * (0.5 * dot(u, u) - self.mu / r - 0.5 * self.vinf0_kms * self.vinf0_kms);
+        let mut g = Vec::new();
+        if grads {
+            for q in 0..3 {
+                g.push((o + 6 + q, k * u[q]));
+                if !self.hold_rho {
+                    g.push((o + q, k * self.mu * rho[q] / (r * r * r)));
+                }
+            }
+        }
+        Row { c, g, vel: true }
+    }
+
+    /// Scales of the unknowns; zero for the fixed ones (the release's epoch and the unused
+    /// slots).
+    fn scales(&self) -> Vec<f64> {
+        let mut s = vec![0.0; self.n() * SLOT];
+        for (j, kind) in self.kinds.iter().enumerate() {
+            let o = j * SLOT;
+            match kind {
+                NodeKind::Free => {
+                    s[o..o + 3].fill(FREE_POS_SCALE_KM);
+                    s[o + 3..o + 6].fill(FREE_VEL_SCALE_KMS);
+                }
+                _ => {
+                    if !self.hold_rho {
+                        s[o..o + 3].fill(PERI_POS_SCALE_KM);
+                    }
+                    if *kind != NodeKind::Start {
+                        s[o + 3..o + 6].fill(PERI_VEL_SCALE_KMS);
+                        s[o + 9] = PERI_TIME_SCALE_S;
+                    }
+                    if *kind != NodeKind::End {
+                        s[o + 6..o + 9].fill(PERI_VEL_SCALE_KMS);
+                    }
+                }
+            }
+        }
+        s
+    }
+
+    /// The objective: flyby impulses, plus the arrival speed at a capture.
+    fn objective(&self, z: &[f64]) -> (f64, f64) {
+        let mut dv = 0.0;
+        for (j, kind) in self.kinds.iter().enumerate() {
+            if *kind == NodeKind::Flyby {
+                let o = j * SLOT;
+                dv += norm(sub(v3(z, o + 6), v3(z, o + 3)));
+            }
+        }
+        let cap = if self.r_capture_km.is_some() { norm(v3(z, (self.n() - 1) * SLOT + 3)) } else { 0.0 };
+        (dv + cap, dv)
+    }
+
+    /// The minimum-norm Newton step on the equalities (scaled): `dz = S^2 J^T (J S^2 J^T)^-1 (-c)`.
+    fn newton_step(&self, lin: &Lin, scales: &[f64]) -> Option<Vec<f64>> {
+        let active: Vec<usize> = (0..scales.len()).filter(|&i| scales[i] > 0.0).collect();
+        let mut col = vec![usize::MAX; scales.len()];
+        for (k, &i) in active.iter().enumerate() {
+            col[i] = k;
+        }
+        let (m, n) = (lin.eq.len(), active.len());
+        let mut js = DMatrix::<f64>::zeros(m, n);
+        for (r, row) in lin.eq.iter().enumerate() {
+            for &(i, v) in &row.g {
+                if col[i] != usize::MAX {
+                    js[(r, col[i])] += v * scales[i];
+                }
+            }
+        }
+        let c = DVector::from_iterator(m, lin.eq.iter().map(|r| -r.c));
+        let svd = js.svd(true, true);
+        let w = svd.solve(&c, 1e-12 * svd.singular_values.max()).ok()?;
+        let mut dz = vec![0.0; scales.len()];
+        for (k, &i) in active.iter().enumerate() {
+            dz[i] = w[k] * scales[i];
+        }
+        Some(dz)
+    }
+
+    fn feasible(&self, lin: &Lin) -> bool {
+        lin.max_abs() <= self.set.feas_tol_km
+    }
+
+    /// Newton on the equalities from `z` to a flyable chain.
+    fn restore(&self, mut z: Vec<f64>, scales: &[f64], iterations: usize, steps: &mut usize) -> Result<Option<(Vec<f64>, Lin)>> {
+        let mut lin = self.linearise(&z, true)?;
+        if std::env::var_os("MH_DEBUG").is_some() {
+            let segs = self.segments();
+            for (k, sg) in segs.iter().enumerate() {
+                let r = &lin.eq[6 * k..6 * k + 6];
+                let p = (r[0].c.powi(2) + r[1].c.powi(2) + r[2].c.powi(2)).sqrt();
+                let v = (r[3].c.powi(2) + r[4].c.powi(2) + r[5].c.powi(2)).sqrt() / VEL_ROW_S;
+                eprintln!("seg {k} {:?}->{:?} ({:?}) pos {:.3e} km vel {:.3e} km/s", self.kinds[sg.0], self.kinds[sg.2], (sg.0, sg.2), p, v);
+            }
+        }
+        for _ in 0..iterations {
+            if self.feasible(&lin) {
+                return Ok(Some((z, lin)));
+            }
+            let Some(dz) = self.newton_step(&lin, scales) else { return Ok(None) };
+            *steps += 1;
+            let big = dz.iter().zip(scales).filter(|(_, s)| **s > 0.0).map(|(d, s)| (d / s).abs()).fold(0.0, f64::max);
+            let mut alpha = (MAX_SCALED_STEP / big).min(1.0);
+            let m0 = lin.sq();
+            let mut accepted = None;
+            for _ in 0..12 {
+                let zt: Vec<f64> = z.iter().zip(&dz).map(|(a, d)| a + alpha * d).collect();
+                // A trial whose segments cannot be flown counts as no decrease.
+                if let Ok(l) = self.linearise(&zt, false) {
+                    if l.sq() < m0 * (1.0 - 1e-4 * alpha) {
+                        accepted = Some(zt);
+                        break;
+                    }
+                }
+                alpha *= 0.5;
+            }
+            if std::env::var_os("MH_DEBUG").is_some() {
+                let worst = lin.eq.iter().enumerate().max_by(|a, b| a.1.c.abs().total_cmp(&b.1.c.abs())).map(|(i, r)| (i, r.c));
+                eprintln!("restore: merit {:.3e} max {:.3e} at {:?} big {:.3e} alpha {:.3e} ok {}", m0.sqrt(), lin.max_abs(), worst, big, alpha, accepted.is_some());
+            }
+            let Some(zt) = accepted else { return Ok(None) };
+            z = zt;
+            lin = self.linearise(&z, true)?;
+        }
+        Ok(self.feasible(&lin).then_some((z, lin)))
+    }
+
+    /// The convex subproblem at a flyable `z`: the step that minimises the linearised
+    /// impulses within the trust region `trust` (scaled units).
+    fn subproblem(&self, z: &[f64], lin: &Lin, scales: &[f64], trust: f64) -> Option<Vec<f64>> {
+        let active: Vec<usize> = (0..scales.len()).filter(|&i| scales[i] > 0.0).collect();
+        let mut col = vec![usize::MAX; scales.len()];
+        for (k, &i) in active.iter().enumerate() {
+            col[i] = k;
+        }
+        let flybys: Vec<usize> = (0..self.n()).filter(|&j| self.kinds[j] == NodeKind::Flyby).collect();
+        let capture = self.r_capture_km.is_some();
+        let na = active.len();
+        let ns = flybys.len() + usize::from(capture);
+        let nx = na + ns;
+        // Rows of A (triplets) and b, cone by cone: zero, nonnegative, second-order.
+        let mut trip: Vec<(usize, usize, f64)> = Vec::new();
+        let mut b: Vec<f64> = Vec::new();
+        let mut row = 0usize;
+        // Linearised equalities, in the scaled step w = dz / s: J S w = -c.
+        for r in &lin.eq {
+            for &(i, v) in &r.g {
+                if col[i] != usize::MAX {
+                    trip.push((row, col[i], v * scales[i]));
+                }
+            }
+            b.push(-r.c);
+            row += 1;
+        }
+        let n_zero = row;
+        // Trust box |w| <= trust.
+        for k in 0..na {
+            trip.push((row, k, 1.0));
+            b.push(trust);
+            row += 1;
+            trip.push((row, k, -1.0));
+            b.push(trust);
+            row += 1;
+        }
+        // Altitudes: rhohat . (rho + s w) >= r_min, i.e. -rhohat . s w <= |rho| - r_min.
+        for j in 0..self.n() {
+            let kind = self.kinds[j];
+            let free_r = kind == NodeKind::Flyby || (kind == NodeKind::End && !capture);
+            if !free_r {
+                continue;
+            }
+            let o = j * SLOT;
+            let rho = v3(z, o);
+            let rh = unit(rho);
+            for q in 0..3 {
+                if col[o + q] != usize::MAX {
+                    trip.push((row, col[o + q], -rh[q] * scales[o + q]));
+                }
+            }
+            b.push(norm(rho) - self.r_min_km);
+            row += 1;
+        }
+        let n_nonneg = row - n_zero;
+        // Impulse cones: (s_k, (u_out + s dw_out) - (u_in + s dw_in)) in SOC(4); the capture's
+        // (s, u_in + s dw_in).
+        let mut cones_soc = 0;
+        let mut cone = |slot_in: usize, slot_out: Option<usize>, sk: usize, trip: &mut Vec<(usize, usize, f64)>, b: &mut Vec<f64>, row: &mut usize| {
+            trip.push((*row, na + sk, -1.0));
+            b.push(0.0);
+            *row += 1;
+            for q in 0..3 {
+                let base = z[slot_in + q];
+                let w0 = match slot_out {
+                    Some(so) => z[so + q] - base,
+                    None => base,
+                };
+                if let Some(so) = slot_out {
+                    if col[so + q] != usize::MAX {
+                        trip.push((*row, col[so + q], -scales[so + q]));
+                    }
+                    if col[slot_in + q] != usize::MAX {
+                        trip.push((*row, col[slot_in + q], scales[slot_in + q]));
+                    }
+                } else if col[slot_in + q] != usize::MAX {
+                    trip.push((*row, col[slot_in + q], -scales[slot_in + q]));
+                }
+                b.push(w0);
+                *row += 1;
+            }
+            cones_soc += 1;
+        };
+        for (k, &j) in flybys.iter().enumerate() {
+            let o = j * SLOT;
+            cone(o + 3, Some(o + 6), k, &mut trip, &mut b, &mut row);
+        }
+        if capture {
+            let o = (self.n() - 1) * SLOT;
+            cone(o + 3, None, flybys.len(), &mut trip, &mut b, &mut row);
+        }
+        let nrows = row;
+        let mut a_cols: Vec<Vec<(usize, f64)>> = vec![Vec::new(); nx];
+        for (r, c, v) in trip {
+            a_cols[c].push((r, v));
+        }
+        let a = csc(nrows, nx, &mut a_cols);
+        // Objective: sum s_k plus a small proximal term on w (a unique step where flat).
+        let mut p_cols: Vec<Vec<(usize, f64)>> = vec![Vec::new(); nx];
+        for (k, pc) in p_cols.iter_mut().enumerate().take(na) {
+            pc.push((k, 1e-9));
+        }
+        let p = csc(nx, nx, &mut p_cols);
+        let mut q = vec![0.0; nx];
+        q[na..].fill(1.0);
+        let mut cones: Vec<SupportedConeT<f64>> = vec![ZeroConeT(n_zero), NonnegativeConeT(n_nonneg)];
+        cones.extend(std::iter::repeat_n(SecondOrderConeT(4), cones_soc));
+        let settings = DefaultSettings { verbose: false, max_iter: 200, ..DefaultSettings::default() };
+        let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).ok()?;
+        solver.solve();
+        if !matches!(solver.solution.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
+            return None;
+        }
+        let x = &solver.solution.x;
+        let mut dz = vec![0.0; scales.len()];
+        for (k, &i) in active.iter().enumerate() {
+            dz[i] = x[k] * scales[i];
+        }
+        Some(dz)
+    }
+
+    /// The homotopy in the Moon's GM with the periapses held, from the massless chain
+    /// (`mu = 0`, where the guess nearly flies) to DE421's Moon; then the periapses freed.
+    fn homotopy(&mut self, mut z: Vec<f64>, newton: &mut usize) -> Result<Option<(Vec<f64>, Lin)>> {
+        self.hold_rho = true;
+        let (mut s, mut ds) = (0.0f64, 0.05f64);
+        self.mu = 0.0;
+        let scales = self.scales();
+        let Some((z0, _)) = self.restore(z.clone(), &scales, self.set.restore_iterations, newton)? else { return Ok(None) };
+        z = z0;
+        while s < 1.0 {
+            let next = (s + ds).min(1.0);
+            self.mu = next * MU;
+            match self.restore(z.clone(), &scales, 10, newton)? {
+                Some((zn, _)) => {
+                    z = zn;
+                    s = next;
+                    ds = (ds * 2.0).min(0.5);
+                }
+                None => {
+                    ds *= 0.5;
+                    if ds < 1e-3 {
+                        self.mu = s * MU;
+                        return Ok(None);
+                    }
+                }
+            }
+            if std::env::var_os("MH_DEBUG").is_some() {
+                eprintln!("homotopy s {s} ds {ds} newton {newton}");
+            }
+        }
+        self.hold_rho = false;
+        let scales = self.scales();
+        self.restore(z, &scales, self.set.restore_iterations, newton)
+    }
+
+    fn run(&mut self, z: Vec<f64>) -> Result<(Status, usize, usize, f64, Vec<f64>, Lin)> {
+        let mut newton = 0;
+        let first = if std::env::var_os("MH_DIRECT").is_some() {
+            let sc = self.scales();
+            self.restore(z.clone(), &sc, self.set.restore_iterations, &mut newton)?
+        } else {
+            self.homotopy(z.clone(), &mut newton)?
+        };
+        let Some((mut z, mut lin)) = first else {
+            let lin = self.linearise(&z, false)?;
+            return Ok((Status::Infeasible, newton, 0, f64::NAN, z, lin));
+        };
+        let scales = self.scales();
+        let restored_dv = self.objective(&z).1;
+        let mut trust = 10.0;
+        let mut scp = 0;
+        let mut status = Status::MaxIterations;
+        let mut f = self.objective(&z).0;
+        for _ in 0..self.set.scp_iterations {
+            if trust < 1e-3 {
+                status = Status::Converged;
+                break;
+            }
+            scp += 1;
+            let Some(dz) = self.subproblem(&z, &lin, &scales, trust) else {
+                trust *= 0.25;
+                continue;
+            };
+            let zt: Vec<f64> = z.iter().zip(&dz).map(|(a, d)| a + d).collect();
+            match self.restore(zt, &scales, 8, &mut newton)? {
+                Some((zn, ln)) if self.objective(&zn).0 < f - 1e-7 => {
+                    let fnew = self.objective(&zn).0;
+                    let gain = f - fnew;
+                    z = zn;
+                    lin = ln;
+                    f = fnew;
+                    trust = (trust * 2.0).min(100.0);
+                    if gain < 1e-6 {
+                        status = Status::Converged;
+                        break;
+                    }
+                }
+                _ => trust *= 0.25,
+            }
+        }
+        Ok((status, newton, scp, restored_dv, z, lin))
+    }
+
+    fn describe(&self, status: Status, newton: usize, scp: usize, restored_dv: f64, z: &[f64], lin: &Lin) -> Shot {
+        let mut nodes = Vec::new();
+        let mut periapses = Vec::new();
+        for j in 0..self.n() {
+            let si = self.side(z, j, false);
+            let so = self.side(z, j, true);
+            let kind = self.kinds[j];
+            let tdb = self.t0_tdb_s + si.t;
+            nodes.push(Node { kind, tdb_s: tdb, y_in: si.y, y_out: so.y });
+            if kind == NodeKind::Free {
+                continue;
+            }
+            let o = j * SLOT;
+            let rho = v3(z, o);
+            let (ui, uo) = (v3(z, o + 3), v3(z, o + 6));
+            let r = norm(rho);
+            let vinf = |u: Vec3| (dot(u, u) - 2.0 * MU / r).max(0.0).sqrt();
+            let dv = if kind == NodeKind::Flyby { norm(sub(uo, ui)) } else { 0.0 };
+            let u = if kind == NodeKind::Start { uo } else { ui };
+            let h = cross(rho, u);
+            let (has_in, has_out) = (kind != NodeKind::Start, kind != NodeKind::End);
+            periapses.push(Periapsis {
+                kind,
+                tdb_s: tdb,
+                alt_km: r - R_MOON,
+                dv_kms: dv,
+                speed_in_kms: if has_in { norm(ui) } else { f64::NAN },
+                speed_out_kms: if has_out { norm(uo) } else { f64::NAN },
+                vinf_in_kms: if has_in { vinf(ui) } else { f64::NAN },
+                vinf_out_kms: if has_out { vinf(uo) } else { f64::NAN },
+                incl_lunar_equator_deg: angle_deg(h, moon_pole(tdb)),
+                incl_ecliptic_deg: angle_deg(h, ecliptic_pole()),
+            });
+        }
+        let flyby_dv = self.objective(z).1;
+        Shot {
+            status,
+            newton_steps: newton,
+            scp_steps: scp,
+            periapses,
+            nodes,
+            flyby_dv_kms: flyby_dv,
+            restored_dv_kms: restored_dv,
+            max_pos_defect_km: lin.max_pos,
+            max_vel_defect_kms: lin.max_vel,
+        }
+    }
+}
+
+/// A compressed-column matrix from per-column (row, value) lists.
+fn csc(m: usize, n: usize, cols: &mut [Vec<(usize, f64)>]) -> CscMatrix<f64> {
+    let mut colptr = Vec::with_capacity(n + 1);
+    let mut rowval = Vec::new();
+    let mut nzval = Vec::new();
+    colptr.push(0);
+    for c in cols.iter_mut() {
+        c.sort_by_key(|e| e.0);
+        let mut last = usize::MAX;
+        for &(r, v) in c.iter() {
+            if r == last {
+                *nzval.last_mut().expect("a value") += v;
+            } else {
+                rowval.push(r);
+                nzval.push(v);
+                last = r;
+            }
+        }
+        colptr.push(rowval.len());
+    }
+    CscMatrix::new(m, n, colptr, rowval, nzval)
+}
+
+/// The patched chain `chain` (every leg re-converged, massless Moon) flown with the Moon's
+/// gravity from `start_tdb_s` (see the module's notes).
+pub fn shoot(eph: &Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: &Settings) -> Result<Shot> {
+    let legs = &chain.legs;
+    if legs.is_empty() || chain.lost_leg.is_some() {
+        return Err(EphemError::InvalidInput {
+            name: "chain",
+            value: format!("{} legs", legs.len()),
+            reason: "every leg must have re-converged in DE421",
+        });
+    }
+    for (name, v) in [("min_alt_km", set.min_alt_km), ("start_alt_km", set.start_alt_km)] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(EphemError::InvalidInput { name, value: v.to_string(), reason: "must be finite and >= 0" });
+        }
+    }
+    if !(set.segment_days.is_finite() && set.segment_days > 0.0) {
+        return Err(EphemError::InvalidInput { name: "segment_days", value: set.segment_days.to_string(), reason: "must be finite and > 0" });
+    }
+    let r_min = R_MOON + set.min_alt_km;
+    let r_capture = match set.capture_alt_km {
+        Some(h) if h.is_finite() && h >= set.min_alt_km => Some(R_MOON + h),
+        Some(h) => return Err(EphemError::InvalidInput { name: "capture_alt_km", value: h.to_string(), reason: "must be finite and >= min_alt_km" }),
+        None => None,
+    };
+    let total_s: f64 = legs.iter().map(|l| l.tof_days * SECONDS_PER_DAY).sum();
+    let real = RealBodies::new(eph, start_tdb_s, total_s / SECONDS_PER_DAY + 2.0)?;
+    let moon = |t: f64| real.geometry(t).moon;
+    // Initial guess, a point of the homotopy's start (no lunar gravity): the periapses where the
+    // patched conics put them, the massless legs' v-infinity vectors there and free states on
+    // the massless legs.
+    let mut kinds = Vec::new();
+    let mut epochs = Vec::new();
+    let mut z: Vec<f64> = Vec::new();
+    let mut push = |kind: NodeKind, epoch: f64, a: Vec3, b: Vec3, c: Vec3, t: f64, kinds: &mut Vec<NodeKind>, z: &mut Vec<f64>| {
+        kinds.push(kind);
+        epochs.push(epoch);
+        z.extend_from_slice(&[a[0], a[1], a[2], b[0], b[1], b[2], c[0], c[1], c[2], t]);
+    };
+    let mut leg_t0 = 0.0;
+    for (k, leg) in legs.iter().enumerate() {
+        let m0 = moon(leg_t0);
+        let h_moon = cross(m0.r_km, m0.v_kms);
+        let vout = sub(leg.v0_kms, m0.v_kms);
+        let so = unit(vout);
+        if k == 0 {
+            let rp = R_MOON + set.start_alt_km;
+            let n = normal_through(so, h_moon);
+            let si = rotate(so, n, -2.0 * half_turn(norm(vout), rp));
+            let (rho, u) = periapsis_of(si, so, n, rp);
+            let uo = if std::env::var_os("MH_DIRECT").is_some() { scale((dot(vout, vout) + 2.0 * MU / rp).sqrt(), u) } else { vout };
+            push(NodeKind::Start, 0.0, rho, [0.0; 3], uo, leg_t0, &mut kinds, &mut z);
+        } else {
+            let vin = legs[k - 1].vinf_f_icrf_kms;
+            let si = unit(vin);
+            let bend = cross(si, so);
+            let n = if norm(bend) > 1e-9 { unit(bend) } else { normal_through(si, h_moon) };
+            let fb = &chain.flybys[k - 1];
+            let rp = (fb.alt_km + R_MOON).max(r_min);
+            let (rho, u) = periapsis_of(si, so, n, rp);
+            let (ui, uo) = if std::env::var_os("MH_DIRECT").is_some() { (scale((dot(vin, vin) + 2.0 * MU / rp).sqrt(), u), scale((dot(vout, vout) + 2.0 * MU / rp).sqrt(), u)) } else { (vin, vout) };
+            push(NodeKind::Flyby, 0.0, rho, ui, uo, leg_t0, &mut kinds, &mut z);
+        }
+        let tof = leg.tof_days * SECONDS_PER_DAY;
+        let m = ((leg.tof_days / set.segment_days).ceil() as usize).max(2);
+        let times: Vec<f64> = (1..m).map(|i| tof * i as f64 / m as f64).collect();
+        let lb = RealBodies::new(eph, leg.departure_tdb_s, leg.tof_days + 1.0)?;
+        let lf = Force { bodies: &lb, gm: Gm::DE421, moon_gravity: false };
+        let y0 = [leg.r0_km[0], leg.r0_km[1], leg.r0_km[2], leg.v0_kms[0], leg.v0_kms[1], leg.v0_kms[2]];
+        for (t, y) in times.iter().zip(states_at(&lf, y0, &times, &set.tol)?) {
+            push(NodeKind::Free, leg_t0 + t, [y[0], y[1], y[2]], [y[3], y[4], y[5]], [0.0; 3], 0.0, &mut kinds, &mut z);
+        }
+        leg_t0 += tof;
+    }
+    // The final encounter.
+    let last = &legs[legs.len() - 1];
+    let vin = last.vinf_f_icrf_kms;
+    let rp = r_capture.unwrap_or(r_min.max(R_MOON + 1000.0));
+    let mf = moon(leg_t0);
+    let si = unit(vin);
+    let n = normal_through(si, cross(mf.r_km, mf.v_kms));
+    let so = rotate(si, n, 2.0 * half_turn(norm(vin), rp));
+    let (rho, u) = periapsis_of(si, so, n, rp);
+    let ui = if std::env::var_os("MH_DIRECT").is_some() { scale((dot(vin, vin) + 2.0 * MU / rp).sqrt(), u) } else { vin };
+    push(NodeKind::End, 0.0, rho, ui, [0.0; 3], leg_t0, &mut kinds, &mut z);
+    let vinf0_kms = norm(sub(legs[0].v0_kms, moon(0.0).v_kms));
+    let mut shooter = Shooter {
+        real,
+        t0_tdb_s: start_tdb_s,
+        kinds,
+        epochs,
+        vinf0_kms,
+        r_min_km: r_min,
+        r_start_km: R_MOON + set.start_alt_km,
+        r_capture_km: r_capture,
+        set: *set,
+        mu: if std::env::var_os("MH_FD").is_some() { MU } else { MU },
+        hold_rho: false,
+    };
+    if std::env::var_os("MH_FD").is_some() {
+        let base = shooter.linearise(&z, true)?;
+        let sc = shooter.scales();
+        let flyby = shooter.kinds.iter().position(|k| *k == NodeKind::Flyby).unwrap_or(0);
+        let vars: Vec<usize> = (0..SLOT).chain(SLOT..SLOT + 6).chain(flyby * SLOT..flyby * SLOT + SLOT).collect();
+        for i in vars {
+            if sc[i] == 0.0 { continue; }
+            let h = sc[i] * 1e-4;
+            let mut zp = z.clone(); zp[i] += h;
+            let mut zm = z.clone(); zm[i] -= h;
+            let (lp, lm) = (shooter.linearise(&zp, false)?, shooter.linearise(&zm, false)?);
+            let mut worst = (0.0f64, 0usize, 0.0, 0.0);
+            for (r, row) in base.eq.iter().enumerate() {
+                let fd = (lp.eq[r].c - lm.eq[r].c) / (2.0 * h);
+                let an: f64 = row.g.iter().filter(|(k, _)| *k == i).map(|(_, v)| v).sum();
+                let err = (fd - an).abs() / fd.abs().max(an.abs()).max(1e-6);
+                if err > worst.0 { worst = (err, r, an, fd); }
+            }
+            eprintln!("var {i} (node {} slot {}): worst rel err {:.2e} row {} an {:.4e} fd {:.4e}", i / SLOT, i % SLOT, worst.0, worst.1, worst.2, worst.3);
+        }
+    }
+    let (status, newton, scp, restored, z, lin) = shooter.run(z)?;
+    Ok(shooter.describe(status, newton, scp, restored, &z, &lin))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::chain::patched;
+    use crate::leg::{Settings as LegSettings, TableLeg, tests_kernel as kernel};
+    use crate::time::parse_tdb_seconds;
+    use moonhop_core::Subscript;
+
+    fn leg(name: &str, vinf: f64, dep: Subscript, theta0: f64, lat0: f64, tof: f64, vf: f64) -> TableLeg {
+        TableLeg { name: name.into(), vinf_kms: vinf, departure: dep, theta0_deg: theta0, lat0_deg: lat0, tof_days: tof, vinf_f_kms: vf }
+    }
+
+    #[test]
+    fn val_shoot_artemis_chains() {
+        let eph = kernel();
+        let t0 = parse_tdb_seconds("2022-11-16T06:47:44Z").unwrap();
+        let esc = [
+            leg("AAAAAAAAio", 0.6, Subscript::Inward, 86.955935, -51.844665, 107.208357, 0.673272),
+            leg("Doi", 0.673272, Subscript::Outward, 315.824627, -2.528416, 93.51289, 1.154719),
+        ];
+        let p = patched(&eph, t0, &esc, 100.0, &LegSettings::default()).unwrap();
+        eprintln!("patched: lost {:?}, dv {}", p.lost_leg, p.flyby_dv_kms());
+        let set = Settings { segment_days: std::env::var("MH_SEG").ok().and_then(|v| v.parse().ok()).unwrap_or(4.0), ..Settings::default() };
+        let s = std::time::Instant::now();
+        let shot = shoot(&eph, t0, &p, &set).unwrap();
+        eprintln!("{:?} newton {} scp {} restored {} final {} defects {} {} in {:?}", shot.status, shot.newton_steps, shot.scp_steps, shot.restored_dv_kms, shot.flyby_dv_kms, shot.max_pos_defect_km, shot.max_vel_defect_kms, s.elapsed());
+        for p in &shot.periapses {
+            eprintln!("{p:?}");
+        }
+    }
+}
