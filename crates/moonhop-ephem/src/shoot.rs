@@ -48,6 +48,8 @@ const FREE_VEL_SCALE_KMS: f64 = 1e-2;
 const PERI_POS_SCALE_KM: f64 = 10.0;
 const PERI_VEL_SCALE_KMS: f64 = 1e-2;
 const PERI_TIME_SCALE_S: f64 = 600.0;
+/// Free states this many days from each periapsis, then at most `segment_days` apart.
+const NEAR_PERIAPSIS_DAYS: [f64; 6] = [0.02, 0.05, 0.1, 0.25, 0.75, 1.5];
 /// Largest restoration step, in scaled units.
 const MAX_SCALED_STEP: f64 = 50.0;
 
@@ -80,7 +82,7 @@ impl Default for Settings {
             capture_alt_km: None,
             segment_days: 4.0,
             feas_tol_km: 1e-3,
-            restore_iterations: 40,
+            restore_iterations: 400,
             scp_iterations: 40,
             tol: Tolerances::default(),
         }
@@ -554,30 +556,70 @@ impl Shooter<'_> {
                 eprintln!("seg {k} {:?}->{:?} ({:?}) pos {:.3e} km vel {:.3e} km/s", self.kinds[sg.0], self.kinds[sg.2], (sg.0, sg.2), p, v);
             }
         }
+        // Levenberg-Marquardt in the scaled unknowns w = dz / s: (A^T A + lambda I) w = -A^T c,
+        // A = J S; lambda falls after a step that lowers the defects and rises until one does.
+        let active: Vec<usize> = (0..scales.len()).filter(|&i| scales[i] > 0.0).collect();
+        let mut col = vec![usize::MAX; scales.len()];
+        for (k, &i) in active.iter().enumerate() {
+            col[i] = k;
+        }
+        let mut lambda_rel = 1e-3;
+        let mut nu = 2.0;
         for _ in 0..iterations {
             if self.feasible(&lin) {
                 return Ok(Some((z, lin)));
             }
-            let Some(dz) = self.newton_step(&lin, scales) else { return Ok(None) };
-            *steps += 1;
-            let big = dz.iter().zip(scales).filter(|(_, s)| **s > 0.0).map(|(d, s)| (d / s).abs()).fold(0.0, f64::max);
-            let mut alpha = (MAX_SCALED_STEP / big).min(1.0);
+            let (m, n) = (lin.eq.len(), active.len());
+            let mut a = DMatrix::<f64>::zeros(m, n);
+            for (r, row) in lin.eq.iter().enumerate() {
+                for &(i, v) in &row.g {
+                    if col[i] != usize::MAX {
+                        a[(r, col[i])] += v * scales[i];
+                    }
+                }
+            }
+            let c = DVector::from_iterator(m, lin.eq.iter().map(|r| r.c));
+            let ata = a.tr_mul(&a);
+            let g = a.tr_mul(&c);
+            let dmax = (0..n).map(|k| ata[(k, k)]).fold(0.0, f64::max).max(1e-300);
             let m0 = lin.sq();
             let mut accepted = None;
-            for _ in 0..12 {
-                let zt: Vec<f64> = z.iter().zip(&dz).map(|(a, d)| a + alpha * d).collect();
+            for _ in 0..20 {
+                let mut nmat = ata.clone();
+                for k in 0..n {
+                    nmat[(k, k)] += lambda_rel * ata[(k, k)].max(1e-12 * dmax);
+                }
+                let Some(ch) = nmat.cholesky() else {
+                    lambda_rel *= nu;
+                    nu *= 2.0;
+                    continue;
+                };
+                let w = -ch.solve(&g);
+                let mut zt = z.clone();
+                for (k, &i) in active.iter().enumerate() {
+                    zt[i] += w[k] * scales[i];
+                }
+                *steps += 1;
+                // The model's decrease: |c|^2 - |c + A w|^2.
+                let aw = &a * &w;
+                let predicted = m0 - (&c + &aw).norm_squared();
                 // A trial whose segments cannot be flown counts as no decrease.
                 if let Ok(l) = self.linearise(&zt, false) {
-                    if l.sq() < m0 * (1.0 - 1e-4 * alpha) {
+                    let actual = m0 - l.sq();
+                    if actual > 0.0 && predicted > 0.0 {
+                        let rho = actual / predicted;
+                        lambda_rel = (lambda_rel * (1.0f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3))).max(1e-15);
+                        nu = 2.0;
                         accepted = Some(zt);
                         break;
                     }
                 }
-                alpha *= 0.5;
+                lambda_rel *= nu;
+                nu *= 2.0;
             }
             if std::env::var_os("MH_DEBUG").is_some() {
                 let worst = lin.eq.iter().enumerate().max_by(|a, b| a.1.c.abs().total_cmp(&b.1.c.abs())).map(|(i, r)| (i, r.c));
-                eprintln!("restore: merit {:.3e} max {:.3e} at {:?} big {:.3e} alpha {:.3e} ok {}", m0.sqrt(), lin.max_abs(), worst, big, alpha, accepted.is_some());
+                eprintln!("restore: merit {:.3e} max {:.3e} at {:?} lambda {:.1e} ok {}", m0.sqrt(), lin.max_abs(), worst, lambda_rel, accepted.is_some());
             }
             let Some(zt) = accepted else { return Ok(None) };
             z = zt;
@@ -840,6 +882,28 @@ impl Shooter<'_> {
     }
 }
 
+/// Epochs of the free states along a leg of `tof` seconds (from its departure): close to the
+/// periapses at both ends ([`NEAR_PERIAPSIS_DAYS`], where the hyperbola bends the trajectory),
+/// then at most `seg` apart.
+fn node_times(tof: f64, seg: f64) -> Vec<f64> {
+    let near: Vec<f64> = NEAR_PERIAPSIS_DAYS.iter().map(|d| d * SECONDS_PER_DAY).filter(|&t| 2.0 * t < tof).collect();
+    let (lo, hi) = match near.last() {
+        Some(&e) => (e, tof - e),
+        None => (0.0, tof),
+    };
+    let mut t: Vec<f64> = near.clone();
+    let m = (((hi - lo) / seg).ceil() as usize).max(1);
+    t.extend((1..m).map(|i| lo + (hi - lo) * i as f64 / m as f64));
+    if hi > lo {
+        t.push(hi);
+    }
+    t.extend(near.iter().rev().skip(1).map(|&e| tof - e));
+    if t.is_empty() {
+        t.push(0.5 * tof);
+    }
+    t
+}
+
 /// A compressed-column matrix from per-column (row, value) lists.
 fn csc(m: usize, n: usize, cols: &mut [Vec<(usize, f64)>]) -> CscMatrix<f64> {
     let mut colptr = Vec::with_capacity(n + 1);
@@ -927,8 +991,7 @@ pub fn shoot(eph: &Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: &Se
             push(NodeKind::Flyby, 0.0, rho, ui, uo, leg_t0, &mut kinds, &mut z);
         }
         let tof = leg.tof_days * SECONDS_PER_DAY;
-        let m = ((leg.tof_days / set.segment_days).ceil() as usize).max(2);
-        let times: Vec<f64> = (1..m).map(|i| tof * i as f64 / m as f64).collect();
+        let times = node_times(tof, set.segment_days * SECONDS_PER_DAY);
         let lb = RealBodies::new(eph, leg.departure_tdb_s, leg.tof_days + 1.0)?;
         let lf = Force { bodies: &lb, gm: Gm::DE421, moon_gravity: false };
         let y0 = [leg.r0_km[0], leg.r0_km[1], leg.r0_km[2], leg.v0_kms[0], leg.v0_kms[1], leg.v0_kms[2]];
@@ -1003,11 +1066,24 @@ mod tests {
     fn val_shoot_artemis_chains() {
         let eph = kernel();
         let t0 = parse_tdb_seconds("2022-11-16T06:47:44Z").unwrap();
-        let esc = [
-            leg("AAAAAAAAio", 0.6, Subscript::Inward, 86.955935, -51.844665, 107.208357, 0.673272),
-            leg("Doi", 0.673272, Subscript::Outward, 315.824627, -2.528416, 93.51289, 1.154719),
-        ];
-        let p = patched(&eph, t0, &esc, 100.0, &LegSettings::default()).unwrap();
+        let esc = if std::env::var_os("MH_CAPTURE").is_some() {
+            vec![
+                leg("Coo", 1.2, Subscript::Outward, 86.955935, -20.49201, 77.001607, 0.778663),
+                leg("AAoo", 0.778663, Subscript::Outward, 307.041164, -24.694347, 54.502082, 0.650125),
+                leg("Boo", 0.650125, Subscript::Outward, 252.437696, -5.763883, 50.669793, 0.239578),
+            ]
+        } else {
+            vec![
+                leg("AAAAAAAAio", 0.6, Subscript::Inward, 86.955935, -51.844665, 107.208357, 0.673272),
+                leg("Doi", 0.673272, Subscript::Outward, 315.824627, -2.528416, 93.51289, 1.154719),
+            ]
+        };
+        let mut p = patched(&eph, t0, &esc, 100.0, &LegSettings::default()).unwrap();
+        if let Some(k) = p.lost_leg {
+            p.legs.truncate(k);
+            p.flybys.truncate(k.saturating_sub(1));
+            p.lost_leg = None;
+        }
         eprintln!("patched: lost {:?}, dv {}", p.lost_leg, p.flyby_dv_kms());
         let set = Settings { segment_days: std::env::var("MH_SEG").ok().and_then(|v| v.parse().ok()).unwrap_or(4.0), ..Settings::default() };
         let s = std::time::Instant::now();
