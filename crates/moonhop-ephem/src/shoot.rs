@@ -45,8 +45,9 @@ const VEL_ROW_S: f64 = 1e5;
 /// Scales of the unknowns (the minimum-norm metric and the trust region's box).
 const FREE_POS_SCALE_KM: f64 = 1e3;
 const FREE_VEL_SCALE_KMS: f64 = 1e-2;
-const PERI_POS_SCALE_KM: f64 = 10.0;
-const PERI_VEL_SCALE_KMS: f64 = 1e-2;
+const PERI_VINF_SCALE_KMS: f64 = 1e-3;
+const PERI_R_SCALE_KM: f64 = 10.0;
+const PERI_PSI_SCALE_RAD: f64 = 1e-3;
 const PERI_TIME_SCALE_S: f64 = 600.0;
 /// Free states this many days from each periapsis, then at most `segment_days` apart.
 const NEAR_PERIAPSIS_DAYS: [f64; 6] = [0.02, 0.05, 0.1, 0.25, 0.75, 1.5];
@@ -233,18 +234,6 @@ fn v3(z: &[f64], i: usize) -> Vec3 {
     [z[i], z[i + 1], z[i + 2]]
 }
 
-/// Half the turn of a hyperbola of v-infinity `v` and periapsis radius `rp`, rad.
-fn half_turn(v: f64, rp: f64) -> f64 {
-    (1.0 / (1.0 + rp * v * v / MU)).asin()
-}
-
-/// The periapsis (rho, unit velocity) of the hyperbola with asymptote directions `si` in and
-/// `so` out, turning about the unit normal `n` (counter-clockwise), radius `rp`.
-fn periapsis_of(si: Vec3, so: Vec3, n: Vec3, rp: f64) -> (Vec3, Vec3) {
-    let u = unit(add(si, so));
-    (scale(rp, cross(u, n)), u)
-}
-
 /// The plane through `s` nearest the plane of normal `h`: its unit normal.
 fn normal_through(s: Vec3, h: Vec3) -> Vec3 {
     let hs = sub(h, scale(dot(h, s), s));
@@ -287,19 +276,19 @@ struct Shooter<'a> {
     set: Settings,
     /// The Moon's GM of the homotopy's current point, km^3/s^2.
     mu: f64,
-    /// The periapses' positions held (the homotopy): no periapsis rows, `rho` fixed.
-    hold_rho: bool,
+    /// Reference plane normals of the periapses' hyperbolas (`psi = 0`).
+    h_ref: Vec<Vec3>,
 }
 
 /// A node's state on one side, with how it depends on the unknowns.
 struct Side {
     y: [f64; 6],
     t: f64,
-    /// Slot offsets of the unknowns that move the position and the velocity one for one.
-    pos: usize,
-    vel: usize,
-    /// d y / d t when the epoch is an unknown (its slot is `o + 9`).
+    /// d y / d z of the node's unknowns: (slot, column).
+    cols: Vec<(usize, [f64; 6])>,
+    /// d y / d t when the epoch is an unknown (its slot is `tslot`).
     dydt: Option<[f64; 6]>,
+    tslot: usize,
 }
 
 impl Shooter<'_> {
@@ -321,19 +310,57 @@ impl Shooter<'_> {
         ([r[0], r[1], r[2], v[0], v[1], v[2]], a)
     }
 
+    /// A periapsis from its elements: the v-infinity vector `w` of its hyperbola (outgoing at
+    /// the release, incoming elsewhere), the periapsis radius, the angle `psi` of the
+    /// hyperbola's plane about `w` (from the node's reference plane) and the impulse `ds` at the
+    /// periapsis (tangential, flybys only): `(rho, u_in, u_out)` relative to the Moon.
+    fn hyperbola(&self, e: &[f64], j: usize) -> (Vec3, Vec3, Vec3) {
+        let w = [e[0], e[1], e[2]];
+        let (rp, psi, ds) = (e[3], e[4], e[5]);
+        let v = norm(w);
+        let sh = scale(1.0 / v, w);
+        let n = rotate(normal_through(sh, self.h_ref[j]), sh, psi);
+        let half = (1.0 / (1.0 + rp * v * v / self.mu.max(1e-300))).asin();
+        let speed = (v * v + 2.0 * self.mu / rp).sqrt();
+        if self.kinds[j] == NodeKind::Start {
+            let uh = rotate(sh, n, -half);
+            let u = scale(speed, uh);
+            (scale(rp, cross(uh, n)), u, u)
+        } else {
+            let uh = rotate(sh, n, half);
+            (scale(rp, cross(uh, n)), scale(speed, uh), scale(speed + ds, uh))
+        }
+    }
+
     fn side(&self, z: &[f64], j: usize, out: bool) -> Side {
         let o = j * SLOT;
         if self.kinds[j] == NodeKind::Free {
             let y = [z[o], z[o + 1], z[o + 2], z[o + 3], z[o + 4], z[o + 5]];
-            return Side { y, t: self.epochs[j], pos: o, vel: o + 3, dydt: None };
+            let cols = (0..6).map(|q| (o + q, std::array::from_fn(|k| if k == q { 1.0 } else { 0.0 }))).collect();
+            return Side { y, t: self.epochs[j], cols, dydt: None, tslot: 0 };
         }
         let t = z[o + 9];
         let (m, am) = self.moon(t);
-        let uo = if out { o + 6 } else { o + 3 };
-        let (rho, u) = (v3(z, o), v3(z, uo));
-        let y = [m[0] + rho[0], m[1] + rho[1], m[2] + rho[2], m[3] + u[0], m[4] + u[1], m[5] + u[2]];
+        let rel = |e: &[f64]| -> [f64; 6] {
+            let (rho, ui, uo) = self.hyperbola(e, j);
+            let u = if out { uo } else { ui };
+            [rho[0], rho[1], rho[2], u[0], u[1], u[2]]
+        };
+        let e0 = &z[o..o + 6];
+        let r0 = rel(e0);
+        let y = std::array::from_fn(|k| m[k] + r0[k]);
+        // The elements' partials by central differences of the closed-form hyperbola.
+        let steps = [1e-7, 1e-7, 1e-7, 1e-4, 1e-8, 1e-8];
+        let mut cols = Vec::new();
+        for q in 0..6 {
+            let (mut a, mut b) = (e0.to_vec(), e0.to_vec());
+            a[q] += steps[q];
+            b[q] -= steps[q];
+            let (ya, yb) = (rel(&a), rel(&b));
+            cols.push((o + q, std::array::from_fn(|k| (ya[k] - yb[k]) / (2.0 * steps[q]))));
+        }
         let dydt = if self.kinds[j] == NodeKind::Start { None } else { Some([m[3], m[4], m[5], am[0], am[1], am[2]]) };
-        Side { y, t, pos: o, vel: uo, dydt }
+        Side { y, t, cols, dydt, tslot: o + 9 }
     }
 
     /// The segments: (source node, source side out?, target node, target side out?).
@@ -360,7 +387,11 @@ impl Shooter<'_> {
             .map(|&(a, a_out, b, b_out)| {
                 let sa = self.side(z, a, a_out);
                 let sb = self.side(z, b, b_out);
-                let (y, phi) = transition(&force, sa.y, sa.t, sb.t, &tol)?;
+                let (y, phi) = transition(&force, sa.y, sa.t, sb.t, &tol).inspect_err(|e| {
+                    if std::env::var_os("MH_DEBUG").is_some() {
+                        eprintln!("segment {a}->{b} from t {} to {} failed: {e}", sa.t, sb.t);
+                    }
+                })?;
                 Ok((y, phi, sa, sb))
             })
             .collect();
@@ -372,8 +403,7 @@ impl Shooter<'_> {
             let ft = sa.dydt.map(|d| {
                 let fy = rate(&force, sa.t, &sa.y);
                 let w: [f64; 6] = std::array::from_fn(|k| d[k] - fy[k]);
-                let tslot = (sa.pos / SLOT) * SLOT + 9;
-                (tslot, w)
+                (sa.tslot, w)
             });
             for i in 0..6 {
                 let vel = i >= 3;
@@ -386,91 +416,36 @@ impl Shooter<'_> {
                 }
                 let mut g = Vec::new();
                 if grads {
-                    for q in 0..3 {
-                        g.push((sa.pos + q, k * phi[i][q]));
-                        g.push((sa.vel + q, k * phi[i][3 + q]));
+                    for (slot, col) in &sa.cols {
+                        g.push((*slot, k * (0..6).map(|q| phi[i][q] * col[q]).sum::<f64>()));
                     }
                     if let Some((ts, w)) = ft {
                         g.push((ts, k * (0..6).map(|q| phi[i][q] * w[q]).sum::<f64>()));
                     }
                     // The target's state: -1 on its own component; its epoch moves the
                     // target's state where it is a periapsis.
-                    let slot = if vel { sb.vel + i - 3 } else { sb.pos + i };
-                    g.push((slot, -k));
+                    for (slot, col) in &sb.cols {
+                        if col[i] != 0.0 {
+                            g.push((*slot, -k * col[i]));
+                        }
+                    }
                     if let Some(d) = sb.dydt {
-                        g.push(((sb.pos / SLOT) * SLOT + 9, -k * d[i]));
+                        g.push((sb.tslot, -k * d[i]));
                     }
                 }
                 eq.push(Row { c, g, vel });
             }
         }
-        // Periapsis rows: rho . u / |u| = 0 on each side the chain has.
-        for j in 0..self.n() {
-            let kind = self.kinds[j];
-            if kind == NodeKind::Free {
-                continue;
-            }
+        // The release's v-infinity: |w| = vinf (km/s, times VEL_ROW_S). Every other condition
+        // of a periapsis holds by construction of its elements.
+        if let Some(j) = self.kinds.iter().position(|k| *k == NodeKind::Start) {
             let o = j * SLOT;
-            if self.hold_rho {
-                if kind == NodeKind::Start {
-                    eq.push(self.energy_row(z, o, grads));
-                }
-                continue;
-            }
-            let rho = v3(z, o);
-            let mut sides = Vec::new();
-            if kind != NodeKind::Start {
-                sides.push(o + 3);
-            }
-            if kind != NodeKind::End {
-                sides.push(o + 6);
-            }
-            for uo in sides {
-                let u = v3(z, uo);
-                let un = norm(u);
-                let c = dot(rho, u) / un;
-                let mut g = Vec::new();
-                if grads {
-                    for q in 0..3 {
-                        g.push((o + q, u[q] / un));
-                        g.push((uo + q, rho[q] / un - c * u[q] / (un * un)));
-                    }
-                }
-                eq.push(Row { c, g, vel: false });
-            }
-            let r = norm(rho);
-            let fixed_r = match kind {
-                NodeKind::Start => Some(self.r_start_km),
-                NodeKind::End => self.r_capture_km,
-                _ => None,
-            };
-            if let Some(r0) = fixed_r {
-                let g = if grads { (0..3).map(|q| (o + q, rho[q] / r)).collect() } else { Vec::new() };
-                eq.push(Row { c: r - r0, g, vel: false });
-            }
-            if kind == NodeKind::Start {
-                eq.push(self.energy_row(z, o, grads));
-            }
+            let w = v3(z, o);
+            let v = norm(w);
+            let g = if grads { (0..3).map(|q| (o + q, VEL_ROW_S * w[q] / v)).collect() } else { Vec::new() };
+            eq.push(Row { c: VEL_ROW_S * (v - self.vinf0_kms), g, vel: true });
         }
         Ok(Lin { eq, max_pos, max_vel })
-    }
-
-    /// The release's v-infinity: `(|u|^2/2 - muM/|rho| - vinf^2/2) / vinf`, km/s.
-    fn energy_row(&self, z: &[f64], o: usize, grads: bool) -> Row {
-        let (rho, u) = (v3(z, o), v3(z, o + 6));
-        let r = norm(rho);
-        let k = VEL_ROW_S / self.vinf0_kms;
-        let c = k * (0.5 * dot(u, u) - self.mu / r - 0.5 * self.vinf0_kms * self.vinf0_kms);
-        let mut g = Vec::new();
-        if grads {
-            for q in 0..3 {
-                g.push((o + 6 + q, k * u[q]));
-                if !self.hold_rho {
-                    g.push((o + q, k * self.mu * rho[q] / (r * r * r)));
-                }
-            }
-        }
-        Row { c, g, vel: true }
     }
 
     /// Scales of the unknowns; zero for the fixed ones (the release's epoch and the unused
@@ -485,15 +460,17 @@ impl Shooter<'_> {
                     s[o + 3..o + 6].fill(FREE_VEL_SCALE_KMS);
                 }
                 _ => {
-                    if !self.hold_rho {
-                        s[o..o + 3].fill(PERI_POS_SCALE_KM);
+                    s[o..o + 3].fill(PERI_VINF_SCALE_KMS);
+                    s[o + 4] = PERI_PSI_SCALE_RAD;
+                    let free_r = *kind == NodeKind::Flyby || (*kind == NodeKind::End && self.r_capture_km.is_none());
+                    if free_r {
+                        s[o + 3] = PERI_R_SCALE_KM;
+                    }
+                    if *kind == NodeKind::Flyby {
+                        s[o + 5] = PERI_VINF_SCALE_KMS;
                     }
                     if *kind != NodeKind::Start {
-                        s[o + 3..o + 6].fill(PERI_VEL_SCALE_KMS);
                         s[o + 9] = PERI_TIME_SCALE_S;
-                    }
-                    if *kind != NodeKind::End {
-                        s[o + 6..o + 9].fill(PERI_VEL_SCALE_KMS);
                     }
                 }
             }
@@ -506,11 +483,16 @@ impl Shooter<'_> {
         let mut dv = 0.0;
         for (j, kind) in self.kinds.iter().enumerate() {
             if *kind == NodeKind::Flyby {
-                let o = j * SLOT;
-                dv += norm(sub(v3(z, o + 6), v3(z, o + 3)));
+                dv += z[j * SLOT + 5].abs();
             }
         }
-        let cap = if self.r_capture_km.is_some() { norm(v3(z, (self.n() - 1) * SLOT + 3)) } else { 0.0 };
+        let cap = match self.r_capture_km {
+            Some(_) => {
+                let o = (self.n() - 1) * SLOT;
+                norm(self.hyperbola(&z[o..o + 6], self.n() - 1).1)
+            }
+            None => 0.0,
+        };
         (dv + cap, dv)
     }
 
@@ -665,60 +647,42 @@ impl Shooter<'_> {
             b.push(trust);
             row += 1;
         }
-        // Altitudes: rhohat . (rho + s w) >= r_min, i.e. -rhohat . s w <= |rho| - r_min.
+        // Altitudes: rp + s w >= r_min.
         for j in 0..self.n() {
-            let kind = self.kinds[j];
-            let free_r = kind == NodeKind::Flyby || (kind == NodeKind::End && !capture);
-            if !free_r {
+            let o = j * SLOT;
+            if self.kinds[j] == NodeKind::Free || col[o + 3] == usize::MAX {
                 continue;
             }
-            let o = j * SLOT;
-            let rho = v3(z, o);
-            let rh = unit(rho);
-            for q in 0..3 {
-                if col[o + q] != usize::MAX {
-                    trip.push((row, col[o + q], -rh[q] * scales[o + q]));
-                }
-            }
-            b.push(norm(rho) - self.r_min_km);
+            trip.push((row, col[o + 3], -scales[o + 3]));
+            b.push(z[o + 3] - self.r_min_km);
             row += 1;
         }
         let n_nonneg = row - n_zero;
-        // Impulse cones: (s_k, (u_out + s dw_out) - (u_in + s dw_in)) in SOC(4); the capture's
-        // (s, u_in + s dw_in).
-        let mut cones_soc = 0;
-        let mut cone = |slot_in: usize, slot_out: Option<usize>, sk: usize, trip: &mut Vec<(usize, usize, f64)>, b: &mut Vec<f64>, row: &mut usize| {
-            trip.push((*row, na + sk, -1.0));
-            b.push(0.0);
-            *row += 1;
-            for q in 0..3 {
-                let base = z[slot_in + q];
-                let w0 = match slot_out {
-                    Some(so) => z[so + q] - base,
-                    None => base,
-                };
-                if let Some(so) = slot_out {
-                    if col[so + q] != usize::MAX {
-                        trip.push((*row, col[so + q], -scales[so + q]));
-                    }
-                    if col[slot_in + q] != usize::MAX {
-                        trip.push((*row, col[slot_in + q], scales[slot_in + q]));
-                    }
-                } else if col[slot_in + q] != usize::MAX {
-                    trip.push((*row, col[slot_in + q], -scales[slot_in + q]));
-                }
-                b.push(w0);
-                *row += 1;
-            }
-            cones_soc += 1;
-        };
+        // Impulse cones: (s_k, ds + s w) in SOC(2); the capture's (s, w + s dw, sqrt(2 mu/rp))
+        // in SOC(5), the speed at the capture periapsis.
+        let mut socs = Vec::new();
         for (k, &j) in flybys.iter().enumerate() {
             let o = j * SLOT;
-            cone(o + 3, Some(o + 6), k, &mut trip, &mut b, &mut row);
+            trip.push((row, na + k, -1.0));
+            b.push(0.0);
+            trip.push((row + 1, col[o + 5], -scales[o + 5]));
+            b.push(z[o + 5]);
+            row += 2;
+            socs.push(2);
         }
         if capture {
             let o = (self.n() - 1) * SLOT;
-            cone(o + 3, None, flybys.len(), &mut trip, &mut b, &mut row);
+            trip.push((row, na + flybys.len(), -1.0));
+            b.push(0.0);
+            for q in 0..3 {
+                if col[o + q] != usize::MAX {
+                    trip.push((row + 1 + q, col[o + q], -scales[o + q]));
+                }
+                b.push(z[o + q]);
+            }
+            b.push((2.0 * self.mu / z[o + 3]).sqrt());
+            row += 5;
+            socs.push(5);
         }
         let nrows = row;
         let mut a_cols: Vec<Vec<(usize, f64)>> = vec![Vec::new(); nx];
@@ -735,7 +699,7 @@ impl Shooter<'_> {
         let mut q = vec![0.0; nx];
         q[na..].fill(1.0);
         let mut cones: Vec<SupportedConeT<f64>> = vec![ZeroConeT(n_zero), NonnegativeConeT(n_nonneg)];
-        cones.extend(std::iter::repeat_n(SecondOrderConeT(4), cones_soc));
+        cones.extend(socs.into_iter().map(SecondOrderConeT));
         let settings = DefaultSettings { verbose: false, max_iter: 200, ..DefaultSettings::default() };
         let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).ok()?;
         solver.solve();
@@ -750,48 +714,11 @@ impl Shooter<'_> {
         Some(dz)
     }
 
-    /// The homotopy in the Moon's GM with the periapses held, from the massless chain
-    /// (`mu = 0`, where the guess nearly flies) to DE421's Moon; then the periapses freed.
-    fn homotopy(&mut self, mut z: Vec<f64>, newton: &mut usize) -> Result<Option<(Vec<f64>, Lin)>> {
-        self.hold_rho = true;
-        let (mut s, mut ds) = (0.0f64, 0.05f64);
-        self.mu = 0.0;
-        let scales = self.scales();
-        let Some((z0, _)) = self.restore(z.clone(), &scales, self.set.restore_iterations, newton)? else { return Ok(None) };
-        z = z0;
-        while s < 1.0 {
-            let next = (s + ds).min(1.0);
-            self.mu = next * MU;
-            match self.restore(z.clone(), &scales, 10, newton)? {
-                Some((zn, _)) => {
-                    z = zn;
-                    s = next;
-                    ds = (ds * 2.0).min(0.5);
-                }
-                None => {
-                    ds *= 0.5;
-                    if ds < 1e-3 {
-                        self.mu = s * MU;
-                        return Ok(None);
-                    }
-                }
-            }
-            if std::env::var_os("MH_DEBUG").is_some() {
-                eprintln!("homotopy s {s} ds {ds} newton {newton}");
-            }
-        }
-        self.hold_rho = false;
-        let scales = self.scales();
-        self.restore(z, &scales, self.set.restore_iterations, newton)
-    }
-
     fn run(&mut self, z: Vec<f64>) -> Result<(Status, usize, usize, f64, Vec<f64>, Lin)> {
         let mut newton = 0;
-        let first = if std::env::var_os("MH_DIRECT").is_some() {
+        let first = {
             let sc = self.scales();
             self.restore(z.clone(), &sc, self.set.restore_iterations, &mut newton)?
-        } else {
-            self.homotopy(z.clone(), &mut newton)?
         };
         let Some((mut z, mut lin)) = first else {
             let lin = self.linearise(&z, false)?;
@@ -846,8 +773,7 @@ impl Shooter<'_> {
                 continue;
             }
             let o = j * SLOT;
-            let rho = v3(z, o);
-            let (ui, uo) = (v3(z, o + 3), v3(z, o + 6));
+            let (rho, ui, uo) = self.hyperbola(&z[o..o + 6], j);
             let r = norm(rho);
             let vinf = |u: Vec3| (dot(u, u) - 2.0 * MU / r).max(0.0).sqrt();
             let dv = if kind == NodeKind::Flyby { norm(sub(uo, ui)) } else { 0.0 };
@@ -960,35 +886,29 @@ pub fn shoot(eph: &Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: &Se
     // the massless legs.
     let mut kinds = Vec::new();
     let mut epochs = Vec::new();
+    let mut h_ref = Vec::new();
     let mut z: Vec<f64> = Vec::new();
-    let mut push = |kind: NodeKind, epoch: f64, a: Vec3, b: Vec3, c: Vec3, t: f64, kinds: &mut Vec<NodeKind>, z: &mut Vec<f64>| {
+    // A periapsis: its kind, elements (w, rp, psi = 0, ds), epoch and reference normal.
+    let peri = |kind: NodeKind, w: Vec3, rp: f64, ds: f64, t: f64, h: Vec3, kinds: &mut Vec<NodeKind>, z: &mut Vec<f64>, h_ref: &mut Vec<Vec3>, epochs: &mut Vec<f64>| {
         kinds.push(kind);
-        epochs.push(epoch);
-        z.extend_from_slice(&[a[0], a[1], a[2], b[0], b[1], b[2], c[0], c[1], c[2], t]);
+        epochs.push(0.0);
+        h_ref.push(h);
+        z.extend_from_slice(&[w[0], w[1], w[2], rp, 0.0, ds, 0.0, 0.0, 0.0, t]);
     };
     let mut leg_t0 = 0.0;
     for (k, leg) in legs.iter().enumerate() {
         let m0 = moon(leg_t0);
         let h_moon = cross(m0.r_km, m0.v_kms);
         let vout = sub(leg.v0_kms, m0.v_kms);
-        let so = unit(vout);
         if k == 0 {
-            let rp = R_MOON + set.start_alt_km;
-            let n = normal_through(so, h_moon);
-            let si = rotate(so, n, -2.0 * half_turn(norm(vout), rp));
-            let (rho, u) = periapsis_of(si, so, n, rp);
-            let uo = if std::env::var_os("MH_DIRECT").is_some() { scale((dot(vout, vout) + 2.0 * MU / rp).sqrt(), u) } else { vout };
-            push(NodeKind::Start, 0.0, rho, [0.0; 3], uo, leg_t0, &mut kinds, &mut z);
+            peri(NodeKind::Start, vout, R_MOON + set.start_alt_km, 0.0, leg_t0, h_moon, &mut kinds, &mut z, &mut h_ref, &mut epochs);
         } else {
             let vin = legs[k - 1].vinf_f_icrf_kms;
-            let si = unit(vin);
-            let bend = cross(si, so);
-            let n = if norm(bend) > 1e-9 { unit(bend) } else { normal_through(si, h_moon) };
-            let fb = &chain.flybys[k - 1];
-            let rp = (fb.alt_km + R_MOON).max(r_min);
-            let (rho, u) = periapsis_of(si, so, n, rp);
-            let (ui, uo) = if std::env::var_os("MH_DIRECT").is_some() { (scale((dot(vin, vin) + 2.0 * MU / rp).sqrt(), u), scale((dot(vout, vout) + 2.0 * MU / rp).sqrt(), u)) } else { (vin, vout) };
-            push(NodeKind::Flyby, 0.0, rho, ui, uo, leg_t0, &mut kinds, &mut z);
+            let bend = cross(vin, vout);
+            let h = if norm(bend) > 1e-9 * norm(vin) * norm(vout) { bend } else { h_moon };
+            let rp = (chain.flybys[k - 1].alt_km + R_MOON).max(r_min);
+            let ds = (dot(vout, vout) + 2.0 * MU / rp).sqrt() - (dot(vin, vin) + 2.0 * MU / rp).sqrt();
+            peri(NodeKind::Flyby, vin, rp, ds, leg_t0, h, &mut kinds, &mut z, &mut h_ref, &mut epochs);
         }
         let tof = leg.tof_days * SECONDS_PER_DAY;
         let times = node_times(tof, set.segment_days * SECONDS_PER_DAY);
@@ -996,21 +916,18 @@ pub fn shoot(eph: &Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: &Se
         let lf = Force { bodies: &lb, gm: Gm::DE421, moon_gravity: false };
         let y0 = [leg.r0_km[0], leg.r0_km[1], leg.r0_km[2], leg.v0_kms[0], leg.v0_kms[1], leg.v0_kms[2]];
         for (t, y) in times.iter().zip(states_at(&lf, y0, &times, &set.tol)?) {
-            push(NodeKind::Free, leg_t0 + t, [y[0], y[1], y[2]], [y[3], y[4], y[5]], [0.0; 3], 0.0, &mut kinds, &mut z);
+            kinds.push(NodeKind::Free);
+            epochs.push(leg_t0 + t);
+            h_ref.push([0.0; 3]);
+            z.extend_from_slice(&[y[0], y[1], y[2], y[3], y[4], y[5], 0.0, 0.0, 0.0, 0.0]);
         }
         leg_t0 += tof;
     }
     // The final encounter.
     let last = &legs[legs.len() - 1];
-    let vin = last.vinf_f_icrf_kms;
-    let rp = r_capture.unwrap_or(r_min.max(R_MOON + 1000.0));
     let mf = moon(leg_t0);
-    let si = unit(vin);
-    let n = normal_through(si, cross(mf.r_km, mf.v_kms));
-    let so = rotate(si, n, 2.0 * half_turn(norm(vin), rp));
-    let (rho, u) = periapsis_of(si, so, n, rp);
-    let ui = if std::env::var_os("MH_DIRECT").is_some() { scale((dot(vin, vin) + 2.0 * MU / rp).sqrt(), u) } else { vin };
-    push(NodeKind::End, 0.0, rho, ui, [0.0; 3], leg_t0, &mut kinds, &mut z);
+    let rp = r_capture.unwrap_or(r_min.max(R_MOON + 1000.0));
+    peri(NodeKind::End, last.vinf_f_icrf_kms, rp, 0.0, leg_t0, cross(mf.r_km, mf.v_kms), &mut kinds, &mut z, &mut h_ref, &mut epochs);
     let vinf0_kms = norm(sub(legs[0].v0_kms, moon(0.0).v_kms));
     let mut shooter = Shooter {
         real,
@@ -1022,9 +939,34 @@ pub fn shoot(eph: &Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: &Se
         r_start_km: R_MOON + set.start_alt_km,
         r_capture_km: r_capture,
         set: *set,
-        mu: if std::env::var_os("MH_FD").is_some() { MU } else { MU },
-        hold_rho: false,
+        mu: MU,
+        h_ref,
     };
+    // Near each periapsis the massless legs pass through the Moon: the free states there start
+    // on the hyperbola instead, flown with the Moon's gravity from the periapsis outward.
+    let near_s = NEAR_PERIAPSIS_DAYS[NEAR_PERIAPSIS_DAYS.len() - 1] * SECONDS_PER_DAY + 1.0;
+    for j in 0..shooter.n() {
+        if shooter.kinds[j] == NodeKind::Free {
+            continue;
+        }
+        let t_p = z[j * SLOT + 9];
+        for dir in [1isize, -1] {
+            let mut k = j as isize + dir;
+            let out = dir > 0;
+            let mut from = shooter.side(&z, j, out);
+            while k >= 0 && (k as usize) < shooter.n() && shooter.kinds[k as usize] == NodeKind::Free {
+                let kk = k as usize;
+                let te = shooter.epochs[kk];
+                if (te - t_p).abs() > near_s {
+                    break;
+                }
+                let (y, _) = transition(&shooter.force(), from.y, from.t, te, &set.tol)?;
+                z[kk * SLOT..kk * SLOT + 6].copy_from_slice(&y);
+                from = shooter.side(&z, kk, true);
+                k += dir;
+            }
+        }
+    }
     if std::env::var_os("MH_FD").is_some() {
         let base = shooter.linearise(&z, true)?;
         let sc = shooter.scales();
@@ -1044,6 +986,15 @@ pub fn shoot(eph: &Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: &Se
                 if err > worst.0 { worst = (err, r, an, fd); }
             }
             eprintln!("var {i} (node {} slot {}): worst rel err {:.2e} row {} an {:.4e} fd {:.4e}", i / SLOT, i % SLOT, worst.0, worst.1, worst.2, worst.3);
+        }
+    }
+    if std::env::var_os("MH_DEBUG").is_some() {
+        for j in 0..shooter.n() {
+            if shooter.kinds[j] != NodeKind::Free {
+                let o = j * SLOT;
+                let (rho, ui, uo) = shooter.hyperbola(&z[o..o + 6], j);
+                eprintln!("node {j} {:?} t {} rho {:?} |rho| {} ui {:?} uo {:?} rho.u {}", shooter.kinds[j], z[o + 9], rho, norm(rho), ui, uo, dot(rho, ui));
+            }
         }
     }
     let (status, newton, scp, restored, z, lin) = shooter.run(z)?;
