@@ -438,7 +438,7 @@ impl Shooter<'_> {
         }
         // The release's v-infinity: |w| = vinf (km/s, times VEL_ROW_S). Every other condition
         // of a periapsis holds by construction of its elements.
-        if let Some(j) = self.kinds.iter().position(|k| *k == NodeKind::Start) {
+        if let Some(j) = self.kinds.iter().position(|k| *k == NodeKind::Start).filter(|_| std::env::var_os("MH_FREE_VINF").is_none()) {
             let o = j * SLOT;
             let w = v3(z, o);
             let v = norm(w);
@@ -812,7 +812,8 @@ impl Shooter<'_> {
 /// periapses at both ends ([`NEAR_PERIAPSIS_DAYS`], where the hyperbola bends the trajectory),
 /// then at most `seg` apart.
 fn node_times(tof: f64, seg: f64) -> Vec<f64> {
-    let near: Vec<f64> = NEAR_PERIAPSIS_DAYS.iter().map(|d| d * SECONDS_PER_DAY).filter(|&t| 2.0 * t < tof).collect();
+    let first: f64 = std::env::var("MH_NEAR_MIN").ok().and_then(|v| v.parse().ok()).unwrap_or(0.0);
+    let near: Vec<f64> = NEAR_PERIAPSIS_DAYS.iter().filter(|d| **d >= first).map(|d| d * SECONDS_PER_DAY).filter(|&t| 2.0 * t < tof).collect();
     let (lo, hi) = match near.last() {
         Some(&e) => (e, tof - e),
         None => (0.0, tof),
