@@ -8,16 +8,23 @@ refines it to exact ballistic flybys, then picks a last flyby that sends the spa
 either with a burn at that flyby or by optimising the sequence (powered flybys on the way, the
 Sun doing the rest); both costs in m/s.
 
-Run from anywhere:  python examples/escape.py [--out DIR] [--theta0-deg 0]
-It prints the legs and flybys, writes DIR/escape.png and DIR/escape.json.
+Last, it looks for the paper's own NEA Scout sequence, Bii > BDii > Dii, from every release phase
+(2 deg steps) at the database's v-infinity levels up to 0.9 km/s, refined to exact ballistic
+flybys, and prints the first one found or why there is none.
+
+Run from anywhere:  python examples/escape.py [--out DIR] [--theta0-deg 0] [--database PATH]
+It prints the legs and flybys, writes DIR/escape.png and DIR/escape.json. ``--database`` takes
+another database, e.g. the paper-scale one of data/full-scale-build.toml.
 """
 
 from __future__ import annotations
 
 import argparse
+import collections
 import json
 import math
 import os
+from typing import Any, Dict
 
 import numpy as np
 import polars as pl
@@ -28,6 +35,43 @@ from moonhop.chains import Encounter, escapes
 ESCAPE_KM = 3.0e6
 #: Extra v-infinity asked at the last encounter in the costed version, km/s.
 EXTRA_VINF_KMS = 0.1
+#: The escape sequence of the paper's NEA Scout example.
+PAPER_SEQUENCE = ["Bii", "BDii", "Dii"]
+
+
+def paper_sequence(db: Any, step_deg: float = 2.0, max_release_kms: float = 0.9) -> Dict[str, Any]:
+    """The first Bii > BDii > Dii chain that keeps its names when refined to exact ballistic
+    flybys, searched from every release phase (``step_deg`` apart) at the database's levels up
+    to ``max_release_kms``; otherwise why there is none: where the three families exist and
+    what the refinement turned the candidates into."""
+    fam = db.families().filter(pl.col("name").is_in(PAPER_SEQUENCE))
+    present = {n: sorted({float(v) for v in fam.filter(pl.col("name") == n)["vinf_kms"]}) for n in PAPER_SEQUENCE}
+    missing = [n for n in PAPER_SEQUENCE if not present[n]]
+    levels = [] if missing else [v for v in present["Bii"] if v <= max_release_kms + 1e-9]
+    candidates, became = 0, collections.Counter()
+    for v in levels:
+        for th in np.arange(0.0, 360.0, step_deg):
+            found = db.chains(Encounter(theta_deg=float(th), vinf_kms=v), max_legs=3, min_legs=3, objective="max_vinf",
+                              top=50, families=PAPER_SEQUENCE, min_alt_km=100.0)
+            for c in found:
+                if list(c.names) != PAPER_SEQUENCE:
+                    continue
+                candidates += 1
+                r = c.refine()
+                if r.ok and list(r.names) == PAPER_SEQUENCE:
+                    return {"found": True, "candidates": candidates, "present": present, "chain": r,
+                            "release_vinf_kms": v, "release_theta0_deg": float(th)}
+                became[" > ".join(r.names) + ("" if r.ok else " (not ballistic)")] += 1
+    if missing:
+        why = f"no {' or '.join(missing)} leg in this database"
+    elif not levels:
+        why = f"no Bii leg departs at a level up to {max_release_kms} km/s"
+    elif candidates == 0:
+        why = "no chain of the three families links at the levels (v-infinity matching within 0.15 km/s)"
+    else:
+        why = (f"{candidates} chains link at the levels, but refined to exact flybys each changes family: "
+               + ", ".join(f"{k} ({n})" for k, n in became.most_common(4)))
+    return {"found": False, "candidates": candidates, "present": present, "why": why, "became": dict(became)}
 
 
 def main() -> int:
@@ -35,10 +79,11 @@ def main() -> int:
     ap.add_argument("--out", default=os.path.join("out", "examples"), help="output directory")
     ap.add_argument("--theta0-deg", type=float, default=0.0, help="Moon's solar phase at release, deg")
     ap.add_argument("--vinf-kms", type=float, default=0.6, help="v-infinity at release, km/s")
+    ap.add_argument("--database", default=None, help="database file (default: the shipped one)")
     args = ap.parse_args()
     os.makedirs(args.out, exist_ok=True)
 
-    db = moonhop.Database.default()
+    db = moonhop.Database.open(args.database) if args.database else moonhop.Database.default()
     start = Encounter(theta_deg=args.theta0_deg, vinf_kms=args.vinf_kms)
     found = db.chains(start, max_legs=3, min_legs=3, objective="max_vinf", monotone=True, top=20,
                       families=["B*ii", "C*ii", "D*ii", "*D*ii"], min_alt_km=100.0)
@@ -97,6 +142,24 @@ def main() -> int:
                    "total_dv_kms": o.get("total_dv_kms"), "final_vinf_kms": opt.final_vinf_kms,
                    "flyby_dv_kms": [float(x) for x in opt.flybys["powered_dv_kms"]]},
     }
+    # The paper's sequence.
+    paper = paper_sequence(db)
+    print("\nThe paper's NEA Scout sequence " + " > ".join(PAPER_SEQUENCE) + ": families at the levels "
+          + "; ".join(f"{n} {v}" for n, v in paper["present"].items()))
+    if paper["found"]:
+        pc = paper["chain"]
+        print(f"found from v-inf {paper['release_vinf_kms']} km/s at theta0 {paper['release_theta0_deg']} deg "
+              f"(candidate {paper['candidates']}), exact ballistic flybys:")
+        print(pc.legs.select("leg", "name", "theta0_deg", "vinf_kms", "lat0_deg", "tof_days", "vinf_f_kms"))
+        print(pc.flybys.select("leg", "vinf_in_kms", "vinf_out_kms", "bend_deg", "max_bend_deg", "alt_km", "feasible"))
+        summary["paper_sequence"] = {
+            "found": True, "names": pc.names,
+            "legs": pc.legs.select("vinf_kms", "theta0_deg", "departure", "lat0_deg", "tof_days").to_dicts(),
+            "flyby_feasible": [bool(x) for x in pc.flybys["feasible"]]}
+    else:
+        print(f"not found: {paper['why']}")
+        summary["paper_sequence"] = {"found": False, "why": paper["why"], "present": paper["present"],
+                                     "candidates": paper["candidates"], "became": paper["became"]}
     with open(os.path.join(args.out, "escape.json"), "w") as f:
         json.dump(summary, f, indent=2)
 

@@ -10,6 +10,7 @@ import subprocess
 import sys
 
 import numpy as np
+import polars as pl
 import pytest
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
@@ -53,6 +54,23 @@ def test_escape_example(tmp_path) -> None:  # type: ignore[no-untyped-def]
     assert k["status"] == "converged", k
     assert k["final_vinf_kms"] >= k["target_vinf_kms"] - 1e-6
     assert k["total_dv_kms"] == pytest.approx(sum(k["flyby_dv_kms"]), abs=1e-12)
+    # The paper's sequence: a found chain keeps its three names, flies ballistically and lands
+    # on the Moon in scipy; otherwise the levels it reports for each family are the database's
+    # (read here with polars) and a family it misses has no converged row.
+    p = s["paper_sequence"]
+    seq = ["Bii", "BDii", "Dii"]
+    if p["found"]:
+        assert p["names"] == seq and all(p["flyby_feasible"])
+        legs_land_on_the_moon(p["legs"])
+    else:
+        from moonhop import _data
+
+        df = pl.read_parquet(_data.default_database_path()).filter(pl.col("status") == "converged")
+        for name in seq:
+            levels = sorted({float(v) for v in df.filter(pl.col("name") == name)["vinf_kms"]})
+            assert p["present"][name] == levels, name
+            if not levels:
+                assert name in p["why"], p["why"]
 
 
 def test_capture_example(tmp_path) -> None:  # type: ignore[no-untyped-def]
