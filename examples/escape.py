@@ -37,6 +37,8 @@ ESCAPE_KM = 3.0e6
 EXTRA_VINF_KMS = 0.1
 #: The escape sequence of the paper's NEA Scout example.
 PAPER_SEQUENCE = ["Bii", "BDii", "Dii"]
+#: Largest | |v_out| - |v_in| | at a flyby when the legs are linked at the table's levels, km/s.
+LINK_TOL_KMS = 0.15
 
 
 def paper_sequence(db: Any, step_deg: float = 2.0, max_release_kms: float = 0.9) -> Dict[str, Any]:
@@ -52,7 +54,8 @@ def paper_sequence(db: Any, step_deg: float = 2.0, max_release_kms: float = 0.9)
     for v in levels:
         for th in np.arange(0.0, 360.0, step_deg):
             found = db.chains(Encounter(theta_deg=float(th), vinf_kms=v), max_legs=3, min_legs=3, objective="max_vinf",
-                              top=50, families=PAPER_SEQUENCE, min_alt_km=100.0)
+                              top=50, families=PAPER_SEQUENCE, min_alt_km=100.0,
+                              vinf_tol_kms=LINK_TOL_KMS)
             for c in found:
                 if list(c.names) != PAPER_SEQUENCE:
                     continue
@@ -67,7 +70,7 @@ def paper_sequence(db: Any, step_deg: float = 2.0, max_release_kms: float = 0.9)
     elif not levels:
         why = f"no Bii leg departs at a level up to {max_release_kms} km/s"
     elif candidates == 0:
-        why = "no chain of the three families links at the levels (v-infinity matching within 0.15 km/s)"
+        why = f"no chain of the three families links at the levels (v-infinity within {LINK_TOL_KMS} km/s)"
     else:
         why = (f"{candidates} chains link at the levels, but refined to exact flybys each changes family: "
                + ", ".join(f"{k} ({n})" for k, n in became.most_common(4)))

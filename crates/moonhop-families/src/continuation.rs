@@ -114,6 +114,12 @@ fn theta_wrapped(mut d: X) -> X {
     d
 }
 
+/// A walk of `arclength` has come back to a point `d` away (theta0 modulo 360): more than three
+/// largest steps along the curve, closer than three quarters of one.
+fn comes_back(d: X, arclength: f64, ds_max: f64) -> bool {
+    arclength > 3.0 * ds_max && theta_wrapped(d).norm() < 0.75 * ds_max
+}
+
 fn tangent(rows: &[X; 2], prev: &X) -> Option<X> {
     let t = rows[0].cross(&rows[1]);
     let n = t.norm();
@@ -342,7 +348,7 @@ async fn trace_direction(r: &Rounds, w: &Walk<'_>, start: &Transfer, sign: f64, 
         x = xn;
         ds = grown;
         // Back at the start (theta0 modulo 360): the branch is a closed curve.
-        if arclength > 3.0 * cfg.ds_max && theta_wrapped(x - x0).norm() < 0.75 * cfg.ds_max {
+        if comes_back(x - x0, arclength, cfg.ds_max) {
             return Traced { members, end: BranchEnd::Closed };
         }
         // Or where the other direction stands, walking towards this one: the curve is closed
@@ -351,7 +357,7 @@ async fn trace_direction(r: &Rounds, w: &Walk<'_>, start: &Transfer, sign: f64, 
             let mut f = company.frontiers.borrow_mut();
             let o = &f[other];
             let met = o.x.is_some_and(|xo| {
-                arclength + o.arclength > 3.0 * cfg.ds_max && theta_wrapped(x - xo).norm() < 0.75 * cfg.ds_max && t.dot(&o.t) < -0.5
+                comes_back(x - xo, arclength + o.arclength, cfg.ds_max) && t.dot(&o.t) < -0.5
             });
             f[dir] = Frontier { x: Some(x), t, arclength, met };
             met
