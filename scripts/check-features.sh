@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Checks that the README's three builds — the CLI (main job), the Rust tests and the Python
 # extension — resolve the same features for every dependency they share, so that each one
-# (polars above all) is compiled once for all three. A difference is closed in
+# is compiled once for all three. A difference is closed in
 # crates/moonhop-workspace-hack/Cargo.toml. Reads Cargo.lock only: no compilation.
 set -euo pipefail
 cd "$(dirname "$0")/.."

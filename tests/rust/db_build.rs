@@ -50,9 +50,6 @@ fn regress_one_and_two_threads_build_identical_databases() {
     let sb = run(&cfg, &b, &opts(2));
     assert!(sa.info.rows > 50, "{} rows", sa.info.rows);
     assert_eq!(sa.info.clone().with_path(&b), sb.info);
-    let (dfa, _) = io::read_dataframe(&a).unwrap();
-    let (dfb, _) = io::read_dataframe(&b).unwrap();
-    assert!(dfa.equals_missing(&dfb), "DataFrames differ");
     assert!(rows_identical(&io::read(&a).unwrap().rows, &io::read(&b).unwrap().rows));
     assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap(), "files differ byte-wise");
     // The parts directory is gone after a build without keep_parts.

@@ -8,8 +8,12 @@ use moonhop_db::query::{self, Query};
 use moonhop_db::schema::{self, SCHEMA_VERSION, STATUSES, rows_identical};
 use moonhop_db::{DbError, info};
 use moonhop_families::{Status, Transfer};
-use polars::prelude::*;
+use parquet::column::writer::ColumnWriter;
+use parquet::file::reader::{FileReader, SerializedFileReader};
+use parquet::file::writer::SerializedFileWriter;
+use parquet::record::Field;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 fn scratch(name: &str) -> PathBuf {
     let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join("moonhop-db-schema").join(name);
@@ -53,6 +57,52 @@ fn rows(n: usize) -> Vec<Transfer> {
     v
 }
 
+/// The file's key/value metadata as any Parquet reader sees it.
+fn raw_key_values(p: &Path) -> Vec<(String, String)> {
+    let r = SerializedFileReader::new(std::fs::File::open(p).unwrap()).unwrap();
+    let kv = r.metadata().file_metadata().key_value_metadata().cloned().unwrap_or_default();
+    kv.into_iter().map(|k| (k.key, k.value.unwrap_or_default())).collect()
+}
+
+/// The top-level column names of a file, in order.
+fn raw_column_names(p: &Path) -> Vec<String> {
+    let r = SerializedFileReader::new(std::fs::File::open(p).unwrap()).unwrap();
+    r.metadata().file_metadata().schema().get_fields().iter().map(|f| f.name().to_string()).collect()
+}
+
+/// The rows of a file through the Parquet crate's record reader (not the crate's column
+/// decoder): each a list of (column, field).
+fn raw_records(p: &Path) -> Vec<Vec<(String, Field)>> {
+    let r = SerializedFileReader::new(std::fs::File::open(p).unwrap()).unwrap();
+    r.get_row_iter(None).unwrap().map(|row| row.unwrap().into_columns()).collect()
+}
+
+/// Writes a file of `n` rows with the schema `message` (Parquet message-type syntax) and the
+/// key/value metadata `kv`, every value a constant of its column's physical type.
+fn write_raw(p: &Path, message: &str, kv: Vec<(String, String)>, n: usize) {
+    let schema = Arc::new(parquet::schema::parser::parse_message_type(message).unwrap());
+    let kv = kv.into_iter().map(|(k, v)| parquet::file::metadata::KeyValue::new(k, v)).collect();
+    let props = Arc::new(parquet::file::properties::WriterProperties::builder().set_key_value_metadata(Some(kv)).build());
+    let mut w = SerializedFileWriter::new(std::fs::File::create(p).unwrap(), schema, props).unwrap();
+    let mut g = w.next_row_group().unwrap();
+    while let Some(mut c) = g.next_column().unwrap() {
+        let defs = vec![1i16; n];
+        let reps = vec![0i16; n];
+        let written = match c.untyped() {
+            ColumnWriter::ByteArrayColumnWriter(w) => w.write_batch(&vec!["x".into(); n], Some(&defs), Some(&reps)),
+            ColumnWriter::Int32ColumnWriter(w) => w.write_batch(&vec![1; n], Some(&defs), Some(&reps)),
+            ColumnWriter::Int64ColumnWriter(w) => w.write_batch(&vec![1; n], Some(&defs), Some(&reps)),
+            ColumnWriter::DoubleColumnWriter(w) => w.write_batch(&vec![1.0; n], Some(&defs), Some(&reps)),
+            ColumnWriter::BoolColumnWriter(w) => w.write_batch(&vec![false; n], Some(&defs), Some(&reps)),
+            _ => unreachable!("no such column in these tests"),
+        };
+        written.unwrap();
+        c.close().unwrap();
+    }
+    g.close().unwrap();
+    w.close().unwrap();
+}
+
 fn small_config() -> BuildConfig {
     BuildConfig { vinf_kms: vec![1.2], departures: vec!["o".into()], max_tof_days: 60.0, seed_theta0_deg: vec![0.0], ..BuildConfig::default() }
 }
@@ -75,11 +125,31 @@ fn regress_rows_survive_a_parquet_round_trip() {
             assert_eq!(a, b);
         }
     }
-    // Through the DataFrame conversion alone as well.
-    let df = schema::to_dataframe(&v).unwrap();
-    assert!(rows_identical(&v, &schema::from_dataframe(&df).unwrap()));
-    // The null stands where the NaN was.
-    assert!(df.column("apogee_angle_deg").unwrap().null_count() > 0);
+    // Through the Parquet crate's record reader as well: the values, and a null where the
+    // NaN was.
+    let records = raw_records(&p);
+    assert_eq!(records.len(), v.len());
+    for (t, r) in v.iter().zip(&records) {
+        let get = |name: &str| &r.iter().find(|(n, _)| n == name).unwrap().1;
+        assert_eq!(get("name"), &Field::Str(t.name.clone()));
+        assert_eq!(get("branch_id"), &Field::ULong(t.branch_id));
+        assert_eq!(get("revs"), &Field::UInt(t.revs));
+        assert_eq!(get("lat0_deg"), &Field::Double(t.lat0_deg));
+        assert_eq!(get("mirrored"), &Field::Bool(t.mirrored));
+        match get("rev_days") {
+            Field::ListInternal(l) => {
+                let d: Vec<f64> = l.elements().iter().map(|e| if let Field::Double(x) = e { *x } else { panic!("{e:?}") }).collect();
+                assert_eq!(d, t.rev_days);
+            }
+            other => panic!("rev_days is {other:?}"),
+        }
+        if t.apogee_angle_deg.is_nan() {
+            assert_eq!(get("apogee_angle_deg"), &Field::Null);
+        } else {
+            assert_eq!(get("apogee_angle_deg"), &Field::Double(t.apogee_angle_deg));
+        }
+    }
+    assert!(v.iter().any(|t| t.apogee_angle_deg.is_nan()));
 }
 
 #[test]
@@ -87,9 +157,9 @@ fn regress_an_empty_database_round_trips_with_its_schema() {
     let d = scratch("empty");
     let p = d.join("db.parquet");
     io::write(&p, &[], &meta()).unwrap();
-    let (df, _) = io::read_dataframe(&p).unwrap();
-    assert_eq!(df.height(), 0);
-    schema::check_columns(&df).unwrap();
+    let r = SerializedFileReader::new(std::fs::File::open(&p).unwrap()).unwrap();
+    assert_eq!(r.metadata().file_metadata().num_rows(), 0);
+    schema::check_columns(r.metadata().file_metadata().schema_descr()).unwrap();
     assert!(io::read(&p).unwrap().rows.is_empty());
 }
 
@@ -110,15 +180,7 @@ fn metadata_holds_version_constants_tolerances_and_config() {
     let cfg = small_config();
     io::write(&p, &rows(3), &Metadata::new(&cfg, FileKind::Database, vec![0], None)).unwrap();
     // Raw key/value pairs, as any Parquet reader sees them.
-    let mut r = ParquetReader::new(std::fs::File::open(&p).unwrap());
-    let kv: Vec<(String, String)> = r
-        .get_metadata()
-        .unwrap()
-        .key_value_metadata
-        .iter()
-        .flatten()
-        .map(|k| (k.key.clone(), k.value.clone().unwrap_or_default()))
-        .collect();
+    let kv = raw_key_values(&p);
     let get = |k: &str| kv.iter().find(|(key, _)| key == k).map(|(_, v)| v.clone()).unwrap_or_else(|| panic!("no key {k}"));
     assert_eq!(get("schema_version"), SCHEMA_VERSION.to_string());
     assert_eq!(get("moonhop_version"), env!("CARGO_PKG_VERSION"));
@@ -136,8 +198,7 @@ fn metadata_holds_version_constants_tolerances_and_config() {
     let m = io::read_metadata(&p).unwrap();
     assert_eq!(m, Metadata::new(&cfg, FileKind::Database, vec![0], None));
     // The columns, in order, with their types.
-    let (df, _) = io::read_dataframe(&p).unwrap();
-    let names: Vec<String> = df.get_column_names().iter().map(|s| s.to_string()).collect();
+    let names = raw_column_names(&p);
     let want: Vec<String> = schema::columns().iter().map(|(n, _)| n.to_string()).collect();
     assert_eq!(names, want);
 }
@@ -175,24 +236,40 @@ fn parquet_files_of_others_are_foreign() {
     let d = scratch("foreign");
     // A Parquet file with no moonhop metadata.
     let p = d.join("other.parquet");
-    let mut df = DataFrame::new(3, vec![Column::new("x".into(), vec![1.0f64, 2.0, 3.0])]).unwrap();
-    ParquetWriter::new(std::fs::File::create(&p).unwrap()).finish(&mut df).unwrap();
+    write_raw(&p, "message other { required double x; }", vec![], 3);
     let e = io::read(&p).err();
     assert!(matches!(e, Some(DbError::Foreign { .. })), "{e:?}");
     // Our metadata, but a column missing.
     let p2 = d.join("nocol.parquet");
-    let mut df = schema::to_dataframe(&rows(4)).unwrap().drop("tof_days").unwrap();
-    io::write_dataframe(&p2, &mut df, &meta()).unwrap();
+    let schema = schema::message_type();
+    let without = schema.replace("required double tof_days;", "");
+    assert_ne!(without, schema);
+    write_raw(&p2, &without, meta().to_key_values(), 4);
     match io::read(&p2) {
-        Err(DbError::Foreign { reason, .. }) => assert!(reason.contains("tof_days"), "{reason}"),
+        Err(DbError::Foreign { reason, .. }) => assert!(reason.contains("missing column 'tof_days'"), "{reason}"),
         other => panic!("{other:?}"),
     }
-    // Our metadata, a column of the wrong type.
-    let p3 = d.join("badtype.parquet");
-    let mut df = schema::to_dataframe(&rows(4)).unwrap();
-    df.with_column(Column::new("revs".into(), vec!["x", "y", "z", "w"])).unwrap();
-    io::write_dataframe(&p3, &mut df, &meta()).unwrap();
-    assert!(matches!(io::read(&p3), Err(DbError::Foreign { .. })));
+    // Our metadata, a column of the wrong type: strings, then signed integers where `revs`
+    // holds unsigned ones.
+    for (i, ty) in ["required binary revs (STRING);", "required int32 revs;"].iter().enumerate() {
+        let p3 = d.join(format!("badtype-{i}.parquet"));
+        let retyped = schema.replace("required int32 revs (INTEGER(32,false));", ty);
+        assert_ne!(retyped, schema);
+        write_raw(&p3, &retyped, meta().to_key_values(), 4);
+        match io::read(&p3) {
+            Err(DbError::Foreign { reason, .. }) => assert!(reason.contains("column 'revs'"), "{reason}"),
+            other => panic!("{other:?}"),
+        }
+    }
+    // Every column present with its type, written by another writer: read, and the values are
+    // those written.
+    let p4 = d.join("constants.parquet");
+    write_raw(&p4, &schema, meta().to_key_values(), 2);
+    match io::read(&p4) {
+        // "x" is no subscript: the reader names the column and row.
+        Err(DbError::Foreign { reason, .. }) => assert!(reason.contains("bad departure 'x' at row 0"), "{reason}"),
+        other => panic!("{other:?}"),
+    }
 }
 
 #[test]
@@ -416,12 +493,12 @@ fn schema_md_holds_the_column_table() {
 #[test]
 fn the_writer_and_the_json_envelope_follow_the_column_table() {
     let v = rows(5);
-    let df = schema::to_dataframe(&v).unwrap();
-    let got: Vec<(String, polars::prelude::DataType)> =
-        df.schema().iter().map(|(n, t)| (n.to_string(), t.clone())).collect();
-    let want: Vec<(String, polars::prelude::DataType)> = schema::columns().into_iter().map(|(n, t)| (n.to_string(), t)).collect();
-    assert_eq!(got, want);
-    assert_eq!(schema::from_dataframe(&df).unwrap().len(), 5);
+    let d = scratch("column-table");
+    let p = d.join("db.parquet");
+    io::write(&p, &v, &meta()).unwrap();
+    let want: Vec<&str> = schema::columns().into_iter().map(|(n, _)| n).collect();
+    assert_eq!(raw_column_names(&p), want);
+    assert_eq!(io::read(&p).unwrap().rows.len(), 5);
     let refs: Vec<_> = v.iter().collect();
     let e = schema::envelope("test", Some("abc"), &refs);
     assert_eq!(e["count"], 5);

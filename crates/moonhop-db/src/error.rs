@@ -97,7 +97,7 @@ pub enum DbError {
     /// The model rejected an input.
     #[error(transparent)]
     Core(#[from] CoreError),
-    /// Polars failed while building or writing a table.
+    /// The Parquet writer failed while writing a table.
     #[error("table: {0}")]
     Table(String),
 }

@@ -8,7 +8,9 @@ use crate::config::{BuildConfig, Shard};
 use crate::error::{DbError, Result, io_err, table_err};
 use crate::schema::{self, SCHEMA_VERSION};
 use moonhop_families::Transfer;
-use polars::prelude::*;
+use parquet::file::reader::FileReader;
+use parquet::file::serialized_reader::SerializedFileReader;
+use parquet::file::writer::SerializedFileWriter;
 use serde::Serialize;
 use std::fs::File;
 use std::path::{Path, PathBuf};
@@ -183,22 +185,17 @@ pub fn temp_path(path: &Path) -> PathBuf {
     path.with_file_name(format!("{name}.tmp-{}", std::process::id()))
 }
 
-/// Writes `rows` (in the given order) with `meta` to `path`, atomically, zstd-compressed.
+/// Writes `rows` (in the given order) with `meta` to `path`, atomically, with the schema's
+/// encodings and compression ([`schema::writer_properties`]).
 pub fn write(path: &Path, rows: &[Transfer], meta: &Metadata) -> Result<()> {
-    let mut df = schema::to_dataframe(rows)?;
-    write_dataframe(path, &mut df, meta)
-}
-
-/// Writes a table with `meta` to `path`, atomically.
-pub fn write_dataframe(path: &Path, df: &mut DataFrame, meta: &Metadata) -> Result<()> {
     let tmp = temp_path(path);
     let result = (|| {
-        let mut f = File::create(&tmp).map_err(io_err(&tmp))?;
-        ParquetWriter::new(&mut f)
-            .with_compression(ParquetCompression::Zstd(None))
-            .with_key_value_metadata(Some(KeyValueMetadata::from_static(meta.to_key_values())))
-            .finish(df)
-            .map_err(|e| table_err(format!("writing {}: {e}", path.display())))?;
+        let f = File::create(&tmp).map_err(io_err(&tmp))?;
+        let props = schema::writer_properties(meta.to_key_values())?;
+        let context = |e: parquet::errors::ParquetError| table_err(format!("writing {}: {e}", path.display()));
+        let mut w = SerializedFileWriter::new(f, schema::parquet_schema()?, std::sync::Arc::new(props)).map_err(context)?;
+        schema::write_rows(rows, &mut w)?;
+        let f = w.into_inner().map_err(context)?;
         f.sync_all().map_err(io_err(&tmp))?;
         drop(f);
         std::fs::rename(&tmp, path).map_err(io_err(path))?;
@@ -232,26 +229,25 @@ fn open(path: &Path) -> Result<File> {
     })
 }
 
-fn corrupt(path: &Path) -> impl Fn(PolarsError) -> DbError + '_ {
-    move |e| DbError::Corrupt { path: path.to_path_buf(), reason: e.to_string().replace('\n', " ") }
+fn corrupt(path: &Path, reason: impl std::fmt::Display) -> DbError {
+    DbError::Corrupt { path: path.to_path_buf(), reason: reason.to_string().replace('\n', " ") }
 }
 
-/// Panics inside polars' reader while [`guarded`] runs: counted so that the panic hook stays
-/// quiet about them (they become [`DbError::Corrupt`]).
+/// Panics inside the Parquet decoder while [`guarded`] runs: counted so that the panic hook
+/// stays quiet about them (they become [`DbError::Corrupt`]).
 static GUARDED_READS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
 
-/// Runs a polars read of `path`, turning its errors and its panics (some damaged files make
-/// the decoder assert, on one of polars' own threads) into [`DbError::Corrupt`]. The panic hook
-/// keeps quiet about panics raised in polars' code while such a read runs; every other panic is
-/// reported as before.
-fn guarded<T>(path: &Path, f: impl FnOnce() -> PolarsResult<T>) -> Result<T> {
+/// Runs a read of `path`, turning a panic of the Parquet decoder (a damaged file can make it
+/// assert) into [`DbError::Corrupt`]. The panic hook keeps quiet about panics raised in the
+/// decoder's code while such a read runs; every other panic is reported as before.
+fn guarded<T>(path: &Path, f: impl FnOnce() -> Result<T>) -> Result<T> {
     use std::sync::atomic::Ordering::SeqCst;
     static HOOK: std::sync::Once = std::sync::Once::new();
     HOOK.call_once(|| {
         let previous = std::panic::take_hook();
         std::panic::set_hook(Box::new(move |info| {
-            let in_polars = info.location().is_some_and(|l| l.file().contains("polars"));
-            if !(in_polars && GUARDED_READS.load(SeqCst) > 0) {
+            let in_decoder = info.location().is_some_and(|l| l.file().contains("parquet"));
+            if !(in_decoder && GUARDED_READS.load(SeqCst) > 0) {
                 previous(info);
             }
         }));
@@ -260,42 +256,40 @@ fn guarded<T>(path: &Path, f: impl FnOnce() -> PolarsResult<T>) -> Result<T> {
     let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
     GUARDED_READS.fetch_sub(1, SeqCst);
     match out {
-        Ok(r) => r.map_err(corrupt(path)),
+        Ok(r) => r,
         Err(p) => {
             let msg = p.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| p.downcast_ref::<String>().cloned());
-            Err(DbError::Corrupt {
-                path: path.to_path_buf(),
-                reason: format!("the Parquet decoder failed ({})", msg.unwrap_or_else(|| "no message".into()).replace('\n', " ")),
-            })
+            Err(corrupt(path, format!("the Parquet decoder failed ({})", msg.unwrap_or_else(|| "no message".into()))))
         }
     }
 }
 
-fn reader_metadata(path: &Path, reader: &mut ParquetReader<File>) -> Result<Metadata> {
-    let fm = guarded(path, || reader.get_metadata().cloned())?;
+fn reader(path: &Path) -> Result<SerializedFileReader<File>> {
+    let f = open(path)?;
+    guarded(path, || SerializedFileReader::new(f).map_err(|e| corrupt(path, e)))
+}
+
+fn reader_metadata(path: &Path, reader: &SerializedFileReader<File>) -> Result<Metadata> {
     let kv: Vec<(String, Option<String>)> =
-        fm.key_value_metadata.iter().flatten().map(|k| (k.key.clone(), k.value.clone())).collect();
+        reader.metadata().file_metadata().key_value_metadata().iter().flat_map(|v| v.iter()).map(|k| (k.key.clone(), k.value.clone())).collect();
     Metadata::from_key_values(path, &kv)
 }
 
 /// Reads only the metadata of a file.
 pub fn read_metadata(path: &Path) -> Result<Metadata> {
-    let mut reader = ParquetReader::new(open(path)?);
-    reader_metadata(path, &mut reader)
+    reader_metadata(path, &reader(path)?)
 }
 
-/// Reads the table and metadata of a file, checking the columns.
-pub fn read_dataframe(path: &Path) -> Result<(DataFrame, Metadata)> {
-    let mut reader = ParquetReader::new(open(path)?);
-    let meta = reader_metadata(path, &mut reader)?;
-    let df = guarded(path, || reader.finish())?;
-    schema::check_columns(&df).map_err(|reason| DbError::Foreign { path: path.to_path_buf(), reason })?;
-    Ok((df, meta))
-}
-
-/// Reads a database, shard or part.
+/// Reads a database, shard or part: its metadata, then its columns (checked against the
+/// schema), then its rows.
 pub fn read(path: &Path) -> Result<Database> {
-    let (df, meta) = read_dataframe(path)?;
-    let rows = schema::from_dataframe(&df).map_err(|reason| DbError::Foreign { path: path.to_path_buf(), reason })?;
+    let r = reader(path)?;
+    let meta = reader_metadata(path, &r)?;
+    let rows = guarded(path, || {
+        schema::read_rows(&r).map_err(|e| match e {
+            schema::ReadError::Foreign(reason) => DbError::Foreign { path: path.to_path_buf(), reason },
+            schema::ReadError::Corrupt(reason) => corrupt(path, reason),
+        })
+    })?;
     Ok(Database { path: path.to_path_buf(), meta, rows })
 }

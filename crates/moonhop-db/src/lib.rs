@@ -3,8 +3,8 @@
 //! build driver, and the `info`, `query` and `validate` operations.
 //!
 //! Invariants:
-//! - Only [`schema`] knows column names and types; only [`io`] knows metadata keys. Polars is
-//!   used in this crate only.
+//! - Only [`schema`] knows column names, types and encodings; only [`io`] knows metadata keys.
+//!   The Parquet crate is used in this crate only.
 //! - A file on disk is always complete: writes go through a temporary sibling, fsync, rename.
 //! - The same config gives the same bytes, whatever the thread count: work items have stable
 //!   ids, branch ids derive from them, rows are sorted by [`schema::row_order`], and metadata

@@ -1,5 +1,6 @@
 //! The on-disk schema of a database (see `SCHEMA.md`): one row per solution, the conversion
-//! `Transfer <-> DataFrame`, and the deterministic row order.
+//! `Transfer <-> Parquet columns` with the encodings every file is written with, and the
+//! deterministic row order.
 //!
 //! Only this module knows column names and types; the rest of the crate works on
 //! [`Transfer`] values.
@@ -7,8 +8,16 @@
 use crate::error::{Result, table_err};
 use moonhop_core::Subscript;
 use moonhop_families::{Status, Transfer};
-use polars::prelude::*;
+use parquet::basic::{Compression, ConvertedType, Encoding, LogicalType, Type as Physical, ZstdLevel};
+use parquet::column::reader::{ColumnReader, ColumnReaderImpl};
+use parquet::data_type::{ByteArray, ByteArrayType, DataType as ParquetType, DoubleType, Int32Type, Int64Type};
+use parquet::file::metadata::KeyValue;
+use parquet::file::properties::{EnabledStatistics, WriterProperties};
+use parquet::file::reader::FileReader;
+use parquet::file::writer::SerializedFileWriter;
+use parquet::schema::types::{ColumnDescriptor, ColumnPath, SchemaDescriptor, Type};
 use std::cmp::Ordering;
+use std::sync::Arc;
 
 /// Version of the on-disk contract. Bump it on any change to columns, types or metadata keys
 /// that an older reader would misread.
@@ -45,15 +54,48 @@ impl ColumnType {
         }
     }
 
-    /// The Parquet (polars) type.
-    pub fn dtype(self) -> DataType {
+    /// The declaration of a column of this type in Parquet's message-type syntax: strings as
+    /// UTF-8 byte arrays, unsigned integers with their logical type, the list as the standard
+    /// three-level `LIST`.
+    fn declaration(self, name: &str, nullable: bool) -> String {
+        let rep = if nullable { "optional" } else { "required" };
         match self {
-            Self::Str => DataType::String,
-            Self::U64 => DataType::UInt64,
-            Self::U32 => DataType::UInt32,
-            Self::F64 => DataType::Float64,
-            Self::Bool => DataType::Boolean,
-            Self::ListF64 => DataType::List(Box::new(DataType::Float64)),
+            Self::Str => format!("{rep} binary {name} (STRING);"),
+            Self::U64 => format!("{rep} int64 {name} (INTEGER(64,false));"),
+            Self::U32 => format!("{rep} int32 {name} (INTEGER(32,false));"),
+            Self::F64 => format!("{rep} double {name};"),
+            Self::Bool => format!("{rep} boolean {name};"),
+            Self::ListF64 => format!("{rep} group {name} (LIST) {{ repeated group list {{ required double element; }} }}"),
+        }
+    }
+
+    /// The type a stored leaf column holds, if it is one of these: its physical and logical
+    /// types, and whether it repeats. Files written by other Parquet writers (polars, arrow)
+    /// with the same logical types read as well; nullability is checked value by value.
+    fn of_leaf(leaf: &ColumnDescriptor, root: &Type) -> Option<Self> {
+        let logical = leaf.logical_type_ref();
+        let unsigned = |bits: i8| matches!(logical, Some(LogicalType::Integer(t)) if t.bit_width == bits && !t.is_signed);
+        match (leaf.max_rep_level(), root.is_group(), leaf.physical_type()) {
+            (1, true, Physical::DOUBLE) => Some(Self::ListF64),
+            (0, false, Physical::BYTE_ARRAY) if matches!(logical, Some(LogicalType::String)) || leaf.converted_type() == ConvertedType::UTF8 => {
+                Some(Self::Str)
+            }
+            (0, false, Physical::INT64) if unsigned(64) || leaf.converted_type() == ConvertedType::UINT_64 => Some(Self::U64),
+            (0, false, Physical::INT32) if unsigned(32) || leaf.converted_type() == ConvertedType::UINT_32 => Some(Self::U32),
+            (0, false, Physical::DOUBLE) => Some(Self::F64),
+            (0, false, Physical::BOOLEAN) => Some(Self::Bool),
+            _ => None,
+        }
+    }
+
+    /// How its values are encoded: floats byte-stream-split (their bytes, split by
+    /// significance, compress apart: the paper-scale database takes 30 MB instead of 36 with
+    /// zstd alone), everything else dictionary-encoded (`None`: few distinct names, statuses,
+    /// counts and ids).
+    fn encoding(self) -> Option<Encoding> {
+        match self {
+            Self::F64 | Self::ListF64 => Some(Encoding::BYTE_STREAM_SPLIT),
+            Self::Str | Self::U64 | Self::U32 | Self::Bool => None,
         }
     }
 }
@@ -102,9 +144,40 @@ pub const COLUMNS: [Col; 22] = [
     Col { name: "iterations", ty: ColumnType::U32, unit: "", nullable: false, description: "Newton iterations of the last correction" },
 ];
 
-/// The columns, in file order, with their Parquet types.
-pub fn columns() -> Vec<(&'static str, DataType)> {
-    COLUMNS.iter().map(|c| (c.name, c.ty.dtype())).collect()
+/// The columns, in file order, with their types.
+pub fn columns() -> Vec<(&'static str, ColumnType)> {
+    COLUMNS.iter().map(|c| (c.name, c.ty)).collect()
+}
+
+/// The Parquet schema of a database file, from [`COLUMNS`].
+pub fn message_type() -> String {
+    let fields: Vec<String> = COLUMNS.iter().map(|c| c.ty.declaration(c.name, c.nullable)).collect();
+    format!("message moonhop {{ {} }}", fields.join(" "))
+}
+
+/// The zstd level of every file: 9 takes the paper-scale database from 32.1 MB (level 3) to
+/// 29.9 MB, at a fraction of a second more per write.
+const ZSTD_LEVEL: i32 = 9;
+
+/// The writer options of every database file: zstd, each column's [`ColumnType::encoding`],
+/// statistics per column chunk only (no reader of a database filters pages), and the file's
+/// key/value metadata.
+pub fn writer_properties(key_values: Vec<(String, String)>) -> Result<WriterProperties> {
+    let level = ZstdLevel::try_new(ZSTD_LEVEL).map_err(table_err)?;
+    let mut b = WriterProperties::builder()
+        .set_compression(Compression::ZSTD(level))
+        .set_statistics_enabled(EnabledStatistics::Chunk)
+        .set_key_value_metadata(Some(key_values.into_iter().map(|(k, v)| KeyValue::new(k, v)).collect()));
+    for c in &COLUMNS {
+        if let Some(e) = c.ty.encoding() {
+            let path = match c.ty {
+                ColumnType::ListF64 => ColumnPath::new(vec![c.name.to_string(), "list".into(), "element".into()]),
+                _ => ColumnPath::from(c.name),
+            };
+            b = b.set_column_dictionary_enabled(path.clone(), false).set_column_encoding(path, e);
+        }
+    }
+    Ok(b.build())
 }
 
 /// The value of one column of a row (see [`cell`]).
@@ -258,126 +331,278 @@ fn sub_str(s: Subscript) -> String {
     s.as_char().to_string()
 }
 
-/// Builds the table of `rows` (in the given order), the columns of [`COLUMNS`] by [`cell`]. A
-/// NaN in a nullable column (`apogee_angle_deg`: no apogee above the lunar orbit) is stored as
-/// null.
-pub fn to_dataframe(rows: &[Transfer]) -> Result<DataFrame> {
-    let n = rows.len();
-    let mut cols = Vec::with_capacity(COLUMNS.len());
+/// Writes `rows` (in the given order) as one row group of `w`, the columns of [`COLUMNS`] by
+/// [`cell`]. A NaN in a nullable column (`apogee_angle_deg`: no apogee above the lunar orbit)
+/// is stored as null. No rows, no row group.
+pub fn write_rows<W: std::io::Write + Send>(rows: &[Transfer], w: &mut SerializedFileWriter<W>) -> Result<()> {
+    if rows.is_empty() {
+        return Ok(());
+    }
+    let mut group = w.next_row_group().map_err(table_err)?;
     for c in &COLUMNS {
         let v = cells(rows, c);
-        let name: PlSmallStr = c.name.into();
-        let column = match c.ty {
-            ColumnType::Str => Column::new(name, v.iter().filter_map(|x| if let Cell::Str(s) = x { Some(s.as_ref()) } else { None }).collect::<Vec<&str>>()),
-            ColumnType::U64 => Column::new(name, v.iter().filter_map(|x| if let Cell::U64(u) = x { Some(*u) } else { None }).collect::<Vec<u64>>()),
-            ColumnType::U32 => Column::new(name, v.iter().filter_map(|x| if let Cell::U32(u) = x { Some(*u) } else { None }).collect::<Vec<u32>>()),
-            ColumnType::Bool => Column::new(name, v.iter().filter_map(|x| if let Cell::Bool(b) = x { Some(*b) } else { None }).collect::<Vec<bool>>()),
+        if v.len() != rows.len() {
+            return Err(crate::error::DbError::Table(format!("column '{}' has no value for every row", c.name)));
+        }
+        let mut col = group.next_column().map_err(table_err)?.ok_or_else(|| table_err(format!("no column '{}' in the schema", c.name)))?;
+        let written = match c.ty {
+            ColumnType::Str => {
+                let x: Vec<ByteArray> = v.iter().filter_map(|x| if let Cell::Str(s) = x { Some(ByteArray::from(s.as_bytes().to_vec())) } else { None }).collect();
+                col.typed::<ByteArrayType>().write_batch(&x, None, None)
+            }
+            // Unsigned integers are stored in the signed physical types, bit for bit.
+            ColumnType::U64 => {
+                let x: Vec<i64> = v.iter().filter_map(|x| if let Cell::U64(u) = x { Some(*u as i64) } else { None }).collect();
+                col.typed::<Int64Type>().write_batch(&x, None, None)
+            }
+            ColumnType::U32 => {
+                let x: Vec<i32> = v.iter().filter_map(|x| if let Cell::U32(u) = x { Some(*u as i32) } else { None }).collect();
+                col.typed::<Int32Type>().write_batch(&x, None, None)
+            }
+            ColumnType::Bool => {
+                let x: Vec<bool> = v.iter().filter_map(|x| if let Cell::Bool(b) = x { Some(*b) } else { None }).collect();
+                col.typed::<parquet::data_type::BoolType>().write_batch(&x, None, None)
+            }
             ColumnType::F64 => {
                 let f: Vec<f64> = v.iter().filter_map(|x| if let Cell::F64(f) = x { Some(*f) } else { None }).collect();
                 if c.nullable {
-                    Column::new(name, f.iter().map(|x| (!x.is_nan()).then_some(*x)).collect::<Vec<Option<f64>>>())
+                    let def: Vec<i16> = f.iter().map(|x| i16::from(!x.is_nan())).collect();
+                    let present: Vec<f64> = f.into_iter().filter(|x| !x.is_nan()).collect();
+                    col.typed::<DoubleType>().write_batch(&present, Some(&def), None)
                 } else {
-                    Column::new(name, f)
+                    col.typed::<DoubleType>().write_batch(&f, None, None)
                 }
             }
             ColumnType::ListF64 => {
-                let lists: Vec<&[f64]> = v.iter().filter_map(|x| if let Cell::ListF64(l) = x { Some(*l) } else { None }).collect();
-                let mut b = ListPrimitiveChunkedBuilder::<Float64Type>::new(name, n, lists.iter().map(|l| l.len()).sum(), DataType::Float64);
-                for l in &lists {
-                    b.append_slice(l);
+                let (mut x, mut def, mut rep) = (Vec::new(), Vec::new(), Vec::new());
+                for l in v.iter().filter_map(|x| if let Cell::ListF64(l) = x { Some(*l) } else { None }) {
+                    if l.is_empty() {
+                        def.push(0);
+                        rep.push(0);
+                    }
+                    for (k, e) in l.iter().enumerate() {
+                        x.push(*e);
+                        def.push(1);
+                        rep.push(i16::from(k > 0));
+                    }
                 }
-                b.finish().into_series().into_column()
+                col.typed::<DoubleType>().write_batch(&x, Some(&def), Some(&rep))
             }
         };
-        if column.len() != n {
-            return Err(crate::error::DbError::Table(format!("column '{}' has no value for every row", c.name)));
-        }
-        cols.push(column);
+        written.map_err(table_err)?;
+        col.close().map_err(table_err)?;
     }
-    DataFrame::new(n, cols).map_err(table_err)
-}
-
-/// Checks that `df` has every column with its type; the error names the first problem.
-pub fn check_columns(df: &DataFrame) -> std::result::Result<(), String> {
-    for (name, dtype) in columns() {
-        match df.column(name) {
-            Err(_) => return Err(format!("missing column '{name}'")),
-            Ok(c) if c.dtype() != &dtype => return Err(format!("column '{name}' has type {}, expected {dtype}", c.dtype())),
-            Ok(_) => {}
-        }
-    }
+    group.close().map_err(table_err)?;
     Ok(())
 }
 
-/// Reads rows back from a table with the schema's columns (checked with [`check_columns`]
-/// first). Errors name the column and row of a value that cannot be a row.
-pub fn from_dataframe(df: &DataFrame) -> std::result::Result<Vec<Transfer>, String> {
-    check_columns(df)?;
-    let n = df.height();
-    let col = |name: &str| df.column(name).map_err(|e| e.to_string());
-    let f64s = |name: &str| -> std::result::Result<Vec<Option<f64>>, String> {
-        Ok(col(name)?.f64().map_err(|e| e.to_string())?.iter().collect())
-    };
-    let req = |name: &'static str, v: Vec<Option<f64>>| -> std::result::Result<Vec<f64>, String> {
-        v.into_iter().enumerate().map(|(i, x)| x.ok_or_else(|| format!("null in column '{name}' at row {i}"))).collect()
-    };
-    let strs = |name: &'static str| -> std::result::Result<Vec<String>, String> {
-        col(name)?
-            .str()
-            .map_err(|e| e.to_string())?
-            .iter()
-            .enumerate()
-            .map(|(i, x)| x.map(str::to_string).ok_or_else(|| format!("null in column '{name}' at row {i}")))
-            .collect()
-    };
-    let u32s = |name: &'static str| -> std::result::Result<Vec<u32>, String> {
-        col(name)?
-            .u32()
-            .map_err(|e| e.to_string())?
-            .iter()
-            .enumerate()
-            .map(|(i, x)| x.ok_or_else(|| format!("null in column '{name}' at row {i}")))
-            .collect()
-    };
-    let name = strs("name")?;
-    let branch_id: Vec<u64> = col("branch_id")?
-        .u64()
-        .map_err(|e| e.to_string())?
+/// Why a Parquet file's rows cannot be read: its columns are not a database's (`Foreign`) or
+/// its bytes do not decode (`Corrupt`).
+#[derive(Debug)]
+pub enum ReadError {
+    /// A column is missing, has another type, or holds a value no row can have.
+    Foreign(String),
+    /// The decoder failed.
+    Corrupt(String),
+}
+
+fn corrupt(e: impl std::fmt::Display) -> ReadError {
+    ReadError::Corrupt(e.to_string().replace('\n', " "))
+}
+
+/// The leaf column of each of [`COLUMNS`] in a file's schema, checked for its type; the error
+/// names the first problem.
+fn leaves(schema: &SchemaDescriptor) -> std::result::Result<Vec<usize>, String> {
+    COLUMNS
         .iter()
-        .enumerate()
-        .map(|(i, x)| x.ok_or_else(|| format!("null in column 'branch_id' at row {i}")))
-        .collect::<std::result::Result<_, _>>()?;
-    let branch_seq = u32s("branch_seq")?;
-    let revs = u32s("revs")?;
-    let mut rev_days = Vec::with_capacity(n);
-    for (i, s) in col("rev_days")?.list().map_err(|e| e.to_string())?.series_iter().enumerate() {
-        let s = s.ok_or_else(|| format!("null in column 'rev_days' at row {i}"))?;
-        let v: Option<Vec<f64>> = s.f64().map_err(|e| e.to_string())?.iter().collect();
-        rev_days.push(v.ok_or_else(|| format!("null inside 'rev_days' at row {i}"))?);
+        .map(|c| {
+            let found: Vec<usize> = (0..schema.num_columns()).filter(|&i| schema.get_column_root(i).name() == c.name).collect();
+            let &[i] = found.as_slice() else {
+                return Err(if found.is_empty() { format!("missing column '{}'", c.name) } else { format!("column '{}' is nested, expected {}", c.name, c.ty.as_str()) });
+            };
+            match ColumnType::of_leaf(&schema.column(i), schema.get_column_root(i)) {
+                Some(t) if t == c.ty => Ok(i),
+                Some(t) => Err(format!("column '{}' has type {}, expected {}", c.name, t.as_str(), c.ty.as_str())),
+                None => Err(format!("column '{}' has Parquet type {}, expected {}", c.name, schema.column(i).physical_type(), c.ty.as_str())),
+            }
+        })
+        .collect()
+}
+
+/// Checks that a file's schema has every column with its type; the error names the first problem.
+pub fn check_columns(schema: &SchemaDescriptor) -> std::result::Result<(), String> {
+    leaves(schema).map(|_| ())
+}
+
+/// Every value, definition level and repetition level of one column chunk of `rows` rows.
+fn read_leaf<T: ParquetType>(mut r: ColumnReaderImpl<T>, rows: usize) -> std::result::Result<(Vec<T::T>, Vec<i16>, Vec<i16>), ReadError> {
+    let (mut values, mut def, mut rep) = (Vec::new(), Vec::new(), Vec::new());
+    let mut got = 0;
+    while got < rows {
+        let (records, _, _) = r.read_records(rows - got, Some(&mut def), Some(&mut rep), &mut values).map_err(corrupt)?;
+        if records == 0 {
+            return Err(ReadError::Corrupt(format!("a column chunk ends after {got} of its {rows} rows")));
+        }
+        got += records;
     }
-    let vinf = req("vinf_kms", f64s("vinf_kms")?)?;
-    let theta0 = req("theta0_deg", f64s("theta0_deg")?)?;
-    let departure = strs("departure")?;
-    let lat0 = req("lat0_deg", f64s("lat0_deg")?)?;
-    let tof = req("tof_days", f64s("tof_days")?)?;
-    let vinf_f = req("vinf_f_kms", f64s("vinf_f_kms")?)?;
-    let arrival = strs("arrival")?;
-    let lat_f = req("lat_f_deg", f64s("lat_f_deg")?)?;
-    let theta_f = req("theta_f_deg", f64s("theta_f_deg")?)?;
-    let miss = req("miss_km", f64s("miss_km")?)?;
-    let perigee = req("perigee_km", f64s("perigee_km")?)?;
-    let apogee = req("apogee_km", f64s("apogee_km")?)?;
-    let apogee_angle: Vec<f64> = f64s("apogee_angle_deg")?.into_iter().map(|x| x.unwrap_or(f64::NAN)).collect();
-    let jacobi = req("jacobi", f64s("jacobi")?)?;
-    let mirrored: Vec<bool> = col("mirrored")?
-        .bool()
-        .map_err(|e| e.to_string())?
-        .iter()
-        .enumerate()
-        .map(|(i, x)| x.ok_or_else(|| format!("null in column 'mirrored' at row {i}")))
-        .collect::<std::result::Result<_, _>>()?;
-    let status = strs("status")?;
-    let iterations = u32s("iterations")?;
+    Ok((values, def, rep))
+}
+
+/// The optional values of a flat column from its present values and definition levels.
+fn flat<T>(values: Vec<T>, def: &[i16], max_def: i16, rows: usize) -> std::result::Result<Vec<Option<T>>, ReadError> {
+    let out: Vec<Option<T>> = if max_def == 0 {
+        values.into_iter().map(Some).collect()
+    } else {
+        let mut it = values.into_iter();
+        def.iter().map(|&d| if d == max_def { it.next() } else { None }).collect()
+    };
+    if out.len() == rows { Ok(out) } else { Err(ReadError::Corrupt(format!("a column holds {} values for {rows} rows", out.len()))) }
+}
+
+/// The lists of a list column (a null list is `None`; a null element is an error).
+fn lists(values: Vec<f64>, def: &[i16], rep: &[i16], leaf: &ColumnDescriptor, name: &str) -> std::result::Result<Vec<Option<Vec<f64>>>, ReadError> {
+    let max_def = leaf.max_def_level();
+    let repeated = max_def - i16::from(leaf.self_type().is_optional());
+    let mut it = values.into_iter();
+    let mut out: Vec<Option<Vec<f64>>> = Vec::new();
+    for (&d, &r) in def.iter().zip(rep) {
+        if r == 0 {
+            out.push(if d >= repeated - 1 { Some(Vec::new()) } else { None });
+        }
+        let row = out.len().saturating_sub(1);
+        match out.last_mut() {
+            Some(Some(l)) if d == max_def => l.push(it.next().ok_or_else(|| corrupt("a list column has fewer values than levels"))?),
+            Some(Some(_)) if d >= repeated => return Err(ReadError::Foreign(format!("null inside '{name}' at row {row}"))),
+            Some(_) => {}
+            None => return Err(corrupt("a list column starts inside a list")),
+        }
+    }
+    Ok(out)
+}
+
+/// One column read from a file.
+enum Data {
+    Str(Vec<Option<String>>),
+    U64(Vec<Option<u64>>),
+    U32(Vec<Option<u32>>),
+    F64(Vec<Option<f64>>),
+    Bool(Vec<Option<bool>>),
+    List(Vec<Option<Vec<f64>>>),
+}
+
+fn read_column(reader: ColumnReader, ty: ColumnType, leaf: &ColumnDescriptor, name: &str, rows: usize) -> std::result::Result<Data, ReadError> {
+    let max_def = leaf.max_def_level();
+    let mismatch = || ReadError::Corrupt(format!("column '{name}' does not decode as its declared type"));
+    Ok(match (ty, reader) {
+        (ColumnType::Str, ColumnReader::ByteArrayColumnReader(r)) => {
+            let (v, d, _) = read_leaf(r, rows)?;
+            let s = flat(v, &d, max_def, rows)?;
+            let mut out = Vec::with_capacity(rows);
+            for (i, x) in s.into_iter().enumerate() {
+                out.push(match x {
+                    Some(b) => Some(String::from_utf8(b.data().to_vec()).map_err(|_| ReadError::Foreign(format!("column '{name}' is not UTF-8 at row {i}")))?),
+                    None => None,
+                });
+            }
+            Data::Str(out)
+        }
+        (ColumnType::U64, ColumnReader::Int64ColumnReader(r)) => {
+            let (v, d, _) = read_leaf(r, rows)?;
+            Data::U64(flat(v, &d, max_def, rows)?.into_iter().map(|x| x.map(|x| x as u64)).collect())
+        }
+        (ColumnType::U32, ColumnReader::Int32ColumnReader(r)) => {
+            let (v, d, _) = read_leaf(r, rows)?;
+            Data::U32(flat(v, &d, max_def, rows)?.into_iter().map(|x| x.map(|x| x as u32)).collect())
+        }
+        (ColumnType::F64, ColumnReader::DoubleColumnReader(r)) => {
+            let (v, d, _) = read_leaf(r, rows)?;
+            Data::F64(flat(v, &d, max_def, rows)?)
+        }
+        (ColumnType::Bool, ColumnReader::BoolColumnReader(r)) => {
+            let (v, d, _) = read_leaf(r, rows)?;
+            Data::Bool(flat(v, &d, max_def, rows)?)
+        }
+        (ColumnType::ListF64, ColumnReader::DoubleColumnReader(r)) => {
+            let (v, d, rep) = read_leaf(r, rows)?;
+            let l = lists(v, &d, &rep, leaf, name)?;
+            if l.len() != rows {
+                return Err(ReadError::Corrupt(format!("column '{name}' holds {} lists for {rows} rows", l.len())));
+            }
+            Data::List(l)
+        }
+        _ => return Err(mismatch()),
+    })
+}
+
+/// Reads the rows of a file whose schema has the columns of [`COLUMNS`] (checked first; other
+/// columns are ignored). Errors name the column and row of a value that cannot be a row.
+pub fn read_rows<R: FileReader>(file: &R) -> std::result::Result<Vec<Transfer>, ReadError> {
+    let schema = file.metadata().file_metadata().schema_descr_ptr();
+    let leaf_of = leaves(&schema).map_err(ReadError::Foreign)?;
+    let mut data: Vec<Data> = Vec::new();
+    for g in 0..file.num_row_groups() {
+        let group = file.get_row_group(g).map_err(corrupt)?;
+        let rows = usize::try_from(group.metadata().num_rows()).map_err(|_| corrupt("a row group has a negative row count"))?;
+        for (k, (c, &i)) in COLUMNS.iter().zip(&leaf_of).enumerate() {
+            let d = read_column(group.get_column_reader(i).map_err(corrupt)?, c.ty, &schema.column(i), c.name, rows)?;
+            match (data.get_mut(k), d) {
+                (None, d) => data.push(d),
+                (Some(Data::Str(a)), Data::Str(b)) => a.extend(b),
+                (Some(Data::U64(a)), Data::U64(b)) => a.extend(b),
+                (Some(Data::U32(a)), Data::U32(b)) => a.extend(b),
+                (Some(Data::F64(a)), Data::F64(b)) => a.extend(b),
+                (Some(Data::Bool(a)), Data::Bool(b)) => a.extend(b),
+                (Some(Data::List(a)), Data::List(b)) => a.extend(b),
+                _ => return Err(corrupt("row groups disagree on a column's type")),
+            }
+        }
+    }
+    if data.is_empty() {
+        return Ok(Vec::new());
+    }
+    from_columns(data).map_err(ReadError::Foreign)
+}
+
+fn from_columns(data: Vec<Data>) -> std::result::Result<Vec<Transfer>, String> {
+    let mut cols: std::collections::VecDeque<(Data, &'static str)> = data.into_iter().zip(COLUMNS.iter().map(|c| c.name)).collect();
+    let mut next = || cols.pop_front().ok_or_else(|| "too few columns".to_string());
+    fn req<T>(name: &str, v: Vec<Option<T>>) -> std::result::Result<Vec<T>, String> {
+        v.into_iter().enumerate().map(|(i, x)| x.ok_or_else(|| format!("null in column '{name}' at row {i}"))).collect()
+    }
+    macro_rules! take {
+        ($variant:ident) => {{
+            match next()? {
+                (Data::$variant(v), name) => req(name, v)?,
+                (_, name) => return Err(format!("column '{name}' has another type")),
+            }
+        }};
+    }
+    let name: Vec<String> = take!(Str);
+    let branch_id: Vec<u64> = take!(U64);
+    let branch_seq: Vec<u32> = take!(U32);
+    let revs: Vec<u32> = take!(U32);
+    let mut rev_days: Vec<Vec<f64>> = take!(List);
+    let vinf: Vec<f64> = take!(F64);
+    let theta0: Vec<f64> = take!(F64);
+    let departure: Vec<String> = take!(Str);
+    let lat0: Vec<f64> = take!(F64);
+    let tof: Vec<f64> = take!(F64);
+    let vinf_f: Vec<f64> = take!(F64);
+    let arrival: Vec<String> = take!(Str);
+    let lat_f: Vec<f64> = take!(F64);
+    let theta_f: Vec<f64> = take!(F64);
+    let miss: Vec<f64> = take!(F64);
+    let perigee: Vec<f64> = take!(F64);
+    let apogee: Vec<f64> = take!(F64);
+    let apogee_angle: Vec<f64> = match next()? {
+        (Data::F64(v), _) => v.into_iter().map(|x| x.unwrap_or(f64::NAN)).collect(),
+        (_, name) => return Err(format!("column '{name}' has another type")),
+    };
+    let jacobi: Vec<f64> = take!(F64);
+    let mirrored: Vec<bool> = take!(Bool);
+    let status: Vec<String> = take!(Str);
+    let iterations: Vec<u32> = take!(U32);
+    let n = name.len();
     let sub = |name: &str, i: usize, s: &str| Subscript::parse(s).map_err(|_| format!("bad {name} '{s}' at row {i}"));
     let mut out = Vec::with_capacity(n);
     for i in 0..n {
@@ -407,6 +632,11 @@ pub fn from_dataframe(df: &DataFrame) -> std::result::Result<Vec<Transfer>, Stri
         });
     }
     Ok(out)
+}
+
+/// Parses [`message_type`] into the schema a writer takes.
+pub fn parquet_schema() -> Result<Arc<Type>> {
+    parquet::schema::parser::parse_message_type(&message_type()).map(Arc::new).map_err(table_err)
 }
 
 /// Bit-for-bit equality of two row lists (NaN equal to itself), for determinism checks.
