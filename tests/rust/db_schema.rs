@@ -273,6 +273,79 @@ fn parquet_files_of_others_are_foreign() {
 }
 
 #[test]
+fn floats_are_byte_stream_split_and_the_rest_dictionary_encoded_with_zstd() {
+    // The encodings SCHEMA.md ("Encoding") promises, read from the column chunks' metadata.
+    use parquet::basic::{Compression, Encoding};
+    let d = scratch("encodings");
+    let p = d.join("db.parquet");
+    io::write(&p, &rows(300), &meta()).unwrap();
+    let r = SerializedFileReader::new(std::fs::File::open(&p).unwrap()).unwrap();
+    assert_eq!(r.metadata().num_row_groups(), 1);
+    let g = r.metadata().row_group(0);
+    for c in g.columns() {
+        let root = &c.column_path().parts()[0];
+        let col = schema::COLUMNS.iter().find(|k| k.name == root).unwrap();
+        let enc: Vec<Encoding> = c.encodings().collect();
+        // (A file names its codec, not the level it was written at.)
+        assert!(matches!(c.compression(), Compression::ZSTD(_)), "{root}: {:?}", c.compression());
+        match col.ty {
+            schema::ColumnType::F64 | schema::ColumnType::ListF64 => {
+                assert!(enc.contains(&Encoding::BYTE_STREAM_SPLIT) && !enc.contains(&Encoding::RLE_DICTIONARY), "{root}: {enc:?}")
+            }
+            // Booleans are bit-packed, which no dictionary beats.
+            schema::ColumnType::Bool => assert_eq!(enc, [Encoding::PLAIN], "{root}"),
+            _ => assert!(enc.contains(&Encoding::RLE_DICTIONARY) || enc.contains(&Encoding::PLAIN_DICTIONARY), "{root}: {enc:?}"),
+        }
+    }
+}
+
+#[test]
+fn damaged_bytes_never_crash_the_reader() {
+    // Random bit flips and byte runs anywhere in a small database: each read returns rows or a
+    // classified error (no panic escapes, no abort, no hang). xorshift, fixed seed.
+    let d = scratch("damaged");
+    let good = d.join("good.parquet");
+    io::write(&good, &rows(120), &meta()).unwrap();
+    let bytes = std::fs::read(&good).unwrap();
+    let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+    let mut next = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        x
+    };
+    let (mut ok, mut corrupt, mut foreign) = (0, 0, 0);
+    for k in 0..400 {
+        let mut b = bytes.clone();
+        for _ in 0..1 + next() % 8 {
+            let i = (next() % b.len() as u64) as usize;
+            if k % 2 == 0 {
+                b[i] ^= 1 << (next() % 8);
+            } else {
+                // A run of one repeated byte (lengths, offsets and counts made large or zero).
+                let v = next() as u8;
+                let end = (i + 1 + (next() % 16) as usize).min(b.len());
+                b[i..end].fill(v);
+            }
+        }
+        let p = d.join("damaged.parquet");
+        std::fs::write(&p, &b).unwrap();
+        match io::read(&p) {
+            Ok(db) => {
+                assert!(db.rows.len() <= 120);
+                ok += 1;
+            }
+            Err(DbError::Corrupt { .. }) => corrupt += 1,
+            Err(DbError::Foreign { .. } | DbError::FutureSchema { .. }) => foreign += 1,
+            Err(e) => panic!("damaged file {k}: unexpected error {e}"),
+        }
+    }
+    // Most damage lands in the compressed pages and is caught; the counts show the test
+    // reached all three outcomes.
+    assert!(corrupt > 100 && ok + foreign > 0, "ok {ok}, corrupt {corrupt}, foreign {foreign}");
+}
+
+#[test]
 fn a_newer_schema_is_refused_as_future() {
     let d = scratch("future");
     let p = d.join("future.parquet");

@@ -90,8 +90,8 @@ impl ColumnType {
 
     /// How its values are encoded: floats byte-stream-split (their bytes, split by
     /// significance, compress apart: the paper-scale database takes 30 MB instead of 36 with
-    /// zstd alone), everything else dictionary-encoded (`None`: few distinct names, statuses,
-    /// counts and ids).
+    /// zstd alone), everything else the writer's default (`None`): a dictionary for the few
+    /// distinct names, statuses, counts and ids, bit-packing for booleans.
     fn encoding(self) -> Option<Encoding> {
         match self {
             Self::F64 | Self::ListF64 => Some(Encoding::BYTE_STREAM_SPLIT),
