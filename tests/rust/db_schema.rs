@@ -261,8 +261,8 @@ fn parquet_files_of_others_are_foreign() {
             other => panic!("{other:?}"),
         }
     }
-    // Every column present with its type, written by another writer: read, and the values are
-    // those written.
+    // Every column present with its type, written by another writer with constant values: the
+    // types pass, and the first value no row can have is named.
     let p4 = d.join("constants.parquet");
     write_raw(&p4, &schema, meta().to_key_values(), 2);
     match io::read(&p4) {
