@@ -563,45 +563,47 @@ pub fn read_rows<R: FileReader>(file: &R) -> std::result::Result<Vec<Transfer>, 
     from_columns(data).map_err(ReadError::Foreign)
 }
 
+/// The rows of the columns read in [`COLUMNS`] order; each field is taken by its column's name,
+/// so that the order of [`COLUMNS`] is the only one.
 fn from_columns(data: Vec<Data>) -> std::result::Result<Vec<Transfer>, String> {
-    let mut cols: std::collections::VecDeque<(Data, &'static str)> = data.into_iter().zip(COLUMNS.iter().map(|c| c.name)).collect();
-    let mut next = || cols.pop_front().ok_or_else(|| "too few columns".to_string());
+    let mut cols: std::collections::HashMap<&'static str, Data> = COLUMNS.iter().map(|c| c.name).zip(data).collect();
+    let mut column = |name: &'static str| cols.remove(name).ok_or_else(|| format!("missing column '{name}'")).map(|d| (d, name));
     fn req<T>(name: &str, v: Vec<Option<T>>) -> std::result::Result<Vec<T>, String> {
         v.into_iter().enumerate().map(|(i, x)| x.ok_or_else(|| format!("null in column '{name}' at row {i}"))).collect()
     }
     macro_rules! take {
-        ($variant:ident) => {{
-            match next()? {
+        ($name:literal, $variant:ident) => {{
+            match column($name)? {
                 (Data::$variant(v), name) => req(name, v)?,
                 (_, name) => return Err(format!("column '{name}' has another type")),
             }
         }};
     }
-    let name: Vec<String> = take!(Str);
-    let branch_id: Vec<u64> = take!(U64);
-    let branch_seq: Vec<u32> = take!(U32);
-    let revs: Vec<u32> = take!(U32);
-    let mut rev_days: Vec<Vec<f64>> = take!(List);
-    let vinf: Vec<f64> = take!(F64);
-    let theta0: Vec<f64> = take!(F64);
-    let departure: Vec<String> = take!(Str);
-    let lat0: Vec<f64> = take!(F64);
-    let tof: Vec<f64> = take!(F64);
-    let vinf_f: Vec<f64> = take!(F64);
-    let arrival: Vec<String> = take!(Str);
-    let lat_f: Vec<f64> = take!(F64);
-    let theta_f: Vec<f64> = take!(F64);
-    let miss: Vec<f64> = take!(F64);
-    let perigee: Vec<f64> = take!(F64);
-    let apogee: Vec<f64> = take!(F64);
-    let apogee_angle: Vec<f64> = match next()? {
+    let name: Vec<String> = take!("name", Str);
+    let branch_id: Vec<u64> = take!("branch_id", U64);
+    let branch_seq: Vec<u32> = take!("branch_seq", U32);
+    let revs: Vec<u32> = take!("revs", U32);
+    let mut rev_days: Vec<Vec<f64>> = take!("rev_days", List);
+    let vinf: Vec<f64> = take!("vinf_kms", F64);
+    let theta0: Vec<f64> = take!("theta0_deg", F64);
+    let departure: Vec<String> = take!("departure", Str);
+    let lat0: Vec<f64> = take!("lat0_deg", F64);
+    let tof: Vec<f64> = take!("tof_days", F64);
+    let vinf_f: Vec<f64> = take!("vinf_f_kms", F64);
+    let arrival: Vec<String> = take!("arrival", Str);
+    let lat_f: Vec<f64> = take!("lat_f_deg", F64);
+    let theta_f: Vec<f64> = take!("theta_f_deg", F64);
+    let miss: Vec<f64> = take!("miss_km", F64);
+    let perigee: Vec<f64> = take!("perigee_km", F64);
+    let apogee: Vec<f64> = take!("apogee_km", F64);
+    let apogee_angle: Vec<f64> = match column("apogee_angle_deg")? {
         (Data::F64(v), _) => v.into_iter().map(|x| x.unwrap_or(f64::NAN)).collect(),
         (_, name) => return Err(format!("column '{name}' has another type")),
     };
-    let jacobi: Vec<f64> = take!(F64);
-    let mirrored: Vec<bool> = take!(Bool);
-    let status: Vec<String> = take!(Str);
-    let iterations: Vec<u32> = take!(U32);
+    let jacobi: Vec<f64> = take!("jacobi", F64);
+    let mirrored: Vec<bool> = take!("mirrored", Bool);
+    let status: Vec<String> = take!("status", Str);
+    let iterations: Vec<u32> = take!("iterations", U32);
     let n = name.len();
     let sub = |name: &str, i: usize, s: &str| Subscript::parse(s).map_err(|_| format!("bad {name} '{s}' at row {i}"));
     let mut out = Vec::with_capacity(n);
