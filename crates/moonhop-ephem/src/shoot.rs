@@ -323,9 +323,9 @@ impl Shooter<'_> {
         let half = (1.0 / (1.0 + rp * v * v / self.mu.max(1e-300))).asin();
         let speed = (v * v + 2.0 * self.mu / rp).sqrt();
         if self.kinds[j] == NodeKind::Start {
+            // The release's hyperbola (v-infinity `w`), then the impulse `ds` along it.
             let uh = rotate(sh, n, -half);
-            let u = scale(speed, uh);
-            (scale(rp, cross(uh, n)), u, u)
+            (scale(rp, cross(uh, n)), scale(speed, uh), scale(speed + ds, uh))
         } else {
             let uh = rotate(sh, n, half);
             (scale(rp, cross(uh, n)), scale(speed, uh), scale(speed + ds, uh))
@@ -438,7 +438,7 @@ impl Shooter<'_> {
         }
         // The release's v-infinity: |w| = vinf (km/s, times VEL_ROW_S). Every other condition
         // of a periapsis holds by construction of its elements.
-        if let Some(j) = self.kinds.iter().position(|k| *k == NodeKind::Start).filter(|_| std::env::var_os("MH_FREE_VINF").is_none()) {
+        if let Some(j) = self.kinds.iter().position(|k| *k == NodeKind::Start) {
             let o = j * SLOT;
             let w = v3(z, o);
             let v = norm(w);
@@ -466,7 +466,7 @@ impl Shooter<'_> {
                     if free_r {
                         s[o + 3] = PERI_R_SCALE_KM;
                     }
-                    if *kind == NodeKind::Flyby {
+                    if matches!(kind, NodeKind::Flyby | NodeKind::Start) {
                         s[o + 5] = PERI_VINF_SCALE_KMS;
                     }
                     if *kind != NodeKind::Start {
@@ -482,7 +482,7 @@ impl Shooter<'_> {
     fn objective(&self, z: &[f64]) -> (f64, f64) {
         let mut dv = 0.0;
         for (j, kind) in self.kinds.iter().enumerate() {
-            if *kind == NodeKind::Flyby {
+            if matches!(kind, NodeKind::Flyby | NodeKind::Start) {
                 dv += z[j * SLOT + 5].abs();
             }
         }
@@ -540,16 +540,20 @@ impl Shooter<'_> {
         }
         // Levenberg-Marquardt in the scaled unknowns w = dz / s: (A^T A + lambda I) w = -A^T c,
         // A = J S; lambda falls after a step that lowers the defects and rises until one does.
-        let active: Vec<usize> = (0..scales.len()).filter(|&i| scales[i] > 0.0).collect();
-        let mut col = vec![usize::MAX; scales.len()];
-        for (k, &i) in active.iter().enumerate() {
-            col[i] = k;
-        }
+        // A periapsis radius that a step would take below `r_min_km` is held there for the rest
+        // of the restoration (removed from the unknowns).
+        let mut scales = scales.to_vec();
+        let radii: Vec<usize> = (0..self.n()).filter(|&j| self.kinds[j] != NodeKind::Free).map(|j| j * SLOT + 3).filter(|&i| scales[i] > 0.0).collect();
         let mut lambda_rel = 1e-3;
         let mut nu = 2.0;
         for _ in 0..iterations {
             if self.feasible(&lin) {
                 return Ok(Some((z, lin)));
+            }
+            let active: Vec<usize> = (0..scales.len()).filter(|&i| scales[i] > 0.0).collect();
+            let mut col = vec![usize::MAX; scales.len()];
+            for (k, &i) in active.iter().enumerate() {
+                col[i] = k;
             }
             let (m, n) = (lin.eq.len(), active.len());
             let mut a = DMatrix::<f64>::zeros(m, n);
@@ -565,21 +569,51 @@ impl Shooter<'_> {
             let g = a.tr_mul(&c);
             let dmax = (0..n).map(|k| ata[(k, k)]).fold(0.0, f64::max).max(1e-300);
             let m0 = lin.sq();
+            if std::env::var_os("MH_DEBUG").is_some() {
+                let svd = a.clone().svd(true, true);
+                let w = svd.solve(&(-&c), 1e-14 * svd.singular_values.max()).unwrap();
+                let sv = &svd.singular_values;
+                let mut svs: Vec<f64> = sv.iter().copied().collect();
+                svs.sort_by(|a, b| a.total_cmp(b));
+                let kmin = (0..sv.len()).min_by(|&x, &y| sv[x].total_cmp(&sv[y])).unwrap();
+                let vt = svd.v_t.as_ref().unwrap();
+                let mut comp: Vec<(usize, f64)> = (0..n).map(|k| (active[k], vt[(kmin, k)])).collect();
+                comp.sort_by(|x, y| y.1.abs().total_cmp(&x.1.abs()));
+                let ut = svd.u.as_ref().unwrap();
+                let mut rows: Vec<(usize, f64)> = (0..m).map(|r| (r, ut[(r, kmin)])).collect();
+                rows.sort_by(|x, y| y.1.abs().total_cmp(&x.1.abs()));
+                eprintln!("weak dir vars (node,slot,coef): {:?}", comp.iter().take(8).map(|(i, v)| (i / SLOT, i % SLOT, (v * 1000.0).round() / 1000.0)).collect::<Vec<_>>());
+                eprintln!("weak dir rows: {:?} c.u {:.3e}", rows.iter().take(6).map(|(r, v)| (*r, (v * 1000.0).round() / 1000.0)).collect::<Vec<_>>(), (0..m).map(|r| ut[(r, kmin)] * c[r]).sum::<f64>());
+                eprintln!("gn: m {m} n {n} residual after GN {:.3e} |w| {:.3e} sv min {:.3e} {:.3e} {:.3e} max {:.3e}", (&c + &a * &w).norm(), w.norm(), svs[0], svs[1], svs[2], svs[svs.len() - 1]);
+            }
             let mut accepted = None;
             for _ in 0..20 {
-                let mut nmat = ata.clone();
+                // min |A w + c|^2 + lambda |D w|^2 by the SVD of [A; sqrt(lambda) D] (the
+                // normal equations square A's condition number).
+                let mut aug = DMatrix::<f64>::zeros(m + n, n);
+                aug.view_mut((0, 0), (m, n)).copy_from(&a);
                 for k in 0..n {
-                    nmat[(k, k)] += lambda_rel * ata[(k, k)].max(1e-12 * dmax);
+                    aug[(m + k, k)] = (lambda_rel * ata[(k, k)].max(1e-12 * dmax)).sqrt();
                 }
-                let Some(ch) = nmat.cholesky() else {
+                let mut rhs = DVector::<f64>::zeros(m + n);
+                rhs.rows_mut(0, m).copy_from(&(-&c));
+                let svd = aug.svd(true, true);
+                let Ok(w) = svd.solve(&rhs, 1e-14 * svd.singular_values.max()) else {
                     lambda_rel *= nu;
                     nu *= 2.0;
                     continue;
                 };
-                let w = -ch.solve(&g);
+                let _ = &g;
                 let mut zt = z.clone();
                 for (k, &i) in active.iter().enumerate() {
                     zt[i] += w[k] * scales[i];
+                }
+                let mut held = Vec::new();
+                for &i in &radii {
+                    if zt[i] < self.r_min_km && scales[i] > 0.0 {
+                        zt[i] = self.r_min_km;
+                        held.push(i);
+                    }
                 }
                 *steps += 1;
                 // The model's decrease: |c|^2 - |c + A w|^2.
@@ -592,7 +626,7 @@ impl Shooter<'_> {
                         let rho = actual / predicted;
                         lambda_rel = (lambda_rel * (1.0f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3))).max(1e-15);
                         nu = 2.0;
-                        accepted = Some(zt);
+                        accepted = Some((zt, held));
                         break;
                     }
                 }
@@ -603,7 +637,10 @@ impl Shooter<'_> {
                 let worst = lin.eq.iter().enumerate().max_by(|a, b| a.1.c.abs().total_cmp(&b.1.c.abs())).map(|(i, r)| (i, r.c));
                 eprintln!("restore: merit {:.3e} max {:.3e} at {:?} lambda {:.1e} ok {}", m0.sqrt(), lin.max_abs(), worst, lambda_rel, accepted.is_some());
             }
-            let Some(zt) = accepted else { return Ok(None) };
+            let Some((zt, held)) = accepted else { return Ok(None) };
+            for i in held {
+                scales[i] = 0.0;
+            }
             z = zt;
             lin = self.linearise(&z, true)?;
         }
@@ -618,7 +655,7 @@ impl Shooter<'_> {
         for (k, &i) in active.iter().enumerate() {
             col[i] = k;
         }
-        let flybys: Vec<usize> = (0..self.n()).filter(|&j| self.kinds[j] == NodeKind::Flyby).collect();
+        let flybys: Vec<usize> = (0..self.n()).filter(|&j| matches!(self.kinds[j], NodeKind::Flyby | NodeKind::Start)).collect();
         let capture = self.r_capture_km.is_some();
         let na = active.len();
         let ns = flybys.len() + usize::from(capture);
@@ -776,10 +813,11 @@ impl Shooter<'_> {
             let (rho, ui, uo) = self.hyperbola(&z[o..o + 6], j);
             let r = norm(rho);
             let vinf = |u: Vec3| (dot(u, u) - 2.0 * MU / r).max(0.0).sqrt();
-            let dv = if kind == NodeKind::Flyby { norm(sub(uo, ui)) } else { 0.0 };
+            let dv = if kind == NodeKind::End { 0.0 } else { norm(sub(uo, ui)) };
             let u = if kind == NodeKind::Start { uo } else { ui };
             let h = cross(rho, u);
-            let (has_in, has_out) = (kind != NodeKind::Start, kind != NodeKind::End);
+            // At the release, "in" is the nominal release before its impulse.
+            let (has_in, has_out) = (true, kind != NodeKind::End);
             periapses.push(Periapsis {
                 kind,
                 tdb_s: tdb,
@@ -916,6 +954,16 @@ pub fn shoot(eph: &Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: &Se
         let lb = RealBodies::new(eph, leg.departure_tdb_s, leg.tof_days + 1.0)?;
         let lf = Force { bodies: &lb, gm: Gm::DE421, moon_gravity: false };
         let y0 = [leg.r0_km[0], leg.r0_km[1], leg.r0_km[2], leg.v0_kms[0], leg.v0_kms[1], leg.v0_kms[2]];
+        if std::env::var_os("MH_DEBUG").is_some() {
+            let grid: Vec<f64> = (1..(leg.tof_days * 200.0) as usize).map(|i| i as f64 * SECONDS_PER_DAY / 200.0).collect();
+            let ys = states_at(&lf, y0, &grid, &set.tol)?;
+            let d: Vec<f64> = grid.iter().zip(&ys).map(|(t, y)| norm(sub([y[0], y[1], y[2]], lb.geometry(*t).moon.r_km))).collect();
+            for i in 1..d.len() - 1 {
+                if d[i] < d[i - 1] && d[i] <= d[i + 1] && d[i] < 1e5 {
+                    eprintln!("leg {k} close approach at {:.2} d: {:.0} km", grid[i] / SECONDS_PER_DAY, d[i]);
+                }
+            }
+        }
         for (t, y) in times.iter().zip(states_at(&lf, y0, &times, &set.tol)?) {
             kinds.push(NodeKind::Free);
             epochs.push(leg_t0 + t);
