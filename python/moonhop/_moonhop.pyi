@@ -302,8 +302,11 @@ def ephemeris_chain(eph: Ephemeris, start: str, names: Sequence[str], vinf_kms: 
                     departures: Sequence[str], theta0_deg: Sequence[float], lat0_deg: Sequence[float],
                     tof_days: Sequence[float], vinf_f_kms: Sequence[float], min_alt_km: float,
                     index: Optional[ChainIndex] = None, rtol: Optional[float] = None,
-                    miss_tol_km: Optional[float] = None) -> Dict[str, Any]:
-    """A model chain's legs re-converged one after the other in DE421, patched flybys."""
+                    miss_tol_km: Optional[float] = None, gravity: bool = False,
+                    start_alt_km: Optional[float] = None, capture_alt_km: Optional[float] = None,
+                    segment_days: Optional[float] = None, samples_per_segment: int = 40) -> Dict[str, Any]:
+    """A model chain's legs re-converged one after the other in DE421, patched flybys; with
+    ``gravity``, then flown with the Moon's gravity (in "shot")."""
 
 def ephemeris_se_rot(eph: Ephemeris, tdb_s: Sequence[float], r_km: Sequence[Sequence[float]]) -> npt.NDArray[np.float64]:
     """Geocentric ICRF positions (n, 3) at TDB epochs in the real se-rot frame."""

@@ -362,12 +362,15 @@ class Chain:
         })
         return pl.concat([head, chk, pl.DataFrame({"powered_dv_kms": dv})], how="horizontal")
 
-    def to_ephemeris(self, date: Any, min_alt_km: Optional[float] = None, ephemeris: Optional[str] = None) -> Any:
+    def to_ephemeris(self, date: Any, min_alt_km: Optional[float] = None, ephemeris: Optional[str] = None,
+                     gravity: bool = False, **gravity_options: Any) -> Any:
         """This chain flown in DE421 from ``date``: its legs re-converged one after the other,
-        patched-conic flybys; see :class:`moonhop.ephemeris.EphemerisChain`."""
+        patched-conic flybys; with ``gravity=True`` then flown with the Moon's gravity
+        (``start_alt_km``, ``capture_alt_km``, ``segment_days``); see
+        :func:`moonhop.ephemeris.chain`."""
         from .ephemeris import chain
 
-        return chain(self, date, min_alt_km=min_alt_km, ephemeris=ephemeris)
+        return chain(self, date, min_alt_km=min_alt_km, ephemeris=ephemeris, gravity=gravity, **gravity_options)
 
     def plot(self, frame: str = "se-rot", ax: Any = None, **kw: Any) -> Any:
         """Draw the chain with :func:`moonhop.plot.chain` (needs ``moonhop[plot]``); returns

@@ -36,7 +36,7 @@ from ._checks import real
 from ._moonhop import InvalidInputError
 from .dates import DateLike, _date_text, _open_ephemeris
 
-__all__ = ["EphemerisLeg", "EphemerisChain", "chain", "reconverge", "reconverge_many", "states", "LEG_FIELDS"]
+__all__ = ["EphemerisLeg", "EphemerisChain", "GravityChain", "chain", "reconverge", "reconverge_many", "states", "LEG_FIELDS"]
 
 PathLike = Union[str, "os.PathLike[str]"]
 
@@ -158,6 +158,60 @@ def states(date: DateLike, r0_km: Any, v0_kms: Any, t_days: Any, moon_gravity: b
 
 
 @dataclass(frozen=True)
+class GravityChain:
+    """A chain flown in DE421 with the Moon's gravity on (``Chain.to_ephemeris(date,
+    gravity=True)``): multiple shooting between lunar periapses from the patched chain, the
+    impulses minimised (``moonhop_ephem::shoot``).
+
+    ``status``: ``converged`` (flyable, no step lowers the impulses any more),
+    ``max_iterations`` (flyable, the optimisation's budget spent) or ``infeasible`` (no flyable
+    chain was found near the patched one; the other fields then describe the last iterate).
+    ``periapses``: one row per lunar periapsis, ``kind`` (``release``, ``flyby``, ``end``),
+    ``date``, ``tdb_s``, ``alt_km``, ``dv_kms`` (the impulse there, along the velocity),
+    ``speed_in_kms`` / ``speed_out_kms`` (relative to the Moon; at the release, "in" is the
+    nominal release before its impulse), ``vinf_in_kms`` / ``vinf_out_kms`` (osculating),
+    ``incl_lunar_equator_deg``, ``incl_ecliptic_deg`` (of the hyperbola's plane).
+    ``trajectory``: ``tdb_s``, ``date`` and the geocentric ICRF state ``x_km`` ... ``vz_kms``.
+    ``nodes``: the shooting's nodes, ``kind`` (the periapses' and ``free``), ``date``, ``tdb_s`` and the
+    states arriving and leaving (``y_in``, ``y_out``: lists of six)."""
+
+    status: str
+    periapses: pl.DataFrame
+    trajectory: pl.DataFrame
+    nodes: pl.DataFrame
+    #: Sum of the impulses at the release and the flybys, km/s (a capture burn is not counted).
+    total_dv_kms: float
+    #: The same sum at the first flyable chain found, before the impulses were minimised.
+    restored_dv_kms: float
+    max_pos_defect_km: float
+    max_vel_defect_kms: float
+    newton_steps: int
+    scp_steps: int
+
+    @property
+    def ok(self) -> bool:
+        return self.status != "infeasible"
+
+    @staticmethod
+    def _from_rust(d: Mapping[str, Any]) -> "GravityChain":
+        tr = d["trajectory"]
+        y = np.asarray(tr["y"])
+        t = np.asarray(tr["tdb_s"])
+        traj = pl.DataFrame({"tdb_s": t, **{k: y[:, i] for i, k in enumerate(_STATE_COLUMNS)}})
+        nd = d["nodes"]
+        nodes = pl.DataFrame({"kind": nd["kind"], "date": nd["date"], "tdb_s": np.asarray(nd["tdb_s"]),
+                              "y_in": np.asarray(nd["y_in"]).tolist(), "y_out": np.asarray(nd["y_out"]).tolist()})
+        return GravityChain(status=str(d["status"]), periapses=pl.DataFrame(dict(d["periapses"])), trajectory=traj,
+                            nodes=nodes, total_dv_kms=float(d["total_dv_kms"]),
+                            restored_dv_kms=float(d["restored_dv_kms"]), max_pos_defect_km=float(d["max_pos_defect_km"]),
+                            max_vel_defect_kms=float(d["max_vel_defect_kms"]), newton_steps=int(d["newton_steps"]),
+                            scp_steps=int(d["scp_steps"]))
+
+
+_STATE_COLUMNS = ("x_km", "y_km", "z_km", "vx_kms", "vy_kms", "vz_kms")
+
+
+@dataclass(frozen=True)
 class EphemerisChain:
     """A model chain flown in DE421 from a start date (:meth:`moonhop.chains.Chain.to_ephemeris`):
     its legs re-converged one after the other with a massless Moon, each departing when the
@@ -186,6 +240,9 @@ class EphemerisChain:
     ephemeris: Optional[str] = None
     #: The model chain it was flown from.
     model: Any = None
+    #: The same chain flown with the Moon's gravity (``gravity=True``; None otherwise or when a
+    #: leg was lost).
+    gravity: Optional[GravityChain] = None
 
     @property
     def ok(self) -> bool:
@@ -233,11 +290,19 @@ class EphemerisChain:
         return plot.ephemeris_chain(self, ax=ax, **kw)
 
 
-def chain(c: Any, date: DateLike, min_alt_km: Optional[float] = None, ephemeris: Optional[PathLike] = None) -> EphemerisChain:
+def chain(c: Any, date: DateLike, min_alt_km: Optional[float] = None, ephemeris: Optional[PathLike] = None,
+          gravity: bool = False, start_alt_km: Optional[float] = None, capture_alt_km: Optional[float] = None,
+          segment_days: Optional[float] = None) -> EphemerisChain:
     """The model chain ``c`` (a :class:`moonhop.chains.Chain`) flown in DE421 from ``date``; see
     :class:`EphemerisChain`. The first leg's theta0 should be the date's solar phase (search the
     chain from ``Encounter.at_date(date, ...)``); each later leg may differ from the real phase at
-    its departure by up to 8 deg (the re-convergence starts from the model at the real phase)."""
+    its departure by up to 8 deg (the re-convergence starts from the model at the real phase).
+
+    With ``gravity=True`` the patched chain (when no leg was lost) is then flown with the Moon's
+    gravity (:class:`GravityChain`, in ``.gravity``): released at a lunar periapsis
+    ``start_alt_km`` high (default ``min_alt_km``) at ``date``, every periapsis at least
+    ``min_alt_km`` high, the last one at ``capture_alt_km`` when given (a capture: its speed is
+    minimised with the impulses), free states at most ``segment_days`` apart (default 4)."""
     legs = c.legs
     if legs.height == 0:
         raise InvalidInputError("invalid chain: it has no legs")
@@ -249,6 +314,10 @@ def chain(c: Any, date: DateLike, min_alt_km: Optional[float] = None, ephemeris:
     out = _moonhop.ephemeris_chain(eph, _date_text("date", date), [str(n) for n in name], [float(v) for v in vinf],
                                    [str(d) for d in dep], [float(x) for x in th], [float(x) for x in lat],
                                    [float(x) for x in tof], [float(x) for x in vf], alt, index=c.db.chain_index,
+                                   gravity=bool(gravity),
+                                   start_alt_km=None if start_alt_km is None else real("start_alt_km", start_alt_km),
+                                   capture_alt_km=None if capture_alt_km is None else real("capture_alt_km", capture_alt_km),
+                                   segment_days=None if segment_days is None else real("segment_days", segment_days),
                                    **c.db._table_tolerances())
     lg = pl.DataFrame({k: (v.tolist() if k in _VECTORS else v) for k, v in out["legs"].items()})
     used = out["table_theta0_deg"][: lg.height]
@@ -263,4 +332,5 @@ def chain(c: Any, date: DateLike, min_alt_km: Optional[float] = None, ephemeris:
     p = None if ephemeris is None else os.fspath(ephemeris)
     return EphemerisChain(date=str(lg["date"][0]) if lg.height else _date_text("date", date), legs=lg, flybys=fb,
                           lost_leg=out["lost_leg"], min_alt_km=alt, lost_reason=out["lost_reason"],
-                          total_dv_kms=float(out["total_dv_kms"]), ephemeris=p, model=c)
+                          total_dv_kms=float(out["total_dv_kms"]), ephemeris=p, model=c,
+                          gravity=None if out.get("shot") is None else GravityChain._from_rust(out["shot"]))

@@ -46,13 +46,22 @@ const VEL_ROW_S: f64 = 1e5;
 const FREE_POS_SCALE_KM: f64 = 1e3;
 const FREE_VEL_SCALE_KMS: f64 = 1e-2;
 const PERI_VINF_SCALE_KMS: f64 = 1e-3;
+/// The impulses' scale: small, so that the restoration moves the trajectory rather than the
+/// impulses (the convex programming moves them).
+const IMPULSE_SCALE_KMS: f64 = 1e-5;
+/// Largest trust region of the convex programming, scaled units.
+const MAX_TRUST: f64 = 2000.0;
+/// Impulses below this sum are zero (the chain is ballistic), km/s.
+const ZERO_DV_KMS: f64 = 1e-7;
 const PERI_R_SCALE_KM: f64 = 10.0;
 const PERI_PSI_SCALE_RAD: f64 = 1e-3;
 const PERI_TIME_SCALE_S: f64 = 600.0;
 /// Free states this many days from each periapsis, then at most `segment_days` apart.
 const NEAR_PERIAPSIS_DAYS: [f64; 6] = [0.02, 0.05, 0.1, 0.25, 0.75, 1.5];
-/// Largest restoration step, in scaled units.
-const MAX_SCALED_STEP: f64 = 50.0;
+/// Restoration iterations after each convex program.
+const SCP_RESTORE_ITERATIONS: usize = 20;
+/// A restoration stops when this many iterations have not halved the defects' norm.
+const STALL_ITERATIONS: usize = 40;
 
 /// Options of [`shoot`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -84,7 +93,7 @@ impl Default for Settings {
             segment_days: 4.0,
             feas_tol_km: 1e-3,
             restore_iterations: 400,
-            scp_iterations: 40,
+            scp_iterations: 60,
             tol: Tolerances::default(),
         }
     }
@@ -119,6 +128,17 @@ pub enum NodeKind {
     End,
     /// A free state along a leg, at a fixed epoch (s from the start).
     Free,
+}
+
+impl NodeKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            NodeKind::Start => "release",
+            NodeKind::Flyby => "flyby",
+            NodeKind::End => "end",
+            NodeKind::Free => "free",
+        }
+    }
 }
 
 /// A node of the solution: its epoch and geocentric ICRF state arriving and leaving (equal
@@ -159,8 +179,8 @@ pub struct Shot {
     pub scp_steps: usize,
     pub periapses: Vec<Periapsis>,
     pub nodes: Vec<Node>,
-    /// Sum of the flyby impulses, km/s (without a capture burn).
-    pub flyby_dv_kms: f64,
+    /// Sum of the impulses at the release and the flybys, km/s (without a capture burn).
+    pub total_dv_kms: f64,
     /// Same, at the restored patched chain (before the convex programming).
     pub restored_dv_kms: f64,
     /// Largest defect left: position (km) and velocity (km/s).
@@ -214,9 +234,6 @@ impl<B: Bodies> Bodies for Shifted<'_, B> {
 fn norm(a: Vec3) -> f64 {
     dot(a, a).sqrt()
 }
-fn add(a: Vec3, b: Vec3) -> Vec3 {
-    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
-}
 fn sub(a: Vec3, b: Vec3) -> Vec3 {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
@@ -240,12 +257,10 @@ fn normal_through(s: Vec3, h: Vec3) -> Vec3 {
     if norm(hs) > 1e-9 { unit(hs) } else { unit(cross(s, [0.0, 0.0, 1.0])) }
 }
 
-/// One equality row: value (km), sparse gradient over unknowns, and whether it is a velocity
-/// defect (for the report).
+/// One equality row: value (km) and sparse gradient over the unknowns.
 struct Row {
     c: f64,
     g: Vec<(usize, f64)>,
-    vel: bool,
 }
 
 struct Lin {
@@ -267,11 +282,12 @@ struct Shooter<'a> {
     real: RealBodies<'a>,
     t0_tdb_s: TdbSeconds,
     kinds: Vec<NodeKind>,
-    /// Fixed epochs of the free nodes (s from start; unused for periapses).
-    epochs: Vec<f64>,
+    /// Epochs of the free nodes (unused for periapses): `(Some(p), dt)` is `dt` seconds from
+    /// periapsis `p` (the free states near a periapsis move with it), `(None, t)` is fixed,
+    /// `t` seconds from the start.
+    epochs: Vec<(Option<usize>, f64)>,
     vinf0_kms: f64,
     r_min_km: f64,
-    r_start_km: f64,
     r_capture_km: Option<f64>,
     set: Settings,
     /// The Moon's GM of the homotopy's current point, km^3/s^2.
@@ -286,9 +302,9 @@ struct Side {
     t: f64,
     /// d y / d z of the node's unknowns: (slot, column).
     cols: Vec<(usize, [f64; 6])>,
-    /// d y / d t when the epoch is an unknown (its slot is `tslot`).
-    dydt: Option<[f64; 6]>,
-    tslot: usize,
+    /// When the epoch is an unknown: its slot and d y / d t (the node's state at fixed other
+    /// unknowns; zero for a free state).
+    tdep: Option<(usize, [f64; 6])>,
 }
 
 impl Shooter<'_> {
@@ -337,7 +353,13 @@ impl Shooter<'_> {
         if self.kinds[j] == NodeKind::Free {
             let y = [z[o], z[o + 1], z[o + 2], z[o + 3], z[o + 4], z[o + 5]];
             let cols = (0..6).map(|q| (o + q, std::array::from_fn(|k| if k == q { 1.0 } else { 0.0 }))).collect();
-            return Side { y, t: self.epochs[j], cols, dydt: None, tslot: 0 };
+            let (anchor, dt) = self.epochs[j];
+            let (t, tdep) = match anchor {
+                Some(p) if self.kinds[p] != NodeKind::Start => (z[p * SLOT + 9] + dt, Some((p * SLOT + 9, [0.0; 6]))),
+                Some(p) => (z[p * SLOT + 9] + dt, None),
+                None => (dt, None),
+            };
+            return Side { y, t, cols, tdep };
         }
         let t = z[o + 9];
         let (m, am) = self.moon(t);
@@ -359,8 +381,8 @@ impl Shooter<'_> {
             let (ya, yb) = (rel(&a), rel(&b));
             cols.push((o + q, std::array::from_fn(|k| (ya[k] - yb[k]) / (2.0 * steps[q]))));
         }
-        let dydt = if self.kinds[j] == NodeKind::Start { None } else { Some([m[3], m[4], m[5], am[0], am[1], am[2]]) };
-        Side { y, t, cols, dydt, tslot: o + 9 }
+        let tdep = if self.kinds[j] == NodeKind::Start { None } else { Some((o + 9, [m[3], m[4], m[5], am[0], am[1], am[2]])) };
+        Side { y, t, cols, tdep }
     }
 
     /// The segments: (source node, source side out?, target node, target side out?).
@@ -387,11 +409,7 @@ impl Shooter<'_> {
             .map(|&(a, a_out, b, b_out)| {
                 let sa = self.side(z, a, a_out);
                 let sb = self.side(z, b, b_out);
-                let (y, phi) = transition(&force, sa.y, sa.t, sb.t, &tol).inspect_err(|e| {
-                    if std::env::var_os("MH_DEBUG").is_some() {
-                        eprintln!("segment {a}->{b} from t {} to {} failed: {e}", sa.t, sb.t);
-                    }
-                })?;
+                let (y, phi) = transition(&force, sa.y, sa.t, sb.t, &tol)?;
                 Ok((y, phi, sa, sb))
             })
             .collect();
@@ -399,11 +417,17 @@ impl Shooter<'_> {
         let (mut max_pos, mut max_vel) = (0.0f64, 0.0f64);
         for f in flown {
             let (y, phi, sa, sb) = f?;
-            // d y / d t of the source's epoch: Phi (dy0/dt - f(t0, y0)).
-            let ft = sa.dydt.map(|d| {
+            // d y / d t of the source's epoch: Phi (dy0/dt - f(t0, y0)); of the target's:
+            // f(t1, y) - dy1/dt.
+            let ft = sa.tdep.map(|(slot, d)| {
                 let fy = rate(&force, sa.t, &sa.y);
                 let w: [f64; 6] = std::array::from_fn(|k| d[k] - fy[k]);
-                (sa.tslot, w)
+                (slot, w)
+            });
+            let fb = sb.tdep.map(|(slot, d)| {
+                let fy = rate(&force, sb.t, &y);
+                let w: [f64; 6] = std::array::from_fn(|k| fy[k] - d[k]);
+                (slot, w)
             });
             for i in 0..6 {
                 let vel = i >= 3;
@@ -429,11 +453,11 @@ impl Shooter<'_> {
                             g.push((*slot, -k * col[i]));
                         }
                     }
-                    if let Some(d) = sb.dydt {
-                        g.push((sb.tslot, -k * d[i]));
+                    if let Some((slot, w)) = fb {
+                        g.push((slot, k * w[i]));
                     }
                 }
-                eq.push(Row { c, g, vel });
+                eq.push(Row { c, g });
             }
         }
         // The release's v-infinity: |w| = vinf (km/s, times VEL_ROW_S). Every other condition
@@ -443,7 +467,7 @@ impl Shooter<'_> {
             let w = v3(z, o);
             let v = norm(w);
             let g = if grads { (0..3).map(|q| (o + q, VEL_ROW_S * w[q] / v)).collect() } else { Vec::new() };
-            eq.push(Row { c: VEL_ROW_S * (v - self.vinf0_kms), g, vel: true });
+            eq.push(Row { c: VEL_ROW_S * (v - self.vinf0_kms), g });
         }
         Ok(Lin { eq, max_pos, max_vel })
     }
@@ -467,7 +491,7 @@ impl Shooter<'_> {
                         s[o + 3] = PERI_R_SCALE_KM;
                     }
                     if matches!(kind, NodeKind::Flyby | NodeKind::Start) {
-                        s[o + 5] = PERI_VINF_SCALE_KMS;
+                        s[o + 5] = IMPULSE_SCALE_KMS;
                     }
                     if *kind != NodeKind::Start {
                         s[o + 9] = PERI_TIME_SCALE_S;
@@ -496,32 +520,6 @@ impl Shooter<'_> {
         (dv + cap, dv)
     }
 
-    /// The minimum-norm Newton step on the equalities (scaled): `dz = S^2 J^T (J S^2 J^T)^-1 (-c)`.
-    fn newton_step(&self, lin: &Lin, scales: &[f64]) -> Option<Vec<f64>> {
-        let active: Vec<usize> = (0..scales.len()).filter(|&i| scales[i] > 0.0).collect();
-        let mut col = vec![usize::MAX; scales.len()];
-        for (k, &i) in active.iter().enumerate() {
-            col[i] = k;
-        }
-        let (m, n) = (lin.eq.len(), active.len());
-        let mut js = DMatrix::<f64>::zeros(m, n);
-        for (r, row) in lin.eq.iter().enumerate() {
-            for &(i, v) in &row.g {
-                if col[i] != usize::MAX {
-                    js[(r, col[i])] += v * scales[i];
-                }
-            }
-        }
-        let c = DVector::from_iterator(m, lin.eq.iter().map(|r| -r.c));
-        let svd = js.svd(true, true);
-        let w = svd.solve(&c, 1e-12 * svd.singular_values.max()).ok()?;
-        let mut dz = vec![0.0; scales.len()];
-        for (k, &i) in active.iter().enumerate() {
-            dz[i] = w[k] * scales[i];
-        }
-        Some(dz)
-    }
-
     fn feasible(&self, lin: &Lin) -> bool {
         lin.max_abs() <= self.set.feas_tol_km
     }
@@ -529,26 +527,22 @@ impl Shooter<'_> {
     /// Newton on the equalities from `z` to a flyable chain.
     fn restore(&self, mut z: Vec<f64>, scales: &[f64], iterations: usize, steps: &mut usize) -> Result<Option<(Vec<f64>, Lin)>> {
         let mut lin = self.linearise(&z, true)?;
-        if std::env::var_os("MH_DEBUG").is_some() {
-            let segs = self.segments();
-            for (k, sg) in segs.iter().enumerate() {
-                let r = &lin.eq[6 * k..6 * k + 6];
-                let p = (r[0].c.powi(2) + r[1].c.powi(2) + r[2].c.powi(2)).sqrt();
-                let v = (r[3].c.powi(2) + r[4].c.powi(2) + r[5].c.powi(2)).sqrt() / VEL_ROW_S;
-                eprintln!("seg {k} {:?}->{:?} ({:?}) pos {:.3e} km vel {:.3e} km/s", self.kinds[sg.0], self.kinds[sg.2], (sg.0, sg.2), p, v);
-            }
-        }
-        // Levenberg-Marquardt in the scaled unknowns w = dz / s: (A^T A + lambda I) w = -A^T c,
-        // A = J S; lambda falls after a step that lowers the defects and rises until one does.
         // A periapsis radius that a step would take below `r_min_km` is held there for the rest
         // of the restoration (removed from the unknowns).
         let mut scales = scales.to_vec();
         let radii: Vec<usize> = (0..self.n()).filter(|&j| self.kinds[j] != NodeKind::Free).map(|j| j * SLOT + 3).filter(|&i| scales[i] > 0.0).collect();
         let mut lambda_rel = 1e-3;
         let mut nu = 2.0;
-        for _ in 0..iterations {
+        // The defects' norm at each iteration: a restoration that has not halved it in
+        // STALL_ITERATIONS iterations stops.
+        let mut merits: Vec<f64> = Vec::new();
+        for it in 0..iterations {
             if self.feasible(&lin) {
                 return Ok(Some((z, lin)));
+            }
+            merits.push(lin.sq().sqrt());
+            if it >= STALL_ITERATIONS && merits[it] > 0.5 * merits[it - STALL_ITERATIONS] {
+                return Ok(None);
             }
             let active: Vec<usize> = (0..scales.len()).filter(|&i| scales[i] > 0.0).collect();
             let mut col = vec![usize::MAX; scales.len()];
@@ -569,23 +563,6 @@ impl Shooter<'_> {
             let g = a.tr_mul(&c);
             let dmax = (0..n).map(|k| ata[(k, k)]).fold(0.0, f64::max).max(1e-300);
             let m0 = lin.sq();
-            if std::env::var_os("MH_DEBUG").is_some() {
-                let svd = a.clone().svd(true, true);
-                let w = svd.solve(&(-&c), 1e-14 * svd.singular_values.max()).unwrap();
-                let sv = &svd.singular_values;
-                let mut svs: Vec<f64> = sv.iter().copied().collect();
-                svs.sort_by(|a, b| a.total_cmp(b));
-                let kmin = (0..sv.len()).min_by(|&x, &y| sv[x].total_cmp(&sv[y])).unwrap();
-                let vt = svd.v_t.as_ref().unwrap();
-                let mut comp: Vec<(usize, f64)> = (0..n).map(|k| (active[k], vt[(kmin, k)])).collect();
-                comp.sort_by(|x, y| y.1.abs().total_cmp(&x.1.abs()));
-                let ut = svd.u.as_ref().unwrap();
-                let mut rows: Vec<(usize, f64)> = (0..m).map(|r| (r, ut[(r, kmin)])).collect();
-                rows.sort_by(|x, y| y.1.abs().total_cmp(&x.1.abs()));
-                eprintln!("weak dir vars (node,slot,coef): {:?}", comp.iter().take(8).map(|(i, v)| (i / SLOT, i % SLOT, (v * 1000.0).round() / 1000.0)).collect::<Vec<_>>());
-                eprintln!("weak dir rows: {:?} c.u {:.3e}", rows.iter().take(6).map(|(r, v)| (*r, (v * 1000.0).round() / 1000.0)).collect::<Vec<_>>(), (0..m).map(|r| ut[(r, kmin)] * c[r]).sum::<f64>());
-                eprintln!("gn: m {m} n {n} residual after GN {:.3e} |w| {:.3e} sv min {:.3e} {:.3e} {:.3e} max {:.3e}", (&c + &a * &w).norm(), w.norm(), svs[0], svs[1], svs[2], svs[svs.len() - 1]);
-            }
             let mut accepted = None;
             for _ in 0..20 {
                 // min |A w + c|^2 + lambda |D w|^2 by the SVD of [A; sqrt(lambda) D] (the
@@ -632,10 +609,6 @@ impl Shooter<'_> {
                 }
                 lambda_rel *= nu;
                 nu *= 2.0;
-            }
-            if std::env::var_os("MH_DEBUG").is_some() {
-                let worst = lin.eq.iter().enumerate().max_by(|a, b| a.1.c.abs().total_cmp(&b.1.c.abs())).map(|(i, r)| (i, r.c));
-                eprintln!("restore: merit {:.3e} max {:.3e} at {:?} lambda {:.1e} ok {}", m0.sqrt(), lin.max_abs(), worst, lambda_rel, accepted.is_some());
             }
             let Some((zt, held)) = accepted else { return Ok(None) };
             for i in held {
@@ -768,7 +741,7 @@ impl Shooter<'_> {
         let mut status = Status::MaxIterations;
         let mut f = self.objective(&z).0;
         for _ in 0..self.set.scp_iterations {
-            if trust < 1e-3 {
+            if trust < 1e-3 || f < ZERO_DV_KMS {
                 status = Status::Converged;
                 break;
             }
@@ -778,14 +751,15 @@ impl Shooter<'_> {
                 continue;
             };
             let zt: Vec<f64> = z.iter().zip(&dz).map(|(a, d)| a + d).collect();
-            match self.restore(zt, &scales, 8, &mut newton)? {
+            let r = self.restore(zt, &scales, SCP_RESTORE_ITERATIONS, &mut newton)?;
+            match r {
                 Some((zn, ln)) if self.objective(&zn).0 < f - 1e-7 => {
                     let fnew = self.objective(&zn).0;
                     let gain = f - fnew;
                     z = zn;
                     lin = ln;
                     f = fnew;
-                    trust = (trust * 2.0).min(100.0);
+                    trust = (trust * 2.0).min(MAX_TRUST);
                     if gain < 1e-6 {
                         status = Status::Converged;
                         break;
@@ -838,7 +812,7 @@ impl Shooter<'_> {
             scp_steps: scp,
             periapses,
             nodes,
-            flyby_dv_kms: flyby_dv,
+            total_dv_kms: flyby_dv,
             restored_dv_kms: restored_dv,
             max_pos_defect_km: lin.max_pos,
             max_vel_defect_kms: lin.max_vel,
@@ -850,8 +824,7 @@ impl Shooter<'_> {
 /// periapses at both ends ([`NEAR_PERIAPSIS_DAYS`], where the hyperbola bends the trajectory),
 /// then at most `seg` apart.
 fn node_times(tof: f64, seg: f64) -> Vec<f64> {
-    let first: f64 = std::env::var("MH_NEAR_MIN").ok().and_then(|v| v.parse().ok()).unwrap_or(0.0);
-    let near: Vec<f64> = NEAR_PERIAPSIS_DAYS.iter().filter(|d| **d >= first).map(|d| d * SECONDS_PER_DAY).filter(|&t| 2.0 * t < tof).collect();
+    let near: Vec<f64> = NEAR_PERIAPSIS_DAYS.iter().map(|d| d * SECONDS_PER_DAY).filter(|&t| 2.0 * t < tof).collect();
     let (lo, hi) = match near.last() {
         Some(&e) => (e, tof - e),
         None => (0.0, tof),
@@ -892,9 +865,8 @@ fn csc(m: usize, n: usize, cols: &mut [Vec<(usize, f64)>]) -> CscMatrix<f64> {
     CscMatrix::new(m, n, colptr, rowval, nzval)
 }
 
-/// The patched chain `chain` (every leg re-converged, massless Moon) flown with the Moon's
-/// gravity from `start_tdb_s` (see the module's notes).
-pub fn shoot(eph: &Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: &Settings) -> Result<Shot> {
+/// The shooting problem of `chain` and its first guess.
+fn setup<'a>(eph: &'a Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: &Settings) -> Result<(Shooter<'a>, Vec<f64>)> {
     let legs = &chain.legs;
     if legs.is_empty() || chain.lost_leg.is_some() {
         return Err(EphemError::InvalidInput {
@@ -928,9 +900,9 @@ pub fn shoot(eph: &Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: &Se
     let mut h_ref = Vec::new();
     let mut z: Vec<f64> = Vec::new();
     // A periapsis: its kind, elements (w, rp, psi = 0, ds), epoch and reference normal.
-    let peri = |kind: NodeKind, w: Vec3, rp: f64, ds: f64, t: f64, h: Vec3, kinds: &mut Vec<NodeKind>, z: &mut Vec<f64>, h_ref: &mut Vec<Vec3>, epochs: &mut Vec<f64>| {
+    let peri = |kind: NodeKind, w: Vec3, rp: f64, ds: f64, t: f64, h: Vec3, kinds: &mut Vec<NodeKind>, z: &mut Vec<f64>, h_ref: &mut Vec<Vec3>, epochs: &mut Vec<(Option<usize>, f64)>| {
         kinds.push(kind);
-        epochs.push(0.0);
+        epochs.push((None, 0.0));
         h_ref.push(h);
         z.extend_from_slice(&[w[0], w[1], w[2], rp, 0.0, ds, 0.0, 0.0, 0.0, t]);
     };
@@ -954,19 +926,17 @@ pub fn shoot(eph: &Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: &Se
         let lb = RealBodies::new(eph, leg.departure_tdb_s, leg.tof_days + 1.0)?;
         let lf = Force { bodies: &lb, gm: Gm::DE421, moon_gravity: false };
         let y0 = [leg.r0_km[0], leg.r0_km[1], leg.r0_km[2], leg.v0_kms[0], leg.v0_kms[1], leg.v0_kms[2]];
-        if std::env::var_os("MH_DEBUG").is_some() {
-            let grid: Vec<f64> = (1..(leg.tof_days * 200.0) as usize).map(|i| i as f64 * SECONDS_PER_DAY / 200.0).collect();
-            let ys = states_at(&lf, y0, &grid, &set.tol)?;
-            let d: Vec<f64> = grid.iter().zip(&ys).map(|(t, y)| norm(sub([y[0], y[1], y[2]], lb.geometry(*t).moon.r_km))).collect();
-            for i in 1..d.len() - 1 {
-                if d[i] < d[i - 1] && d[i] <= d[i + 1] && d[i] < 1e5 {
-                    eprintln!("leg {k} close approach at {:.2} d: {:.0} km", grid[i] / SECONDS_PER_DAY, d[i]);
-                }
-            }
-        }
-        for (t, y) in times.iter().zip(states_at(&lf, y0, &times, &set.tol)?) {
+        let (dep, arr) = (kinds.len() - 1, kinds.len() + times.len());
+        let near_s = NEAR_PERIAPSIS_DAYS[NEAR_PERIAPSIS_DAYS.len() - 1] * SECONDS_PER_DAY + 1.0;
+        for (&t, y) in times.iter().zip(states_at(&lf, y0, &times, &set.tol)?) {
             kinds.push(NodeKind::Free);
-            epochs.push(leg_t0 + t);
+            epochs.push(if t <= near_s {
+                (Some(dep), t)
+            } else if t >= tof - near_s {
+                (Some(arr), t - tof)
+            } else {
+                (None, leg_t0 + t)
+            });
             h_ref.push([0.0; 3]);
             z.extend_from_slice(&[y[0], y[1], y[2], y[3], y[4], y[5], 0.0, 0.0, 0.0, 0.0]);
         }
@@ -978,14 +948,13 @@ pub fn shoot(eph: &Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: &Se
     let rp = r_capture.unwrap_or(r_min.max(R_MOON + 1000.0));
     peri(NodeKind::End, last.vinf_f_icrf_kms, rp, 0.0, leg_t0, cross(mf.r_km, mf.v_kms), &mut kinds, &mut z, &mut h_ref, &mut epochs);
     let vinf0_kms = norm(sub(legs[0].v0_kms, moon(0.0).v_kms));
-    let mut shooter = Shooter {
+    let shooter = Shooter {
         real,
         t0_tdb_s: start_tdb_s,
         kinds,
         epochs,
         vinf0_kms,
         r_min_km: r_min,
-        r_start_km: R_MOON + set.start_alt_km,
         r_capture_km: r_capture,
         set: *set,
         mu: MU,
@@ -1005,7 +974,7 @@ pub fn shoot(eph: &Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: &Se
             let mut from = shooter.side(&z, j, out);
             while k >= 0 && (k as usize) < shooter.n() && shooter.kinds[k as usize] == NodeKind::Free {
                 let kk = k as usize;
-                let te = shooter.epochs[kk];
+                let te = shooter.side(&z, kk, false).t;
                 if (te - t_p).abs() > near_s {
                     break;
                 }
@@ -1016,36 +985,13 @@ pub fn shoot(eph: &Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: &Se
             }
         }
     }
-    if std::env::var_os("MH_FD").is_some() {
-        let base = shooter.linearise(&z, true)?;
-        let sc = shooter.scales();
-        let flyby = shooter.kinds.iter().position(|k| *k == NodeKind::Flyby).unwrap_or(0);
-        let vars: Vec<usize> = (0..SLOT).chain(SLOT..SLOT + 6).chain(flyby * SLOT..flyby * SLOT + SLOT).collect();
-        for i in vars {
-            if sc[i] == 0.0 { continue; }
-            let h = sc[i] * 1e-4;
-            let mut zp = z.clone(); zp[i] += h;
-            let mut zm = z.clone(); zm[i] -= h;
-            let (lp, lm) = (shooter.linearise(&zp, false)?, shooter.linearise(&zm, false)?);
-            let mut worst = (0.0f64, 0usize, 0.0, 0.0);
-            for (r, row) in base.eq.iter().enumerate() {
-                let fd = (lp.eq[r].c - lm.eq[r].c) / (2.0 * h);
-                let an: f64 = row.g.iter().filter(|(k, _)| *k == i).map(|(_, v)| v).sum();
-                let err = (fd - an).abs() / fd.abs().max(an.abs()).max(1e-6);
-                if err > worst.0 { worst = (err, r, an, fd); }
-            }
-            eprintln!("var {i} (node {} slot {}): worst rel err {:.2e} row {} an {:.4e} fd {:.4e}", i / SLOT, i % SLOT, worst.0, worst.1, worst.2, worst.3);
-        }
-    }
-    if std::env::var_os("MH_DEBUG").is_some() {
-        for j in 0..shooter.n() {
-            if shooter.kinds[j] != NodeKind::Free {
-                let o = j * SLOT;
-                let (rho, ui, uo) = shooter.hyperbola(&z[o..o + 6], j);
-                eprintln!("node {j} {:?} t {} rho {:?} |rho| {} ui {:?} uo {:?} rho.u {}", shooter.kinds[j], z[o + 9], rho, norm(rho), ui, uo, dot(rho, ui));
-            }
-        }
-    }
+    Ok((shooter, z))
+}
+
+/// The patched chain `chain` (every leg re-converged, massless Moon) flown with the Moon's
+/// gravity from `start_tdb_s` (see the module's notes).
+pub fn shoot(eph: &Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: &Settings) -> Result<Shot> {
+    let (mut shooter, z) = setup(eph, start_tdb_s, chain, set)?;
     let (status, newton, scp, restored, z, lin) = shooter.run(z)?;
     Ok(shooter.describe(status, newton, scp, restored, &z, &lin))
 }
@@ -1062,35 +1008,73 @@ mod tests {
         TableLeg { name: name.into(), vinf_kms: vinf, departure: dep, theta0_deg: theta0, lat0_deg: lat0, tof_days: tof, vinf_f_kms: vf }
     }
 
-    #[test]
-    fn val_shoot_artemis_chains() {
+    /// The Artemis I release day and the table's Coo leg from 1.2 km/s at that date's phase.
+    fn coo() -> (Ephemeris, TdbSeconds, Patched) {
         let eph = kernel();
         let t0 = parse_tdb_seconds("2022-11-16T06:47:44Z").unwrap();
-        let esc = if std::env::var_os("MH_CAPTURE").is_some() {
-            vec![
-                leg("Coo", 1.2, Subscript::Outward, 86.955935, -20.49201, 77.001607, 0.778663),
-                leg("AAoo", 0.778663, Subscript::Outward, 307.041164, -24.694347, 54.502082, 0.650125),
-                leg("Boo", 0.650125, Subscript::Outward, 252.437696, -5.763883, 50.669793, 0.239578),
-            ]
-        } else {
-            vec![
-                leg("AAAAAAAAio", 0.6, Subscript::Inward, 86.955935, -51.844665, 107.208357, 0.673272),
-                leg("Doi", 0.673272, Subscript::Outward, 315.824627, -2.528416, 93.51289, 1.154719),
-            ]
-        };
-        let mut p = patched(&eph, t0, &esc, 100.0, &LegSettings::default()).unwrap();
-        if let Some(k) = p.lost_leg {
-            p.legs.truncate(k);
-            p.flybys.truncate(k.saturating_sub(1));
-            p.lost_leg = None;
+        let legs = [leg("Coo", 1.2, Subscript::Outward, 86.955935, -20.49201, 77.001607, 0.778663)];
+        let p = patched(&eph, t0, &legs, 100.0, &LegSettings::default()).unwrap();
+        assert!(p.lost_leg.is_none(), "{:?}", p.lost_reason);
+        (eph, t0, p)
+    }
+
+    #[test]
+    fn jacobian_matches_central_differences() {
+        let (eph, t0, p) = coo();
+        let (sh, z) = setup(&eph, t0, &p, &Settings::default()).unwrap();
+        let base = sh.linearise(&z, true).unwrap();
+        let sc = sh.scales();
+        // The release, its first free state, the last free state and the final periapsis.
+        let n = sh.n();
+        let vars: Vec<usize> = [0, 1, n - 2, n - 1].iter().flat_map(|&j| j * SLOT..(j + 1) * SLOT).filter(|&i| sc[i] > 0.0).collect();
+        assert!(vars.len() >= 20);
+        for i in vars {
+            let h = 1e-4 * sc[i].max(1e-3);
+            let (mut zp, mut zm) = (z.clone(), z.clone());
+            zp[i] += h;
+            zm[i] -= h;
+            let (lp, lm) = (sh.linearise(&zp, false).unwrap(), sh.linearise(&zm, false).unwrap());
+            let col: Vec<(f64, f64)> = base
+                .eq
+                .iter()
+                .enumerate()
+                .map(|(r, row)| (row.g.iter().filter(|(k, _)| *k == i).map(|(_, v)| v).sum::<f64>(), (lp.eq[r].c - lm.eq[r].c) / (2.0 * h)))
+                .collect();
+            let big = col.iter().map(|(a, f)| a.abs().max(f.abs())).fold(0.0, f64::max);
+            assert!(big > 0.0, "unknown {i} moves no row");
+            for (r, (an, fd)) in col.iter().enumerate() {
+                // The release's partials come from central differences of the hyperbola
+                // themselves (a few 1e-4 of the column); a wrong or missing term is O(1).
+                assert!((an - fd).abs() <= 2e-3 * big + 1e-9, "unknown {i} (node {}, slot {}), row {r}: {an} vs {fd}", i / SLOT, i % SLOT);
+            }
         }
-        eprintln!("patched: lost {:?}, dv {}", p.lost_leg, p.flyby_dv_kms());
-        let set = Settings { segment_days: std::env::var("MH_SEG").ok().and_then(|v| v.parse().ok()).unwrap_or(4.0), ..Settings::default() };
-        let s = std::time::Instant::now();
+    }
+
+    #[test]
+    fn val_one_leg_flies_with_gravity_from_a_100_km_release() {
+        let (eph, t0, p) = coo();
+        let set = Settings::default();
         let shot = shoot(&eph, t0, &p, &set).unwrap();
-        eprintln!("{:?} newton {} scp {} restored {} final {} defects {} {} in {:?}", shot.status, shot.newton_steps, shot.scp_steps, shot.restored_dv_kms, shot.flyby_dv_kms, shot.max_pos_defect_km, shot.max_vel_defect_kms, s.elapsed());
-        for p in &shot.periapses {
-            eprintln!("{p:?}");
+        assert_ne!(shot.status, Status::Infeasible);
+        assert!(shot.max_pos_defect_km <= set.feas_tol_km && shot.max_vel_defect_kms * VEL_ROW_S <= set.feas_tol_km);
+        let (first, last) = (&shot.periapses[0], &shot.periapses[shot.periapses.len() - 1]);
+        assert_eq!((first.kind, last.kind), (NodeKind::Start, NodeKind::End));
+        assert!((first.alt_km - 100.0).abs() < 1e-6 && (first.vinf_in_kms - 1.2).abs() < 1e-9);
+        assert!(last.alt_km >= 100.0 - 1e-6);
+        // The impulses never rise above the first flyable chain's.
+        assert!(shot.total_dv_kms <= shot.restored_dv_kms + 1e-12);
+        // Each periapsis is one: the velocity relative to the kernel's Moon is normal to the
+        // position, at the reported altitude.
+        for (pa, node) in shot.periapses.iter().zip(shot.nodes.iter().filter(|n| n.kind != NodeKind::Free)) {
+            let m = eph.geometry(node.tdb_s).unwrap().moon;
+            let rho = sub([node.y_in[0], node.y_in[1], node.y_in[2]], m.r_km);
+            let u = sub([node.y_in[3], node.y_in[4], node.y_in[5]], m.v_kms);
+            assert!(dot(rho, u).abs() < 1e-6 * norm(rho) * norm(u));
+            assert!((norm(rho) - R_MOON - pa.alt_km).abs() < 1e-6);
         }
+        // Nodes in time order, the trajectory starting at the release.
+        assert!(shot.nodes.windows(2).all(|w| w[1].tdb_s > w[0].tdb_s));
+        let tr = shot.trajectory(&eph, 4, &set.tol).unwrap();
+        assert_eq!(tr[0].0, t0);
     }
 }

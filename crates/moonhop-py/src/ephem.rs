@@ -330,8 +330,11 @@ fn leg_columns<'py>(py: Python<'py>, legs: &[moonhop_ephem::leg::EphemerisLeg]) 
 /// the table's `index`, every later leg its family's table leg at the real arrival phase,
 /// `patched_on_table`, re-corrected with the table's `rtol` and miss tolerance).
 /// Returns {"legs": columns, "flybys": columns, "lost_leg": int or None, "lost_reason": str or None}.
+/// With `gravity`, a chain whose every leg re-converged is then flown with the Moon's gravity
+/// (`moonhop_ephem::shoot::shoot`: released at a periapsis `start_alt_km` above the Moon,
+/// captured at `capture_alt_km` when given) and "shot" holds the result (else None).
 #[pyfunction]
-#[pyo3(signature = (eph, start, names, vinf_kms, departures, theta0_deg, lat0_deg, tof_days, vinf_f_kms, min_alt_km, index=None, rtol=None, miss_tol_km=None))]
+#[pyo3(signature = (eph, start, names, vinf_kms, departures, theta0_deg, lat0_deg, tof_days, vinf_f_kms, min_alt_km, index=None, rtol=None, miss_tol_km=None, gravity=false, start_alt_km=None, capture_alt_km=None, segment_days=None, samples_per_segment=40))]
 #[allow(clippy::too_many_arguments)]
 pub fn ephemeris_chain<'py>(
     py: Python<'py>,
@@ -348,27 +351,48 @@ pub fn ephemeris_chain<'py>(
     index: Option<&Bound<'py, ChainIndex>>,
     rtol: Option<f64>,
     miss_tol_km: Option<f64>,
+    gravity: bool,
+    start_alt_km: Option<f64>,
+    capture_alt_km: Option<f64>,
+    segment_days: Option<f64>,
+    samples_per_segment: usize,
 ) -> PyResult<Bound<'py, PyDict>> {
     use moonhop_ephem::chain::{patched, patched_on_table};
     use moonhop_ephem::leg::Settings;
+    use moonhop_ephem::shoot::{Settings as ShootSettings, shoot};
     let k = &eph.get().kernel;
     let table = index.map(|i| &i.get().index);
-    let p = py
+    let (p, shot) = py
         .detach(|| {
             guarded(|| {
                 let legs = table_legs(&names, &vinf_kms, &departures, &theta0_deg, &lat0_deg, &tof_days, &vinf_f_kms)?;
                 let t0 = parse_tdb_seconds(&start)?;
-                Ok(match table {
+                let p = match table {
                     Some(ix) => {
                         let exact = crate::chains::table_settings(rtol, miss_tol_km)?;
                         patched_on_table(k, ix, &exact, t0, &legs, min_alt_km, &Settings::default())?
                     }
                     None => patched(k, t0, &legs, min_alt_km, &Settings::default())?,
-                })
+                };
+                if !gravity || p.lost_leg.is_some() {
+                    return Ok((p, None));
+                }
+                let d = ShootSettings::default();
+                let set = ShootSettings {
+                    min_alt_km,
+                    start_alt_km: start_alt_km.unwrap_or(min_alt_km),
+                    capture_alt_km,
+                    segment_days: segment_days.unwrap_or(d.segment_days),
+                    ..d
+                };
+                let shot = shoot(k, t0, &p, &set)?;
+                let path = shot.trajectory(k, samples_per_segment, &set.tol)?;
+                Ok((p, Some((shot, path))))
             })
         })
         .map_err(|f| f.into_pyerr(py))?;
     let d = PyDict::new(py);
+    d.set_item("shot", shot.map(|(s, path)| shot_dict(py, &s, &path)).transpose()?)?;
     d.set_item("legs", leg_columns(py, &p.legs)?)?;
     d.set_item("table_theta0_deg", p.table_legs.iter().map(|l| l.theta0_deg).collect::<Vec<_>>())?;
     let fb = PyDict::new(py);
@@ -389,6 +413,46 @@ pub fn ephemeris_chain<'py>(
     d.set_item("lost_leg", p.lost_leg)?;
     d.set_item("lost_reason", p.lost_reason.clone())?;
     d.set_item("total_dv_kms", p.flyby_dv_kms())?;
+    Ok(d)
+}
+
+/// A chain flown with the Moon's gravity, as columns: "periapses" (one row per lunar
+/// periapsis), "nodes" (the shooting's nodes: epoch, kind, ICRF states in and out) and
+/// "trajectory" (epoch, ICRF state), with the status and the totals.
+fn shot_dict<'py>(py: Python<'py>, s: &moonhop_ephem::shoot::Shot, path: &[(f64, [f64; 6])]) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("status", s.status.name())?;
+    d.set_item("newton_steps", s.newton_steps)?;
+    d.set_item("scp_steps", s.scp_steps)?;
+    d.set_item("total_dv_kms", s.total_dv_kms)?;
+    d.set_item("restored_dv_kms", s.restored_dv_kms)?;
+    d.set_item("max_pos_defect_km", s.max_pos_defect_km)?;
+    d.set_item("max_vel_defect_kms", s.max_vel_defect_kms)?;
+    let p = PyDict::new(py);
+    let pa = &s.periapses;
+    p.set_item("kind", pa.iter().map(|x| x.kind.name()).collect::<Vec<_>>())?;
+    p.set_item("date", pa.iter().map(|x| to_utc_string(from_tdb_seconds(x.tdb_s))).collect::<Vec<_>>())?;
+    put_f64(&p, "tdb_s", pa.iter().map(|x| x.tdb_s).collect())?;
+    put_f64(&p, "alt_km", pa.iter().map(|x| x.alt_km).collect())?;
+    put_f64(&p, "dv_kms", pa.iter().map(|x| x.dv_kms).collect())?;
+    put_f64(&p, "speed_in_kms", pa.iter().map(|x| x.speed_in_kms).collect())?;
+    put_f64(&p, "speed_out_kms", pa.iter().map(|x| x.speed_out_kms).collect())?;
+    put_f64(&p, "vinf_in_kms", pa.iter().map(|x| x.vinf_in_kms).collect())?;
+    put_f64(&p, "vinf_out_kms", pa.iter().map(|x| x.vinf_out_kms).collect())?;
+    put_f64(&p, "incl_lunar_equator_deg", pa.iter().map(|x| x.incl_lunar_equator_deg).collect())?;
+    put_f64(&p, "incl_ecliptic_deg", pa.iter().map(|x| x.incl_ecliptic_deg).collect())?;
+    d.set_item("periapses", p)?;
+    let n = PyDict::new(py);
+    n.set_item("kind", s.nodes.iter().map(|x| x.kind.name()).collect::<Vec<_>>())?;
+    n.set_item("date", s.nodes.iter().map(|x| to_utc_string(from_tdb_seconds(x.tdb_s))).collect::<Vec<_>>())?;
+    put_f64(&n, "tdb_s", s.nodes.iter().map(|x| x.tdb_s).collect())?;
+    n.set_item("y_in", PyArray1::from_vec(py, s.nodes.iter().flat_map(|x| x.y_in).collect()).reshape([s.nodes.len(), 6])?)?;
+    n.set_item("y_out", PyArray1::from_vec(py, s.nodes.iter().flat_map(|x| x.y_out).collect()).reshape([s.nodes.len(), 6])?)?;
+    d.set_item("nodes", n)?;
+    let t = PyDict::new(py);
+    put_f64(&t, "tdb_s", path.iter().map(|x| x.0).collect())?;
+    t.set_item("y", PyArray1::from_vec(py, path.iter().flat_map(|x| x.1).collect()).reshape([path.len(), 6])?)?;
+    d.set_item("trajectory", t)?;
     Ok(d)
 }
 
