@@ -14,10 +14,14 @@ Each chain is refined to exact ballistic flybys in the model, then flown in DE42
 each departing when the previous one really arrives, the flybys patched conics between the
 real v-infinity vectors. The example prints what the real ephemeris costs on top of the model:
 the flyby impulses (zero in the model) and, for the capture, the change of the capture burn.
+Then the escape is flown again with the Moon's gravity (``gravity=True``): multiple shooting
+between lunar periapses from a release 100 km above the Moon, the impulses minimised; and so
+is a one-leg capture from the same release, its periapsis at 100 km (the multi-leg captures
+tried so far do not fly with gravity). It prints the impulses they need.
 
 Run from anywhere:  python examples/artemis_i.py [--out DIR] [--date ISO]
 It prints the chains, writes DIR/artemis_i.json and DIR/artemis_i_{escape,capture}.png (the DE421
-trajectory in se-rot over the model's). Needs DE421 (``pip install skyfield-data``).
+trajectory in se-rot over the model's, and the one with the Moon's gravity). Needs DE421 (``pip install skyfield-data``).
 """
 
 from __future__ import annotations
@@ -35,6 +39,9 @@ from moonhop.chains import Encounter
 LAUNCH = "2022-11-16T06:47:44Z"
 MIN_ALT_KM = 100.0
 PERI_ALT_KM, APO_ALT_KM = 100.0, 10_000.0
+#: Patched flybys higher than this are far from hyperbolas (the Moon's sphere of influence is
+#: ~66,000 km): such chains are not taken.
+MAX_PATCHED_ALT_KM = 20_000.0
 
 
 def capture_dv_kms(vinf_kms: float) -> float:
@@ -44,17 +51,18 @@ def capture_dv_kms(vinf_kms: float) -> float:
 
 def first_flyable(found: Any, date: str) -> Optional[Any]:
     """The first refined chain whose every leg re-converges in DE421 in its own family with
-    flybys above 100 km, with its ephemeris version."""
+    flybys above 100 km and below MAX_PATCHED_ALT_KM, with its ephemeris version."""
     for chain in found.refine(only_ok=True):
         eph = chain.to_ephemeris(date)
-        if eph.ok:
+        if eph.ok and bool((eph.flybys["alt_km"] < MAX_PATCHED_ALT_KM).all()):
             return chain, eph
-        why = eph.lost_reason or "a leg changes family or a flyby needs a periapsis below 100 km"
+        why = eph.lost_reason or ("a leg changes family or a flyby needs a periapsis below 100 km" if not eph.ok else
+                                  f"a patched flyby above {MAX_PATCHED_ALT_KM:,.0f} km")
         print(f"  {' > '.join(chain.names)} does not survive DE421 ({why})")
     return None
 
 
-def report(title: str, chain: Any, eph: Any, png: str) -> Dict[str, Any]:
+def report(title: str, chain: Any, eph: Any) -> Dict[str, Any]:
     print(f"\n== {title}: {' > '.join(chain.names)} (model) -> {' > '.join(eph.legs['name'].to_list())} (DE421)")
     print(chain.legs.select("leg", "name", "theta0_deg", "vinf_kms", "lat0_deg", "tof_days", "vinf_f_kms"))
     print(eph.legs.select("leg", "date", "name", "status", "method", "lat0_deg", "beta_deg", "tof_days", "d_tof_days",
@@ -63,12 +71,6 @@ def report(title: str, chain: Any, eph: Any, png: str) -> Dict[str, Any]:
                             "feasible", "incl_lunar_equator_deg", "incl_ecliptic_deg"))
     print(f"Flyby impulses: {eph.total_dv_kms * 1e3:.1f} m/s in DE421, {eph.model_dv_kms * 1e3:.1f} m/s in the model: "
           f"the real ephemeris costs {eph.extra_dv_kms * 1e3:.1f} m/s on top")
-    try:
-        ax = eph.plot()
-        ax.figure.savefig(png, dpi=110)
-        print(f"wrote {png}")
-    except ImportError:
-        print("(no matplotlib: no plot)")
     return {
         "model_names": chain.names, "names": eph.legs["name"].to_list(), "status": eph.legs["status"].to_list(),
         "dates": eph.legs["date"].to_list(), "tdb_s": eph.legs["tdb_s"].to_list(), "tof_days": eph.legs["tof_days"].to_list(),
@@ -78,6 +80,33 @@ def report(title: str, chain: Any, eph: Any, png: str) -> Dict[str, Any]:
         "model_flyby_dv_kms": eph.flybys["model_dv_kms"].to_list(), "flyby_feasible": eph.flybys["feasible"].to_list(),
         "total_dv_kms": eph.total_dv_kms, "model_dv_kms": eph.model_dv_kms, "extra_dv_kms": eph.extra_dv_kms,
     }
+
+
+def with_gravity(chain: Any, eph: Any, date: str, png: str, capture_alt_km: Optional[float] = None) -> Dict[str, Any]:
+    """The chain flown again with the Moon's gravity (multiple shooting between lunar
+    periapses, the impulses minimised), from a release 100 km above the Moon."""
+    g = chain.to_ephemeris(date, gravity=True, start_alt_km=MIN_ALT_KM, capture_alt_km=capture_alt_km).gravity
+    print(f"With the Moon's gravity: {g.status} ({g.newton_steps} restoration steps, {g.scp_steps} convex programs)")
+    print(g.periapses.select("kind", "date", "alt_km", "dv_kms", "vinf_in_kms", "vinf_out_kms", "incl_lunar_equator_deg",
+                             "incl_ecliptic_deg"))
+    if g.ok:
+        print(f"Impulses with the Moon's gravity: {g.total_dv_kms * 1e3:.1f} m/s (release and flybys; patched conics: "
+              f"{eph.total_dv_kms * 1e3:.1f} m/s, the model: {eph.model_dv_kms * 1e3:.1f} m/s)")
+    else:
+        print("No flyable chain with the Moon's gravity was found near the patched one")
+    try:
+        ax = eph.plot()
+        if g.ok:
+            se = g.se_rot()
+            ax.plot(se["x_km"], se["y_km"], color="k", lw=0.6, label="DE421, Moon's gravity")
+            ax.legend(loc="best", fontsize=7)
+        ax.figure.savefig(png, dpi=110)
+        print(f"wrote {png}")
+    except ImportError:
+        print("(no matplotlib: no plot)")
+    return {"status": g.status, "total_dv_kms": g.total_dv_kms, "restored_dv_kms": g.restored_dv_kms,
+            "kinds": g.periapses["kind"].to_list(), "alt_km": g.periapses["alt_km"].to_list(),
+            "dv_kms": g.periapses["dv_kms"].to_list(), "max_pos_defect_km": g.max_pos_defect_km}
 
 
 def main() -> int:
@@ -99,14 +128,23 @@ def main() -> int:
     if esc is None:
         print("no escape chain re-converges in DE421 from this date")
         return 1
-    out["escape"] = report("Escape (v-infinity raised from 0.6 km/s)", *esc, os.path.join(args.out, "artemis_i_escape.png"))
+    out["escape"] = report("Escape (v-infinity raised from 0.6 km/s)", *esc)
+    out["escape"]["gravity"] = with_gravity(*esc, args.date, os.path.join(args.out, "artemis_i_escape.png"))
 
     cap = first_flyable(db.chains(Encounter.at_date(args.date, vinf_kms=1.2), max_legs=3, min_legs=2, objective="min_vinf",
                                   monotone=True, top=30, min_alt_km=MIN_ALT_KM), args.date)
     if cap is None:
         print("no capture chain re-converges in DE421 from this date")
         return 1
-    c = out["capture"] = report("Capture (v-infinity lowered from 1.2 km/s)", *cap, os.path.join(args.out, "artemis_i_capture.png"))
+    c = out["capture"] = report("Capture (v-infinity lowered from 1.2 km/s)", *cap)
+    # With the Moon's gravity, the multi-leg captures tried so far do not fly (README, "Legs and
+    # chains in DE421"): the one-leg capture from the same release is flown instead.
+    one = first_flyable(db.chains(Encounter.at_date(args.date, vinf_kms=1.2), max_legs=1, min_legs=1, objective="min_vinf",
+                                  top=30, min_alt_km=MIN_ALT_KM), args.date)
+    if one is not None:
+        print(f"\n== Capture with the Moon's gravity: the one-leg {one[0].names[0]} into a {PERI_ALT_KM:.0f} km periapsis")
+        c["gravity"] = with_gravity(*one, args.date, os.path.join(args.out, "artemis_i_capture.png"), capture_alt_km=PERI_ALT_KM)
+        c["gravity"]["names"] = list(one[0].names)
     burn_model, burn_real = capture_dv_kms(c["model_vinf_f_kms"][-1]), capture_dv_kms(c["vinf_f_kms"][-1])
     c["capture_dv_kms"], c["model_capture_dv_kms"] = burn_real, burn_model
     print(f"Capture burn into {PERI_ALT_KM:.0f} x {APO_ALT_KM:.0f} km: {burn_model * 1e3:.1f} m/s in the model, "

@@ -187,13 +187,25 @@ class GravityChain:
     max_vel_defect_kms: float
     newton_steps: int
     scp_steps: int
+    #: The kernel it was flown in (None: the default one).
+    ephemeris: Optional[str] = None
 
     @property
     def ok(self) -> bool:
+        """A flyable chain was found (``converged`` or ``max_iterations``)."""
         return self.status != "infeasible"
 
+    def se_rot(self, ephemeris: Optional[PathLike] = None) -> pl.DataFrame:
+        """:attr:`trajectory` in the real ``se-rot`` frame (see :meth:`EphemerisChain.se_rot`):
+        ``tdb_s``, ``x_km``, ``y_km``, ``z_km``."""
+        t = self.trajectory
+        r = np.column_stack([t["x_km"].to_numpy(), t["y_km"].to_numpy(), t["z_km"].to_numpy()])
+        p = _moonhop.ephemeris_se_rot(_open_ephemeris(self.ephemeris if ephemeris is None else ephemeris),
+                                      t["tdb_s"].to_list(), r.tolist())
+        return pl.DataFrame({"tdb_s": t["tdb_s"], "x_km": p[:, 0], "y_km": p[:, 1], "z_km": p[:, 2]})
+
     @staticmethod
-    def _from_rust(d: Mapping[str, Any]) -> "GravityChain":
+    def _from_rust(d: Mapping[str, Any], ephemeris: Optional[str]) -> "GravityChain":
         tr = d["trajectory"]
         y = np.asarray(tr["y"])
         t = np.asarray(tr["tdb_s"])
@@ -205,7 +217,7 @@ class GravityChain:
                             nodes=nodes, total_dv_kms=float(d["total_dv_kms"]),
                             restored_dv_kms=float(d["restored_dv_kms"]), max_pos_defect_km=float(d["max_pos_defect_km"]),
                             max_vel_defect_kms=float(d["max_vel_defect_kms"]), newton_steps=int(d["newton_steps"]),
-                            scp_steps=int(d["scp_steps"]))
+                            scp_steps=int(d["scp_steps"]), ephemeris=ephemeris)
 
 
 _STATE_COLUMNS = ("x_km", "y_km", "z_km", "vx_kms", "vy_kms", "vz_kms")
@@ -326,11 +338,17 @@ def chain(c: Any, date: DateLike, min_alt_km: Optional[float] = None, ephemeris:
                          pl.Series("table_theta0_deg", used, dtype=pl.Float64))
     lg = lg.select("leg", "table_name", "table_theta0_deg", pl.exclude("leg", "table_name", "table_theta0_deg"))
     fb = pl.DataFrame({k: (v.tolist() if k.endswith("_icrf_kms") else v) for k, v in out["flybys"].items()})
-    model = c.flybys.filter(pl.col("leg") >= 1).select("leg", pl.col("powered_dv_kms").alias("model_dv_kms"))
+    # A one-leg chain has no flyby: the empty columns take their types.
+    fb = fb.with_columns([pl.col(k).cast(pl.Boolean if k == "feasible" else pl.String if k == "date"
+                                         else pl.List(pl.Float64) if k.endswith("_icrf_kms") else pl.Float64)
+                          for k in fb.columns if fb[k].dtype == pl.Null])
+    # An unrefined chain's flybys have no impulse of their own: null.
+    dv_model = pl.col("powered_dv_kms") if "powered_dv_kms" in c.flybys.columns else pl.lit(None, dtype=pl.Float64)
+    model = c.flybys.filter(pl.col("leg") >= 1).select("leg", dv_model.alias("model_dv_kms"))
     fb = fb.with_columns(pl.Series("leg", list(range(1, fb.height + 1)), dtype=pl.Int64)).join(model, on="leg", how="left")
     fb = fb.select("leg", pl.exclude("leg"))
     p = None if ephemeris is None else os.fspath(ephemeris)
     return EphemerisChain(date=str(lg["date"][0]) if lg.height else _date_text("date", date), legs=lg, flybys=fb,
                           lost_leg=out["lost_leg"], min_alt_km=alt, lost_reason=out["lost_reason"],
                           total_dv_kms=float(out["total_dv_kms"]), ephemeris=p, model=c,
-                          gravity=None if out.get("shot") is None else GravityChain._from_rust(out["shot"]))
+                          gravity=None if out.get("shot") is None else GravityChain._from_rust(out["shot"], p))

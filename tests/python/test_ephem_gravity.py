@@ -17,10 +17,10 @@ import moonhop
 from moonhop.chains import Encounter
 
 from test_ephem_chains import moon_tdb
-from test_ephem_legs import _close_kernel, fly_scipy  # noqa: F401  (the fixture closes jplephem)
+from test_ephem_legs import GM_MOON, _close_kernel, fly_scipy  # noqa: F401  (the fixture closes jplephem)
 
 DATE = "2022-11-16T06:47:44Z"
-MU_MOON, R_MOON = 4902.800066, 1737.4
+R_MOON = 1737.4
 
 
 @pytest.fixture(scope="module")
@@ -65,7 +65,7 @@ def test_periapses_against_the_jplephem_moon(one_leg) -> None:  # type: ignore[n
             assert np.linalg.norm(rho) - R_MOON == pytest.approx(r["alt_km"], abs=1e-6)
         assert r["alt_km"] >= 100.0 - 1e-6
         rho = np.array(n["y_in"])[:3] - rm
-        vinf = lambda y: math.sqrt(np.sum((y[3:] - vm) ** 2) - 2.0 * MU_MOON / np.linalg.norm(rho))  # noqa: E731
+        vinf = lambda y: math.sqrt(np.sum((y[3:] - vm) ** 2) - 2.0 * GM_MOON / np.linalg.norm(rho))  # noqa: E731
         assert r["vinf_in_kms"] == pytest.approx(vinf(np.array(n["y_in"])), abs=1e-9)
         # The impulse is the jump of the velocity at the node.
         assert r["dv_kms"] == pytest.approx(np.linalg.norm(np.array(n["y_out"])[3:] - np.array(n["y_in"])[3:]), abs=1e-12)

@@ -120,6 +120,18 @@ def test_artemis_i_example(tmp_path) -> None:  # type: ignore[no-untyped-def]
         assert c["extra_dv_kms"] == pytest.approx(c["total_dv_kms"] - c["model_dv_kms"], abs=1e-12)
     v = s["escape"]["vinf_f_kms"]
     assert max(v) > 0.9, v
+    # Flown again with the Moon's gravity from a 100 km release (test_ephem_gravity.py checks
+    # such chains against scipy): the escape flies, its impulses add up, every periapsis is
+    # at or above 100 km; the capture's outcome is reported either way.
+    g = s["escape"]["gravity"]
+    assert g["status"] in ("converged", "max_iterations"), g
+    assert g["kinds"][0] == "release" and g["alt_km"][0] == pytest.approx(100.0, abs=1e-6)
+    assert min(g["alt_km"]) >= 100.0 - 1e-6
+    assert g["total_dv_kms"] == pytest.approx(sum(g["dv_kms"]), abs=1e-12)
+    assert g["total_dv_kms"] <= g["restored_dv_kms"] + 1e-12
+    g = s["capture"]["gravity"]
+    assert len(g["names"]) == 1 and g["status"] in ("converged", "max_iterations"), g
+    assert g["kinds"] == ["release", "end"] and g["alt_km"] == pytest.approx([100.0, 100.0], abs=1e-6)
     mu, rp, ra = 4902.800066, 1737.4 + 100.0, 1737.4 + 10_000.0
     c = s["capture"]
     burn = lambda x: math.sqrt(x * x + 2 * mu / rp) - math.sqrt(mu * (2 / rp - 2 / (rp + ra)))  # noqa: E731

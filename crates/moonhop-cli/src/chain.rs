@@ -11,6 +11,7 @@ use moonhop_core::Tolerances;
 use moonhop_db::{DbError, query};
 use moonhop_ephem::chain::{Patched, patched_on_table};
 use moonhop_ephem::leg::{Settings as LegSettings, TableLeg};
+use moonhop_ephem::shoot::{Settings as ShootSettings, Shot, shoot};
 use std::path::PathBuf;
 
 /// A start leg's speed must equal a table level within this, km/s.
@@ -79,6 +80,14 @@ pub struct ChainArgs {
     /// DE421 kernel for --date (default: $MOONHOP_EPHEMERIS, then skyfield-data's).
     #[arg(long, value_name = "PATH")]
     pub ephemeris: Option<PathBuf>,
+    /// With --date: also fly each chain whose legs all re-converged with the Moon's gravity
+    /// (multiple shooting between lunar periapses from a release --min-alt-km above the Moon,
+    /// the impulses minimised). Slow: a minute or more per chain.
+    #[arg(long)]
+    pub gravity: bool,
+    /// With --gravity: capture at the last encounter into an orbit of this periapsis altitude, km.
+    #[arg(long, value_name = "KM", allow_negative_numbers = true)]
+    pub capture_alt_km: Option<f64>,
     /// Print a JSON array of chains instead of tables.
     #[arg(long)]
     pub json: bool,
@@ -183,6 +192,17 @@ pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
     if args.date.is_none() && args.ephemeris.is_some() {
         return Err(bad("--ephemeris", args.ephemeris.as_ref().map_or(String::new(), |p| p.display().to_string()), "needs --date"));
     }
+    if args.date.is_none() && args.gravity {
+        return Err(bad("--gravity", "true", "needs --date"));
+    }
+    if let Some(h) = args.capture_alt_km {
+        if !args.gravity {
+            return Err(bad("--capture-alt-km", h, "needs --gravity"));
+        }
+        if !(h.is_finite() && h >= args.min_alt_km) {
+            return Err(bad("--capture-alt-km", h, "must be finite and >= --min-alt-km"));
+        }
+    }
     // The kernel and the date's phase, first: a bad date or no kernel fails before the search.
     let dated = match &args.date {
         Some(d) => {
@@ -271,7 +291,7 @@ pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
         })
     });
     // Each chain flown in DE421 from the date.
-    let flown: Vec<Option<Patched>> = match &dated {
+    let flown: Vec<Option<(Patched, Option<Shot>)>> = match &dated {
         Some((eph, t0, _)) => {
             let exact = ExactSettings::for_table(Tolerances::with_rtol(db.meta.config.rtol), Some(db.meta.config.miss_tol_km)).map_err(from_chain)?;
             let mut out = Vec::with_capacity(found.len());
@@ -289,7 +309,14 @@ pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
                         vinf_f_kms: l.vinf_f_kms,
                     })
                     .collect();
-                out.push(Some(patched_on_table(eph, &index, &exact, *t0, &legs, args.min_alt_km, &LegSettings::default())?));
+                let p = patched_on_table(eph, &index, &exact, *t0, &legs, args.min_alt_km, &LegSettings::default())?;
+                let shot = if args.gravity && p.lost_leg.is_none() {
+                    let set = ShootSettings { min_alt_km: args.min_alt_km, start_alt_km: args.min_alt_km, capture_alt_km: args.capture_alt_km, ..ShootSettings::default() };
+                    Some(shoot(eph, *t0, &p, &set)?)
+                } else {
+                    None
+                };
+                out.push(Some((p, shot)));
             }
             out
         }
@@ -301,8 +328,11 @@ pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
             .zip(&flown)
             .map(|(c, e)| {
                 let mut j = chain_json(c, &start, args.min_alt_km, args.vinf_tol_kms);
-                if let Some(p) = e {
+                if let Some((p, shot)) = e {
                     j["ephemeris"] = ephemeris_json(p);
+                    if let Some(s) = shot {
+                        j["ephemeris"]["gravity"] = gravity_json(s);
+                    }
                 }
                 j
             })
@@ -327,8 +357,11 @@ pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
     }
     for (k, (c, e)) in found.iter().zip(&flown).enumerate() {
         text.push_str(&chain_text(k, c, &start, args.min_alt_km, args.vinf_tol_kms));
-        if let Some(p) = e {
+        if let Some((p, shot)) = e {
             text.push_str(&ephemeris_text(p));
+            if let Some(s) = shot {
+                text.push_str(&gravity_text(s));
+            }
         }
     }
     crate::db::print(&text)
@@ -371,6 +404,42 @@ fn ephemeris_json(p: &Patched) -> serde_json::Value {
     serde_json::json!({
         "legs": legs, "flybys": fb, "lost_leg": p.lost_leg, "lost_reason": p.lost_reason, "total_dv_kms": p.flyby_dv_kms(),
     })
+}
+
+/// A chain flown with the Moon's gravity (`moonhop_ephem::shoot`), as JSON.
+fn gravity_json(s: &Shot) -> serde_json::Value {
+    let peri: Vec<serde_json::Value> = s
+        .periapses
+        .iter()
+        .map(|p| {
+            serde_json::json!({
+                "kind": p.kind.name(), "date": utc(p.tdb_s), "tdb_s": p.tdb_s, "alt_km": p.alt_km, "dv_kms": p.dv_kms,
+                "vinf_in_kms": p.vinf_in_kms, "vinf_out_kms": p.vinf_out_kms,
+                "incl_lunar_equator_deg": p.incl_lunar_equator_deg, "incl_ecliptic_deg": p.incl_ecliptic_deg,
+            })
+        })
+        .collect();
+    serde_json::json!({
+        "status": s.status.name(), "total_dv_kms": s.total_dv_kms, "restored_dv_kms": s.restored_dv_kms,
+        "max_pos_defect_km": s.max_pos_defect_km, "periapses": peri,
+    })
+}
+
+/// A chain flown with the Moon's gravity, as text.
+fn gravity_text(s: &Shot) -> String {
+    let mut t = format!("  with the Moon's gravity: {}, impulses {:.2} m/s\n", s.status.name(), s.total_dv_kms * 1e3);
+    for p in &s.periapses {
+        t.push_str(&format!(
+            "    {:<8} {:<24}  altitude {:>10.1} km  impulse {:>8.2} m/s  v-inf in {:.4} out {:.4} km/s\n",
+            p.kind.name(),
+            utc(p.tdb_s),
+            p.alt_km,
+            p.dv_kms * 1e3,
+            p.vinf_in_kms,
+            p.vinf_out_kms
+        ));
+    }
+    t
 }
 
 /// A chain flown in DE421, as text under its model tables.

@@ -2,23 +2,36 @@
 //! lunar periapses.
 //!
 //! The unknowns are the chain's lunar periapses — the release (`Start`), every flyby and the
-//! final encounter (`End`), each a position `rho` and velocities `u_in`, `u_out` relative to
-//! the Moon at an epoch `t` — and free states along every leg, at most
-//! [`Settings::segment_days`] apart at fixed epochs. Each segment is flown with its 6 x 6
-//! transition matrix away from the Moon (forward from a periapsis or a free state, backward
-//! from the periapsis that ends a leg) and must meet the next state: six defects. A periapsis
-//! has `rho . u = 0` on both sides; the release is at a fixed epoch and altitude with the first
-//! leg's v-infinity (`|u|^2 - 2 muM/|rho| = vinf^2`); a capture ends at the capture orbit's
-//! periapsis altitude. Every periapsis stays at or above `R_moon + min_alt_km`.
+//! final encounter (`End`) — and free states along every leg. A periapsis is written as the
+//! elements of its hyperbola about the Moon: the v-infinity vector `w` (outgoing at the
+//! release, incoming elsewhere), the periapsis radius, the angle `psi` of the hyperbola's plane
+//! about `w`, an impulse `ds` along the velocity at the periapsis (release and flybys) and the
+//! epoch; so `rho . u = 0` and the energy hold by construction. The release is at the start's
+//! epoch, at `start_alt_km`, on a hyperbola of the first leg's v-infinity (one equality row),
+//! and its impulse is costed like the flybys'; a capture's last periapsis is at
+//! `capture_alt_km`. Free states sit close to each periapsis (0.02 ... 1.5 d away, moving with
+//! it) and at most [`Settings::segment_days`] apart between (fixed epochs). Each segment is
+//! flown with its 6 x 6 transition matrix away from the Moon (forward from a periapsis or a
+//! free state, backward from the periapsis that ends a leg) and must meet the next state: six
+//! defects (velocity rows times 1e5 s, so that every row reads in km).
 //!
-//! 1. Restoration: minimum-norm Newton steps on the equalities (scaled unknowns, a step
-//!    limit and backtracking on the defects' norm) from the patched-conic chain
-//!    ([`crate::chain::Patched`]: hyperbolas at the flybys, free states on its massless legs)
-//!    to a chain that flies, whatever its impulses.
-//! 2. Sequential convex programming: the sum of the impulses `|u_out - u_in|` at the flybys
-//!    (plus `|u_in|` at a capture, the burn less a constant) minimised over the linearised
-//!    constraints in a box trust region, a second-order cone program solved by Clarabel; each
-//!    step is restored to feasibility and kept only if the true objective falls.
+//! 1. Restoration: Levenberg-Marquardt on the defects (Marquardt's scaling, the gain ratio, each
+//!    step by the SVD of the augmented least-squares system), from the patched-conic chain
+//!    ([`crate::chain::Patched`]: hyperbolas at the flybys, free states on its massless legs,
+//!    re-flown with gravity next to the periapses) to a chain that flies whatever its
+//!    impulses. A periapsis radius that a step would take below `R_moon + min_alt_km` is held
+//!    there; a restoration that does not halve the defects in 40 iterations gives up
+//!    ([`Status::Infeasible`]).
+//! 2. Sequential convex programming: the sum of the impulses `|ds|` (plus the speed at a
+//!    capture's periapsis, the burn less a constant) minimised over the linearised constraints
+//!    in a box trust region (every periapsis at or above `R_moon + min_alt_km`), a
+//!    second-order cone program solved by Clarabel; each step is restored to feasibility and
+//!    kept only if the true objective falls.
+//!
+//! What it does not do: legs of the tables that pass the Moon mid-leg (inside its sphere of
+//! influence) are real flybys once the Moon has mass, far from the massless guess; such chains
+//! and chains whose patched flybys are far above the Moon (where a flyby is no hyperbola) in
+//! general end [`Status::Infeasible`].
 
 use crate::bodies::{Bodies, Gm, RealBodies};
 use crate::chain::Patched;
@@ -92,7 +105,7 @@ impl Default for Settings {
             capture_alt_km: None,
             segment_days: 4.0,
             feas_tol_km: 1e-3,
-            restore_iterations: 400,
+            restore_iterations: 150,
             scp_iterations: 60,
             tol: Tolerances::default(),
         }

@@ -165,3 +165,33 @@ fn chain_date_flies_in_de421() {
     fails_with(&["chain", &d, "--date", "2022-13-45", "--vinf-kms", "0.6", "--ephemeris", k], 2, "invalid date");
     fails_with(&["chain", &d, "--date", "2070-01-01", "--vinf-kms", "0.6", "--ephemeris", k], 2, "outside");
 }
+
+/// `moonhop chain --date --gravity`: a one-leg chain flown with the Moon's gravity from a
+/// release 100 km above the Moon; the flags' errors.
+#[test]
+fn chain_date_gravity_flies_with_the_moons_gravity() {
+    let k = kernel();
+    let k = k.to_str().unwrap();
+    let d = db();
+    let date = "2022-11-16T06:47:44Z";
+    let args = ["chain", &d, "--date", date, "--vinf-kms", "1.2", "--max-legs", "1", "--min-legs", "1", "--families", "Coo", "--top", "1", "--ephemeris", k, "--gravity"];
+    let mut with_json = args.to_vec();
+    with_json.push("--json");
+    let v = json(&with_json);
+    let c = &v["chains"][0];
+    assert_eq!(c["legs"][0]["name"], "Coo");
+    let g = &c["ephemeris"]["gravity"];
+    assert_ne!(g["status"], "infeasible", "{g}");
+    let p = g["periapses"].as_array().unwrap();
+    assert_eq!(p.iter().map(|x| x["kind"].as_str().unwrap()).collect::<Vec<_>>(), ["release", "end"]);
+    assert!(p[0]["date"].as_str().unwrap().starts_with("2022-11-16T06:47:44"));
+    assert!((p[0]["alt_km"].as_f64().unwrap() - 100.0).abs() < 1e-6);
+    assert!((p[0]["vinf_in_kms"].as_f64().unwrap() - 1.2).abs() < 1e-9);
+    assert!(p[1]["alt_km"].as_f64().unwrap() >= 100.0 - 1e-6);
+    let total: f64 = p.iter().map(|x| x["dv_kms"].as_f64().unwrap()).sum();
+    assert!((g["total_dv_kms"].as_f64().unwrap() - total).abs() < 1e-12);
+    fails_with(&["chain", &d, "--vinf-kms", "0.6", "--theta-deg", "10", "--gravity"], 2, "--gravity");
+    fails_with(&["chain", &d, "--date", date, "--vinf-kms", "0.6", "--ephemeris", k, "--capture-alt-km", "100"], 2, "--capture-alt-km");
+    fails_with(&["chain", &d, "--date", date, "--vinf-kms", "0.6", "--ephemeris", k, "--gravity", "--capture-alt-km", "NaN"], 2, "--capture-alt-km");
+    fails_with(&["chain", &d, "--date", date, "--vinf-kms", "0.6", "--ephemeris", k, "--gravity", "--capture-alt-km", "50"], 2, "--capture-alt-km");
+}
