@@ -106,6 +106,7 @@ def with_gravity(chain: Any, eph: Any, date: str, png: str, capture_alt_km: Opti
         print("(no matplotlib: no plot)")
     return {"status": g.status, "total_dv_kms": g.total_dv_kms, "restored_dv_kms": g.restored_dv_kms,
             "kinds": g.periapses["kind"].to_list(), "alt_km": g.periapses["alt_km"].to_list(),
+            "vinf_in_kms": g.periapses["vinf_in_kms"].to_list(),
             "dv_kms": g.periapses["dv_kms"].to_list(), "max_pos_defect_km": g.max_pos_defect_km}
 
 
@@ -143,8 +144,15 @@ def main() -> int:
                                   top=30, min_alt_km=MIN_ALT_KM), args.date)
     if one is not None:
         print(f"\n== Capture with the Moon's gravity: the one-leg {one[0].names[0]} into a {PERI_ALT_KM:.0f} km periapsis")
-        c["gravity"] = with_gravity(*one, args.date, os.path.join(args.out, "artemis_i_capture.png"), capture_alt_km=PERI_ALT_KM)
-        c["gravity"]["names"] = list(one[0].names)
+        g = c["gravity"] = with_gravity(*one, args.date, os.path.join(args.out, "artemis_i_capture.png"), capture_alt_km=PERI_ALT_KM)
+        g["names"] = list(one[0].names)
+        if g["status"] != "infeasible":
+            g["capture_dv_kms"] = capture_dv_kms(g["vinf_in_kms"][-1])
+            patched = capture_dv_kms(float(one[1].legs["vinf_f_kms"][-1]))
+            print(f"Capture burn into {PERI_ALT_KM:.0f} x {APO_ALT_KM:.0f} km with the Moon's gravity: {g['capture_dv_kms'] * 1e3:.1f} m/s "
+                  f"(arrival v-inf {g['vinf_in_kms'][-1]:.3f} km/s); with the release impulse "
+                  f"{(g['capture_dv_kms'] + g['total_dv_kms']) * 1e3:.1f} m/s, against {patched * 1e3:.1f} m/s for the "
+                  f"same leg with a massless Moon")
     burn_model, burn_real = capture_dv_kms(c["model_vinf_f_kms"][-1]), capture_dv_kms(c["vinf_f_kms"][-1])
     c["capture_dv_kms"], c["model_capture_dv_kms"] = burn_real, burn_model
     print(f"Capture burn into {PERI_ALT_KM:.0f} x {APO_ALT_KM:.0f} km: {burn_model * 1e3:.1f} m/s in the model, "
