@@ -85,7 +85,8 @@ def report(title: str, chain: Any, eph: Any) -> Dict[str, Any]:
 def with_gravity(chain: Any, eph: Any, date: str, png: str, capture_alt_km: Optional[float] = None) -> Dict[str, Any]:
     """The chain flown again with the Moon's gravity (multiple shooting between lunar
     periapses, the impulses minimised), from a release 100 km above the Moon."""
-    g = chain.to_ephemeris(date, gravity=True, start_alt_km=MIN_ALT_KM, capture_alt_km=capture_alt_km).gravity
+    flown = chain.to_ephemeris(date, gravity=True, start_alt_km=MIN_ALT_KM, capture_alt_km=capture_alt_km)
+    g = flown.gravity
     print(f"With the Moon's gravity: {g.status} ({g.newton_steps} restoration steps, {g.scp_steps} convex programs)")
     print(g.periapses.select("kind", "date", "alt_km", "dv_kms", "vinf_in_kms", "vinf_out_kms", "incl_lunar_equator_deg",
                              "incl_ecliptic_deg"))
@@ -95,11 +96,7 @@ def with_gravity(chain: Any, eph: Any, date: str, png: str, capture_alt_km: Opti
     else:
         print("No flyable chain with the Moon's gravity was found near the patched one")
     try:
-        ax = eph.plot()
-        if g.ok:
-            se = g.se_rot()
-            ax.plot(se["x_km"], se["y_km"], color="k", lw=0.6, label="DE421, Moon's gravity")
-            ax.legend(loc="best", fontsize=7)
+        ax = flown.plot()
         ax.figure.savefig(png, dpi=110)
         print(f"wrote {png}")
     except ImportError:

@@ -712,7 +712,8 @@ def ephemeris_chain(
 ) -> "Axes":
     """A chain flown in DE421 (:class:`moonhop.ephemeris.EphemerisChain`) in the real ``se-rot``
     frame (Earth at the origin, the Sun on -x, the plane of the Earth-Sun orbit; projected on
-    it), over the model chain it came from in the model's ``se-rot`` (grey, dashed).
+    it), over the model chain it came from in the model's ``se-rot`` (grey, dashed), and, when
+    it was flown with the Moon's gravity, that trajectory (black, thin).
 
     Args:
         e: the EphemerisChain (``Chain.to_ephemeris``).
@@ -724,7 +725,9 @@ def ephemeris_chain(
         **line_kw: passed to :meth:`matplotlib.axes.Axes.plot` for every DE421 leg.
 
     Returns:
-        The Axes; the DE421 legs are the lines with gid ``"moonhop-ephemeris"``, in leg order.
+        The Axes; the DE421 legs are the lines with gid ``"moonhop-ephemeris"``, in leg order,
+        and the chain flown with the Moon's gravity (``to_ephemeris(..., gravity=True)``), when
+        it flies, the line with gid ``"moonhop-gravity"``.
     """
     n = int(_positive("n_points", n_points))
     if n < 2:
@@ -746,6 +749,11 @@ def ephemeris_chain(
         r = e.legs.filter(pl.col("leg") == leg).row(0, named=True)
         ax.plot(rows["x_km"].to_numpy() / km_per_unit, rows["y_km"].to_numpy() / km_per_unit, gid="moonhop-ephemeris",
                 label=f"leg {leg}: {r['name']} in DE421 ({r['status']}), {r['tof_days']:.1f} d", zorder=4, **kw)
+    g = getattr(e, "gravity", None)
+    if g is not None and g.ok:
+        q = g.se_rot()
+        ax.plot(q["x_km"].to_numpy() / km_per_unit, q["y_km"].to_numpy() / km_per_unit, gid="moonhop-gravity", color="k",
+                lw=0.7, zorder=5, label=f"with the Moon's gravity ({g.status}), impulses {g.total_dv_kms * 1e3:.1f} m/s")
     ax.set_title(f"{' > '.join(e.legs['name'].to_list())} from {e.date[:10]} in DE421, se-rot"
                  + (" (model dashed)" if show_model and model is not None else ""), fontsize="medium")
     if legend:

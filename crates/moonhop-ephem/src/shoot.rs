@@ -10,7 +10,8 @@
 //! epoch, at `start_alt_km`, on a hyperbola of the first leg's v-infinity (one equality row),
 //! and its impulse is costed like the flybys'; a capture's last periapsis is at
 //! `capture_alt_km`. Free states sit close to each periapsis (0.02 ... 1.5 d away, moving with
-//! it) and at most [`Settings::segment_days`] apart between (fixed epochs). Each segment is
+//! it) and at most [`Settings::segment_days`] apart between (at fixed fractions of the time
+//! between, so that the nodes stay in time order). Each segment is
 //! flown with its 6 x 6 transition matrix away from the Moon (forward from a periapsis or a
 //! free state, backward from the periapsis that ends a leg) and must meet the next state: six
 //! defects (velocity rows times 1e5 s, so that every row reads in km).
@@ -295,10 +296,8 @@ struct Shooter<'a> {
     real: RealBodies<'a>,
     t0_tdb_s: TdbSeconds,
     kinds: Vec<NodeKind>,
-    /// Epochs of the free nodes (unused for periapses): `(Some(p), dt)` is `dt` seconds from
-    /// periapsis `p` (the free states near a periapsis move with it), `(None, t)` is fixed,
-    /// `t` seconds from the start.
-    epochs: Vec<(Option<usize>, f64)>,
+    /// Epochs of the free nodes (unused for periapses).
+    epochs: Vec<Epoch>,
     vinf0_kms: f64,
     r_min_km: f64,
     r_capture_km: Option<f64>,
@@ -309,15 +308,26 @@ struct Shooter<'a> {
     h_ref: Vec<Vec3>,
 }
 
+/// A free node's epoch, `wa t_a + wb t_b + c` (s from the start) for the periapses `a`, `b` that
+/// begin and end its leg.
+#[derive(Debug, Clone, Copy)]
+struct Epoch {
+    a: usize,
+    b: usize,
+    wa: f64,
+    wb: f64,
+    c: f64,
+}
+
 /// A node's state on one side, with how it depends on the unknowns.
 struct Side {
     y: [f64; 6],
     t: f64,
     /// d y / d z of the node's unknowns: (slot, column).
     cols: Vec<(usize, [f64; 6])>,
-    /// When the epoch is an unknown: its slot and d y / d t (the node's state at fixed other
-    /// unknowns; zero for a free state).
-    tdep: Option<(usize, [f64; 6])>,
+    /// How the epoch depends on the unknowns: (slot, d t / d z, d y / d t of the node's state
+    /// at fixed other unknowns: zero for a free state).
+    tdep: Vec<(usize, f64, [f64; 6])>,
 }
 
 impl Shooter<'_> {
@@ -366,12 +376,13 @@ impl Shooter<'_> {
         if self.kinds[j] == NodeKind::Free {
             let y = [z[o], z[o + 1], z[o + 2], z[o + 3], z[o + 4], z[o + 5]];
             let cols = (0..6).map(|q| (o + q, std::array::from_fn(|k| if k == q { 1.0 } else { 0.0 }))).collect();
-            let (anchor, dt) = self.epochs[j];
-            let (t, tdep) = match anchor {
-                Some(p) if self.kinds[p] != NodeKind::Start => (z[p * SLOT + 9] + dt, Some((p * SLOT + 9, [0.0; 6]))),
-                Some(p) => (z[p * SLOT + 9] + dt, None),
-                None => (dt, None),
-            };
+            let e = self.epochs[j];
+            let t = e.wa * z[e.a * SLOT + 9] + e.wb * z[e.b * SLOT + 9] + e.c;
+            let tdep = [(e.a, e.wa), (e.b, e.wb)]
+                .into_iter()
+                .filter(|&(p, w)| w != 0.0 && self.kinds[p] != NodeKind::Start)
+                .map(|(p, w)| (p * SLOT + 9, w, [0.0; 6]))
+                .collect();
             return Side { y, t, cols, tdep };
         }
         let t = z[o + 9];
@@ -394,7 +405,7 @@ impl Shooter<'_> {
             let (ya, yb) = (rel(&a), rel(&b));
             cols.push((o + q, std::array::from_fn(|k| (ya[k] - yb[k]) / (2.0 * steps[q]))));
         }
-        let tdep = if self.kinds[j] == NodeKind::Start { None } else { Some((o + 9, [m[3], m[4], m[5], am[0], am[1], am[2]])) };
+        let tdep = if self.kinds[j] == NodeKind::Start { Vec::new() } else { vec![(o + 9, 1.0, [m[3], m[4], m[5], am[0], am[1], am[2]])] };
         Side { y, t, cols, tdep }
     }
 
@@ -432,16 +443,9 @@ impl Shooter<'_> {
             let (y, phi, sa, sb) = f?;
             // d y / d t of the source's epoch: Phi (dy0/dt - f(t0, y0)); of the target's:
             // f(t1, y) - dy1/dt.
-            let ft = sa.tdep.map(|(slot, d)| {
-                let fy = rate(&force, sa.t, &sa.y);
-                let w: [f64; 6] = std::array::from_fn(|k| d[k] - fy[k]);
-                (slot, w)
-            });
-            let fb = sb.tdep.map(|(slot, d)| {
-                let fy = rate(&force, sb.t, &y);
-                let w: [f64; 6] = std::array::from_fn(|k| fy[k] - d[k]);
-                (slot, w)
-            });
+            let (f0, f1) = (rate(&force, sa.t, &sa.y), rate(&force, sb.t, &y));
+            let ft: Vec<(usize, [f64; 6])> = sa.tdep.iter().map(|&(slot, wt, d)| (slot, std::array::from_fn(|k| wt * (d[k] - f0[k])))).collect();
+            let fb: Vec<(usize, [f64; 6])> = sb.tdep.iter().map(|&(slot, wt, d)| (slot, std::array::from_fn(|k| wt * (f1[k] - d[k])))).collect();
             for i in 0..6 {
                 let vel = i >= 3;
                 let k = if vel { VEL_ROW_S } else { 1.0 };
@@ -456,8 +460,8 @@ impl Shooter<'_> {
                     for (slot, col) in &sa.cols {
                         g.push((*slot, k * (0..6).map(|q| phi[i][q] * col[q]).sum::<f64>()));
                     }
-                    if let Some((ts, w)) = ft {
-                        g.push((ts, k * (0..6).map(|q| phi[i][q] * w[q]).sum::<f64>()));
+                    for (ts, w) in &ft {
+                        g.push((*ts, k * (0..6).map(|q| phi[i][q] * w[q]).sum::<f64>()));
                     }
                     // The target's state: -1 on its own component; its epoch moves the
                     // target's state where it is a periapsis.
@@ -466,8 +470,8 @@ impl Shooter<'_> {
                             g.push((*slot, -k * col[i]));
                         }
                     }
-                    if let Some((slot, w)) = fb {
-                        g.push((slot, k * w[i]));
+                    for (slot, w) in &fb {
+                        g.push((*slot, k * w[i]));
                     }
                 }
                 eq.push(Row { c, g });
@@ -913,9 +917,9 @@ fn setup<'a>(eph: &'a Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: 
     let mut h_ref = Vec::new();
     let mut z: Vec<f64> = Vec::new();
     // A periapsis: its kind, elements (w, rp, psi = 0, ds), epoch and reference normal.
-    let peri = |kind: NodeKind, w: Vec3, rp: f64, ds: f64, t: f64, h: Vec3, kinds: &mut Vec<NodeKind>, z: &mut Vec<f64>, h_ref: &mut Vec<Vec3>, epochs: &mut Vec<(Option<usize>, f64)>| {
+    let peri = |kind: NodeKind, w: Vec3, rp: f64, ds: f64, t: f64, h: Vec3, kinds: &mut Vec<NodeKind>, z: &mut Vec<f64>, h_ref: &mut Vec<Vec3>, epochs: &mut Vec<Epoch>| {
         kinds.push(kind);
-        epochs.push((None, 0.0));
+        epochs.push(Epoch { a: 0, b: 0, wa: 0.0, wb: 0.0, c: 0.0 });
         h_ref.push(h);
         z.extend_from_slice(&[w[0], w[1], w[2], rp, 0.0, ds, 0.0, 0.0, 0.0, t]);
     };
@@ -943,12 +947,16 @@ fn setup<'a>(eph: &'a Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: 
         let near_s = NEAR_PERIAPSIS_DAYS[NEAR_PERIAPSIS_DAYS.len() - 1] * SECONDS_PER_DAY + 1.0;
         for (&t, y) in times.iter().zip(states_at(&lf, y0, &times, &set.tol)?) {
             kinds.push(NodeKind::Free);
+            // Next to a periapsis: a fixed offset from it; between: the same fraction of the
+            // time between the innermost ones (so that the nodes stay in time order).
+            let e = near_s.min(0.5 * tof);
             epochs.push(if t <= near_s {
-                (Some(dep), t)
+                Epoch { a: dep, b: arr, wa: 1.0, wb: 0.0, c: t }
             } else if t >= tof - near_s {
-                (Some(arr), t - tof)
+                Epoch { a: dep, b: arr, wa: 0.0, wb: 1.0, c: t - tof }
             } else {
-                (None, leg_t0 + t)
+                let f = (t - e) / (tof - 2.0 * e);
+                Epoch { a: dep, b: arr, wa: 1.0 - f, wb: f, c: e * (1.0 - 2.0 * f) }
             });
             h_ref.push([0.0; 3]);
             z.extend_from_slice(&[y[0], y[1], y[2], y[3], y[4], y[5], 0.0, 0.0, 0.0, 0.0]);
