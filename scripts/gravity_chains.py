@@ -7,7 +7,7 @@ script prints one Markdown row per chain: the patched-conic impulses, the status
 with gravity, the periapsis altitudes and the time taken (one run, 2 threads; the machine is
 shared, so read the times as orders of magnitude).
 
-    python scripts/gravity_chains.py            # about 15 minutes on 2 cores
+    python scripts/gravity_chains.py            # about 10 minutes on 2 cores
 """
 
 from __future__ import annotations
@@ -30,7 +30,6 @@ CHAINS: List[Tuple[str, float, Optional[float]]] = [
     ("Coo", 1.2, 100.0),
     ("Dii", 1.2, 100.0),
     ("Dii > AAAAii", 1.2, 100.0),
-    ("Coo > AAAoi", 1.2, 100.0),
 ]
 
 
@@ -64,7 +63,7 @@ def main() -> int:
             continue
         alts = ", ".join(f"{a:,.0f}" for a in g.periapses["alt_km"].to_list())
         dv = f"{g.total_dv_kms * 1e3:.1f}" if g.ok else "—"
-        print(f"| {names} | {vinf} | {capture} | {e.total_dv_kms * 1e3:.1f} | {g.status} | {dv} | {alts if g.ok else ''} "
+        print(f"| {names} | {vinf} | {capture} | {e.total_dv_kms * 1e3 + 0.0:.1f} | {g.status} | {dv} | {alts if g.ok else ''} "
               f"| {dt:.0f} |", flush=True)
     return 0
 
