@@ -129,12 +129,12 @@ def test_artemis_i_example(tmp_path) -> None:  # type: ignore[no-untyped-def]
     assert min(g["alt_km"]) >= 100.0 - 1e-6
     assert g["total_dv_kms"] == pytest.approx(sum(g["dv_kms"]), abs=1e-12)
     assert g["total_dv_kms"] <= g["restored_dv_kms"] + 1e-12
-    g = s["capture"]["gravity"]
-    assert len(g["names"]) == 1 and g["status"] in ("converged", "max_iterations"), g
-    assert g["kinds"] == ["release", "end"] and g["alt_km"] == pytest.approx([100.0, 100.0], abs=1e-6)
-    assert g["capture_dv_kms"] == pytest.approx(burn(g["vinf_in_kms"][-1]), rel=1e-12)
     mu, rp, ra = 4902.800066, 1737.4 + 100.0, 1737.4 + 10_000.0
     c = s["capture"]
     burn = lambda x: math.sqrt(x * x + 2 * mu / rp) - math.sqrt(mu * (2 / rp - 2 / (rp + ra)))  # noqa: E731
     assert c["capture_dv_kms"] == pytest.approx(burn(c["vinf_f_kms"][-1]), rel=1e-12)
     assert c["model_capture_dv_kms"] == pytest.approx(burn(c["model_vinf_f_kms"][-1]), rel=1e-12)
+    g = c["gravity"]
+    assert len(g["names"]) == 1 and g["status"] in ("converged", "max_iterations"), g
+    assert g["kinds"] == ["release", "end"] and g["alt_km"] == pytest.approx([100.0, 100.0], abs=1e-6)
+    assert g["capture_dv_kms"] == pytest.approx(burn(g["vinf_in_kms"][-1]), rel=1e-12)

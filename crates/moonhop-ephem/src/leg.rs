@@ -25,7 +25,7 @@
 //! arrival's direction and at the apsides on the wrong side of it.
 
 use crate::bodies::{Bodies, Blend, ModelBodies, RealBodies};
-use crate::ephemeris::{Ephemeris, Geometry, MoonFrame, Vec3, dot};
+use crate::ephemeris::{Ephemeris, Geometry, MoonFrame, Vec3, dot, norm};
 use crate::error::{EphemError, Result};
 use crate::propagate::{Flown, Force, fly};
 use crate::time::TdbSeconds;
@@ -196,10 +196,6 @@ struct Eval {
     moon_f: Geometry,
     /// Flown at the settings' tolerance with events (ready to be described).
     final_quality: bool,
-}
-
-fn norm(a: Vec3) -> f64 {
-    dot(a, a).sqrt()
 }
 
 /// The departure direction and its derivatives in lat and beta.

@@ -36,7 +36,7 @@
 
 use crate::bodies::{Bodies, Gm, RealBodies};
 use crate::chain::Patched;
-use crate::ephemeris::{Ephemeris, Vec3, cross, dot, unit};
+use crate::ephemeris::{Ephemeris, Vec3, cross, dot, norm, sub, unit};
 use crate::error::{EphemError, Result};
 use crate::orientation::{angle_deg, ecliptic_pole, moon_pole};
 use crate::propagate::{Force, rate, states_at, transition};
@@ -245,12 +245,6 @@ impl<B: Bodies> Bodies for Shifted<'_, B> {
     }
 }
 
-fn norm(a: Vec3) -> f64 {
-    dot(a, a).sqrt()
-}
-fn sub(a: Vec3, b: Vec3) -> Vec3 {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
 fn scale(k: f64, a: Vec3) -> Vec3 {
     [k * a[0], k * a[1], k * a[2]]
 }
