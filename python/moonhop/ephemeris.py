@@ -36,6 +36,9 @@ from ._checks import real
 from ._moonhop import InvalidInputError
 from .dates import DateLike, _date_text, _open_ephemeris
 
+#: Columns of a geocentric ICRF state, km and km/s.
+_STATE_COLUMNS = ("x_km", "y_km", "z_km", "vx_kms", "vy_kms", "vz_kms")
+
 __all__ = ["EphemerisLeg", "EphemerisChain", "GravityChain", "chain", "reconverge", "reconverge_many", "states", "LEG_FIELDS"]
 
 PathLike = Union[str, "os.PathLike[str]"]
@@ -152,7 +155,7 @@ def states(date: DateLike, r0_km: Any, v0_kms: Any, t_days: Any, moon_gravity: b
         raise InvalidInputError(f"invalid r0_km/v0_kms of shapes {r0.shape}/{v0.shape}: expected 3 components each")
     eph = _open_ephemeris(ephemeris)
     y, m = _moonhop.ephemeris_states(eph, _date_text("date", date), r0.tolist(), v0.tolist(), (t * 86_400.0).tolist(), moon_gravity)
-    keys = ("x_km", "y_km", "z_km", "vx_kms", "vy_kms", "vz_kms")
+    keys = _STATE_COLUMNS
     cols = {"t_days": t} | {k: y[:, i] for i, k in enumerate(keys)} | {"moon_" + k: m[:, i] for i, k in enumerate(keys)}
     return pl.DataFrame(cols)
 
@@ -218,9 +221,6 @@ class GravityChain:
                             restored_dv_kms=float(d["restored_dv_kms"]), max_pos_defect_km=float(d["max_pos_defect_km"]),
                             max_vel_defect_kms=float(d["max_vel_defect_kms"]), newton_steps=int(d["newton_steps"]),
                             scp_steps=int(d["scp_steps"]), ephemeris=ephemeris)
-
-
-_STATE_COLUMNS = ("x_km", "y_km", "z_km", "vx_kms", "vy_kms", "vz_kms")
 
 
 @dataclass(frozen=True)

@@ -199,8 +199,15 @@ pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
         if !args.gravity {
             return Err(bad("--capture-alt-km", h, "needs --gravity"));
         }
-        if !(h.is_finite() && h >= args.min_alt_km) {
-            return Err(bad("--capture-alt-km", h, "must be finite and >= --min-alt-km"));
+    }
+    let gravity = ShootSettings { min_alt_km: args.min_alt_km, start_alt_km: args.min_alt_km, capture_alt_km: args.capture_alt_km, ..ShootSettings::default() };
+    if args.gravity {
+        if let Err(moonhop_ephem::EphemError::InvalidInput { name, value, reason }) = gravity.validate() {
+            let flag = match name {
+                "capture_alt_km" => "--capture-alt-km",
+                _ => "--min-alt-km",
+            };
+            return Err(bad(flag, value, reason));
         }
     }
     // The kernel and the date's phase, first: a bad date or no kernel fails before the search.
@@ -311,8 +318,7 @@ pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
                     .collect();
                 let p = patched_on_table(eph, &index, &exact, *t0, &legs, args.min_alt_km, &LegSettings::default())?;
                 let shot = if args.gravity && p.lost_leg.is_none() {
-                    let set = ShootSettings { min_alt_km: args.min_alt_km, start_alt_km: args.min_alt_km, capture_alt_km: args.capture_alt_km, ..ShootSettings::default() };
-                    Some(shoot(eph, *t0, &p, &set)?)
+                    Some(shoot(eph, *t0, &p, &gravity)?)
                 } else {
                     None
                 };

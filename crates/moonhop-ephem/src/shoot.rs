@@ -113,6 +113,26 @@ impl Default for Settings {
     }
 }
 
+impl Settings {
+    /// The settings' own checks (an `InvalidInput` naming the field).
+    pub fn validate(&self) -> Result<()> {
+        for (name, v) in [("min_alt_km", self.min_alt_km), ("start_alt_km", self.start_alt_km)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(EphemError::InvalidInput { name, value: v.to_string(), reason: "must be finite and >= 0" });
+            }
+        }
+        if !(self.segment_days.is_finite() && self.segment_days > 0.0) {
+            return Err(EphemError::InvalidInput { name: "segment_days", value: self.segment_days.to_string(), reason: "must be finite and > 0" });
+        }
+        match self.capture_alt_km {
+            Some(h) if !(h.is_finite() && h >= self.min_alt_km) => {
+                Err(EphemError::InvalidInput { name: "capture_alt_km", value: h.to_string(), reason: "must be finite and >= min_alt_km" })
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
 /// How the shooting ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Status {
@@ -886,20 +906,9 @@ fn setup<'a>(eph: &'a Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: 
             reason: "every leg must have re-converged in DE421",
         });
     }
-    for (name, v) in [("min_alt_km", set.min_alt_km), ("start_alt_km", set.start_alt_km)] {
-        if !(v.is_finite() && v >= 0.0) {
-            return Err(EphemError::InvalidInput { name, value: v.to_string(), reason: "must be finite and >= 0" });
-        }
-    }
-    if !(set.segment_days.is_finite() && set.segment_days > 0.0) {
-        return Err(EphemError::InvalidInput { name: "segment_days", value: set.segment_days.to_string(), reason: "must be finite and > 0" });
-    }
+    set.validate()?;
     let r_min = R_MOON + set.min_alt_km;
-    let r_capture = match set.capture_alt_km {
-        Some(h) if h.is_finite() && h >= set.min_alt_km => Some(R_MOON + h),
-        Some(h) => return Err(EphemError::InvalidInput { name: "capture_alt_km", value: h.to_string(), reason: "must be finite and >= min_alt_km" }),
-        None => None,
-    };
+    let r_capture = set.capture_alt_km.map(|h| R_MOON + h);
     let total_s: f64 = legs.iter().map(|l| l.tof_days * SECONDS_PER_DAY).sum();
     let real = RealBodies::new(eph, start_tdb_s, total_s / SECONDS_PER_DAY + 2.0)?;
     let moon = |t: f64| real.geometry(t).moon;
