@@ -2,6 +2,9 @@
 //! with the STM or two tangents ([`final_states_stm`], [`final_states_tangents`]), and with
 //! events ([`propagate_events_many`]).
 //!
+//! [`final_states_tangents`] and [`propagate_events_many`], the build's propagations, run in the
+//! regularised time of [`crate::sundman`]; the others in physical time.
+//!
 //! [`final_states`] is the batched counterpart of [`crate::propagate::final_state`]: the same
 //! model, the same method and tolerances, one result per entry, with each entry's errors
 //! (non-finite input, step budget, step-size underflow) reported in its own slot. It runs
@@ -20,10 +23,10 @@ use crate::globe::Departure;
 use crate::dynamics::{STM_LEN, split_stm, with_identity_stm};
 use crate::propagate::Tolerances;
 use moonhop_ode::Stats;
-use crate::dynamics::SunEarth;
 use crate::propagate::{EventConfig, EventLog, Tracker};
 use moonhop_ode::batch::{Arith, BatchJob, BatchSystem, Isa, StepObserver, integrate_batch_observed, integrate_batch_with};
-use moonhop_ode::{Dop853, OdeError};
+use moonhop_ode::OdeError;
+use crate::sundman::{self, REG_LEN, REG_TANGENTS_LEN, StopAt, SundmanLanes, SundmanTangentLanes};
 
 /// The model of [`crate::dynamics::SunEarth`] (rotating frame, state `[x, y, vx, vy]`, km, km/s,
 /// s) for lanes of states.
@@ -62,30 +65,34 @@ impl SunEarthLanes {
 impl BatchSystem<4> for SunEarthLanes {
     #[inline(always)]
     fn rhs_lanes<M: Arith, const L: usize>(&self, _t: &[f64; L], s: &[[f64; L]; 4], d: &mut [[f64; L]; 4]) {
-        const INV_AS2: f64 = 1.0 / (A_SUN * A_SUN);
-        const AS3: f64 = A_SUN * A_SUN * A_SUN;
         for l in 0..L {
-            let (x, y, vx, vy) = (s[0][l], s[1][l], s[2][l], s[3][l]);
-            let r2 = M::mul_add(x, x, y * y);
-            let r = r2.sqrt();
-            let q = M::mul_add(2.0 * A_SUN, x, r2) * INV_AS2;
-            let sq = 1.0 + q;
-            let p = sq * sq.sqrt(); // (d/aS)^3
-            let r3 = r2 * r;
-            let den_s = AS3 * p * (1.0 + p); // aS^3 p (1 + p)
-            let inv = 1.0 / (r3 * den_s);
-            let mu_e_r3 = MU_EARTH * den_s * inv;
-            // muS f / d^3 with f = -q (3 + q (3 + q)) / (1 + p).
-            let k_s = -self.mu_s * q * M::mul_add(q, 3.0 + q, 3.0) * r3 * inv;
-            let base = self.mu_e_over_as3 - mu_e_r3;
-            let ax = M::mul_add(x, base, -k_s * (x + A_SUN));
-            let ay = y * (base - k_s);
-            d[0][l] = vx;
-            d[1][l] = vy;
-            d[2][l] = M::mul_add(self.two_w, vy, ax);
-            d[3][l] = M::mul_add(-self.two_w, vx, ay);
+            let (acc, _) = accel::<M>(self, s[0][l], s[1][l]);
+            let ds = state_rate::<M>(self, acc, [s[2][l], s[3][l]]);
+            for i in 0..4 {
+                d[i][l] = ds[i];
+            }
         }
     }
+}
+
+/// The gravitational acceleration of one lane (without the Coriolis terms) and `|rho|`.
+#[inline(always)]
+pub(crate) fn accel<M: Arith>(sys: &SunEarthLanes, x: f64, y: f64) -> ([f64; 2], f64) {
+    const INV_AS2: f64 = 1.0 / (A_SUN * A_SUN);
+    const AS3: f64 = A_SUN * A_SUN * A_SUN;
+    let r2 = M::mul_add(x, x, y * y);
+    let r = r2.sqrt();
+    let q = M::mul_add(2.0 * A_SUN, x, r2) * INV_AS2;
+    let sq = 1.0 + q;
+    let p = sq * sq.sqrt(); // (d/aS)^3
+    let r3 = r2 * r;
+    let den_s = AS3 * p * (1.0 + p); // aS^3 p (1 + p)
+    let inv = 1.0 / (r3 * den_s);
+    let mu_e_r3 = MU_EARTH * den_s * inv;
+    // muS f / d^3 with f = -q (3 + q (3 + q)) / (1 + p).
+    let k_s = -sys.mu_s * q * M::mul_add(q, 3.0 + q, 3.0) * r3 * inv;
+    let base = sys.mu_e_over_as3 - mu_e_r3;
+    ([M::mul_add(x, base, -k_s * (x + A_SUN)), y * (base - k_s)], r)
 }
 
 /// The state and its STM ([`crate::dynamics::SunEarthStm`]: `y[4 + 4 i + j]` holds
@@ -106,7 +113,7 @@ impl BatchSystem<STM_LEN> for SunEarthStmLanes {
     fn rhs_lanes<M: Arith, const L: usize>(&self, _t: &[f64; L], s: &[[f64; L]; STM_LEN], d: &mut [[f64; L]; STM_LEN]) {
         let sys = &self.0;
         for l in 0..L {
-            let (acc, g) = accel_gradient::<M>(sys, s[0][l], s[1][l]);
+            let (acc, g, _) = accel_gradient::<M>(sys, s[0][l], s[1][l]);
             let ds = state_rate::<M>(sys, acc, [s[2][l], s[3][l]]);
             for i in 0..4 {
                 d[i][l] = ds[i];
@@ -122,25 +129,10 @@ impl BatchSystem<STM_LEN> for SunEarthStmLanes {
     }
 }
 
-/// Length of a state with two tangent vectors ([`SunEarthTangentLanes`]).
-pub const TANGENTS_LEN: usize = 12;
-
-/// The state and two tangent vectors `Phi(t) u_k` (`y[4 + 4 k + i]` is component `i` of
-/// tangent `k`) for lanes of states: what a corrector needs of the STM when it varies two
-/// directions of the initial state only, at a little over half the work of the full STM.
-#[derive(Debug, Clone, Copy)]
-pub struct SunEarthTangentLanes(pub SunEarthLanes);
-
-impl Default for SunEarthTangentLanes {
-    fn default() -> Self {
-        Self(SunEarthLanes::new())
-    }
-}
-
-/// The acceleration and the gravity gradient (`[gxx, gxy, gyy]`, with `wS^2 I`) of one lane:
-/// the equations of [`SunEarthLanes`] with the one division serving every inverse power.
+/// The acceleration, the gravity gradient (`[gxx, gxy, gyy]`, with `wS^2 I`) and `|rho|` of one
+/// lane: the equations of [`SunEarthLanes`] with the one division serving every inverse power.
 #[inline(always)]
-fn accel_gradient<M: Arith>(sys: &SunEarthLanes, x: f64, y: f64) -> ([f64; 2], [f64; 3]) {
+pub(crate) fn accel_gradient<M: Arith>(sys: &SunEarthLanes, x: f64, y: f64) -> ([f64; 2], [f64; 3], f64) {
     const INV_AS2: f64 = 1.0 / (A_SUN * A_SUN);
     const AS3: f64 = A_SUN * A_SUN * A_SUN;
     let r2 = M::mul_add(x, x, y * y);
@@ -169,41 +161,19 @@ fn accel_gradient<M: Arith>(sys: &SunEarthLanes, x: f64, y: f64) -> ([f64; 2], [
     let gxx = M::mul_add(e3 * x, x, -mu_e_r3) + M::mul_add(gs * dx, dx, diag);
     let gxy = M::mul_add(e3 * x, y, gs * dx * y);
     let gyy = M::mul_add(e3 * y, y, -mu_e_r3) + M::mul_add(gs * y, y, diag);
-    ([ax, ay], [gxx, gxy, gyy])
-}
-
-impl BatchSystem<TANGENTS_LEN> for SunEarthTangentLanes {
-    #[inline(always)]
-    fn rhs_lanes<M: Arith, const L: usize>(&self, _t: &[f64; L], s: &[[f64; L]; TANGENTS_LEN], d: &mut [[f64; L]; TANGENTS_LEN]) {
-        let sys = &self.0;
-        for l in 0..L {
-            let (acc, g) = accel_gradient::<M>(sys, s[0][l], s[1][l]);
-            let ds = state_rate::<M>(sys, acc, [s[2][l], s[3][l]]);
-            for i in 0..4 {
-                d[i][l] = ds[i];
-            }
-            // Tangent k is y[4 + 4k .. 8 + 4k].
-            for k in 0..2 {
-                let o = 4 + 4 * k;
-                let dp = column_rate::<M>(sys, g, [s[o][l], s[o + 1][l], s[o + 2][l], s[o + 3][l]]);
-                for i in 0..4 {
-                    d[o + i][l] = dp[i];
-                }
-            }
-        }
-    }
+    ([ax, ay], [gxx, gxy, gyy], r)
 }
 
 /// The state's derivative `(v, a + Coriolis)` from the acceleration of [`accel_gradient`].
 #[inline(always)]
-fn state_rate<M: Arith>(sys: &SunEarthLanes, acc: [f64; 2], v: [f64; 2]) -> [f64; 4] {
+pub(crate) fn state_rate<M: Arith>(sys: &SunEarthLanes, acc: [f64; 2], v: [f64; 2]) -> [f64; 4] {
     [v[0], v[1], M::mul_add(sys.two_w, v[1], acc[0]), M::mul_add(-sys.two_w, v[0], acc[1])]
 }
 
 /// The derivative of one variational column `p = (dr, dv)`: `(dv, G dr + 2 wS K^T dv)`, with the
 /// gradient `[gxx, gxy, gyy]` of [`accel_gradient`].
 #[inline(always)]
-fn column_rate<M: Arith>(sys: &SunEarthLanes, g: [f64; 3], p: [f64; 4]) -> [f64; 4] {
+pub(crate) fn column_rate<M: Arith>(sys: &SunEarthLanes, g: [f64; 3], p: [f64; 4]) -> [f64; 4] {
     [
         p[2],
         p[3],
@@ -216,9 +186,9 @@ fn column_rate<M: Arith>(sys: &SunEarthLanes, g: [f64; 3], p: [f64; 4]) -> [f64;
 pub type FinalStateTangents = ([f64; 4], [[f64; 4]; 2], Stats);
 
 /// Every `se-rot` state `y0s[k]` with the two tangents `dirs[k]` (initial-state directions),
-/// from 0 to `tofs_s[k]`, through the lane-parallel integrator: `Phi(T) u` without the rest of
-/// the STM. Errors per entry as in [`final_states`]; each entry's numbers depend on its own
-/// input only.
+/// from 0 to `tofs_s[k]`, through the lane-parallel integrator in the regularised time of
+/// [`crate::sundman`] ([`SundmanTangentLanes`]): `Phi(T) u` without the rest of the STM. Errors
+/// per entry as in [`final_states`]; each entry's numbers depend on its own input only.
 pub fn final_states_tangents(
     y0s: &[[f64; 4]],
     dirs: &[[[f64; 4]; 2]],
@@ -239,22 +209,16 @@ pub fn final_states_tangents_with(
     if dirs.len() != y0s.len() {
         return Err(CoreError::InvalidInput { name: "dirs.len", value: dirs.len() as f64, reason: "must equal the number of initial states" });
     }
-    let packed: Vec<[f64; TANGENTS_LEN]> = y0s
-        .iter()
-        .zip(dirs)
-        .map(|(y, u)| {
-            let mut p = [0.0; TANGENTS_LEN];
-            p[..4].copy_from_slice(y);
-            p[4..8].copy_from_slice(&u[0]);
-            p[8..].copy_from_slice(&u[1]);
-            p
-        })
-        .collect();
-    let jobs = jobs_for(y0s, tofs_s, tol, |k| packed[k])?;
-    let done = integrate_batch_with(isa, &SunEarthTangentLanes::default(), &jobs.0, &tol.options_variational())?;
-    Ok(answer(jobs.1, tofs_s, done, |(y, st)| {
+    // In the regularised time of `crate::sundman`: about half the steps of physical time.
+    let (mut jobs, runs) = jobs_for(y0s, tofs_s, tol, |k| sundman::initial::<REG_TANGENTS_LEN>(&y0s[k], &dirs[k]))?;
+    let ends = sundman::bound(&mut jobs);
+    let opts = sundman::options::<REG_TANGENTS_LEN>(tol);
+    let mut stop = StopAt::new(&ends);
+    let done = integrate_batch_observed(isa, &SundmanTangentLanes::default(), &jobs, &opts, &mut stop)?;
+    let done = sundman::finish(SundmanTangentLanes::default(), done, stop, &ends, &opts);
+    Ok(answer(runs, tofs_s, done, |(y, st)| {
         let s = [y[0], y[1], y[2], y[3]];
-        let u = [[y[4], y[5], y[6], y[7]], [y[8], y[9], y[10], y[11]]];
+        let u = [sundman::at_fixed_time(&s, &y[5..10]), sundman::at_fixed_time(&s, &y[10..15])];
         (s, u, st)
     }))
 }
@@ -407,16 +371,31 @@ pub fn propagate_events_many(
     if theta0s_rad.len() != y0s.len() {
         return Err(CoreError::InvalidInput { name: "theta0s.len", value: theta0s_rad.len() as f64, reason: "must equal the number of initial states" });
     }
-    let (jobs, runs) = jobs_for(y0s, t_ends_s, tol, |k| y0s[k])?;
+    // In the regularised time of `crate::sundman`, each job stopped by its tracker at its end.
+    // An end time that is not positive is answered like a non-finite one, without running.
+    let given = t_ends_s;
+    let t_ends_s: Vec<f64> = given.iter().map(|&t| if t > 0.0 { t } else { f64::NAN }).collect();
+    let (mut jobs, runs) = jobs_for(y0s, &t_ends_s, tol, |k| sundman::initial::<REG_LEN>(&y0s[k], &[]))?;
+    let ends = sundman::bound(&mut jobs);
     // The trackers of the jobs that run, in job order.
     let ran: Vec<usize> = (0..y0s.len()).filter(|&k| runs[k]).collect();
     let mut obs = Events {
         trackers: ran.iter().map(|&k| Tracker::new(&y0s[k], theta0s_rad[k], cfg)).collect(),
         failed: vec![None; ran.len()],
-        opts: tol.options(),
+        ended: vec![false; ran.len()],
+        t_ends_s: &ends,
+        opts: sundman::options(tol),
     };
-    let done = integrate_batch_observed(Isa::detect(), &SunEarthLanes::new(), &jobs, &tol.options(), &mut obs)?;
-    let mut logs = obs.trackers.into_iter().zip(obs.failed).zip(done).map(|((mut tr, failed), r)| {
+    let opts = obs.opts;
+    let done = integrate_batch_observed(Isa::detect(), &SundmanLanes::default(), &jobs, &opts, &mut obs)?;
+    let failed: Vec<Option<OdeError>> = obs.failed.into_iter().zip(&obs.ended).zip(&done).map(|((f, &ended), r)| {
+        // A job the integrator finished without its tracker ending it never reached its end.
+        f.or_else(|| match r {
+            Ok((y, _)) if !ended => Some(OdeError::MaxStepsExceeded { t: y[4], max_steps: tol.max_steps }),
+            _ => None,
+        })
+    }).collect();
+    let mut logs = obs.trackers.into_iter().zip(failed).zip(done).map(|((mut tr, failed), r)| {
         if let Some(e) = failed {
             return Err(CoreError::from(e));
         }
@@ -436,37 +415,60 @@ pub fn propagate_events_many(
             if runs[k] {
                 logs.next().unwrap_or(Err(CoreError::InvalidInput { name: "job", value: k as f64, reason: "lost" }))
             } else {
-                Err(CoreError::InvalidInput { name: "t_end", value: t_ends_s[k], reason: "must be finite" })
+                Err(CoreError::InvalidInput { name: "t_end", value: given[k], reason: "must be finite and positive" })
             }
         })
         .collect())
 }
 
-/// The observer of [`propagate_events_many`]: one tracker per job.
-struct Events {
+/// The observer of [`propagate_events_many`]: one tracker per job, fed the physical time and
+/// state of each regularised step, the last one cut at the job's end time.
+struct Events<'a> {
     trackers: Vec<Tracker>,
     failed: Vec<Option<OdeError>>,
-    opts: moonhop_ode::Options<4>,
+    ended: Vec<bool>,
+    t_ends_s: &'a [f64],
+    opts: moonhop_ode::Options<REG_LEN>,
 }
 
-impl StepObserver<4> for Events {
-    fn step(&mut self, job: usize, t0: f64, y0: &[f64; 4], t1: f64, y1: &[f64; 4]) -> bool {
-        let mut replay: Option<Dop853<SunEarth, 4>> = None;
+impl StepObserver<REG_LEN> for Events<'_> {
+    fn step(&mut self, job: usize, s0: f64, y0: &[f64; REG_LEN], s1: f64, y1: &[f64; REG_LEN]) -> bool {
+        let state = |y: &[f64; REG_LEN]| [y[0], y[1], y[2], y[3]];
+        let t_end = self.t_ends_s[job];
+        let passed = y1[4] >= t_end;
+        let crossing = (s0, *y0, s1, *y1);
         let opts = self.opts;
-        let dense = |t: f64| -> std::result::Result<[f64; 4], OdeError> {
-            if t == t1 {
-                return Ok(*y1);
-            }
-            if t == t0 {
-                return Ok(*y0);
-            }
-            if replay.is_none() {
-                replay = Some(Dop853::replay_step(SunEarth::new(), t0, *y0, t1, opts)?);
-            }
-            replay.as_mut().map_or(Ok(*y1), |r| r.dense(t))
+        let mut replay: Option<sundman::Replayed<SundmanLanes, REG_LEN>> = None;
+        let mut outcome = || -> std::result::Result<bool, OdeError> {
+            let first = (s0, y0[4], state(y0));
+            // The step, cut at the end time when it passes it.
+            let last = if passed {
+                let r = replay.insert(sundman::Replayed::new(SundmanLanes::default(), &crossing, opts)?);
+                let (s, y) = r.at_time(t_end)?;
+                (s, t_end, state(&y))
+            } else {
+                (s1, y1[4], state(y1))
+            };
+            self.trackers[job].step((first.0, first.1, &first.2), (last.0, last.1, &last.2), |s| {
+                if s == last.0 {
+                    return Ok((last.1, last.2));
+                }
+                if s == first.0 {
+                    return Ok((first.1, first.2));
+                }
+                if replay.is_none() {
+                    replay = Some(sundman::Replayed::new(SundmanLanes::default(), &crossing, opts)?);
+                }
+                let y = replay.as_mut().map_or(Ok(*y1), |r| r.dense(s))?;
+                Ok((y[4], state(&y)))
+            })
         };
-        match self.trackers[job].step(t0, y0, t1, y1, dense) {
-            Ok(impact) => !impact,
+        let outcome = outcome();
+        match outcome {
+            Ok(impact) => {
+                self.ended[job] = impact || passed;
+                !self.ended[job]
+            }
             Err(e) => {
                 self.failed[job] = Some(e);
                 false

@@ -20,6 +20,7 @@ pub mod frames;
 pub mod globe;
 pub mod jacobi;
 pub mod propagate;
+pub mod sundman;
 
 pub use error::{CoreError, ErrorKind, Result};
 pub use frames::Frame;

@@ -368,54 +368,55 @@ impl Tracker {
         Self { theta0_rad, cfg: *cfg, s_h, s_g, s_m, log }
     }
 
-    /// Records the events of the accepted step `(t0, y0) -> (t1, y1)`; `dense(t)` interpolates
-    /// inside it. Returns true when the step ends in an Earth impact (the log is then final).
+    /// Records the events of the accepted step from `(t0, y0)` to `(t1, y1)` (physical times,
+    /// `se-rot` states), taken in the independent variable `a` from `a0` to `a1` (the time
+    /// itself, or a regularised time); `dense(a)` interpolates inside the step and returns the
+    /// physical time and state there. Returns true when the step ends in an Earth impact (the
+    /// log is then final).
     pub(crate) fn step<E>(
         &mut self,
-        t0: f64,
-        y0: &[f64; 4],
-        t1: f64,
-        y1: &[f64; 4],
-        mut dense: impl FnMut(f64) -> std::result::Result<[f64; 4], E>,
+        (a0, t0, y0): (f64, f64, &[f64; 4]),
+        (a1, t1, y1): (f64, f64, &[f64; 4]),
+        mut dense: impl FnMut(f64) -> std::result::Result<(f64, [f64; 4]), E>,
     ) -> std::result::Result<bool, E> {
         let xtol = EVENT_TIME_TOL_S;
         let theta0_rad = self.theta0_rad;
         let log = &mut self.log;
         let (s_h, s_g) = (self.s_h, self.s_g);
         // Apsides.
-        let mut cuts: [(f64, f64); 3] = [(t0, s_g), (0.0, 0.0), (0.0, 0.0)];
+        let mut cuts: [(f64, f64); 3] = [(a0, s_g), (0.0, 0.0), (0.0, 0.0)];
         let mut ncut = 1;
         let h1 = rdot(y1);
         let s_h1 = sgn(h1, s_h);
-        let mut impact: Option<(f64, f64)> = None;
+        let mut impact: Option<(f64, f64, f64)> = None;
         if s_h1 != s_h {
             let h_a = rdot(y0);
-            let ta = brent(|t| dense(t).map(|s| rdot(&s)), t0, t1, if h_a == 0.0 { s_h * 1e-300 } else { h_a }, h1, xtol)?;
-            let sa = dense(ta)?;
+            let aa = brent(|a| dense(a).map(|(_, s)| rdot(&s)), a0, a1, if h_a == 0.0 { s_h * 1e-300 } else { h_a }, h1, xtol)?;
+            let (ta, sa) = dense(aa)?;
             let r = sa[0].hypot(sa[1]);
             let perigee = s_h < 0.0;
             log.apsides.push(Apsis { t_s: ta, r_km: r, perigee, pos_km: [sa[0], sa[1]] });
-            cuts[ncut] = (ta, sgn(g_orbit(&sa), s_g));
+            cuts[ncut] = (aa, sgn(g_orbit(&sa), s_g));
             ncut += 1;
             if perigee && r < self.cfg.impact_radius_km {
-                impact = Some((ta, r));
+                impact = Some((aa, ta, r));
             }
         }
         self.s_h = s_h1;
         let s_g1 = sgn(g_orbit(y1), cuts[ncut - 1].1);
-        cuts[ncut] = (t1, s_g1);
+        cuts[ncut] = (a1, s_g1);
         ncut += 1;
 
         // Crossings on each monotone piece.
         for w in 0..ncut - 1 {
-            let (ta, sa) = cuts[w];
-            let (tb, sb) = cuts[w + 1];
+            let (aa, sa) = cuts[w];
+            let (ab, sb) = cuts[w + 1];
             if sa != sb {
                 let ga = sa * 1e-300;
                 let gb = if w + 1 == ncut - 1 { g_orbit(y1) } else { sb * 1e-300 };
                 let gb = if gb == 0.0 { sb * 1e-300 } else { gb };
-                let tc = brent(|t| dense(t).map(|s| g_orbit(&s)), ta, tb, ga, gb, xtol)?;
-                let sc = dense(tc)?;
+                let ac = brent(|a| dense(a).map(|(_, s)| g_orbit(&s)), aa, ab, ga, gb, xtol)?;
+                let (tc, sc) = dense(ac)?;
                 let m = moon_se_rot(theta0_rad, tc);
                 let dist = (sc[0] - m[0]).hypot(sc[1] - m[1]);
                 let phase = wrap_pi(sc[1].atan2(sc[0]) - m[1].atan2(m[0]));
@@ -431,20 +432,20 @@ impl Tracker {
             if self.s_m < 0.0 && s_m1 > 0.0 {
                 let m0 = moon_rate(theta0_rad, t0, y0);
                 let m0 = if m0 < 0.0 { m0 } else { -1e-300 };
-                let tm = brent(|t| dense(t).map(|s| moon_rate(theta0_rad, t, &s)), t0, t1, m0, m1, xtol)?;
-                let sm = dense(tm)?;
+                let am = brent(|a| dense(a).map(|(t, s)| moon_rate(theta0_rad, t, &s)), a0, a1, m0, m1, xtol)?;
+                let (tm, sm) = dense(am)?;
                 let (b, dist) = impact_parameter(theta0_rad, tm, &sm);
                 log.approaches.push(Approach { t_s: tm, dist_km: dist, b_km: b });
             }
             self.s_m = s_m1;
         }
 
-        if let Some((ti, r)) = impact {
+        if let Some((ai, ti, r)) = impact {
             log.crossings.retain(|c| c.t_s <= ti);
             log.approaches.retain(|c| c.t_s <= ti);
             log.stop = Stop::EarthImpact { t_s: ti, r_km: r };
             log.t_s = ti;
-            log.state = dense(ti)?;
+            log.state = dense(ai)?.1;
             return Ok(true);
         }
         log.t_s = t1;
@@ -499,7 +500,7 @@ pub fn propagate_events(
         };
         let (t0, t1) = (st.t_prev(), st.t());
         let (y0, y1) = (*st.y_prev(), *st.y());
-        let impact = tr.step(t0, &y0, t1, &y1, |t| st.dense(t))?;
+        let impact = tr.step((t0, t0, &y0), (t1, t1, &y1), |t| st.dense(t).map(|y| (t, y)))?;
         if impact || outcome == StepOutcome::ReachedEnd {
             tr.log.stats = st.stats();
             return Ok(tr.log);

@@ -49,6 +49,9 @@ pub struct BuildConfig {
     pub miss_tol_km: f64,
     /// Relative tolerance of the integrator.
     pub rtol: f64,
+    /// Relative tolerance of the seed scans' propagations (they only bracket transfers; every
+    /// seed is then converged at `rtol`).
+    pub scan_rtol: f64,
     /// Perigees below `R_EARTH + impact_alt_km` are Earth impacts, km.
     pub impact_alt_km: f64,
     /// Also seed from the 180° images of the seeds (re-corrected in the full model).
@@ -76,6 +79,7 @@ impl Default for BuildConfig {
             lat_step_deg: 0.05,
             miss_tol_km: 1e-3,
             rtol: 1e-13,
+            scan_rtol: moonhop_families::scan::SCAN_RTOL,
             impact_alt_km: 100.0,
             mirror_seeds: true,
             reseed_scans: 4,
@@ -176,6 +180,7 @@ impl BuildConfig {
         finite_in("lat_step_deg", self.lat_step_deg, moonhop_families::scan::MIN_LAT_STEP_DEG, 10.0, "must lie in [0.001, 10]")?;
         finite_in("miss_tol_km", self.miss_tol_km, f64::MIN_POSITIVE, 1e3, "must lie in (0, 1000]")?;
         finite_in("rtol", self.rtol, 1e-15, 1e-6, "must lie in [1e-15, 1e-6]")?;
+        finite_in("scan_rtol", self.scan_rtol, 1e-15, 1e-6, "must lie in [1e-15, 1e-6]")?;
         // Up to the scan's limit, which refuses the end point itself (the backstop below).
         let max_alt = moonhop_families::scan::MAX_IMPACT_ALT_KM;
         finite_in("impact_alt_km", self.impact_alt_km, -R_EARTH, max_alt, "must lie in [-R_EARTH, A_MOON - R_EARTH)")?;
@@ -225,6 +230,7 @@ impl BuildConfig {
             lat_step_deg: self.lat_step_deg,
             max_tof_days: self.max_tof_days,
             impact_alt_km: self.impact_alt_km,
+            rtol: self.scan_rtol,
             corrector: CorrectorConfig { miss_tol_km: self.miss_tol_km * CONVERGE_FRACTION, tol: self.tolerances(), ..CorrectorConfig::default() },
             ..ScanConfig::default()
         };

@@ -14,8 +14,8 @@ use crate::rounds::{Engine, Rounds, Task, join_all};
 use crate::error::{Result, invalid};
 use crate::transfer::Transfer;
 use moonhop_core::constants::{A_MOON, R_EARTH, SECONDS_PER_DAY};
-use moonhop_core::propagate::{Approach, Crossing, EventConfig, Stop, propagate_events};
-use moonhop_core::{Departure, Subscript};
+use moonhop_core::propagate::{Approach, Crossing, EventConfig, MIN_RTOL, Stop, propagate_events};
+use moonhop_core::{Departure, Subscript, Tolerances};
 use rayon::prelude::*;
 
 /// Longest TOF a scan accepts, days.
@@ -25,6 +25,10 @@ pub const MIN_LAT_STEP_DEG: f64 = 1e-3;
 /// Impact altitudes must lie below this, km: from `A_MOON - R_EARTH` up every transfer (each
 /// starts on the lunar orbit) would count as an Earth impact and a solve would be empty.
 pub const MAX_IMPACT_ALT_KM: f64 = A_MOON - R_EARTH;
+/// Default relative tolerance of a scan's propagations. A scan only brackets transfers (sign
+/// changes between latitudes 0.05 deg apart, closest approaches within 50,000 km); the corrector
+/// then converges each seed at its own tolerance, so the scan does not need the corrector's.
+pub const SCAN_RTOL: f64 = 1e-10;
 
 /// Settings of a scan and of the solve built on it.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -39,6 +43,8 @@ pub struct ScanConfig {
     pub impact_alt_km: f64,
     /// Largest time difference for matching events of neighbouring latitudes, days.
     pub match_days: f64,
+    /// Relative tolerance of the scan's propagations (the corrections use `corrector.tol`).
+    pub rtol: f64,
     /// Corrector settings (its `max_tof_s` is set from `max_tof_days`).
     pub corrector: CorrectorConfig,
 }
@@ -51,6 +57,7 @@ impl Default for ScanConfig {
             seed_dist_km: 50_000.0,
             impact_alt_km: 100.0,
             match_days: 3.0,
+            rtol: SCAN_RTOL,
             corrector: CorrectorConfig::default(),
         }
     }
@@ -87,7 +94,16 @@ impl ScanConfig {
             return Err(invalid("miss_tol_km", c.miss_tol_km, "must be positive"));
         }
         c.tol.validate()?;
+        let r = self.rtol;
+        if !(r.is_finite() && (MIN_RTOL..=1e-6).contains(&r)) {
+            return Err(invalid("scan_rtol", r, format!("must lie in [{MIN_RTOL}, 1e-6]")));
+        }
         Ok(())
+    }
+
+    /// Tolerances of the scan's propagations: [`Self::rtol`], the corrector's step budget.
+    pub fn tolerances(&self) -> Tolerances {
+        Tolerances { max_steps: self.corrector.tol.max_steps, ..Tolerances::with_rtol(self.rtol) }
     }
 
     fn impact_radius_km(&self) -> f64 {
@@ -138,7 +154,7 @@ pub fn scan(dep: &Departure, cfg: &ScanConfig) -> Result<Vec<LatSample>> {
 /// [`scan`] with the propagations of `engine`.
 pub fn scan_with(dep: &Departure, cfg: &ScanConfig, engine: Engine) -> Result<Vec<LatSample>> {
     cfg.validate()?;
-    let tol = cfg.corrector.tol;
+    let tol = cfg.tolerances();
     let t_end = cfg.max_tof_days * SECONDS_PER_DAY;
     let ev = EventConfig { impact_radius_km: cfg.impact_radius_km(), approaches: true, starts_at_moon: true };
     let grid = lat_grid(cfg.lat_step_deg);

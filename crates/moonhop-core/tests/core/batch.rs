@@ -304,9 +304,13 @@ fn batched_tangents_are_the_stm_applied_to_the_directions() {
     }
 }
 
-/// Events found on the batched integrator's steps agree with the scalar propagation's: the same
-/// crossings, apsides, approaches and stops, at the same times (to 1e-3 s; the steps differ at
-/// rounding level), on varied departures including Earth impacts.
+/// Events found on the batched integrator's steps (in the regularised time of
+/// `moonhop_core::sundman`) agree with the scalar physical-time propagation's: the same
+/// crossings, apsides, approaches and stops, at the same times (to 1e-3 s), on varied departures
+/// including Earth impacts. Approaches are compared within 1e6 km of the Moon: farther out, on
+/// escape orbits, the Moon's motion makes distance minima and maxima that can fall inside one
+/// step and be seen by one step sequence and not by the other (the build seeds from approaches
+/// within 50,000 km).
 #[test]
 fn batched_events_agree_with_the_scalar_events() {
     let tol = Tolerances::with_rtol(1e-13);
@@ -338,16 +342,59 @@ fn batched_events_agree_with_the_scalar_events() {
         };
         times(&g.crossings.iter().map(|c| c.t_s).collect::<Vec<_>>(), &want.crossings.iter().map(|c| c.t_s).collect::<Vec<_>>(), "crossings");
         times(&g.apsides.iter().map(|c| c.t_s).collect::<Vec<_>>(), &want.apsides.iter().map(|c| c.t_s).collect::<Vec<_>>(), "apsides");
-        times(&g.approaches.iter().map(|c| c.t_s).collect::<Vec<_>>(), &want.approaches.iter().map(|c| c.t_s).collect::<Vec<_>>(), "approaches");
-        for (a, b) in g.approaches.iter().zip(&want.approaches) {
+        let near = |v: &[moonhop_core::propagate::Approach]| v.iter().filter(|a| a.dist_km < 1e6).cloned().collect::<Vec<_>>();
+        let (ga, wa) = (near(&g.approaches), near(&want.approaches));
+        times(&ga.iter().map(|c| c.t_s).collect::<Vec<_>>(), &wa.iter().map(|c| c.t_s).collect::<Vec<_>>(), "approaches");
+        for (a, b) in ga.iter().zip(&wa) {
             assert!((a.dist_km - b.dist_km).abs() < 1e-3 && (a.b_km - b.b_km).abs() < 1e-3, "entry {k}: {a:?} vs {b:?}");
         }
         assert_eq!(std::mem::discriminant(&g.stop), std::mem::discriminant(&want.stop), "entry {k}");
         assert!((g.t_s - want.t_s).abs() < 1e-3, "entry {k}: stopped at {} vs {}", g.t_s, want.t_s);
         assert!(pos_diff(&g.state, &want.state) < 1e-3, "entry {k}: end {:?} vs {:?}", g.state, want.state);
         impacts += matches!(want.stop, moonhop_core::propagate::Stop::EarthImpact { .. }) as usize;
-        events += want.crossings.len() + want.apsides.len() + want.approaches.len();
+        events += want.crossings.len() + want.apsides.len() + wa.len();
     }
     assert!(impacts >= 1, "no Earth impact among the entries");
     assert!(events >= 300, "only {events} events compared");
+}
+
+
+/// The regularised propagations (`moonhop_core::sundman`, behind `final_states_tangents`) end
+/// as accurately as physical time at the same tolerance, in fewer steps: 26 transfers of
+/// 60–180 d, against the scalar physical-time propagation at rtol 1e-15.
+#[test]
+fn sundman_steps_and_accuracy() {
+    use moonhop_core::propagate::final_state;
+    let tol = Tolerances::with_rtol(1e-13);
+    let tight = Tolerances::with_rtol(1e-15);
+    let (mut reg, mut phys) = (vec![], vec![]);
+    let (mut reg_steps, mut phys_steps) = (0, 0);
+    for k in 0..60 {
+        let sub = if k % 2 == 0 { Subscript::Outward } else { Subscript::Inward };
+        let d = Departure::new(0.6 + 0.01 * k as f64, (23.0 * k as f64).to_radians(), sub, (-60.0 + 2.0 * k as f64).to_radians()).unwrap();
+        let y0 = d.state_se_rot();
+        let t = (60.0 + 2.0 * k as f64) * SECONDS_PER_DAY;
+        let Ok((want, _)) = final_state(&y0, t, &tight) else { continue };
+        if want[0].hypot(want[1]) > 2e6 {
+            continue; // escaped: not a transfer
+        }
+        let p = final_states(&[y0], &[t], &tol).unwrap().remove(0).unwrap();
+        let dirs = [d.dstate_dlat(), [0.0; 4]];
+        let r = final_states_tangents_with(moonhop_ode::batch::Isa::detect(), &[y0], &[dirs], &[t], &tol).unwrap().remove(0).unwrap();
+        phys.push(pos_diff(&p.0, &want));
+        reg.push(pos_diff(&r.0, &want));
+        phys_steps += p.1.accepted;
+        reg_steps += r.2.accepted;
+    }
+    assert!(reg.len() >= 20, "only {} transfers", reg.len());
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let (mr, mp) = (median(&mut reg), median(&mut phys));
+    let worst = reg.last().copied().unwrap_or(f64::NAN);
+    eprintln!("regularised: median {mr:.2e} km, max {worst:.2e} km, {reg_steps} steps; physical: median {mp:.2e} km, {phys_steps} steps");
+    assert!(mr <= mp, "median end error {mr:.2e} km regularised vs {mp:.2e} km physical");
+    assert!(worst < 5e-5, "worst end error {worst:.2e} km");
+    assert!((reg_steps as f64) * 1.3 < phys_steps as f64, "{reg_steps} regularised steps vs {phys_steps} physical");
 }
