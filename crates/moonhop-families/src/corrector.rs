@@ -104,28 +104,24 @@ pub(crate) fn evaluate(dep: &Departure, tof_s: f64, tol: &Tolerances) -> Option<
 
 /// [`evaluate`] at many points at once: the state and the two directions the columns need
 /// (latitude, theta0; not the whole STM) run through the lane-parallel integrator
-/// (`moonhop_core::batch::final_states_tangents`), chunks in parallel on the current pool,
-/// results in order. The numbers differ from [`evaluate`]'s at rounding level (the batched
-/// integrator's arithmetic), not with the grouping or the number of threads.
+/// (`moonhop_core::batch::final_states_tangents`, in a regularised time), longest first in
+/// chunks in parallel on the current pool ([`crate::rounds::longest_first`]), results in order.
+/// The numbers differ from [`evaluate`]'s at integration accuracy (other steps), not with the
+/// grouping or the number of threads.
 pub(crate) fn evaluate_many(points: &[(Departure, f64)], tol: &Tolerances) -> Vec<Option<Eval>> {
-    use rayon::prelude::*;
-    let chunks: Vec<&[(Departure, f64)]> = points.chunks(crate::rounds::chunk_len(points.len())).collect();
-    chunks
-        .par_iter()
-        .flat_map_iter(|chunk| {
-            let y0s: Vec<[f64; 4]> = chunk.iter().map(|(d, _)| d.state_se_rot()).collect();
-            let dirs: Vec<[[f64; 4]; 2]> = chunk.iter().zip(&y0s).map(|((d, _), y0)| [d.dstate_dlat(), theta0_direction(y0)]).collect();
-            let tofs: Vec<f64> = chunk.iter().map(|p| p.1).collect();
-            match moonhop_core::batch::final_states_tangents(&y0s, &dirs, &tofs, tol) {
-                Ok(out) => chunk
-                    .iter()
-                    .zip(out)
-                    .map(|((dep, tof), r)| r.ok().map(|(s, u, _)| columns(dep, &s, [u[0][0], u[0][1]], [u[1][0], u[1][1]], *tof)))
-                    .collect::<Vec<_>>(),
-                Err(_) => (0..chunk.len()).map(|_| None).collect(),
-            }
-        })
-        .collect()
+    crate::rounds::longest_first(points, |p| p.1, |chunk| {
+        let y0s: Vec<[f64; 4]> = chunk.iter().map(|(d, _)| d.state_se_rot()).collect();
+        let dirs: Vec<[[f64; 4]; 2]> = chunk.iter().zip(&y0s).map(|((d, _), y0)| [d.dstate_dlat(), theta0_direction(y0)]).collect();
+        let tofs: Vec<f64> = chunk.iter().map(|p| p.1).collect();
+        match moonhop_core::batch::final_states_tangents(&y0s, &dirs, &tofs, tol) {
+            Ok(out) => chunk
+                .iter()
+                .zip(out)
+                .map(|((dep, tof), r)| r.ok().map(|(s, u, _)| columns(dep, &s, [u[0][0], u[0][1]], [u[1][0], u[1][1]], *tof)))
+                .collect(),
+            Err(_) => (0..chunk.len()).map(|_| None).collect(),
+        }
+    })
 }
 
 fn residual_columns(dep: &Departure, y0: &[f64; 4], s: &[f64; 4], phi: &[[f64; 4]; 4], tof_s: f64) -> Eval {

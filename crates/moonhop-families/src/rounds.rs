@@ -54,6 +54,27 @@ pub(crate) fn chunk_len(n: usize) -> usize {
     n.div_ceil(4 * rayon::current_num_threads().max(1)).clamp(16, 256)
 }
 
+/// `run` over the entries of a round, in chunks of [`chunk_len`] in parallel on the current
+/// pool, the longest propagations first (`len` of an entry, e.g. its TOF): a call of the batched
+/// integrator refills its lanes from its entries in order, so long ones first leave short ones
+/// for the lanes' drain at its end, and the chunks of long entries start first on the pool.
+/// Results come back in entry order and do not depend on the grouping (lanes never mix).
+pub(crate) fn longest_first<T: Clone + Sync, U: Send>(
+    entries: &[T],
+    len: impl Fn(&T) -> f64,
+    run: impl Fn(&[T]) -> Vec<U> + Sync,
+) -> Vec<U> {
+    let mut order: Vec<usize> = (0..entries.len()).collect();
+    order.sort_by(|&a, &b| len(&entries[b]).total_cmp(&len(&entries[a])).then(a.cmp(&b)));
+    let sorted: Vec<T> = order.iter().map(|&k| entries[k].clone()).collect();
+    let out: Vec<U> = sorted.par_chunks(chunk_len(sorted.len()).max(1)).flat_map_iter(&run).collect();
+    let mut slots: Vec<Option<U>> = (0..entries.len()).map(|_| None).collect();
+    for (k, u) in order.into_iter().zip(out) {
+        slots[k] = Some(u);
+    }
+    slots.into_iter().map(|u| u.expect("one result per entry")).collect()
+}
+
 /// A boxed task of a round.
 pub type Task<'a, T> = Pin<Box<dyn Future<Output = T> + 'a>>;
 
@@ -174,13 +195,13 @@ impl Rounds {
         };
         assert!(!evals.is_empty() || !descs.is_empty(), "every pending task waits for an answer of this module");
         let tol = &self.tol;
-        let eval_out = match self.engine {
-            Engine::Batched => evaluate_many(&evals, tol),
-            Engine::Scalar => evals.par_iter().map(|(d, t)| evaluate(d, *t, tol)).collect(),
-        };
-        let desc_out: Vec<Option<Transfer>> = match self.engine {
-            Engine::Batched => describe_many(&descs, tol),
-            Engine::Scalar => descs.par_iter().map(|(d, r, imp)| describe(d, r, tol, *imp)).collect(),
+        // Both kinds at once on the pool, so that neither's last chunks leave threads idle.
+        let (eval_out, desc_out): (Vec<Option<Eval>>, Vec<Option<Transfer>>) = match self.engine {
+            Engine::Batched => rayon::join(|| evaluate_many(&evals, tol), || describe_many(&descs, tol)),
+            Engine::Scalar => rayon::join(
+                || evals.par_iter().map(|(d, t)| evaluate(d, *t, tol)).collect(),
+                || descs.par_iter().map(|(d, r, imp)| describe(d, r, tol, *imp)).collect(),
+            ),
         };
         let mut q = self.queue.borrow_mut();
         q.round += 1;

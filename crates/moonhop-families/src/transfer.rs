@@ -104,27 +104,19 @@ const DESCRIBE_EVENTS: EventConfig = EventConfig { impact_radius_km: 0.0, approa
 
 /// [`describe`] of many corrected transfers (departure, report, impact radius) at once: the
 /// propagations with events through the lane-parallel integrator
-/// (`moonhop_core::batch::propagate_events_many`), chunks in parallel, results in order.
+/// (`moonhop_core::batch::propagate_events_many`), longest first in chunks in parallel
+/// ([`crate::rounds::longest_first`]), results in order.
 pub fn describe_many(reqs: &[(Departure, Report, f64)], tol: &Tolerances) -> Vec<Option<Transfer>> {
-    use rayon::prelude::*;
-    let chunks: Vec<&[(Departure, Report, f64)]> = reqs.chunks(crate::rounds::chunk_len(reqs.len())).collect();
-    chunks
-        .par_iter()
-        .flat_map_iter(|chunk| {
-            let deps: Vec<Departure> = chunk.iter().map(|(d, r, _)| d.with_lat(r.lat_rad)).collect();
-            let y0s: Vec<[f64; 4]> = deps.iter().map(Departure::state_se_rot).collect();
-            let th: Vec<f64> = deps.iter().map(|d| d.theta0_rad).collect();
-            let tofs: Vec<f64> = chunk.iter().map(|(_, r, _)| r.tof_s).collect();
-            match moonhop_core::batch::propagate_events_many(&y0s, &th, &tofs, tol, &DESCRIBE_EVENTS) {
-                Ok(logs) => chunk
-                    .iter()
-                    .zip(logs)
-                    .map(|((d, r, imp), log)| log.ok().and_then(|log| from_log(d, r, &log, *imp)))
-                    .collect::<Vec<_>>(),
-                Err(_) => (0..chunk.len()).map(|_| None).collect(),
-            }
-        })
-        .collect()
+    crate::rounds::longest_first(reqs, |(_, r, _)| r.tof_s, |chunk| {
+        let deps: Vec<Departure> = chunk.iter().map(|(d, r, _)| d.with_lat(r.lat_rad)).collect();
+        let y0s: Vec<[f64; 4]> = deps.iter().map(Departure::state_se_rot).collect();
+        let th: Vec<f64> = deps.iter().map(|d| d.theta0_rad).collect();
+        let tofs: Vec<f64> = chunk.iter().map(|(_, r, _)| r.tof_s).collect();
+        match moonhop_core::batch::propagate_events_many(&y0s, &th, &tofs, tol, &DESCRIBE_EVENTS) {
+            Ok(logs) => chunk.iter().zip(logs).map(|((d, r, imp), log)| log.ok().and_then(|log| from_log(d, r, &log, *imp))).collect(),
+            Err(_) => (0..chunk.len()).map(|_| None).collect(),
+        }
+    })
 }
 
 /// The description from the propagation's events (`None` unless it reached the TOF).
