@@ -1,6 +1,6 @@
 """Wall time and peak memory of a database build: this tree's `moonhop` against another binary
-(a former commit's, built into its own target directory; the config's `integrator` line, which
-former binaries refuse, is left out for it) and against this tree's scalar integrator
+(a former commit's, built into its own target directory; the config's `integrator` and
+`scan_rtol` lines, which former binaries refuse, are left out for it) and against this tree's scalar integrator
 (`integrator = "scalar"`), in one run on one machine.
 
     python3 benches/build_speed.py --config data/default-build.toml \
@@ -29,6 +29,8 @@ import sys
 import tempfile
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+# Config keys that former binaries do not know (each takes its former behaviour by default).
+NEWER_KEYS = ("integrator", "scan_rtol")
 
 
 def build(exe: str, config: str, threads: int, extra_toml: str = "", old: bool = False) -> dict:
@@ -37,8 +39,8 @@ def build(exe: str, config: str, threads: int, extra_toml: str = "", old: bool =
         with open(config) as f, open(cfg, "w") as g:
             text = f.read()
             if old or extra_toml:
-                # Binaries before the `integrator` key refuse it; the scalar run sets its own.
-                text = "\n".join(l for l in text.splitlines() if not l.strip().startswith("integrator"))
+                # Binaries before these keys refuse them; the scalar run sets its own integrator.
+                text = "\n".join(l for l in text.splitlines() if not l.strip().startswith(NEWER_KEYS))
             g.write(text + ("\n" + extra_toml + "\n" if extra_toml else ""))
         out = os.path.join(tmp, "out.parquet")
         cmd = ["/usr/bin/time", "-f", "TIME %e %M", exe, "build", "--config", cfg, "--out", out, "--threads",

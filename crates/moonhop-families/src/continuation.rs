@@ -120,6 +120,35 @@ fn comes_back(d: X, arclength: f64, ds_max: f64) -> bool {
     arclength > 3.0 * ds_max && theta_wrapped(d).norm() < 0.75 * ds_max
 }
 
+/// Points a predictor extrapolates through: the walk's last accepted points.
+const PREDICTOR_POINTS: usize = 5;
+
+/// Newton's first iterate for the next point, `ds` along the walk from `x` (the last of `hist`,
+/// which holds the walk's last points with their arclength): the polynomial through the last
+/// [`PREDICTOR_POINTS`] points, extrapolated in arclength and moved onto the step's hyperplane
+/// `t.(X - x) = ds` (the corrector's constraint, so the step is `ds` along the tangent whatever
+/// the first iterate), or the tangent step `x + t ds` itself while fewer points are known or
+/// where the polynomial strays more than a quarter step from it. Along the branches of a
+/// paper-scale level (v-infinity 1.2 km/s, inward, ds = 1) the quartic lands about ten thousand
+/// times nearer the curve than the tangent step (median latitude error 5e-8 deg against 7e-4 deg;
+/// the cubic 8e-7), so that Newton's first step from it usually converges (see
+/// [`PREDICTED_STEP_SAFETY`]).
+fn predict(hist: &std::collections::VecDeque<(f64, X)>, x: &X, t: &X, ds: f64) -> X {
+    let lin = x + t * ds;
+    if hist.len() < PREDICTOR_POINTS {
+        return lin;
+    }
+    let pts: Vec<&(f64, X)> = hist.iter().rev().take(PREDICTOR_POINTS).collect();
+    let s = pts[0].0 + ds;
+    let mut p = X::zeros();
+    for (i, (si, xi)) in pts.iter().map(|q| (q.0, q.1)).enumerate() {
+        let w: f64 = pts.iter().enumerate().filter(|&(j, _)| j != i).map(|(_, q)| (s - q.0) / (si - q.0)).product();
+        p += xi * w;
+    }
+    let p = p - t * t.dot(&(p - lin));
+    if !p.iter().all(|v| v.is_finite()) || (p - lin).norm() > 0.25 * ds { lin } else { p }
+}
+
 fn tangent(rows: &[X; 2], prev: &X) -> Option<X> {
     let t = rows[0].cross(&rows[1]);
     let n = t.norm();
@@ -133,13 +162,17 @@ fn tangent(rows: &[X; 2], prev: &X) -> Option<X> {
 /// A corrected continuation point: where, after how many Newton iterations, the Jacobian rows
 /// of the last evaluated iterate (the next tangent's), and whether the point itself was
 /// evaluated (`verified`) or is the last Newton step from an iterate that already converged
-/// quadratically (its description's propagation measures its miss).
+/// quadratically (its description's propagation measures its miss); `from_miss` is the miss of
+/// that last evaluated iterate, `quadratic` the ratio `miss_{i+1} / miss_i^2` of the last two
+/// evaluated iterates when there were two.
 #[derive(Clone, Copy)]
 struct Step {
     x: X,
     iterations: u32,
     rows: [X; 2],
     verified: bool,
+    from_miss: f64,
+    quadratic: Option<f64>,
 }
 
 /// A Newton step from an iterate at most this far from the Moon (km), after a step that cut the
@@ -150,9 +183,22 @@ struct Step {
 /// tolerance.
 const UNVERIFIED_STEP_MAX_MISS_KM: f64 = 1e-2;
 
+/// Newton's step from an iterate of miss `m` also goes unevaluated when the walk's measured
+/// quadratic constant `k` (the miss after a step over the square of the miss before, measured
+/// on the walk's last points) predicts a miss `k m^2` below this fraction of the corrector's
+/// tolerance, for `m` up to [`PREDICTED_STEP_MAX_MISS_KM`]: along a smooth branch the predictor's
+/// miss and Newton's constant change slowly from point to point, so most points then take one
+/// evaluation instead of two. The description still measures every such point's miss, and
+/// Newton goes on from it when the prediction failed.
+const PREDICTED_STEP_SAFETY: f64 = 1e-2;
+/// Largest miss of an iterate whose step is taken on the quadratic prediction, km.
+const PREDICTED_STEP_MAX_MISS_KM: f64 = 100.0;
+
 /// Newton on the augmented system `[F(X); t.(X - X_pred)] = 0` from `x` (the predictor, or a
 /// point to verify after `it0` iterations); `None` when it fails. With `allow_unverified`, the
-/// last step of a quadratically converging run is returned without its evaluation.
+/// last step of a quadratically converging run, or one that the walk's quadratic constant
+/// `k_walk` predicts to converge ([`PREDICTED_STEP_SAFETY`]), is returned without its
+/// evaluation.
 #[allow(clippy::too_many_arguments)]
 async fn correct_arclength(
     r: &Rounds,
@@ -162,16 +208,20 @@ async fn correct_arclength(
     xp: &X,
     t: &X,
     cc: &CorrectorConfig,
-    (it0, max_it, allow_unverified): (u32, u32, bool),
+    (it0, max_it, allow_unverified, k_walk): (u32, u32, bool, f64),
 ) -> Option<Step> {
     let mut x = *x;
     let mut last_miss = f64::INFINITY;
+    let mut quadratic = None;
     for it in it0..=max_it {
         let (dep, tof) = point(vinf, sub, &x)?;
         let (f, rows) = scaled(&r.eval(dep, tof).await?);
         let miss = f[0].hypot(f[1]);
+        if last_miss.is_finite() && last_miss > 0.0 {
+            quadratic = Some(miss / (last_miss * last_miss));
+        }
         if miss < cc.miss_tol_km {
-            return Some(Step { x, iterations: it, rows, verified: true });
+            return Some(Step { x, iterations: it, rows, verified: true, from_miss: miss, quadratic });
         }
         if it == max_it {
             return None;
@@ -183,8 +233,10 @@ async fn correct_arclength(
             return None;
         }
         x += dx;
-        if allow_unverified && miss <= UNVERIFIED_STEP_MAX_MISS_KM && miss < 1e-2 * last_miss {
-            return Some(Step { x, iterations: it + 1, rows, verified: false });
+        let converging = miss <= UNVERIFIED_STEP_MAX_MISS_KM && miss < 1e-2 * last_miss;
+        let predicted = miss <= PREDICTED_STEP_MAX_MISS_KM && k_walk * miss * miss < PREDICTED_STEP_SAFETY * cc.miss_tol_km;
+        if allow_unverified && (converging || predicted) {
+            return Some(Step { x, iterations: it + 1, rows, verified: false, from_miss: miss, quadratic });
         }
         last_miss = miss;
     }
@@ -266,11 +318,15 @@ async fn trace_direction(r: &Rounds, w: &Walk<'_>, start: &Transfer, sign: f64, 
         Some((dep, tof)) => r.eval(dep, tof).await.map(|e| scaled(&e).1),
         None => None,
     };
-    let correct = |x: X, xp: X, t: X, it0: u32, allow_unverified: bool| async move {
-        correct_arclength(r, w.vinf, w.sub, &x, &xp, &t, cc, (it0, cfg.max_iterations, allow_unverified)).await
+    // Newton's quadratic constant as last measured on this walk (none yet: infinite).
+    let k_walk = std::cell::Cell::new(f64::INFINITY);
+    let correct = |x: X, xp: X, t: X, it0: u32, allow_unverified: bool, k: f64| async move {
+        correct_arclength(r, w.vinf, w.sub, &x, &xp, &t, cc, (it0, cfg.max_iterations, allow_unverified, k)).await
     };
     // The first correction of a step, when it ran alongside the last point's description.
     let mut first: Option<Option<Step>> = None;
+    // The walk's last points and their arclength, for the predictor.
+    let mut hist = std::collections::VecDeque::from([(0.0, x0)]);
     loop {
         if company.frontiers.borrow()[other].met {
             return Traced { members, end: BranchEnd::Closed };
@@ -292,7 +348,7 @@ async fn trace_direction(r: &Rounds, w: &Walk<'_>, start: &Transfer, sign: f64, 
             let xp = x + t * ds;
             let got = match first.take() {
                 Some(got) => got,
-                None => correct(xp, xp, t, 0, true).await,
+                None => correct(predict(&hist, &x, &t, ds), xp, t, 0, true, k_walk.get()).await,
             };
             match got {
                 Some(s) if jump_ok(&s, &xp, ds) => break Some((s, xp)),
@@ -305,6 +361,9 @@ async fn trace_direction(r: &Rounds, w: &Walk<'_>, start: &Transfer, sign: f64, 
         let mut verify = !s.verified;
         let (tr, grown) = loop {
             let xn = s.x;
+            if let Some(k) = s.quadratic {
+                k_walk.set(k);
+            }
             if !(xn[1] > 0.0) || xn[1] * SECONDS_PER_DAY > w.max_tof_s {
                 return Traced { members, end: BranchEnd::TofRange };
             }
@@ -321,8 +380,10 @@ async fn trace_direction(r: &Rounds, w: &Walk<'_>, start: &Transfer, sign: f64, 
             let described = r.describe(dep, rep, w.impact_radius_km);
             let (tr, next) = match next_t {
                 Some(nt) if members.len() + 1 < cfg.max_points && grown >= cfg.ds_min => {
+                    let mut h = hist.clone();
+                    h.push_back((arclength + (xn - x).norm(), xn));
                     let xq = xn + nt * grown;
-                    let (tr, got) = join2(described, correct(xq, xq, nt, 0, true)).await;
+                    let (tr, got) = join2(described, correct(predict(&h, &xn, &nt, grown), xq, nt, 0, true, k_walk.get())).await;
                     (tr, Some(got))
                 }
                 _ => (described.await, None),
@@ -330,13 +391,17 @@ async fn trace_direction(r: &Rounds, w: &Walk<'_>, start: &Transfer, sign: f64, 
             let Some(tr) = tr else {
                 return Traced { members, end: BranchEnd::Lost };
             };
+            if verify && s.from_miss > 0.0 {
+                // The unevaluated step's miss, measured by the description.
+                k_walk.set(tr.miss_km / (s.from_miss * s.from_miss));
+            }
             if !verify || tr.miss_km < cc.miss_tol_km {
                 first = next;
                 break (tr, grown);
             }
             // The unevaluated last step missed the tolerance: Newton goes on from it.
             verify = false;
-            match correct(xn, xp, t, s.iterations, false).await {
+            match correct(xn, xp, t, s.iterations, false, f64::INFINITY).await {
                 Some(v) if jump_ok(&v, &xp, ds) => s = v,
                 _ => return Traced { members, end: BranchEnd::Lost },
             }
@@ -344,6 +409,10 @@ async fn trace_direction(r: &Rounds, w: &Walk<'_>, start: &Transfer, sign: f64, 
         let xn = s.x;
         rows = Some(s.rows);
         arclength += (xn - x).norm();
+        hist.push_back((arclength, xn));
+        if hist.len() > PREDICTOR_POINTS {
+            hist.pop_front();
+        }
         prev_t = t;
         x = xn;
         ds = grown;
@@ -599,9 +668,26 @@ pub async fn trace_seeds_in(r: &Rounds, seeds: &[Transfer], kept: &[Branch], sca
     let cancelled = claims.cancelled.into_inner();
     let mut out: Vec<Branch> = Vec::new();
     for ((seed, b), cancelled) in seeds.iter().zip(traced).zip(cancelled) {
-        if !cancelled && !out.iter().any(|k| branch_contains(k, seed)) {
+        if !cancelled && !out.iter().chain(kept).any(|k| branch_contains(k, seed) || retraces(&b, k)) {
             out.push(b);
         }
     }
     out
+}
+
+/// Members of a branch sampled by [`retraces`].
+const RETRACE_SAMPLE: usize = 16;
+
+/// Does `b` walk the curve of `k` again? Three quarters of a sample of its members lie on `k`.
+/// A seed can escape [`branch_contains`] of the branch it lies on where that branch bends fast
+/// (its linear interpolation in theta0 between members misses the arc there), and its walk then
+/// retraces the branch; the retraced copy is dropped.
+fn retraces(b: &Branch, k: &Branch) -> bool {
+    let n = b.members.len();
+    if n < 4 || k.members.len() < 2 {
+        return false;
+    }
+    let picks: Vec<&Transfer> = (0..RETRACE_SAMPLE.min(n)).map(|i| &b.members[i * n / RETRACE_SAMPLE.min(n)]).collect();
+    let on = picks.iter().filter(|m| branch_contains(k, m)).count();
+    4 * on >= 3 * picks.len()
 }

@@ -63,7 +63,7 @@ fn closed_branch_seed(theta0_deg: f64) -> (Transfer, ScanConfig) {
 }
 
 /// Its two walks meet half way round and stop: the circle is walked once (one description per
-/// member, give or take the last steps), every theta0 gap is within ds_max (also across the
+/// member, give or take the last steps, and about one evaluation), every theta0 gap is within ds_max (also across the
 /// meeting point and from the last member back to the first), every member's own miss is
 /// within the corrector's tolerance and every 10th meets the Moon when re-propagated alone.
 #[test]
@@ -78,6 +78,9 @@ fn a_closed_branch_is_walked_once() {
     assert_eq!(b.ends, [BranchEnd::Closed; 2]);
     assert!((300..420).contains(&n), "{n} members for one circle at steps of at most 1 deg");
     assert!(done.descriptions as f64 <= 1.05 * n as f64 + 4.0, "{done:?} for {n} members");
+    // From the polynomial predictor Newton's first step converges, and is taken without an
+    // evaluation (374 evaluations for 363 members; 730 with the tangent predictor).
+    assert!(done.evals as f64 <= 1.25 * n as f64, "{done:?} for {n} members");
     let gap = |a: &Transfer, b: &Transfer| ((b.theta0_deg - a.theta0_deg + 180.0).rem_euclid(360.0) - 180.0).abs();
     for w in b.members.windows(2) {
         assert!(gap(&w[0], &w[1]) <= cfg.ds_max + 1e-9, "theta0 gap {}", gap(&w[0], &w[1]));
