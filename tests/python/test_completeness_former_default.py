@@ -9,7 +9,11 @@ found in the shipped database as
   interpolated and re-corrected), or else, where the family's name changes between two members
   of a shipped branch that bracket that theta0 (the name boundary lies between them, so neither
   family has a segment there), that segment interpolated at theta0 and re-corrected, and its
-  name checked too."""
+  name checked too, or else
+- at a fold of theta0 (the shipped branch turns back in theta0 at a member within 1e-6 deg of
+  the row's theta0), that member within 1e-5 deg and 1e-5 d: at a fold's apex lat0 and TOF move
+  as the square root of the theta0 offset, so two converged points 1e-6 deg of theta0 apart
+  differ by up to ~1e-5 there, and a fixed-theta0 re-correction is singular."""
 
 from __future__ import annotations
 
@@ -27,6 +31,7 @@ SAMPLE = os.path.join(_REPO, "data", "reference", "former-default-a6efab8-sample
 LAT_TOL_DEG = 1e-6
 TOF_TOL_DAYS = 1e-6
 THETA_SAME_DEG = 1e-6
+FOLD_TOL = 10.0  # in units of the tolerances above: 1e-5 deg, 1e-5 d
 
 
 def _former() -> list[dict]:
@@ -63,12 +68,24 @@ def _across_name_boundary(db: moonhop.Database, r: dict) -> float:
     return _err(r, out["lat0_deg"].to_list(), out["tof_days"].to_list())
 
 
+def _at_a_fold(db: moonhop.Database, r: dict) -> float:
+    """Error of the shipped members within THETA_SAME_DEG of the row's theta0 at which their
+    branch turns back in theta0 (both neighbours on the same side), inf when there is none."""
+    t = db.transfers.filter((pl.col("name") == r["name"]) & (pl.col("vinf_kms") == r["vinf_kms"])
+                            & (pl.col("departure") == r["departure"])).sort("branch_id", "branch_seq")
+    t = t.with_columns(prev=pl.col("theta0_deg").shift(1).over("branch_id"),
+                       next=pl.col("theta0_deg").shift(-1).over("branch_id"))
+    apex = t.filter(((pl.col("theta0_deg") - r["theta0_deg"]).abs() < THETA_SAME_DEG)
+                    & ((pl.col("prev") - pl.col("theta0_deg")) * (pl.col("next") - pl.col("theta0_deg")) > 0))
+    return _err(r, apex["lat0_deg"].to_list(), apex["tof_days"].to_list())
+
+
 @pytest.mark.slow
 def test_the_shipped_database_holds_every_sampled_transfer_of_the_former_one() -> None:
     db = moonhop.Database.default()
     former = [r for r in _former() if r["vinf_kms"] in db.levels]
     assert len(former) >= 2000, f"{len(former)} sampled rows at the shipped levels"
-    missing, how = [], {"row": 0, "solutions": 0, "name boundary": 0}
+    missing, how = [], {"row": 0, "solutions": 0, "name boundary": 0, "fold apex": 0}
     for r in former:
         rows = db.transfers.filter((pl.col("name") == r["name"]) & (pl.col("vinf_kms") == r["vinf_kms"])
                                    & (pl.col("departure") == r["departure"])
@@ -82,6 +99,9 @@ def test_the_shipped_database_holds_every_sampled_transfer_of_the_former_one() -
             continue
         if _across_name_boundary(db, r) <= 1.0:
             how["name boundary"] += 1
+            continue
+        if _at_a_fold(db, r) <= FOLD_TOL:
+            how["fold apex"] += 1
             continue
         missing.append(r)
     print(how)
