@@ -75,16 +75,31 @@ impl BatchSystem<4> for SunEarthLanes {
     }
 }
 
-/// The gravitational acceleration of one lane (without the Coriolis terms) and `|rho|`.
+/// The terms of one lane's acceleration that its gradient reuses: `|rho|`, `sqrt(1 + q)`,
+/// `p = (d/aS)^3`, `|rho|^3`, `aS^3 p (1 + p)`, the one division, `muE/|rho|^3`, `muS f / d^3`
+/// and the acceleration itself (without the Coriolis terms).
+struct Terms {
+    r: f64,
+    rsq: f64,
+    p: f64,
+    r3: f64,
+    den_s: f64,
+    inv: f64,
+    mu_e_r3: f64,
+    k_s: f64,
+    acc: [f64; 2],
+}
+
 #[inline(always)]
-pub(crate) fn accel<M: Arith>(sys: &SunEarthLanes, x: f64, y: f64) -> ([f64; 2], f64) {
+fn terms<M: Arith>(sys: &SunEarthLanes, x: f64, y: f64) -> Terms {
     const INV_AS2: f64 = 1.0 / (A_SUN * A_SUN);
     const AS3: f64 = A_SUN * A_SUN * A_SUN;
     let r2 = M::mul_add(x, x, y * y);
     let r = r2.sqrt();
     let q = M::mul_add(2.0 * A_SUN, x, r2) * INV_AS2;
     let sq = 1.0 + q;
-    let p = sq * sq.sqrt(); // (d/aS)^3
+    let rsq = sq.sqrt();
+    let p = sq * rsq; // (d/aS)^3
     let r3 = r2 * r;
     let den_s = AS3 * p * (1.0 + p); // aS^3 p (1 + p)
     let inv = 1.0 / (r3 * den_s);
@@ -92,7 +107,15 @@ pub(crate) fn accel<M: Arith>(sys: &SunEarthLanes, x: f64, y: f64) -> ([f64; 2],
     // muS f / d^3 with f = -q (3 + q (3 + q)) / (1 + p).
     let k_s = -sys.mu_s * q * M::mul_add(q, 3.0 + q, 3.0) * r3 * inv;
     let base = sys.mu_e_over_as3 - mu_e_r3;
-    ([M::mul_add(x, base, -k_s * (x + A_SUN)), y * (base - k_s)], r)
+    let acc = [M::mul_add(x, base, -k_s * (x + A_SUN)), y * (base - k_s)];
+    Terms { r, rsq, p, r3, den_s, inv, mu_e_r3, k_s, acc }
+}
+
+/// The gravitational acceleration of one lane (without the Coriolis terms) and `|rho|`.
+#[inline(always)]
+pub(crate) fn accel<M: Arith>(sys: &SunEarthLanes, x: f64, y: f64) -> ([f64; 2], f64) {
+    let t = terms::<M>(sys, x, y);
+    (t.acc, t.r)
 }
 
 /// The state and its STM ([`crate::dynamics::SunEarthStm`]: `y[4 + 4 i + j]` holds
@@ -133,27 +156,12 @@ impl BatchSystem<STM_LEN> for SunEarthStmLanes {
 /// lane: the equations of [`SunEarthLanes`] with the one division serving every inverse power.
 #[inline(always)]
 pub(crate) fn accel_gradient<M: Arith>(sys: &SunEarthLanes, x: f64, y: f64) -> ([f64; 2], [f64; 3], f64) {
-    const INV_AS2: f64 = 1.0 / (A_SUN * A_SUN);
-    const AS3: f64 = A_SUN * A_SUN * A_SUN;
-    let r2 = M::mul_add(x, x, y * y);
-    let r = r2.sqrt();
-    let q = M::mul_add(2.0 * A_SUN, x, r2) * INV_AS2;
-    let sq = 1.0 + q;
-    let rsq = sq.sqrt();
-    let p = sq * rsq; // (d/aS)^3
-    let r3 = r2 * r;
-    let den_s = AS3 * p * (1.0 + p);
-    let inv = 1.0 / (r3 * den_s);
-    let mu_e_r3 = MU_EARTH * den_s * inv;
-    let k_s = -sys.mu_s * q * M::mul_add(q, 3.0 + q, 3.0) * r3 * inv; // muS f / d^3
+    let Terms { r, rsq, p, r3, den_s, inv, mu_e_r3, k_s, acc } = terms::<M>(sys, x, y);
     let inv_d3 = (1.0 + p) * r3 * inv; // 1/(aS^3 p)
     let mu_s_d3 = sys.mu_s * inv_d3;
     let inv_r2 = r * den_s * inv;
     let inv_d2 = A_SUN * rsq * inv_d3;
-    let base = sys.mu_e_over_as3 - mu_e_r3;
     let dx = x + A_SUN;
-    let ax = M::mul_add(x, base, -k_s * dx);
-    let ay = y * (base - k_s);
     // Gravity gradient (with wS^2 I folded into `diag`), as `SunEarth::gradient_from`.
     let diag = sys.mu_e_over_as3 - k_s;
     let e3 = 3.0 * mu_e_r3 * inv_r2;
@@ -161,7 +169,7 @@ pub(crate) fn accel_gradient<M: Arith>(sys: &SunEarthLanes, x: f64, y: f64) -> (
     let gxx = M::mul_add(e3 * x, x, -mu_e_r3) + M::mul_add(gs * dx, dx, diag);
     let gxy = M::mul_add(e3 * x, y, gs * dx * y);
     let gyy = M::mul_add(e3 * y, y, -mu_e_r3) + M::mul_add(gs * y, y, diag);
-    ([ax, ay], [gxx, gxy, gyy], r)
+    (acc, [gxx, gxy, gyy], r)
 }
 
 /// The state's derivative `(v, a + Coriolis)` from the acceleration of [`accel_gradient`].
