@@ -2,7 +2,8 @@
 //!
 //! One scan propagates every latitude of a grid once, to the longest TOF wanted, and records
 //! every lunar-orbit crossing and every closest approach to the Moon. Seeds are
-//! - closest approaches within [`ScanConfig::seed_dist_km`] of the Moon;
+//! - closest approaches within [`ScanConfig::seed_dist_km`] of the Moon that are local minima of
+//!   the distance among the matched approaches of the neighbouring latitudes;
 //! - sign changes of the signed impact parameter `b` between closest approaches of neighbouring
 //!   latitudes, matched by time both ways (each is the other's nearest in time);
 //! - sign changes of the along-orbit phase error between matched crossings of the same direction.
@@ -216,14 +217,31 @@ pub fn seeds(samples: &[LatSample], cfg: &ScanConfig) -> Vec<Seed> {
     let t_max = cfg.max_tof_days * SECONDS_PER_DAY;
     let max_dt = cfg.match_days * SECONDS_PER_DAY;
     let mut out = Vec::new();
-    for s in samples {
-        for a in &s.approaches {
-            if a.dist_km < cfg.seed_dist_km && a.t_s <= t_max {
+    // Closest approaches matched to the neighbouring latitudes' (as for the sign changes of `b`):
+    // along each such chain only the local minima of the distance seed a correction. A transfer
+    // passes within `seed_dist_km` over tens of grid latitudes, and every one of them converges
+    // to the same transfer.
+    let approach_times = |s: &LatSample| -> Vec<f64> { s.approaches.iter().map(|a| a.t_s).collect() };
+    let matched: Vec<Vec<(usize, usize)>> = samples
+        .windows(2)
+        .map(|w| match w[0].ok && w[1].ok {
+            true => mutual_matches(&approach_times(&w[0]), &approach_times(&w[1]), max_dt),
+            false => Vec::new(),
+        })
+        .collect();
+    for (k, s) in samples.iter().enumerate() {
+        for (i, a) in s.approaches.iter().enumerate() {
+            if !(a.dist_km < cfg.seed_dist_km && a.t_s <= t_max) {
+                continue;
+            }
+            let below = k.checked_sub(1).and_then(|b| matched[b].iter().find(|m| m.1 == i).map(|m| samples[b].approaches[m.0].dist_km));
+            let above = matched.get(k).and_then(|m| m.iter().find(|m| m.0 == i).map(|m| samples[k + 1].approaches[m.1].dist_km));
+            if below.is_none_or(|d| a.dist_km <= d) && above.is_none_or(|d| a.dist_km <= d) {
                 out.push(Seed { lat_rad: s.lat_rad, tof_s: a.t_s });
             }
         }
     }
-    for w in samples.windows(2) {
+    for (w, pairs) in samples.windows(2).zip(&matched) {
         let (p, q) = (&w[0], &w[1]);
         if !(p.ok && q.ok) {
             continue;
@@ -232,9 +250,7 @@ pub fn seeds(samples: &[LatSample], cfg: &ScanConfig) -> Vec<Seed> {
             let x = fa / (fa - fb);
             Seed { lat_rad: p.lat_rad + x * (q.lat_rad - p.lat_rad), tof_s: ta + x * (tb - ta) }
         };
-        let ta: Vec<f64> = p.approaches.iter().map(|a| a.t_s).collect();
-        let tb: Vec<f64> = q.approaches.iter().map(|a| a.t_s).collect();
-        for (i, j) in mutual_matches(&ta, &tb, max_dt) {
+        for &(i, j) in pairs {
             let (a, b) = (&p.approaches[i], &q.approaches[j]);
             if a.b_km.signum() != b.b_km.signum() {
                 out.push(interp(a.b_km, b.b_km, a.t_s, b.t_s));

@@ -1,7 +1,7 @@
 //! The direct solve against transfers solved independently (heyoka) and determinism.
 
 use moonhop_core::{Departure, Subscript};
-use moonhop_families::scan::{ScanConfig, solve};
+use moonhop_families::scan::{ScanConfig, Seed, same_transfer, scan, seeds, solve, solve_from_seeds};
 use moonhop_families::Status;
 
 fn cfg(max_tof_days: f64) -> ScanConfig {
@@ -68,4 +68,32 @@ fn bad_scan_inputs_are_errors() {
     ] {
         assert!(matches!(solve(&dep, &bad), Err(moonhop_families::FamilyError::InvalidInput { .. })), "{bad:?}");
     }
+}
+
+/// Only the local minima of the approach distance along the latitudes seed a correction; every
+/// closest approach within `seed_dist_km` (the former rule, rebuilt here from the scan's samples)
+/// finds no transfer more, with many times the corrections.
+#[test]
+fn thinned_approach_seeds_lose_no_transfer() {
+    let c = ScanConfig { lat_step_deg: 0.1, ..cfg(100.0) };
+    let (mut n_few, mut n_every) = (0, 0);
+    for (vinf, th, sub) in [(0.3, 30.0, Subscript::Outward), (0.6, 100.0, Subscript::Inward), (1.2, 250.0, Subscript::Outward)] {
+        let dep = Departure::new(vinf, f64::to_radians(th), sub, 0.0).unwrap();
+        let samples = scan(&dep, &c).unwrap();
+        let thinned = seeds(&samples, &c);
+        let mut every: Vec<Seed> = samples
+            .iter()
+            .flat_map(|s| s.approaches.iter().filter(|a| a.dist_km < c.seed_dist_km).map(|a| Seed { lat_rad: s.lat_rad, tof_s: a.t_s }))
+            .collect();
+        every.extend(thinned.iter().copied());
+        let (few, all) = (solve_from_seeds(&dep, &thinned, &c), solve_from_seeds(&dep, &every, &c));
+        eprintln!("v-inf {vinf} theta0 {th}: {} seeds give {} transfers, {} seeds {}", thinned.len(), few.len(), every.len(), all.len());
+        assert!(few.len() >= 5);
+        (n_few, n_every) = (n_few + thinned.len(), n_every + every.len());
+        for t in &all {
+            assert!(few.iter().any(|u| same_transfer(t, u)), "{} lat {} tof {} found only by every approach", t.name, t.lat0_deg, t.tof_days);
+        }
+        assert_eq!(few.len(), all.len());
+    }
+    assert!(4 * n_few < n_every, "{n_few} seeds against {n_every}");
 }
