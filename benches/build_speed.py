@@ -5,12 +5,13 @@
 
     python3 benches/build_speed.py --config data/default-build.toml \
         --old-bin /path/to/old/release/moonhop [--threads 2] [--rounds 1] [--no-scalar] \
-        [--keep OUT.parquet] [--keep-old OLD.parquet]
+        [--keep OUT.parquet] [--keep-old OLD.parquet] [--old-config OLD.toml]
 
 Builds the config with each binary in turn (the order alternates between rounds), each into a
 fresh temporary directory with `--force`, and prints per build the wall time, the peak RSS
 (`/usr/bin/time`) and the rows, then the median wall times and their ratios (old / new and
-scalar / new). `--keep` and `--keep-old` copy the last new and old builds' outputs. Build the
+scalar / new). `--keep` and `--keep-old` copy the last new and old builds' outputs; `--old-config`
+gives the old binary its own config (the former default, when the new one changed). Build the
 old binary with, e.g.,
 
     git worktree add /tmp/old <commit> && cp -a $CARGO_TARGET_DIR /tmp/old-target &&
@@ -64,6 +65,8 @@ def main() -> None:
     ap.add_argument("--new-bin", default=os.path.join(os.environ.get("CARGO_TARGET_DIR", os.path.join(
         os.path.expanduser("~"), ".cache", "moonhop-target")), "release", "moonhop"))
     ap.add_argument("--old-bin", help="the binary of a former commit (skipped when absent)")
+    ap.add_argument("--old-config", help="the former binary's config when it differs from --config (e.g. the former "
+                    "default: `git show COMMIT:data/default-build.toml > F`)")
     ap.add_argument("--no-scalar", action="store_true", help="skip this tree's scalar-integrator build")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--rounds", type=int, default=1)
@@ -81,7 +84,8 @@ def main() -> None:
         order = list(runs) if rnd % 2 == 0 else list(reversed(runs))
         for k in order:
             exe, extra = runs[k]
-            r = build(exe, a.config, a.threads, extra, old=(k == "old"))
+            config = a.old_config if k == "old" and a.old_config else a.config
+            r = build(exe, config, a.threads, extra, old=(k == "old"))
             times[k].append(r["wall_s"])
             print(f"round {rnd} {k:6s}: {r['wall_s']:8.1f} s  peak RSS {r['rss_mib']:7.1f} MiB  {r['rows']} rows",
                   flush=True)

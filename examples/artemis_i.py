@@ -4,8 +4,9 @@ The launch date of a rideshare is fixed: here 2022-11-16T06:47:44Z. Its solar ph
 fixes which legs of the tables exist; this example searches two chains from it, both starting
 from a release at the Moon:
 
-- an escape (in the spirit of NEA Scout): released at 0.6 km/s, a chain of legs that raises
-  v-infinity leg by leg;
+- an escape (in the spirit of NEA Scout): released at 0.6 km/s, a chain of two legs that raises
+  v-infinity leg by leg (of the tables' three-leg chains from this date, those tried so far do
+  not fly once the Moon has gravity);
 - a capture in the LunaH-Map style: released at 1.2 km/s, a chain that lowers the arrival
   v-infinity, then a burn into a 100 km x 10,000 km lunar orbit.
 
@@ -29,7 +30,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
-from typing import Any, Dict, Optional
+from typing import Any, Dict, Iterator, Optional, Tuple
 
 import polars as pl
 
@@ -42,6 +43,12 @@ PERI_ALT_KM, APO_ALT_KM = 100.0, 10_000.0
 #: Patched flybys higher than this are far from hyperbolas (the Moon's sphere of influence is
 #: ~66,000 km): such chains are not taken.
 MAX_PATCHED_ALT_KM = 20_000.0
+#: Longest leg searched, days. The tables reach 180 d, but their long legs of many revolutions
+#: (up to 15 perigee passes) rarely re-converge in DE421: each revolution adds to what the real
+#: Moon's eccentric, inclined orbit and the real Sun change.
+MAX_LEG_TOF_DAYS = 120.0
+#: Escape chains flown with the Moon's gravity before giving up (a minute or so each).
+MAX_GRAVITY_TRIES = 4
 
 
 def capture_dv_kms(vinf_kms: float) -> float:
@@ -49,17 +56,22 @@ def capture_dv_kms(vinf_kms: float) -> float:
     return float(moonhop.flyby.capture_dv(vinf_kms, PERI_ALT_KM, APO_ALT_KM))
 
 
-def first_flyable(found: Any, date: str) -> Optional[Any]:
-    """The first refined chain whose every leg re-converges in DE421 in its own family with
-    flybys above 100 km and below MAX_PATCHED_ALT_KM, with its ephemeris version."""
+def flyable(found: Any, date: str) -> Iterator[Tuple[Any, Any]]:
+    """The refined chains whose every leg re-converges in DE421 in its own family with flybys
+    above 100 km and below MAX_PATCHED_ALT_KM, in order, each with its ephemeris version."""
     for chain in found.refine(only_ok=True):
         eph = chain.to_ephemeris(date)
         if eph.ok and bool((eph.flybys["alt_km"] < MAX_PATCHED_ALT_KM).all()):
-            return chain, eph
+            yield chain, eph
+            continue
         why = eph.lost_reason or ("a leg changes family or a flyby needs a periapsis below 100 km" if not eph.ok else
                                   f"a patched flyby above {MAX_PATCHED_ALT_KM:,.0f} km")
         print(f"  {' > '.join(chain.names)} does not survive DE421 ({why})")
-    return None
+
+
+def first_flyable(found: Any, date: str) -> Optional[Tuple[Any, Any]]:
+    """The first of :func:`flyable`."""
+    return next(flyable(found, date), None)
 
 
 def report(title: str, chain: Any, eph: Any) -> Dict[str, Any]:
@@ -121,16 +133,21 @@ def main() -> int:
     print(f"Release {args.date}: the Moon's solar phase in DE421 is {theta:.3f} deg")
     out: Dict[str, Any] = {"date": args.date, "theta0_deg": theta}
 
-    esc = first_flyable(db.chains(Encounter.at_date(args.date, vinf_kms=0.6), max_legs=3, min_legs=2, objective="max_vinf",
-                                  monotone=True, top=30, min_alt_km=MIN_ALT_KM), args.date)
-    if esc is None:
+    # The escape: the first chain that survives DE421 and then flies with the Moon's gravity
+    # (of the first MAX_GRAVITY_TRIES that survive DE421).
+    found = db.chains(Encounter.at_date(args.date, vinf_kms=0.6), max_legs=2, min_legs=2, objective="max_vinf",
+                      monotone=True, top=30, min_alt_km=MIN_ALT_KM, max_leg_tof_days=MAX_LEG_TOF_DAYS)
+    for k, esc in enumerate(flyable(found, args.date)):
+        out["escape"] = report("Escape (v-infinity raised from 0.6 km/s)", *esc)
+        g = out["escape"]["gravity"] = with_gravity(*esc, args.date, os.path.join(args.out, "artemis_i_escape.png"))
+        if g["status"] != "infeasible" or k + 1 == MAX_GRAVITY_TRIES:
+            break
+    if "escape" not in out:
         print("no escape chain re-converges in DE421 from this date")
         return 1
-    out["escape"] = report("Escape (v-infinity raised from 0.6 km/s)", *esc)
-    out["escape"]["gravity"] = with_gravity(*esc, args.date, os.path.join(args.out, "artemis_i_escape.png"))
 
     cap = first_flyable(db.chains(Encounter.at_date(args.date, vinf_kms=1.2), max_legs=3, min_legs=2, objective="min_vinf",
-                                  monotone=True, top=30, min_alt_km=MIN_ALT_KM), args.date)
+                                  monotone=True, top=30, min_alt_km=MIN_ALT_KM, max_leg_tof_days=MAX_LEG_TOF_DAYS), args.date)
     if cap is None:
         print("no capture chain re-converges in DE421 from this date")
         return 1
@@ -138,7 +155,7 @@ def main() -> int:
     # With the Moon's gravity, the multi-leg captures tried so far do not fly (README, "Legs and
     # chains in DE421"): the one-leg capture from the same release is flown instead.
     one = first_flyable(db.chains(Encounter.at_date(args.date, vinf_kms=1.2), max_legs=1, min_legs=1, objective="min_vinf",
-                                  top=30, min_alt_km=MIN_ALT_KM), args.date)
+                                  top=30, min_alt_km=MIN_ALT_KM, max_leg_tof_days=MAX_LEG_TOF_DAYS), args.date)
     if one is not None:
         print(f"\n== Capture with the Moon's gravity: the one-leg {one[0].names[0]} into a {PERI_ALT_KM:.0f} km periapsis")
         g = c["gravity"] = with_gravity(*one, args.date, os.path.join(args.out, "artemis_i_capture.png"), capture_alt_km=PERI_ALT_KM)

@@ -14,7 +14,7 @@ flybys, and prints the first one found or why there is none.
 
 Run from anywhere:  python examples/escape.py [--out DIR] [--theta0-deg 0] [--database PATH]
 It prints the legs and flybys, writes DIR/escape.png and DIR/escape.json. ``--database`` takes
-another database, e.g. the paper-scale one of data/full-scale-build.toml.
+another database file.
 """
 
 from __future__ import annotations
@@ -35,6 +35,10 @@ from moonhop.chains import Encounter, escapes
 ESCAPE_KM = 3.0e6
 #: Extra v-infinity asked at the last encounter in the costed version, km/s.
 EXTRA_VINF_KMS = 0.1
+#: Highest final v-infinity of the searched chains, km/s.
+TOP_FINAL_VINF_KMS = 1.9
+#: Least rise of v-infinity at every leg of the chosen chain, km/s.
+RISE_KMS = 0.01
 #: The escape sequence of the paper's NEA Scout example.
 PAPER_SEQUENCE = ["Bii", "BDii", "Dii"]
 #: Largest | |v_out| - |v_in| | at a flyby when the legs are linked at the table's levels, km/s.
@@ -88,13 +92,28 @@ def main() -> int:
 
     db = moonhop.Database.open(args.database) if args.database else moonhop.Database.default()
     start = Encounter(theta_deg=args.theta0_deg, vinf_kms=args.vinf_kms)
+    # The search's top ends below the table's highest level (2.1 km/s), leaving room for the
+    # costed version's extra 0.1 km/s below.
     found = db.chains(start, max_legs=3, min_legs=3, objective="max_vinf", monotone=True, top=20,
-                      families=["B*ii", "C*ii", "D*ii", "*D*ii"], min_alt_km=100.0)
-    refined = found.refine(only_ok=True)
-    if not refined:
-        print("no chain survived refinement")
+                      families=["B*ii", "C*ii", "D*ii", "*D*ii"], min_alt_km=100.0,
+                      max_final_vinf_kms=TOP_FINAL_VINF_KMS)
+    # Refined to exact flybys, the arrival speeds move off the levels: the first chain whose
+    # v-infinity still rises by RISE_KMS at every leg, and whose optimised version (below)
+    # reaches its extra v-infinity.
+    c = moonhop.constants()
+    mu, rp = c["mu_moon_km3_s2"], c["r_moon_km"] + 100.0
+    chain = opt = None
+    for cand in found.refine(only_ok=True):
+        v = [cand.encounter.vinf_kms, *cand.legs["vinf_f_kms"]]
+        if not all(b > a + RISE_KMS for a, b in zip(v, v[1:])):
+            continue
+        o = cand.optimize(objective="escape", min_final_vinf_kms=cand.final_vinf_kms + EXTRA_VINF_KMS)
+        if (o.optimization or {}).get("status") == "converged":
+            chain, opt = cand, o
+            break
+    if chain is None or opt is None:
+        print("no refined chain raises v-infinity at every leg and reaches the extra v-infinity when optimised")
         return 1
-    chain = refined[0]
 
     pl.Config.set_tbl_width_chars(160)
     pl.Config.set_tbl_cols(12)
@@ -118,11 +137,8 @@ def main() -> int:
     # Costed: 0.1 km/s more v-infinity for the escape flyby. Either burn it at the last
     # encounter (a powered flyby, periapsis at 100 km), or let the Sun do part of the work: the
     # same sequence optimised (Chain.optimize) so that the last leg arrives 0.1 km/s faster.
-    c = moonhop.constants()
-    mu, rp = c["mu_moon_km3_s2"], c["r_moon_km"] + 100.0
     v_end, target = chain.final_vinf_kms, chain.final_vinf_kms + EXTRA_VINF_KMS
     burn_kms = math.sqrt(target**2 + 2 * mu / rp) - math.sqrt(v_end**2 + 2 * mu / rp)
-    opt = chain.optimize(objective="escape", min_final_vinf_kms=target)
     o = opt.optimization or {}
     print(f"Costed: +{EXTRA_VINF_KMS} km/s at the last encounter ({v_end:.3f} -> {target:.3f} km/s).")
     print(opt.flybys.select("leg", "vinf_in_kms", "vinf_out_kms", "bend_deg", "alt_km", "powered_dv_kms"))

@@ -170,8 +170,8 @@ class Database:
 
     @classmethod
     def default(cls) -> "Database":
-        """The database shipped with moonhop (``data/moonhop-default.parquet``: v-infinity
-        0.6, 0.9 and 1.2 km/s, both departures, TOF <= 120 days)."""
+        """The database shipped with moonhop (``data/moonhop-default.parquet``, the paper's
+        scope: v-infinity 0.3 to 2.1 km/s in 0.3 steps, both departures, TOF <= 180 days)."""
         from ._data import default_database_path
 
         return cls.open(default_database_path())

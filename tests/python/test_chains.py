@@ -202,8 +202,8 @@ def test_bad_arguments_raise_value_errors(db: Database) -> None:
 
 
 def test_no_chain_is_an_empty_result_not_an_error(db: Database) -> None:
-    # No table level within 1e-3 km/s of 0.3 km/s.
-    out = db.chains(Encounter(theta_deg=10.0, vinf_kms=0.3), vinf_tol_kms=1e-3)
+    # No table level within 1e-3 km/s of 0.45 km/s (the levels are 0.3 km/s apart).
+    out = db.chains(Encounter(theta_deg=10.0, vinf_kms=0.45), vinf_tol_kms=1e-3)
     assert len(out) == 0 and out.summary().height == 0 and out.legs.height == 0
 
 

@@ -1,6 +1,8 @@
 """Completeness does not drop from one default database to the next: every transfer of a sample
-of the former shipped database (commit a6efab8, 2,400 converged rows drawn by
-`scripts/reference/sample_database.py`, in `data/reference/`) is a transfer of the shipped one.
+of a former shipped database (2,400 converged rows drawn by `scripts/reference/sample_database.py`,
+in `data/reference/`) is a transfer of the shipped one. The samples: commit e5953b8's file (the
+last default of v-infinity 0.6-1.2 km/s and TOF <= 120 d, before the paper's scope became the
+default) and commit a6efab8's (an earlier build of the same scope).
 
 Same transfer: same family, v-infinity and departure, lat0 within 1e-6 deg and TOF within 1e-6 d,
 found in the shipped database as
@@ -27,15 +29,15 @@ import moonhop
 from moonhop import _moonhop
 
 _REPO = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
-SAMPLE = os.path.join(_REPO, "data", "reference", "former-default-a6efab8-sample.csv")
+SAMPLES = [os.path.join(_REPO, "data", "reference", f"former-default-{c}-sample.csv") for c in ("e5953b8", "a6efab8")]
 LAT_TOL_DEG = 1e-6
 TOF_TOL_DAYS = 1e-6
 THETA_SAME_DEG = 1e-6
 FOLD_TOL = 10.0  # in units of the tolerances above: 1e-5 deg, 1e-5 d
 
 
-def _former() -> list[dict]:
-    with open(SAMPLE) as f:
+def _former(sample: str) -> list[dict]:
+    with open(sample) as f:
         return [{k: (v if k in ("name", "departure") else float(v)) for k, v in r.items()} for r in csv.DictReader(f)]
 
 
@@ -81,9 +83,10 @@ def _at_a_fold(db: moonhop.Database, r: dict) -> float:
 
 
 @pytest.mark.slow
-def test_the_shipped_database_holds_every_sampled_transfer_of_the_former_one() -> None:
+@pytest.mark.parametrize("sample", SAMPLES, ids=lambda p: os.path.basename(p).split("-")[2])
+def test_the_shipped_database_holds_every_sampled_transfer_of_the_former_one(sample: str) -> None:
     db = moonhop.Database.default()
-    former = [r for r in _former() if r["vinf_kms"] in db.levels]
+    former = [r for r in _former(sample) if r["vinf_kms"] in db.levels]
     assert len(former) >= 2000, f"{len(former)} sampled rows at the shipped levels"
     missing, how = [], {"row": 0, "solutions": 0, "name boundary": 0, "fold apex": 0}
     for r in former:

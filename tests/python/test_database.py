@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import os
 import sys
+import tomllib
 
 import numpy as np
 import polars as pl
@@ -20,6 +21,7 @@ import moonhop
 from moonhop import Database, InvalidInputError, MoonhopError, NotFoundError, Transfer
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
+_REPO = os.path.dirname(os.path.dirname(_HERE))
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(_HERE)), "scripts", "reference"))
 import model as ref  # noqa: E402
 
@@ -52,9 +54,12 @@ def scipy_check(t: Transfer) -> None:
 
 def test_default_database_opens_with_its_metadata(db: Database) -> None:
     assert db.schema_version == 2
-    assert db.levels == [0.6, 0.9, 1.2]
-    assert db.transfers.height > 10_000
-    assert db.tolerances["rtol"] == pytest.approx(1e-13)
+    with open(os.path.join(_REPO, "data", "default-build.toml"), "rb") as f:
+        config = tomllib.load(f)
+    assert db.levels == config["vinf_kms"] == [0.3, 0.6, 0.9, 1.2, 1.5, 1.8, 2.1]
+    assert db.transfers.height > 100_000
+    assert db.transfers["tof_days"].max() <= config["max_tof_days"] == 180.0
+    assert db.tolerances["rtol"] == pytest.approx(config["rtol"])
     assert db.constants["a_moon_km"] == 384400.0
     assert "vinf_kms" in db.config and len(db.config_hash) == 64
     assert "73" in repr(db) or "rows" in repr(db)

@@ -16,6 +16,7 @@ import sys
 from typing import Any, List, Optional, Tuple
 
 import numpy as np
+import polars as pl
 import pytest
 from scipy.optimize import minimize
 
@@ -34,13 +35,20 @@ ALT_KM = 100.0
 CAPTURE = (100.0, 10_000.0)
 #: Half-width of the reference solver's box around the start speeds, km/s.
 BOX_KMS = 0.1
+#: Longest leg of the chains tested, days (longer legs fold in v-infinity more often).
+MAX_LEG_TOF_DAYS = 120.0
 #: Agreement of two optima, km/s (0.5 m/s).
 OPTIMUM_TOL_KMS = 5e-4
 
 
 @pytest.fixture(scope="module")
 def db() -> Database:
-    return Database.default()
+    """The shipped database at v-infinity >= 0.6 km/s. From the start of `capture_chain`, the
+    lowest-v-infinity chains of the whole table end at 0.3 km/s on legs that the continuation in
+    v-infinity cannot re-solve at their incoming speeds (``refine``: "singular", next to a fold),
+    none a fair ground for the finite-difference reference."""
+    full = Database.default()
+    return Database(full.transfers.filter(pl.col("vinf_kms") >= 0.6), full.metadata, full.path)
 
 
 def local(v: float, lat_deg: float, sub: str) -> np.ndarray:
@@ -160,7 +168,7 @@ def capture_chain(db: Database, legs: int) -> Chain:
     at the incoming speeds (``refine`` converges): legs next to a fold in v-infinity (TOF moving
     by hundreds of days per km/s) are no fair ground for a finite-difference reference."""
     found = db.chains(Encounter(theta_deg=0.0, vinf_kms=1.2), max_legs=legs, min_legs=legs, objective="min_vinf",
-                      monotone=True, min_alt_km=ALT_KM, top=20)
+                      monotone=True, min_alt_km=ALT_KM, top=20, max_leg_tof_days=MAX_LEG_TOF_DAYS)
     for c in found:
         if not all(st == "converged" for st in c.refine().legs["status"]):
             continue

@@ -21,7 +21,7 @@ pub const MAX_TOF_DAYS: f64 = moonhop_families::scan::MAX_TOF_DAYS;
 pub const MAX_VINF_KMS: f64 = 5.0;
 /// The corrector iterates until the miss is below `miss_tol_km * CONVERGE_FRACTION`, so that a
 /// row still meets `miss_tol_km` when re-propagated at a tighter tolerance (the build's own
-/// integration error at arrival is up to a few 1e-4 km at rtol 1e-13 over 120 days).
+/// integration error at arrival is up to 5e-4 km at rtol 2e-14 over 180 days, `data/default-build.toml`).
 pub const CONVERGE_FRACTION: f64 = 0.1;
 /// Branch ids of work item `k` are `k * BRANCH_ID_STRIDE + j`.
 pub const BRANCH_ID_STRIDE: u64 = 1_000_000;
@@ -71,14 +71,14 @@ impl Default for BuildConfig {
     /// The configuration of `data/default-build.toml` (a test checks that they agree).
     fn default() -> Self {
         Self {
-            vinf_kms: vec![0.6, 0.9, 1.2],
+            vinf_kms: vec![0.3, 0.6, 0.9, 1.2, 1.5, 1.8, 2.1],
             departures: vec!["i".into(), "o".into()],
-            max_tof_days: 120.0,
+            max_tof_days: 180.0,
             max_revs: None,
             seed_theta0_deg: vec![0.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0, 315.0],
             lat_step_deg: 0.05,
             miss_tol_km: 1e-3,
-            rtol: 1e-13,
+            rtol: 2e-14,
             scan_rtol: moonhop_families::scan::SCAN_RTOL,
             impact_alt_km: 100.0,
             mirror_seeds: true,

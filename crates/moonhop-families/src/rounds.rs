@@ -99,17 +99,31 @@ pub struct Answered {
     pub descriptions: u64,
 }
 
+/// Names a file to which every round appends one line, for profiling a build
+/// (`benches/round_profile.py`): its evaluations, its descriptions, the seconds spent gathering
+/// it (polling the tasks, which includes the seed scans they run) and answering it. Unset: no log.
+pub const ROUND_LOG_ENV: &str = "MOONHOP_ROUND_LOG";
+
+struct RoundLog {
+    file: std::io::BufWriter<std::fs::File>,
+    last: std::time::Instant,
+}
+
 /// The shared queue of one run: requests of the round being gathered, answers of the last.
 pub struct Rounds {
     engine: Engine,
     tol: Tolerances,
     queue: RefCell<Queue>,
+    log: RefCell<Option<RoundLog>>,
 }
 
 impl Rounds {
     /// Rounds whose propagations use `tol` and `engine`.
     pub fn new(engine: Engine, tol: Tolerances) -> Self {
-        Self { engine, tol, queue: RefCell::new(Queue::default()) }
+        let log = std::env::var_os(ROUND_LOG_ENV)
+            .and_then(|p| std::fs::OpenOptions::new().create(true).append(true).open(p).ok())
+            .map(|f| RoundLog { file: std::io::BufWriter::new(f), last: std::time::Instant::now() });
+        Self { engine, tol, queue: RefCell::new(Queue::default()), log: RefCell::new(log) }
     }
 
     /// The engine of the propagations.
@@ -189,6 +203,7 @@ impl Rounds {
 
     /// Answers every request gathered since the last round.
     fn answer_round(&self) {
+        let gathered = std::time::Instant::now();
         let (evals, descs) = {
             let mut q = self.queue.borrow_mut();
             (std::mem::take(&mut q.evals), std::mem::take(&mut q.descs))
@@ -203,6 +218,14 @@ impl Rounds {
                 || descs.par_iter().map(|(d, r, imp)| describe(d, r, tol, *imp)).collect(),
             ),
         };
+        if let Some(log) = self.log.borrow_mut().as_mut() {
+            use std::io::Write;
+            let now = std::time::Instant::now();
+            let (gather_s, answer_s) = ((gathered - log.last).as_secs_f64(), (now - gathered).as_secs_f64());
+            // A profile only: a failed write loses lines of the log, never the build.
+            let _ = writeln!(log.file, "{} {} {gather_s:.6} {answer_s:.6}", eval_out.len(), desc_out.len());
+            log.last = now;
+        }
         let mut q = self.queue.borrow_mut();
         q.round += 1;
         q.answered.rounds += 1;
