@@ -1,4 +1,4 @@
-"""The validation table of ephemeris legs (issue 12): random legs of the shipped database at
+"""The validation table of ephemeris legs: random legs of the shipped database at
 random dates 2025-2035, re-converged in DE421 (massless Moon), summarised by family letter.
 
     .venv/bin/python scripts/ephemeris_validation.py [--n 240] [--seed 2025] [--out docs/ephemeris-legs.md]

@@ -1,4 +1,4 @@
-//! Reference transfers shared by the benchmarks (issue conventions; lat and TOF solved
+//! Reference transfers shared by the benchmarks (SPEC conventions; lat and TOF solved
 //! independently with heyoka at tol 1e-15).
 
 use moonhop_core::{Departure, Subscript};

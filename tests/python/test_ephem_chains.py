@@ -1,4 +1,4 @@
-"""Chains in DE421 (issue 12 part 4, patched conics): Chain.to_ephemeris against jplephem and
+"""Chains in DE421 (SPEC §8, patched conics): Chain.to_ephemeris against jplephem and
 the tests' own flyby formulas.
 
 The Moon's states come from jplephem on the same kernel (moon_tdb here), the powered

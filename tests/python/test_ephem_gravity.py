@@ -1,4 +1,4 @@
-"""Chains flown with the Moon's gravity (issue 12 part 4): Chain.to_ephemeris(date, gravity=True)
+"""Chains flown with the Moon's gravity (SPEC §8): Chain.to_ephemeris(date, gravity=True)
 against scipy and jplephem.
 
 Every segment between two nodes of the result is flown again by scipy's DOP853 with the

@@ -1,4 +1,4 @@
-"""Ephemeris legs (SPEC §8, issue 12 part 3): the 3-D DE421 propagator against scipy with
+"""Ephemeris legs (SPEC §8): the 3-D DE421 propagator against scipy with
 jplephem positions, and re-converged table legs flown again, independently, in scipy.
 
 The reference force model is written out here (Earth, Sun and optionally Moon point masses,

@@ -1,4 +1,4 @@
-//! `moonhop phase` and `moonhop windows`: real dates and the DE421 ephemeris (issue 12).
+//! `moonhop phase` and `moonhop windows`: real dates and the DE421 ephemeris.
 //!
 //! The kernel is `--ephemeris PATH`, else `$MOONHOP_EPHEMERIS`, else
 //! `skyfield_data/data/de421.bsp` on the `sys.path` of the active Python (`$VIRTUAL_ENV`'s

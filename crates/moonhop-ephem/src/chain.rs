@@ -1,4 +1,4 @@
-//! Chains in the real ephemeris (SPEC §8, issue 12 part 4, patched conics).
+//! Chains in the real ephemeris (SPEC §8, patched conics).
 //!
 //! [`patched`]: the legs of a model chain re-converged one after the other in DE421 (massless
 //! Moon, [`crate::leg::reconverge_with`]), each departing when the previous one really

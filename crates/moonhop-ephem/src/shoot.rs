@@ -1,4 +1,4 @@
-//! Chains flown with the Moon's gravity (SPEC §8, issue 12 part 4): multiple shooting between
+//! Chains flown with the Moon's gravity (SPEC §8): multiple shooting between
 //! lunar periapses.
 //!
 //! The unknowns are the chain's lunar periapses — the release (`Start`), every flyby and the

@@ -1,4 +1,4 @@
-//! Launch windows: the date intervals in which a family of the tables exists (issue 12 part 2).
+//! Launch windows: the date intervals in which a family of the tables exists (SPEC §8).
 //!
 //! A family exists at a date when the date's solar phase lies in the family's theta0 coverage
 //! at that v-infinity level: the union of its branch segments' theta0 intervals

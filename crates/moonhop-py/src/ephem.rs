@@ -1,4 +1,4 @@
-//! Dates and the DE421 ephemeris (issue 12): the kernel, the solar phase of dates and the
+//! Dates and the DE421 ephemeris (SPEC §8): the kernel, the solar phase of dates and the
 //! launch windows of a family. Conversions, GIL release and error mapping only; the work is
 //! in `moonhop-ephem`.
 

@@ -4,7 +4,7 @@
 use moonhop_core::constants::SECONDS_PER_DAY;
 use moonhop_core::{Departure, Subscript};
 
-/// A transfer given by SPEC/issue conventions, with its source.
+/// A transfer given by SPEC conventions, with its source.
 pub struct Case {
     pub vinf_kms: f64,
     pub theta0_deg: f64,
