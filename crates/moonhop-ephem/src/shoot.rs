@@ -590,28 +590,31 @@ impl Shooter<'_> {
                 }
             }
             let c = DVector::from_iterator(m, lin.eq.iter().map(|r| r.c));
-            let ata = a.tr_mul(&a);
-            let g = a.tr_mul(&c);
-            let dmax = (0..n).map(|k| ata[(k, k)]).fold(0.0, f64::max).max(1e-300);
+            // min |A w + c|^2 + lambda |D w|^2, D = diag of |A's columns| (floored): with
+            // u = D w and B = A D^-1 = U S V^T, u = -V diag(s / (s^2 + lambda)) U^T c. One SVD
+            // of B per iteration serves every trial lambda (no normal equations, which would
+            // square B's condition number).
+            let col_sq: Vec<f64> = (0..n).map(|k| a.column(k).norm_squared()).collect();
+            let dmax = col_sq.iter().copied().fold(0.0, f64::max).max(1e-300);
+            let d: Vec<f64> = col_sq.iter().map(|&q| q.max(1e-12 * dmax).sqrt()).collect();
+            let mut b = a.clone();
+            for (k, &dk) in d.iter().enumerate() {
+                b.column_mut(k).unscale_mut(dk);
+            }
+            let svd = b.svd(true, true);
+            let (Some(u_mat), Some(v_t)) = (svd.u.as_ref(), svd.v_t.as_ref()) else { return Ok(None) };
+            let utc = u_mat.tr_mul(&c);
+            let sv = &svd.singular_values;
+            let s_cut = 1e-14 * sv.max();
             let m0 = lin.sq();
             let mut accepted = None;
             for _ in 0..20 {
-                // min |A w + c|^2 + lambda |D w|^2 by the SVD of [A; sqrt(lambda) D] (the
-                // normal equations square A's condition number).
-                let mut aug = DMatrix::<f64>::zeros(m + n, n);
-                aug.view_mut((0, 0), (m, n)).copy_from(&a);
-                for k in 0..n {
-                    aug[(m + k, k)] = (lambda_rel * ata[(k, k)].max(1e-12 * dmax)).sqrt();
-                }
-                let mut rhs = DVector::<f64>::zeros(m + n);
-                rhs.rows_mut(0, m).copy_from(&(-&c));
-                let svd = aug.svd(true, true);
-                let Ok(w) = svd.solve(&rhs, 1e-14 * svd.singular_values.max()) else {
-                    lambda_rel *= nu;
-                    nu *= 2.0;
-                    continue;
-                };
-                let _ = &g;
+                let y = DVector::from_iterator(sv.len(), sv.iter().zip(utc.iter()).map(|(&s, &q)| match s > s_cut {
+                    true => -s / (s * s + lambda_rel) * q,
+                    false => 0.0,
+                }));
+                let uvec = v_t.tr_mul(&y);
+                let w = DVector::from_iterator(n, uvec.iter().zip(&d).map(|(&x, &dk)| x / dk));
                 let mut zt = z.clone();
                 for (k, &i) in active.iter().enumerate() {
                     zt[i] += w[k] * scales[i];
