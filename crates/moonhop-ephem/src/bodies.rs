@@ -39,6 +39,11 @@ pub trait Bodies: Sync {
     fn sun_km(&self, t_s: f64) -> Vec3 {
         self.geometry(t_s).sun_r_km
     }
+    /// The Moon's position alone (what the force with the Moon's gravity needs besides the
+    /// Sun's).
+    fn moon_km(&self, t_s: f64) -> Vec3 {
+        self.geometry(t_s).moon.r_km
+    }
     /// The gravitational parameters.
     fn gm(&self) -> Gm;
 }
@@ -104,6 +109,9 @@ impl Bodies for RealBodies<'_> {
     }
     fn sun_km(&self, t_s: f64) -> Vec3 {
         self.sun.at(t_s)
+    }
+    fn moon_km(&self, t_s: f64) -> Vec3 {
+        self.eph.moon_position_unchecked(self.t0_tdb_s + t_s)
     }
     fn gm(&self) -> Gm {
         Gm::DE421

@@ -320,6 +320,11 @@ impl Ephemeris {
         Geometry { moon, sun_r_km }
     }
 
+    /// The geocentric Moon's position (km) at a checked epoch.
+    pub(crate) fn moon_position_unchecked(&self, tdb_s: TdbSeconds) -> Vec3 {
+        sub(self.moon.eval::<false>(tdb_s).0, self.earth.eval::<false>(tdb_s).0)
+    }
+
     /// The geocentric Sun's position (km) and velocity (km/s) at a checked epoch.
     pub(crate) fn sun_state_unchecked(&self, tdb_s: TdbSeconds) -> (Vec3, Vec3) {
         let (re, ve) = self.earth.eval::<true>(tdb_s);

@@ -26,6 +26,7 @@ pub mod ephemeris;
 mod error;
 pub mod kernel;
 pub mod leg;
+mod lsq;
 pub mod orientation;
 pub mod propagate;
 pub mod shoot;

@@ -68,9 +68,8 @@ impl<B: Bodies> Force<'_, B> {
             }
         };
         if self.moon_gravity {
-            let g = self.bodies.geometry(t_s);
-            third(self.gm.sun, g.sun_r_km, &mut a, grad.as_deref_mut());
-            third(self.gm.moon, g.moon.r_km, &mut a, grad);
+            third(self.gm.sun, self.bodies.sun_km(t_s), &mut a, grad.as_deref_mut());
+            third(self.gm.moon, self.bodies.moon_km(t_s), &mut a, grad);
         } else {
             third(self.gm.sun, self.bodies.sun_km(t_s), &mut a, grad);
         }
@@ -133,17 +132,47 @@ impl<B: Bodies> OdeSystem<STM_LEN> for WithStm<'_, '_, B> {
 /// The state at `t1_s` of the trajectory through `y0` at `t0_s` (either direction), and the
 /// transition matrix `d y(t1) / d y(t0)`.
 pub fn transition<B: Bodies>(force: &Force<'_, B>, y0: [f64; 6], t0_s: f64, t1_s: f64, tol: &Tolerances) -> Result<([f64; 6], [[f64; 6]; 6])> {
+    transition_hinted(force, y0, t0_s, t1_s, tol, &mut 0.0)
+}
+
+/// [`transition`] from a first trial step `hint` (s; 0 chooses it), which it sets to the step
+/// its controller proposed after the first one: the next flight of a nearby trajectory over
+/// the same span starts there instead of growing its steps from a cautious first one.
+pub fn transition_hinted<B: Bodies>(force: &Force<'_, B>, y0: [f64; 6], t0_s: f64, t1_s: f64, tol: &Tolerances, hint: &mut f64) -> Result<([f64; 6], [[f64; 6]; 6])> {
     let mut y = [0.0; STM_LEN];
     y[..6].copy_from_slice(&y0);
     for i in 0..6 {
         y[6 + 7 * i] = 1.0;
     }
-    let yf = if t1_s == t0_s { y } else { moonhop_ode::integrate(WithStm(force), t0_s, y, t1_s, options(tol)).map_err(ode)?.0 };
+    let yf = if t1_s == t0_s { y } else { run_hinted(WithStm(force), t0_s, y, t1_s, options(tol), hint)? };
     let mut phi = [[0.0; 6]; 6];
     for (i, row) in phi.iter_mut().enumerate() {
         row.copy_from_slice(&yf[6 + 6 * i..12 + 6 * i]);
     }
     Ok(([yf[0], yf[1], yf[2], yf[3], yf[4], yf[5]], phi))
+}
+
+/// The state at `t1_s` of the trajectory through `y0` at `t0_s` (either direction), without
+/// the transition matrix (the steps of [`transition`], its error control being on the state
+/// alone), from and setting a first-step `hint` as [`transition_hinted`].
+pub fn flow_hinted<B: Bodies>(force: &Force<'_, B>, y0: [f64; 6], t0_s: f64, t1_s: f64, tol: &Tolerances, hint: &mut f64) -> Result<[f64; 6]> {
+    if t1_s == t0_s {
+        return Ok(y0);
+    }
+    run_hinted(Plain(force), t0_s, y0, t1_s, options(tol), hint)
+}
+
+fn run_hinted<S: OdeSystem<N>, const N: usize>(sys: S, t0: f64, y0: [f64; N], t1: f64, mut opts: Options<N>, hint: &mut f64) -> Result<[f64; N]> {
+    opts.h_init = (*hint > 0.0 && hint.is_finite()).then_some(*hint);
+    let mut st = Dop853::new(sys, t0, y0, t1, opts).map_err(ode)?;
+    let mut first = true;
+    while st.step().map_err(ode)? == StepOutcome::Stepped {
+        if first {
+            *hint = st.next_step_size().abs();
+            first = false;
+        }
+    }
+    Ok(*st.y())
 }
 
 /// The right-hand side `(v, a)` of the state at `t_s`.

@@ -17,7 +17,9 @@
 //! defects (velocity rows times 1e5 s, so that every row reads in km).
 //!
 //! 1. Restoration: Levenberg-Marquardt on the defects (Marquardt's scaling, the gain ratio, each
-//!    step by the SVD of the augmented least-squares system), from the patched-conic chain
+//!    step a sparse factorisation of the damped least-squares problem's augmented system,
+//!    [`crate::lsq`]; every segment flown from the first step its first flight settled on),
+//!    from the patched-conic chain
 //!    ([`crate::chain::Patched`]: hyperbolas at the flybys, free states on its massless legs,
 //!    re-flown with gravity next to the periapses) to a chain that flies whatever its
 //!    impulses. A periapsis radius that a step would take below `R_moon + min_alt_km` is held
@@ -38,8 +40,9 @@ use crate::bodies::{Bodies, Gm, RealBodies};
 use crate::chain::Patched;
 use crate::ephemeris::{Ephemeris, Vec3, cross, dot, norm, sub, unit};
 use crate::error::{EphemError, Result};
+use crate::lsq::DampedLsq;
 use crate::orientation::{angle_deg, ecliptic_pole, moon_pole};
-use crate::propagate::{Force, rate, states_at, transition};
+use crate::propagate::{Force, flow_hinted, rate, states_at, transition, transition_hinted};
 use crate::time::TdbSeconds;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -47,8 +50,8 @@ use clarabel::solver::{
 };
 use moonhop_core::Tolerances;
 use moonhop_core::constants::{R_MOON, SECONDS_PER_DAY};
-use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 const MU: f64 = Gm::DE421.moon;
 /// Unknown slots per node: a (3), b (3), c (3), t (1). Periapsis: rho, u_in, u_out, t (s from
@@ -74,6 +77,12 @@ const PERI_TIME_SCALE_S: f64 = 600.0;
 const NEAR_PERIAPSIS_DAYS: [f64; 6] = [0.02, 0.05, 0.1, 0.25, 0.75, 1.5];
 /// Restoration iterations after each convex program.
 const SCP_RESTORE_ITERATIONS: usize = 20;
+/// First damping of a restoration (Marquardt's scaling: the columns of unit norm). Small, as
+/// for a good first guess: the gain ratio of these steps stays near 0.6, where the damping
+/// hardly falls, and a first damping of 1e-3 crawls for a hundred iterations.
+const FIRST_LAMBDA: f64 = 1e-6;
+/// Step budget of one segment's flight (a segment takes tens of steps).
+const SEGMENT_MAX_STEPS: usize = 5_000;
 /// A restoration stops when this many iterations have not halved the defects' norm.
 const STALL_ITERATIONS: usize = 40;
 
@@ -104,7 +113,7 @@ impl Default for Settings {
             min_alt_km: 100.0,
             start_alt_km: 100.0,
             capture_alt_km: None,
-            segment_days: 4.0,
+            segment_days: 12.0,
             feas_tol_km: 1e-3,
             restore_iterations: 150,
             scp_iterations: 60,
@@ -260,6 +269,9 @@ impl<B: Bodies> Bodies for Shifted<'_, B> {
     fn sun_km(&self, t_s: f64) -> Vec3 {
         self.inner.sun_km(t_s + self.dt)
     }
+    fn moon_km(&self, t_s: f64) -> Vec3 {
+        self.inner.moon_km(t_s + self.dt)
+    }
     fn gm(&self) -> Gm {
         self.inner.gm()
     }
@@ -320,6 +332,8 @@ struct Shooter<'a> {
     mu: f64,
     /// Reference plane normals of the periapses' hyperbolas (`psi = 0`).
     h_ref: Vec<Vec3>,
+    /// Per segment, the first trial step of its flights (f64 bits; 0 until its first flight).
+    hints: Vec<AtomicU64>,
 }
 
 /// A free node's epoch, `wa t_a + wb t_b + c` (s from the start) for the periapses `a`, `b` that
@@ -440,14 +454,28 @@ impl Shooter<'_> {
     /// Every equality row at `z` (with gradients when asked).
     fn linearise(&self, z: &[f64], grads: bool) -> Result<Lin> {
         let segs = self.segments();
-        let tol = self.set.tol;
+        // A trial whose segment falls into the Moon (an impulse that stops the craft at a
+        // periapsis) fails on its step budget instead of grinding to the default one.
+        let tol = Tolerances { max_steps: self.set.tol.max_steps.min(SEGMENT_MAX_STEPS), ..self.set.tol };
         let force = self.force();
         let flown: Vec<Result<([f64; 6], [[f64; 6]; 6], Side, Side)>> = segs
             .par_iter()
-            .map(|&(a, a_out, b, b_out)| {
+            .zip(&self.hints)
+            .map(|(&(a, a_out, b, b_out), hint)| {
                 let sa = self.side(z, a, a_out);
                 let sb = self.side(z, b, b_out);
-                let (y, phi) = transition(&force, sa.y, sa.t, sb.t, &tol)?;
+                // Each segment's flights start from the step its first flight settled on: the
+                // defects a function of z alone once every segment has flown (one task per
+                // segment: the same steps whatever the number of threads).
+                let h0 = f64::from_bits(hint.load(Ordering::Relaxed));
+                let mut h = h0;
+                let (y, phi) = match grads {
+                    true => transition_hinted(&force, sa.y, sa.t, sb.t, &tol, &mut h)?,
+                    false => (flow_hinted(&force, sa.y, sa.t, sb.t, &tol, &mut h)?, [[0.0; 6]; 6]),
+                };
+                if h0 == 0.0 {
+                    hint.store(h.to_bits(), Ordering::Relaxed);
+                }
                 Ok((y, phi, sa, sb))
             })
             .collect();
@@ -562,7 +590,7 @@ impl Shooter<'_> {
         // of the restoration (removed from the unknowns).
         let mut scales = scales.to_vec();
         let radii: Vec<usize> = (0..self.n()).filter(|&j| self.kinds[j] != NodeKind::Free).map(|j| j * SLOT + 3).filter(|&i| scales[i] > 0.0).collect();
-        let mut lambda_rel = 1e-3;
+        let mut lambda_rel = FIRST_LAMBDA;
         let mut nu = 2.0;
         // The defects' norm at each iteration: a restoration that has not halved it in
         // STALL_ITERATIONS iterations stops.
@@ -581,43 +609,23 @@ impl Shooter<'_> {
                 col[i] = k;
             }
             let (m, n) = (lin.eq.len(), active.len());
-            let mut a = DMatrix::<f64>::zeros(m, n);
-            for (r, row) in lin.eq.iter().enumerate() {
-                for &(i, v) in &row.g {
-                    if col[i] != usize::MAX {
-                        a[(r, col[i])] += v * scales[i];
-                    }
-                }
-            }
-            let c = DVector::from_iterator(m, lin.eq.iter().map(|r| r.c));
-            // min |A w + c|^2 + lambda |D w|^2, D = diag of |A's columns| (floored): with
-            // u = D w and B = A D^-1 = U S V^T, u = -V diag(s / (s^2 + lambda)) U^T c. One SVD
-            // of B per iteration serves every trial lambda (no normal equations, which would
-            // square B's condition number).
-            let col_sq: Vec<f64> = (0..n).map(|k| a.column(k).norm_squared()).collect();
-            let dmax = col_sq.iter().copied().fold(0.0, f64::max).max(1e-300);
-            let d: Vec<f64> = col_sq.iter().map(|&q| q.max(1e-12 * dmax).sqrt()).collect();
-            let mut b = a.clone();
-            for (k, &dk) in d.iter().enumerate() {
-                b.column_mut(k).unscale_mut(dk);
-            }
-            let svd = b.svd(true, true);
-            let (Some(u_mat), Some(v_t)) = (svd.u.as_ref(), svd.v_t.as_ref()) else { return Ok(None) };
-            let utc = u_mat.tr_mul(&c);
-            let sv = &svd.singular_values;
-            let s_cut = 1e-14 * sv.max();
+            let (col, sc) = (&col, &scales);
+            let triplets = lin.eq.iter().enumerate().flat_map(|(r, row)| row.g.iter().filter(|&&(i, _)| col[i] != usize::MAX).map(move |&(i, v)| (r, col[i], v * sc[i])));
+            let c: Vec<f64> = lin.eq.iter().map(|r| r.c).collect();
+            // min |A w + c|^2 + lambda |D w|^2 (Marquardt's scaling), by a sparse factorisation
+            // per trial lambda (crate::lsq).
+            let mut lsq = DampedLsq::new(m, n, triplets, c.clone());
             let m0 = lin.sq();
             let mut accepted = None;
             for _ in 0..20 {
-                let y = DVector::from_iterator(sv.len(), sv.iter().zip(utc.iter()).map(|(&s, &q)| match s > s_cut {
-                    true => -s / (s * s + lambda_rel) * q,
-                    false => 0.0,
-                }));
-                let uvec = v_t.tr_mul(&y);
-                let w = DVector::from_iterator(n, uvec.iter().zip(&d).map(|(&x, &dk)| x / dk));
+                let Some(v) = lsq.step(lambda_rel) else {
+                    lambda_rel *= nu;
+                    nu *= 2.0;
+                    continue;
+                };
                 let mut zt = z.clone();
                 for (k, &i) in active.iter().enumerate() {
-                    zt[i] += w[k] * scales[i];
+                    zt[i] += v[k] * scales[i];
                 }
                 let mut held = Vec::new();
                 for &i in &radii {
@@ -628,8 +636,7 @@ impl Shooter<'_> {
                 }
                 *steps += 1;
                 // The model's decrease: |c|^2 - |c + A w|^2.
-                let aw = &a * &w;
-                let predicted = m0 - (&c + &aw).norm_squared();
+                let predicted = m0 - lsq.apply(&v).iter().zip(&c).map(|(a, b)| (a + b).powi(2)).sum::<f64>();
                 // A trial whose segments cannot be flown counts as no decrease.
                 if let Ok(l) = self.linearise(&zt, false) {
                     let actual = m0 - l.sq();
@@ -986,6 +993,11 @@ fn setup<'a>(eph: &'a Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: 
         set: *set,
         mu: MU,
         h_ref,
+        hints: Vec::new(),
+    };
+    let shooter = Shooter {
+        hints: shooter.segments().iter().map(|_| AtomicU64::new(0)).collect(),
+        ..shooter
     };
     // Near each periapsis the massless legs pass through the Moon: the free states there start
     // on the hyperbola instead, flown with the Moon's gravity from the periapsis outward.
