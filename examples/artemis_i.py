@@ -4,9 +4,8 @@ The launch date of a rideshare is fixed: here 2022-11-16T06:47:44Z. Its solar ph
 fixes which legs of the tables exist; this example searches two chains from it, both starting
 from a release at the Moon:
 
-- an escape (in the spirit of NEA Scout): released at 0.6 km/s, a chain of two legs that raises
-  v-infinity leg by leg (of the tables' three-leg chains from this date, those tried so far do
-  not fly once the Moon has gravity);
+- an escape (in the spirit of NEA Scout): released at 0.6 km/s, a chain of three legs that
+  raises v-infinity leg by leg;
 - a capture in the LunaH-Map style: released at 1.2 km/s, a chain that lowers the arrival
   v-infinity, then a burn into a 100 km x 10,000 km lunar orbit.
 
@@ -15,10 +14,10 @@ Each chain is refined to exact ballistic flybys in the model, then flown in DE42
 each departing when the previous one really arrives, the flybys patched conics between the
 real v-infinity vectors. The example prints what the real ephemeris costs on top of the model:
 the flyby impulses (zero in the model) and, for the capture, the change of the capture burn.
-Then the escape is flown again with the Moon's gravity (``gravity=True``): multiple shooting
-between lunar periapses from a release 100 km above the Moon, the impulses minimised; and so
-is a one-leg capture from the same release, its periapsis at 100 km (the multi-leg captures
-tried so far do not fly with gravity). It prints the impulses they need.
+Then both are flown again with the Moon's gravity (``gravity=True``): multiple shooting
+between lunar periapses from a release 100 km above the Moon, the impulses minimised (for the
+capture, with the speed at its last periapsis, put at 100 km). It prints the impulses they
+need.
 
 Run from anywhere:  python examples/artemis_i.py [--out DIR] [--date ISO]
 It prints the chains, writes DIR/artemis_i.json and DIR/artemis_i_{escape,capture}.png (the DE421
@@ -47,7 +46,7 @@ MAX_PATCHED_ALT_KM = 20_000.0
 #: (up to 15 perigee passes) rarely re-converge in DE421: each revolution adds to what the real
 #: Moon's eccentric, inclined orbit and the real Sun change.
 MAX_LEG_TOF_DAYS = 120.0
-#: Escape chains flown with the Moon's gravity before giving up (a minute or so each).
+#: Chains flown with the Moon's gravity before giving up (about a second each).
 MAX_GRAVITY_TRIES = 4
 
 
@@ -115,7 +114,7 @@ def with_gravity(chain: Any, eph: Any, date: str, png: str, capture_alt_km: Opti
         print("(no matplotlib: no plot)")
     return {"status": g.status, "total_dv_kms": g.total_dv_kms, "restored_dv_kms": g.restored_dv_kms,
             "kinds": g.periapses["kind"].to_list(), "alt_km": g.periapses["alt_km"].to_list(),
-            "vinf_in_kms": g.periapses["vinf_in_kms"].to_list(),
+            "vinf_in_kms": g.periapses["vinf_in_kms"].to_list(), "speed_in_kms": g.periapses["speed_in_kms"].to_list(),
             "dv_kms": g.periapses["dv_kms"].to_list(), "max_pos_defect_km": g.max_pos_defect_km}
 
 
@@ -135,7 +134,7 @@ def main() -> int:
 
     # The escape: the first chain that survives DE421 and then flies with the Moon's gravity
     # (of the first MAX_GRAVITY_TRIES that survive DE421).
-    found = db.chains(Encounter.at_date(args.date, vinf_kms=0.6), max_legs=2, min_legs=2, objective="max_vinf",
+    found = db.chains(Encounter.at_date(args.date, vinf_kms=0.6), max_legs=3, min_legs=3, objective="max_vinf",
                       monotone=True, top=30, min_alt_km=MIN_ALT_KM, max_leg_tof_days=MAX_LEG_TOF_DAYS)
     for k, esc in enumerate(flyable(found, args.date)):
         out["escape"] = report("Escape (v-infinity raised from 0.6 km/s)", *esc)
@@ -146,27 +145,44 @@ def main() -> int:
         print("no escape chain re-converges in DE421 from this date")
         return 1
 
-    cap = first_flyable(db.chains(Encounter.at_date(args.date, vinf_kms=1.2), max_legs=3, min_legs=2, objective="min_vinf",
-                                  monotone=True, top=30, min_alt_km=MIN_ALT_KM, max_leg_tof_days=MAX_LEG_TOF_DAYS), args.date)
-    if cap is None:
+    # The capture: the first chain that survives DE421 and then flies with the Moon's gravity into
+    # a 100 km periapsis (of the first MAX_GRAVITY_TRIES); where none does, the one-leg capture
+    # from the same release is flown with gravity instead.
+    found = db.chains(Encounter.at_date(args.date, vinf_kms=1.2), max_legs=3, min_legs=2, objective="min_vinf",
+                      monotone=True, top=30, min_alt_km=MIN_ALT_KM, max_leg_tof_days=MAX_LEG_TOF_DAYS)
+    png = os.path.join(args.out, "artemis_i_capture.png")
+    for k, cap in enumerate(flyable(found, args.date)):
+        c = out["capture"] = report("Capture (v-infinity lowered from 1.2 km/s)", *cap)
+        print(f"\n== Capture with the Moon's gravity into a {PERI_ALT_KM:.0f} km periapsis")
+        g = c["gravity"] = with_gravity(*cap, args.date, png, capture_alt_km=PERI_ALT_KM)
+        g["names"] = list(cap[0].names)
+        if g["status"] != "infeasible" or k + 1 == MAX_GRAVITY_TRIES:
+            break
+    if "capture" not in out:
         print("no capture chain re-converges in DE421 from this date")
         return 1
-    c = out["capture"] = report("Capture (v-infinity lowered from 1.2 km/s)", *cap)
-    # With the Moon's gravity, the multi-leg captures tried so far do not fly (README, "Legs and
-    # chains in DE421"): the one-leg capture from the same release is flown instead.
-    one = first_flyable(db.chains(Encounter.at_date(args.date, vinf_kms=1.2), max_legs=1, min_legs=1, objective="min_vinf",
-                                  top=30, min_alt_km=MIN_ALT_KM, max_leg_tof_days=MAX_LEG_TOF_DAYS), args.date)
-    if one is not None:
-        print(f"\n== Capture with the Moon's gravity: the one-leg {one[0].names[0]} into a {PERI_ALT_KM:.0f} km periapsis")
-        g = c["gravity"] = with_gravity(*one, args.date, os.path.join(args.out, "artemis_i_capture.png"), capture_alt_km=PERI_ALT_KM)
-        g["names"] = list(one[0].names)
-        if g["status"] != "infeasible":
-            g["capture_dv_kms"] = capture_dv_kms(g["vinf_in_kms"][-1])
-            patched = capture_dv_kms(float(one[1].legs["vinf_f_kms"][-1]))
-            print(f"Capture burn into {PERI_ALT_KM:.0f} x {APO_ALT_KM:.0f} km with the Moon's gravity: {g['capture_dv_kms'] * 1e3:.1f} m/s "
-                  f"(arrival v-inf {g['vinf_in_kms'][-1]:.3f} km/s); with the release impulse "
-                  f"{(g['capture_dv_kms'] + g['total_dv_kms']) * 1e3:.1f} m/s, against {patched * 1e3:.1f} m/s for the "
-                  f"same leg with a massless Moon")
+    c = out["capture"]
+    if c["gravity"]["status"] == "infeasible":
+        one = first_flyable(db.chains(Encounter.at_date(args.date, vinf_kms=1.2), max_legs=1, min_legs=1, objective="min_vinf",
+                                      top=30, min_alt_km=MIN_ALT_KM, max_leg_tof_days=MAX_LEG_TOF_DAYS), args.date)
+        if one is not None:
+            print(f"\n== Capture with the Moon's gravity: the one-leg {one[0].names[0]} into a {PERI_ALT_KM:.0f} km periapsis")
+            cap = one
+            g = c["gravity"] = with_gravity(*one, args.date, png, capture_alt_km=PERI_ALT_KM)
+            g["names"] = list(one[0].names)
+    g = c["gravity"]
+    if g["status"] != "infeasible":
+        g["capture_dv_kms"] = capture_dv_kms(g["vinf_in_kms"][-1])
+        patched = capture_dv_kms(float(cap[1].legs["vinf_f_kms"][-1]))
+        # An arrival slower than the Moon's escape speed at the periapsis (osculating
+        # v-infinity 0) is already bound: the burn from a parabola bounds its burn.
+        bound = g["vinf_in_kms"][-1] == 0.0
+        arrival = (f"arrives bound to the Moon, {g['speed_in_kms'][-1]:.3f} km/s at the periapsis: at most" if bound else
+                   f"arrival v-inf {g['vinf_in_kms'][-1]:.3f} km/s:")
+        print(f"Capture burn into {PERI_ALT_KM:.0f} x {APO_ALT_KM:.0f} km with the Moon's gravity ({arrival} "
+              f"{g['capture_dv_kms'] * 1e3:.1f} m/s); with the impulses "
+              f"{(g['capture_dv_kms'] + g['total_dv_kms']) * 1e3:.1f} m/s, against {patched * 1e3:.1f} m/s plus "
+              f"{cap[1].total_dv_kms * 1e3:.1f} m/s of flyby impulses for the same chain with a massless Moon")
     burn_model, burn_real = capture_dv_kms(c["model_vinf_f_kms"][-1]), capture_dv_kms(c["vinf_f_kms"][-1])
     c["capture_dv_kms"], c["model_capture_dv_kms"] = burn_real, burn_model
     print(f"Capture burn into {PERI_ALT_KM:.0f} x {APO_ALT_KM:.0f} km: {burn_model * 1e3:.1f} m/s in the model, "

@@ -37,8 +37,30 @@ def one_leg():  # type: ignore[no-untyped-def]
     pytest.fail("no Coo leg from the Artemis I date")
 
 
-def test_val_every_segment_flies_again_in_scipy_with_jplephem(one_leg) -> None:  # type: ignore[no-untyped-def]
-    g = one_leg
+@pytest.fixture(scope="module")
+def three_legs():  # type: ignore[no-untyped-def]
+    """The first 3-leg escape from a 0.6 km/s release on the Artemis I date (legs of at most
+    120 d) that flies with the Moon's gravity, of the first four that survive DE421."""
+    pytest.importorskip("jplephem")
+    db = moonhop.Database.default()
+    found = db.chains(Encounter.at_date(DATE, vinf_kms=0.6), max_legs=3, min_legs=3, top=400, min_alt_km=100.0,
+                      max_leg_tof_days=120.0)
+    tried = 0
+    for c in found.refine(only_ok=True):
+        if c.to_ephemeris(DATE).lost_leg is not None:
+            continue
+        g = c.to_ephemeris(DATE, gravity=True).gravity
+        if g.ok:
+            return g
+        tried += 1
+        if tried == 4:
+            break
+    pytest.fail("no 3-leg escape from the Artemis I date flies with the Moon's gravity")
+
+
+@pytest.mark.parametrize("shot", ["one_leg", "three_legs"])
+def test_val_every_segment_flies_again_in_scipy_with_jplephem(shot, request) -> None:  # type: ignore[no-untyped-def]
+    g = request.getfixturevalue(shot)
     assert g.status in ("converged", "max_iterations"), g.status
     nodes = list(g.nodes.iter_rows(named=True))
     assert len(nodes) >= 8
@@ -73,6 +95,26 @@ def test_periapses_against_the_jplephem_moon(one_leg) -> None:  # type: ignore[n
     assert rows[0]["date"].startswith("2022-11-16T06:47:44")
     assert rows[0]["alt_km"] == pytest.approx(100.0, abs=1e-6)
     assert rows[0]["vinf_in_kms"] == pytest.approx(1.2, abs=1e-9)
+    assert g.total_dv_kms == pytest.approx(sum(r["dv_kms"] for r in rows), abs=1e-12)
+    assert g.total_dv_kms <= g.restored_dv_kms + 1e-12
+
+
+def test_three_leg_periapses(three_legs) -> None:  # type: ignore[no-untyped-def]
+    """Two flybys between the release and the end, in time order, each a periapsis of the
+    jplephem Moon at or above 100 km whose impulse is the node's velocity jump."""
+    g = three_legs
+    peri = [n for n in g.nodes.iter_rows(named=True) if n["kind"] != "free"]
+    rows = list(g.periapses.iter_rows(named=True))
+    assert [r["kind"] for r in rows] == ["release", "flyby", "flyby", "end"]
+    assert all(b["tdb_s"] > a["tdb_s"] for a, b in zip(peri, peri[1:]))
+    for n, r in zip(peri, rows):
+        rm, vm = moon_tdb(n["tdb_s"])
+        y = np.array(n["y_in"])
+        rho, u = y[:3] - rm, y[3:] - vm
+        assert abs(rho @ u) < 1e-6 * np.linalg.norm(rho) * np.linalg.norm(u)
+        assert np.linalg.norm(rho) - R_MOON == pytest.approx(r["alt_km"], abs=1e-6)
+        assert r["alt_km"] >= 100.0 - 1e-6
+        assert r["dv_kms"] == pytest.approx(np.linalg.norm(np.array(n["y_out"])[3:] - y[3:]), abs=1e-12)
     assert g.total_dv_kms == pytest.approx(sum(r["dv_kms"] for r in rows), abs=1e-12)
     assert g.total_dv_kms <= g.restored_dv_kms + 1e-12
 

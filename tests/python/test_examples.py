@@ -122,7 +122,7 @@ def test_artemis_i_example(tmp_path) -> None:  # type: ignore[no-untyped-def]
     assert max(v) > 0.9, v
     # Flown again with the Moon's gravity from a 100 km release (test_ephem_gravity.py checks
     # such chains against scipy): the escape flies, its impulses add up, every periapsis is
-    # at or above 100 km; the capture's outcome is reported either way.
+    # at or above 100 km; so does the capture, its last periapsis at 100 km.
     g = s["escape"]["gravity"]
     assert g["status"] in ("converged", "max_iterations"), g
     assert g["kinds"][0] == "release" and g["alt_km"][0] == pytest.approx(100.0, abs=1e-6)
@@ -135,6 +135,8 @@ def test_artemis_i_example(tmp_path) -> None:  # type: ignore[no-untyped-def]
     assert c["capture_dv_kms"] == pytest.approx(burn(c["vinf_f_kms"][-1]), rel=1e-12)
     assert c["model_capture_dv_kms"] == pytest.approx(burn(c["model_vinf_f_kms"][-1]), rel=1e-12)
     g = c["gravity"]
-    assert len(g["names"]) == 1 and g["status"] in ("converged", "max_iterations"), g
-    assert g["kinds"] == ["release", "end"] and g["alt_km"] == pytest.approx([100.0, 100.0], abs=1e-6)
+    assert g["status"] in ("converged", "max_iterations"), g
+    assert len(g["kinds"]) == len(g["names"]) + 1 and g["kinds"][0] == "release" and g["kinds"][-1] == "end"
+    assert g["alt_km"][0] == pytest.approx(100.0, abs=1e-6) and g["alt_km"][-1] == pytest.approx(100.0, abs=1e-6)
+    assert min(g["alt_km"]) >= 100.0 - 1e-6
     assert g["capture_dv_kms"] == pytest.approx(burn(g["vinf_in_kms"][-1]), rel=1e-12)

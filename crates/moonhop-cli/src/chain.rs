@@ -82,7 +82,7 @@ pub struct ChainArgs {
     pub ephemeris: Option<PathBuf>,
     /// With --date: also fly each chain whose legs all re-converged with the Moon's gravity
     /// (multiple shooting between lunar periapses from a release --min-alt-km above the Moon,
-    /// the impulses minimised). Slow: tens of seconds per chain.
+    /// the impulses minimised). About a second per chain.
     #[arg(long)]
     pub gravity: bool,
     /// With --gravity: capture at the last encounter into an orbit of this periapsis altitude, km.

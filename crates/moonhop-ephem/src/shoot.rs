@@ -583,8 +583,16 @@ impl Shooter<'_> {
         lin.max_abs() <= self.set.feas_tol_km
     }
 
-    /// Newton on the equalities from `z` to a flyable chain.
-    fn restore(&self, mut z: Vec<f64>, scales: &[f64], iterations: usize, steps: &mut usize) -> Result<Option<(Vec<f64>, Lin)>> {
+    /// Newton on the equalities from `z` to a flyable chain; `None` where there is none near
+    /// (a restoration that stalls, or a point whose trajectory cannot be flown).
+    fn restore(&self, z: Vec<f64>, scales: &[f64], iterations: usize, steps: &mut usize) -> Result<Option<(Vec<f64>, Lin)>> {
+        match self.restore_from(z, scales, iterations, steps) {
+            Err(EphemError::Integration { .. }) => Ok(None),
+            r => r,
+        }
+    }
+
+    fn restore_from(&self, mut z: Vec<f64>, scales: &[f64], iterations: usize, steps: &mut usize) -> Result<Option<(Vec<f64>, Lin)>> {
         let mut lin = self.linearise(&z, true)?;
         // A periapsis radius that a step would take below `r_min_km` is held there for the rest
         // of the restoration (removed from the unknowns).
@@ -772,7 +780,7 @@ impl Shooter<'_> {
             self.restore(z.clone(), &sc, self.set.restore_iterations, &mut newton)?
         };
         let Some((mut z, mut lin)) = first else {
-            let lin = self.linearise(&z, false)?;
+            let lin = self.linearise(&z, false).unwrap_or(Lin { eq: Vec::new(), max_pos: f64::NAN, max_vel: f64::NAN });
             return Ok((Status::Infeasible, newton, 0, f64::NAN, z, lin));
         };
         let scales = self.scales();
