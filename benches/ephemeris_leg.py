@@ -14,8 +14,9 @@ needed); then the median over legs, the q90, and by method. The peer flies the r
 departure state once, plainly, for the leg's TOF in scipy (rtol 1e-12), for the first
 ``--peer`` legs; the ratio is of medians over those same legs.
 
-Then a 3-leg chain from the Artemis I launch day (the escape of examples/artemis_i.py) flown in
-DE421 with ``Chain.to_ephemeris`` (patched conics), median of ``repeats``.
+Then a 3-leg chain from the Artemis I launch day (the first escape of examples/artemis_i.py's
+search whose legs all re-converge) flown in DE421 with ``Chain.to_ephemeris`` (patched conics),
+median of ``repeats``.
 """
 
 from __future__ import annotations
@@ -81,9 +82,9 @@ def chain_time(db: moonhop.Database, repeats: int) -> None:
 
     date = "2022-11-16T06:47:44Z"
     found = db.chains(Encounter.at_date(date, vinf_kms=0.6), max_legs=3, min_legs=3, objective="max_vinf",
-                      monotone=True, top=30, min_alt_km=100.0)
+                      monotone=True, top=400, min_alt_km=100.0, max_leg_tof_days=120.0)
     for c in found.refine(only_ok=True):
-        if c.to_ephemeris(date).ok:
+        if c.to_ephemeris(date).lost_leg is None:
             t = median_time(lambda: c.to_ephemeris(date), repeats)
             print(f"3-leg chain {' > '.join(c.names)} from {date} in DE421: median {t * 1e3:.0f} ms")
             return
