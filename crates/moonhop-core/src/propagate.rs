@@ -34,6 +34,11 @@ impl Default for Tolerances {
 /// exhausts the step budget (seen at 1e-30) or fails on its first step (1e-300).
 pub const MIN_RTOL: f64 = 1e-16;
 
+/// Relative tolerances of a table's propagations (a build's `rtol` and `scan_rtol`, a latitude
+/// scan's): from [`MIN_RTOL`] to 1e-6, the loosest at which a transfer is still told from its
+/// neighbours.
+pub const TABLE_RTOL: std::ops::RangeInclusive<f64> = MIN_RTOL..=1e-6;
+
 impl Tolerances {
     /// Tolerances for a relative tolerance `rtol`, with the absolute ones scaled with it:
     /// `atol = rtol x 1e6 km` on positions and `rtol x 1 km/s` on velocities (the default is

@@ -7,6 +7,7 @@
 
 use crate::error::{DbError, Result, config_err, io_err};
 use moonhop_core::constants::R_EARTH;
+use moonhop_core::propagate::TABLE_RTOL;
 use moonhop_core::{Subscript, Tolerances};
 use moonhop_families::continuation::{ContinuationConfig, LevelConfig};
 use moonhop_families::rounds::Engine;
@@ -179,8 +180,10 @@ impl BuildConfig {
         }
         finite_in("lat_step_deg", self.lat_step_deg, moonhop_families::scan::MIN_LAT_STEP_DEG, 10.0, "must lie in [0.001, 10]")?;
         finite_in("miss_tol_km", self.miss_tol_km, f64::MIN_POSITIVE, 1e3, "must lie in (0, 1000]")?;
-        finite_in("rtol", self.rtol, 1e-15, 1e-6, "must lie in [1e-15, 1e-6]")?;
-        finite_in("scan_rtol", self.scan_rtol, 1e-15, 1e-6, "must lie in [1e-15, 1e-6]")?;
+        let (lo, hi) = (*TABLE_RTOL.start(), *TABLE_RTOL.end());
+        let rtol_range = format!("must lie in [{lo:e}, {hi:e}]");
+        finite_in("rtol", self.rtol, lo, hi, &rtol_range)?;
+        finite_in("scan_rtol", self.scan_rtol, lo, hi, &rtol_range)?;
         // Up to the scan's limit, which refuses the end point itself (the backstop below).
         let max_alt = moonhop_families::scan::MAX_IMPACT_ALT_KM;
         finite_in("impact_alt_km", self.impact_alt_km, -R_EARTH, max_alt, "must lie in [-R_EARTH, A_MOON - R_EARTH)")?;
@@ -292,5 +295,25 @@ impl Shard {
 impl std::fmt::Display for Shard {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(f, "{}/{}", self.k, self.n)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A build's tolerances and a scan's accept the same range: its ends, not a hair beyond.
+    #[test]
+    fn build_and_scan_accept_the_same_rtol() {
+        let (lo, hi) = (*TABLE_RTOL.start(), *TABLE_RTOL.end());
+        for (r, ok) in [(lo, true), (hi, true), (1e-12, true), (lo * 0.9, false), (hi * 1.1, false), (f64::NAN, false)] {
+            let rtol = BuildConfig { rtol: r, ..BuildConfig::default() };
+            assert_eq!(rtol.validate().is_ok(), ok, "rtol {r}");
+            let scan = BuildConfig { scan_rtol: r, ..BuildConfig::default() };
+            assert_eq!(scan.validate().is_ok(), ok, "scan_rtol {r}");
+            let mut level = BuildConfig::default().level_config();
+            level.scan.rtol = r;
+            assert_eq!(level.scan.validate().is_ok(), ok, "the scan's own rtol {r}");
+        }
     }
 }

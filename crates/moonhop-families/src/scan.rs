@@ -15,7 +15,7 @@ use crate::rounds::{Engine, Rounds, Task, join_all};
 use crate::error::{Result, invalid};
 use crate::transfer::Transfer;
 use moonhop_core::constants::{A_MOON, R_EARTH, SECONDS_PER_DAY};
-use moonhop_core::propagate::{Approach, Crossing, EventConfig, MIN_RTOL, Stop, propagate_events};
+use moonhop_core::propagate::{Approach, Crossing, EventConfig, Stop, TABLE_RTOL, propagate_events};
 use moonhop_core::{Departure, Subscript, Tolerances};
 use rayon::prelude::*;
 
@@ -96,8 +96,8 @@ impl ScanConfig {
         }
         c.tol.validate()?;
         let r = self.rtol;
-        if !(r.is_finite() && (MIN_RTOL..=1e-6).contains(&r)) {
-            return Err(invalid("scan_rtol", r, format!("must lie in [{MIN_RTOL}, 1e-6]")));
+        if !(r.is_finite() && TABLE_RTOL.contains(&r)) {
+            return Err(invalid("scan_rtol", r, format!("must lie in [{:e}, {:e}]", TABLE_RTOL.start(), TABLE_RTOL.end())));
         }
         Ok(())
     }
