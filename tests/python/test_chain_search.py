@@ -332,9 +332,10 @@ def assert_cli_same(out: Any, got: Any) -> None:
 def test_cli_and_python_give_the_same_chains(db: Database, moonhop_bin: str) -> None:
     out = cli_chains(moonhop_bin, "--theta-deg", "77", "--vinf-local", "0.85,-0.3", "--max-legs", "3", "--families", "B*",
                      "--min-alt-km", "200", "--vinf-tol-kms", "0.1", "--max-dv-kms", "0.1", "--objective", "min_dv",
-                     "--top", "5", "--beam", "100")
+                     "--top", "5", "--beam", "100", "--max-leg-tof-days", "90", "--max-tof-days", "200")
     got = db.chains(Encounter(theta_deg=77.0, vinf_local_kms=(0.85, -0.3)), max_legs=3, families="B*", min_alt_km=200.0,
-                    vinf_tol_kms=0.1, max_dv_kms=0.1, objective="min_dv", top=5, beam=100)
+                    vinf_tol_kms=0.1, max_dv_kms=0.1, objective="min_dv", top=5, beam=100, max_leg_tof_days=90.0,
+                    max_tof_days=200.0)
     assert_cli_same(out, got)
 
 

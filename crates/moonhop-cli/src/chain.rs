@@ -62,6 +62,12 @@ pub struct ChainArgs {
     /// Powered flybys: largest sum of a chain's impulses, km/s.
     #[arg(long, value_name = "KM_S", allow_negative_numbers = true)]
     pub max_total_dv_kms: Option<f64>,
+    /// Largest total TOF of a chain, days.
+    #[arg(long, value_name = "DAYS", allow_negative_numbers = true)]
+    pub max_tof_days: Option<f64>,
+    /// Largest TOF of a single leg, days.
+    #[arg(long, value_name = "DAYS", allow_negative_numbers = true)]
+    pub max_leg_tof_days: Option<f64>,
     /// Allowed leg families: a pattern as `moonhop query --family` (whole-name glob or regex);
     /// repeat the flag for a list (any of them matches).
     #[arg(long, value_name = "PATTERN")]
@@ -108,6 +114,8 @@ fn flag_of(name: &str) -> &'static str {
         "vinf_tol_kms" => "--vinf-tol-kms",
         "max_dv_kms" => "--max-dv-kms",
         "max_total_dv_kms" => "--max-total-dv-kms",
+        "max_tof_days" => "--max-tof-days",
+        "max_leg_tof_days" => "--max-leg-tof-days",
         "theta_deg" => "--theta-deg",
         "vinf_local_kms" => "--vinf-local",
         _ => "--vinf-kms",
@@ -251,6 +259,8 @@ pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
         beam: args.beam,
         max_dv_kms: args.max_dv_kms,
         max_total_dv_kms: args.max_total_dv_kms,
+        max_tof_days: args.max_tof_days,
+        max_leg_tof_days: args.max_leg_tof_days,
         ..SearchOptions::default()
     };
     opt.validate().map_err(from_chain)?;
