@@ -116,7 +116,7 @@ impl Default for Settings {
             segment_days: 12.0,
             feas_tol_km: 1e-3,
             restore_iterations: 150,
-            scp_iterations: 60,
+            scp_iterations: 150,
             tol: Tolerances::default(),
         }
     }
