@@ -219,11 +219,17 @@ def _build_args(cfg: Path, out: Path) -> List[str]:
 def reference(tmp_path_factory: pytest.TempPathFactory) -> Dict[str, object]:
     d = tmp_path_factory.mktemp("hostile-reference")
     cfg = _write_cfg(d)
-    out = d / "ref.parquet"
-    t0 = time.perf_counter()
-    r = subprocess.run(_build_args(cfg, out), capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr
-    return {"bytes": out.read_bytes(), "wall_s": time.perf_counter() - t0}
+    # The quickest of three builds (the first, cold, can take several times the others; the kills
+    # are drawn within this time, so that most land while a build runs).
+    walls = []
+    for k in range(3):
+        t0 = time.perf_counter()
+        r = subprocess.run(_build_args(cfg, d / f"ref-{k}.parquet"), capture_output=True, text=True)
+        walls.append(time.perf_counter() - t0)
+        assert r.returncode == 0, r.stderr
+    data = (d / "ref-0.parquet").read_bytes()
+    assert all((d / f"ref-{k}.parquet").read_bytes() == data for k in range(3))
+    return {"bytes": data, "wall_s": min(walls)}
 
 
 def _leftovers(d: Path, out: Path) -> List[str]:
