@@ -110,7 +110,10 @@ class Encounter:
         :mod:`moonhop.dates`): its phase is the DE421 solar phase there, its epoch 0."""
         from .dates import phase_at
 
-        return cls.at_epoch(0.0, float(phase_at(date, ephemeris=ephemeris)), vinf_kms=vinf_kms, vinf_local_kms=vinf_local_kms)
+        theta = phase_at(date, ephemeris=ephemeris)
+        if not isinstance(theta, float):
+            raise InvalidInputError(f"invalid date {date!r}: expected one date, not a sequence of them")
+        return cls.at_epoch(0.0, theta, vinf_kms=vinf_kms, vinf_local_kms=vinf_local_kms)
 
     @classmethod
     def after(cls, leg: Union[Transfer, Mapping[str, Any]], epoch_days: float = 0.0) -> "Encounter":

@@ -314,7 +314,7 @@ def chain(c: Any, date: DateLike, min_alt_km: Optional[float] = None, ephemeris:
     gravity (:class:`GravityChain`, in ``.gravity``): released at a lunar periapsis
     ``start_alt_km`` high (default ``min_alt_km``) at ``date``, every periapsis at least
     ``min_alt_km`` high, the last one at ``capture_alt_km`` when given (a capture: its speed is
-    minimised with the impulses), free states at most ``segment_days`` apart (default 4)."""
+    minimised with the impulses), free states at most ``segment_days`` apart (default 12, at least 0.5)."""
     legs = c.legs
     if legs.height == 0:
         raise InvalidInputError("invalid chain: it has no legs")

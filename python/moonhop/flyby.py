@@ -20,6 +20,7 @@ import numpy.typing as npt
 import polars as pl
 
 from . import _moonhop
+from ._checks import real
 from ._moonhop import InvalidInputError, constants
 
 __all__ = ["bend_rad", "check", "max_bend_rad", "powered_dv"]
@@ -77,6 +78,7 @@ def _pair(vinf_in: Vectors, vinf_out: Vectors, min_alt_km: float, vinf_tol_kms: 
     if a.shape[0] != b.shape[0] and 1 not in (a.shape[0], b.shape[0]):
         raise InvalidInputError(f"invalid vinf_out: {b.shape[0]} vectors for {a.shape[0]} vinf_in vectors")
     a, b = np.broadcast_arrays(a, b)
+    min_alt_km, vinf_tol_kms = real("min_alt_km", min_alt_km), real("vinf_tol_kms", vinf_tol_kms)
     if not (np.isfinite(min_alt_km) and min_alt_km >= 0.0):
         raise InvalidInputError(f"invalid min_alt_km = {min_alt_km}: must be finite and >= 0")
     if np.any(np.hypot(a[:, 0], a[:, 1]) <= 0.0) or np.any(np.hypot(b[:, 0], b[:, 1]) <= 0.0):

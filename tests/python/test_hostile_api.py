@@ -21,6 +21,7 @@ from hypothesis import strategies as st
 
 import moonhop
 from moonhop import flyby
+from moonhop import ephemeris
 from moonhop.chains import Encounter
 
 from hostile_common import CALL_LIMIT_S, DEFAULT_DB, EXAMPLES, time_limit
@@ -211,14 +212,6 @@ VECTORS = [[1.0, 0.0], [[1.0, 0.0], [0.0, 1.0]], [], [[]], [1.0], [1.0, 2.0, 3.0
            [["a", "b"]], {"x": 1}]
 
 
-#: Known failure of moonhop.flyby (its input checks are outside this corpus' fixes): a
-#: ``min_alt_km`` or ``vinf_tol_kms`` that is not a float, e.g. ``min_alt_km=2**70`` or ``None``,
-#: raises numpy's TypeError from ``np.isfinite`` instead of an InvalidInputError. Strict: the
-#: test fails once flyby is fixed, so that the mark goes.
-FLYBY_TYPES = pytest.mark.xfail(strict=True, reason="flyby: min_alt_km=2**70 raises TypeError (np.isfinite)")
-
-
-@FLYBY_TYPES
 @SETTINGS
 @given(st.fixed_dictionaries(dict(
     vinf_in=hostile([1.0, 0.1], st.lists(st.floats(), min_size=2, max_size=2), pool=VECTORS),
@@ -230,7 +223,6 @@ def test_flyby_check(kw: Dict[str, Any]) -> None:
     answers_or_raises_moonhop_error(flyby.check, **kw)
 
 
-@FLYBY_TYPES
 @SETTINGS
 @given(st.fixed_dictionaries(dict(
     vinf_in=hostile([1.0, 0.1], st.lists(st.floats(), min_size=2, max_size=2), pool=VECTORS),
@@ -241,9 +233,15 @@ def test_flyby_powered_dv(kw: Dict[str, Any]) -> None:
     answers_or_raises_moonhop_error(flyby.powered_dv, **kw)
 
 
-def test_flyby_smallest_failing_input_of_the_known_failure() -> None:
-    with pytest.raises(TypeError):
-        flyby.check([1.0, 0.1], [0.9, 0.5], min_alt_km=2**70)
+def test_regress_flyby_scalars_of_another_type() -> None:
+    """``min_alt_km=2**70`` raised numpy's TypeError from ``np.isfinite``: a whole number is a
+    number, a non-number an InvalidTypeError naming the argument."""
+    assert flyby.check([1.0, 0.1], [0.9, 0.5], min_alt_km=2**70)["feasible"].to_list() == [False]
+    for bad in (None, "abc", [100.0]):
+        with pytest.raises(moonhop.InvalidTypeError, match="min_alt_km"):
+            flyby.check([1.0, 0.1], [0.9, 0.5], min_alt_km=bad)
+        with pytest.raises(moonhop.InvalidTypeError, match="vinf_tol_kms"):
+            flyby.check([1.0, 0.1], [0.9, 0.5], vinf_tol_kms=bad)
 
 
 @SETTINGS
@@ -273,6 +271,90 @@ def test_encounter(kw: Dict[str, Any]) -> None:
 )))
 def test_chains_search(db: moonhop.Database, kw: Dict[str, Any]) -> None:
     answers_or_raises_moonhop_error(db.chains, Encounter(theta_deg=0.0, vinf_kms=1.2), **kw)
+
+
+# --- dates and the real ephemeris (DE421 from skyfield-data) -------------------------------------
+
+import datetime as _dt  # noqa: E402
+
+#: Dates no entry point should choke on: unparsable, outside DE421 (1899-07-29 .. 2053-10-09),
+#: leap seconds and time zones, NaN-like datetimes, empty and mixed sequences, wrong types.
+HOSTILE_DATES = ["", "x", "2022-13-01", "2022-11-16T25:00:00Z", "1800-01-01", "2100-01-01", "2016-12-31T23:59:60Z",
+                 "2022-11-16T06:47:44+05:30", "2022-11-16", "\0", np.datetime64("NaT"), np.datetime64("2022-11-16"),
+                 _dt.date(2022, 11, 16), _dt.datetime(2200, 1, 1), [], ["2022-11-16", None], np.array([1.0, 2.0]),
+                 np.array(["2022-11-16", "x"]), NAN, 0, None, b"2022-11-16", {"d": 1}]
+DATE = "2022-11-16T06:47:44Z"
+
+
+@pytest.fixture(scope="module")
+def kernel() -> None:
+    try:
+        moonhop.dates.ephemeris()
+    except moonhop.MoonhopError:
+        pytest.skip("no DE421 kernel (pip install skyfield-data)")
+
+
+@SETTINGS
+@given(date=hostile(DATE, st.text(max_size=25), pool=HOSTILE_DATES))
+def test_phase_at(kernel: None, date: Any) -> None:
+    answers_or_raises_moonhop_error(moonhop.phase_at, date)
+
+
+@SETTINGS
+@given(st.fixed_dictionaries(dict(
+    date=hostile(DATE, pool=HOSTILE_DATES),
+    vinf_kms=hostile(0.6, st.floats()),
+    vinf_local_kms=hostile(None, st.tuples(st.floats(), st.floats()), pool=VECTORS),
+)))
+def test_encounter_at_date(kernel: None, kw: Dict[str, Any]) -> None:
+    answers_or_raises_moonhop_error(Encounter.at_date, **kw)
+
+
+@SLOW
+@given(st.fixed_dictionaries(dict(
+    date=hostile("2030-03-01T00:00:00Z", pool=HOSTILE_DATES),
+    miss_tol_km=hostile(None, st.floats()),
+)))
+def test_reconverge(kernel: None, db: moonhop.Database, kw: Dict[str, Any]) -> None:
+    row = db.query(name="Bii", vinf_kms=0.9).row(0, named=True)
+    answers_or_raises_moonhop_error(ephemeris.reconverge, row, **kw)
+
+
+@SLOW
+@given(st.fixed_dictionaries(dict(
+    family=hostile("Bii", pool=HOSTILE_NAMES),
+    vinf_kms=hostile(0.9, st.floats()),
+    start=hostile("2030-01-01", pool=HOSTILE_DATES),
+    end=hostile("2030-03-01", pool=HOSTILE_DATES),
+)))
+def test_windows(kernel: None, db: moonhop.Database, kw: Dict[str, Any]) -> None:
+    answers_or_raises_moonhop_error(db.windows, **kw)
+
+
+@pytest.fixture(scope="module")
+def one_leg(kernel: None, db: moonhop.Database) -> Any:
+    """A one-leg chain from the Artemis I date (the gravity tests' Coo)."""
+    for c in db.chains(Encounter.at_date(DATE, vinf_kms=1.2), max_legs=1, min_legs=1, top=200):
+        if list(c.names) == ["Coo"]:
+            return c
+    pytest.skip("no Coo leg from the Artemis I date")
+
+
+#: A chain flown with the Moon's gravity takes about a second: few examples.
+GRAVITY = settings(SETTINGS, max_examples=max(10, EXAMPLES // 12))
+
+
+@GRAVITY
+@given(st.fixed_dictionaries(dict(
+    date=hostile(DATE, pool=HOSTILE_DATES),
+    min_alt_km=hostile(None, st.floats()),
+    gravity=hostile(True, pool=[False, None, "yes", 1]),
+    start_alt_km=hostile(None, st.floats()),
+    capture_alt_km=hostile(None, st.floats()),
+    segment_days=hostile(None, st.floats()),
+)))
+def test_chain_to_ephemeris(one_leg: Any, kw: Dict[str, Any]) -> None:
+    answers_or_raises_moonhop_error(one_leg.to_ephemeris, **kw)
 
 
 # --- builds (configs as dicts; the output's directory does not exist, so nothing is built) -----

@@ -75,6 +75,9 @@ const PERI_PSI_SCALE_RAD: f64 = 1e-3;
 const PERI_TIME_SCALE_S: f64 = 600.0;
 /// Free states this many days from each periapsis, then at most `segment_days` apart.
 const NEAR_PERIAPSIS_DAYS: [f64; 6] = [0.02, 0.05, 0.1, 0.25, 0.75, 1.5];
+/// Shortest `segment_days`: shorter segments only add unknowns (1e-3 d would make 10^5 of
+/// them on a 100-day leg).
+const MIN_SEGMENT_DAYS: f64 = 0.5;
 /// Restoration iterations after each convex program.
 const SCP_RESTORE_ITERATIONS: usize = 20;
 /// First damping of a restoration (Marquardt's scaling: the columns of unit norm). Small, as
@@ -130,8 +133,8 @@ impl Settings {
                 return Err(EphemError::InvalidInput { name, value: v.to_string(), reason: "must be finite and >= 0" });
             }
         }
-        if !(self.segment_days.is_finite() && self.segment_days > 0.0) {
-            return Err(EphemError::InvalidInput { name: "segment_days", value: self.segment_days.to_string(), reason: "must be finite and > 0" });
+        if !(self.segment_days.is_finite() && self.segment_days >= MIN_SEGMENT_DAYS) {
+            return Err(EphemError::InvalidInput { name: "segment_days", value: self.segment_days.to_string(), reason: "must be finite and >= 0.5" });
         }
         match self.capture_alt_km {
             Some(h) if !(h.is_finite() && h >= self.min_alt_km) => {
@@ -1063,6 +1066,13 @@ mod tests {
         let p = patched(&eph, t0, &legs, 100.0, &LegSettings::default()).unwrap();
         assert!(p.lost_leg.is_none(), "{:?}", p.lost_reason);
         (eph, t0, p)
+    }
+
+    #[test]
+    fn settings_refuse_segments_that_only_add_unknowns() {
+        let ok = |d: f64| Settings { segment_days: d, ..Settings::default() }.validate().is_ok();
+        assert!(ok(MIN_SEGMENT_DAYS) && ok(60.0) && ok(Settings::default().segment_days));
+        assert!(!ok(0.49) && !ok(1e-300) && !ok(f64::NAN) && !ok(f64::INFINITY));
     }
 
     #[test]
