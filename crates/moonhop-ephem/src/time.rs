@@ -32,9 +32,47 @@ pub fn parse_date(input: &str) -> Result<Epoch> {
     } else {
         s
     };
-    let e = Epoch::from_gregorian_str(s).map_err(|e| bad(e.to_string()))?;
     check_fields(input, s)?;
-    Ok(e)
+    // A leap second, 23:59:60: hifitime reads it as 23:59:59; read 23:59:59 and add the second
+    // (in UTC only, at the end of a day that has one).
+    let b = s.as_bytes();
+    if b.len() >= 19 && &s[16..19] == ":60" {
+        let utc = s[19..].trim_start_matches(|c: char| c == '.' || c.is_ascii_digit());
+        if !matches!(utc.trim(), "" | "Z" | "UTC") {
+            return Err(bad("a leap second (second 60) must be given in UTC".into()));
+        }
+        let day: Option<(i32, u8, u8)> = (|| Some((s.get(0..4)?.parse().ok()?, s.get(5..7)?.parse().ok()?, s.get(8..10)?.parse().ok()?)))();
+        if &s[11..16] != "23:59" || !day.is_some_and(|(y, m, d)| ends_with_leap_second(y, m, d)) {
+            return Err(bad("second 60 only names the leap second at the end of a day that has one".into()));
+        }
+        let before = format!("{}:59{}", &s[..16], &s[19..]);
+        // One SI second on (in TAI: a UTC epoch plus one second would skip the leap second).
+        return Ok(Epoch::from_gregorian_str(&before).map_err(|e| bad(e.to_string()))?.to_time_scale(TimeScale::TAI) + Unit::Second * 1);
+    }
+    Epoch::from_gregorian_str(s).map_err(|e| bad(e.to_string()))
+}
+
+fn days_in_month(y: i32, m: u8) -> u8 {
+    let leap = (y % 4 == 0 && y % 100 != 0) || y % 400 == 0;
+    [31, if leap { 29 } else { 28 }, 31, 30, 31, 30, 31, 31, 30, 31, 30, 31][(m as usize).clamp(1, 12) - 1]
+}
+
+/// The civil day after `y-m-d`.
+fn next_day(y: i32, m: u8, d: u8) -> (i32, u8, u8) {
+    match (d < days_in_month(y, m), m < 12) {
+        (true, _) => (y, m, d + 1),
+        (false, true) => (y, m + 1, 1),
+        (false, false) => (y + 1, 1, 1),
+    }
+}
+
+/// Whether the UTC day `y-m-d` ends with a leap second: two SI seconds from its 23:59:59 to
+/// the next day's 00:00:00 (hifitime's UTC -> TAI, which follows the IERS table).
+fn ends_with_leap_second(y: i32, m: u8, d: u8) -> bool {
+    let (ny, nm, nd) = next_day(y, m, d);
+    let last = Epoch::from_gregorian_utc(y, m, d, 23, 59, 59, 0);
+    let next = Epoch::from_gregorian_utc(ny, nm, nd, 0, 0, 0, 0);
+    (next.to_time_scale(TimeScale::TAI) - last.to_time_scale(TimeScale::TAI)).to_seconds() > 1.5
 }
 
 /// Rejects calendar fields that hifitime normalises silently (month 13, day 32, hour 25).
@@ -48,9 +86,7 @@ fn check_fields(input: &str, s: &str) -> Result<()> {
             if !(1..=12).contains(&m) {
                 return Err(bad("month out of range"));
             }
-            let leap = (y % 4 == 0 && y % 100 != 0) || y % 400 == 0;
-            let days = [31, if leap { 29 } else { 28 }, 31, 30, 31, 30, 31, 31, 30, 31, 30, 31][m as usize - 1];
-            if d == 0 || d > days {
+            if d == 0 || d > u32::from(days_in_month(y as i32, m as u8)) {
                 return Err(bad("day out of range"));
             }
         }
@@ -141,11 +177,37 @@ pub fn from_tdb_seconds(tdb_s: TdbSeconds) -> Epoch {
     Epoch::from_et_seconds(tdb_s)
 }
 
-/// Formats an epoch as ISO 8601 UTC, to the millisecond: `2022-11-08T10:59:00.000Z`.
+/// Formats an epoch as ISO 8601 UTC, to the millisecond: `2022-11-08T10:59:00.000Z`, a leap
+/// second as `23:59:60`.
+///
+/// NOTE: hifitime's TAI -> UTC calendar is one second early over the seconds before each leap
+/// second (its leap-second table is indexed by UTC, looked up with TAI: hifitime issues 255 and
+/// 417); its UTC -> TAI direction is right. The label is hifitime's, then checked by reading it
+/// back and moved one second on where it is early.
 pub fn to_utc_string(epoch: Epoch) -> String {
-    let utc = epoch.to_time_scale(TimeScale::UTC);
-    let rounded = utc.round(Unit::Millisecond * 1);
-    let (y, mo, d, h, mi, s, ns) = rounded.to_gregorian(TimeScale::UTC);
+    let rounded = epoch.to_time_scale(TimeScale::UTC).round(Unit::Millisecond * 1);
+    let (mut y, mut mo, mut d, mut h, mut mi, mut s, ns) = rounded.to_gregorian(TimeScale::UTC);
+    let tai = |e: Epoch| e.to_time_scale(TimeScale::TAI);
+    // Against the epoch itself: hifitime's own way back from the label is the right one, so it
+    // lands one second early too.
+    let early = (tai(epoch) - tai(Epoch::from_gregorian_utc(y, mo, d, h, mi, s, ns))).to_seconds();
+    if early > 0.5 {
+        if (h, mi, s) == (23, 59, 59) && ends_with_leap_second(y, mo, d) {
+            s = 60;
+        } else {
+            s += 1;
+            if s == 60 {
+                (s, mi) = (0, mi + 1);
+            }
+            if mi == 60 {
+                (mi, h) = (0, h + 1);
+            }
+            if h == 24 {
+                h = 0;
+                (y, mo, d) = next_day(y, mo, d);
+            }
+        }
+    }
     format!("{y:04}-{mo:02}-{d:02}T{h:02}:{mi:02}:{s:02}.{:03}Z", ns / 1_000_000)
 }
 
@@ -177,6 +239,25 @@ mod tests {
         let before = parse_tdb_seconds("2016-12-31T23:59:59Z").unwrap();
         let after = parse_tdb_seconds("2017-01-01T00:00:00Z").unwrap();
         assert!((after - before - 2.0).abs() < 1e-6, "{}", after - before);
+    }
+
+    /// The leap second of 2016-12-31 (IERS Bulletin C 52): 23:59:59, 23:59:60, 00:00:00, one
+    /// SI second apart; every label around it reads back to itself; second 60 elsewhere is bad.
+    #[test]
+    fn regress_leap_second_reads_and_prints() {
+        let t = |s: &str| parse_tdb_seconds(s).unwrap();
+        let s59 = t("2016-12-31T23:59:59Z");
+        assert!((t("2016-12-31T23:59:60Z") - s59 - 1.0).abs() < 1e-9);
+        assert!((t("2016-12-31T23:59:60.250Z") - s59 - 1.25).abs() < 1e-9);
+        assert!((t("2017-01-01T00:00:00Z") - s59 - 2.0).abs() < 1e-9);
+        for s in ["2016-12-31T23:58:59.999", "2016-12-31T23:59:00.000", "2016-12-31T23:59:30.000", "2016-12-31T23:59:58.000",
+                  "2016-12-31T23:59:59.000", "2016-12-31T23:59:59.999", "2016-12-31T23:59:60.000", "2016-12-31T23:59:60.500",
+                  "2017-01-01T00:00:00.000", "2015-06-30T23:59:60.000", "2017-06-30T23:59:59.000", "2022-11-16T06:47:44.000"] {
+            assert_eq!(to_utc_string(from_tdb_seconds(t(&format!("{s}Z")))), format!("{s}Z"));
+        }
+        for s in ["2016-12-30T23:59:60Z", "2017-06-30T23:59:60Z", "2016-12-31T12:00:60Z", "2016-12-31T23:59:60+01:00"] {
+            assert!(matches!(parse_date(s), Err(EphemError::UnparsableDate { .. })), "{s}");
+        }
     }
 
     #[test]
