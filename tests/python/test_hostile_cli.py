@@ -14,7 +14,7 @@ import math
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Dict, List, Optional, Tuple
+from typing import Any, Callable, Dict, List, Optional, Tuple
 
 import pytest
 
@@ -149,6 +149,44 @@ def never(v: str) -> bool:
     return False
 
 
+def non_negative(v: str) -> bool:
+    x = num(v)
+    return x is not None and math.isfinite(x) and x >= 0
+
+
+def at_least_one(v: str) -> bool:
+    n = whole(v)
+    return n is not None and n >= 1 and n < 2**64
+
+
+#: Dates given to `phase` and `windows` and whether each names an instant inside DE421
+#: (1899-07-29 .. 2053-10-09): ISO 8601 in UTC, a lone day at midnight, a leap second only
+#: where IERS inserted one (2016-12-31).
+DATES = {"2022-11-16T06:47:44Z": True, "2022-11-08": True, "2030-01-01T12:00:00Z": True, "2016-12-31T23:59:60Z": True,
+         "2016-12-30T23:59:60Z": False, "1800-01-01": False, "2100-01-01": False, "2022-13-01": False,
+         "2022-11-16T25:00:00Z": False, "2022-02-30": False, "16/11/2022": False}
+
+
+def date_in_kernel(v: str) -> bool:
+    return DATES.get(v, False)
+
+
+def _matches_a_family(names: List[str]) -> Callable[[str], bool]:
+    """A pattern (``family``) that matches a whole family name of the database: globs by fnmatch,
+    ``re:`` and regex-looking ones by ``re.fullmatch``."""
+    import fnmatch
+    import re
+
+    def ok(v: str) -> bool:
+        if not family(v):
+            return False
+        if v.startswith("re:") or any(c in "^$.+()|{}\\" for c in v):
+            rx = re.compile(v[3:] if v.startswith("re:") else v)
+            return any(rx.fullmatch(n) for n in names)
+        return any(fnmatch.fnmatchcase(n, v) for n in names)
+    return ok
+
+
 @dataclass
 class Flag:
     """A flag (or positional argument, ``flag=None`` with ``index``) of a subcommand."""
@@ -165,7 +203,14 @@ FAMILY_VALUES = ["[", "]", "[BC", "[]", "re:(", "re:", "*", "Bii", "B?io", "[BC]
 SHARD_VALUES = ["0/2", "3/2", "1/0", "a/b", "1/2/3", "-1/2", "1/1", "1/2", "2/2", "1/", "/2", "18446744073709551616/2"]
 THREAD_VALUES = ["1", "2", "1e3", "18446744073709551616", "+1"]
 BOOL_FLAGS = {"propagate": ["--json"], "solve": ["--keep-impacts", "--json"], "build": ["--force", "--keep-parts"],
-              "info": ["--json"], "query": ["--json"], "validate": ["--json"]}
+              "info": ["--json"], "query": ["--json"], "validate": ["--json"], "chain": ["--json"], "phase": ["--json"],
+              "windows": ["--json"]}
+#: The shipped database's v-infinity levels, km/s.
+LEVELS_KMS = [0.3, 0.6, 0.9, 1.2, 1.5, 1.8, 2.1]
+#: `windows`' valid --from dates (its --to is 2030-03-01) and --to dates (its --from is
+#: 2030-01-01), of DATES and a few more: in the kernel, and --from before --to.
+FROM_OK = {"2022-11-16T06:47:44Z", "2022-11-08", "2030-01-01T12:00:00Z", "2016-12-31T23:59:60Z", "2030-02-01"}
+TO_OK = {"2030-01-01T12:00:00Z", "2030-01-15"}
 
 
 @dataclass
@@ -177,7 +222,7 @@ class Sub:
 
 
 @pytest.fixture(scope="module")
-def work(tmp_path_factory: pytest.TempPathFactory) -> Dict[str, Path]:
+def work(tmp_path_factory: pytest.TempPathFactory) -> Dict[str, Any]:
     d = tmp_path_factory.mktemp("hostile-cli")
     tiny = build_tiny(d)
     (d / "tiny.toml").write_text(TINY_TOML)
@@ -190,10 +235,13 @@ def work(tmp_path_factory: pytest.TempPathFactory) -> Dict[str, Path]:
     junk = d / "junk.parquet"
     junk.write_bytes(b"PAR1 not really")
     (d / "adir").mkdir()
-    return {"dir": d, "tiny": tiny, "tiny_toml": d / "tiny.toml", "fast_toml": d / "fast.toml", "s1": s1, "s2": s2, "junk": junk}
+    import moonhop
+
+    names = sorted(set(moonhop.Database.open(DEFAULT_DB).families()["name"].to_list()))
+    return {"names": names, "dir": d, "tiny": tiny, "tiny_toml": d / "tiny.toml", "fast_toml": d / "fast.toml", "s1": s1, "s2": s2, "junk": junk}
 
 
-def subcommands(w: Dict[str, Path]) -> Dict[str, Sub]:
+def subcommands(w: Dict[str, Any]) -> Dict[str, Sub]:
     d = w["dir"]
     paths = [str(w["junk"]), str(d / "adir"), str(d / "missing.parquet"), str(d / "no" / "such" / "dir.parquet")]
     return {
@@ -231,10 +279,32 @@ def subcommands(w: Dict[str, Path]) -> Dict[str, Sub]:
              Flag("--departure", subscript, ["i", "o"]), Flag("--arrival", subscript, ["i", "o"])]),
         "validate": Sub(["validate", str(w["tiny"])],
                         [Flag("DB", never, paths, positional=1), Flag("--threads", threads, THREAD_VALUES)]),
+        "chain": Sub(
+            ["chain", str(DEFAULT_DB), "--theta-deg", "10", "--vinf-kms", "1.2", "--max-legs", "2", "--top", "2"],
+            [Flag("DB", never, paths, positional=1), Flag("--theta-deg", finite), Flag("--vinf-kms", positive),
+             Flag("--max-legs", at_least_one, ["1", "3"]),
+             Flag("--min-legs", lambda v: at_least_one(v) and int(v) <= 2, ["1", "2", "3"]),
+             Flag("--top", at_least_one, ["1", "1e3"]), Flag("--beam", at_least_one, ["5", "1e3"]),
+             Flag("--objective", lambda v: v in ("max_vinf", "min_vinf", "min_tof", "min_dv"), ["min_dv", "MIN_DV"]),
+             Flag("--min-alt-km", non_negative, ["200"]), Flag("--vinf-tol-kms", non_negative, ["0.1"]),
+             Flag("--max-dv-kms", non_negative, ["0.1"]), Flag("--max-total-dv-kms", non_negative, ["0.2"]),
+             Flag("--max-tof-days", positive, ["100"]), Flag("--max-leg-tof-days", positive, ["60"]),
+             Flag("--families", family, FAMILY_VALUES)]),
+        "phase": Sub(
+            ["phase", "2022-11-16T06:47:44Z"],
+            [Flag("DATE", date_in_kernel, list(DATES), positional=1), Flag("--ephemeris", never, paths)]),
+        "windows": Sub(
+            ["windows", str(DEFAULT_DB), "--family", "Bii", "--vinf-kms", "0.9", "--from", "2030-01-01", "--to", "2030-03-01"],
+            [Flag("DB", never, paths, positional=1), Flag("--family", _matches_a_family(w["names"]), FAMILY_VALUES),
+             Flag("--vinf-kms", lambda v: finite(v) and any(abs(float(v) - x) < 1e-9 for x in LEVELS_KMS),
+                  ["0.9", "2.1", "1.0", "0.3"]),
+             Flag("--from", lambda v: v in FROM_OK, [*DATES, "2030-02-01", "2030-03-02"]),
+             Flag("--to", lambda v: v in TO_OK, [*DATES, "2030-01-15", "2029-12-31", "2030-01-01"]),
+             Flag("--ephemeris", never, paths)]),
     }
 
 
-def cases(w: Dict[str, Path]) -> List[Tuple[str, str, str, List[str], bool]]:
+def cases(w: Dict[str, Any]) -> List[Tuple[str, str, str, List[str], bool]]:
     """(subcommand, flag, value, command line, valid) for every flag and value."""
     out = []
     for sub, spec in subcommands(w).items():

@@ -23,68 +23,68 @@ pub struct ChainArgs {
     /// Database file.
     pub db: PathBuf,
     /// Start at an encounter: the Moon's solar phase angle there, deg.
-    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
+    #[arg(long, value_name = "DEG", allow_hyphen_values = true)]
     pub theta_deg: Option<f64>,
     /// The encounter's v-infinity, km/s: a release in any direction (without --vinf-local).
-    #[arg(long, value_name = "KM_S", allow_negative_numbers = true)]
+    #[arg(long, value_name = "KM_S", allow_hyphen_values = true)]
     pub vinf_kms: Option<f64>,
     /// The encounter's incoming v-infinity vector in the Moon's (Rhat, Vhat) basis, km/s.
     #[arg(long, value_name = "R,V", allow_hyphen_values = true)]
     pub vinf_local: Option<String>,
     /// Start after a family leg: its name (the leg interpolated on its branch; the shortest
     /// when several).
-    #[arg(long, value_name = "NAME")]
+    #[arg(long, value_name = "NAME", allow_hyphen_values = true)]
     pub start_family: Option<String>,
     /// The start leg's departure v-infinity: a table level, km/s.
-    #[arg(long, value_name = "KM_S", allow_negative_numbers = true)]
+    #[arg(long, value_name = "KM_S", allow_hyphen_values = true)]
     pub start_vinf_kms: Option<f64>,
     /// The start leg's theta0, deg.
-    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
+    #[arg(long, value_name = "DEG", allow_hyphen_values = true)]
     pub start_theta0_deg: Option<f64>,
     /// Most legs after the start.
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = 3, allow_hyphen_values = true)]
     pub max_legs: usize,
     /// Fewest legs of a chain shown.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, allow_hyphen_values = true)]
     pub min_legs: usize,
     /// max_vinf, min_vinf, min_tof or min_dv.
-    #[arg(long, default_value = "max_vinf")]
+    #[arg(long, default_value = "max_vinf", allow_hyphen_values = true)]
     pub objective: String,
     /// Lowest flyby periapsis altitude, km.
-    #[arg(long, default_value_t = 100.0, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 100.0, allow_hyphen_values = true)]
     pub min_alt_km: f64,
     /// Largest speed mismatch of a ballistic flyby, km/s.
-    #[arg(long, default_value_t = 0.15, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 0.15, allow_hyphen_values = true)]
     pub vinf_tol_kms: f64,
     /// Powered flybys: largest periapsis impulse of one flyby, km/s.
-    #[arg(long, value_name = "KM_S", allow_negative_numbers = true)]
+    #[arg(long, value_name = "KM_S", allow_hyphen_values = true)]
     pub max_dv_kms: Option<f64>,
     /// Powered flybys: largest sum of a chain's impulses, km/s.
-    #[arg(long, value_name = "KM_S", allow_negative_numbers = true)]
+    #[arg(long, value_name = "KM_S", allow_hyphen_values = true)]
     pub max_total_dv_kms: Option<f64>,
     /// Largest total TOF of a chain, days.
-    #[arg(long, value_name = "DAYS", allow_negative_numbers = true)]
+    #[arg(long, value_name = "DAYS", allow_hyphen_values = true)]
     pub max_tof_days: Option<f64>,
     /// Largest TOF of a single leg, days.
-    #[arg(long, value_name = "DAYS", allow_negative_numbers = true)]
+    #[arg(long, value_name = "DAYS", allow_hyphen_values = true)]
     pub max_leg_tof_days: Option<f64>,
     /// Allowed leg families: a pattern as `moonhop query --family` (whole-name glob or regex);
     /// repeat the flag for a list (any of them matches).
-    #[arg(long, value_name = "PATTERN")]
+    #[arg(long, value_name = "PATTERN", allow_hyphen_values = true)]
     pub families: Vec<String>,
     /// Chains shown.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 10, allow_hyphen_values = true)]
     pub top: usize,
     /// Partial chains kept per depth.
-    #[arg(long, default_value_t = 200)]
+    #[arg(long, default_value_t = 200, allow_hyphen_values = true)]
     pub beam: usize,
     /// Start at the Moon at a real date (ISO 8601 UTC) instead of --theta-deg: its DE421 solar
     /// phase; every chain found is then also flown in DE421 from that date (legs re-converged
     /// one after the other, patched-conic flybys, the cost on top of the model).
-    #[arg(long, value_name = "DATE")]
+    #[arg(long, value_name = "DATE", allow_hyphen_values = true)]
     pub date: Option<String>,
     /// DE421 kernel for --date (default: $MOONHOP_EPHEMERIS, then skyfield-data's).
-    #[arg(long, value_name = "PATH")]
+    #[arg(long, value_name = "PATH", allow_hyphen_values = true)]
     pub ephemeris: Option<PathBuf>,
     /// With --date: also fly each chain whose legs all re-converged with the Moon's gravity
     /// (multiple shooting between lunar periapses from a release --min-alt-km above the Moon,
@@ -92,7 +92,7 @@ pub struct ChainArgs {
     #[arg(long)]
     pub gravity: bool,
     /// With --gravity: capture at the last encounter into an orbit of this periapsis altitude, km.
-    #[arg(long, value_name = "KM", allow_negative_numbers = true)]
+    #[arg(long, value_name = "KM", allow_hyphen_values = true)]
     pub capture_alt_km: Option<f64>,
     /// Print a JSON array of chains instead of tables.
     #[arg(long)]
@@ -297,7 +297,7 @@ pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
     let opt = SearchOptions { families: names, ..opt };
     let found = search::search(&index, &start, &opt).map_err(from_chain)?;
     if found.is_empty() {
-        eprintln!("note: no chain found from this start");
+        println!("note: no chain found from this start");
     }
     let start_json = start_row.as_ref().map(|(name, lv, th, dep, h, s)| {
         serde_json::json!({

@@ -20,7 +20,7 @@ pub struct PhaseArgs {
     #[arg(required = true, value_name = "DATE")]
     pub dates: Vec<String>,
     /// The DE421 kernel (default: $MOONHOP_EPHEMERIS, then skyfield-data's de421.bsp).
-    #[arg(long, value_name = "PATH")]
+    #[arg(long, value_name = "PATH", allow_hyphen_values = true)]
     pub ephemeris: Option<PathBuf>,
     /// Print one JSON object instead of a table.
     #[arg(long)]
@@ -33,19 +33,19 @@ pub struct WindowsArgs {
     /// The database (Parquet).
     pub db: PathBuf,
     /// Family name, glob (B*ii) or regex (re:^B+ii$).
-    #[arg(long, value_name = "PATTERN")]
+    #[arg(long, value_name = "PATTERN", allow_hyphen_values = true)]
     pub family: String,
     /// The table level, km/s.
     #[arg(long, allow_hyphen_values = true)]
     pub vinf_kms: f64,
     /// First date (ISO 8601 UTC).
-    #[arg(long, value_name = "DATE")]
+    #[arg(long, value_name = "DATE", allow_hyphen_values = true)]
     pub from: String,
     /// Last date (ISO 8601 UTC).
-    #[arg(long, value_name = "DATE")]
+    #[arg(long, value_name = "DATE", allow_hyphen_values = true)]
     pub to: String,
     /// The DE421 kernel (default: $MOONHOP_EPHEMERIS, then skyfield-data's de421.bsp).
-    #[arg(long, value_name = "PATH")]
+    #[arg(long, value_name = "PATH", allow_hyphen_values = true)]
     pub ephemeris: Option<PathBuf>,
     /// Print one JSON object instead of a table.
     #[arg(long)]
@@ -125,6 +125,9 @@ pub fn run_windows(args: &WindowsArgs) -> anyhow::Result<()> {
         return Err(InputError::new("--family", &args.family, "no family of the database matches it").into());
     }
     let eph = open(args.ephemeris.as_deref())?;
+    for (flag, text, t) in [("--from", &args.from, from), ("--to", &args.to, to)] {
+        eph.check_epoch(t).map_err(|e| InputError::new(flag, text, e.to_string()))?;
+    }
     let found = windows(&eph, &index, level, &names, from, to)?;
     if args.json {
         let w: Vec<serde_json::Value> = found
