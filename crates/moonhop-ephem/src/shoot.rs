@@ -18,7 +18,7 @@
 //!
 //! 1. Restoration: Levenberg-Marquardt on the defects (Marquardt's scaling, the gain ratio, each
 //!    step a sparse factorisation of the damped least-squares problem's augmented system,
-//!    [`crate::lsq`]; every segment flown from the first step its first flight settled on),
+//!    `lsq.rs`; every segment flown from the first step its first flight settled on),
 //!    from the patched-conic chain
 //!    ([`crate::chain::Patched`]: hyperbolas at the flybys, free states on its massless legs,
 //!    re-flown with gravity next to the periapses) to a chain that flies whatever its
@@ -29,7 +29,9 @@
 //!    capture's periapsis, the burn less a constant) minimised over the linearised constraints
 //!    in a box trust region (every periapsis at or above `R_moon + min_alt_km`), a
 //!    second-order cone program solved by Clarabel; each step is restored to feasibility and
-//!    kept only if the true objective falls.
+//!    kept only if the true objective falls. Run twice from the restored chain, the box on the
+//!    impulses as wide as on the other unknowns and `IMPULSE_TRUST` times wider; the lower
+//!    impulses kept (the second is skipped when the first is ballistic).
 //!
 //! What it does not do: legs of the tables that pass the Moon mid-leg (inside its sphere of
 //! influence) are real flybys once the Moon has mass, far from the massless guess; such chains
@@ -66,6 +68,13 @@ const PERI_VINF_SCALE_KMS: f64 = 1e-3;
 /// The impulses' scale: small, so that the restoration moves the trajectory rather than the
 /// impulses (the convex programming moves them).
 const IMPULSE_SCALE_KMS: f64 = 1e-5;
+/// The second convex programming's trust box is this many times wider on the impulses than on
+/// the other unknowns (each in its scale): the impulses' scale is small for the restoration's
+/// sake, and a box as wide as the others' holds a capture's impulses to 20 m/s of change per
+/// program (the Artemis I capture Doi > AAio > Boo: 104.3 m/s after 150 programs, 18.9 m/s in
+/// 50 with a box 10 times wider; its escape AAAoo > Doi > ABio: 0.0 m/s with the narrow box,
+/// 103.7 m/s with the wide one).
+const IMPULSE_TRUST: f64 = 10.0;
 /// Largest trust region of the convex programming, scaled units.
 const MAX_TRUST: f64 = 2000.0;
 /// Impulses below this sum are zero (the chain is ballistic), km/s.
@@ -301,11 +310,13 @@ fn normal_through(s: Vec3, h: Vec3) -> Vec3 {
 }
 
 /// One equality row: value (km) and sparse gradient over the unknowns.
+#[derive(Clone)]
 struct Row {
     c: f64,
     g: Vec<(usize, f64)>,
 }
 
+#[derive(Clone)]
 struct Lin {
     eq: Vec<Row>,
     max_pos: f64,
@@ -674,7 +685,7 @@ impl Shooter<'_> {
 
     /// The convex subproblem at a flyable `z`: the step that minimises the linearised
     /// impulses within the trust region `trust` (scaled units).
-    fn subproblem(&self, z: &[f64], lin: &Lin, scales: &[f64], trust: f64) -> Option<Vec<f64>> {
+    fn subproblem(&self, z: &[f64], lin: &Lin, scales: &[f64], trust: f64, widen: f64) -> Option<Vec<f64>> {
         let active: Vec<usize> = (0..scales.len()).filter(|&i| scales[i] > 0.0).collect();
         let mut col = vec![usize::MAX; scales.len()];
         for (k, &i) in active.iter().enumerate() {
@@ -700,13 +711,14 @@ impl Shooter<'_> {
             row += 1;
         }
         let n_zero = row;
-        // Trust box |w| <= trust.
-        for k in 0..na {
+        // Trust box |w| <= trust (`widen` times wider on the impulses).
+        for (k, &i) in active.iter().enumerate() {
+            let t = if i % SLOT == 5 && self.kinds[i / SLOT] != NodeKind::Free { trust * widen } else { trust };
             trip.push((row, k, 1.0));
-            b.push(trust);
+            b.push(t);
             row += 1;
             trip.push((row, k, -1.0));
-            b.push(trust);
+            b.push(t);
             row += 1;
         }
         // Altitudes: rp + s w >= r_min.
@@ -782,14 +794,37 @@ impl Shooter<'_> {
             let sc = self.scales();
             self.restore(z.clone(), &sc, self.set.restore_iterations, &mut newton)?
         };
-        let Some((mut z, mut lin)) = first else {
+        let Some((z, lin)) = first else {
             let lin = self.linearise(&z, false).unwrap_or(Lin { eq: Vec::new(), max_pos: f64::NAN, max_vel: f64::NAN });
             return Ok((Status::Infeasible, newton, 0, f64::NAN, z, lin));
         };
-        let scales = self.scales();
         let restored_dv = self.objective(&z).1;
-        let mut trust = 10.0;
+        // The convex programming twice from the restored chain, the impulses' trust box as wide
+        // as the other unknowns' and IMPULSE_TRUST times wider; the lower impulses kept. The
+        // problem is not convex: the narrow box finds escapes' ballistic chains that the wide
+        // one misses, the wide one trades captures' impulses for a slower arrival over hundreds
+        // of m/s where the narrow one crawls.
         let mut scp = 0;
+        let mut best: Option<(Status, Vec<f64>, Lin)> = None;
+        for widen in [1.0, IMPULSE_TRUST] {
+            let (status, zn, ln) = self.programs(z.clone(), lin.clone(), widen, &mut newton, &mut scp)?;
+            let better = best.as_ref().is_none_or(|(_, zb, _)| self.objective(&zn).0 < self.objective(zb).0);
+            if better {
+                best = Some((status, zn, ln));
+            }
+            if self.objective(&best.as_ref().expect("a result").1).0 < ZERO_DV_KMS {
+                break;
+            }
+        }
+        let (status, z, lin) = best.expect("a result");
+        Ok((status, newton, scp, restored_dv, z, lin))
+    }
+
+    /// Sequential convex programming from the flyable `z`, the impulses' trust box `widen`
+    /// times the others'.
+    fn programs(&self, mut z: Vec<f64>, mut lin: Lin, widen: f64, newton: &mut usize, scp: &mut usize) -> Result<(Status, Vec<f64>, Lin)> {
+        let scales = self.scales();
+        let mut trust = 10.0;
         let mut status = Status::MaxIterations;
         let mut f = self.objective(&z).0;
         for _ in 0..self.set.scp_iterations {
@@ -797,13 +832,13 @@ impl Shooter<'_> {
                 status = Status::Converged;
                 break;
             }
-            scp += 1;
-            let Some(dz) = self.subproblem(&z, &lin, &scales, trust) else {
+            *scp += 1;
+            let Some(dz) = self.subproblem(&z, &lin, &scales, trust, widen) else {
                 trust *= 0.25;
                 continue;
             };
             let zt: Vec<f64> = z.iter().zip(&dz).map(|(a, d)| a + d).collect();
-            let r = self.restore(zt, &scales, SCP_RESTORE_ITERATIONS, &mut newton)?;
+            let r = self.restore(zt, &scales, SCP_RESTORE_ITERATIONS, newton)?;
             match r {
                 Some((zn, ln)) if self.objective(&zn).0 < f - 1e-7 => {
                     let fnew = self.objective(&zn).0;
@@ -820,7 +855,7 @@ impl Shooter<'_> {
                 _ => trust *= 0.25,
             }
         }
-        Ok((status, newton, scp, restored_dv, z, lin))
+        Ok((status, z, lin))
     }
 
     fn describe(&self, status: Status, newton: usize, scp: usize, restored_dv: f64, z: &[f64], lin: &Lin) -> Shot {
