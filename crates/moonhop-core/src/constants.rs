@@ -39,6 +39,13 @@ pub fn w_synodic() -> f64 {
     w_moon() - w_sun()
 }
 
+/// Radius of the Moon's sphere of influence about the Earth, km (Laplace's
+/// `aM (muM / muE)^(2/5)`, 66,183 km with these constants): a periapsis farther out is no
+/// lunar periapsis.
+pub fn moon_soi_km() -> f64 {
+    A_MOON * (MU_MOON / MU_EARTH).powf(0.4)
+}
+
 /// Every constant by name, in the order they are recorded in a database.
 pub fn all() -> Vec<(&'static str, f64)> {
     vec![

@@ -51,7 +51,7 @@ use clarabel::solver::{
     DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SecondOrderConeT, SolverStatus, SupportedConeT, ZeroConeT,
 };
 use moonhop_core::Tolerances;
-use moonhop_core::constants::{R_MOON, SECONDS_PER_DAY};
+use moonhop_core::constants::{R_MOON, SECONDS_PER_DAY, moon_soi_km};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -137,9 +137,14 @@ impl Default for Settings {
 impl Settings {
     /// The settings' own checks (an `InvalidInput` naming the field).
     pub fn validate(&self) -> Result<()> {
-        for (name, v) in [("min_alt_km", self.min_alt_km), ("start_alt_km", self.start_alt_km)] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(EphemError::InvalidInput { name, value: v.to_string(), reason: "must be finite and >= 0" });
+        // Periapses inside the Moon's sphere of influence: beyond it a "hyperbola" about the
+        // Moon means nothing.
+        let max_alt = moon_soi_km() - R_MOON;
+        for (name, v) in [("min_alt_km", Some(self.min_alt_km)), ("start_alt_km", Some(self.start_alt_km)), ("capture_alt_km", self.capture_alt_km)] {
+            if let Some(v) = v
+                && !(v.is_finite() && (0.0..max_alt).contains(&v))
+            {
+                return Err(EphemError::InvalidInput { name, value: v.to_string(), reason: "must be finite, >= 0 and below the Moon's sphere of influence (64,445 km up)" });
             }
         }
         if !(self.segment_days.is_finite() && self.segment_days >= MIN_SEGMENT_DAYS) {
@@ -1108,6 +1113,17 @@ mod tests {
         let ok = |d: f64| Settings { segment_days: d, ..Settings::default() }.validate().is_ok();
         assert!(ok(MIN_SEGMENT_DAYS) && ok(60.0) && ok(Settings::default().segment_days));
         assert!(!ok(0.49) && !ok(1e-300) && !ok(f64::NAN) && !ok(f64::INFINITY));
+    }
+
+    /// The Moon's sphere of influence is tabulated as about 66,100 km (e.g. the table of
+    /// "Sphere of influence (astrodynamics)" on Wikipedia): periapses beyond it are refused.
+    #[test]
+    fn settings_refuse_periapses_outside_the_sphere_of_influence() {
+        assert!((moon_soi_km() / 66_100.0 - 1.0).abs() < 3e-3, "{}", moon_soi_km());
+        let cap = |h: f64| Settings { capture_alt_km: Some(h), ..Settings::default() }.validate().is_ok();
+        let start = |h: f64| Settings { start_alt_km: h, ..Settings::default() }.validate().is_ok();
+        assert!(cap(100.0) && cap(60_000.0) && start(0.0) && start(60_000.0));
+        assert!(!cap(65_000.0) && !cap(1e6) && !cap(1e308) && !start(1e6) && !start(-1.0));
     }
 
     #[test]
