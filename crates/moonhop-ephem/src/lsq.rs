@@ -112,7 +112,7 @@ impl DampedLsq {
     pub fn step(&mut self, lambda: f64) -> Option<Vec<f64>> {
         let (m, n) = (self.m, self.n);
         let ldl = self.ldl.as_mut()?;
-        if lambda != self.lambda || ldl.D.is_empty() {
+        if lambda != self.lambda {
             ldl.update_values(&self.lambda_at, &vec![-lambda; n]);
             ldl.refactor().ok()?;
             self.lambda = lambda;

@@ -347,8 +347,6 @@ struct Shooter<'a> {
     r_min_km: f64,
     r_capture_km: Option<f64>,
     set: Settings,
-    /// The Moon's GM of the homotopy's current point, km^3/s^2.
-    mu: f64,
     /// Reference plane normals of the periapses' hyperbolas (`psi = 0`).
     h_ref: Vec<Vec3>,
     /// Per segment, the first trial step of its flights (f64 bits; 0 until its first flight).
@@ -383,7 +381,7 @@ impl Shooter<'_> {
     }
 
     fn force(&self) -> Force<'_, RealBodies<'_>> {
-        Force { bodies: &self.real, gm: Gm { moon: self.mu, ..Gm::DE421 }, moon_gravity: true }
+        Force { bodies: &self.real, gm: Gm::DE421, moon_gravity: true }
     }
 
     /// The Moon's state and acceleration at `t` (s from start); the acceleration by central
@@ -406,8 +404,8 @@ impl Shooter<'_> {
         let v = norm(w);
         let sh = scale(1.0 / v, w);
         let n = rotate(normal_through(sh, self.h_ref[j]), sh, psi);
-        let half = (1.0 / (1.0 + rp * v * v / self.mu.max(1e-300))).asin();
-        let speed = (v * v + 2.0 * self.mu / rp).sqrt();
+        let half = (1.0 / (1.0 + rp * v * v / MU)).asin();
+        let speed = (v * v + 2.0 * MU / rp).sqrt();
         if self.kinds[j] == NodeKind::Start {
             // The release's hyperbola (v-infinity `w`), then the impulse `ds` along it.
             let uh = rotate(sh, n, -half);
@@ -759,7 +757,7 @@ impl Shooter<'_> {
                 }
                 b.push(z[o + q]);
             }
-            b.push((2.0 * self.mu / z[o + 3]).sqrt());
+            b.push((2.0 * MU / z[o + 3]).sqrt());
             row += 5;
             socs.push(5);
         }
@@ -793,7 +791,7 @@ impl Shooter<'_> {
         Some(dz)
     }
 
-    fn run(&mut self, z: Vec<f64>) -> Result<(Status, usize, usize, f64, Vec<f64>, Lin)> {
+    fn run(&self, z: Vec<f64>) -> Result<(Status, usize, usize, f64, Vec<f64>, Lin)> {
         let mut newton = 0;
         let first = {
             let sc = self.scales();
@@ -1042,7 +1040,6 @@ fn setup<'a>(eph: &'a Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: 
         r_min_km: r_min,
         r_capture_km: r_capture,
         set: *set,
-        mu: MU,
         h_ref,
         hints: Vec::new(),
     };
@@ -1081,7 +1078,7 @@ fn setup<'a>(eph: &'a Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: 
 /// The patched chain `chain` (every leg re-converged, massless Moon) flown with the Moon's
 /// gravity from `start_tdb_s` (see the module's notes).
 pub fn shoot(eph: &Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: &Settings) -> Result<Shot> {
-    let (mut shooter, z) = setup(eph, start_tdb_s, chain, set)?;
+    let (shooter, z) = setup(eph, start_tdb_s, chain, set)?;
     let (status, newton, scp, restored, z, lin) = shooter.run(z)?;
     Ok(shooter.describe(status, newton, scp, restored, &z, &lin))
 }
