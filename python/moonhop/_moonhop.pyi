@@ -18,7 +18,10 @@ __all__ = [
     "FamilyPattern",
     "MAX_VINF_KMS",
     "MISS_TOL_FRACTION",
+    "QUERY_ALL_STATUSES",
+    "QUERY_STATUS",
     "SCHEMA_VERSION",
+    "STATUSES",
     "coverage_deg",
     "schema",
     "build",
@@ -52,6 +55,12 @@ __version__: str
 SCHEMA_VERSION: int
 #: Largest v-infinity level a database holds, km/s (``moonhop_db::config::MAX_VINF_KMS``).
 MAX_VINF_KMS: float
+#: Every status a row can have, in schema order (``moonhop_db::schema::STATUSES``).
+STATUSES: Tuple[str, ...]
+#: The status a query keeps by default (``moonhop_db::query::DEFAULT_STATUS``: ``converged``).
+QUERY_STATUS: str
+#: The status filter that keeps every row (``moonhop_db::query::ALL_STATUSES``: ``all``).
+QUERY_ALL_STATUSES: str
 #: The corrector's miss tolerance of exact transfers as a fraction of the table's
 #: (``moonhop_chains::exact::MISS_TOL_FRACTION``).
 MISS_TOL_FRACTION: float

@@ -41,7 +41,8 @@ def propagate(
         theta0_deg: solar phase angle of the Moon at departure, degrees.
         departure: ``"i"`` (inward, lon = -90 deg) or ``"o"`` (outward, lon = +90 deg).
         lat_deg: latitude on the v-infinity globe, degrees, in [-90, 90].
-        tof_days: time of flight, days (> 0).
+        tof_days: time of flight, days, in (0, 12427.57] (2^30 s, the longest propagation of
+            the model, ``moonhop_core::propagate::MAX_TOF_S``).
         n_points: number of samples, equally spaced from 0 to ``tof_days`` inclusive,
             in [2, 1_000_000].
         frame: ``"eci"``, ``"se-rot"`` or ``"moon-rot"``.
@@ -111,7 +112,7 @@ def propagate_final(
         theta0_deg: solar phase angle of the Moon at departure, degrees.
         departure: ``"i"`` (inward) or ``"o"`` (outward).
         lat_deg: latitudes on the v-infinity globe, degrees, each in [-90, 90].
-        tof_days: times of flight, days, each > 0.
+        tof_days: times of flight, days, each in (0, 12427.57] (as :func:`propagate`).
         stm: also return the state transition matrix of the ``eci`` state from departure to
             ``tof_days``.
         threads: number of worker threads (default: one per core); results do not depend on it.

@@ -217,13 +217,14 @@ class Database:
         tof_days: Optional[Range] = None,
         departure: Optional[str] = None,
         arrival: Optional[str] = None,
-        status: Optional[str] = "converged",
+        status: Optional[str] = _moonhop.QUERY_STATUS,
     ) -> pl.DataFrame:
         """Rows matching every filter given: ``name`` a glob/regex pattern or list
         (:func:`name_pattern`), ``vinf_kms`` a table level (km/s, matched to 1e-9),
         ``theta0_deg`` a (low, high) range in degrees (low > high wraps through 360, e.g.
         (350, 10)), ``tof_days`` a (low, high) range, ``departure``/``arrival`` ``'i'`` or
-        ``'o'``, ``status`` (default ``converged``; None for every row)."""
+        ``'o'``, ``status`` one of ``_moonhop.STATUSES`` (default ``converged``, as
+        ``moonhop query``; ``'all'`` or None for every row)."""
         df = self._df
         if name is not None:
             df = df.filter(pl.col("name").is_in(self.family_names(name)))
@@ -243,9 +244,10 @@ class Database:
             df = df.filter(pl.col("departure") == departure)
         if _check_sub("arrival", arrival) is not None:
             df = df.filter(pl.col("arrival") == arrival)
-        if status is not None:
-            if status not in ("converged", "earth_impact", "max_iterations", "singular", "integration_failed", "out_of_range"):
-                raise InvalidInputError(f"invalid status = {status!r}")
+        if status is not None and text("status", status) != _moonhop.QUERY_ALL_STATUSES:
+            if status not in _moonhop.STATUSES:
+                valid = ", ".join([*_moonhop.STATUSES, _moonhop.QUERY_ALL_STATUSES])
+                raise InvalidInputError(f"invalid status = {status!r}: expected one of {valid} (or None)")
             df = df.filter(pl.col("status") == status)
         return df
 

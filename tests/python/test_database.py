@@ -8,6 +8,7 @@ Moon's (SPEC §1-2 ephemeris written out in the test).
 
 from __future__ import annotations
 
+import fnmatch
 import math
 import os
 import sys
@@ -18,7 +19,9 @@ import polars as pl
 import pytest
 
 import moonhop
-from moonhop import Database, InvalidInputError, MoonhopError, NotFoundError, Transfer
+from moonhop import Database, InvalidInputError, MoonhopError, NotFoundError, Transfer, _moonhop
+
+from hostile_common import DEFAULT_DB, run
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
 _REPO = os.path.dirname(os.path.dirname(_HERE))
@@ -83,6 +86,37 @@ def test_query_filters_agree_with_direct_numpy_filtering(db: Database) -> None:
     assert names and all(n.startswith("B") and n.endswith("ii") for n in names)
     assert set(db.query(name="re:^B+ii$")["name"].unique()) <= names
     assert db.query(status=None).height == df.height
+
+
+def test_cli_and_python_queries_keep_the_same_statuses(db: Database) -> None:
+    """``moonhop query`` and ``Database.query`` keep the converged rows by default and every
+    row with ``--status all`` / ``status=None``; the rows are counted here independently, from
+    the Parquet file read with polars and the pattern matched with fnmatch."""
+    raw = pl.read_parquet(DEFAULT_DB, columns=["name", "status"])
+    names = [n for n in raw["name"].unique().to_list() if fnmatch.fnmatchcase(n, "B*ii")]
+    rows = raw.filter(pl.col("name").is_in(names))
+    by_status = dict(rows.group_by("status").len().iter_rows())
+    assert set(by_status) <= set(_moonhop.STATUSES)
+    assert _moonhop.QUERY_STATUS == "converged" and _moonhop.QUERY_ALL_STATUSES == "all"
+    assert by_status["converged"] < rows.height, "B*ii has only converged rows: the test needs another pattern"
+
+    def cli_count(*flags: str) -> int:
+        r = run(["query", str(DEFAULT_DB), "--family", "B*ii", *flags])
+        assert r.returncode == 0, r.stderr
+        return len(r.stdout.splitlines()) - 1  # the table's header, then one line a row
+
+    assert cli_count() == db.query(name="B*ii").height == by_status["converged"]
+    assert cli_count("--status", "all") == db.query(name="B*ii", status=None).height == rows.height
+    assert db.query(name="B*ii", status="all").height == rows.height
+    for st in _moonhop.STATUSES:
+        assert cli_count("--status", st) == db.query(name="B*ii", status=st).height == by_status.get(st, 0), st
+    # An unknown status: the same valid values from both, exit code 2 from the CLI.
+    r = run(["query", str(DEFAULT_DB), "--status", "done"])
+    assert r.returncode == 2 and len(r.stderr.splitlines()) == 1 and "--status" in r.stderr, r.stderr
+    valid = ", ".join([*_moonhop.STATUSES, "all"])
+    assert valid in r.stderr
+    with pytest.raises(InvalidInputError, match=valid):
+        db.query(status="done")
 
 
 def test_families_counts_and_coverage(db: Database) -> None:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import pickle
+import re
 
 import numpy as np
 import pytest
@@ -15,8 +16,13 @@ from moonhop import _moonhop
 
 GOOD = dict(vinf_kms=1.2, theta0_deg=60.0, departure="o", lat_deg=-18.97, tof_days=20.0)
 NAN, INF = math.nan, math.inf
-#: A time of flight that exhausts the integrator's step budget, days.
-TOO_LONG_DAYS = 1e7
+#: The longest propagation, days: 2^30 s (moonhop_core::propagate::MAX_TOF_S, README).
+MAX_TOF_DAYS = 2**30 / 86400.0
+#: A departure at rest in eci (v-infinity cancels the Moon's orbital speed aM wM, lat -90 deg)
+#: at full Moon: it falls straight at the Earth's centre and the integrator fails (a step-size
+#: underflow at 179 d) on valid input.
+FREE_FALL = dict(vinf_kms=384400.0 * math.sqrt((398600.4418 + 4902.800066) / 384400.0**3), theta0_deg=0.0,
+                 departure="o", lat_deg=-90.0, tof_days=400.0)
 
 
 def _raises_invalid(fn, *args, match=None, **kwargs):
@@ -53,7 +59,8 @@ BAD_PROPAGATE = [
     ("vinf_kms", NAN), ("vinf_kms", INF), ("vinf_kms", -INF), ("vinf_kms", -1.0), ("vinf_kms", 0.0),
     ("theta0_deg", NAN), ("theta0_deg", INF),
     ("lat_deg", 91.0), ("lat_deg", -90.0001), ("lat_deg", NAN), ("lat_deg", INF),
-    ("tof_days", 0.0), ("tof_days", -1.0), ("tof_days", NAN), ("tof_days", INF),
+    ("tof_days", 0.0), ("tof_days", -1.0), ("tof_days", NAN), ("tof_days", INF), ("tof_days", 1e300),
+    ("tof_days", 1e7), ("tof_days", 12427.5675),
     ("departure", "x"), ("departure", ""), ("departure", "I"), ("departure", "io"),
     ("frame", "ECI"), ("frame", "sun-rot"), ("frame", ""),
     ("n_points", 1), ("n_points", 0), ("n_points", -5), ("n_points", 10**6 + 1),
@@ -106,6 +113,7 @@ def test_propagate_final_rejects_wrong_lengths():
     ([10.0, 20.0, 30.0], [10.0, 10.0, -1.0], 2),
     ([10.0, 20.0, 30.0], [INF, 10.0, 10.0], 0),
     ([10.0, 20.0, 30.0], [10.0, NAN, 0.0], 1),   # the first bad entry is named
+    ([10.0, 20.0, 30.0], [10.0, 10.0, 1e300], 2),
 ])
 def test_propagate_final_names_the_bad_entry(lat, tof, index):
     _raises_invalid(_final, lat=lat, tof=tof, match=rf"^entry {index}: ")
@@ -123,16 +131,31 @@ def test_raw_propagate_final_wants_float_arrays():
         _moonhop.propagate_final(1.2, 60.0, "o", 1.0, np.array([1, 2]))
 
 
+@pytest.mark.parametrize("simd, stm", [(True, False), (False, False), (False, True)])
+def test_too_long_a_time_of_flight_is_bad_input_naming_the_bound(simd, stm):
+    # 1e300 d ran the integrator's step budget out (IntegrationError) instead.
+    bound = f"{MAX_TOF_DAYS:.2f} days (2^30 s"
+    for tof in (1e300, MAX_TOF_DAYS * (1 + 1e-15)):
+        _raises_invalid(moonhop.propagate, **{**GOOD, "tof_days": tof}, stm=stm, match=r"tof_days.*" + re.escape(bound))
+        _raises_invalid(_final, tof=[10.0, tof], simd=simd, stm=stm, match=r"^entry 1: invalid tof_days.*" + re.escape(bound))
+    # The bound itself is a valid time of flight.
+    assert moonhop.propagate(**{**GOOD, "tof_days": MAX_TOF_DAYS}, n_points=2)["t_days"][1] == MAX_TOF_DAYS
+    assert _final(tof=[10.0, MAX_TOF_DAYS], simd=simd, stm=stm).height == 2
+
+
 def test_integration_failure_names_the_entry():
-    with pytest.raises(moonhop.IntegrationError, match=r"^entry 1: .*step budget") as info:
-        _final(lat=[10.0, 10.0], tof=[10.0, TOO_LONG_DAYS])
-    assert isinstance(info.value, moonhop.MoonhopError)
-    assert not isinstance(info.value, ValueError)
+    lat = [10.0, FREE_FALL["lat_deg"]]
+    for simd in (True, False):
+        with pytest.raises(moonhop.IntegrationError, match=r"^entry 1: .*step size underflow") as info:
+            _final(lat=lat, tof=[10.0, FREE_FALL["tof_days"]], vinf_kms=FREE_FALL["vinf_kms"], theta0_deg=0.0,
+                   simd=simd)
+        assert isinstance(info.value, moonhop.MoonhopError)
+        assert not isinstance(info.value, ValueError)
 
 
 def test_integration_failure_in_propagate():
-    with pytest.raises(moonhop.IntegrationError, match="step budget"):
-        moonhop.propagate(**{**GOOD, "tof_days": TOO_LONG_DAYS}, n_points=3)
+    with pytest.raises(moonhop.IntegrationError, match="step size underflow"):
+        moonhop.propagate(**FREE_FALL, n_points=3)
 
 
 def test_errors_leave_the_module_usable():

@@ -35,6 +35,9 @@ MAX_VINF_LEVEL_KMS = 5.0  # no database holds a level above it
 C_LIGHT_KMS = 299792.458  # a departure's v-infinity stays below it
 DAY_S = 86400.0
 A_MOON_KM, R_EARTH_KM = 384400.0, 6378.137
+MAX_PROPAGATE_DAYS = 2**30 / DAY_S  # the longest propagation: 2^30 s = 12427.57 d
+#: The row statuses (SCHEMA.md, the `status` column); `query --status` takes one or `all`.
+STATUSES = ("converged", "max_iterations", "singular", "integration_failed", "earth_impact", "out_of_range")
 
 
 def num(v: str) -> Optional[float]:
@@ -251,7 +254,8 @@ def subcommands(w: Dict[str, Any]) -> Dict[str, Sub]:
             [Flag("--vinf-kms", speed, ["299792.458"]), Flag("--theta0-deg", finite),
              Flag("--departure", subscript, ["i", "o", "I", "io"]),
              Flag("--lat-deg", latitude, ["90", "-90", "90.0001"]),
-             Flag("--tof-days", lambda v: positive(v) and math.isfinite(float(v) * DAY_S), ["1e304"]),
+             Flag("--tof-days", lambda v: positive(v, MAX_PROPAGATE_DAYS),
+                  ["1e304", "1e300", "1e7", "12427.567407407407", "12427.5675"]),
              Flag("--rtol", lambda v: positive(v) and 1e-16 <= float(v) < 1, ["1e-10", "1", "1e-16", "1e-300"])]),
         "solve": Sub(
             ["solve", "--vinf-kms", "1.2", "--theta0-deg", "60", "--departure", "o", "--max-tof-days", "10",
@@ -276,7 +280,9 @@ def subcommands(w: Dict[str, Any]) -> Dict[str, Sub]:
             [Flag("DB", never, paths, positional=1), Flag("--family", family, FAMILY_VALUES),
              Flag("--vinf-kms", lambda v: positive(v, MAX_VINF_LEVEL_KMS), ["0.9", "5", "5.0001"]),
              Flag("--theta0-deg", theta_range, RANGE_VALUES), Flag("--tof-days", tof_range, RANGE_VALUES),
-             Flag("--departure", subscript, ["i", "o"]), Flag("--arrival", subscript, ["i", "o"])]),
+             Flag("--departure", subscript, ["i", "o"]), Flag("--arrival", subscript, ["i", "o"]),
+             Flag("--status", lambda v: v in STATUSES or v == "all",
+                  [*STATUSES, "all", "any", "ALL", "Converged", "converged ", "earth-impact"])]),
         "validate": Sub(["validate", str(w["tiny"])],
                         [Flag("DB", never, paths, positional=1), Flag("--threads", threads, THREAD_VALUES)]),
         "chain": Sub(

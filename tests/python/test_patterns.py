@@ -60,7 +60,8 @@ def cli_rows(pattern: Pattern) -> Set[Tuple[str, int, int]]:
 
 
 def python_rows(db: moonhop.Database, pattern: Pattern) -> Set[Tuple[str, int, int]]:
-    df = db.query(name=pattern, vinf_kms=VINF_KMS, status=None)
+    # Both sides at their default status (converged rows, moonhop_db::query::DEFAULT_STATUS).
+    df = db.query(name=pattern, vinf_kms=VINF_KMS)
     return set(zip(df["name"].to_list(), df["branch_id"].to_list(), df["branch_seq"].to_list()))
 
 
@@ -75,7 +76,7 @@ def test_cli_and_python_select_the_same_rows(db: moonhop.Database, pattern: Patt
     want = expected_names(names, pattern)
     got_py = python_rows(db, pattern)
     assert got_py == cli_rows(pattern)
-    assert {n for n, _, _ in got_py} == want & set(db.query(vinf_kms=VINF_KMS, status=None)["name"].to_list())
+    assert {n for n, _, _ in got_py} == want & set(db.query(vinf_kms=VINF_KMS)["name"].to_list())
     assert db.family_names(pattern) == sorted(want)
 
 

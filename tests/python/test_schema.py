@@ -45,7 +45,7 @@ def test_query_json_is_an_envelope_described_by_the_table() -> None:
     assert [{k: f[k] for k in ("name", "type", "unit")} for f in out["fields"]] == [
         {k: c[k] for k in ("name", "type", "unit")} for c in _moonhop.schema()]
     db = moonhop.Database.default()
-    want = db.query(name="Bii", vinf_kms=0.9, status=None)
+    want = db.query(name="Bii", vinf_kms=0.9)  # both at the default status, converged
     assert out["count"] == len(out["data"]) == want.height > 0
     rows = [dict(zip([f["name"] for f in out["fields"]], row)) for row in out["data"]]
     assert sorted(r["theta0_deg"] for r in rows) == sorted(want["theta0_deg"].to_list())

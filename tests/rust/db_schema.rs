@@ -517,6 +517,36 @@ fn query_filters_combine() {
     assert!(query::parse_range("--tof-days", "10").is_err());
     assert!(query::parse_range("--tof-days", "a:b").is_err());
     assert!(Query { tof_days: Some((5.0, 1.0)), ..Query::default() }.validate().is_err());
+    // The status: the converged rows by default, every row with None, one status by name.
+    let conv = Query::default().apply(&v);
+    assert_eq!(conv.len(), v.iter().filter(|t| t.status == Status::Converged).count());
+    assert!(!conv.is_empty() && conv.len() < v.len());
+    assert_eq!(query::DEFAULT_STATUS, Status::Converged);
+    assert_eq!(query::DEFAULT_STATUS_NAME, "converged");
+    assert_eq!(Query { status: None, ..Query::default() }.apply(&v).len(), v.len());
+    assert_eq!(query::status_filter("--status", query::ALL_STATUSES).unwrap(), None);
+    let mut total = 0;
+    for st in STATUSES {
+        let q = Query { status: query::status_filter("--status", st.as_str()).unwrap(), ..Query::default() };
+        let got = q.apply(&v);
+        assert!(!got.is_empty() && got.iter().all(|t| t.status == st), "{st:?}");
+        total += got.len();
+    }
+    assert_eq!(total, v.len());
+    for bad in ["", "done", "Converged", "any", "converged "] {
+        match query::status_filter("--status", bad) {
+            Err(e @ DbError::InvalidArgument { name: "--status", .. }) => {
+                let text = e.to_string();
+                assert!(!text.contains('\n'), "{text}");
+                for st in STATUSES {
+                    assert!(text.contains(st.as_str()), "{text}");
+                }
+                assert!(text.ends_with(", all"), "{text}");
+                assert!(e.is_input_error());
+            }
+            other => panic!("{bad:?}: {other:?}"),
+        }
+    }
     // The table has a header even when empty.
     assert_eq!(query::to_table(&[]).lines().count(), 1);
 }

@@ -83,6 +83,10 @@ pub struct QueryArgs {
     /// Arrival subscript: i or o.
     #[arg(long, value_name = "i|o", allow_hyphen_values = true)]
     pub arrival: Option<String>,
+    /// Row status: converged, max_iterations, singular, integration_failed, earth_impact or
+    /// out_of_range (the `status` column), or `all` for every row.
+    #[arg(long, value_name = "STATUS", default_value = query::DEFAULT_STATUS_NAME, allow_hyphen_values = true)]
+    pub status: String,
     /// Print a JSON envelope instead of a table: signature, schema_version, model, config_hash,
     /// count, fields (name, type, unit) and data (one array per row, in field order).
     #[arg(long)]
@@ -195,6 +199,7 @@ pub fn run_query(args: &QueryArgs) -> anyhow::Result<()> {
         tof_days: args.tof_days.as_deref().map(|s| query::parse_range("--tof-days", s)).transpose()?,
         departure: subscript("--departure", &args.departure)?,
         arrival: subscript("--arrival", &args.arrival)?,
+        status: query::status_filter("--status", &args.status)?,
     };
     q.validate()?;
     let db = moonhop_db::read(&args.db)?;

@@ -2,10 +2,9 @@
 
 use crate::error::{InputError, under_flag};
 use anyhow::Context;
-use moonhop_core::constants::SECONDS_PER_DAY;
 use moonhop_core::globe::decompose_arrival;
 use moonhop_core::jacobi::jacobi;
-use moonhop_core::propagate::final_eci;
+use moonhop_core::propagate::{final_eci, tof_s_from_days};
 use moonhop_core::{Departure, Subscript, Tolerances};
 use serde::Serialize;
 
@@ -24,7 +23,7 @@ pub struct Args {
     /// Latitude on the v-infinity globe, degrees, in [-90, 90].
     #[arg(long, value_name = "DEG", allow_hyphen_values = true)]
     pub lat_deg: f64,
-    /// Time of flight, days (> 0).
+    /// Time of flight, days, in (0, 12427.57] (2^30 s, the longest propagation of the model).
     #[arg(long, value_name = "DAYS", allow_hyphen_values = true)]
     pub tof_days: f64,
     /// Relative tolerance of the integrator, in (0, 1) [default: 1e-12].
@@ -71,8 +70,8 @@ fn check_positive(flag: &'static str, v: f64) -> Result<f64, InputError> {
     if v.is_finite() && v > 0.0 { Ok(v) } else { Err(bad(flag, v, "must be positive and finite")) }
 }
 
-/// Validates the arguments and builds the departure and tolerances.
-pub fn prepare(args: &Args) -> anyhow::Result<(Departure, Tolerances)> {
+/// Validates the arguments and builds the departure, the TOF in seconds and the tolerances.
+pub fn prepare(args: &Args) -> anyhow::Result<(Departure, f64, Tolerances)> {
     check_positive("--vinf-kms", args.vinf_kms)?;
     if !args.theta0_deg.is_finite() {
         return Err(bad("--theta0-deg", args.theta0_deg, "must be finite").into());
@@ -80,10 +79,7 @@ pub fn prepare(args: &Args) -> anyhow::Result<(Departure, Tolerances)> {
     if !(args.lat_deg.is_finite() && (-90.0..=90.0).contains(&args.lat_deg)) {
         return Err(bad("--lat-deg", args.lat_deg, "must be finite and lie in [-90, 90]").into());
     }
-    check_positive("--tof-days", args.tof_days)?;
-    if !(args.tof_days * SECONDS_PER_DAY).is_finite() {
-        return Err(bad("--tof-days", args.tof_days, "is too long: not finite in seconds").into());
-    }
+    let tof_s = tof_s_from_days(args.tof_days).map_err(under_flag)?;
     let mut tol = Tolerances::default();
     if let Some(r) = args.rtol {
         if !(r.is_finite() && r > 0.0 && r < 1.0) {
@@ -94,13 +90,12 @@ pub fn prepare(args: &Args) -> anyhow::Result<(Departure, Tolerances)> {
     }
     let sub = Subscript::parse(&args.departure).context("invalid --departure")?;
     let dep = Departure::new(args.vinf_kms, args.theta0_deg.to_radians(), sub, args.lat_deg.to_radians()).map_err(under_flag)?;
-    Ok((dep, tol))
+    Ok((dep, tof_s, tol))
 }
 
 /// Propagates the departure of `args` and decomposes its arrival.
 pub fn compute(args: &Args) -> anyhow::Result<Report> {
-    let (dep, tol) = prepare(args)?;
-    let tof_s = args.tof_days * SECONDS_PER_DAY;
+    let (dep, tof_s, tol) = prepare(args)?;
     let y0 = dep.state_se_rot();
     let end = final_eci(&dep, tof_s, false, &tol).context("propagation failed")?;
     let s = end.state;

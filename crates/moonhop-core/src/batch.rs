@@ -21,7 +21,7 @@ use crate::constants::{A_SUN, MU_EARTH, MU_SUN, w_sun};
 use crate::error::{CoreError, Result};
 use crate::globe::Departure;
 use crate::dynamics::{STM_LEN, split_stm, with_identity_stm};
-use crate::propagate::Tolerances;
+use crate::propagate::{Tolerances, check_tof_s};
 use moonhop_ode::Stats;
 use crate::propagate::{EventConfig, EventLog, Tracker};
 use moonhop_ode::batch::{Arith, BatchJob, BatchSystem, Isa, StepObserver, integrate_batch_observed, integrate_batch_with};
@@ -264,8 +264,9 @@ pub type FinalState = ([f64; 4], Stats);
 /// instruction set of this CPU; returns one result per entry, in order.
 ///
 /// Errors of the whole call: invalid tolerances, or `y0s` and `tofs_s` of different lengths.
-/// Errors of one entry (the others are unaffected): a non-finite TOF or state, a step-size
-/// underflow, an exhausted step budget (`tol.max_steps` per entry).
+/// Errors of one entry (the others are unaffected): a TOF that is not finite or longer than
+/// [`crate::propagate::MAX_TOF_S`], a non-finite state, a step-size underflow, an exhausted
+/// step budget (`tol.max_steps` per entry).
 pub fn final_states(y0s: &[[f64; 4]], tofs_s: &[f64], tol: &Tolerances) -> Result<Vec<Result<FinalState>>> {
     final_states_with(Isa::detect(), y0s, tofs_s, tol)
 }
@@ -313,8 +314,8 @@ pub fn final_states_with(
     Ok(answer(jobs.1, tofs_s, done, |r| r))
 }
 
-/// The jobs of a batch (entries with a non-finite TOF are answered without running) and, per
-/// entry, whether it runs.
+/// The jobs of a batch (entries with a TOF that [`check_tof_s`] refuses, non-finite or longer
+/// than `MAX_TOF_S`, are answered without running) and, per entry, whether it runs.
 fn jobs_for<const N: usize>(
     y0s: &[[f64; 4]],
     tofs_s: &[f64],
@@ -332,16 +333,17 @@ fn jobs_for<const N: usize>(
     let mut jobs = Vec::with_capacity(y0s.len());
     let mut runs = Vec::with_capacity(y0s.len());
     for (k, &tof) in tofs_s.iter().enumerate() {
-        runs.push(tof.is_finite());
-        if tof.is_finite() {
+        let run = check_tof_s(tof).is_ok();
+        runs.push(run);
+        if run {
             jobs.push(BatchJob { t0: 0.0, y0: initial(k), t_end: tof });
         }
     }
     Ok((jobs, runs))
 }
 
-/// One answer per entry from the results of the jobs that ran (as `final_state` answers a
-/// non-finite TOF).
+/// One answer per entry from the results of the jobs that ran (an entry that did not run gets
+/// the error of [`check_tof_s`], as `final_state` answers its TOF).
 fn answer<const N: usize, T>(
     runs: Vec<bool>,
     tofs_s: &[f64],
@@ -358,17 +360,19 @@ fn answer<const N: usize, T>(
                         r.map(&map).map_err(CoreError::from)
                     })
             } else {
-                Err(CoreError::InvalidInput { name: "tof", value: tof, reason: "must be finite" })
+                // Refused by `check_tof_s` in `jobs_for`.
+                Err(check_tof_s(tof).err().unwrap_or(CoreError::InvalidInput { name: "job", value: tof, reason: "lost" }))
             }
         })
         .collect()
 }
 
 /// The batched counterpart of [`crate::propagate::propagate_events`]: every `se-rot` state
-/// `y0s[k]` from 0 to `t_ends_s[k]` (> 0, the Moon placed by `theta0s_rad[k]`) through the
-/// lane-parallel integrator, its events found on each accepted step by the same rules
-/// (`propagate::Tracker`), located on the dense output of that step re-taken by the scalar
-/// stepper ([`moonhop_ode::Dop853::replay_step`]) when a sign changes. Errors per entry.
+/// `y0s[k]` from 0 to `t_ends_s[k]` (> 0 and at most [`crate::propagate::MAX_TOF_S`], the Moon
+/// placed by `theta0s_rad[k]`) through the lane-parallel integrator, its events found on each
+/// accepted step by the same rules (`propagate::Tracker`), located on the dense output of that
+/// step re-taken by the scalar stepper ([`moonhop_ode::Dop853::replay_step`]) when a sign
+/// changes. Errors per entry.
 pub fn propagate_events_many(
     y0s: &[[f64; 4]],
     theta0s_rad: &[f64],
@@ -422,6 +426,8 @@ pub fn propagate_events_many(
         .map(|k| {
             if runs[k] {
                 logs.next().unwrap_or(Err(CoreError::InvalidInput { name: "job", value: k as f64, reason: "lost" }))
+            } else if given[k] > 0.0 {
+                Err(check_tof_s(given[k]).err().unwrap_or(CoreError::InvalidInput { name: "job", value: k as f64, reason: "lost" }))
             } else {
                 Err(CoreError::InvalidInput { name: "t_end", value: given[k], reason: "must be finite and positive" })
             }

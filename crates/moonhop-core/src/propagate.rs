@@ -93,18 +93,65 @@ impl Tolerances {
     }
 }
 
-fn check_span(tof_s: f64) -> Result<f64> {
-    finite("tof", tof_s)
+/// Longest propagation of the model, s, in either direction: 2^30 s = 12,427.57 d (34.02
+/// Julian years). Every propagation of this crate (final states, samples, events, batches)
+/// refuses a longer one as bad input ([`check_tof_s`]).
+///
+/// NOTE: the bound is the time resolution of events. Times are `f64` seconds from departure,
+/// and an event is located by Brent's method to within `4 eps |t| + EVENT_TIME_TOL_S` (its
+/// final bracket, [`moonhop_ode::roots::brent`]): the crate's promise, events to better than
+/// 1e-6 s ([`EVENT_TIME_TOL_S`]), holds up to `|t| = 2^30 s` (9.6e-7 s there) and not at
+/// `2^31 s` (1.9e-6 s). A final state gets the same bound as the events of the same flight. No
+/// sharper physical limit exists (without the Moon's gravity trajectories stay predictable:
+/// rtol 1e-12 and 1e-14 agree to 0.3 km after 1553 d on the reference transfers), but the
+/// bound lies far outside the model's domain, so it refuses only spans that cannot be meant:
+/// the model is one Moon-to-Moon leg with a massless Moon and no planets, the tables stop at
+/// 400 d (`moonhop_families::scan::MAX_TOF_DAYS`, the corrector 2 % beyond), the
+/// real-ephemeris legs at 240 d; `--tof-days 1e300` used to run the step budget out (exit 1).
+pub const MAX_TOF_S: f64 = 1_073_741_824.0;
+
+/// [`MAX_TOF_S`] in days, for the edges (CLI flags, Python arguments).
+pub const MAX_TOF_DAYS: f64 = MAX_TOF_S / crate::constants::SECONDS_PER_DAY;
+
+/// The reason of the error of a time of flight beyond [`MAX_TOF_S`] (the bound written out:
+/// a `&'static str`; a test checks it against the constant).
+const TOO_LONG: &str = "must be at most 12427.57 days (2^30 s, moonhop_core::propagate::MAX_TOF_S: \
+                        events are located to 1e-6 s up to there)";
+
+/// Checks a span of propagation `tof_s`, s (either sign): finite, `|tof_s| <=` [`MAX_TOF_S`];
+/// errors name `tof` and carry the seconds.
+pub fn check_tof_s(tof_s: f64) -> Result<f64> {
+    finite("tof", tof_s)?;
+    if tof_s.abs() > MAX_TOF_S {
+        return Err(CoreError::InvalidInput { name: "tof", value: tof_s, reason: TOO_LONG });
+    }
+    Ok(tof_s)
 }
 
-/// Propagates an `se-rot` state from 0 to `tof_s` (which may be negative).
+/// The seconds of a time of flight given in days at an edge (a CLI flag, a Python argument):
+/// positive, finite and at most [`MAX_TOF_DAYS`]; errors name `tof_days` and carry the days.
+pub fn tof_s_from_days(tof_days: f64) -> Result<f64> {
+    positive("tof_days", tof_days)?;
+    let tof_s = tof_days * crate::constants::SECONDS_PER_DAY;
+    if !(tof_s <= MAX_TOF_S) {
+        return Err(CoreError::InvalidInput { name: "tof_days", value: tof_days, reason: TOO_LONG });
+    }
+    Ok(tof_s)
+}
+
+fn check_span(tof_s: f64) -> Result<f64> {
+    check_tof_s(tof_s)
+}
+
+/// Propagates an `se-rot` state from 0 to `tof_s` (which may be negative; `|tof_s| <=`
+/// [`MAX_TOF_S`]).
 pub fn final_state(y0: &[f64; 4], tof_s: f64, tol: &Tolerances) -> Result<([f64; 4], Stats)> {
     tol.validate()?;
     check_span(tof_s)?;
     Ok(moonhop_ode::integrate(SunEarth::new(), 0.0, *y0, tof_s, tol.options())?)
 }
 
-/// Propagates a state and its STM (`se-rot`) from 0 to `tof_s`.
+/// Propagates a state and its STM (`se-rot`) from 0 to `tof_s` (`|tof_s| <=` [`MAX_TOF_S`]).
 pub fn final_state_stm(y0: &[f64; 4], tof_s: f64, tol: &Tolerances) -> Result<([f64; 4], [[f64; 4]; 4], Stats)> {
     tol.validate()?;
     check_span(tof_s)?;
@@ -169,6 +216,7 @@ fn sample_generic<S: OdeSystem<N>, const N: usize>(
             return Err(CoreError::InvalidInput { name: "time", value: t, reason: "must be >= 0" });
         }
     }
+    check_tof_s(t_end)?;
     let mut st = Dop853::new(sys, 0.0, y0, t_end, opts)?;
     let mut out = Vec::with_capacity(times_s.len());
     let mut k = 0;
@@ -186,13 +234,13 @@ fn sample_generic<S: OdeSystem<N>, const N: usize>(
     Ok((out, st.stats()))
 }
 
-/// States at the given times (seconds, ascending, ≥ 0) from dense output.
+/// States at the given times (seconds, ascending, from 0 to [`MAX_TOF_S`]) from dense output.
 pub fn sample(y0: &[f64; 4], times_s: &[f64], tol: &Tolerances) -> Result<(Vec<[f64; 4]>, Stats)> {
     tol.validate()?;
     sample_generic(SunEarth::new(), *y0, times_s, tol.options())
 }
 
-/// States and STMs at the given times (seconds, ascending, ≥ 0).
+/// States and STMs at the given times (seconds, ascending, from 0 to [`MAX_TOF_S`]).
 pub fn sample_stm(y0: &[f64; 4], times_s: &[f64], tol: &Tolerances) -> Result<(Vec<([f64; 4], [[f64; 4]; 4])>, Stats)> {
     tol.validate()?;
     let (v, stats) = sample_generic(SunEarthStm(SunEarth::new()), with_identity_stm(y0), times_s, tol.options_stm())?;
@@ -471,8 +519,9 @@ impl Tracker {
     }
 }
 
-/// Propagates `y0` (`se-rot`) from 0 to `t_end_s` (> 0), recording crossings of `|r| = aM`,
-/// apsides, closest approaches to the Moon (`theta0_rad` places it) and Earth impacts.
+/// Propagates `y0` (`se-rot`) from 0 to `t_end_s` (> 0, at most [`MAX_TOF_S`]), recording
+/// crossings of `|r| = aM`, apsides, closest approaches to the Moon (`theta0_rad` places it) and
+/// Earth impacts.
 ///
 /// Within each step the apsis function `r . v` is checked for a sign change first; the crossing
 /// function `|r|^2 - aM^2` is then checked on each monotone piece between apsides, so that two
@@ -486,6 +535,7 @@ pub fn propagate_events(
 ) -> Result<EventLog> {
     tol.validate()?;
     positive("t_end", t_end_s)?;
+    check_tof_s(t_end_s)?;
     let sys = SunEarth::new();
     let mut st = Dop853::new(sys, 0.0, *y0, t_end_s, tol.options())?;
     let mut tr = Tracker::new(y0, theta0_rad, cfg);

@@ -1,18 +1,50 @@
-//! Row filters of `moonhop query`.
+//! Row filters of `moonhop query` (and the status filter of `Database.query`).
 //!
 //! Family patterns are the language of [`moonhop_families::pattern`] (globs and `re:` regexes
 //! on the whole name, lists); this module only reports their errors under the CLI's flag.
+//! Statuses are those of the schema ([`schema::STATUSES`]); by default a query keeps the
+//! converged rows ([`DEFAULT_STATUS`]), `all` ([`ALL_STATUSES`]) keeps every row.
 
 use crate::config::MAX_VINF_KMS;
 use crate::error::{DbError, Result};
+use crate::schema;
 use moonhop_core::Subscript;
-use moonhop_families::{FamilyError, FamilyPattern, Transfer};
+use moonhop_families::{FamilyError, FamilyPattern, Status, Transfer};
 
 /// `vinf_kms` matches a level within this, km/s.
 pub const VINF_MATCH_KMS: f64 = 1e-9;
 
-/// A conjunction of filters; `None` passes everything.
-#[derive(Debug, Clone, Default)]
+/// The status a query keeps unless told otherwise (`moonhop query`, `Database.query`): the
+/// converged rows. A database also holds the members a continuation could not converge or
+/// that hit the Earth (a failed member is a row with its status, never a silent drop); they
+/// are outcomes, not transfers, so a plain query leaves them out.
+pub const DEFAULT_STATUS: Status = Status::Converged;
+/// [`DEFAULT_STATUS`] as stored in the `status` column and as `--status` takes it.
+pub const DEFAULT_STATUS_NAME: &str = DEFAULT_STATUS.as_str();
+/// The status filter that keeps rows of every status (`--status all`; in Python also
+/// `status=None`).
+pub const ALL_STATUSES: &str = "all";
+
+/// Parses a status filter: a stored status name ([`schema::STATUSES`]), or [`ALL_STATUSES`]
+/// for every row (`None`); errors name `flag` and list the valid values.
+pub fn status_filter(flag: &'static str, s: &str) -> Result<Option<Status>> {
+    if s == ALL_STATUSES {
+        return Ok(None);
+    }
+    schema::parse_status(s).map(Some).ok_or_else(|| bad(flag, s, format!("expected one of {}", status_values())))
+}
+
+/// The values a status filter takes, comma-separated: the stored statuses in schema order,
+/// then [`ALL_STATUSES`].
+pub fn status_values() -> String {
+    let mut names: Vec<&str> = schema::STATUSES.iter().map(|s| s.as_str()).collect();
+    names.push(ALL_STATUSES);
+    names.join(", ")
+}
+
+/// A conjunction of filters; `None` passes everything. [`Query::default`] is `moonhop query`
+/// without flags: every converged row ([`DEFAULT_STATUS`]).
+#[derive(Debug, Clone)]
 pub struct Query {
     /// Family name pattern.
     pub family: Option<FamilyPattern>,
@@ -26,6 +58,23 @@ pub struct Query {
     pub departure: Option<Subscript>,
     /// Arrival subscript.
     pub arrival: Option<Subscript>,
+    /// Row status; `None` for every status.
+    pub status: Option<Status>,
+}
+
+impl Default for Query {
+    /// No filter but the status: [`DEFAULT_STATUS`].
+    fn default() -> Self {
+        Self {
+            family: None,
+            vinf_kms: None,
+            theta0_deg: None,
+            tof_days: None,
+            departure: None,
+            arrival: None,
+            status: Some(DEFAULT_STATUS),
+        }
+    }
 }
 
 fn bad(name: &'static str, value: &str, reason: impl Into<String>) -> DbError {
@@ -116,7 +165,7 @@ impl Query {
         if self.departure.is_some_and(|d| d != t.departure) || self.arrival.is_some_and(|a| a != t.arrival) {
             return false;
         }
-        true
+        self.status.is_none_or(|s| s == t.status)
     }
 
     /// The rows of `rows` that pass, in order.

@@ -31,7 +31,7 @@ pub enum Status {
 
 impl Status {
     /// The name stored in databases.
-    pub fn as_str(self) -> &'static str {
+    pub const fn as_str(self) -> &'static str {
         match self {
             Self::Converged => "converged",
             Self::MaxIterations => "max_iterations",

@@ -19,7 +19,7 @@ mod tables;
 use errors::{Failure, IntegrationError, MoonhopError, guarded};
 use moonhop_core::constants::SECONDS_PER_DAY;
 use moonhop_core::frames::{se_rot_to, stm_se_rot_to_eci};
-use moonhop_core::propagate::{FinalEci, final_eci, sample, sample_stm};
+use moonhop_core::propagate::{FinalEci, final_eci, sample, sample_stm, tof_s_from_days};
 use moonhop_families::threads::{MAX_THREADS, par_map_indices};
 use moonhop_core::{Departure, Frame, Subscript, Tolerances, jacobi::jacobi};
 use numpy::{PyArray1, PyReadonlyArray1};
@@ -235,7 +235,7 @@ fn propagate<'py>(
     let checked = (|| -> Outcome<_> {
         let leg = Leg::new(vinf_kms, theta0_deg, &departure)?;
         check_lat("lat_deg", lat_deg)?;
-        check_positive("tof_days", tof_days)?;
+        tof_s_from_days(tof_days)?;
         if !(MIN_POINTS..=MAX_POINTS).contains(&n_points) {
             return Err(bad("n_points", n_points, "must lie in [2, 1000000]"));
         }
@@ -299,7 +299,7 @@ fn propagate_final<'py>(
         for (i, (&la, &tf)) in lats.iter().zip(&tofs).enumerate() {
             let entry = || -> Outcome<Departure> {
                 check_lat("lat_deg", la)?;
-                check_positive("tof_days", tf)?;
+                tof_s_from_days(tf)?;
                 leg.at(la)
             };
             deps.push(entry().map_err(|f| f.context(&format!("entry {i}")))?);

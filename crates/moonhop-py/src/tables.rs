@@ -1,5 +1,6 @@
 //! Rules of the database tables that Python shares with `moonhop-db`: the column table, the
-//! schema version, the largest v-infinity level, the theta0 coverage of a family.
+//! schema version, the largest v-infinity level, the statuses and the default status of a
+//! query, the theta0 coverage of a family.
 
 use pyo3::prelude::*;
 
@@ -34,6 +35,10 @@ pub fn schema(py: Python<'_>) -> PyResult<Vec<Bound<'_, pyo3::types::PyDict>>> {
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("SCHEMA_VERSION", moonhop_db::SCHEMA_VERSION)?;
     m.add("MAX_VINF_KMS", moonhop_db::config::MAX_VINF_KMS)?;
+    let statuses: Vec<&str> = moonhop_db::schema::STATUSES.iter().map(|s| s.as_str()).collect();
+    m.add("STATUSES", pyo3::types::PyTuple::new(m.py(), statuses)?)?;
+    m.add("QUERY_STATUS", moonhop_db::query::DEFAULT_STATUS_NAME)?;
+    m.add("QUERY_ALL_STATUSES", moonhop_db::query::ALL_STATUSES)?;
     m.add_function(wrap_pyfunction!(coverage_deg, m)?)?;
     m.add_function(wrap_pyfunction!(schema, m)?)?;
     Ok(())

@@ -157,13 +157,43 @@ fn bad_input_exits_2_with_one_line() {
 }
 
 #[test]
+fn too_long_a_time_of_flight_is_bad_input_naming_the_bound() {
+    // 1e300 d ran the step budget out (exit 1); 1e7 d too. The bound is 2^30 s.
+    let bound_days = moonhop_core::propagate::MAX_TOF_DAYS;
+    for tof in ["1e300", "1e7", "12427.58"] {
+        let out = propagate(&with(&TRANSFER_A, "--tof-days", tof));
+        assert_one_line_error(&out, 2, &format!("--tof-days {tof}"));
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains("--tof-days") && stderr.contains(&format!("{bound_days:.2} days")), "{stderr}");
+        assert!(stderr.contains("2^30 s"), "{stderr}");
+    }
+    // The bound itself is a valid time of flight (transfer (a) has long escaped to the Sun).
+    let out = propagate_json(&with(&TRANSFER_A, "--tof-days", &bound_days.to_string()));
+    assert_eq!(out["tof_days"].as_f64(), Some(bound_days));
+}
+
+#[test]
 fn integration_failure_exits_1_with_one_line() {
-    // 10^7 days exhausts the step budget long before the end.
-    let out = propagate(&with(&TRANSFER_A, "--tof-days", "1e7"));
-    assert_one_line_error(&out, 1, "tof 1e7 d");
+    // A departure at rest in eci (v-infinity cancels the Moon's orbital velocity, lat -90 deg)
+    // at full Moon falls straight at the Earth's centre: near-collisions, then a step-size
+    // underflow at 179 d.
+    let vinf = moonhop_core::constants::A_MOON * moonhop_core::constants::w_moon();
+    let out = propagate(&owned(&[
+        "--vinf-kms",
+        &vinf.to_string(),
+        "--theta0-deg",
+        "0",
+        "--departure",
+        "o",
+        "--lat-deg",
+        "-90",
+        "--tof-days",
+        "400",
+    ]));
+    assert_one_line_error(&out, 1, "free fall onto the Earth");
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(stderr.contains("step budget"), "{stderr}");
-    assert_eq!(stderr.matches("step budget").count(), 1, "cause repeated: {stderr}");
+    assert!(stderr.contains("step size underflow"), "{stderr}");
+    assert_eq!(stderr.matches("step size underflow").count(), 1, "cause repeated: {stderr}");
 }
 
 #[test]

@@ -147,10 +147,14 @@ fn subcommands_report_query_and_validate_a_database() {
     let text = ok(&["info", db_s]);
     assert!(text.contains("family") && text.contains("theta0_cov"), "{text}");
 
-    // Query: every row in a JSON envelope (fields with units, then data); filters narrow it.
-    let all = records(&ok(&["query", db_s, "--json"]), Some(info["config_hash"].as_str().unwrap()));
+    // Query: the converged rows by default, every row with `--status all`, in a JSON envelope
+    // (fields with units, then data); filters narrow it.
+    let all = records(&ok(&["query", db_s, "--json", "--status", "all"]), Some(info["config_hash"].as_str().unwrap()));
     assert_eq!(all.len() as u64, rows);
     assert!(all[0]["rev_days"].is_array() && all[0]["status"].is_string());
+    let converged = records(&ok(&["query", db_s, "--json"]), None);
+    assert_eq!(converged.len() as u64, info["converged"].as_u64().unwrap());
+    assert!(converged.iter().all(|r| r["status"] == "converged"));
     let name = all[0]["name"].as_str().unwrap().to_string();
     let some = records(&ok(&["query", db_s, "--json", "--family", &name, "--theta0-deg", "0:180", "--tof-days", ":100"]), None);
     assert!(some.iter().all(|r| r["name"] == name.as_str() && r["theta0_deg"].as_f64().unwrap() <= 180.0));
@@ -220,6 +224,11 @@ fn failures_are_one_line_and_leave_outputs_alone() {
     assert!(fails(&["query", db_s, "--theta0-deg", "abc"]).contains("--theta0-deg"));
     assert!(fails(&["query", db_s, "--tof-days", "9:1"]).contains("--tof-days"));
     fails(&["query", db_s, "--departure", "x"]);
+    for bad in ["", "x", "Converged", "any"] {
+        let e = fails(&["query", db_s, "--status", bad]);
+        assert!(e.contains("--status") && e.contains("converged, max_iterations") && e.contains(", all"), "{bad:?}: {e}");
+        assert_eq!(run(&["query", db_s, "--status", bad]).status.code(), Some(2));
+    }
 
     // Merge: a lone shard is incomplete.
     let s1 = d.join("s1.parquet");
@@ -235,6 +244,42 @@ fn failures_are_one_line_and_leave_outputs_alone() {
 
 fn shipped_db() -> String {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/moonhop-default.parquet").to_str().unwrap().to_string()
+}
+
+/// The `status` column of `moonhop query`'s table (its last column), one entry per row.
+fn table_statuses(table: &str) -> Vec<String> {
+    table.lines().skip(1).map(|l| l.split_whitespace().last().unwrap().to_string()).collect()
+}
+
+#[test]
+fn query_keeps_converged_rows_unless_told_otherwise() {
+    let db = shipped_db();
+    let q = |extra: &[&str]| -> Vec<String> {
+        let args: Vec<&str> = ["query", db.as_str(), "--family", "B*ii"].iter().copied().chain(extra.iter().copied()).collect();
+        table_statuses(&ok(&args))
+    };
+    let default = q(&[]);
+    let all = q(&["--status", "all"]);
+    assert!(!default.is_empty() && default.iter().all(|s| s == "converged"));
+    assert_eq!(q(&["--status", "converged"]), default);
+    let others = all.iter().filter(|s| *s != "converged").count();
+    assert!(others > 0, "the shipped B*ii rows are all converged: the test needs another pattern");
+    assert_eq!(all.len(), default.len() + others);
+    // Each status alone, every one the schema knows: together they are `--status all`.
+    let mut total = 0;
+    for st in moonhop_db::schema::STATUSES {
+        let rows = q(&["--status", st.as_str()]);
+        assert!(rows.iter().all(|s| s == st.as_str()), "{st:?}");
+        assert_eq!(rows.len(), all.iter().filter(|s| *s == st.as_str()).count(), "{st:?}");
+        total += rows.len();
+    }
+    assert_eq!(total, all.len());
+    // The help lists every status and the default.
+    let help = ok(&["query", "--help"]);
+    for st in moonhop_db::schema::STATUSES {
+        assert!(help.contains(st.as_str()), "--help does not list {}", st.as_str());
+    }
+    assert!(help.contains("[default: converged]"), "{help}");
 }
 
 #[test]

@@ -137,6 +137,36 @@ fn forward_then_backward_returns_to_the_departure() {
 }
 
 #[test]
+fn a_time_of_flight_beyond_max_tof_is_refused_per_entry() {
+    use moonhop_core::propagate::MAX_TOF_S;
+    let tol = Tolerances::default();
+    let a = CASE_A.departure().state_se_rot();
+    let tofs = [CASE_A.tof_s(), 2.0 * MAX_TOF_S, -2.0 * MAX_TOF_S, 1e300, CASE_A.tof_s()];
+    let (ya, _) = final_state(&a, CASE_A.tof_s(), &tol).unwrap();
+    for isa in isas() {
+        let out = final_states_with(isa, &[a; 5], &tofs, &tol).unwrap();
+        for k in [0, 4] {
+            assert!(pos_diff(&out[k].as_ref().unwrap().0, &ya) < AGREE_KM, "{isa:?} entry {k}");
+        }
+        for k in 1..4 {
+            match &out[k] {
+                Err(e @ CoreError::InvalidInput { name: "tof", value, .. }) => {
+                    assert_eq!(*value, tofs[k]);
+                    assert!(e.to_string().contains("2^30 s"), "{e}");
+                }
+                other => panic!("{isa:?} entry {k}: {other:?}"),
+            }
+        }
+    }
+    let th = [0.0; 5];
+    let logs = moonhop_core::batch::propagate_events_many(&[a; 5], &th, &tofs, &tol, &EventConfig::departure()).unwrap();
+    assert!(logs[0].is_ok() && logs[4].is_ok());
+    assert!(matches!(logs[1], Err(CoreError::InvalidInput { name: "tof", .. })), "{:?}", logs[1]);
+    assert!(matches!(logs[3], Err(CoreError::InvalidInput { name: "tof", .. })), "{:?}", logs[3]);
+    assert!(matches!(logs[2], Err(CoreError::InvalidInput { name: "t_end", .. })), "{:?}", logs[2]);
+}
+
+#[test]
 fn a_failing_entry_leaves_the_others_intact() {
     // Transfer (a) takes 63 steps, (b) 407: a budget of 100 stops (b) only.
     let tol = Tolerances { max_steps: 100, ..Tolerances::default() };

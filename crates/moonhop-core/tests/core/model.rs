@@ -315,6 +315,47 @@ fn bad_inputs_are_errors() {
 }
 
 #[test]
+fn propagations_longer_than_max_tof_are_bad_input() {
+    use moonhop_core::propagate::{MAX_TOF_DAYS, MAX_TOF_S, check_tof_s, tof_s_from_days};
+    // The bound: 2^30 s, the last power of two at which Brent's final bracket on an event
+    // time, 4 eps t + EVENT_TIME_TOL_S, is within the promised 1e-6 s.
+    assert_eq!(MAX_TOF_S, 2f64.powi(30));
+    assert!(4.0 * f64::EPSILON * MAX_TOF_S + propagate::EVENT_TIME_TOL_S < 1e-6);
+    assert!(4.0 * f64::EPSILON * 2.0 * MAX_TOF_S + propagate::EVENT_TIME_TOL_S > 1e-6);
+    assert_eq!(MAX_TOF_DAYS * SECONDS_PER_DAY, MAX_TOF_S);
+    fn too_long<T>(r: Result<T, CoreError>) -> String {
+        let e = r.err().expect("refused");
+        assert!(e.is_input_error(), "{e}");
+        let text = e.to_string();
+        // The message names the bound, in days as written at the edges.
+        assert!(text.contains(&format!("{MAX_TOF_DAYS:.2} days")) && text.contains("2^30 s"), "{text}");
+        text
+    }
+    let y0 = CASE_A.departure().state_se_rot();
+    for t in [MAX_TOF_S * (1.0 + f64::EPSILON), -1.5 * MAX_TOF_S, 1e300 * SECONDS_PER_DAY] {
+        too_long(check_tof_s(t));
+        too_long(propagate::final_state(&y0, t, &tol()));
+        too_long(propagate::final_state_stm(&y0, t, &tol()));
+        too_long(propagate::final_eci(&CASE_A.departure(), t, false, &tol()));
+        if t > 0.0 {
+            too_long(propagate::sample(&y0, &[0.0, t], &tol()));
+            too_long(propagate::sample_stm(&y0, &[t], &tol()));
+            too_long(propagate::propagate_events(&y0, 0.0, t, &tol(), &EventConfig::departure()));
+        }
+    }
+    // At the edges: days, named `tof_days` (the CLI's `--tof-days`, Python's `tof_days`).
+    let e = too_long(tof_s_from_days(1e300));
+    assert!(e.starts_with("invalid tof_days = "), "{e}");
+    assert!(matches!(tof_s_from_days(0.0), Err(CoreError::InvalidInput { name: "tof_days", .. })));
+    assert!(matches!(tof_s_from_days(f64::NAN), Err(CoreError::InvalidInput { name: "tof_days", .. })));
+    assert_eq!(tof_s_from_days(MAX_TOF_DAYS).unwrap(), MAX_TOF_S);
+    assert_eq!(tof_s_from_days(2.5).unwrap(), 2.5 * SECONDS_PER_DAY);
+    // The bound itself propagates (transfer (a) escapes to the Sun: a thousand steps or so).
+    let (_, stats) = propagate::final_state(&y0, MAX_TOF_S, &tol()).unwrap();
+    assert!(stats.accepted < 5_000, "{} steps", stats.accepted);
+}
+
+#[test]
 fn val_heyoka_final_eci_ends_at_the_moon_in_both_frames() {
     for case in [&CASE_A, &CASE_B] {
         let d = case.departure();
