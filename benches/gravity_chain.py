@@ -13,7 +13,8 @@ whose massless chain loses a leg in DE421. For each, the median of ``repeats`` r
 restoration, then the convex programs), its status and impulses; the peer flies the result's
 nodes once, segment after segment, in scipy (rtol 1e-12) with the Moon's gravity. The ratio is
 moonhop's whole solve over one peer flight; the summary gives the median over the chains that
-fly, and over all chains tried.
+fly, and over all chains tried; the target is timed over the chains that fly and met only
+when every chain tried flies (benches/README.md).
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from moonhop.chains import Encounter
 _REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(_REPO, "tests", "python"))
 sys.path.insert(0, os.path.join(_REPO, "benches"))
-from chain_optimize import median_time  # noqa: E402
+from chain_optimize import median_time, verdict  # noqa: E402
 
 DATE = "2022-11-16T06:47:44Z"
 
@@ -79,8 +80,7 @@ def main() -> None:
         print(f"{len(flying)} of {len(every)} chains fly: median {statistics.median(flying):.2f} s "
               f"(max {max(flying):.2f} s); over all {len(every)}: median {statistics.median(every):.2f} s; "
               f"moonhop's whole solve / one scipy flight of its result: median {statistics.median(ratios):.2f}")
-    else:
-        print(f"none of {len(every)} chains flies with gravity")
+    print(verdict("median 3-leg gravity chain", flying, len(every) - len(flying), 2.0, statistics.median))
 
 
 if __name__ == "__main__":

@@ -305,7 +305,8 @@ class Chain:
     refined: bool = False
     _flybys: Optional[pl.DataFrame] = field(default=None, repr=False)
     #: After :meth:`optimize`: ``status``, ``iterations``, ``total_dv_kms``,
-    #: ``capture_dv_kms``, ``epoch_shift_days``, ``lost_leg``, ``lost_status``.
+    #: ``capture_dv_kms``, ``epoch_shift_days``, ``lost_leg``, ``lost_status``, ``lost_reason``,
+    #: ``edge_leg``.
     optimization: Optional[Dict[str, Any]] = None
 
     def __len__(self) -> int:
@@ -422,8 +423,14 @@ class Chain:
         Returns a new chain: its legs converged at the optimum, :attr:`flybys` with each
         impulse ``powered_dv_kms`` (km/s) and periapsis, and :attr:`optimization` with the
         outcome: ``status`` (``converged``, ``infeasible``, ``trust_region_collapsed``,
-        ``max_iterations``, ``leg_lost``) and totals; the best point found is returned
-        whatever the status.
+        ``max_iterations``, ``leg_lost``) and totals; ``lost_leg``, ``lost_status`` and
+        ``lost_reason`` (the leg that could not be solved at the start point, the corrector's
+        status and, in words, why: e.g. its branch does not reach the phase where the exact
+        legs before it arrive; -1, ``''`` and ``''`` otherwise); ``edge_leg``, the leg whose family ends at the returned point when the
+        optimum lies on that edge (a fold of the family in v-infinity; the steps across it
+        promised less than 0.1 m/s, what is left to gain before the edge is under 0.2 m/s),
+        else -1. The best point found is returned whatever the
+        status.
         """
         if objective not in ("min_dv", "capture", "escape"):
             raise InvalidInputError(f"invalid objective {objective!r}: expected 'min_dv', 'capture' or 'escape'")
@@ -449,7 +456,7 @@ class Chain:
             raise InvalidInputError("invalid chain: no legs to optimise")
         enc = self.encounter
         args = self.db._corrector_args()
-        guess = self._start_guesses()
+        guess, unreached = self._start_guesses()
         res = _moonhop.optimize_chain(
             enc.theta_deg, float(enc.vinf_kms or 0.0), list(enc.vinf_local_kms) if enc.vinf_local_kms else None,
             list(L["departure"]), [g[0] for g in guess], [g[1] for g in guess], [g[2] for g in guess],
@@ -485,7 +492,16 @@ class Chain:
             "feasible": np.asarray(fb["feasible"], dtype=bool), "powered_dv_kms": fb["dv_kms"],
         })
         chain.optimization = {key: res[key] for key in ("status", "iterations", "total_dv_kms", "capture_dv_kms",
-                                                         "epoch_shift_days", "lost_leg", "lost_status")}
+                                                         "epoch_shift_days", "lost_leg", "lost_status", "edge_leg")}
+        lost = int(res["lost_leg"])
+        reason = ""
+        if lost >= 0:
+            reason = f"leg {lost} ({L['name'][lost]}): the corrector's status {res['lost_status']}"
+            if unreached is not None and unreached[0] == lost:
+                reason += (f"; its branch on the {L['vinf_kms'][lost]:g} km/s level does not reach the phase "
+                           f"{unreached[1]:.3f} deg where the exact legs before it arrive (the search "
+                           f"interpolated {L['theta0_deg'][lost]:.3f} deg)")
+        chain.optimization["lost_reason"] = reason
         return chain
 
     def refine(self, threads: Optional[int] = None) -> "Chain":
@@ -529,31 +545,96 @@ class Chain:
                       status=status, miss=miss, table_names=list(L["table_name"]))
 
 
-    def _start_guesses(self) -> List[Tuple[float, float, float, float]]:
-        """(v-infinity, theta0, lat0, TOF) per leg for the optimiser's start point: leg by leg
-        at the exact phase that the corrected legs before it give, each re-interpolated on its
-        branch there and continued in v-infinity to the incoming speed (as :meth:`refine`;
-        the release speed for the first leg of a release), or, where that fails, corrected at
-        its table level; a leg that converges neither way keeps its table values, and so do
-        the legs after it."""
+    def _start_guesses(self) -> Tuple[List[Tuple[float, float, float, float]], Optional[Tuple[int, float]]]:
+        """(v-infinity, theta0, lat0, TOF) per leg for the optimiser's start point, leg by leg
+        at the exact phase that the corrected legs before it give: each leg re-interpolated on
+        its branch there and continued in v-infinity to the incoming speed (as :meth:`refine`;
+        the release speed for the first leg of a release), kept when it keeps its family's name
+        and the next leg's branch reaches the phase it then arrives at; otherwise corrected at
+        its table level (the speed
+        the search chained it at, the flyby's mismatch then an impulse for the optimiser to
+        remove). A leg that converges neither way keeps its table values, and so do the legs
+        after it.
+
+        The look-ahead matters on long legs: a leg moved by a few hundredths of a km/s from
+        its level can arrive days later (an ``Eii`` leg of 147 d continued from 0.9 to 0.87
+        km/s became an ``AEio`` leg of 155 d), 100 deg of phase away from where the next
+        leg's family exists; the optimiser started there lost that leg (``leg_lost``, the
+        corrector singular or out of range at the first point). Also returns the first leg
+        whose branch does not reach the phase that the legs before it arrive at, with that
+        phase (deg), or None. A walk in v-infinity that
+        changes the name has usually left the branch (an ``ADCio`` leg of 179 d walked from 2.1
+        to 2.104 km/s arrived as ``DDii`` 5 d later); the optimiser's own moves are guarded
+        against such jumps (``moonhop_chains::leg::accepts``), the walk is not."""
         args = self.db._corrector_args()
         theta = self.encounter.theta_deg % 360.0
         v_in: Optional[float] = self.encounter.vinf_kms
+        rows = list(self.legs.iter_rows(named=True))
         out: List[Tuple[float, float, float, float]] = []
-        for k, r in enumerate(self.legs.iter_rows(named=True)):
+        unreached: Optional[Tuple[int, float]] = None
+        for k, r in enumerate(rows):
             level, lat0, tof0 = self._guess(r, theta)
+            nxt = rows[k + 1] if k + 1 < len(rows) else None
+            res = None
             for target in ([v_in] if v_in else []) + [level]:
                 res = _moonhop.correct([level], [theta], [r["departure"]], [lat0], [tof0], vinf_to_kms=[target], **args)
-                if res["status"][0] == "converged":
+                if res["status"][0] != "converged":
+                    continue
+                if target == level or (res["name"][0] == r["name"]
+                                       and (nxt is None or self._reaches(nxt, float(res["theta_f_deg"][0])))):
                     break
-            if res["status"][0] != "converged":
+            if res is None or res["status"][0] != "converged":
                 out.append((float(r["vinf_kms"]), float(r["theta0_deg"]), float(r["lat0_deg"]), float(r["tof_days"])))
                 out.extend((float(x["vinf_kms"]), float(x["theta0_deg"]), float(x["lat0_deg"]), float(x["tof_days"]))
-                           for x in self.legs.slice(k + 1).iter_rows(named=True))
-                return out
+                           for x in rows[k + 1:])
+                return out, unreached
+            free = k > 0 or self.encounter.vinf_local_kms is not None
+            if free and nxt is not None and not self._reaches(nxt, float(res["theta_f_deg"][0])):
+                res = self._aim(r, nxt, theta, level, res, args)
+            if nxt is not None and unreached is None and not self._reaches(nxt, float(res["theta_f_deg"][0])):
+                unreached = (k + 1, float(res["theta_f_deg"][0]) % 360.0)
             out.append((float(res["vinf_kms"][0]), theta, float(res["lat0_deg"][0]), float(res["tof_days"][0])))
             theta, v_in = float(res["theta_f_deg"][0]), float(res["vinf_f_kms"][0])
-        return out
+        return out, unreached
+
+    def _aim(self, r: Mapping[str, Any], nxt: Mapping[str, Any], theta: float, level: float,
+             res: Dict[str, Any], args: Dict[str, Any]) -> Dict[str, Any]:
+        """Leg row `r` at phase `theta` continued in its departure v-infinity (secant steps,
+        at most ``vinf_tol_kms`` from its level) until it arrives where the next leg's branch
+        exists: at the next leg's searched phase, which lies on that branch. The search
+        interpolates long legs' TOF between table members, and a hundredth of a day is a
+        tenth of a degree of arrival phase: an ``ABBBio`` leg searched at 104.37 deg, 0.26 deg
+        inside the end of its branch, was out of reach from the exact arrival at 104.63 deg.
+        Returns the corrected leg whose arrival the next branch reaches, else `res`."""
+        target = float(nxt["theta0_deg"])
+
+        def miss(x: Dict[str, Any]) -> float:
+            return (float(x["theta_f_deg"][0]) - target + 180.0) % 360.0 - 180.0
+
+        def at(v: float) -> Optional[Dict[str, Any]]:
+            x = _moonhop.correct([float(res["vinf_kms"][0])], [theta], [r["departure"]], [float(res["lat0_deg"][0])],
+                                 [float(res["tof_days"][0])], vinf_to_kms=[v], **args)
+            ok = x["status"][0] == "converged" and x["name"][0] == res["name"][0]
+            return x if ok else None
+
+        v0, f0 = float(res["vinf_kms"][0]), miss(res)
+        v1 = v0 + 1e-4
+        for _ in range(8):
+            x = at(v1)
+            if x is None or not (abs(v1 - level) <= self.vinf_tol_kms):
+                return res
+            if self._reaches(nxt, float(x["theta_f_deg"][0])):
+                return x
+            f1 = miss(x)
+            if f1 == f0:
+                return res
+            v0, f0, v1 = v1, f1, v1 - f1 * (v1 - v0) / (f1 - f0)
+        return res
+
+    def _reaches(self, r: Mapping[str, Any], theta: float) -> bool:
+        """Whether the branch of leg row `r` reaches the phase `theta` (deg) on its level."""
+        return self.db.chain_index.on_branch(float(r["vinf_kms"]), r["departure"], float(theta) % 360.0,
+                                             int(r["branch_id"]), float(r["lat0_deg"]), float(r["tof_days"])) is not None
 
     def _guess(self, r: Mapping[str, Any], theta: float) -> Tuple[float, float, float]:
         """(v-infinity level, lat0, TOF) of the leg's branch re-interpolated at `theta` (the

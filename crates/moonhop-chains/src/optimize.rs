@@ -57,6 +57,17 @@ const NOISE_KMS: f64 = 1e-8;
 const TRIAL_SOLVES: usize = 24;
 /// Violations below this (rad, km/s) count as satisfied.
 const FEASIBILITY_TOL: f64 = 1e-7;
+/// A step that a leg cannot follow, predicted to gain less than this (km/s, 0.1 m/s), ends the
+/// run at the edge of that leg's family (see [`Solution::edge_leg`]). Near a fold in
+/// v-infinity a leg's arrival moves as the square root of the distance `d` to the fold, and
+/// so does the merit: `m(v) = m_f + c sqrt(d)`, whose slope `c / (2 sqrt(d))` grows without
+/// bound. A step of size `s >= d` that the leg cannot follow is predicted to gain
+/// `P = s c / (2 sqrt(d)) >= c sqrt(d) / 2`: what is left before the fold is at most `2 P`.
+/// Measured on a capture whose last leg ends at such a fold (`BBii > Eii` from theta0 180 deg,
+/// 0.9 km/s): the merit crept 0.6 m/s over 30 iterations of steps below 1e-7 km/s, each
+/// trial across the fold lost, and the trust region collapsed there; it now stops where less
+/// than 0.2 m/s was left.
+const EDGE_KMS: f64 = 1e-4;
 
 /// Where a chain starts.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -180,6 +191,13 @@ pub struct Solution {
     pub epoch_shift_days: f64,
     /// The lost leg and the corrector's status (status `LegLost`).
     pub lost_leg: Option<(usize, LegFailure)>,
+    /// The leg whose family ends at the returned point, when the run stopped there: a step
+    /// that promised a decrease of less than 1e-4 km/s (less than 2e-4 km/s left to gain
+    /// before the edge, see `EDGE_KMS`) left the region where that leg exists (its family
+    /// folds or ends in v-infinity or phase). The point is then the
+    /// best of the chain's families, a minimum on that edge, and the status `Converged` (or
+    /// `Infeasible` when a constraint is still violated).
+    pub edge_leg: Option<usize>,
     /// The merit after each accepted step, km/s (the first entry is the start point).
     pub merit_history: Vec<f64>,
 }
@@ -407,9 +425,9 @@ impl Optimizer<'_> {
         Ok(self.finish(x, legs))
     }
 
-    /// The chain at `x`, each leg continued from `base`'s; or, when a leg cannot follow, the
-    /// fraction of its way that it reached.
-    fn point_at(&self, x: Vec<f64>, base: &Point) -> std::result::Result<Point, f64> {
+    /// The chain at `x`, each leg continued from `base`'s; or, when a leg cannot follow, that
+    /// leg and the fraction of its way that it reached.
+    fn point_at(&self, x: Vec<f64>, base: &Point) -> std::result::Result<Point, (usize, f64)> {
         let mut legs: Vec<Leg> = Vec::with_capacity(base.legs.len());
         let mut theta = self.theta_start(&x);
         for (k, b) in base.legs.iter().enumerate() {
@@ -423,7 +441,7 @@ impl Optimizer<'_> {
             let l = match direct {
                 Some(l) => l,
                 None => continue_leg_within(b, v, theta, &self.s.corrector, TRIAL_SOLVES)
-                    .map_err(|(_, reached)| fraction_reached(b, &reached, v, theta))?,
+                    .map_err(|(_, reached)| (k, fraction_reached(b, &reached, v, theta)))?,
             };
             theta = l.theta0_rad + w_synodic() * l.tof_s;
             legs.push(l);
@@ -648,6 +666,7 @@ impl Optimizer<'_> {
                     total_dv_kms: f64::NAN,
                     epoch_shift_days: 0.0,
                     lost_leg: Some((k, e)),
+                    edge_leg: None,
                     merit_history: Vec::new(),
                 };
             }
@@ -661,6 +680,7 @@ impl Optimizer<'_> {
         let mut hess = vec![vec![0.0; n]; n];
         let mut curved = false;
         let mut model = self.model(&pt);
+        let mut edge_leg = None;
         let status = loop {
             if iterations >= self.s.max_iterations {
                 break Status::MaxIterations;
@@ -680,9 +700,9 @@ impl Optimizer<'_> {
             }
             let x: Vec<f64> = pt.x.iter().zip(&dx).map(|(a, b)| a + b).collect();
             let step = dx.iter().take(n).fold(0.0f64, |m, v| m.max(v.abs()));
-            let (trial, reached) = match self.point_at(x, &pt) {
-                Ok(t) => (Some(t), 1.0),
-                Err(f) => (None, f),
+            let (trial, reached, failed_leg) = match self.point_at(x, &pt) {
+                Ok(t) => (Some(t), 1.0, None),
+                Err((k, f)) => (None, f, Some(k)),
             };
             let trial_model = trial.as_ref().map(|t| self.model(t));
             // Curvature from every evaluated trial point, accepted or not.
@@ -708,6 +728,13 @@ impl Optimizer<'_> {
                 // corrector's and the conic solver's own errors: a rejected step there ends
                 // the run where it stands.
                 _ if predicted <= NOISE_KMS => break stationary,
+                // The point sits at the edge of a leg's family (a fold in v-infinity, where
+                // the leg's sensitivities grow without bound and the model keeps promising a
+                // decrease across it): what is left to gain there is below 0.2 m/s.
+                _ if trial_lost && predicted <= EDGE_KMS => {
+                    edge_leg = failed_leg;
+                    break stationary;
+                }
                 // A leg that could not follow the step (its family folds or ends there): the
                 // next step stays inside the part of the way that it reached.
                 _ if trial_lost => trust = step.min(trust) * (0.8 * reached).clamp(0.25, 0.5),
@@ -724,6 +751,7 @@ impl Optimizer<'_> {
             flybys: pt.flybys,
             legs: pt.legs,
             lost_leg: None,
+            edge_leg,
             merit_history: history,
         }
     }

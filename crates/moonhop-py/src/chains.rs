@@ -112,7 +112,8 @@ fn leg_row(leg: &moonhop_chains::leg::Leg, tol: &moonhop_core::Tolerances, impac
 /// the last arrival; `min_final_vinf_kms` (an escape floor); `epoch_window_days = (lo, hi)`
 /// (the start may move in time). Returns a dict: `status`, `iterations`, `total_dv_kms`,
 /// `capture_dv_kms` (NaN without a capture), `epoch_shift_days`, `lost_leg` (-1 if none) and
-/// `lost_status`, `merit_history`, `legs` (the database columns of each leg) and `flybys`
+/// `lost_status`, `edge_leg` (the leg whose family ends at the point where the run stopped, -1
+/// if none; `moonhop_chains::optimize::Solution::edge_leg`), `merit_history`, `legs` (the database columns of each leg) and `flybys`
 /// (`leg`, `vinf_in_r_kms`, `vinf_in_v_kms`, `vinf_out_r_kms`, `vinf_out_v_kms`, `bend_rad`,
 /// `max_bend_rad`, `rp_km`, `dv_kms`, `feasible`).
 #[pyfunction]
@@ -211,6 +212,7 @@ pub fn optimize_chain<'py>(
     d.set_item("epoch_shift_days", sol.epoch_shift_days)?;
     d.set_item("lost_leg", sol.lost_leg.map_or(-1, |l| l.0 as i64))?;
     d.set_item("lost_status", sol.lost_leg.map_or("", |l| l.1.as_str()))?;
+    d.set_item("edge_leg", sol.edge_leg.map_or(-1, |l| l as i64))?;
     d.set_item("merit_history", sol.merit_history.clone())?;
     d.set_item("legs", crate::correct::transfers_dict(py, &rows)?)?;
     let fb = PyDict::new(py);
