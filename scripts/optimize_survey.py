@@ -72,7 +72,7 @@ def main() -> int:
             rows.append(row)
             lost = f"  (lost {row['lost_reason']})" if row["status"] == "leg_lost" else ""
             if row["edge_leg"] is not None and row["edge_leg"] >= 0:
-                lost += f"  (at the edge of leg {row['edge_leg']}'s family)"
+                lost += f"  (stopped where leg {row['edge_leg']} could not follow)"
             print(f"{case['theta_deg']:5.0f} {case['vinf_kms']:4.1f} {case['search']:8} {case['rank']:1d} {obj:9} "
                   f"{str(row['status']):22} {row['iterations']:3d} {1000 * (row['total_dv_kms'] or float('nan')):9.1f} "
                   f"{dt:6.2f}  {' > '.join(c.names)}{lost}", flush=True)
@@ -90,8 +90,8 @@ def main() -> int:
         lost = sum(r["status"] == "leg_lost" for r in sel)
         share = conv / len(sel) if sel else 0.0
         edge = sum(r["status"] == "converged" and (r["edge_leg"] or -1) >= 0 for r in sel)
-        print(f"{obj:8} all: {conv} of {len(sel)} converged ({100 * share:.1f} %; {edge} of them at the edge of a "
-              f"leg's family), {lost} leg_lost")
+        print(f"{obj:8} all: {conv} of {len(sel)} converged ({100 * share:.1f} %; {edge} of them stopped where a "
+              f"leg could not follow a step promising < 0.1 m/s), {lost} leg_lost")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(rows, f, indent=1)

@@ -188,7 +188,7 @@ def optimize_chain(
     capture_orbit_km: Optional[tuple[float, float]] = None,
     min_final_vinf_kms: Optional[float] = None,
     epoch_window_days: Optional[tuple[float, float]] = None,
-    max_iterations: int = 100,
+    max_iterations: Optional[int] = None,
     trust_kms: float = 0.05,
     miss_tol_km: float = 1e-5,
     rtol: Optional[float] = None,

@@ -405,7 +405,7 @@ class Chain:
         capture_orbit_km: Optional[Tuple[float, float]] = None,
         min_final_vinf_kms: Optional[float] = None,
         epoch_window_days: Optional[Tuple[float, float]] = None,
-        max_iterations: int = 100,
+        max_iterations: Optional[int] = None,
     ) -> "Chain":
         """The cheapest flyable version of this sequence of families (SPEC §9).
 
@@ -418,7 +418,8 @@ class Chain:
         last arrival into the lunar orbit ``capture_orbit_km = (periapsis, apoapsis)``
         altitudes, km; default 100 x 10,000 km) and ``escape`` (the last arrival v-infinity at
         least ``min_final_vinf_kms``). A start encounter without an incoming vector (a
-        release) keeps the first leg at its speed.
+        release) keeps the first leg at its speed. ``max_iterations``: the budget of convex
+        subproblems (default the optimiser's, ``moonhop_chains::optimize::Settings``: 300).
 
         Returns a new chain: its legs converged at the optimum, :attr:`flybys` with each
         impulse ``powered_dv_kms`` (km/s) and periapsis, and :attr:`optimization` with the
@@ -426,10 +427,10 @@ class Chain:
         ``max_iterations``, ``leg_lost``) and totals; ``lost_leg``, ``lost_status`` and
         ``lost_reason`` (the leg that could not be solved at the start point, the corrector's
         status and, in words, why: e.g. its branch does not reach the phase where the exact
-        legs before it arrive; -1, ``''`` and ``''`` otherwise); ``edge_leg``, the leg whose family ends at the returned point when the
-        optimum lies on that edge (a fold of the family in v-infinity; the steps across it
-        promised less than 0.1 m/s, what is left to gain before the edge is under 0.2 m/s),
-        else -1. The best point found is returned whatever the
+        legs before it arrive; -1, ``''`` and ``''`` otherwise); ``edge_leg``, the leg that could not follow the last step when the run
+        stopped there (the step promised less than 0.1 m/s and the leg's family folds or ends
+        within it, or its correction ran out of budget: the optimum of these families to about
+        0.2 m/s), else -1. The best point found is returned whatever the
         status.
         """
         if objective not in ("min_dv", "capture", "escape"):
@@ -449,7 +450,7 @@ class Chain:
             raise InvalidInputError("min_final_vinf_kms needs objective='escape'")
         cap = None if capture_orbit_km is None else _real_pair("capture_orbit_km", capture_orbit_km, "(periapsis, apoapsis)")
         win = None if epoch_window_days is None else _real_pair("epoch_window_days", epoch_window_days, "(lo, hi)")
-        if isinstance(max_iterations, bool) or not isinstance(max_iterations, int):
+        if max_iterations is not None and (isinstance(max_iterations, bool) or not isinstance(max_iterations, int)):
             raise InvalidInputError(f"invalid max_iterations = {max_iterations!r}: expected an integer")
         L = self.legs
         if L.height == 0:

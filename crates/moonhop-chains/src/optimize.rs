@@ -132,7 +132,9 @@ pub struct Settings {
 impl Default for Settings {
     fn default() -> Self {
         Self {
-            max_iterations: 100,
+            // Long chains creep along curved valleys of the merit (captures of 4 legs: 117
+            // and 172 iterations, 29 m/s and 1.4 m/s below where 100 left them).
+            max_iterations: 300,
             trust_kms: 0.05,
             min_trust_kms: 1e-10,
             tol_kms: 1e-10,
@@ -191,12 +193,12 @@ pub struct Solution {
     pub epoch_shift_days: f64,
     /// The lost leg and the corrector's status (status `LegLost`).
     pub lost_leg: Option<(usize, LegFailure)>,
-    /// The leg whose family ends at the returned point, when the run stopped there: a step
-    /// that promised a decrease of less than 1e-4 km/s (less than 2e-4 km/s left to gain
-    /// before the edge, see `EDGE_KMS`) left the region where that leg exists (its family
-    /// folds or ends in v-infinity or phase). The point is then the
-    /// best of the chain's families, a minimum on that edge, and the status `Converged` (or
-    /// `Infeasible` when a constraint is still violated).
+    /// The leg that could not follow the last step, when the run stopped there: the step
+    /// promised a decrease of less than 1e-4 km/s (see `EDGE_KMS`) and the leg's continuation
+    /// failed on the way (its family folds or ends in v-infinity or phase within the step, or
+    /// its correction needed more than the trial's budget). The point is then the best of the
+    /// chain's families within about 2e-4 km/s, and the status `Converged` (or `Infeasible`
+    /// when a constraint is still violated).
     pub edge_leg: Option<usize>,
     /// The merit after each accepted step, km/s (the first entry is the start point).
     pub merit_history: Vec<f64>,

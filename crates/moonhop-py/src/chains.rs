@@ -117,7 +117,7 @@ fn leg_row(leg: &moonhop_chains::leg::Leg, tol: &moonhop_core::Tolerances, impac
 /// (`leg`, `vinf_in_r_kms`, `vinf_in_v_kms`, `vinf_out_r_kms`, `vinf_out_v_kms`, `bend_rad`,
 /// `max_bend_rad`, `rp_km`, `dv_kms`, `feasible`).
 #[pyfunction]
-#[pyo3(signature = (theta_start_deg, start_vinf_kms, start_vinf_local, departure, vinf_kms, theta0_deg, lat0_deg, tof_days, min_alt_km=100.0, capture_orbit_km=None, min_final_vinf_kms=None, epoch_window_days=None, max_iterations=100, trust_kms=0.05, miss_tol_km=1e-5, rtol=None, impact_alt_km=100.0))]
+#[pyo3(signature = (theta_start_deg, start_vinf_kms, start_vinf_local, departure, vinf_kms, theta0_deg, lat0_deg, tof_days, min_alt_km=100.0, capture_orbit_km=None, min_final_vinf_kms=None, epoch_window_days=None, max_iterations=None, trust_kms=0.05, miss_tol_km=1e-5, rtol=None, impact_alt_km=100.0))]
 #[allow(clippy::too_many_arguments)]
 pub fn optimize_chain<'py>(
     py: Python<'py>,
@@ -133,7 +133,7 @@ pub fn optimize_chain<'py>(
     capture_orbit_km: Option<(f64, f64)>,
     min_final_vinf_kms: Option<f64>,
     epoch_window_days: Option<(f64, f64)>,
-    max_iterations: i64,
+    max_iterations: Option<i64>,
     trust_kms: f64,
     miss_tol_km: f64,
     rtol: Option<f64>,
@@ -166,6 +166,8 @@ pub fn optimize_chain<'py>(
             Some((p, a)) => Some(CaptureOrbit::new(p, a).map_err(from_chain)?),
             None => None,
         };
+        let defaults = optimize::Settings::default();
+        let max_iterations = max_iterations.unwrap_or(i64::from(defaults.max_iterations));
         if !(1..=10_000).contains(&max_iterations) {
             return Err(bad("max_iterations", max_iterations, "must lie in [1, 10000]"));
         }
@@ -189,7 +191,7 @@ pub fn optimize_chain<'py>(
             max_iterations: max_iterations as u32,
             trust_kms,
             corrector: CorrectorConfig { miss_tol_km, tol, ..CorrectorConfig::default() },
-            ..optimize::Settings::default()
+            ..defaults
         };
         Ok((problem, settings))
     })();
