@@ -13,7 +13,9 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/python -m pip install -q --disable-pip-version-check \
   "maturin>=1.9,<2" "numpy>=2" "scipy>=1.13" "polars>=1.0" "pytest>=8" "mypy>=1.10" \
-  "distributed>=2026.8" "matplotlib>=3.11" "hypothesis>=6" "skyfield-data>=7" "jplephem>=2.20"
+  "distributed>=2026.8" "matplotlib>=3.11" "hypothesis>=6" "skyfield-data>=7" "jplephem>=2.20" \
+  "oem>=0.4,<0.5"
+# oem (python-oem): the third-party OEM parser that reads moonhop's OEM files back in the tests.
 # The DE421 kernel for the ephemeris tests (Rust and Python): the one skyfield-data ships.
 MOONHOP_EPHEMERIS="${MOONHOP_EPHEMERIS:-$(.venv/bin/python -c 'import os, skyfield_data; print(os.path.join(os.path.dirname(skyfield_data.__file__), "data", "de421.bsp"))')}"
 export MOONHOP_EPHEMERIS

@@ -35,6 +35,10 @@ __all__ = [
     "ephemeris_states",
     "ephemeris_chain",
     "ephemeris_se_rot",
+    "gravity_samples",
+    "leg_samples",
+    "sampling_defaults",
+    "write_oem",
     "next_date_with_phase",
     "flybys",
     "max_bend",
@@ -319,6 +323,30 @@ def ephemeris_chain(eph: Ephemeris, start: str, names: Sequence[str], vinf_kms: 
 
 def ephemeris_se_rot(eph: Ephemeris, tdb_s: Sequence[float], r_km: Sequence[Sequence[float]]) -> npt.NDArray[np.float64]:
     """Geocentric ICRF positions (n, 3) at TDB epochs in the real se-rot frame."""
+
+def sampling_defaults() -> Tuple[float, float]:
+    """The default dense sampling (``moonhop_ephem::sampling::Sampling``): (step_fraction, max_step_s)."""
+
+def gravity_samples(eph: Ephemeris, kinds: Sequence[str], tdb_s: Sequence[float],
+                    y_in: Sequence[Sequence[float]], y_out: Sequence[Sequence[float]],
+                    step_fraction: Optional[float] = None, max_step_s: Optional[float] = None
+                    ) -> List[Tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]]:
+    """A chain flown with the Moon's gravity, from its nodes, densely sampled: (tdb_s, states (n, 6)) per leg."""
+
+def leg_samples(eph: Ephemeris, tdb_s: float, y0: Sequence[float], tof_s: float, moon_gravity: bool = False,
+                step_fraction: Optional[float] = None, max_step_s: Optional[float] = None
+                ) -> Tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """A leg flown in DE421 from ``y0`` at ``tdb_s`` for ``tof_s``, densely sampled: (tdb_s, states (n, 6))."""
+
+def write_oem(path: Union[str, "os.PathLike[str]"],
+              segments: Sequence[Tuple[Sequence[float], Sequence[Sequence[float]]]],
+              object_name: str, object_id: str, center_name: str = ..., ref_frame: str = ...,
+              originator: str = ..., comments: Sequence[str] = ...,
+              segment_comments: Optional[Sequence[Sequence[str]]] = None,
+              interpolation: Optional[str] = ..., interpolation_degree: int = 7,
+              creation_date: Optional[str] = None) -> None:
+    """Writes a CCSDS OEM 2.0 KVN file: one segment per (tdb_s, states (n, 6)), TDB epochs;
+    defaults: centre ``EARTH``, frame ``ICRF``, originator ``moonhop``, ``LAGRANGE``."""
 
 def next_date_with_phase(eph: Ephemeris, after: str, theta0_deg: float) -> str:
     """The first date at or after ``after`` whose solar phase is ``theta0_deg``."""

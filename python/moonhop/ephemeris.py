@@ -173,7 +173,10 @@ class GravityChain:
     ``date``, ``tdb_s``, ``alt_km``, ``dv_kms`` (the impulse there, along the velocity),
     ``speed_in_kms`` / ``speed_out_kms`` (relative to the Moon; at the release, "in" is the
     nominal release before its impulse), ``vinf_in_kms`` / ``vinf_out_kms`` (osculating),
-    ``incl_lunar_equator_deg``, ``incl_ecliptic_deg`` (of the hyperbola's plane).
+    ``incl_lunar_equator_deg``, ``incl_ecliptic_deg`` (of the hyperbola's plane), ``b_t_km``,
+    ``b_r_km`` (the B-plane parameters of the osculating selenocentric hyperbola: on its
+    outgoing asymptote at the release, its incoming one elsewhere; ``T = S x k / |S x k|`` with
+    ``S`` the asymptote's direction and ``k`` the ICRF pole, ``R = S x T``).
     ``trajectory``: ``tdb_s``, ``date`` and the geocentric ICRF state ``x_km`` ... ``vz_kms``.
     ``nodes``: the shooting's nodes, ``kind`` (the periapses' and ``free``), ``date``, ``tdb_s`` and the
     states arriving and leaving (``y_in``, ``y_out``: lists of six)."""
@@ -206,6 +209,67 @@ class GravityChain:
         p = _moonhop.ephemeris_se_rot(_open_ephemeris(self.ephemeris if ephemeris is None else ephemeris),
                                       t["tdb_s"].to_list(), r.tolist())
         return pl.DataFrame({"tdb_s": t["tdb_s"], "x_km": p[:, 0], "y_km": p[:, 1], "z_km": p[:, 2]})
+
+    def samples(self, step_fraction: Optional[float] = None, max_step_s: Optional[float] = None,
+                ephemeris: Optional[PathLike] = None) -> pl.DataFrame:
+        """The trajectory flown again from :attr:`nodes` and sampled densely enough to be
+        interpolated (``moonhop_ephem::sampling``: steps of ``step_fraction`` of the local time
+        scale, default 0.05, at most ``max_step_s``, default 3600 s): ``leg`` (1 from the release
+        on; each leg from a periapsis, its state after the impulse, to the next, its state
+        before), ``tdb_s`` and the geocentric ICRF state ``x_km`` ... ``vz_kms``."""
+        arcs = self._arcs(step_fraction, max_step_s, ephemeris)
+        legs = np.concatenate([np.full(len(t), k + 1, dtype=np.int64) for k, (t, _) in enumerate(arcs)])
+        t = np.concatenate([a[0] for a in arcs])
+        y = np.concatenate([a[1] for a in arcs])
+        return pl.DataFrame({"leg": legs, "tdb_s": t, **{k: y[:, i] for i, k in enumerate(_STATE_COLUMNS)}})
+
+    def _arcs(self, step_fraction: Optional[float], max_step_s: Optional[float],
+              ephemeris: Optional[PathLike]) -> List[Any]:
+        if not self.ok:
+            raise InvalidInputError(f"invalid chain: it did not fly (status {self.status}), there is no trajectory to sample")
+        n = self.nodes
+        return list(_moonhop.gravity_samples(
+            _open_ephemeris(self.ephemeris if ephemeris is None else ephemeris), n["kind"].to_list(),
+            n["tdb_s"].to_list(), n["y_in"].to_list(), n["y_out"].to_list(),
+            step_fraction=None if step_fraction is None else real("step_fraction", step_fraction),
+            max_step_s=None if max_step_s is None else real("max_step_s", max_step_s)))
+
+    def _comments(self) -> List[str]:
+        out = [f"moonhop: a chain flown in DE421 with the Moon's gravity (Earth, Moon, Sun point masses), "
+               f"status {self.status}, impulses {self.total_dv_kms * 1e3:.3f} m/s",
+               "periapses (B-plane: T = S x k / |S x k|, k the ICRF pole, R = S x T; outgoing asymptote "
+               "at the release, incoming elsewhere):"]
+        for r in self.periapses.iter_rows(named=True):
+            out.append(f"  {r['kind']} {r['date']} alt {r['alt_km']:.3f} km dv {r['dv_kms'] * 1e3:.3f} m/s "
+                       f"B.T {r['b_t_km']:.3f} km B.R {r['b_r_km']:.3f} km")
+        return out
+
+    def to_oem(self, path: PathLike, object_name: str = "MOONHOP", object_id: str = "MOONHOP", *,
+               comments: Sequence[str] = (), originator: str = "moonhop", interpolation: Optional[str] = "LAGRANGE",
+               interpolation_degree: int = 7, step_fraction: Optional[float] = None,
+               max_step_s: Optional[float] = None, creation_date: Optional[str] = None,
+               ephemeris: Optional[PathLike] = None) -> None:
+        """Writes the flown trajectory as a CCSDS OEM 2.0 file (KVN; ``moonhop_ephem::oem``): centre
+        EARTH, frame ICRF, time system TDB, one segment per leg (:meth:`samples`), the periapses
+        with their B-plane parameters and ``comments`` as header comments. GMAT and STK read it
+        (``INTERPOLATION = LAGRANGE``, degree 7 by default; ``HERMITE`` or ``None`` otherwise)."""
+        arcs = self._arcs(step_fraction, max_step_s, ephemeris)
+        kinds = self.periapses["kind"].to_list()
+        _moonhop.write_oem(os.fspath(path), [(t.tolist(), y.tolist()) for t, y in arcs], str(object_name), str(object_id),
+                           originator=str(originator), comments=self._comments() + [str(c) for c in comments],
+                           segment_comments=[[f"leg {k + 1}: {a} -> {b}"] for k, (a, b) in enumerate(zip(kinds, kinds[1:]))],
+                           interpolation=interpolation, interpolation_degree=int(interpolation_degree),
+                           creation_date=creation_date)
+
+    def to_parquet(self, path: PathLike, step_fraction: Optional[float] = None, max_step_s: Optional[float] = None,
+                   ephemeris: Optional[PathLike] = None) -> None:
+        """Writes :meth:`samples` as a Parquet file whose key-value metadata holds the periapses
+        (``moonhop_periapses``: :attr:`periapses` as JSON, with their B-plane parameters), the
+        frame (``ref_frame`` ICRF, ``center_name`` EARTH, ``time_system`` TDB: ``tdb_s`` is TDB
+        seconds past J2000), ``status`` and ``total_dv_kms``."""
+        meta = {"moonhop_periapses": self.periapses.write_json(), "ref_frame": "ICRF", "center_name": "EARTH",
+                "time_system": "TDB", "status": self.status, "total_dv_kms": repr(self.total_dv_kms)}
+        self.samples(step_fraction, max_step_s, ephemeris).write_parquet(os.fspath(path), metadata=meta)
 
     @staticmethod
     def _from_rust(d: Mapping[str, Any], ephemeris: Optional[str]) -> "GravityChain":
@@ -294,6 +358,33 @@ class EphemerisChain:
         r = np.column_stack([tr["x_km"].to_numpy(), tr["y_km"].to_numpy(), tr["z_km"].to_numpy()])
         p = _moonhop.ephemeris_se_rot(_open_ephemeris(self.ephemeris), tr["tdb_s"].to_list(), r.tolist())
         return pl.DataFrame({"leg": tr["leg"], "tdb_s": tr["tdb_s"], "x_km": p[:, 0], "y_km": p[:, 1], "z_km": p[:, 2]})
+
+    def to_oem(self, path: PathLike, object_name: str = "MOONHOP", object_id: str = "MOONHOP", *,
+               comments: Sequence[str] = (), originator: str = "moonhop", interpolation: Optional[str] = "LAGRANGE",
+               interpolation_degree: int = 7, step_fraction: Optional[float] = None,
+               max_step_s: Optional[float] = None, creation_date: Optional[str] = None) -> None:
+        """Writes the patched chain's legs (massless Moon, each from the Moon's centre to the
+        next encounter, up to the first leg that failed) as a CCSDS OEM 2.0 file, one segment
+        per leg, sampled as :meth:`GravityChain.samples`; see :meth:`GravityChain.to_oem`. The
+        legs meet at the Moon's centre with the flybys' velocity jumps between segments."""
+        eph = _open_ephemeris(self.ephemeris)
+        arcs, labels = [], []
+        for r in self.legs.iter_rows(named=True):
+            if r["status"] == "failed":
+                break
+            t, y = _moonhop.leg_samples(eph, float(r["tdb_s"]), [*r["r0_km"], *r["v0_kms"]], float(r["tof_days"]) * 86_400.0,
+                                        moon_gravity=False,
+                                        step_fraction=None if step_fraction is None else real("step_fraction", step_fraction),
+                                        max_step_s=None if max_step_s is None else real("max_step_s", max_step_s))
+            arcs.append((t.tolist(), y.tolist()))
+            labels.append([f"leg {r['leg']}: {r['name']} ({r['status']}), massless Moon"])
+        if not arcs:
+            raise InvalidInputError("invalid chain: no leg was flown, there is no trajectory to export")
+        head = [f"moonhop: a chain patched in DE421 (massless Moon), flybys {self.total_dv_kms * 1e3:.3f} m/s"]
+        _moonhop.write_oem(os.fspath(path), arcs, str(object_name), str(object_id), originator=str(originator),
+                           comments=head + [str(c) for c in comments], segment_comments=labels,
+                           interpolation=interpolation, interpolation_degree=int(interpolation_degree),
+                           creation_date=creation_date)
 
     def plot(self, ax: Any = None, **kw: Any) -> Any:
         """The DE421 trajectory in ``se-rot`` over the model chain's (:func:`moonhop.plot.ephemeris_chain`)."""

@@ -30,6 +30,9 @@ pub enum EphemError {
     /// A table leg asked for at a date whose solar phase is not the leg's theta0.
     #[error("the date's solar phase is {phase_deg:.3} deg but the leg's theta0 is {theta0_deg:.3} deg (more than {max_deg} deg apart): take the family's leg at the date's phase")]
     PhaseMismatch { phase_deg: f64, theta0_deg: f64, max_deg: f64 },
+    /// A file that could not be written (an empty path: the caller's writer).
+    #[error("cannot write {path}: {reason}", path = path.display())]
+    Write { path: PathBuf, reason: String },
     /// The propagation failed (step budget, non-finite state).
     #[error("ephemeris propagation failed: {reason}")]
     Integration { reason: String },

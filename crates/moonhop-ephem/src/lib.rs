@@ -14,7 +14,12 @@
 //! - [`leg`]: a table leg re-converged in DE421 in (lat0, beta, TOF), massless Moon.
 //! - [`chain`]: a model chain's legs re-converged one after the other in DE421, patched-conic
 //!   flybys between them.
-//! - [`orientation`]: the ecliptic and lunar poles, for inclinations.
+//! - [`orientation`]: the ecliptic and lunar poles, for inclinations; the B-plane of a
+//!   hyperbola.
+//! - [`sampling`]: flown trajectories sampled densely enough to be interpolated (the step a
+//!   fraction of the local time scale).
+//! - [`oem`]: CCSDS Orbit Ephemeris Messages (OEM 2.0 KVN, TDB epochs), the interchange form
+//!   of a flown chain.
 //! - [`constants`]: the GM values of DE421, with their source.
 //!
 //! Units: km, s, km/s, rad inside; degrees and ISO dates at the edges, as everywhere.
@@ -27,8 +32,10 @@ mod error;
 pub mod kernel;
 pub mod leg;
 mod lsq;
+pub mod oem;
 pub mod orientation;
 pub mod propagate;
+pub mod sampling;
 pub mod shoot;
 pub mod time;
 pub mod windows;

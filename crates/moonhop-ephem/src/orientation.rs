@@ -1,7 +1,7 @@
 //! Reference directions for reporting inclinations (SPEC §8): the ecliptic pole and the Moon's
-//! spin pole, in ICRF axes.
+//! spin pole, in ICRF axes; the B-plane of a hyperbola about the Moon.
 
-use crate::ephemeris::{Ephemeris, Vec3, cross, dot, unit};
+use crate::ephemeris::{Ephemeris, Vec3, cross, dot, norm, unit};
 use crate::error::{EphemError, Result};
 use crate::time::TdbSeconds;
 
@@ -60,6 +60,43 @@ pub fn to_se_rot(eph: &Ephemeris, tdb_s: &[TdbSeconds], r_km: &[Vec3]) -> Result
         .collect()
 }
 
+/// The reference pole of the B-plane's `T` axis: the ICRF pole (the J2000 mean equator's, as a
+/// GMAT `BPlane` in a Moon-centred `MJ2000Eq` system).
+pub const B_PLANE_POLE: Vec3 = [0.0, 0.0, 1.0];
+
+/// The B-plane parameters `(B . T, B . R)` (km) of the osculating two-body orbit of state
+/// `rho`, `u` (km, km/s, relative to the attracting body of `mu` km^3/s^2), on its incoming
+/// asymptote (`incoming`) or its outgoing one; NaN when the orbit is not a hyperbola.
+///
+/// With `S` the asymptote's unit direction (the motion along it), `h = rho x u`, the
+/// eccentricity vector `e` and `p = h x e / |h x e|`: `S = ±e/|e|^2 + sqrt(|e|^2 - 1)/|e| p`
+/// (+ incoming, - outgoing), `B = (|h| / v_inf) S x h/|h|` (from the body to the asymptote's
+/// closest point), `T = S x k / |S x k|` with `k` [`B_PLANE_POLE`], `R = S x T` (Vallado,
+/// *Fundamentals of Astrodynamics and Applications*, 4th ed., sec. 12.4).
+pub fn b_plane_km(rho: Vec3, u: Vec3, mu: f64, incoming: bool) -> (f64, f64) {
+    let r = norm(rho);
+    let v2 = dot(u, u);
+    let vinf2 = v2 - 2.0 * mu / r;
+    let h = cross(rho, u);
+    let hn = norm(h);
+    if !(vinf2 > 0.0 && hn > 0.0) {
+        return (f64::NAN, f64::NAN);
+    }
+    let ru = dot(rho, u);
+    let ev = [0, 1, 2].map(|i| ((v2 - mu / r) * rho[i] - ru * u[i]) / mu);
+    let e = norm(ev);
+    let (eh, hh) = (unit(ev), [h[0] / hn, h[1] / hn, h[2] / hn]);
+    let p = cross(hh, eh);
+    let sgn = if incoming { 1.0 } else { -1.0 };
+    let (ce, cp) = (sgn / e, (e * e - 1.0).max(0.0).sqrt() / e);
+    let s = [0, 1, 2].map(|i| ce * eh[i] + cp * p[i]);
+    let b = hn / vinf2.sqrt();
+    let bv = cross(s, hh).map(|x| b * x);
+    let t = unit(cross(s, B_PLANE_POLE));
+    let rr = cross(s, t);
+    (dot(bv, t), dot(bv, rr))
+}
+
 /// Angle between two vectors, deg in [0, 180].
 pub fn angle_deg(a: Vec3, b: Vec3) -> f64 {
     let c = cross(a, b);
@@ -91,6 +128,31 @@ mod tests {
             assert!(p[0] < -1.4e8 && p[1].abs() < 1e-3 && p[2].abs() < 1e-3, "{p:?}");
             assert!(angle_deg(a[2], ecliptic_pole()) < 0.01, "{}", angle_deg(a[2], ecliptic_pole()));
         }
+    }
+
+    /// The B-plane of a hyperbola built from its elements: |B| is the impact parameter
+    /// `rp sqrt(1 + 2 mu / (rp vinf^2))`, `B` is normal to the asymptote, the incoming and the
+    /// outgoing asymptotes of one hyperbola are its mirror images, and an equatorial hyperbola
+    /// (plane normal to the pole) has `B . R = 0`.
+    #[test]
+    fn val_b_plane_of_a_hyperbola_from_its_elements() {
+        let mu: f64 = 4902.8;
+        let (rp, vinf): (f64, f64) = (1837.4, 0.9);
+        let vp = (vinf * vinf + 2.0 * mu / rp).sqrt();
+        let want = rp * (1.0 + 2.0 * mu / (rp * vinf * vinf)).sqrt();
+        // Equatorial, prograde: periapsis on +x, moving +y.
+        let (bt, br) = b_plane_km([rp, 0.0, 0.0], [0.0, vp, 0.0], mu, true);
+        assert!(br.abs() < 1e-9 && (bt.abs() - want).abs() < 1e-9, "{bt} {br} {want}");
+        let (bt2, br2) = b_plane_km([rp, 0.0, 0.0], [0.0, vp, 0.0], mu, false);
+        assert!(br2.abs() < 1e-9 && (bt2.abs() - want).abs() < 1e-9, "{bt2} {br2}");
+        // A polar hyperbola: B along the pole, so B . T = 0.
+        let (bt, br) = b_plane_km([0.0, 0.0, rp], [vp, 0.0, 0.0], mu, true);
+        assert!(bt.abs() < 1e-9 && (br.abs() - want).abs() < 1e-9, "{bt} {br}");
+        // An inclined one: |B| is the impact parameter, off the periapsis too.
+        let (s, c) = 0.7_f64.sin_cos();
+        let (bt, br) = b_plane_km([rp, 0.0, 0.0], [0.0, vp * c, vp * s], mu, true);
+        assert!(((bt * bt + br * br).sqrt() - want).abs() < 1e-9);
+        assert!(b_plane_km([rp, 0.0, 0.0], [0.0, 1.0, 0.0], mu, true).0.is_nan());
     }
 
     /// Cassini's laws: the lunar equator stays inclined by ~1.54 deg to the ecliptic (the

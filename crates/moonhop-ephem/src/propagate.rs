@@ -228,6 +228,60 @@ pub fn states_at<B: Bodies>(force: &Force<'_, B>, y0: [f64; 6], times_s: &[f64],
     }
 }
 
+/// The trajectory from `y0` (geocentric r in km, v in km/s) sampled at times it chooses as it
+/// goes: `t = 0`, then each next time `step(t, y)` (s, > 0) after the last sample, and
+/// `t_end_s` (a step that would pass it, or leave less than a step before it, is cut so that
+/// the last steps split the rest evenly). The integrator's steps are those of [`states_at`] to
+/// `t_end_s` (the samples are read on its dense output), so a sample equals the state
+/// [`states_at`] gives at the same time.
+pub fn states_stepped<B: Bodies>(
+    force: &Force<'_, B>,
+    y0: [f64; 6],
+    t_end_s: f64,
+    tol: &Tolerances,
+    mut step: impl FnMut(f64, &[f64; 6]) -> f64,
+) -> Result<Vec<(f64, [f64; 6])>> {
+    if !(t_end_s.is_finite() && t_end_s >= 0.0) {
+        return Err(EphemError::InvalidInput { name: "t_end_s", value: t_end_s.to_string(), reason: "must be finite and >= 0" });
+    }
+    if y0.iter().any(|x| !x.is_finite()) {
+        return Err(EphemError::InvalidInput { name: "state", value: format!("{y0:?}"), reason: "must be finite" });
+    }
+    let mut out = vec![(0.0, y0)];
+    if t_end_s == 0.0 {
+        return Ok(out);
+    }
+    // The next sample after `t` (at state `y`).
+    let mut next_after = |t: f64, y: &[f64; 6]| -> Result<f64> {
+        let h = step(t, y);
+        if !(h.is_finite() && h > 0.0) {
+            return Err(EphemError::InvalidInput { name: "sample step", value: h.to_string(), reason: "must be finite and > 0" });
+        }
+        let rest = t_end_s - t;
+        Ok(if rest <= h {
+            t_end_s
+        } else if rest < 2.0 * h {
+            t + 0.5 * rest
+        } else {
+            t + h
+        })
+    };
+    let mut next = next_after(0.0, &y0)?;
+    let sys = Plain(force);
+    let mut st = Dop853::new(&sys, 0.0, y0, t_end_s, options(tol)).map_err(ode)?;
+    loop {
+        let done = st.step().map_err(ode)? == StepOutcome::ReachedEnd;
+        while next <= st.t() || done {
+            let y = st.dense(next.min(st.t())).map_err(ode)?;
+            out.push((next, y));
+            if next >= t_end_s {
+                return Ok(out);
+            }
+            next = next_after(next, &y)?;
+        }
+    }
+}
+
 /// An event along a leg.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Event {

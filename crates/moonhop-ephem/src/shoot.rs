@@ -43,7 +43,7 @@ use crate::chain::Patched;
 use crate::ephemeris::{Ephemeris, Vec3, cross, dot, norm, sub, unit};
 use crate::error::{EphemError, Result};
 use crate::lsq::DampedLsq;
-use crate::orientation::{angle_deg, ecliptic_pole, moon_pole};
+use crate::orientation::{angle_deg, b_plane_km, ecliptic_pole, moon_pole};
 use crate::propagate::{Force, flow_hinted, rate, states_at, transition, transition_hinted};
 use crate::time::TdbSeconds;
 use clarabel::algebra::CscMatrix;
@@ -228,6 +228,11 @@ pub struct Periapsis {
     /// Inclination of the hyperbola's plane to the lunar equator and to the ecliptic, deg.
     pub incl_lunar_equator_deg: f64,
     pub incl_ecliptic_deg: f64,
+    /// B-plane parameters of the same hyperbola (km, [`crate::orientation::b_plane_km`]: `T`
+    /// in the ICRF equator): on its outgoing asymptote at the release, on its incoming one at
+    /// the flybys and the end.
+    pub b_t_km: f64,
+    pub b_r_km: f64,
 }
 
 /// A chain flown with the Moon's gravity.
@@ -274,9 +279,9 @@ impl Shot {
 }
 
 /// Bodies read `dt` seconds later (a leg flown from a later node of one table of bodies).
-struct Shifted<'a, B: Bodies> {
-    inner: &'a B,
-    dt: f64,
+pub(crate) struct Shifted<'a, B: Bodies> {
+    pub(crate) inner: &'a B,
+    pub(crate) dt: f64,
 }
 
 impl<B: Bodies> Bodies for Shifted<'_, B> {
@@ -880,6 +885,7 @@ impl Shooter<'_> {
             let dv = if kind == NodeKind::End { 0.0 } else { norm(sub(uo, ui)) };
             let u = if kind == NodeKind::Start { uo } else { ui };
             let h = cross(rho, u);
+            let b = b_plane_km(rho, u, MU, kind != NodeKind::Start);
             // At the release, "in" is the nominal release before its impulse.
             let (has_in, has_out) = (true, kind != NodeKind::End);
             periapses.push(Periapsis {
@@ -893,6 +899,8 @@ impl Shooter<'_> {
                 vinf_out_kms: if has_out { vinf(uo) } else { f64::NAN },
                 incl_lunar_equator_deg: angle_deg(h, moon_pole(tdb)),
                 incl_ecliptic_deg: angle_deg(h, ecliptic_pole()),
+                b_t_km: b.0,
+                b_r_km: b.1,
             });
         }
         let flyby_dv = self.objective(z).1;

@@ -211,6 +211,15 @@ pub fn to_utc_string(epoch: Epoch) -> String {
     format!("{y:04}-{mo:02}-{d:02}T{h:02}:{mi:02}:{s:02}.{:03}Z", ns / 1_000_000)
 }
 
+/// Formats TDB (ET) seconds past J2000 as a TDB calendar date to the microsecond, without a
+/// zone: `2000-01-01T12:00:00.000000` is `0.0` (hifitime's ET calendar; the CCSDS epoch form
+/// `YYYY-MM-DDThh:mm:ss.ffffff` of a message whose `TIME_SYSTEM` is TDB).
+pub fn to_tdb_string(tdb_s: TdbSeconds) -> String {
+    let e = from_tdb_seconds(tdb_s).round(Unit::Microsecond * 1);
+    let (y, mo, d, h, mi, s, ns) = e.to_gregorian(TimeScale::ET);
+    format!("{y:04}-{mo:02}-{d:02}T{h:02}:{mi:02}:{s:02}.{:06}", ns / 1_000)
+}
+
 /// TDB (ET) seconds past J2000 of an ISO 8601 UTC date.
 pub fn parse_tdb_seconds(input: &str) -> Result<TdbSeconds> {
     parse_date(input).map(tdb_seconds)
@@ -258,6 +267,21 @@ mod tests {
         for s in ["2016-12-30T23:59:60Z", "2017-06-30T23:59:60Z", "2016-12-31T12:00:60Z", "2016-12-31T23:59:60+01:00"] {
             assert!(matches!(parse_date(s), Err(EphemError::UnparsableDate { .. })), "{s}");
         }
+    }
+
+    /// J2000 is 2000-01-01T12:00:00 TDB; a day and a microsecond on is the next day's noon and
+    /// a microsecond; rounding goes to the nearest microsecond; dates before J2000 too.
+    #[test]
+    fn regress_tdb_strings() {
+        assert_eq!(to_tdb_string(0.0), "2000-01-01T12:00:00.000000");
+        assert_eq!(to_tdb_string(86_400.000_001), "2000-01-02T12:00:00.000001");
+        assert_eq!(to_tdb_string(-0.000_000_4), "2000-01-01T12:00:00.000000");
+        assert_eq!(to_tdb_string(-43_200.5), "1999-12-31T23:59:59.500000");
+        // 2022-11-16T06:47:44Z is 69.184 s of TT - UTC and a ~1.6 ms periodic term later in TDB.
+        let t = parse_tdb_seconds("2022-11-16T06:47:44Z").unwrap();
+        assert!(to_tdb_string(t).starts_with("2022-11-16T06:48:53.18"), "{}", to_tdb_string(t));
+        // 365 days of 86,400 s from 2000-01-01T12:00 (a leap year): 2000-12-31T12:00.
+        assert_eq!(to_tdb_string(365.0 * 86_400.0), "2000-12-31T12:00:00.000000");
     }
 
     #[test]

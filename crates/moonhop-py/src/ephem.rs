@@ -27,6 +27,7 @@ pub fn from_ephem(e: &EphemError) -> Failure {
         | EphemError::InvalidInput { .. }
         | EphemError::PhaseMismatch { .. } => Failure::Input(msg),
         EphemError::Integration { .. } => Failure::Integration(msg),
+        EphemError::Write { .. } => Failure::Io(msg),
     }
 }
 
@@ -40,6 +41,13 @@ impl From<EphemError> for Failure {
 #[pyclass(name = "Ephemeris", module = "moonhop._moonhop", frozen)]
 pub struct Ephemeris {
     kernel: Kernel,
+}
+
+impl Ephemeris {
+    /// The opened kernel (for the other modules of the binding).
+    pub(crate) fn kernel(&self) -> &Kernel {
+        &self.kernel
+    }
 }
 
 #[pymethods]
@@ -441,6 +449,8 @@ fn shot_dict<'py>(py: Python<'py>, s: &moonhop_ephem::shoot::Shot, path: &[(f64,
     put_f64(&p, "vinf_out_kms", pa.iter().map(|x| x.vinf_out_kms).collect())?;
     put_f64(&p, "incl_lunar_equator_deg", pa.iter().map(|x| x.incl_lunar_equator_deg).collect())?;
     put_f64(&p, "incl_ecliptic_deg", pa.iter().map(|x| x.incl_ecliptic_deg).collect())?;
+    put_f64(&p, "b_t_km", pa.iter().map(|x| x.b_t_km).collect())?;
+    put_f64(&p, "b_r_km", pa.iter().map(|x| x.b_r_km).collect())?;
     d.set_item("periapses", p)?;
     let n = PyDict::new(py);
     n.set_item("kind", s.nodes.iter().map(|x| x.kind.name()).collect::<Vec<_>>())?;

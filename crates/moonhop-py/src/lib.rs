@@ -13,6 +13,7 @@ mod chains;
 mod correct;
 mod ephem;
 mod errors;
+mod oem;
 mod pattern;
 mod tables;
 
@@ -445,5 +446,9 @@ fn _moonhop(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(ephem::next_date_with_phase, m)?)?;
     m.add_function(wrap_pyfunction!(ephem::ephemeris_chain, m)?)?;
     m.add_function(wrap_pyfunction!(ephem::ephemeris_se_rot, m)?)?;
+    m.add_function(wrap_pyfunction!(oem::sampling_defaults, m)?)?;
+    m.add_function(wrap_pyfunction!(oem::gravity_samples, m)?)?;
+    m.add_function(wrap_pyfunction!(oem::leg_samples, m)?)?;
+    m.add_function(wrap_pyfunction!(oem::write_oem, m)?)?;
     Ok(())
 }
