@@ -234,3 +234,19 @@ def test_bad_exports_are_refused(one_leg, tmp_path) -> None:  # type: ignore[no-
     with pytest.raises(moonhop.MoonhopError, match="cannot write"):
         one_leg.to_oem(tmp_path / "no" / "such" / "a.oem")
     assert not (tmp_path / "a.oem").exists()
+
+
+def test_hermite_file_reads_back(one_leg, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """INTERPOLATION = HERMITE (positions with their velocities, degree 5: 3 states a window):
+    python-oem's Hermite reader agrees with a degree-7 Lagrange one near the release."""
+    path = tmp_path / "h.oem"
+    one_leg.to_oem(path, interpolation="HERMITE", interpolation_degree=5)
+    msg = oem.OrbitEphemerisMessage.open(path)
+    assert (msg.segments[0].metadata["INTERPOLATION"], msg.segments[0].metadata["INTERPOLATION_DEGREE"]) == ("HERMITE", 5)
+    from astropy.time import TimeDelta
+
+    s = one_leg.samples().filter(pl.col("leg") == 1)
+    e = msg.segments[0].useable_start_time + TimeDelta(1234.5, format="sec")
+    want = lagrange(s["tdb_s"].to_numpy() - s["tdb_s"][0], s.select(COLUMNS).to_numpy(),
+                    np.array([tdb_s_of(e) - s["tdb_s"][0]]), 7)[0]
+    assert np.linalg.norm(msg(e).position - want[:3]) < 1e-2

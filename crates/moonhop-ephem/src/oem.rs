@@ -325,6 +325,51 @@ mod tests {
         assert_eq!(Interpolation::Hermite(5).points(), 3);
     }
 
+    /// The Coo leg from a 1.2 km/s release on the Artemis I date, flown with the Moon's
+    /// gravity, as a message: one segment from the release to the final periapsis (their
+    /// states), every node's epoch a sample with the node's state, and the B-plane of each
+    /// periapsis of the size of its hyperbola's impact parameter.
+    #[test]
+    fn val_a_flown_leg_as_a_message() {
+        use crate::chain::patched;
+        use crate::leg::{Settings as LegSettings, TableLeg, tests_kernel};
+        use crate::shoot::{NodeKind, Settings as ShootSettings, shoot};
+        use moonhop_core::Subscript;
+        let eph = tests_kernel();
+        let t0 = crate::time::parse_tdb_seconds("2022-11-16T06:47:44Z").unwrap();
+        let legs = [TableLeg {
+            name: "Coo".into(),
+            vinf_kms: 1.2,
+            departure: Subscript::Outward,
+            theta0_deg: 86.955935,
+            lat0_deg: -20.49201,
+            tof_days: 77.001607,
+            vinf_f_kms: 0.778663,
+        }];
+        let p = patched(&eph, t0, &legs, 100.0, &LegSettings::default()).unwrap();
+        let set = ShootSettings::default();
+        let shot = shoot(&eph, t0, &p, &set).unwrap();
+        let segs = shot_segments(&eph, &shot, &Sampling::default(), &set.tol).unwrap();
+        assert_eq!(segs.len(), 1);
+        assert_eq!(segs[0].comments, ["leg 1: release -> end"]);
+        let (first, last) = (shot.nodes[0], shot.nodes[shot.nodes.len() - 1]);
+        assert_eq!(segs[0].states[0], (first.tdb_s, first.y_out));
+        assert_eq!(*segs[0].states.last().unwrap(), (last.tdb_s, last.y_in));
+        for n in shot.nodes.iter().filter(|n| n.kind == NodeKind::Free) {
+            assert!(segs[0].states.contains(&(n.tdb_s, n.y_out)));
+        }
+        let text = to_oem_string(&OemHeader::new("MOONHOP COO", "2022-999A"), &segs).unwrap();
+        assert_eq!(text.matches("META_START").count(), 1);
+        assert_eq!(text.lines().filter(|l| l.starts_with("202")).count(), segs[0].states.len());
+        let mu = crate::bodies::Gm::DE421.moon;
+        for pa in &shot.periapses {
+            let rp = pa.alt_km + moonhop_core::constants::R_MOON;
+            let vinf = if pa.kind == NodeKind::Start { pa.vinf_out_kms } else { pa.vinf_in_kms };
+            let b = rp * (1.0 + 2.0 * mu / (rp * vinf * vinf)).sqrt();
+            assert!((pa.b_t_km.hypot(pa.b_r_km) - b).abs() < 1e-6 * b, "{pa:?}");
+        }
+    }
+
     #[test]
     fn files_are_written_whole_or_not_at_all() {
         let dir = std::env::temp_dir().join(format!("moonhop-oem-{}", std::process::id()));
