@@ -89,7 +89,7 @@ def chain_time(db: moonhop.Database, repeats: int) -> None:
     from moonhop.chains import Encounter
 
     date = "2022-11-16T06:47:44Z"
-    found = db.chains(Encounter.at_date(date, vinf_kms=0.6), max_legs=3, min_legs=3, objective="max_vinf",
+    found = db.chains(Encounter.at_date(date, vinf_kms=0.6), fly=False, max_legs=3, min_legs=3, objective="max_vinf",
                       monotone=True, top=400, min_alt_km=100.0, max_leg_tof_days=120.0)
     for c in found.refine(only_ok=True):
         if c.to_ephemeris(date).lost_leg is None:

@@ -55,7 +55,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     a = ap.parse_args()
     db = moonhop.Database.default()
-    found = db.chains(Encounter.at_date(DATE, vinf_kms=0.6), max_legs=3, min_legs=3, top=400, min_alt_km=100.0,
+    found = db.chains(Encounter.at_date(DATE, vinf_kms=0.6), fly=False, max_legs=3, min_legs=3, top=400, min_alt_km=100.0,
                       max_leg_tof_days=120.0)
     moonhop.dates.ephemeris()
     flying, every, ratios = [], [], []

@@ -134,7 +134,7 @@ def main() -> int:
 
     # The escape: the first chain that survives DE421 and then flies with the Moon's gravity
     # (of the first MAX_GRAVITY_TRIES that survive DE421).
-    found = db.chains(Encounter.at_date(args.date, vinf_kms=0.6), max_legs=3, min_legs=3, objective="max_vinf",
+    found = db.chains(Encounter.at_date(args.date, vinf_kms=0.6), fly=False, max_legs=3, min_legs=3, objective="max_vinf",
                       monotone=True, top=30, min_alt_km=MIN_ALT_KM, max_leg_tof_days=MAX_LEG_TOF_DAYS)
     for k, esc in enumerate(flyable(found, args.date)):
         out["escape"] = report("Escape (v-infinity raised from 0.6 km/s)", *esc)
@@ -148,7 +148,7 @@ def main() -> int:
     # The capture: the first chain that survives DE421 and then flies with the Moon's gravity into
     # a 100 km periapsis (of the first MAX_GRAVITY_TRIES); where none does, the one-leg capture
     # from the same release is flown with gravity instead.
-    found = db.chains(Encounter.at_date(args.date, vinf_kms=1.2), max_legs=3, min_legs=2, objective="min_vinf",
+    found = db.chains(Encounter.at_date(args.date, vinf_kms=1.2), fly=False, max_legs=3, min_legs=2, objective="min_vinf",
                       monotone=True, top=30, min_alt_km=MIN_ALT_KM, max_leg_tof_days=MAX_LEG_TOF_DAYS)
     png = os.path.join(args.out, "artemis_i_capture.png")
     for k, cap in enumerate(flyable(found, args.date)):
@@ -163,7 +163,7 @@ def main() -> int:
         return 1
     c = out["capture"]
     if c["gravity"]["status"] == "infeasible":
-        one = first_flyable(db.chains(Encounter.at_date(args.date, vinf_kms=1.2), max_legs=1, min_legs=1, objective="min_vinf",
+        one = first_flyable(db.chains(Encounter.at_date(args.date, vinf_kms=1.2), fly=False, max_legs=1, min_legs=1, objective="min_vinf",
                                       top=30, min_alt_km=MIN_ALT_KM, max_leg_tof_days=MAX_LEG_TOF_DAYS), args.date)
         if one is not None:
             print(f"\n== Capture with the Moon's gravity: the one-leg {one[0].names[0]} into a {PERI_ALT_KM:.0f} km periapsis")

@@ -45,7 +45,7 @@ def main() -> int:
     summary = []
     for vinf, n, cap, k in SEARCHES:
         # Escapes raise v-infinity, captures lower it (the search's objective).
-        found = db.chains(Encounter.at_date(DATE, vinf_kms=vinf), max_legs=n, min_legs=n, top=400, min_alt_km=MIN_ALT_KM,
+        found = db.chains(Encounter.at_date(DATE, vinf_kms=vinf), fly=False, max_legs=n, min_legs=n, top=400, min_alt_km=MIN_ALT_KM,
                           max_leg_tof_days=MAX_LEG_TOF_DAYS, objective="max_vinf" if cap is None else "min_vinf")
         capture = f"{cap:.0f} km" if cap is not None else "—"
         times, fly, lost, seen = [], 0, 0, set()

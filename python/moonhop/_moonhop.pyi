@@ -18,6 +18,9 @@ __all__ = [
     "FamilyPattern",
     "MAX_VINF_KMS",
     "MISS_TOL_FRACTION",
+    "fly_chains",
+    "FLY_MAX_LEG_REVS",
+    "FLY_MAX_TRIED",
     "QUERY_ALL_STATUSES",
     "QUERY_STATUS",
     "SCHEMA_VERSION",
@@ -68,6 +71,11 @@ QUERY_ALL_STATUSES: str
 #: The corrector's miss tolerance of exact transfers as a fraction of the table's
 #: (``moonhop_chains::exact::MISS_TOL_FRACTION``).
 MISS_TOL_FRACTION: float
+#: The most revolutions of one leg among the candidates that a search flies from a date
+#: (``moonhop_ephem::fly::DEFAULT_MAX_LEG_REVS``).
+FLY_MAX_LEG_REVS: int
+#: The most candidates a search from a date flies (``moonhop_ephem::fly::Settings::max_tried``).
+FLY_MAX_TRIED: int
 
 def coverage_deg(theta0_deg: Sequence[float], max_gap_deg: float) -> float:
     """Degrees of theta0 covered by the angles (neighbours at most ``max_gap_deg`` apart)."""
@@ -271,6 +279,8 @@ def search_chains(
     max_total_dv_kms: Optional[float] = None,
     min_final_vinf_kms: Optional[float] = None,
     max_final_vinf_kms: Optional[float] = None,
+    max_alt_km: Optional[float] = None,
+    max_leg_revs: Optional[int] = None,
 ) -> Dict[str, Any]:
     """Beam search of chains over ``index``; leg columns with a ``chain`` column, and per
     chain ``score``, ``tof_days_total``, ``dv_kms_total``. See ``moonhop.chains.search``."""
@@ -320,6 +330,15 @@ def ephemeris_chain(eph: Ephemeris, start: str, names: Sequence[str], vinf_kms: 
                     segment_days: Optional[float] = None, samples_per_segment: int = 40) -> Dict[str, Any]:
     """A model chain's legs re-converged one after the other in DE421, patched flybys; with
     ``gravity``, then flown with the Moon's gravity (in "shot")."""
+
+def fly_chains(eph: Ephemeris, start: str, index: ChainIndex, chain: Sequence[int], names: Sequence[str],
+               vinf_kms: Sequence[float], departures: Sequence[str], theta0_deg: Sequence[float],
+               lat0_deg: Sequence[float], tof_days: Sequence[float], vinf_f_kms: Sequence[float],
+               objective: str, want: int, min_alt_km: float, max_tried: Optional[int] = None,
+               batch: Optional[int] = None, capture_alt_km: Optional[float] = None, rtol: Optional[float] = None,
+               miss_tol_km: Optional[float] = None, samples_per_segment: int = 40) -> Dict[str, Any]:
+    """The candidate chains flown from a date, massless then with the Moon's gravity, until
+    ``want`` fly; the tried ones with their outcomes, the best indices by real cost."""
 
 def ephemeris_se_rot(eph: Ephemeris, tdb_s: Sequence[float], r_km: Sequence[Sequence[float]]) -> npt.NDArray[np.float64]:
     """Geocentric ICRF positions (n, 3) at TDB epochs in the real se-rot frame."""

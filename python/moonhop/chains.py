@@ -23,6 +23,7 @@ vanishes, and reports what remains (bend against the maximum, miss distances).
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
@@ -32,7 +33,7 @@ import polars as pl
 from . import _moonhop, flyby
 from .flyby import bend_rad, max_bend_rad
 from ._moonhop import IntegrationError, InvalidInputError
-from ._checks import real
+from ._checks import real, switch
 from ._propagate import propagate
 from ._transfer import Transfer, arrival_phase_deg, vinf_local
 
@@ -63,12 +64,17 @@ class Encounter:
     incoming v-infinity in the Moon's (Rhat, Vhat) basis (km/s), whose flyby the first leg must
     satisfy; or, without it, ``vinf_kms`` alone: a departure of that speed in any direction (a
     spacecraft released at the Moon). ``epoch_days``: time of the encounter on the chain's clock.
+    ``date``: the real date of epoch 0 (ISO 8601 UTC, set by :meth:`at_date`), and the kernel
+    ``ephemeris`` it was read from (None: the default one); a search from an encounter with a
+    date flies its candidates in DE421 (see :func:`search`).
     """
 
     theta_deg: float
     vinf_kms: Optional[float] = None
     vinf_local_kms: Optional[Tuple[float, float]] = None
     epoch_days: float = 0.0
+    date: Optional[str] = None
+    ephemeris: Optional[str] = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "theta_deg", real("theta_deg", self.theta_deg))
@@ -108,12 +114,13 @@ class Encounter:
                 vinf_local_kms: Optional[Tuple[float, float]] = None, ephemeris: Optional[str] = None) -> "Encounter":
         """The encounter at a real date (ISO 8601 UTC string or datetime, see
         :mod:`moonhop.dates`): its phase is the DE421 solar phase there, its epoch 0."""
-        from .dates import phase_at
+        from .dates import _date_text, phase_at
 
         theta = phase_at(date, ephemeris=ephemeris)
         if not isinstance(theta, float):
             raise InvalidInputError(f"invalid date {date!r}: expected one date, not a sequence of them")
-        return cls.at_epoch(0.0, theta, vinf_kms=vinf_kms, vinf_local_kms=vinf_local_kms)
+        enc = cls.at_epoch(0.0, theta, vinf_kms=vinf_kms, vinf_local_kms=vinf_local_kms)
+        return replace(enc, date=_date_text("date", date), ephemeris=None if ephemeris is None else os.fspath(ephemeris))
 
     @classmethod
     def after(cls, leg: Union[Transfer, Mapping[str, Any]], epoch_days: float = 0.0) -> "Encounter":
@@ -158,6 +165,11 @@ def search(
     max_total_dv_kms: Optional[float] = None,
     min_final_vinf_kms: Optional[float] = None,
     max_final_vinf_kms: Optional[float] = None,
+    max_alt_km: Optional[float] = None,
+    fly: Optional[bool] = None,
+    max_tried: Optional[int] = None,
+    capture_alt_km: Optional[float] = None,
+    max_leg_revs: Optional[int] = None,
 ) -> "Chains":
     """Search chains of up to ``max_legs`` legs (after ``start``) linked by lunar flybys.
 
@@ -170,6 +182,11 @@ def search(
             continues from its arrival) or an :class:`Encounter`.
         max_legs: most legs after the start, >= 1.
         min_alt_km: lowest flyby periapsis altitude, km (>= 0).
+        max_alt_km: highest flyby periapsis altitude, km (default 30,000 km,
+            ``moonhop_chains::search::DEFAULT_MAX_ALT_KM``: far above it the Earth's tide is
+            no longer small beside the Moon's pull, and the flyby no hyperbola; ``math.inf``
+            for no bound). A ballistic flyby's periapsis is the one its bend needs at the
+            mean speed.
         vinf_tol_kms: largest | |v_out| - |v_in| | at a ballistic flyby, km/s: a table level
             within it of the arrival speed provides the next legs (refinement removes the
             mismatch).
@@ -193,9 +210,26 @@ def search(
         min_final_vinf_kms, max_final_vinf_kms: requested window of the final arrival
             v-infinity (km/s); partial chains that cannot end in it are pruned by the SPEC §7
             invariant (``moonhop_chains::search`` documents the bound).
+        fly: fly the candidates in DE421 from the start's date (the default when the start
+            carries one, :meth:`Encounter.at_date`; False for the model search alone, a quick
+            look). The model search then proposes up to ``max_tried`` candidates (default 40,
+            legs of at most ``max_leg_revs`` revolutions, default 3:
+            ``moonhop_ephem::fly::DEFAULT_MAX_LEG_REVS`` says why); they are flown in
+            batches, each leg re-converged with a massless Moon, then the chain with the
+            Moon's gravity from a release ``min_alt_km`` above the Moon (captured at
+            ``capture_alt_km`` when given), until ``top`` fly (``moonhop_ephem::fly``).
+            The chains returned fly, best first by their real cost: the real final
+            v-infinity for ``max_vinf``, the impulses plus the burn into a capture orbit at
+            the last periapsis (apoapsis 10,000 km up) for ``min_vinf``, the impulses for
+            ``min_dv``, the time for ``min_tof``. Each has :attr:`Chain.flown` (the
+            :class:`~moonhop.ephemeris.EphemerisChain`, its ``.gravity`` the flight with
+            gravity) and :attr:`Chain.real_cost`; :attr:`Chains.flights` counts the
+            candidates tried and :attr:`Chains.dropped` lists the others with the reason.
+        max_leg_revs: most revolutions of one leg (any by default without flights).
 
     Returns:
-        :class:`Chains`, best first (ties broken by fewer legs then TOF).
+        :class:`Chains`, best first (ties broken by fewer legs then TOF; with flights, by
+        real cost).
     """
     if objective not in OBJECTIVES:
         raise InvalidInputError(f"invalid objective = {objective!r}: expected one of {', '.join(OBJECTIVES)}")
@@ -218,7 +252,24 @@ def search(
             if not (math.isfinite(x := real(nm, opt)) and x >= 0):
                 raise InvalidInputError(f"invalid {nm} = {opt!r}: must be finite and >= 0")
             budgets[nm] = x
+    if max_alt_km is not None:
+        max_alt_km = real("max_alt_km", max_alt_km)  # its bounds: SearchOptions::validate
     first, enc = _start(db, start)
+    flights = enc.date is not None if fly is None else switch("fly", fly)
+    if flights and enc.date is None:
+        raise InvalidInputError("fly=True needs a start with a date (Encounter.at_date)")
+    for nm, opt in (("max_tried", max_tried), ("capture_alt_km", capture_alt_km)):
+        if opt is not None and not flights:
+            raise InvalidInputError(f"{nm} needs the flights from a date (a start from Encounter.at_date, fly not False)")
+    if max_tried is not None and (isinstance(max_tried, bool) or not isinstance(max_tried, (int, np.integer)) or max_tried < 1):
+        raise InvalidInputError(f"invalid max_tried = {max_tried!r}: expected an integer >= 1")
+    if max_leg_revs is not None and (isinstance(max_leg_revs, bool) or not isinstance(max_leg_revs, (int, np.integer))):
+        raise InvalidInputError(f"invalid max_leg_revs = {max_leg_revs!r}: expected an integer")
+    if flights and max_leg_revs is None:
+        max_leg_revs = _moonhop.FLY_MAX_LEG_REVS
+    want = int(top)
+    if flights:
+        top = int(max_tried) if max_tried is not None else _moonhop.FLY_MAX_TRIED
     names = db.family_names(families) if families is not None else None
     res = _moonhop.search_chains(
         db.chain_index, enc.theta_deg, epoch_days=enc.epoch_days,
@@ -227,10 +278,14 @@ def search(
         max_legs=int(max_legs), min_legs=int(min_legs), min_alt_km=min_alt_km, vinf_tol_kms=vinf_tol_kms,
         max_tof_days=None if max_tof_days is None else real("max_tof_days", max_tof_days),
         max_leg_tof_days=None if max_leg_tof_days is None else real("max_leg_tof_days", max_leg_tof_days),
-        families=names, objective=objective, top=int(top), beam=int(beam), monotone=bool(monotone), **budgets)
+        families=names, objective=objective, top=int(top), beam=int(beam), monotone=bool(monotone),
+        max_alt_km=max_alt_km, max_leg_revs=None if max_leg_revs is None else int(max_leg_revs), **budgets)
     n_chains = len(res["score"])
     if n_chains == 0:
-        return Chains()
+        out = Chains()
+        if flights:
+            out.flights = {"candidates": 0, "tried": 0, "fly": 0, "leg_lost": 0, "infeasible": 0}
+        return out
     chain_of = np.asarray(res["chain"], dtype=np.int64)
     leg_no = np.arange(len(chain_of), dtype=np.int64) - np.searchsorted(chain_of, chain_of, side="left")
     table = pl.DataFrame({
@@ -240,8 +295,47 @@ def search(
         "table_name": res["name"],
     }, schema_overrides=_LEG_SCHEMA)
     parts = table.partition_by("chain", maintain_order=True, include_key=False)
-    return Chains([Chain(db=db, start=first, encounter=enc, legs=part, min_alt_km=min_alt_km,
-                         vinf_tol_kms=vinf_tol_kms) for part in parts])
+    found = Chains([Chain(db=db, start=first, encounter=enc, legs=part, min_alt_km=min_alt_km,
+                          vinf_tol_kms=vinf_tol_kms) for part in parts])
+    if not flights:
+        return found
+    return _fly(db, found, res, objective, want, min_alt_km, capture_alt_km, max_tried)
+
+
+def _fly(db: Database, found: "Chains", res: Mapping[str, Any], objective: str, want: int, min_alt_km: float,
+         capture_alt_km: Optional[float], max_tried: Optional[int]) -> "Chains":
+    """The candidates ``found`` (and their columns ``res``) flown from their start's date by
+    ``_moonhop.fly_chains``: the ones that fly, best first by real cost."""
+    from . import ephemeris as eph_mod
+    from .dates import _open_ephemeris
+
+    enc = found[0].encounter
+    kernel = _open_ephemeris(enc.ephemeris)
+    cap = None if capture_alt_km is None else real("capture_alt_km", capture_alt_km)
+    out = _moonhop.fly_chains(
+        kernel, str(enc.date), db.chain_index, [int(x) for x in res["chain"]], [str(n) for n in res["name"]],
+        [float(x) for x in res["vinf_kms"]], [str(d) for d in res["departure"]], [float(x) for x in res["theta0_deg"]],
+        [float(x) for x in res["lat0_deg"]], [float(x) for x in res["tof_days"]], [float(x) for x in res["vinf_f_kms"]],
+        objective, want, min_alt_km, max_tried=max_tried, capture_alt_km=cap, **db._table_tolerances())
+    tried = out["tried"]
+    best = Chains()
+    for i in out["best"]:
+        t = tried[i]
+        c = found[int(t["rank"])]
+        c.flown = eph_mod._from_rust(c, t["ephemeris"], min_alt_km, str(enc.date), enc.ephemeris)
+        c.real_cost = float(t["cost"])
+        c.model_rank = int(t["rank"])
+        best.append(c)
+    count = {k: sum(t["outcome"] == k for t in tried) for k in ("flies", "leg_lost", "infeasible")}
+    best.flights = {"candidates": int(out["candidates"]), "tried": len(tried), "fly": count["flies"],
+                    "leg_lost": count["leg_lost"], "infeasible": count["infeasible"]}
+    drop = [t for t in tried if t["outcome"] != "flies"]
+    best.dropped = pl.DataFrame({
+        "model_rank": [int(t["rank"]) for t in drop],
+        "names": [" > ".join(found[int(t["rank"])].names) for t in drop],
+        "outcome": [str(t["outcome"]) for t in drop], "reason": [str(t["reason"]) for t in drop],
+    }, schema={"model_rank": pl.Int64, "names": pl.String, "outcome": pl.String, "reason": pl.String})
+    return best
 
 
 def _real_pair(name: str, value: Any, expected: str) -> Tuple[float, float]:
@@ -308,6 +402,19 @@ class Chain:
     #: ``capture_dv_kms``, ``epoch_shift_days``, ``lost_leg``, ``lost_status``, ``lost_reason``,
     #: ``edge_leg``.
     optimization: Optional[Dict[str, Any]] = None
+    #: From a search that flies its candidates (a start with a date): the chain flown in DE421
+    #: (:class:`~moonhop.ephemeris.EphemerisChain`; ``flown.gravity`` the flight with the
+    #: Moon's gravity), its real cost (km/s, or s for ``min_tof``; smaller is better: minus the
+    #: final v-infinity for ``max_vinf``) and its rank in the model search (0 the first).
+    flown: Optional[Any] = None
+    real_cost: Optional[float] = None
+    model_rank: Optional[int] = None
+
+    @property
+    def gravity(self) -> Optional[Any]:
+        """The flight with the Moon's gravity (:class:`~moonhop.ephemeris.GravityChain`) of a
+        chain returned by a search from a date, else None."""
+        return None if self.flown is None else self.flown.gravity
 
     def __len__(self) -> int:
         return self.legs.height
@@ -650,7 +757,16 @@ class Chain:
 
 
 class Chains(List[Chain]):
-    """The chains of a search, best first, with their tables stacked (column ``chain``)."""
+    """The chains of a search, best first, with their tables stacked (column ``chain``).
+
+    After a search that flies its candidates (a start with a date): :attr:`flights`, the
+    counts ``candidates`` (the model search's), ``tried``, ``fly``, ``leg_lost`` (a leg did
+    not re-converge in DE421 with a massless Moon), ``infeasible`` (no flyable chain with the
+    Moon's gravity); :attr:`dropped`, one row per candidate tried that does not fly:
+    ``model_rank``, ``names``, ``outcome``, ``reason``."""
+
+    flights: Optional[Dict[str, int]] = None
+    dropped: Optional[pl.DataFrame] = None
 
     @property
     def legs(self) -> pl.DataFrame:

@@ -422,6 +422,13 @@ def chain(c: Any, date: DateLike, min_alt_km: Optional[float] = None, ephemeris:
                                    capture_alt_km=None if capture_alt_km is None else real("capture_alt_km", capture_alt_km),
                                    segment_days=None if segment_days is None else real("segment_days", segment_days),
                                    **c.db._table_tolerances())
+    return _from_rust(c, out, alt, date, ephemeris)
+
+
+def _from_rust(c: Any, out: Mapping[str, Any], alt: float, date: DateLike, ephemeris: Optional[PathLike]) -> EphemerisChain:
+    """The :class:`EphemerisChain` of the model chain ``c`` from the dict of
+    ``_moonhop.ephemeris_chain`` (or of one chain of ``_moonhop.fly_chains``)."""
+    legs = c.legs
     lg = pl.DataFrame({k: (v.tolist() if k in _VECTORS else v) for k, v in out["legs"].items()})
     used = out["table_theta0_deg"][: lg.height]
     lg = lg.with_columns(pl.Series("leg", legs["leg"].to_list()[: lg.height], dtype=pl.Int64),

@@ -118,7 +118,7 @@ class RefNode:
 def ref_search(db: Database, enc: Encounter, max_legs: int = 3, min_alt_km: float = 100.0, vinf_tol_kms: float = 0.15,
                max_tof_days: Optional[float] = None, families: Optional[Any] = None, objective: str = "max_vinf",
                top: int = 10, beam: int = 200, min_legs: int = 1, max_leg_tof_days: Optional[float] = None,
-               monotone: bool = False) -> List[RefNode]:
+               monotone: bool = False, max_alt_km: float = 30_000.0) -> List[RefNode]:
     df = db.transfers
     segs = {(lv, d): RefSegments(df.filter((pl.col("vinf_kms") == lv) & (pl.col("departure") == d)))
             for lv in db.levels for d in "io"}
@@ -144,7 +144,12 @@ def ref_search(db: Database, enc: Encounter, max_legs: int = 3, min_alt_km: floa
                     elif monotone and objective == "min_vinf":
                         ok &= vf < level
                     if node.vin is not None:
-                        ok &= bend(node.vin[None, :], local(level, lat0, dep)) <= max_bend(0.5 * (node.vmag + level), min_alt_km)
+                        # The flyby's periapsis (the one its bend needs at the mean speed)
+                        # between min_alt_km and max_alt_km: its bend between the largest
+                        # bends at the two altitudes.
+                        b = bend(node.vin[None, :], local(level, lat0, dep))
+                        vm = 0.5 * (node.vmag + level)
+                        ok &= (b <= max_bend(vm, min_alt_km)) & (b >= max_bend(vm, max_alt_km))
                     for j in np.nonzero(ok)[0]:
                         sub = str(seg.arrival[a[j]])
                         th_f = (node.theta + PHASE_RATE * tof[j]) % 360.0
@@ -332,10 +337,12 @@ def assert_cli_same(out: Any, got: Any) -> None:
 def test_cli_and_python_give_the_same_chains(db: Database, moonhop_bin: str) -> None:
     out = cli_chains(moonhop_bin, "--theta-deg", "77", "--vinf-local", "0.85,-0.3", "--max-legs", "3", "--families", "B*",
                      "--min-alt-km", "200", "--vinf-tol-kms", "0.1", "--max-dv-kms", "0.1", "--objective", "min_dv",
-                     "--top", "5", "--beam", "100", "--max-leg-tof-days", "90", "--max-tof-days", "200")
+                     "--top", "5", "--beam", "100", "--max-leg-tof-days", "90", "--max-tof-days", "200",
+                     "--max-alt-km", "inf")
     got = db.chains(Encounter(theta_deg=77.0, vinf_local_kms=(0.85, -0.3)), max_legs=3, families="B*", min_alt_km=200.0,
                     vinf_tol_kms=0.1, max_dv_kms=0.1, objective="min_dv", top=5, beam=100, max_leg_tof_days=90.0,
-                    max_tof_days=200.0)
+                    max_tof_days=200.0, max_alt_km=math.inf)
+    assert len(got) >= 3
     assert_cli_same(out, got)
 
 

@@ -46,7 +46,7 @@ def unix(d: str) -> float:
 @pytest.fixture(scope="module")
 def chain():  # type: ignore[no-untyped-def]
     db = moonhop.Database.default()
-    found = db.chains(Encounter.at_date(DATE, vinf_kms=0.9), max_legs=2, min_legs=2, objective="min_vinf",
+    found = db.chains(Encounter.at_date(DATE, vinf_kms=0.9), fly=False, max_legs=2, min_legs=2, objective="min_vinf",
                       monotone=True, top=30, min_alt_km=100.0)
     for c in found.refine(only_ok=True):
         e = c.to_ephemeris(DATE)

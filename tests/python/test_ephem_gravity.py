@@ -28,7 +28,7 @@ def one_leg():  # type: ignore[no-untyped-def]
     """The Coo leg from a 1.2 km/s release on the Artemis I date, with the Moon's gravity."""
     pytest.importorskip("jplephem")
     db = moonhop.Database.default()
-    found = db.chains(Encounter.at_date(DATE, vinf_kms=1.2), max_legs=1, min_legs=1, top=200, min_alt_km=100.0)
+    found = db.chains(Encounter.at_date(DATE, vinf_kms=1.2), fly=False, max_legs=1, min_legs=1, top=200, min_alt_km=100.0)
     for c in found:
         if list(c.names) == ["Coo"]:
             e = c.to_ephemeris(DATE, gravity=True)
@@ -43,7 +43,7 @@ def three_legs():  # type: ignore[no-untyped-def]
     120 d) that flies with the Moon's gravity, of the first four that survive DE421."""
     pytest.importorskip("jplephem")
     db = moonhop.Database.default()
-    found = db.chains(Encounter.at_date(DATE, vinf_kms=0.6), max_legs=3, min_legs=3, top=400, min_alt_km=100.0,
+    found = db.chains(Encounter.at_date(DATE, vinf_kms=0.6), fly=False, max_legs=3, min_legs=3, top=400, min_alt_km=100.0,
                       max_leg_tof_days=120.0)
     tried = 0
     for c in found.refine(only_ok=True):

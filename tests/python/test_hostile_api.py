@@ -334,7 +334,7 @@ def test_windows(kernel: None, db: moonhop.Database, kw: Dict[str, Any]) -> None
 @pytest.fixture(scope="module")
 def one_leg(kernel: None, db: moonhop.Database) -> Any:
     """A one-leg chain from the Artemis I date (the gravity tests' Coo)."""
-    for c in db.chains(Encounter.at_date(DATE, vinf_kms=1.2), max_legs=1, min_legs=1, top=200):
+    for c in db.chains(Encounter.at_date(DATE, vinf_kms=1.2), fly=False, max_legs=1, min_legs=1, top=200):
         if list(c.names) == ["Coo"]:
             return c
     pytest.skip("no Coo leg from the Artemis I date")

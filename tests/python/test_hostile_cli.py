@@ -293,6 +293,12 @@ def subcommands(w: Dict[str, Any]) -> Dict[str, Sub]:
              Flag("--top", at_least_one, ["1", "1e3"]), Flag("--beam", at_least_one, ["5", "1e3"]),
              Flag("--objective", lambda v: v in ("max_vinf", "min_vinf", "min_tof", "min_dv"), ["min_dv", "MIN_DV"]),
              Flag("--min-alt-km", non_negative, ["200"]), Flag("--vinf-tol-kms", non_negative, ["0.1"]),
+             # At least --min-alt-km (100 here); inf for no bound.
+             Flag("--max-alt-km", lambda v: (x := num(v)) is not None and x >= 100, ["200", "50", "100", "30000"]),
+             Flag("--max-leg-revs", lambda v: (n := whole(v)) is not None and 0 <= n < 2**64, ["0", "3", "1e3"]),
+             # The flights' flags need --date.
+             Flag("--max-tried", never, ["3", "40"]), Flag("--oem-dir", never, ["/tmp"]),
+             Flag("--capture-alt-km", never, ["100"]),
              Flag("--max-dv-kms", non_negative, ["0.1"]), Flag("--max-total-dv-kms", non_negative, ["0.2"]),
              Flag("--max-tof-days", positive, ["100"]), Flag("--max-leg-tof-days", positive, ["60"]),
              Flag("--families", family, FAMILY_VALUES)]),

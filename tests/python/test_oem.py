@@ -210,7 +210,7 @@ def test_patched_chain_to_oem(tmp_path) -> None:  # type: ignore[no-untyped-def]
     """The massless-Moon legs of the same chain: one segment from the Moon's centre at the
     release to the next encounter, read back by python-oem."""
     db = moonhop.Database.default()
-    found = db.chains(Encounter.at_date(DATE, vinf_kms=1.2), max_legs=1, min_legs=1, top=200, min_alt_km=100.0)
+    found = db.chains(Encounter.at_date(DATE, vinf_kms=1.2), fly=False, max_legs=1, min_legs=1, top=200, min_alt_km=100.0)
     c = next(c for c in found if list(c.names) == ["Coo"])
     e = c.to_ephemeris(DATE)
     path = tmp_path / "patched.oem"

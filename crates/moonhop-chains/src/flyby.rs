@@ -287,6 +287,15 @@ impl CaptureOrbit {
         let vo = (MU_MOON * (2.0 / rp - 2.0 / (rp + ra))).sqrt();
         (vh - vo, vinf_kms / vh)
     }
+
+    /// Burn at periapsis (km/s) into this orbit from a speed `speed_kms` relative to the Moon
+    /// there (a hyperbola's or an ellipse's; negative when the arrival is slower than the
+    /// orbit's periapsis speed).
+    pub fn dv_from_periapsis_speed_kms(&self, speed_kms: f64) -> f64 {
+        let rp = R_MOON + self.peri_alt_km;
+        let ra = R_MOON + self.apo_alt_km;
+        speed_kms - (MU_MOON * (2.0 / rp - 2.0 / (rp + ra))).sqrt()
+    }
 }
 
 #[cfg(test)]

@@ -11,10 +11,12 @@
 //!
 //! - **ballistic** (no budget): the level lies within `vinf_tol_kms` of the arrival speed and
 //!   the bend between the two vectors is at most [`flyby::max_bend_rad`] at the mean speed
-//!   and the lowest periapsis (refinement later removes the speed mismatch);
+//!   and the lowest periapsis, and at least the bend at the highest periapsis (`max_alt_km`,
+//!   [`DEFAULT_MAX_ALT_KM`]: a smaller bend needs a periapsis where the flyby is no
+//!   hyperbola) (refinement later removes the speed mismatch);
 //! - **powered** (`max_dv_kms` and/or `max_total_dv_kms`): the two-speed powered flyby
-//!   ([`flyby::flyby`]) has its periapsis above the lowest one and an impulse within the
-//!   per-flyby budget, and the chain's impulses sum to at most the total budget. Levels are
+//!   ([`flyby::flyby`]) has its periapsis between the lowest and the highest one and an
+//!   impulse within the per-flyby budget, and the chain's impulses sum to at most the total budget. Levels are
 //!   tried when the cheapest impulse between the two speeds (the flyby that bends the most,
 //!   periapsis at the lowest radius) fits the budget.
 //!
@@ -118,6 +120,16 @@ impl Start {
     }
 }
 
+/// The highest flyby periapsis altitude a search accepts by default, km. A patched-conic
+/// flyby is a hyperbola only where the Moon's pull dominates (SPEC §5): the Earth's tidal
+/// acceleration relative to the Moon, `2 muE r / aM^3`, is `2 (muE/muM) (r/aM)^3` of the
+/// Moon's `muM / r^2`, 9 % at 30,000 km altitude (r = 31,737 km) and 90 % at the sphere of
+/// influence (66,183 km from the centre). Far flybys are what the tables' ranking favours
+/// (the smallest bends give the freest choice of the next leg), and none of them exists with
+/// the real Moon's gravity: at the Artemis I date the escapes' flybys at 50,000-308,000 km
+/// above the Moon never flew.
+pub const DEFAULT_MAX_ALT_KM: f64 = 30_000.0;
+
 /// Options of [`search`] (see the module docs).
 #[derive(Debug, Clone, PartialEq)]
 pub struct SearchOptions {
@@ -126,6 +138,10 @@ pub struct SearchOptions {
     pub min_legs: usize,
     /// Lowest flyby periapsis altitude, km.
     pub min_alt_km: f64,
+    /// Highest flyby periapsis altitude, km ([`DEFAULT_MAX_ALT_KM`]; `f64::INFINITY` for none):
+    /// a ballistic flyby's periapsis is the one its bend needs at the mean speed, a powered
+    /// flyby's the two-speed one.
+    pub max_alt_km: f64,
     /// Largest speed mismatch of a ballistic flyby, km/s.
     pub vinf_tol_kms: f64,
     /// Largest total TOF of the legs and largest TOF of one leg, days.
@@ -133,6 +149,8 @@ pub struct SearchOptions {
     pub max_leg_tof_days: Option<f64>,
     /// Allowed family names (`None`: every family).
     pub families: Option<Vec<String>>,
+    /// Most revolutions of one leg (`None`: any; letters of its name minus one).
+    pub max_leg_revs: Option<usize>,
     pub objective: Objective,
     /// Chains returned.
     pub top: usize,
@@ -154,10 +172,12 @@ impl Default for SearchOptions {
             max_legs: 3,
             min_legs: 1,
             min_alt_km: 100.0,
+            max_alt_km: DEFAULT_MAX_ALT_KM,
             vinf_tol_kms: 0.15,
             max_tof_days: None,
             max_leg_tof_days: None,
             families: None,
+            max_leg_revs: None,
             objective: Objective::MaxVinf,
             top: 10,
             beam: 200,
@@ -182,6 +202,9 @@ impl SearchOptions {
             return Err(invalid("min_legs", self.min_legs as f64, format!("larger than max_legs = {}", self.max_legs)));
         }
         non_negative("min_alt_km", self.min_alt_km)?;
+        if !(self.max_alt_km >= self.min_alt_km) {
+            return Err(invalid("max_alt_km", self.max_alt_km, format!("must be at least min_alt_km = {}", self.min_alt_km)));
+        }
         non_negative("vinf_tol_kms", self.vinf_tol_kms)?;
         for (name, v) in [("max_tof_days", self.max_tof_days), ("max_leg_tof_days", self.max_leg_tof_days)] {
             if let Some(x) = v {
@@ -346,6 +369,7 @@ struct Searcher<'a> {
     opt: &'a SearchOptions,
     mask: Option<Vec<bool>>,
     rp_min_km: f64,
+    rp_max_km: f64,
     /// Per-flyby and total budgets (powered mode).
     budget: Option<(f64, f64)>,
 }
@@ -402,6 +426,8 @@ impl Searcher<'_> {
         for level in self.levels(node.vmag, node.vin.is_some(), total - node.dv) {
             let lv = self.index.levels_kms[level];
             let max_bend = flyby::mean_speed_max_bend_rad(node.vmag, lv, self.rp_min_km);
+            // The least bend: the one whose periapsis is the highest allowed.
+            let min_bend = flyby::mean_speed_max_bend_rad(node.vmag, lv, self.rp_max_km);
             // Ballistic min_dv: a lower bound now, the exact impulse only for the candidates
             // that can make the beam (see `select`).
             let lazy = self.budget.is_none() && opt.objective == Objective::MinDv && node.vin.is_some();
@@ -429,11 +455,14 @@ impl Searcher<'_> {
                                 continue;
                             }
                             let Ok(f) = flyby::flyby(vin, vout, opt.min_alt_km) else { continue };
+                            if !(f.rp_km <= self.rp_max_km) {
+                                continue;
+                            }
                             dv = f.dv_or_nan();
                             if !(dv <= per && node.dv + dv <= total) {
                                 continue;
                             }
-                        } else if !(bend <= max_bend) {
+                        } else if !(bend <= max_bend && bend >= min_bend) {
                             continue;
                         }
                     }
@@ -555,12 +584,22 @@ pub fn search(index: &BranchIndex, start: &Start, opt: &SearchOptions) -> Result
         }
         None => crate::error::positive("vinf_kms", start.vinf_kms)?,
     };
-    let mask = opt.families.as_ref().map(|f| index.name_mask(f));
+    let mut mask = opt.families.as_ref().map(|f| index.name_mask(f));
+    if let Some(cap) = opt.max_leg_revs {
+        // Revolutions of a name: its letters minus one (SPEC §3).
+        let allowed: Vec<&str> =
+            index.names.iter().filter(|n| n.chars().take_while(char::is_ascii_uppercase).count() <= cap + 1).map(String::as_str).collect();
+        let by_revs = index.name_mask(&allowed);
+        mask = Some(match mask {
+            Some(m) => m.iter().zip(&by_revs).map(|(a, b)| *a && *b).collect(),
+            None => by_revs,
+        });
+    }
     let budget = opt.powered().then(|| {
         let total = opt.max_total_dv_kms.unwrap_or(f64::INFINITY);
         (opt.max_dv_kms.unwrap_or(total), total)
     });
-    let s = Searcher { index, opt, mask, rp_min_km: R_MOON + opt.min_alt_km, budget };
+    let s = Searcher { index, opt, mask, rp_min_km: R_MOON + opt.min_alt_km, rp_max_km: R_MOON + opt.max_alt_km, budget };
     let window = opt.window();
     let reach = window.map(|w| s.reach_table(w, opt.max_legs));
     let mut nodes = vec![Node {

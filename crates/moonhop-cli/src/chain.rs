@@ -10,8 +10,9 @@ use moonhop_chains::exact::Settings as ExactSettings;
 use moonhop_core::Tolerances;
 use moonhop_db::{DbError, query};
 use moonhop_ephem::chain::{Patched, patched_on_table};
-use moonhop_ephem::leg::{Settings as LegSettings, TableLeg};
-use moonhop_ephem::shoot::{Settings as ShootSettings, Shot, shoot};
+use moonhop_ephem::fly::{Flown, Outcome, Settings as FlySettings, table_legs};
+use moonhop_ephem::leg::Settings as LegSettings;
+use moonhop_ephem::shoot::{Settings as ShootSettings, Shot};
 use std::path::PathBuf;
 
 /// A start leg's speed must equal a table level within this, km/s.
@@ -53,6 +54,10 @@ pub struct ChainArgs {
     /// Lowest flyby periapsis altitude, km.
     #[arg(long, default_value_t = 100.0, allow_hyphen_values = true)]
     pub min_alt_km: f64,
+    /// Highest flyby periapsis altitude, km (`inf` for none): far above it a flyby is no
+    /// hyperbola (moonhop_chains::search::DEFAULT_MAX_ALT_KM).
+    #[arg(long, default_value_t = moonhop_chains::search::DEFAULT_MAX_ALT_KM, allow_hyphen_values = true)]
+    pub max_alt_km: f64,
     /// Largest speed mismatch of a ballistic flyby, km/s.
     #[arg(long, default_value_t = 0.15, allow_hyphen_values = true)]
     pub vinf_tol_kms: f64,
@@ -79,19 +84,34 @@ pub struct ChainArgs {
     #[arg(long, default_value_t = 200, allow_hyphen_values = true)]
     pub beam: usize,
     /// Start at the Moon at a real date (ISO 8601 UTC) instead of --theta-deg: its DE421 solar
-    /// phase; every chain found is then also flown in DE421 from that date (legs re-converged
-    /// one after the other, patched-conic flybys, the cost on top of the model).
+    /// phase. The model search's candidates are then flown in DE421 from that date (legs
+    /// re-converged with a massless Moon, then the chain with the Moon's gravity, from a release
+    /// --min-alt-km above the Moon), and the --top chains that fly are shown, best first by
+    /// their real cost (moonhop_ephem::fly), with the reasons the others were dropped.
     #[arg(long, value_name = "DATE", allow_hyphen_values = true)]
     pub date: Option<String>,
     /// DE421 kernel for --date (default: $MOONHOP_EPHEMERIS, then skyfield-data's).
     #[arg(long, value_name = "PATH", allow_hyphen_values = true)]
     pub ephemeris: Option<PathBuf>,
-    /// With --date: also fly each chain whose legs all re-converged with the Moon's gravity
-    /// (multiple shooting between lunar periapses from a release --min-alt-km above the Moon,
-    /// the impulses minimised). About a second per chain.
+    /// With --date: the model search only (the chains at the date's phase, not flown).
     #[arg(long)]
-    pub gravity: bool,
-    /// With --gravity: capture at the last encounter into an orbit of this periapsis altitude, km.
+    pub model_only: bool,
+    /// With --date: every chain of the model search flown in DE421 with a massless Moon only
+    /// (patched-conic flybys, the cost on top of the model), none with the Moon's gravity.
+    #[arg(long)]
+    pub patched_only: bool,
+    /// Most revolutions of one leg (default with the flights of --date: 3,
+    /// moonhop_ephem::fly::DEFAULT_MAX_LEG_REVS; else any).
+    #[arg(long, value_name = "N", allow_hyphen_values = true)]
+    pub max_leg_revs: Option<usize>,
+    /// With --date: most candidates of the model search flown before giving up on --top that fly.
+    #[arg(long, value_name = "N", allow_hyphen_values = true)]
+    pub max_tried: Option<usize>,
+    /// With --date: write each chain that flies as a CCSDS OEM file (KVN, EARTH, ICRF, TDB; one
+    /// segment per leg) in this directory, `chain-K.oem` for the K-th shown.
+    #[arg(long, value_name = "DIR", allow_hyphen_values = true)]
+    pub oem_dir: Option<PathBuf>,
+    /// With --date: capture at the last encounter into an orbit of this periapsis altitude, km.
     #[arg(long, value_name = "KM", allow_hyphen_values = true)]
     pub capture_alt_km: Option<f64>,
     /// Print a JSON array of chains instead of tables.
@@ -111,6 +131,7 @@ fn flag_of(name: &str) -> &'static str {
         "top" => "--top",
         "beam" => "--beam",
         "min_alt_km" => "--min-alt-km",
+        "max_alt_km" => "--max-alt-km",
         "vinf_tol_kms" => "--vinf-tol-kms",
         "max_dv_kms" => "--max-dv-kms",
         "max_total_dv_kms" => "--max-total-dv-kms",
@@ -200,19 +221,43 @@ pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
     if args.date.is_none() && args.ephemeris.is_some() {
         return Err(bad("--ephemeris", args.ephemeris.as_ref().map_or(String::new(), |p| p.display().to_string()), "needs --date"));
     }
-    if args.date.is_none() && args.gravity {
-        return Err(bad("--gravity", "true", "needs --date"));
+    if args.model_only && args.patched_only {
+        return Err(bad("--patched-only", "true", "give --model-only or --patched-only, not both"));
     }
-    if let Some(h) = args.capture_alt_km {
-        if !args.gravity {
-            return Err(bad("--capture-alt-km", h, "needs --gravity"));
+    for (flag, given) in [("--model-only", args.model_only), ("--patched-only", args.patched_only), ("--max-tried", args.max_tried.is_some())] {
+        if given && args.date.is_none() {
+            return Err(bad(flag, "given", "needs --date"));
         }
     }
-    let gravity = ShootSettings { min_alt_km: args.min_alt_km, start_alt_km: args.min_alt_km, capture_alt_km: args.capture_alt_km, ..ShootSettings::default() };
-    if args.gravity {
-        if let Err(moonhop_ephem::EphemError::InvalidInput { name, value, reason }) = gravity.validate() {
+    if let Some(d) = &args.oem_dir {
+        if args.date.is_none() || args.model_only || args.patched_only {
+            return Err(bad("--oem-dir", d.display(), "needs --date and the flights with gravity (not --model-only or --patched-only)"));
+        }
+        if !d.is_dir() {
+            return Err(bad("--oem-dir", d.display(), "is not a directory"));
+        }
+    }
+    // The flights with the Moon's gravity: the default with a date.
+    let fly = args.date.is_some() && !args.model_only && !args.patched_only;
+    if let Some(h) = args.capture_alt_km {
+        if !fly {
+            return Err(bad("--capture-alt-km", h, "needs --date and the flights with gravity (not --model-only or --patched-only)"));
+        }
+    }
+    let mut fly_set = FlySettings {
+        want: args.top,
+        shoot: ShootSettings { min_alt_km: args.min_alt_km, start_alt_km: args.min_alt_km, capture_alt_km: args.capture_alt_km, ..ShootSettings::default() },
+        ..FlySettings::default()
+    };
+    if let Some(n) = args.max_tried {
+        fly_set.max_tried = n;
+    }
+    if fly {
+        if let Err(moonhop_ephem::EphemError::InvalidInput { name, value, reason }) = fly_set.validate() {
             let flag = match name {
                 "capture_alt_km" => "--capture-alt-km",
+                "max_tried" => "--max-tried",
+                "want" => "--top",
                 _ => "--min-alt-km",
             };
             return Err(bad(flag, value, reason));
@@ -252,6 +297,7 @@ pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
         max_legs: args.max_legs,
         min_legs: args.min_legs,
         min_alt_km: args.min_alt_km,
+        max_alt_km: args.max_alt_km,
         vinf_tol_kms: args.vinf_tol_kms,
         families: None,
         objective,
@@ -294,9 +340,11 @@ pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
         }
     };
     let names: Option<Vec<String>> = families.map(|p| p.select(index.names.iter().map(String::as_str)));
-    let opt = SearchOptions { families: names, ..opt };
+    let top = if fly { fly_set.max_tried } else { opt.top };
+    let max_leg_revs = args.max_leg_revs.or(fly.then_some(moonhop_ephem::fly::DEFAULT_MAX_LEG_REVS));
+    let opt = SearchOptions { families: names, top, max_leg_revs, ..opt };
     let found = search::search(&index, &start, &opt).map_err(from_chain)?;
-    if found.is_empty() {
+    if found.is_empty() && !args.json {
         println!("note: no chain found from this start");
     }
     let start_json = start_row.as_ref().map(|(name, lv, th, dep, h, s)| {
@@ -307,32 +355,25 @@ pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
             "theta_f_deg": s.theta_deg, "branch_id": index.rows.branch_id[h.row],
         })
     });
-    // Each chain flown in DE421 from the date.
+    // The flights with the Moon's gravity: the candidates that fly, best first by real cost.
+    if let (true, Some((eph, t0, theta))) = (fly, &dated) {
+        let exact = ExactSettings::for_table(Tolerances::with_rtol(db.meta.config.rtol), Some(db.meta.config.miss_tol_km)).map_err(from_chain)?;
+        let candidates: Vec<_> = found.iter().map(table_legs).collect();
+        let flown = moonhop_ephem::fly::fly(eph, &index, &exact, *t0, &candidates, objective, &fly_set)?;
+        return print_flown(args, &found, &start, &flown, start_json, eph, *theta);
+    }
+    // Each chain flown in DE421 from the date, with a massless Moon.
     let flown: Vec<Option<(Patched, Option<Shot>)>> = match &dated {
         Some((eph, t0, _)) => {
             let exact = ExactSettings::for_table(Tolerances::with_rtol(db.meta.config.rtol), Some(db.meta.config.miss_tol_km)).map_err(from_chain)?;
             let mut out = Vec::with_capacity(found.len());
             for c in &found {
-                let legs: Vec<TableLeg> = c
-                    .legs
-                    .iter()
-                    .map(|l| TableLeg {
-                        name: l.name.clone(),
-                        vinf_kms: l.vinf_kms,
-                        departure: l.departure,
-                        theta0_deg: l.theta0_deg,
-                        lat0_deg: l.lat0_deg,
-                        tof_days: l.tof_days,
-                        vinf_f_kms: l.vinf_f_kms,
-                    })
-                    .collect();
-                let p = patched_on_table(eph, &index, &exact, *t0, &legs, args.min_alt_km, &LegSettings::default())?;
-                let shot = if args.gravity && p.lost_leg.is_none() {
-                    Some(shoot(eph, *t0, &p, &gravity)?)
-                } else {
+                let p = if args.model_only {
                     None
+                } else {
+                    Some((patched_on_table(eph, &index, &exact, *t0, &table_legs(c), args.min_alt_km, &LegSettings::default())?, None))
                 };
-                out.push(Some((p, shot)));
+                out.push(p);
             }
             out
         }
@@ -379,6 +420,107 @@ pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
                 text.push_str(&gravity_text(s));
             }
         }
+    }
+    crate::db::print(&text)
+}
+
+/// The flights' result: the chains that fly, best first, each with its model tables, its
+/// DE421 legs and its flight with gravity; then how many candidates were tried and why the
+/// others were dropped.
+fn print_flown(
+    args: &ChainArgs,
+    found: &[FoundChain],
+    start: &Start,
+    flown: &Flown,
+    start_json: Option<serde_json::Value>,
+    eph: &moonhop_ephem::Ephemeris,
+    theta: f64,
+) -> anyhow::Result<()> {
+    let count = |name: &str| flown.tried.iter().filter(|t| t.outcome.name() == name).count();
+    let reason = |t: &moonhop_ephem::fly::Tried| -> String { t.reason() };
+    let mut written: Vec<String> = Vec::new();
+    if let Some(dir) = &args.oem_dir {
+        for (k, &i) in flown.best.iter().enumerate() {
+            let t = &flown.tried[i];
+            let Some(shot) = &t.shot else { continue };
+            let segs = moonhop_ephem::oem::shot_segments(eph, shot, &moonhop_ephem::sampling::Sampling::default(), &ShootSettings::default().tol)?;
+            let names: Vec<&str> = found[t.rank].legs.iter().map(|l| l.name.as_str()).collect();
+            let mut header = moonhop_ephem::oem::OemHeader::new("MOONHOP", &format!("CHAIN-{k}"));
+            header.comments = vec![format!("moonhop chain {k}: {} from {}", names.join(" > "), args.date.as_deref().unwrap_or(""))];
+            let path = dir.join(format!("chain-{k}.oem"));
+            moonhop_ephem::oem::write_oem_file(&path, &header, &segs)?;
+            written.push(path.display().to_string());
+        }
+    }
+    let summary = serde_json::json!({
+        "candidates": flown.candidates, "tried": flown.tried.len(), "fly": count("flies"),
+        "leg_lost": count("leg_lost"), "infeasible": count("infeasible"),
+    });
+    if args.json {
+        let chains: Vec<serde_json::Value> = flown
+            .best
+            .iter()
+            .map(|&i| {
+                let t = &flown.tried[i];
+                let mut j = chain_json(&found[t.rank], start, args.min_alt_km, args.vinf_tol_kms);
+                j["model_rank"] = t.rank.into();
+                if let Outcome::Flies { cost } = t.outcome {
+                    j["real_cost"] = cost.into();
+                }
+                j["ephemeris"] = ephemeris_json(&t.patched);
+                if let Some(s) = &t.shot {
+                    j["ephemeris"]["gravity"] = gravity_json(s);
+                }
+                j
+            })
+            .collect();
+        let dropped: Vec<serde_json::Value> = flown
+            .tried
+            .iter()
+            .filter(|t| !matches!(t.outcome, Outcome::Flies { .. }))
+            .map(|t| {
+                let names: Vec<&str> = found[t.rank].legs.iter().map(|l| l.name.as_str()).collect();
+                serde_json::json!({ "model_rank": t.rank, "names": names, "outcome": t.outcome.name(), "reason": reason(t) })
+            })
+            .collect();
+        let out = serde_json::json!({ "start": start_json, "chains": chains, "flights": summary, "dropped": dropped, "oem_files": written });
+        return crate::db::print(&(serde_json::to_string(&out)? + "\n"));
+    }
+    let mut text = String::new();
+    if let Some(d) = &args.date {
+        text.push_str(&format!("start {d}: solar phase {theta:.4} deg in {}\n", eph.path().display()));
+    }
+    for (k, &i) in flown.best.iter().enumerate() {
+        let t = &flown.tried[i];
+        text.push_str(&chain_text(k, &found[t.rank], start, args.min_alt_km, args.vinf_tol_kms));
+        text.push_str(&format!("  model rank {}\n", t.rank + 1));
+        text.push_str(&ephemeris_text(&t.patched));
+        if let Some(s) = &t.shot {
+            text.push_str(&gravity_text(s));
+        }
+    }
+    text.push_str(&format!(
+        "flights: {} of {} candidates tried: {} fly, {} lost a leg in DE421, {} infeasible with the Moon's gravity\n",
+        flown.tried.len(),
+        flown.candidates,
+        count("flies"),
+        count("leg_lost"),
+        count("infeasible")
+    ));
+    if flown.best.len() < args.top {
+        text.push_str(&format!(
+            "note: {} of the --top {} fly (raise --max-tried, now {}, or widen the search)\n",
+            flown.best.len(),
+            args.top,
+            args.max_tried.unwrap_or(FlySettings::default().max_tried)
+        ));
+    }
+    for t in flown.tried.iter().filter(|t| !matches!(t.outcome, Outcome::Flies { .. })) {
+        let names: Vec<&str> = found[t.rank].legs.iter().map(|l| l.name.as_str()).collect();
+        text.push_str(&format!("  dropped: model rank {} {}: {}\n", t.rank + 1, names.join(" > "), reason(t)));
+    }
+    for w in &written {
+        text.push_str(&format!("wrote {w}\n"));
     }
     crate::db::print(&text)
 }

@@ -14,6 +14,8 @@
 //! - [`leg`]: a table leg re-converged in DE421 in (lat0, beta, TOF), massless Moon.
 //! - [`chain`]: a model chain's legs re-converged one after the other in DE421, patched-conic
 //!   flybys between them.
+//! - [`shoot`]: a patched chain flown again with the Moon's gravity (multiple shooting).
+//! - [`fly`]: the model search's candidates flown from a date, ranked by their real cost.
 //! - [`orientation`]: the ecliptic and lunar poles, for inclinations; the B-plane of a
 //!   hyperbola.
 //! - [`sampling`]: flown trajectories sampled densely enough to be interpolated (the step a
@@ -29,6 +31,7 @@ pub mod chain;
 pub mod constants;
 pub mod ephemeris;
 mod error;
+pub mod fly;
 pub mod kernel;
 pub mod leg;
 mod lsq;

@@ -16,7 +16,7 @@ use numpy::{PyArray1, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-fn from_chain(e: ChainError) -> Failure {
+pub(crate) fn from_chain(e: ChainError) -> Failure {
     match e {
         ChainError::Core(c) => Failure::from(c),
         other => Failure::Input(other.to_string()),
@@ -429,7 +429,7 @@ fn count(name: &str, v: i64) -> Outcome<usize> {
 /// pattern). Returns a dict of leg columns with a `chain` column (index of the chain, best
 /// first) and per chain `score`, `tof_days_total`, `dv_kms_total`.
 #[pyfunction]
-#[pyo3(signature = (index, theta_deg, epoch_days=0.0, vinf_kms=None, vinf_local_kms=None, max_legs=3, min_legs=1, min_alt_km=100.0, vinf_tol_kms=0.15, max_tof_days=None, max_leg_tof_days=None, families=None, objective="max_vinf", top=10, beam=200, monotone=false, max_dv_kms=None, max_total_dv_kms=None, min_final_vinf_kms=None, max_final_vinf_kms=None))]
+#[pyo3(signature = (index, theta_deg, epoch_days=0.0, vinf_kms=None, vinf_local_kms=None, max_legs=3, min_legs=1, min_alt_km=100.0, vinf_tol_kms=0.15, max_tof_days=None, max_leg_tof_days=None, families=None, objective="max_vinf", top=10, beam=200, monotone=false, max_dv_kms=None, max_total_dv_kms=None, min_final_vinf_kms=None, max_final_vinf_kms=None, max_alt_km=None, max_leg_revs=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn search_chains<'py>(
     py: Python<'py>,
@@ -453,8 +453,10 @@ pub fn search_chains<'py>(
     max_total_dv_kms: Option<f64>,
     min_final_vinf_kms: Option<f64>,
     max_final_vinf_kms: Option<f64>,
+    max_alt_km: Option<f64>,
+    max_leg_revs: Option<i64>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    use moonhop_chains::search::{Objective, SearchOptions, Start, search};
+    use moonhop_chains::search::{DEFAULT_MAX_ALT_KM, Objective, SearchOptions, Start, search};
     let checked = (|| -> Outcome<(Start, SearchOptions)> {
         let start = Start {
             theta_deg,
@@ -466,6 +468,11 @@ pub fn search_chains<'py>(
             max_legs: count("max_legs", max_legs)?,
             min_legs: count("min_legs", min_legs)?,
             min_alt_km,
+            max_alt_km: max_alt_km.unwrap_or(DEFAULT_MAX_ALT_KM),
+            max_leg_revs: match max_leg_revs {
+                Some(r) if r < 0 => return Err(bad("max_leg_revs", r, "must be >= 0")),
+                r => r.map(|r| r as usize),
+            },
             vinf_tol_kms,
             max_tof_days,
             max_leg_tof_days,

@@ -399,8 +399,18 @@ pub fn ephemeris_chain<'py>(
             })
         })
         .map_err(|f| f.into_pyerr(py))?;
+    patched_dict(py, &p, shot.as_ref().map(|(s, path)| (s, path.as_slice())))
+}
+
+/// A chain flown in DE421 (`Patched`), and with the Moon's gravity when `shot` is given, as
+/// the dict of [`ephemeris_chain`].
+fn patched_dict<'py>(
+    py: Python<'py>,
+    p: &moonhop_ephem::chain::Patched,
+    shot: Option<(&moonhop_ephem::shoot::Shot, &[(f64, [f64; 6])])>,
+) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
-    d.set_item("shot", shot.map(|(s, path)| shot_dict(py, &s, &path)).transpose()?)?;
+    d.set_item("shot", shot.map(|(s, path)| shot_dict(py, s, path)).transpose()?)?;
     d.set_item("legs", leg_columns(py, &p.legs)?)?;
     d.set_item("table_theta0_deg", p.table_legs.iter().map(|l| l.theta0_deg).collect::<Vec<_>>())?;
     let fb = PyDict::new(py);
@@ -481,4 +491,95 @@ pub fn ephemeris_se_rot<'py>(
         .map_err(|f| f.into_pyerr(py))?;
     let n = out.len();
     Ok(PyArray1::from_vec(py, out.into_iter().flatten().collect()).reshape([n, 3])?)
+}
+
+/// The model search's candidate chains flown from the date `start` (`moonhop_ephem::fly::fly`):
+/// legs as the columns of `ephemeris_chain`, `chain` the candidate of each leg (best first,
+/// consecutive). Each candidate's legs re-converged in DE421 with a massless Moon (every later
+/// leg its family's table leg at the real arrival phase), then flown with the Moon's gravity
+/// (released `min_alt_km` above the Moon, captured at `capture_alt_km` when given), in batches
+/// until `want` fly or `max_tried` were tried. Returns {"candidates": int, "best": indices into
+/// "tried" of the chains that fly, best first by real cost, "tried": [{"rank", "outcome"
+/// (flies, leg_lost, infeasible), "cost" (NaN unless it flies), "reason", "ephemeris" (the dict
+/// of `ephemeris_chain`, with "shot")}]}.
+#[pyfunction]
+#[pyo3(signature = (eph, start, index, chain, names, vinf_kms, departures, theta0_deg, lat0_deg, tof_days, vinf_f_kms, objective, want, min_alt_km, max_tried=None, batch=None, capture_alt_km=None, rtol=None, miss_tol_km=None, samples_per_segment=40))]
+#[allow(clippy::too_many_arguments)]
+pub fn fly_chains<'py>(
+    py: Python<'py>,
+    eph: &Bound<'py, Ephemeris>,
+    start: String,
+    index: &Bound<'py, ChainIndex>,
+    chain: Vec<i64>,
+    names: Vec<String>,
+    vinf_kms: Vec<f64>,
+    departures: Vec<String>,
+    theta0_deg: Vec<f64>,
+    lat0_deg: Vec<f64>,
+    tof_days: Vec<f64>,
+    vinf_f_kms: Vec<f64>,
+    objective: &str,
+    want: usize,
+    min_alt_km: f64,
+    max_tried: Option<usize>,
+    batch: Option<usize>,
+    capture_alt_km: Option<f64>,
+    rtol: Option<f64>,
+    miss_tol_km: Option<f64>,
+    samples_per_segment: usize,
+) -> PyResult<Bound<'py, PyDict>> {
+    use moonhop_ephem::fly::{Outcome as FlyOutcome, Settings as FlySettings, fly};
+    use moonhop_ephem::shoot::Settings as ShootSettings;
+    let k = &eph.get().kernel;
+    let ix = &index.get().index;
+    let flown = py
+        .detach(|| {
+            guarded(|| {
+                same_len("chain", names.len(), chain.len())?;
+                let legs = table_legs(&names, &vinf_kms, &departures, &theta0_deg, &lat0_deg, &tof_days, &vinf_f_kms)?;
+                let mut candidates: Vec<Vec<moonhop_ephem::leg::TableLeg>> = Vec::new();
+                for (i, l) in legs.into_iter().enumerate() {
+                    if i == 0 || chain[i] != chain[i - 1] {
+                        candidates.push(Vec::new());
+                    }
+                    candidates.last_mut().expect("pushed above").push(l);
+                }
+                let objective = moonhop_chains::search::Objective::parse(objective).map_err(crate::chains::from_chain)?;
+                let t0 = parse_tdb_seconds(&start)?;
+                let exact = crate::chains::table_settings(rtol, miss_tol_km)?;
+                let d = FlySettings::default();
+                let set = FlySettings {
+                    want,
+                    max_tried: max_tried.unwrap_or(d.max_tried),
+                    batch: batch.unwrap_or(d.batch),
+                    shoot: ShootSettings { min_alt_km, start_alt_km: min_alt_km, capture_alt_km, ..ShootSettings::default() },
+                    ..d
+                };
+                let f = fly(k, ix, &exact, t0, &candidates, objective, &set)?;
+                let paths = f
+                    .tried
+                    .iter()
+                    .map(|t| t.shot.as_ref().map(|s| s.trajectory(k, samples_per_segment, &set.shoot.tol)).transpose())
+                    .collect::<moonhop_ephem::Result<Vec<_>>>()?;
+                Ok((f, paths))
+            })
+        })
+        .map_err(|f| f.into_pyerr(py))?;
+    let (f, paths) = flown;
+    let d = PyDict::new(py);
+    d.set_item("candidates", f.candidates)?;
+    d.set_item("best", f.best.clone())?;
+    let tried = pyo3::types::PyList::empty(py);
+    for (t, path) in f.tried.iter().zip(&paths) {
+        let e = PyDict::new(py);
+        e.set_item("rank", t.rank)?;
+        e.set_item("outcome", t.outcome.name())?;
+        e.set_item("cost", match t.outcome { FlyOutcome::Flies { cost } => cost, _ => f64::NAN })?;
+        e.set_item("reason", t.reason())?;
+        let shot = t.shot.as_ref().zip(path.as_ref()).map(|(s, p)| (s, p.as_slice()));
+        e.set_item("ephemeris", patched_dict(py, &t.patched, shot)?)?;
+        tried.append(e)?;
+    }
+    d.set_item("tried", tried)?;
+    Ok(d)
 }

@@ -434,6 +434,8 @@ fn _moonhop(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(chains::optimize_chain, m)?)?;
     m.add_class::<chains::ChainIndex>()?;
     m.add("MISS_TOL_FRACTION", moonhop_chains::exact::MISS_TOL_FRACTION)?;
+    m.add("FLY_MAX_LEG_REVS", moonhop_ephem::fly::DEFAULT_MAX_LEG_REVS)?;
+    m.add("FLY_MAX_TRIED", moonhop_ephem::fly::Settings::default().max_tried)?;
     m.add_class::<pattern::FamilyPattern>()?;
     tables::register(m)?;
     m.add_function(wrap_pyfunction!(chains::search_chains, m)?)?;
@@ -445,6 +447,7 @@ fn _moonhop(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(ephem::ephemeris_states, m)?)?;
     m.add_function(wrap_pyfunction!(ephem::next_date_with_phase, m)?)?;
     m.add_function(wrap_pyfunction!(ephem::ephemeris_chain, m)?)?;
+    m.add_function(wrap_pyfunction!(ephem::fly_chains, m)?)?;
     m.add_function(wrap_pyfunction!(ephem::ephemeris_se_rot, m)?)?;
     m.add_function(wrap_pyfunction!(oem::sampling_defaults, m)?)?;
     m.add_function(wrap_pyfunction!(oem::gravity_samples, m)?)?;

@@ -129,8 +129,9 @@ fn windows_bad_input() {
     run(base("0.6", "Dii", "1850-01-01", "2026-02-01"), "outside the ephemeris kernel's range");
 }
 
-/// `moonhop chain --date`: the search starts at the date's phase and every chain is flown in
-/// DE421 from the date, each leg departing when the previous one arrives; JSON and tables agree.
+/// `moonhop chain --date --patched-only`: the search starts at the date's phase and every chain
+/// is flown in DE421 from the date, each leg departing when the previous one arrives; JSON and
+/// tables agree.
 #[test]
 fn chain_date_flies_in_de421() {
     let k = kernel();
@@ -138,7 +139,7 @@ fn chain_date_flies_in_de421() {
     let d = db();
     let date = "2022-11-16T06:47:44Z";
     let phase = json(&["phase", date, "--ephemeris", k, "--json"])["theta0_deg"][0].as_f64().unwrap();
-    let v = json(&["chain", &d, "--date", date, "--vinf-kms", "0.6", "--max-legs", "2", "--top", "3", "--ephemeris", k, "--json"]);
+    let v = json(&["chain", &d, "--date", date, "--vinf-kms", "0.6", "--max-legs", "2", "--top", "3", "--ephemeris", k, "--patched-only", "--json"]);
     let chains = v["chains"].as_array().unwrap();
     assert!(!chains.is_empty());
     for c in chains {
@@ -158,7 +159,7 @@ fn chain_date_flies_in_de421() {
         let total: f64 = fb.iter().map(|f| f["dv_kms"].as_f64().unwrap()).sum();
         assert!((e["total_dv_kms"].as_f64().unwrap() - total).abs() < 1e-12);
     }
-    let text = String::from_utf8(moonhop(&["chain", &d, "--date", date, "--vinf-kms", "0.6", "--max-legs", "2", "--top", "1", "--ephemeris", k]).stdout).unwrap();
+    let text = String::from_utf8(moonhop(&["chain", &d, "--date", date, "--vinf-kms", "0.6", "--max-legs", "2", "--top", "1", "--ephemeris", k, "--patched-only"]).stdout).unwrap();
     assert!(text.contains("in DE421:") && text.contains("solar phase"), "{text}");
     fails_with(&["chain", &d, "--date", date, "--theta-deg", "10", "--vinf-kms", "0.6", "--ephemeris", k], 2, "--date");
     fails_with(&["chain", &d, "--theta-deg", "10", "--vinf-kms", "0.6", "--ephemeris", k], 2, "--ephemeris");
@@ -166,15 +167,15 @@ fn chain_date_flies_in_de421() {
     fails_with(&["chain", &d, "--date", "2070-01-01", "--vinf-kms", "0.6", "--ephemeris", k], 2, "outside");
 }
 
-/// `moonhop chain --date --gravity`: a one-leg chain flown with the Moon's gravity from a
-/// release 100 km above the Moon; the flags' errors.
+/// `moonhop chain --date`: the candidates flown with the Moon's gravity from a release 100 km
+/// above the Moon, what flies returned; the flags' errors.
 #[test]
 fn chain_date_gravity_flies_with_the_moons_gravity() {
     let k = kernel();
     let k = k.to_str().unwrap();
     let d = db();
     let date = "2022-11-16T06:47:44Z";
-    let args = ["chain", &d, "--date", date, "--vinf-kms", "1.2", "--max-legs", "1", "--min-legs", "1", "--families", "Coo", "--top", "1", "--ephemeris", k, "--gravity"];
+    let args = ["chain", &d, "--date", date, "--vinf-kms", "1.2", "--max-legs", "1", "--min-legs", "1", "--families", "Coo", "--top", "1", "--ephemeris", k];
     let mut with_json = args.to_vec();
     with_json.push("--json");
     let v = json(&with_json);
@@ -190,8 +191,34 @@ fn chain_date_gravity_flies_with_the_moons_gravity() {
     assert!(p[1]["alt_km"].as_f64().unwrap() >= 100.0 - 1e-6);
     let total: f64 = p.iter().map(|x| x["dv_kms"].as_f64().unwrap()).sum();
     assert!((g["total_dv_kms"].as_f64().unwrap() - total).abs() < 1e-12);
-    fails_with(&["chain", &d, "--vinf-kms", "0.6", "--theta-deg", "10", "--gravity"], 2, "--gravity");
-    fails_with(&["chain", &d, "--date", date, "--vinf-kms", "0.6", "--ephemeris", k, "--capture-alt-km", "100"], 2, "--capture-alt-km");
-    fails_with(&["chain", &d, "--date", date, "--vinf-kms", "0.6", "--ephemeris", k, "--gravity", "--capture-alt-km", "NaN"], 2, "--capture-alt-km");
-    fails_with(&["chain", &d, "--date", date, "--vinf-kms", "0.6", "--ephemeris", k, "--gravity", "--capture-alt-km", "50"], 2, "--capture-alt-km");
+    // The flights' summary: every candidate tried is counted once, each dropped one says why.
+    let f = &v["flights"];
+    let tried = f["tried"].as_u64().unwrap();
+    assert!(tried >= 1 && tried <= f["candidates"].as_u64().unwrap());
+    assert_eq!(tried, f["fly"].as_u64().unwrap() + f["leg_lost"].as_u64().unwrap() + f["infeasible"].as_u64().unwrap());
+    for x in v["dropped"].as_array().unwrap() {
+        assert!(!x["reason"].as_str().unwrap().is_empty(), "{x}");
+    }
+    let text = String::from_utf8(moonhop(&args).stdout).unwrap();
+    assert!(text.contains("candidates tried") && text.contains("with the Moon's gravity"), "{text}");
+    // The chain as a CCSDS OEM file.
+    let dir = std::env::temp_dir().join(format!("moonhop-oem-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut with_oem = args.to_vec();
+    let dir_s = dir.to_str().unwrap().to_string();
+    with_oem.extend(["--oem-dir", dir_s.as_str()]);
+    let out = moonhop(&with_oem);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let oem = std::fs::read_to_string(dir.join("chain-0.oem")).unwrap();
+    assert!(oem.starts_with("CCSDS_OEM_VERS") && oem.contains("REF_FRAME") && oem.contains("TDB"), "{oem}");
+    std::fs::remove_dir_all(&dir).unwrap();
+    fails_with(&["chain", &d, "--vinf-kms", "0.6", "--theta-deg", "10", "--model-only"], 2, "--model-only");
+    fails_with(&["chain", &d, "--vinf-kms", "0.6", "--theta-deg", "10", "--max-tried", "3"], 2, "--max-tried");
+    fails_with(&["chain", &d, "--date", date, "--vinf-kms", "0.6", "--ephemeris", k, "--model-only", "--patched-only"], 2, "--patched-only");
+    fails_with(&["chain", &d, "--date", date, "--vinf-kms", "0.6", "--ephemeris", k, "--max-tried", "0"], 2, "--max-tried");
+    fails_with(&["chain", &d, "--date", date, "--vinf-kms", "0.6", "--ephemeris", k, "--model-only", "--capture-alt-km", "100"], 2, "--capture-alt-km");
+    fails_with(&["chain", &d, "--date", date, "--vinf-kms", "0.6", "--ephemeris", k, "--capture-alt-km", "NaN"], 2, "--capture-alt-km");
+    fails_with(&["chain", &d, "--date", date, "--vinf-kms", "0.6", "--ephemeris", k, "--capture-alt-km", "50"], 2, "--capture-alt-km");
+    fails_with(&["chain", &d, "--date", date, "--vinf-kms", "0.6", "--ephemeris", k, "--oem-dir", "/nonexistent/dir"], 2, "--oem-dir");
+    fails_with(&["chain", &d, "--vinf-kms", "0.6", "--theta-deg", "10", "--max-alt-km", "50"], 2, "--max-alt-km");
 }

@@ -1,0 +1,233 @@
+//! Chains that fly: the model search's candidates flown in DE421 from a date, ranked by what
+//! they really cost (SPEC §8, "a chain flies").
+//!
+//! The model search ([`moonhop_chains::search`], milliseconds) proposes candidates in its
+//! order. They are flown in batches of [`Settings::batch`], the candidates of a batch in
+//! parallel: each chain's legs re-converged one after the other with a massless Moon
+//! ([`crate::chain::patched_on_table`]), then, when none was lost, the chain flown with the
+//! Moon's gravity ([`crate::shoot::shoot`]). A candidate that loses a leg or is infeasible with
+//! gravity is kept apart with the reason. Batches go on until [`Settings::want`] candidates fly
+//! or [`Settings::max_tried`] were tried; the batches are fixed by the candidates' order and
+//! the batch size alone, so the result does not depend on the thread count. The candidates that
+//! fly are then ranked by their real cost ([`real_cost`]), ties by the model's order.
+
+use moonhop_chains::exact::Settings as ExactSettings;
+use moonhop_chains::flyby::CaptureOrbit;
+use moonhop_chains::search::{FoundChain, Objective};
+use moonhop_chains::segments::BranchIndex;
+use rayon::prelude::*;
+
+use crate::chain::{Patched, patched_on_table};
+use crate::leg::{Settings as LegSettings, TableLeg};
+use crate::shoot::{NodeKind, Settings as ShootSettings, Shot, Status as ShotStatus, shoot};
+use crate::time::TdbSeconds;
+use crate::{EphemError, Ephemeris, Result};
+
+/// The most revolutions of one leg among the candidates of a search that flies them (the CLI's
+/// and Python's default with a date). Measured from the model searches of 5 dates
+/// (2022-11-16, 2025-03-01, 2026-07-15, 2028-01-10, 2029-09-20) from 0.6 and 1.2 km/s, 40
+/// candidates each, legs of any revolutions: of the escape candidates whose longest leg has at
+/// most 3 revolutions, 33 of 247 flew with gravity (13 %); of those with 4 or more, 2 of 150
+/// (1.3 %). Legs that loop near the Moon's distance many times (the `AAAAAAAAAAAAii` legs the
+/// `max_vinf` ranking puts first) are the ones whose DE421 re-convergence fails: the real
+/// Moon's ±5 % distance swing moves each loop's encounter.
+pub const DEFAULT_MAX_LEG_REVS: usize = 3;
+
+/// Options of [`fly`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Settings {
+    /// Chains that fly wanted.
+    pub want: usize,
+    /// Most candidates flown.
+    pub max_tried: usize,
+    /// Candidates flown together (in parallel); a batch is finished before the count of chains
+    /// that fly is looked at.
+    pub batch: usize,
+    /// The capture orbit of the `min_vinf` cost: a burn at the last periapsis into an orbit of
+    /// this apoapsis altitude (km), the periapsis where the chain arrives.
+    pub capture_apo_alt_km: f64,
+    pub legs: LegSettings,
+    pub shoot: ShootSettings,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Self { want: 5, max_tried: 40, batch: 8, capture_apo_alt_km: 10_000.0, legs: LegSettings::default(), shoot: ShootSettings::default() }
+    }
+}
+
+impl Settings {
+    /// The settings' own checks (an `InvalidInput` naming the field).
+    pub fn validate(&self) -> Result<()> {
+        for (name, v) in [("want", self.want), ("max_tried", self.max_tried), ("batch", self.batch)] {
+            if v == 0 {
+                return Err(EphemError::InvalidInput { name, value: "0".into(), reason: "must be at least 1" });
+            }
+        }
+        if !(self.capture_apo_alt_km.is_finite() && self.capture_apo_alt_km >= 0.0) {
+            return Err(EphemError::InvalidInput {
+                name: "capture_apo_alt_km",
+                value: self.capture_apo_alt_km.to_string(),
+                reason: "must be finite and >= 0",
+            });
+        }
+        self.shoot.validate()
+    }
+}
+
+/// What became of one candidate.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Outcome {
+    /// Flown with the Moon's gravity (`converged` or `max_iterations`), at this real cost
+    /// ([`real_cost`]: smaller is better).
+    Flies { cost: f64 },
+    /// A leg did not re-converge in DE421 with a massless Moon (the reason in the patched
+    /// chain's `lost_reason`); never flown with gravity.
+    LegLost { leg: usize },
+    /// No flyable chain with the Moon's gravity near the patched one.
+    Infeasible,
+}
+
+impl Outcome {
+    /// The outcome's name in tables: `flies`, `leg_lost`, `infeasible`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Outcome::Flies { .. } => "flies",
+            Outcome::LegLost { .. } => "leg_lost",
+            Outcome::Infeasible => "infeasible",
+        }
+    }
+}
+
+/// One candidate tried.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Tried {
+    /// Its position in the model search's order.
+    pub rank: usize,
+    pub outcome: Outcome,
+    pub patched: Patched,
+    /// With gravity (absent when a leg was lost).
+    pub shot: Option<Shot>,
+}
+
+impl Tried {
+    /// Why the candidate is not among the chains that fly, in words (empty when it flies).
+    pub fn reason(&self) -> String {
+        match &self.outcome {
+            Outcome::LegLost { leg } => format!("leg {leg} lost in DE421: {}", self.patched.lost_reason.as_deref().unwrap_or("")),
+            Outcome::Infeasible => "infeasible with the Moon's gravity (no flyable chain near the patched one)".to_string(),
+            Outcome::Flies { .. } => String::new(),
+        }
+    }
+}
+
+/// The result of [`fly`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Flown {
+    /// Every candidate tried, in the model's order.
+    pub tried: Vec<Tried>,
+    /// Indices into `tried` of the chains that fly, best first by real cost (at most `want`).
+    pub best: Vec<usize>,
+    /// Candidates the model search proposed.
+    pub candidates: usize,
+}
+
+/// A candidate's legs as the DE421 re-convergence takes them.
+pub fn table_legs(c: &FoundChain) -> Vec<TableLeg> {
+    c.legs
+        .iter()
+        .map(|l| TableLeg {
+            name: l.name.clone(),
+            vinf_kms: l.vinf_kms,
+            departure: l.departure,
+            theta0_deg: l.theta0_deg,
+            lat0_deg: l.lat0_deg,
+            tof_days: l.tof_days,
+            vinf_f_kms: l.vinf_f_kms,
+        })
+        .collect()
+}
+
+/// The real cost of a chain flown with gravity, by the search's objective (smaller is
+/// better): `max_vinf`, minus the osculating v-infinity at the last periapsis (km/s);
+/// `min_vinf`, the impulses plus the burn at the last periapsis into the orbit of that
+/// periapsis and `capture_apo_alt_km` (km/s; none when the arrival is already slower);
+/// `min_dv`, the impulses (km/s); `min_tof`, the time from release to the last periapsis (s).
+pub fn real_cost(shot: &Shot, objective: Objective, capture_apo_alt_km: f64) -> f64 {
+    let Some(end) = shot.periapses.iter().rev().find(|p| p.kind == NodeKind::End) else { return f64::INFINITY };
+    match objective {
+        Objective::MaxVinf => -end.vinf_in_kms,
+        Objective::MinVinf => {
+            let burn = CaptureOrbit::new(end.alt_km, capture_apo_alt_km.max(end.alt_km))
+                .map_or(f64::INFINITY, |o| o.dv_from_periapsis_speed_kms(end.speed_in_kms).max(0.0));
+            shot.total_dv_kms + burn
+        }
+        Objective::MinDv => shot.total_dv_kms,
+        Objective::MinTof => end.tdb_s - shot.periapses[0].tdb_s,
+    }
+}
+
+/// One candidate flown.
+fn fly_one(
+    eph: &Ephemeris,
+    index: &BranchIndex,
+    exact: &ExactSettings,
+    t0: TdbSeconds,
+    rank: usize,
+    legs: &[TableLeg],
+    objective: Objective,
+    set: &Settings,
+) -> Result<Tried> {
+    let patched = patched_on_table(eph, index, exact, t0, legs, set.shoot.min_alt_km, &set.legs)?;
+    if let Some(leg) = patched.lost_leg {
+        return Ok(Tried { rank, outcome: Outcome::LegLost { leg }, patched, shot: None });
+    }
+    let shot = shoot(eph, t0, &patched, &set.shoot)?;
+    let outcome = if shot.status == ShotStatus::Infeasible {
+        Outcome::Infeasible
+    } else {
+        Outcome::Flies { cost: real_cost(&shot, objective, set.capture_apo_alt_km) }
+    };
+    Ok(Tried { rank, outcome, patched, shot: Some(shot) })
+}
+
+/// Flies the model search's `candidates` (best first, each its legs: [`table_legs`] of a
+/// [`FoundChain`]) from `t0` until `set.want` fly or
+/// `set.max_tried` were tried (see the module docs). Bad settings and kernel errors are
+/// errors; a candidate that does not fly is an outcome.
+pub fn fly(
+    eph: &Ephemeris,
+    index: &BranchIndex,
+    exact: &ExactSettings,
+    t0: TdbSeconds,
+    candidates: &[Vec<TableLeg>],
+    objective: Objective,
+    set: &Settings,
+) -> Result<Flown> {
+    set.validate()?;
+    let mut tried: Vec<Tried> = Vec::new();
+    let limit = candidates.len().min(set.max_tried);
+    let mut start = 0;
+    while start < limit && tried.iter().filter(|t| matches!(t.outcome, Outcome::Flies { .. })).count() < set.want {
+        let end = (start + set.batch).min(limit);
+        let batch: Vec<Result<Tried>> = (start..end)
+            .into_par_iter()
+            .map(|k| fly_one(eph, index, exact, t0, k, &candidates[k], objective, set))
+            .collect();
+        for t in batch {
+            tried.push(t?);
+        }
+        start = end;
+    }
+    let mut best: Vec<(f64, usize)> = tried
+        .iter()
+        .enumerate()
+        .filter_map(|(i, t)| match t.outcome {
+            Outcome::Flies { cost } => Some((cost, i)),
+            _ => None,
+        })
+        .collect();
+    best.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    best.truncate(set.want);
+    Ok(Flown { tried, best: best.into_iter().map(|(_, i)| i).collect(), candidates: candidates.len() })
+}

@@ -1,0 +1,104 @@
+"""Chains that fly: the default search from a real date, and what the real solar system keeps.
+
+For the Artemis I launch day and ten dates of 2025-2030, escapes (``max_vinf``) and captures
+(``min_vinf``) from a release at 0.6 and at 1.2 km/s: ``db.chains(Encounter.at_date(date,
+vinf_kms=v), objective=..., top=5)`` with its defaults (up to 3 legs; the candidates flown in
+DE421 with a massless Moon, then with the Moon's gravity, until 5 fly or 40 were tried). One row
+per call: how many of the 5 fly, the candidates tried and why the others were dropped, the best
+real cost beside the model's best of the same call (the model search alone, ``fly=False``), and
+the time. Writes docs/chains-that-fly.md.
+
+    python scripts/chains_that_fly.py            # about half an hour on 2 cores
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from typing import List
+
+import moonhop
+from moonhop.chains import Encounter
+
+_REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+DATES = ["2022-11-16T06:47:44Z", "2025-02-03", "2025-08-19", "2026-03-07", "2026-10-22", "2027-06-09",
+         "2028-01-25", "2028-09-11", "2029-04-28", "2029-12-14", "2030-07-31"]
+SEARCHES = [("max_vinf", 0.6), ("max_vinf", 1.2), ("min_vinf", 0.6), ("min_vinf", 1.2)]
+
+
+def model_best(db: moonhop.Database, date: str, v: float, objective: str) -> str:
+    c = db.chains(Encounter.at_date(date, vinf_kms=v), objective=objective, top=1, fly=False)
+    if not len(c):
+        return "—"
+    if objective == "max_vinf":
+        return f"{c[0].final_vinf_kms:.3f} km/s"
+    return f"{c[0].final_vinf_kms:.3f} km/s"
+
+
+def real_best(c: moonhop.chains.Chain, objective: str) -> str:
+    if objective == "max_vinf":
+        return f"{-c.real_cost:.3f} km/s"
+    return f"{1000 * c.real_cost:.0f} m/s"
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--out", default=os.path.join(_REPO, "docs", "chains-that-fly.md"))
+    ap.add_argument("--dates", type=int, default=len(DATES))
+    a = ap.parse_args()
+    db = moonhop.Database.default()
+    rows: List[str] = []
+    total = fly5 = 0
+    for date in DATES[: a.dates]:
+        for objective, v in SEARCHES:
+            t0 = time.perf_counter()
+            cs = db.chains(Encounter.at_date(date, vinf_kms=v), objective=objective, top=5)
+            dt = time.perf_counter() - t0
+            f = cs.flights or {}
+            total += 1
+            fly5 += len(cs) == 5
+            best = real_best(cs[0], objective) if len(cs) else "—"
+            names = " > ".join(cs[0].names) if len(cs) else "—"
+            rank = cs[0].model_rank if len(cs) else "—"
+            row = (f"| {date[:10]} | {'escape' if objective == 'max_vinf' else 'capture'} | {v} | {len(cs)} | "
+                   f"{f.get('tried', 0)} of {f.get('candidates', 0)} | {f.get('leg_lost', 0)} | {f.get('infeasible', 0)} | "
+                   f"{names} | {rank} | {best} | {model_best(db, date, v, objective)} | {dt:.1f} |")
+            rows.append(row)
+            print(row, flush=True)
+    head = f"""# Chains that fly (DE421, the Moon's gravity)
+
+`db.chains(Encounter.at_date(date, vinf_kms=v), objective=..., top=5)` (and `moonhop chain DB
+--date D --vinf-kms V --top 5`) flies the model search's candidates from the date before it
+answers (`moonhop_ephem::fly`): each candidate's legs re-converged in DE421 with a massless
+Moon, each later leg its family's table leg at the real arrival phase, then the whole chain
+flown with the Moon's gravity (multiple shooting between lunar periapses from a release 100 km
+above the Moon, the impulses minimised), in batches of 8, until 5 fly or 40 candidates were
+tried. The candidates: chains of up to 3 legs, flybys between 100 and 30,000 km up, legs of at
+most 3 revolutions (ARCHITECTURE.md says why). What is returned flies, best first by its real
+cost. Reproduce with
+
+    python scripts/chains_that_fly.py
+
+- *fly*: chains returned (asked: 5).
+- *tried*: candidates flown, of those the model search proposed; *leg lost*: a leg did not
+  re-converge in DE421; *infeasible*: no flyable chain with gravity near the patched one.
+- *best*: the first chain returned, its rank in the model search (0 the first) and its real
+  cost: the osculating v∞ at its last periapsis for escapes, the impulses plus the burn into a
+  100 km x 10,000 km-class orbit at its last periapsis for captures.
+- *model's best*: the model search's first chain of the same call (`fly=False`), its final v∞.
+- *s*: seconds for the call with the flights, one run on a shared 2-core machine.
+
+| date | search | release v∞ (km/s) | fly | tried | leg lost | infeasible | best chain | its model rank | best real | model's best | s |
+| --- | --- | ---: | ---: | --- | ---: | ---: | --- | ---: | ---: | ---: | ---: |
+"""
+    tail = f"\n{fly5} of {total} calls returned 5 chains that fly.\n"
+    with open(a.out, "w") as fh:
+        fh.write(head + "\n".join(rows) + "\n" + tail)
+    print(tail)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
