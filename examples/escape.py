@@ -94,9 +94,12 @@ def main() -> int:
     start = Encounter(theta_deg=args.theta0_deg, vinf_kms=args.vinf_kms)
     # The search's top ends below the table's highest level (2.1 km/s), leaving room for the
     # costed version's extra 0.1 km/s below.
+    # The model's escapes of these families rise through far flybys: no bound on the flyby
+    # altitude here (the search's default stops at 30,000 km, where a real flyby is still a
+    # hyperbola; examples/artemis_i.py flies chains in DE421).
     found = db.chains(start, max_legs=3, min_legs=3, objective="max_vinf", monotone=True, top=20,
                       families=["B*ii", "C*ii", "D*ii", "*D*ii"], min_alt_km=100.0,
-                      max_final_vinf_kms=TOP_FINAL_VINF_KMS)
+                      max_final_vinf_kms=TOP_FINAL_VINF_KMS, max_alt_km=math.inf)
     # Refined to exact flybys, the arrival speeds move off the levels: the first chain whose
     # v-infinity still rises by RISE_KMS at every leg, and whose optimised version (below)
     # reaches its extra v-infinity.

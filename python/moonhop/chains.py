@@ -284,7 +284,7 @@ def search(
     if n_chains == 0:
         out = Chains()
         if flights:
-            out.flights = {"candidates": 0, "tried": 0, "fly": 0, "leg_lost": 0, "infeasible": 0}
+            out.flights = {"candidates": 0, "tried": 0, "fly": 0, "leg_lost": 0, "infeasible": 0, "failed": 0}
         return out
     chain_of = np.asarray(res["chain"], dtype=np.int64)
     leg_no = np.arange(len(chain_of), dtype=np.int64) - np.searchsorted(chain_of, chain_of, side="left")
@@ -326,9 +326,9 @@ def _fly(db: Database, found: "Chains", res: Mapping[str, Any], objective: str, 
         c.real_cost = float(t["cost"])
         c.model_rank = int(t["rank"])
         best.append(c)
-    count = {k: sum(t["outcome"] == k for t in tried) for k in ("flies", "leg_lost", "infeasible")}
+    count = {k: sum(t["outcome"] == k for t in tried) for k in ("flies", "leg_lost", "infeasible", "failed")}
     best.flights = {"candidates": int(out["candidates"]), "tried": len(tried), "fly": count["flies"],
-                    "leg_lost": count["leg_lost"], "infeasible": count["infeasible"]}
+                    "leg_lost": count["leg_lost"], "infeasible": count["infeasible"], "failed": count["failed"]}
     drop = [t for t in tried if t["outcome"] != "flies"]
     best.dropped = pl.DataFrame({
         "model_rank": [int(t["rank"]) for t in drop],
@@ -762,7 +762,7 @@ class Chains(List[Chain]):
     After a search that flies its candidates (a start with a date): :attr:`flights`, the
     counts ``candidates`` (the model search's), ``tried``, ``fly``, ``leg_lost`` (a leg did
     not re-converge in DE421 with a massless Moon), ``infeasible`` (no flyable chain with the
-    Moon's gravity); :attr:`dropped`, one row per candidate tried that does not fly:
+    Moon's gravity), ``failed`` (a flight's integration failed); :attr:`dropped`, one row per candidate tried that does not fly:
     ``model_rank``, ``names``, ``outcome``, ``reason``."""
 
     flights: Optional[Dict[str, int]] = None

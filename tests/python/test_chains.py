@@ -113,7 +113,10 @@ def test_beam_search_equals_exhaustive_enumeration_on_a_small_problem(db: Databa
                 continue
             for b in db.candidates(fams, level, th).iter_rows(named=True):
                 vout = local(level, b["lat0_deg"], b["departure"])
-                if bend_deg(vin, vout) <= max_bend_deg(0.5 * (a["vinf_f_kms"] + level), alt):
+                # The bend between those at the lowest and the highest periapsis (the search's
+                # default band, 100 ... 30,000 km up).
+                mean = 0.5 * (a["vinf_f_kms"] + level)
+                if max_bend_deg(mean, 30_000.0) <= bend_deg(vin, vout) <= max_bend_deg(mean, alt):
                     best.append((b["vinf_f_kms"], a["name"], b["name"]))
     best.sort(reverse=True)
     assert len(best) >= 10

@@ -58,9 +58,9 @@ def test_real_cost_order_and_counts(flown) -> None:  # type: ignore[no-untyped-d
         costs.append(c.real_cost)
     assert costs == sorted(costs)
     f = flown.flights
-    assert f["tried"] == f["fly"] + f["leg_lost"] + f["infeasible"] and f["fly"] >= len(flown)
+    assert f["tried"] == f["fly"] + f["leg_lost"] + f["infeasible"] + f["failed"] and f["fly"] >= len(flown)
     assert f["tried"] <= f["candidates"] <= moonhop._moonhop.FLY_MAX_TRIED
-    assert flown.dropped.height == f["leg_lost"] + f["infeasible"]
+    assert flown.dropped.height == f["leg_lost"] + f["infeasible"] + f["failed"]
     assert all(r for r in flown.dropped["reason"])
     ranks = [c.model_rank for c in flown] + flown.dropped["model_rank"].to_list()
     assert len(set(ranks)) == len(ranks)

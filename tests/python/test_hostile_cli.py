@@ -292,7 +292,8 @@ def subcommands(w: Dict[str, Any]) -> Dict[str, Sub]:
              Flag("--min-legs", lambda v: at_least_one(v) and int(v) <= 2, ["1", "2", "3"]),
              Flag("--top", at_least_one, ["1", "1e3"]), Flag("--beam", at_least_one, ["5", "1e3"]),
              Flag("--objective", lambda v: v in ("max_vinf", "min_vinf", "min_tof", "min_dv"), ["min_dv", "MIN_DV"]),
-             Flag("--min-alt-km", non_negative, ["200"]), Flag("--vinf-tol-kms", non_negative, ["0.1"]),
+             # At most --max-alt-km (30,000 km by default).
+             Flag("--min-alt-km", lambda v: non_negative(v) and float(v) <= 30_000, ["200", "30000", "30001"]), Flag("--vinf-tol-kms", non_negative, ["0.1"]),
              # At least --min-alt-km (100 here); inf for no bound.
              Flag("--max-alt-km", lambda v: (x := num(v)) is not None and x >= 100, ["200", "50", "100", "30000"]),
              Flag("--max-leg-revs", lambda v: (n := whole(v)) is not None and 0 <= n < 2**64, ["0", "3", "1e3"]),

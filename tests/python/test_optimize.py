@@ -167,8 +167,10 @@ def capture_chain(db: Database, legs: int) -> Chain:
     """The best chain (lowest final v-infinity) whose every leg the reference path can re-solve
     at the incoming speeds (``refine`` converges): legs next to a fold in v-infinity (TOF moving
     by hundreds of days per km/s) are no fair ground for a finite-difference reference."""
+    # Any flyby altitude: the optimiser's ground, not the search's band.
     found = db.chains(Encounter(theta_deg=0.0, vinf_kms=1.2), max_legs=legs, min_legs=legs, objective="min_vinf",
-                      monotone=True, min_alt_km=ALT_KM, top=20, max_leg_tof_days=MAX_LEG_TOF_DAYS)
+                      monotone=True, min_alt_km=ALT_KM, top=20, max_leg_tof_days=MAX_LEG_TOF_DAYS,
+                      max_alt_km=math.inf)
     for c in found:
         if not all(st == "converged" for st in c.refine().legs["status"]):
             continue

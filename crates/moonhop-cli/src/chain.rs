@@ -292,6 +292,14 @@ pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
             other => other.into(),
         })?)
     };
+    if !(args.max_alt_km >= args.min_alt_km) {
+        // Name the flag that was moved from its default.
+        return Err(if args.max_alt_km == moonhop_chains::search::DEFAULT_MAX_ALT_KM {
+            bad("--min-alt-km", args.min_alt_km, format!("must be at most --max-alt-km = {}", args.max_alt_km))
+        } else {
+            bad("--max-alt-km", args.max_alt_km, format!("must be at least --min-alt-km = {}", args.min_alt_km))
+        });
+    }
     let vector = args.vinf_local.as_deref().map(parse_vector).transpose()?;
     let opt = SearchOptions {
         max_legs: args.max_legs,
@@ -437,6 +445,7 @@ fn print_flown(
     theta: f64,
 ) -> anyhow::Result<()> {
     let count = |name: &str| flown.tried.iter().filter(|t| t.outcome.name() == name).count();
+    let failed = count("failed");
     let reason = |t: &moonhop_ephem::fly::Tried| -> String { t.reason() };
     let mut written: Vec<String> = Vec::new();
     if let Some(dir) = &args.oem_dir {
@@ -454,7 +463,7 @@ fn print_flown(
     }
     let summary = serde_json::json!({
         "candidates": flown.candidates, "tried": flown.tried.len(), "fly": count("flies"),
-        "leg_lost": count("leg_lost"), "infeasible": count("infeasible"),
+        "leg_lost": count("leg_lost"), "infeasible": count("infeasible"), "failed": failed,
     });
     if args.json {
         let chains: Vec<serde_json::Value> = flown
@@ -500,12 +509,13 @@ fn print_flown(
         }
     }
     text.push_str(&format!(
-        "flights: {} of {} candidates tried: {} fly, {} lost a leg in DE421, {} infeasible with the Moon's gravity\n",
+        "flights: {} of {} candidates tried: {} fly, {} lost a leg in DE421, {} infeasible with the Moon's gravity, {} failed\n",
         flown.tried.len(),
         flown.candidates,
         count("flies"),
         count("leg_lost"),
-        count("infeasible")
+        count("infeasible"),
+        failed
     ));
     if flown.best.len() < args.top {
         text.push_str(&format!(

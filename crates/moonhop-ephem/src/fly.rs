@@ -86,6 +86,8 @@ pub enum Outcome {
     LegLost { leg: usize },
     /// No flyable chain with the Moon's gravity near the patched one.
     Infeasible,
+    /// A flight failed (an integration error: a trial through the Earth or the Moon).
+    Failed { reason: String },
 }
 
 impl Outcome {
@@ -95,6 +97,7 @@ impl Outcome {
             Outcome::Flies { .. } => "flies",
             Outcome::LegLost { .. } => "leg_lost",
             Outcome::Infeasible => "infeasible",
+            Outcome::Failed { .. } => "failed",
         }
     }
 }
@@ -105,8 +108,9 @@ pub struct Tried {
     /// Its position in the model search's order.
     pub rank: usize,
     pub outcome: Outcome,
+    /// The legs re-converged with a massless Moon (absent when that flight failed).
     pub patched: Patched,
-    /// With gravity (absent when a leg was lost).
+    /// With gravity (absent when a leg was lost or a flight failed).
     pub shot: Option<Shot>,
 }
 
@@ -116,6 +120,7 @@ impl Tried {
         match &self.outcome {
             Outcome::LegLost { leg } => format!("leg {leg} lost in DE421: {}", self.patched.lost_reason.as_deref().unwrap_or("")),
             Outcome::Infeasible => "infeasible with the Moon's gravity (no flyable chain near the patched one)".to_string(),
+            Outcome::Failed { reason } => format!("flight failed: {reason}"),
             Outcome::Flies { .. } => String::new(),
         }
     }
@@ -193,8 +198,8 @@ fn fly_one(
 
 /// Flies the model search's `candidates` (best first, each its legs: [`table_legs`] of a
 /// [`FoundChain`]) from `t0` until `set.want` fly or
-/// `set.max_tried` were tried (see the module docs). Bad settings and kernel errors are
-/// errors; a candidate that does not fly is an outcome.
+/// `set.max_tried` were tried (see the module docs). Bad settings are errors; a candidate that
+/// does not fly, or whose flight fails, is an outcome.
 pub fn fly(
     eph: &Ephemeris,
     index: &BranchIndex,
@@ -214,8 +219,14 @@ pub fn fly(
             .into_par_iter()
             .map(|k| fly_one(eph, index, exact, t0, k, &candidates[k], objective, set))
             .collect();
-        for t in batch {
-            tried.push(t?);
+        for (k, t) in (start..end).zip(batch) {
+            // A candidate whose flight fails is dropped with the error, not the whole search.
+            tried.push(t.unwrap_or_else(|e| Tried {
+                rank: k,
+                outcome: Outcome::Failed { reason: e.to_string() },
+                patched: Patched { legs: Vec::new(), table_legs: Vec::new(), flybys: Vec::new(), lost_leg: None, lost_reason: None },
+                shot: None,
+            }));
         }
         start = end;
     }
