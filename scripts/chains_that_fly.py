@@ -64,6 +64,7 @@ def main() -> int:
             rank = cs[0].model_rank if len(cs) else "—"
             row = (f"| {date[:10]} | {'escape' if objective == 'max_vinf' else 'capture'} | {v} | {len(cs)} | "
                    f"{f.get('tried', 0)} of {f.get('candidates', 0)} | {f.get('leg_lost', 0)} | {f.get('infeasible', 0)} | "
+                   f"{f.get('failed', 0)} | "
                    f"{names} | {rank} | {best} | {model_best(db, date, v, objective)} | {dt:.1f} |")
             rows.append(row)
             print(row, flush=True)
@@ -83,17 +84,19 @@ cost. Reproduce with
 
 - *fly*: chains returned (asked: 5).
 - *tried*: candidates flown, of those the model search proposed; *leg lost*: a leg did not
-  re-converge in DE421; *infeasible*: no flyable chain with gravity near the patched one.
+  re-converge in DE421; *infeasible*: no flyable chain with gravity near the patched one;
+  *failed*: a flight's integration failed (a trial through the Earth or the Moon).
 - *best*: the first chain returned, its rank in the model search (0 the first) and its real
   cost: the osculating v∞ at its last periapsis for escapes, the impulses plus the burn into a
   100 km x 10,000 km-class orbit at its last periapsis for captures.
 - *model's best*: the model search's first chain of the same call (`fly=False`), its final v∞.
 - *s*: seconds for the call with the flights, one run on a shared 2-core machine.
 
-| date | search | release v∞ (km/s) | fly | tried | leg lost | infeasible | best chain | its model rank | best real | model's best | s |
-| --- | --- | ---: | ---: | --- | ---: | ---: | --- | ---: | ---: | ---: | ---: |
+| date | search | release v∞ (km/s) | fly | tried | leg lost | infeasible | failed | best chain | its model rank | best real | model's best | s |
+| --- | --- | ---: | ---: | --- | ---: | ---: | ---: | --- | ---: | ---: | ---: | ---: |
 """
-    tail = f"\n{fly5} of {total} calls returned 5 chains that fly.\n"
+    tail = (f"\n{fly5} of {total} calls returned 5 chains that fly (dates: the first {a.dates} of "
+            f"`scripts/chains_that_fly.py`'s {len(DATES)}).\n")
     with open(a.out, "w") as fh:
         fh.write(head + "\n".join(rows) + "\n" + tail)
     print(tail)
