@@ -397,6 +397,7 @@ def solution_properties(dep, lat, tof_d):
 # Driver
 # ---------------------------------------------------------------------------
 def main(argv=None):
+    global VINF, THETA0, TMAX_D, T_SCAN_D, RTOL_SCAN
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="scan a few latitudes only (test)")
     ap.add_argument("--lat-min", type=float, default=-90.0)
@@ -404,10 +405,17 @@ def main(argv=None):
     ap.add_argument("--lat-offset", type=float, default=0.0,
                     help="shift of the latitude grid (deg), for a verification scan")
     ap.add_argument("--departures", default="io")
+    ap.add_argument("--vinf", type=float, default=VINF, help="v-infinity at departure (km/s)")
+    ap.add_argument("--theta0", type=float, default=THETA0, help="solar phase at departure (deg)")
+    ap.add_argument("--tmax", type=float, default=TMAX_D, help="longest TOF wanted (d)")
+    ap.add_argument("--rtol-scan", type=float, default=RTOL_SCAN,
+                    help="rtol of the scan propagations (the refinement stays at 1e-13)")
     ap.add_argument("--cache-dir", default="/tmp/bruteforce_cache")
     ap.add_argument("--out", default=os.path.join(REPO, "data", "reference",
                                                   "bruteforce_vinf1.2_theta60.csv"))
     args = ap.parse_args(argv)
+    VINF, THETA0, TMAX_D, RTOL_SCAN = args.vinf, args.theta0, args.tmax, args.rtol_scan
+    T_SCAN_D = TMAX_D + 1.0
     t_start = time.time()
     cpu_start = time.process_time()
     if args.quick:
@@ -424,7 +432,7 @@ def main(argv=None):
         logf.flush()
 
     log(f"=== run started {_dt.datetime.now().isoformat(timespec='seconds')} "
-        f"vinf {VINF} theta0 {THETA0} lat [{args.lat_min}, {args.lat_max}] step {LAT_STEP} "
+        f"vinf {VINF} theta0 {THETA0} tmax {TMAX_D} rtol_scan {RTOL_SCAN} lat [{args.lat_min}, {args.lat_max}] step {LAT_STEP} "
         f"offset {args.lat_offset} ({len(lats)} latitudes)")
     solutions = []
     stats = {}
