@@ -9,6 +9,10 @@ real cost beside the model's best of the same call (the model search alone, ``fl
 the time. Writes docs/chains-that-fly.md.
 
     python scripts/chains_that_fly.py            # about half an hour on 2 cores
+    python scripts/chains_that_fly.py --from-log LOG   # the page from the rows a run printed
+
+Each row is printed as soon as its call returns; ``--from-log`` writes the page from the rows
+of an interrupted run (its complete dates).
 """
 
 from __future__ import annotations
@@ -47,18 +51,23 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", default=os.path.join(_REPO, "docs", "chains-that-fly.md"))
     ap.add_argument("--dates", type=int, default=len(DATES))
+    ap.add_argument("--from-log", help="write the page from the rows printed by a run")
     a = ap.parse_args()
+    if a.from_log:
+        with open(a.from_log) as fh:
+            rows = [ln.rstrip("\n") for ln in fh if ln.startswith("| ")]
+        per_date = len(SEARCHES)
+        rows = rows[: len(rows) // per_date * per_date]
+        write_page(a.out, rows, len(rows) // per_date)
+        return 0
     db = moonhop.Database.default()
     rows: List[str] = []
-    total = fly5 = 0
     for date in DATES[: a.dates]:
         for objective, v in SEARCHES:
             t0 = time.perf_counter()
             cs = db.chains(Encounter.at_date(date, vinf_kms=v), objective=objective, top=5)
             dt = time.perf_counter() - t0
             f = cs.flights or {}
-            total += 1
-            fly5 += len(cs) == 5
             best = real_best(cs[0], objective) if len(cs) else "—"
             names = " > ".join(cs[0].names) if len(cs) else "—"
             rank = cs[0].model_rank if len(cs) else "—"
@@ -68,6 +77,12 @@ def main() -> int:
                    f"{names} | {rank} | {best} | {model_best(db, date, v, objective)} | {dt:.1f} |")
             rows.append(row)
             print(row, flush=True)
+    write_page(a.out, rows, a.dates)
+    return 0
+
+
+def write_page(out: str, rows: List[str], n_dates: int) -> None:
+    """docs/chains-that-fly.md from its table rows."""
     head = f"""# Chains that fly (DE421, the Moon's gravity)
 
 `db.chains(Encounter.at_date(date, vinf_kms=v), objective=..., top=5)` (and `moonhop chain DB
@@ -95,12 +110,12 @@ cost. Reproduce with
 | date | search | release v∞ (km/s) | fly | tried | leg lost | infeasible | failed | best chain | its model rank | best real | model's best | s |
 | --- | --- | ---: | ---: | --- | ---: | ---: | ---: | --- | ---: | ---: | ---: | ---: |
 """
-    tail = (f"\n{fly5} of {total} calls returned 5 chains that fly (dates: the first {a.dates} of "
+    fly5 = sum(r.split("|")[4].strip() == "5" for r in rows)
+    tail = (f"\n{fly5} of {len(rows)} calls returned 5 chains that fly (dates: the first {n_dates} of "
             f"`scripts/chains_that_fly.py`'s {len(DATES)}).\n")
-    with open(a.out, "w") as fh:
+    with open(out, "w") as fh:
         fh.write(head + "\n".join(rows) + "\n" + tail)
     print(tail)
-    return 0
 
 
 if __name__ == "__main__":
