@@ -500,8 +500,8 @@ pub fn ephemeris_se_rot<'py>(
 /// (released `min_alt_km` above the Moon, captured at `capture_alt_km` when given), in batches
 /// until `want` fly or `max_tried` were tried. Returns {"candidates": int, "best": indices into
 /// "tried" of the chains that fly, best first by real cost, "tried": [{"rank", "outcome"
-/// (flies, leg_lost, infeasible), "cost" (NaN unless it flies), "reason", "ephemeris" (the dict
-/// of `ephemeris_chain`, with "shot")}]}.
+/// (flies, leg_lost, infeasible, failed), "cost" (NaN unless it flies), "reason", "ephemeris"
+/// (the dict of `ephemeris_chain`; "shot" with its trajectory for the chains in "best" only)}]}.
 #[pyfunction]
 #[pyo3(signature = (eph, start, index, chain, names, vinf_kms, departures, theta0_deg, lat0_deg, tof_days, vinf_f_kms, objective, want, min_alt_km, max_tried=None, batch=None, capture_alt_km=None, rtol=None, miss_tol_km=None, samples_per_segment=40))]
 #[allow(clippy::too_many_arguments)]
@@ -556,10 +556,16 @@ pub fn fly_chains<'py>(
                     ..d
                 };
                 let f = fly(k, ix, &exact, t0, &candidates, objective, &set)?;
+                // The sampled trajectories of the chains returned (an infeasible shot's last
+                // iterate need not fly end to end).
                 let paths = f
                     .tried
                     .iter()
-                    .map(|t| t.shot.as_ref().map(|s| s.trajectory(k, samples_per_segment, &set.shoot.tol)).transpose())
+                    .enumerate()
+                    .map(|(i, t)| match (&t.shot, f.best.contains(&i)) {
+                        (Some(s), true) => s.trajectory(k, samples_per_segment, &set.shoot.tol).map(Some),
+                        _ => Ok(None),
+                    })
                     .collect::<moonhop_ephem::Result<Vec<_>>>()?;
                 Ok((f, paths))
             })
