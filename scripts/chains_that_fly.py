@@ -112,7 +112,13 @@ cost. Reproduce with
 """
     fly5 = sum(r.split("|")[4].strip() == "5" for r in rows)
     tail = (f"\n{fly5} of {len(rows)} calls returned 5 chains that fly (dates: the first {n_dates} of "
-            f"`scripts/chains_that_fly.py`'s {len(DATES)}).\n")
+            f"`scripts/chains_that_fly.py`'s {len(DATES)}).\n\n| search | release v∞ (km/s) | calls with 5 that fly | "
+            f"chains that fly, mean of 5 asked |\n| --- | ---: | ---: | ---: |\n")
+    for kind in ("escape", "capture"):
+        for v in ("0.6", "1.2"):
+            got = [int(r.split("|")[4]) for r in rows if r.split("|")[2].strip() == kind and r.split("|")[3].strip() == v]
+            if got:
+                tail += f"| {kind} | {v} | {sum(g == 5 for g in got)} of {len(got)} | {sum(got) / len(got):.1f} |\n"
     with open(out, "w") as fh:
         fh.write(head + "\n".join(rows) + "\n" + tail)
     print(tail)
