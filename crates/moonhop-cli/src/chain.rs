@@ -446,7 +446,6 @@ fn print_flown(
 ) -> anyhow::Result<()> {
     let count = |name: &str| flown.tried.iter().filter(|t| t.outcome.name() == name).count();
     let failed = count("failed");
-    let reason = |t: &moonhop_ephem::fly::Tried| -> String { t.reason() };
     let mut written: Vec<String> = Vec::new();
     if let Some(dir) = &args.oem_dir {
         for (k, &i) in flown.best.iter().enumerate() {
@@ -489,7 +488,7 @@ fn print_flown(
             .filter(|t| !matches!(t.outcome, Outcome::Flies { .. }))
             .map(|t| {
                 let names: Vec<&str> = found[t.rank].legs.iter().map(|l| l.name.as_str()).collect();
-                serde_json::json!({ "model_rank": t.rank, "names": names, "outcome": t.outcome.name(), "reason": reason(t) })
+                serde_json::json!({ "model_rank": t.rank, "names": names, "outcome": t.outcome.name(), "reason": t.reason() })
             })
             .collect();
         let out = serde_json::json!({ "start": start_json, "chains": chains, "flights": summary, "dropped": dropped, "oem_files": written });
@@ -527,7 +526,7 @@ fn print_flown(
     }
     for t in flown.tried.iter().filter(|t| !matches!(t.outcome, Outcome::Flies { .. })) {
         let names: Vec<&str> = found[t.rank].legs.iter().map(|l| l.name.as_str()).collect();
-        text.push_str(&format!("  dropped: model rank {} {}: {}\n", t.rank + 1, names.join(" > "), reason(t)));
+        text.push_str(&format!("  dropped: model rank {} {}: {}\n", t.rank + 1, names.join(" > "), t.reason()));
     }
     for w in &written {
         text.push_str(&format!("wrote {w}\n"));
