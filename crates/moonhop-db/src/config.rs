@@ -53,6 +53,9 @@ pub struct BuildConfig {
     /// Relative tolerance of the seed scans' propagations (they only bracket transfers; every
     /// seed is then converged at `rtol`).
     pub scan_rtol: f64,
+    /// Bisection levels of the seed scans' refinement of grid intervals whose ends' events cannot
+    /// be paired (0: none; `moonhop_families::scan::scan_with`).
+    pub scan_refine_levels: u32,
     /// Perigees below `R_EARTH + impact_alt_km` are Earth impacts, km.
     pub impact_alt_km: f64,
     /// Also seed from the 180° images of the seeds (re-corrected in the full model).
@@ -81,6 +84,7 @@ impl Default for BuildConfig {
             miss_tol_km: 1e-3,
             rtol: 2e-14,
             scan_rtol: moonhop_families::scan::SCAN_RTOL,
+            scan_refine_levels: moonhop_families::scan::REFINE_LEVELS,
             impact_alt_km: 100.0,
             mirror_seeds: true,
             reseed_scans: 4,
@@ -184,6 +188,10 @@ impl BuildConfig {
         let rtol_range = format!("must lie in [{lo:e}, {hi:e}]");
         finite_in("rtol", self.rtol, lo, hi, &rtol_range)?;
         finite_in("scan_rtol", self.scan_rtol, lo, hi, &rtol_range)?;
+        let max_levels = moonhop_families::scan::MAX_REFINE_LEVELS;
+        if self.scan_refine_levels > max_levels {
+            return Err(config_err("scan_refine_levels", format!("{} is more than {max_levels}", self.scan_refine_levels)));
+        }
         // Up to the scan's limit, which refuses the end point itself (the backstop below).
         let max_alt = moonhop_families::scan::MAX_IMPACT_ALT_KM;
         finite_in("impact_alt_km", self.impact_alt_km, -R_EARTH, max_alt, "must lie in [-R_EARTH, A_MOON - R_EARTH)")?;
@@ -234,6 +242,7 @@ impl BuildConfig {
             max_tof_days: self.max_tof_days,
             impact_alt_km: self.impact_alt_km,
             rtol: self.scan_rtol,
+            refine_levels: self.scan_refine_levels,
             corrector: CorrectorConfig { miss_tol_km: self.miss_tol_km * CONVERGE_FRACTION, tol: self.tolerances(), ..CorrectorConfig::default() },
             ..ScanConfig::default()
         };

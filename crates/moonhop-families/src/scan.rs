@@ -1,7 +1,9 @@
 //! Latitude scans and seeds (SPEC §4.1–4.2), and the direct solve built on them.
 //!
 //! One scan propagates every latitude of a grid once, to the longest TOF wanted, and records
-//! every lunar-orbit crossing and every closest approach to the Moon. Seeds are
+//! every lunar-orbit crossing and every closest approach to the Moon; intervals of the grid whose
+//! two ends' events cannot be paired (an Earth-impact edge, a closest approach without a partner)
+//! are bisected a few times ([`scan_with`]). Seeds are
 //! - closest approaches within [`ScanConfig::seed_dist_km`] of the Moon that are local minima of
 //!   the distance among the matched approaches of the neighbouring latitudes;
 //! - sign changes of the signed impact parameter `b` between closest approaches of neighbouring
@@ -46,6 +48,10 @@ pub struct ScanConfig {
     pub match_days: f64,
     /// Relative tolerance of the scan's propagations (the corrections use `corrector.tol`).
     pub rtol: f64,
+    /// Bisection levels of the refinement of grid intervals whose ends' events cannot be paired
+    /// ([`scan_with`]; 0: none): refined samples come within `lat_step_deg / 2^refine_levels`
+    /// of what they refine.
+    pub refine_levels: u32,
     /// Corrector settings (its `max_tof_s` is set from `max_tof_days`).
     pub corrector: CorrectorConfig,
 }
@@ -59,6 +65,7 @@ impl Default for ScanConfig {
             impact_alt_km: 100.0,
             match_days: 3.0,
             rtol: SCAN_RTOL,
+            refine_levels: REFINE_LEVELS,
             corrector: CorrectorConfig::default(),
         }
     }
@@ -98,6 +105,9 @@ impl ScanConfig {
         let r = self.rtol;
         if !(r.is_finite() && TABLE_RTOL.contains(&r)) {
             return Err(invalid("scan_rtol", r, format!("must lie in [{:e}, {:e}]", TABLE_RTOL.start(), TABLE_RTOL.end())));
+        }
+        if self.refine_levels > MAX_REFINE_LEVELS {
+            return Err(invalid("scan_refine_levels", f64::from(self.refine_levels), format!("must be at most {MAX_REFINE_LEVELS}")));
         }
         Ok(())
     }
@@ -152,32 +162,110 @@ pub fn scan(dep: &Departure, cfg: &ScanConfig) -> Result<Vec<LatSample>> {
     scan_with(dep, cfg, Engine::Scalar)
 }
 
+/// Default bisection levels of a scan's refinement ([`ScanConfig::refine_levels`]).
+pub const REFINE_LEVELS: u32 = 4;
+/// Most bisection levels a scan accepts (2^-12 of the grid step).
+pub const MAX_REFINE_LEVELS: u32 = 12;
+/// A closest approach nearer than this that has no partner at the neighbouring latitude has
+/// the interval between them refined (see [`scan_with`]), km.
+pub const REFINE_DIST_KM: f64 = 500_000.0;
+
 /// [`scan`] with the propagations of `engine`.
+///
+/// After the grid, intervals between neighbouring latitudes where the events of the two ends
+/// cannot be paired are bisected [`ScanConfig::refine_levels`] times, keeping every half that is still such
+/// an interval; the refined samples join the grid's in latitude order, so that [`seeds`]
+/// brackets between them as between grid latitudes. Such intervals are
+/// - the edge of an Earth-impact band: one end stops at an impact and the other has closest
+///   approaches after it (a latitude below the impact radius is not followed, so those
+///   approaches have no partner; at long TOF the perigee changes fast with latitude and
+///   transfers clear of the Earth lie next to such bands: seen, a 175-day transfer 0.022 deg
+///   from a latitude that hits the Earth at 93 d, its other neighbour 68,855 km from the Moon);
+/// - an approach within [`REFINE_DIST_KM`] without a mutual match (within `match_days`) at the
+///   other end: at long TOF the time of a closest approach moves by days per 0.05 deg, and the
+///   approaches appear and vanish in pairs, so two transfers can lie between two latitudes whose
+///   approaches are 7 d apart and of the same sign of `b` (seen at v-infinity 0.3 km/s, TOF 185
+///   and 190 d, the approaches 193,409 and 322,871 km from the Moon).
+// NOTE: following impacted latitudes instead (to a 100 km radius) found the impact-edge transfer
+// too but made the scan ~9 times slower at v-infinity 1.2 km/s: those latitudes circle the Earth
+// with low perigees for the rest of the TOF. The refinement adds ~3-10 % to a scan's propagations.
 pub fn scan_with(dep: &Departure, cfg: &ScanConfig, engine: Engine) -> Result<Vec<LatSample>> {
     cfg.validate()?;
     let tol = cfg.tolerances();
     let t_end = cfg.max_tof_days * SECONDS_PER_DAY;
+    let max_dt = cfg.match_days * SECONDS_PER_DAY;
     let ev = EventConfig { impact_radius_km: cfg.impact_radius_km(), approaches: true, starts_at_moon: true };
-    let grid = lat_grid(cfg.lat_step_deg);
-    if engine == Engine::Scalar {
-        return Ok(grid
-            .into_par_iter()
-            .map(|lat| sample(lat, propagate_events(&dep.with_lat(lat).state_se_rot(), dep.theta0_rad, t_end, &tol, &ev)))
-            .collect());
+    let run = |lats: &[f64]| propagate_lats(dep, lats, t_end, &tol, &ev, engine);
+    let mut samples = run(&lat_grid(cfg.lat_step_deg));
+    let needs = |a: &LatSample, b: &LatSample| needs_refinement(a, b, t_end, max_dt);
+    let mut open: Vec<(LatSample, LatSample)> =
+        samples.windows(2).filter(|w| needs(&w[0], &w[1])).map(|w| (w[0].clone(), w[1].clone())).collect();
+    let mut refined: Vec<LatSample> = Vec::new();
+    for _ in 0..cfg.refine_levels {
+        if open.is_empty() {
+            break;
+        }
+        let mids: Vec<f64> = open.iter().map(|(a, b)| 0.5 * (a.lat_rad + b.lat_rad)).collect();
+        let mut next = Vec::new();
+        for ((a, b), m) in open.into_iter().zip(run(&mids)) {
+            if needs(&a, &m) {
+                next.push((a, m.clone()));
+            }
+            if needs(&m, &b) {
+                next.push((m.clone(), b));
+            }
+            refined.push(m);
+        }
+        open = next;
     }
-    let chunks: Vec<&[f64]> = grid.chunks(crate::rounds::chunk_len(grid.len())).collect();
-    Ok(chunks
+    if !refined.is_empty() {
+        samples.extend(refined);
+        samples.sort_by(|a, b| a.lat_rad.total_cmp(&b.lat_rad));
+    }
+    Ok(samples)
+}
+
+/// Can the events of two neighbouring samples not be paired (see [`scan_with`])?
+fn needs_refinement(a: &LatSample, b: &LatSample, t_end: f64, max_dt: f64) -> bool {
+    if !(a.ok && b.ok) {
+        return false;
+    }
+    let ends = |s: &LatSample| s.impact_s.unwrap_or(f64::INFINITY);
+    let (early, late) = if ends(a) < ends(b) { (a, b) } else { (b, a) };
+    let t_early = ends(early);
+    if t_early < ends(late) && late.approaches.iter().any(|p| p.t_s > t_early && p.t_s <= t_end) {
+        return true;
+    }
+    let ta: Vec<f64> = a.approaches.iter().map(|p| p.t_s).collect();
+    let tb: Vec<f64> = b.approaches.iter().map(|p| p.t_s).collect();
+    let m = mutual_matches(&ta, &tb, max_dt);
+    let lonely = |s: &LatSample, side: fn(&(usize, usize)) -> usize| {
+        s.approaches.iter().enumerate().any(|(i, p)| p.dist_km < REFINE_DIST_KM && p.t_s <= t_early.min(t_end) && !m.iter().any(|x| side(x) == i))
+    };
+    lonely(a, |x| x.0) || lonely(b, |x| x.1)
+}
+
+/// Propagates each latitude (in parallel, results in order).
+fn propagate_lats(dep: &Departure, lats: &[f64], t_end: f64, tol: &Tolerances, ev: &EventConfig, engine: Engine) -> Vec<LatSample> {
+    if engine == Engine::Scalar {
+        return lats
+            .par_iter()
+            .map(|&lat| sample(lat, propagate_events(&dep.with_lat(lat).state_se_rot(), dep.theta0_rad, t_end, tol, ev)))
+            .collect();
+    }
+    let chunks: Vec<&[f64]> = lats.chunks(crate::rounds::chunk_len(lats.len())).collect();
+    chunks
         .par_iter()
         .flat_map_iter(|lats| {
             let y0s: Vec<[f64; 4]> = lats.iter().map(|&l| dep.with_lat(l).state_se_rot()).collect();
-            let logs = moonhop_core::batch::propagate_events_many(&y0s, &vec![dep.theta0_rad; lats.len()], &vec![t_end; lats.len()], &tol, &ev);
+            let logs = moonhop_core::batch::propagate_events_many(&y0s, &vec![dep.theta0_rad; lats.len()], &vec![t_end; lats.len()], tol, ev);
             let logs: Vec<_> = match logs {
                 Ok(v) => v,
                 Err(e) => lats.iter().map(|_| Err(e.clone())).collect(),
             };
             lats.iter().zip(logs).map(|(&l, log)| sample(l, log)).collect::<Vec<_>>()
         })
-        .collect())
+        .collect()
 }
 
 fn sample(lat_rad: f64, log: moonhop_core::Result<moonhop_core::propagate::EventLog>) -> LatSample {
