@@ -8,7 +8,7 @@
         [--keep OUT.parquet] [--keep-old OLD.parquet] [--old-config OLD.toml]
 
 Builds the config with each binary in turn (the order alternates between rounds), each into a
-fresh temporary directory with `--force`, and prints per build the wall time, the peak RSS
+fresh temporary directory with `--force`, and prints per build the wall time, the user CPU time, the peak RSS
 (`/usr/bin/time`) and the rows, then the median wall times and their ratios (old / new and
 scalar / new). `--keep` and `--keep-old` copy the last new and old builds' outputs; `--old-config`
 gives the old binary its own config (the former default, when the new one changed). Build the
@@ -31,7 +31,7 @@ import tempfile
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 # Config keys that former binaries do not know (each takes its former behaviour by default).
-NEWER_KEYS = ("integrator", "scan_rtol")
+NEWER_KEYS = ("integrator", "scan_rtol", "scan_refine_levels")
 
 
 def build(exe: str, config: str, threads: int, extra_toml: str = "", old: bool = False) -> dict:
@@ -44,16 +44,17 @@ def build(exe: str, config: str, threads: int, extra_toml: str = "", old: bool =
                 text = "\n".join(l for l in text.splitlines() if not l.strip().startswith(NEWER_KEYS))
             g.write(text + ("\n" + extra_toml + "\n" if extra_toml else ""))
         out = os.path.join(tmp, "out.parquet")
-        cmd = ["/usr/bin/time", "-f", "TIME %e %M", exe, "build", "--config", cfg, "--out", out, "--threads",
+        cmd = ["/usr/bin/time", "-f", "TIME %e %M %U", exe, "build", "--config", cfg, "--out", out, "--threads",
                str(threads), "--force"]
         r = subprocess.run(cmd, capture_output=True, text=True)
         if r.returncode != 0:
             sys.exit(f"{' '.join(cmd)} failed:\n{r.stderr[-2000:]}")
-        m = re.search(r"TIME ([0-9.]+) ([0-9]+)", r.stderr)
+        m = re.search(r"TIME ([0-9.]+) ([0-9]+) ([0-9.]+)", r.stderr)
         rows = re.search(r"([0-9]+) rows", r.stdout + r.stderr)
-        res = {"wall_s": float(m.group(1)), "rss_mib": int(m.group(2)) / 1024, "rows": int(rows.group(1)) if rows else -1}
-        res["out"] = None
-        keep = os.path.join(tempfile.gettempdir(), f"build_speed_{os.getpid()}_{len(extra_toml)}_{abs(hash(exe))}.parquet")
+        res = {"wall_s": float(m.group(1)), "rss_mib": int(m.group(2)) / 1024, "user_s": float(m.group(3)),
+               "rows": int(rows.group(1)) if rows else -1}
+        fd, keep = tempfile.mkstemp(prefix="build_speed_", suffix=".parquet")
+        os.close(fd)
         shutil.copy(out, keep)
         res["out"] = keep
         return res
@@ -79,6 +80,7 @@ def main() -> None:
     if a.old_bin:
         runs["old"] = (a.old_bin, "")
     times: dict[str, list[float]] = {k: [] for k in runs}
+    users: dict[str, list[float]] = {k: [] for k in runs}
     last_new = None
     for rnd in range(a.rounds):
         order = list(runs) if rnd % 2 == 0 else list(reversed(runs))
@@ -87,7 +89,8 @@ def main() -> None:
             config = a.old_config if k == "old" and a.old_config else a.config
             r = build(exe, config, a.threads, extra, old=(k == "old"))
             times[k].append(r["wall_s"])
-            print(f"round {rnd} {k:6s}: {r['wall_s']:8.1f} s  peak RSS {r['rss_mib']:7.1f} MiB  {r['rows']} rows",
+            users[k].append(r["user_s"])
+            print(f"round {rnd} {k:6s}: {r['wall_s']:8.1f} s  user {r['user_s']:8.1f} s  peak RSS {r['rss_mib']:7.1f} MiB  {r['rows']} rows",
                   flush=True)
             if k == "new":
                 if last_new:
@@ -98,10 +101,12 @@ def main() -> None:
                     shutil.copy(r["out"], a.keep_old)
                 os.remove(r["out"])
     med = {k: statistics.median(v) for k, v in times.items()}
+    med_user = {k: statistics.median(v) for k, v in users.items()}
     print("median wall: " + ", ".join(f"{k} {v:.1f} s" for k, v in med.items()))
+    print("median user CPU: " + ", ".join(f"{k} {v:.1f} s" for k, v in med_user.items()))
     for k in med:
         if k != "new":
-            print(f"ratio {k} / new: {med[k] / med['new']:.2f}")
+            print(f"ratio {k} / new: wall {med[k] / med['new']:.2f}, user CPU {med_user[k] / med_user['new']:.2f}")
     if a.keep and last_new:
         shutil.copy(last_new, a.keep)
         print(f"kept {a.keep}")
