@@ -407,6 +407,7 @@ async fn trace_direction(r: &Rounds, w: &Walk<'_>, start: &Transfer, sign: f64, 
             }
         };
         let xn = s.x;
+        let x_prev = x;
         rows = Some(s.rows);
         arclength += (xn - x).norm();
         hist.push_back((arclength, xn));
@@ -432,6 +433,17 @@ async fn trace_direction(r: &Rounds, w: &Walk<'_>, start: &Transfer, sign: f64, 
             met
         };
         let impact = tr.status == Status::EarthImpact;
+        if impact {
+            let last = members.last().unwrap_or(start);
+            if last.status == Status::Converged
+                && let Some(edge) = impact_edge(r, w, (&x_prev, last), (&xn, &tr), &t).await
+            {
+                if let Some((c, k)) = company.claims {
+                    c.claim(k, last, &edge);
+                }
+                members.push(edge);
+            }
+        }
         if let Some((c, k)) = company.claims {
             c.claim(k, members.last().unwrap_or(start), &tr);
         }
@@ -443,6 +455,64 @@ async fn trace_direction(r: &Rounds, w: &Walk<'_>, start: &Transfer, sign: f64, 
             return Traced { members, end: BranchEnd::Closed };
         }
     }
+}
+
+/// A branch that ends at an Earth impact gets a last converged member whose perigee lies at
+/// most this far above the impact radius (km), see [`impact_edge`].
+pub const IMPACT_EDGE_KM: f64 = 1.0;
+/// Corrections spent locating an Earth-impact end ([`impact_edge`]).
+const IMPACT_EDGE_ITERATIONS: usize = 8;
+
+/// The last converged transfer before a walk's step ran into the Earth: between the converged
+/// point `a` and the impacting point `b` of one step, the point where the perigee falls to the
+/// impact radius, by regula falsi (Illinois) on the perigee along the chord, each trial point
+/// corrected on the hyperplane through it normal to the step's tangent `t`. Returns the last
+/// trial that stays clear of the Earth (status converged), once within [`IMPACT_EDGE_KM`] of
+/// the radius or after [`IMPACT_EDGE_ITERATIONS`] corrections; `None` when no trial did.
+///
+/// Without it a branch ended one step (up to `ds_max`, 1 deg of theta0) inside the impact band,
+/// and the transfers clear of the Earth within that last step were in no segment of the table
+/// (seen: BBoi at v-infinity 1.8 km/s, departure o, theta0 20 deg, perigee 2.4 km above the
+/// radius, between the branch's impact member at 19.79 deg and its next member at 20.79 deg).
+async fn impact_edge(r: &Rounds, w: &Walk<'_>, (a, ta): (&X, &Transfer), (b, tb): (&X, &Transfer), t: &X) -> Option<Transfer> {
+    let clear = |tr: &Transfer| tr.perigee_km - w.impact_radius_km;
+    let (mut la, mut ga, mut lb, mut gb) = (0.0, clear(ta), 1.0, clear(tb));
+    if !(ga >= 0.0 && gb < 0.0) {
+        return None;
+    }
+    let mut best = None;
+    // Which end the last trial replaced (Illinois: an end kept twice has its value halved).
+    let mut last_side = 0;
+    for _ in 0..IMPACT_EDGE_ITERATIONS {
+        let lam = ((la * gb - lb * ga) / (gb - ga)).clamp(la + 0.01 * (lb - la), lb - 0.01 * (lb - la));
+        let xp = a + (b - a) * lam;
+        let Some(s) = correct_arclength(r, w.vinf, w.sub, &xp, &xp, t, w.cc, (0, w.cfg.max_iterations, false, f64::INFINITY)).await else {
+            break;
+        };
+        let Some((dep, tof_s)) = point(w.vinf, w.sub, &s.x) else { break };
+        let rep = Report { status: Status::Converged, lat_rad: dep.lat_rad, tof_s, miss_km: f64::NAN, iterations: s.iterations };
+        let Some(tr) = r.describe(dep, rep, w.impact_radius_km).await else { break };
+        let g = clear(&tr);
+        if g >= 0.0 {
+            let done = g <= IMPACT_EDGE_KM;
+            if tr.status == Status::Converged {
+                best = Some(tr);
+            }
+            if done {
+                break;
+            }
+            if last_side == -1 {
+                gb *= 0.5;
+            }
+            (la, ga, last_side) = (lam, g, -1);
+        } else {
+            if last_side == 1 {
+                ga *= 0.5;
+            }
+            (lb, gb, last_side) = (lam, g, 1);
+        }
+    }
+    best
 }
 
 /// The branch through a converged transfer, traced both ways, as a task of [`Rounds`].

@@ -119,3 +119,41 @@ fn seeds_on_one_branch_are_traced_once() {
     assert!(r.block_on(trace_seeds_in(&r, &[b], &out, &scan, &cfg)).is_empty());
     assert_eq!(r.answered().evals, 0);
 }
+
+/// A branch that runs into the Earth ends with a converged member at most `IMPACT_EDGE_KM` above
+/// the impact radius, so that the transfers clear of the Earth up to there lie between two
+/// converged members. The case: the BBoi branch at v-infinity 1.8 km/s, departure o, which the
+/// brute-force search (`data/reference/bruteforce-tof195/vinf1.8_theta20_o.csv`, scipy only)
+/// finds at theta0 20 deg, lat0 -55.473769840544 deg, TOF 79.33449274283 d, 2.3 km above the
+/// impact radius, where the branch reaches the Earth a few hundredths of a degree away.
+#[test]
+fn val_scipy_a_branch_that_reaches_the_earth_holds_the_transfers_up_to_the_impact() {
+    use moonhop_core::constants::R_EARTH;
+    use moonhop_families::continuation::IMPACT_EDGE_KM;
+    use moonhop_families::corrector::Status;
+    let scan = ScanConfig { max_tof_days: 120.0, ..ScanConfig::default() };
+    let impact_km = R_EARTH + scan.impact_alt_km;
+    let dep = Departure::new(1.8, 25f64.to_radians(), Subscript::Outward, 0.0).unwrap();
+    let sols = solve(&dep, &scan).unwrap();
+    let start = sols.iter().find(|s| s.name == "BBoi" && (s.tof_days - 79.2).abs() < 0.5).expect("the BBoi transfer near 79 d");
+    let b = trace(start, 1, &scan, &ContinuationConfig::default());
+    assert!(b.ends.contains(&BranchEnd::EarthImpact), "ends {:?}", b.ends);
+    let k = b.members.iter().position(|m| m.status == Status::EarthImpact).expect("an impact member");
+    // The impact member ends the walk; its neighbour inside the branch is the edge.
+    let edge = if k == 0 { &b.members[1] } else { &b.members[k - 1] };
+    assert_eq!(edge.status, Status::Converged);
+    let above = edge.perigee_km - impact_km;
+    assert!((0.0..=IMPACT_EDGE_KM).contains(&above), "edge perigee {above} km above the impact radius");
+    assert_meets_the_moon(edge);
+    // The brute-force transfer at theta0 20 deg lies between two converged members.
+    let (lat_ref, tof_ref) = (-55.473769840544, 79.33449274283);
+    let seg = b.members.windows(2).find(|w| {
+        let (a, c) = (w[0].theta0_deg.min(w[1].theta0_deg), w[0].theta0_deg.max(w[1].theta0_deg));
+        w.iter().all(|m| m.status == Status::Converged) && a <= 20.0 && 20.0 <= c
+    });
+    let w = seg.expect("a segment of converged members across theta0 20 deg");
+    let f = (20.0 - w[0].theta0_deg) / (w[1].theta0_deg - w[0].theta0_deg);
+    let lat = w[0].lat0_deg + f * (w[1].lat0_deg - w[0].lat0_deg);
+    let tof = w[0].tof_days + f * (w[1].tof_days - w[0].tof_days);
+    assert!((lat - lat_ref).abs() < 1e-2 && (tof - tof_ref).abs() < 1e-2, "interpolated ({lat}, {tof}) against ({lat_ref}, {tof_ref})");
+}
