@@ -16,6 +16,8 @@
 //!   flybys between them.
 //! - [`shoot`]: a patched chain flown again with the Moon's gravity (multiple shooting).
 //! - [`fly`]: the model search's candidates flown from a date, ranked by their real cost.
+//! - [`release`]: a release ("bus stop": a geocentric state or Keplerian elements at an epoch)
+//!   flown with the Moon's gravity to its first lunar periapsis, the flyby a chain starts from.
 //! - [`orientation`]: the ecliptic and lunar poles, for inclinations; the B-plane of a
 //!   hyperbola.
 //! - [`sampling`]: flown trajectories sampled densely enough to be interpolated (the step a
@@ -38,6 +40,7 @@ mod lsq;
 pub mod oem;
 pub mod orientation;
 pub mod propagate;
+pub mod release;
 pub mod sampling;
 pub mod shoot;
 pub mod time;
