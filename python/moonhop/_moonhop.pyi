@@ -367,6 +367,11 @@ def write_oem(path: Union[str, "os.PathLike[str]"],
     """Writes a CCSDS OEM 2.0 KVN file: one segment per (tdb_s, states (n, 6)), TDB epochs;
     defaults: centre ``EARTH``, frame ``ICRF``, originator ``moonhop``, ``LAGRANGE``."""
 
+def first_flyby(eph: Ephemeris, epoch: str, state: Optional[Sequence[float]] = None,
+                elements: Optional[Sequence[float]] = None, mu_km3_s2: Optional[float] = None,
+                max_days: float = 60.0) -> Dict[str, Any]:
+    """A release flown in DE421 to its first lunar periapsis (see ``moonhop.ephemeris.first_flyby``)."""
+
 def next_date_with_phase(eph: Ephemeris, after: str, theta0_deg: float) -> str:
     """The first date at or after ``after`` whose solar phase is ``theta0_deg``."""
 

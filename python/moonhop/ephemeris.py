@@ -19,13 +19,17 @@ departure state ``r0_km``, ``v0_kms`` (geocentric ICRF), the arrival excess velo
 ``min_perigee_km``, ``theta_f_deg`` (the real solar phase at the arrival), ``arrival_date``,
 ``iterations``, and the changes from the table ``d_lat0_deg``,
 ``d_tof_days``, ``d_vinf_f_kms``.
+
+A release ("bus stop": a geocentric state or Keplerian elements at an epoch) is flown with the
+Moon's gravity to its first lunar flyby by :func:`first_flyby` (:class:`FirstFlyby`), whose
+:meth:`FirstFlyby.encounter` is where a chain search starts.
 """
 
 from __future__ import annotations
 
 import os
 from dataclasses import dataclass
-from typing import Any, List, Mapping, Optional, Sequence, Union
+from typing import TYPE_CHECKING, Any, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -36,10 +40,14 @@ from ._checks import real
 from ._moonhop import InvalidInputError
 from .dates import DateLike, _date_text, _open_ephemeris
 
+if TYPE_CHECKING:
+    from .chains import Encounter
+
 #: Columns of a geocentric ICRF state, km and km/s.
 _STATE_COLUMNS = ("x_km", "y_km", "z_km", "vx_kms", "vy_kms", "vz_kms")
 
-__all__ = ["EphemerisLeg", "EphemerisChain", "GravityChain", "chain", "reconverge", "reconverge_many", "states", "LEG_FIELDS"]
+__all__ = ["EphemerisLeg", "EphemerisChain", "FirstFlyby", "GravityChain", "chain", "first_flyby", "reconverge", "reconverge_many",
+           "states", "LEG_FIELDS", "MU_EARTH_HORYU_KM3S2"]
 
 PathLike = Union[str, "os.PathLike[str]"]
 
@@ -450,3 +458,123 @@ def _from_rust(c: Any, out: Mapping[str, Any], alt: float, date: DateLike, ephem
                           lost_leg=out["lost_leg"], min_alt_km=alt, lost_reason=out["lost_reason"],
                           total_dv_kms=float(out["total_dv_kms"]), ephemeris=p, model=c,
                           gravity=None if out.get("shot") is None else GravityChain._from_rust(out["shot"], p))
+
+
+#: GM of the Earth Horyu-VI's release elements were written with (its trajectory paper's
+#: Eq. (1)), km^3/s^2.
+MU_EARTH_HORYU_KM3S2 = 398_600.4418
+
+
+@dataclass(frozen=True)
+class FirstFlyby:
+    """The first lunar flyby of a release (:func:`first_flyby`): its first periapsis about the
+    Moon inside the Moon's sphere of influence, flown in DE421 with the Moon's gravity.
+
+    Dates are ISO 8601 UTC strings (to the millisecond) with their TDB seconds past J2000
+    (``*_tdb_s``); states are geocentric ICRF (``state``, km and km/s) and selenocentric ICRF
+    (``moon_state``, relative to DE421's Moon). ``alt_km`` is above the Moon's mean radius
+    (1737.4 km), ``speed_kms`` relative to the Moon. ``ecc`` and ``vinf_kms`` are the
+    osculating selenocentric hyperbola's (DE421's GM of the Moon); with ``ecc < 1`` the release
+    is already captured (``captured``) and every v-infinity field is NaN.
+    ``vinf_in_icrf_kms`` is the incoming v-infinity vector (the incoming asymptote's direction
+    times ``vinf_kms``), ``vinf_in_moon_frame_kms`` the same in the Moon's orbital frame
+    (Rhat, Vhat, Hhat; SPEC §8), ``vinf_local_kms`` its in-plane form in the tables' local
+    (Rhat, Vhat) basis (magnitude ``vinf_kms``, latitude ``lat_f_deg``, subscript ``arrival``:
+    an arrival as a chain search takes it) and ``beta_f_deg`` its angle out of the Moon's
+    orbital plane. ``b_t_km``, ``b_r_km``: the B-plane parameters of the incoming asymptote
+    (``T = S x k / |S x k|``, ``k`` the ICRF pole, ``R = S x T``). ``incl_lunar_equator_deg``,
+    ``incl_ecliptic_deg``: the inclination of the orbit's plane. ``theta_deg``: the Moon's solar
+    phase at the periapsis."""
+
+    release_date: str
+    release_tdb_s: float
+    release_state: npt.NDArray[np.float64]
+    date: str
+    tdb_s: float
+    since_release_days: float
+    state: npt.NDArray[np.float64]
+    moon_state: npt.NDArray[np.float64]
+    alt_km: float
+    speed_kms: float
+    ecc: float
+    captured: bool
+    vinf_kms: float
+    vinf_in_icrf_kms: npt.NDArray[np.float64]
+    vinf_in_moon_frame_kms: npt.NDArray[np.float64]
+    vinf_local_kms: Tuple[float, float]
+    lat_f_deg: float
+    arrival: str
+    beta_f_deg: float
+    b_t_km: float
+    b_r_km: float
+    incl_lunar_equator_deg: float
+    incl_ecliptic_deg: float
+    theta_deg: float
+    #: The kernel it was flown in (None: the default one).
+    ephemeris: Optional[str] = None
+
+    def encounter(self) -> "Encounter":
+        """The :class:`moonhop.chains.Encounter` at the periapsis date with the incoming
+        ``vinf_local_kms``: ``db.chains(flyby.encounter(), ...)`` searches chains from this
+        flyby (flown in DE421 from that date). Raises :class:`moonhop.InvalidInputError` for a
+        captured release (it has no v-infinity)."""
+        from .chains import Encounter
+
+        if self.captured:
+            raise InvalidInputError(f"invalid flyby on {self.date}: the release is captured by the Moon "
+                                    f"(eccentricity {self.ecc:.6f} < 1), it has no v-infinity to start a chain from")
+        return Encounter.at_date(self.date, vinf_local_kms=self.vinf_local_kms, ephemeris=self.ephemeris)
+
+
+def _six(name: str, x: Any) -> List[float]:
+    try:
+        a = np.asarray(x, dtype=np.float64).ravel()
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"invalid {name} = {x!r}: expected 6 numbers") from None
+    if a.shape != (6,):
+        raise InvalidInputError(f"invalid {name} = {x!r}: expected 6 numbers, got {a.size}")
+    return [float(v) for v in a]
+
+
+def first_flyby(epoch: DateLike, state: Any = None, elements: Any = None, mu_km3s2: Optional[float] = None,
+                max_days: float = 60.0, ephemeris: Optional[PathLike] = None) -> FirstFlyby:
+    """A release flown in DE421 (Earth, Moon and Sun point masses, the Moon's gravity on) to its
+    first periapsis about the Moon inside the Moon's sphere of influence (``moonhop_ephem::release``).
+
+    Args:
+        epoch: the release's date: an ISO 8601 string (UTC unless it names a time scale, e.g.
+            ``"2017-12-15T14:56:42.2 TDB"``), a datetime, a date or a numpy datetime64 (UTC),
+            as :meth:`moonhop.chains.Encounter.at_date` takes.
+        state: the geocentric ICRF state ``(x, y, z, vx, vy, vz)``, km and km/s; or
+        elements: Keplerian elements ``(a_km, e, i_deg, raan_deg, argp_deg, nu_deg)`` about
+            the Earth in EME2000 (taken as ICRF: the frame bias, ~0.02 arcsec, is negligible
+            here); a hyperbola has ``e > 1`` and ``a_km < 0``.
+        mu_km3s2: the Earth's GM the elements were written with (required with them; Horyu-VI's
+            is :data:`MU_EARTH_HORYU_KM3S2`).
+        max_days: the longest flight searched, days.
+        ephemeris: the kernel (default: found as :func:`moonhop.dates.ephemeris` finds it).
+
+    Raises :class:`moonhop.InvalidInputError` (one line) for bad input (both or neither of
+    ``state`` and ``elements``, non-finite numbers, an ellipse with ``a_km <= 0``, a hyperbola
+    with ``a_km >= 0``, a parabola, ``mu_km3s2 <= 0``, a release inside the Earth or the Moon,
+    an epoch outside the kernel), for a release that impacts the Earth or the Moon first (with
+    the date and the osculating periapsis), and when no lunar periapsis lies inside the sphere of
+    influence within ``max_days`` (with the closest approach to the Moon and its date)."""
+    if (state is None) == (elements is None):
+        raise InvalidInputError("invalid release: give exactly one of state and elements")
+    if elements is not None and mu_km3s2 is None:
+        raise InvalidInputError("invalid mu_km3s2 = None: elements need the mu they were written with")
+    if state is not None and mu_km3s2 is not None:
+        raise InvalidInputError(f"invalid mu_km3s2 = {mu_km3s2!r}: it goes with elements, not with a state")
+    days = real("max_days", max_days)
+    mu = None if mu_km3s2 is None else real("mu_km3s2", mu_km3s2)
+    st = None if state is None else _six("state", state)
+    el = None if elements is None else _six("elements", elements)
+    eph = _open_ephemeris(ephemeris)
+    d = _moonhop.first_flyby(eph, _date_text("epoch", epoch), state=st, elements=el, mu_km3_s2=mu, max_days=days)
+    vec = {k: np.asarray(d[k], dtype=np.float64) for k in
+           ("release_state", "state", "moon_state", "vinf_in_icrf_kms", "vinf_in_moon_frame_kms")}
+    loc = d["vinf_local_kms"]
+    scal = {k: v for k, v in d.items() if k not in vec and k != "vinf_local_kms"}
+    return FirstFlyby(**scal, **vec, vinf_local_kms=(float(loc[0]), float(loc[1])),
+                      ephemeris=None if ephemeris is None else os.fspath(ephemeris))

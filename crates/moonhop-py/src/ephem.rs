@@ -589,3 +589,78 @@ pub fn fly_chains<'py>(
     d.set_item("tried", tried)?;
     Ok(d)
 }
+
+/// A release flown in DE421 with the Moon's gravity to its first lunar periapsis inside the
+/// Moon's sphere of influence (`moonhop_ephem::release::first_periapsis`). The release is at
+/// `epoch` (ISO 8601, UTC unless it names a time scale: `... TDB`), given as exactly one of
+/// `state` (x, y, z km, vx, vy, vz km/s, geocentric ICRF) or `elements` (a km, e, i, RAAN,
+/// argument of perigee, true anomaly deg, EME2000) with `mu_km3_s2`. Returns the flyby's
+/// fields (see `moonhop.ephemeris.FirstFlyby`) as a dict, the release's state under
+/// "release_state" and its epoch under "release_tdb_s" / "release_date".
+#[pyfunction]
+#[pyo3(signature = (eph, epoch, state=None, elements=None, mu_km3_s2=None, max_days=60.0))]
+pub fn first_flyby<'py>(
+    py: Python<'py>,
+    eph: &Bound<'py, Ephemeris>,
+    epoch: String,
+    state: Option<[f64; 6]>,
+    elements: Option<[f64; 6]>,
+    mu_km3_s2: Option<f64>,
+    max_days: f64,
+) -> PyResult<Bound<'py, PyDict>> {
+    use moonhop_ephem::release::{Elements, Release, Settings, first_periapsis};
+    let k = &eph.get().kernel;
+    let (rel, f) = py
+        .detach(|| {
+            guarded(|| {
+                let t0 = parse_tdb_seconds(&epoch)?;
+                let rel = match (state, elements, mu_km3_s2) {
+                    (Some(s), None, None) => Release::from_state(t0, [s[0], s[1], s[2]], [s[3], s[4], s[5]])?,
+                    (Some(_), None, Some(_)) => return Err(Failure::Input("invalid mu_km3_s2: it goes with elements, not with a state".into())),
+                    (None, Some(e), Some(mu)) => {
+                        let el = Elements { a_km: e[0], e: e[1], i_deg: e[2], raan_deg: e[3], argp_deg: e[4], nu_deg: e[5] };
+                        Release::from_elements(t0, &el, mu)?
+                    }
+                    (None, Some(_), None) => return Err(Failure::Input("invalid mu_km3_s2 = None: elements need the mu they were written with".into())),
+                    (Some(_), Some(_), _) | (None, None, _) => {
+                        return Err(Failure::Input("invalid release: give exactly one of state and elements".into()));
+                    }
+                };
+                let set = Settings { max_days, ..Settings::default() };
+                let f = first_periapsis(k, &rel, &set)?;
+                Ok((rel, f))
+            })
+        })
+        .map_err(|f| f.into_pyerr(py))?;
+    let d = PyDict::new(py);
+    d.set_item("release_date", to_utc_string(from_tdb_seconds(rel.tdb_s)))?;
+    d.set_item("release_tdb_s", rel.tdb_s)?;
+    d.set_item("release_state", rel.state().to_vec())?;
+    d.set_item("date", to_utc_string(from_tdb_seconds(f.tdb_s)))?;
+    d.set_item("tdb_s", f.tdb_s)?;
+    d.set_item("since_release_days", f.since_release_s / 86_400.0)?;
+    let cat = |a: [f64; 3], b: [f64; 3]| vec![a[0], a[1], a[2], b[0], b[1], b[2]];
+    d.set_item("state", cat(f.r_km, f.v_kms))?;
+    d.set_item("moon_state", cat(f.rho_km, f.u_kms))?;
+    for (key, v) in [
+        ("alt_km", f.alt_km),
+        ("speed_kms", f.speed_kms),
+        ("ecc", f.ecc),
+        ("vinf_kms", f.vinf_kms),
+        ("lat_f_deg", f.lat_f_deg),
+        ("beta_f_deg", f.beta_f_deg),
+        ("b_t_km", f.b_t_km),
+        ("b_r_km", f.b_r_km),
+        ("incl_lunar_equator_deg", f.incl_lunar_equator_deg),
+        ("incl_ecliptic_deg", f.incl_ecliptic_deg),
+        ("theta_deg", f.theta_deg),
+    ] {
+        d.set_item(key, v)?;
+    }
+    d.set_item("captured", f.captured)?;
+    d.set_item("arrival", f.arrival.as_char().to_string())?;
+    d.set_item("vinf_in_icrf_kms", f.vinf_in_icrf_kms.to_vec())?;
+    d.set_item("vinf_in_moon_frame_kms", f.vinf_in_moon_frame_kms.to_vec())?;
+    d.set_item("vinf_local_kms", f.vinf_local_kms.to_vec())?;
+    Ok(d)
+}
