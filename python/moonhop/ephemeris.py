@@ -27,6 +27,7 @@ Moon's gravity to its first lunar flyby by :func:`first_flyby` (:class:`FirstFly
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, List, Mapping, Optional, Sequence, Tuple, Union
@@ -568,6 +569,8 @@ def first_flyby(epoch: DateLike, state: Any = None, elements: Any = None, mu_km3
         raise InvalidInputError(f"invalid mu_km3s2 = {mu_km3s2!r}: it goes with elements, not with a state")
     days = real("max_days", max_days)
     mu = None if mu_km3s2 is None else real("mu_km3s2", mu_km3s2)
+    if mu is not None and not (math.isfinite(mu) and mu > 0):
+        raise InvalidInputError(f"invalid mu_km3s2 = {mu}: must be finite and > 0")
     st = None if state is None else _six("state", state)
     el = None if elements is None else _six("elements", elements)
     eph = _open_ephemeris(ephemeris)

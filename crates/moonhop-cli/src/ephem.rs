@@ -1,4 +1,4 @@
-//! `moonhop phase` and `moonhop windows`: real dates and the DE421 ephemeris.
+//! `moonhop phase`, `moonhop windows` and `moonhop flyby`: real dates and the DE421 ephemeris.
 //!
 //! The kernel is `--ephemeris PATH`, else `$MOONHOP_EPHEMERIS`, else
 //! `skyfield_data/data/de421.bsp` on the `sys.path` of the active Python (`$VIRTUAL_ENV`'s
@@ -44,6 +44,33 @@ pub struct WindowsArgs {
     /// Last date (ISO 8601 UTC).
     #[arg(long, value_name = "DATE", allow_hyphen_values = true)]
     pub to: String,
+    /// The DE421 kernel (default: $MOONHOP_EPHEMERIS, then skyfield-data's de421.bsp).
+    #[arg(long, value_name = "PATH", allow_hyphen_values = true)]
+    pub ephemeris: Option<PathBuf>,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Fly a release (a geocentric state or Keplerian elements at an epoch) in DE421 with the
+/// Moon's gravity to its first lunar flyby, and print the flyby.
+#[derive(Debug, clap::Args)]
+pub struct FlybyArgs {
+    /// The release's date, ISO 8601 (UTC unless it names a time scale: "2017-12-15T14:56:42.2 TDB").
+    #[arg(long, value_name = "DATE", allow_hyphen_values = true)]
+    pub epoch: String,
+    /// The geocentric ICRF state "x,y,z,vx,vy,vz" (km, km/s).
+    #[arg(long, value_name = "X,Y,Z,VX,VY,VZ", allow_hyphen_values = true, conflicts_with = "release_elements", required_unless_present = "release_elements")]
+    pub release_state: Option<String>,
+    /// Keplerian elements about the Earth, EME2000: "a,e,i,raan,argp,nu" (km, deg; a < 0 with e > 1).
+    #[arg(long, value_name = "A,E,I,RAAN,ARGP,NU", allow_hyphen_values = true, requires = "mu")]
+    pub release_elements: Option<String>,
+    /// The Earth's GM the elements were written with, km^3/s^2 (Horyu-VI's: 398600.4418).
+    #[arg(long, value_name = "MU", allow_hyphen_values = true, requires = "release_elements")]
+    pub mu: Option<f64>,
+    /// The longest flight searched, days.
+    #[arg(long, value_name = "N", default_value_t = 60.0, allow_hyphen_values = true)]
+    pub max_days: f64,
     /// The DE421 kernel (default: $MOONHOP_EPHEMERIS, then skyfield-data's de421.bsp).
     #[arg(long, value_name = "PATH", allow_hyphen_values = true)]
     pub ephemeris: Option<PathBuf>,
@@ -168,5 +195,98 @@ pub fn run_windows(args: &WindowsArgs) -> anyhow::Result<()> {
             b.vinf_f_kms
         );
     }
+    crate::db::print(&s)
+}
+
+/// Six comma-separated numbers of `flag`.
+fn six(flag: &str, text: &str) -> Result<[f64; 6], InputError> {
+    let bad = || InputError::new(flag, text, "expected 6 comma-separated numbers");
+    let v: Vec<f64> = text.split(',').map(|x| x.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|_| bad())?;
+    <[f64; 6]>::try_from(v).map_err(|_| bad())
+}
+
+/// `moonhop flyby`.
+pub fn run_flyby(args: &FlybyArgs) -> anyhow::Result<()> {
+    use moonhop_ephem::release::{Elements, Release, Settings, first_periapsis};
+    let t0 = parse_tdb_seconds(&args.epoch).map_err(|e| InputError::new("--epoch", &args.epoch, e.to_string()))?;
+    if !(args.max_days.is_finite() && args.max_days > 0.0) {
+        return Err(InputError::new("--max-days", args.max_days, "must be finite and > 0").into());
+    }
+    let release = match (&args.release_state, &args.release_elements, args.mu) {
+        (Some(s), None, _) => {
+            let y = six("--release-state", s)?;
+            Release::from_state(t0, [y[0], y[1], y[2]], [y[3], y[4], y[5]])?
+        }
+        (None, Some(e), Some(mu)) => {
+            if !(mu.is_finite() && mu > 0.0) {
+                return Err(InputError::new("--mu", mu, "must be finite and > 0").into());
+            }
+            let x = six("--release-elements", e)?;
+            let el = Elements { a_km: x[0], e: x[1], i_deg: x[2], raan_deg: x[3], argp_deg: x[4], nu_deg: x[5] };
+            Release::from_elements(t0, &el, mu)?
+        }
+        // clap requires exactly one of the two, and --mu with the elements.
+        _ => return Err(InputError::new("--release-state", "", "give exactly one of --release-state and --release-elements (with --mu)").into()),
+    };
+    let eph = open(args.ephemeris.as_deref())?;
+    let f = first_periapsis(&eph, &release, &Settings { max_days: args.max_days, ..Settings::default() })?;
+    let date = to_utc_string(from_tdb_seconds(f.tdb_s));
+    let days = f.since_release_s / 86_400.0;
+    if args.json {
+        let out = serde_json::json!({
+            "ephemeris": eph.path().display().to_string(),
+            "release": {
+                "utc": to_utc_string(from_tdb_seconds(release.tdb_s)),
+                "tdb_s": release.tdb_s,
+                "state": release.state(),
+            },
+            "flyby": {
+                "utc": date,
+                "tdb_s": f.tdb_s,
+                "since_release_days": days,
+                "state": [f.r_km[0], f.r_km[1], f.r_km[2], f.v_kms[0], f.v_kms[1], f.v_kms[2]],
+                "moon_state": [f.rho_km[0], f.rho_km[1], f.rho_km[2], f.u_kms[0], f.u_kms[1], f.u_kms[2]],
+                "alt_km": f.alt_km,
+                "speed_kms": f.speed_kms,
+                "ecc": f.ecc,
+                "captured": f.captured,
+                "vinf_kms": f.vinf_kms,
+                "vinf_in_icrf_kms": f.vinf_in_icrf_kms,
+                "vinf_in_moon_frame_kms": f.vinf_in_moon_frame_kms,
+                "vinf_local_kms": f.vinf_local_kms,
+                "lat_f_deg": f.lat_f_deg,
+                "arrival": f.arrival.as_char().to_string(),
+                "beta_f_deg": f.beta_f_deg,
+                "b_t_km": f.b_t_km,
+                "b_r_km": f.b_r_km,
+                "incl_lunar_equator_deg": f.incl_lunar_equator_deg,
+                "incl_ecliptic_deg": f.incl_ecliptic_deg,
+                "theta_deg": f.theta_deg,
+            },
+        });
+        return crate::db::print(&(serde_json::to_string(&out)? + "\n"));
+    }
+    if f.captured {
+        eprintln!("note: the release is captured by the Moon at its first periapsis (eccentricity {:.6} < 1): no v-infinity", f.ecc);
+    }
+    let rows: Vec<(&str, String)> = vec![
+        ("release_utc", to_utc_string(from_tdb_seconds(release.tdb_s))),
+        ("flyby_utc", date),
+        ("since_release_days", format!("{days:.6}")),
+        ("alt_km", format!("{:.3}", f.alt_km)),
+        ("speed_kms", format!("{:.6}", f.speed_kms)),
+        ("ecc", format!("{:.6}", f.ecc)),
+        ("vinf_kms", format!("{:.6}", f.vinf_kms)),
+        ("b_t_km", format!("{:.3}", f.b_t_km)),
+        ("b_r_km", format!("{:.3}", f.b_r_km)),
+        ("vinf_local_kms", format!("{:.6}, {:.6}", f.vinf_local_kms[0], f.vinf_local_kms[1])),
+        ("arrival", f.arrival.as_char().to_string()),
+        ("lat_f_deg", format!("{:.4}", f.lat_f_deg)),
+        ("beta_f_deg", format!("{:.4}", f.beta_f_deg)),
+        ("theta_deg", format!("{:.4}", f.theta_deg)),
+        ("incl_lunar_equator_deg", format!("{:.3}", f.incl_lunar_equator_deg)),
+        ("incl_ecliptic_deg", format!("{:.3}", f.incl_ecliptic_deg)),
+    ];
+    let s: String = rows.iter().map(|(k, v)| format!("{k:<24} {v}\n")).collect();
     crate::db::print(&s)
 }

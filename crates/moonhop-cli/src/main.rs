@@ -45,6 +45,7 @@ enum Command {
     Chain(chain::ChainArgs),
     Phase(ephem::PhaseArgs),
     Windows(ephem::WindowsArgs),
+    Flyby(ephem::FlybyArgs),
 }
 
 fn run(cli: &Cli) -> anyhow::Result<()> {
@@ -59,6 +60,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         Command::Chain(args) => chain::run_chain(args),
         Command::Phase(args) => ephem::run_phase(args),
         Command::Windows(args) => ephem::run_windows(args),
+        Command::Flyby(args) => ephem::run_flyby(args),
     }
 }
 

@@ -222,3 +222,61 @@ fn chain_date_gravity_flies_with_the_moons_gravity() {
     fails_with(&["chain", &d, "--date", date, "--vinf-kms", "0.6", "--ephemeris", k, "--oem-dir", "/nonexistent/dir"], 2, "--oem-dir");
     fails_with(&["chain", &d, "--vinf-kms", "0.6", "--theta-deg", "10", "--max-alt-km", "50"], 2, "--max-alt-km");
 }
+
+/// Horyu-VI's release elements (Eq. (1) of its trajectory paper) and the GM they use.
+const HORYU_ELEMENTS: &str = "206076.92,0.9667,28.61,65.96,47.92,148.41";
+const HORYU_MU: &str = "398600.4418";
+/// GM of the Moon in DE421, km^3/s^2 (Folkner et al. 2009).
+const GM_MOON_DE421: f64 = 4902.800076;
+
+/// `moonhop flyby`: Horyu-VI's elements released 2 h after the paper's epoch (which hits the
+/// Moon in DE421) fly by the Moon; the reported periapsis is one (rho . u = 0, the altitude
+/// |rho| - R_MOON, v-infinity from the energy, the local vector of that magnitude), the same
+/// release given as its state flies to the same flyby, and the table prints it.
+#[test]
+fn flyby_of_a_release_is_a_lunar_periapsis() {
+    let k = kernel();
+    let k = k.to_str().unwrap();
+    let epoch = "2017-12-15T16:56:42.2 TDB";
+    let v = json(&["flyby", "--epoch", epoch, "--release-elements", HORYU_ELEMENTS, "--mu", HORYU_MU, "--ephemeris", k, "--json"]);
+    let f = &v["flyby"];
+    let num = |x: &serde_json::Value| x.as_f64().unwrap();
+    let m: Vec<f64> = f["moon_state"].as_array().unwrap().iter().map(num).collect();
+    let (r, s) = ((m[0] * m[0] + m[1] * m[1] + m[2] * m[2]).sqrt(), (m[3] * m[3] + m[4] * m[4] + m[5] * m[5]).sqrt());
+    assert!((m[0] * m[3] + m[1] * m[4] + m[2] * m[5]).abs() < 1e-4 * r * s);
+    assert!((r - 1737.4 - num(&f["alt_km"])).abs() < 1e-9 && num(&f["alt_km"]) > 0.0);
+    let vinf = (s * s - 2.0 * GM_MOON_DE421 / r).sqrt();
+    assert!((vinf - num(&f["vinf_kms"])).abs() < 1e-9);
+    let l: Vec<f64> = f["vinf_local_kms"].as_array().unwrap().iter().map(num).collect();
+    assert!((l[0].hypot(l[1]) - vinf).abs() < 1e-9);
+    assert!(num(&f["since_release_days"]) > 3.0 && num(&f["since_release_days"]) < 6.0);
+    let y: Vec<String> = v["release"]["state"].as_array().unwrap().iter().map(|x| format!("{:e}", num(x))).collect();
+    let w = json(&["flyby", "--epoch", epoch, "--release-state", &y.join(","), "--ephemeris", k, "--json"]);
+    assert_eq!(w["flyby"]["utc"], f["utc"]);
+    assert!((num(&w["flyby"]["alt_km"]) - num(&f["alt_km"])).abs() < 1e-6);
+    let table = moonhop(&["flyby", "--epoch", epoch, "--release-elements", HORYU_ELEMENTS, "--mu", HORYU_MU, "--ephemeris", k]);
+    assert!(table.status.success());
+    let text = String::from_utf8_lossy(&table.stdout);
+    assert!(text.contains(f["utc"].as_str().unwrap()) && text.contains("vinf_kms") && text.contains("b_r_km"), "{text}");
+}
+
+#[test]
+fn flyby_bad_input() {
+    let k = kernel();
+    let k = k.to_str().unwrap();
+    let el = ["--release-elements", HORYU_ELEMENTS, "--mu", HORYU_MU];
+    let with = |extra: &[&str]| -> Vec<String> { ["flyby"].iter().chain(extra).chain(["--ephemeris", k].iter()).map(|s| s.to_string()).collect() };
+    let run = |a: Vec<String>, needle: &str| fails_with(&a.iter().map(String::as_str).collect::<Vec<_>>(), 2, needle);
+    // The paper's own epoch: DE421 puts the first periapsis below the Moon's surface.
+    run(with(&[&["--epoch", "2017-12-15T14:56:42.2 TDB"], &el[..]].concat()), "impacts the Moon before any lunar flyby");
+    run(with(&[&["--epoch", "2017-13-15"], &el[..]].concat()), "invalid --epoch");
+    run(with(&["--epoch", "2017-12-15", "--release-state", "1,2,3"]), "invalid --release-state");
+    run(with(&["--epoch", "2017-12-15", "--release-state", "6000,0,0,0,8,0"]), "lies inside the Earth");
+    run(with(&["--epoch", "2017-12-15", "--release-elements", "206076.92,1,28.61,65.96,47.92,148.41", "--mu", HORYU_MU]), "a parabola");
+    run(with(&["--epoch", "2017-12-15", "--release-elements", "206076.92,1.2,28.61,65.96,47.92,148.41", "--mu", HORYU_MU]), "invalid a_km");
+    run(with(&["--epoch", "2017-12-15", "--release-elements", HORYU_ELEMENTS, "--mu", "0"]), "invalid --mu");
+    run(with(&["--epoch", "2017-12-15", "--release-elements", HORYU_ELEMENTS]), "--mu");
+    run(with(&["--epoch", "2017-12-15"]), "--release-state");
+    run(with(&[&["--epoch", "2017-12-15", "--max-days", "0"], &el[..]].concat()), "invalid --max-days");
+    run(with(&["--epoch", "2017-12-15", "--release-elements", "7000,0.001,28.6,0,0,0", "--mu", HORYU_MU, "--max-days", "1"]), "closest approach to the Moon");
+}
