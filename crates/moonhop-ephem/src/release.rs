@@ -38,7 +38,7 @@ use moonhop_ode::{Dop853, OdeSystem, Options, StepOutcome};
 
 /// GM of the Earth the Horyu-VI release (Eq. (1) of its trajectory paper) was written with,
 /// km^3/s^2 (EGM96 / WGS 84).
-pub const MU_EARTH_HORYU_KM3_S2: f64 = 398_600.4418;
+pub const MU_EARTH_HORYU_KM3_S2: f64 = 398_600.441_8;
 
 /// GM of the Moon of the flyby's osculating hyperbola (DE421), km^3/s^2.
 const MU_MOON: f64 = Gm::DE421.moon;
