@@ -38,6 +38,7 @@ __all__ = [
     "ephemeris_states",
     "ephemeris_chain",
     "ephemeris_se_rot",
+    "first_flyby",
     "gravity_samples",
     "leg_samples",
     "sampling_defaults",

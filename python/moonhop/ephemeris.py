@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import TYPE_CHECKING, Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -575,7 +575,7 @@ def first_flyby(epoch: DateLike, state: Any = None, elements: Any = None, mu_km3
     el = None if elements is None else _six("elements", elements)
     eph = _open_ephemeris(ephemeris)
     d = _moonhop.first_flyby(eph, _date_text("epoch", epoch), state=st, elements=el, mu_km3_s2=mu, max_days=days)
-    vec = {k: np.asarray(d[k], dtype=np.float64) for k in
+    vec: Dict[str, Any] = {k: np.asarray(d[k], dtype=np.float64) for k in
            ("release_state", "state", "moon_state", "vinf_in_icrf_kms", "vinf_in_moon_frame_kms")}
     loc = d["vinf_local_kms"]
     scal = {k: v for k, v in d.items() if k not in vec and k != "vinf_local_kms"}
