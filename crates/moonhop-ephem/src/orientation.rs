@@ -64,32 +64,52 @@ pub fn to_se_rot(eph: &Ephemeris, tdb_s: &[TdbSeconds], r_km: &[Vec3]) -> Result
 /// GMAT `BPlane` in a Moon-centred `MJ2000Eq` system).
 pub const B_PLANE_POLE: Vec3 = [0.0, 0.0, 1.0];
 
+/// The eccentricity vector of the osculating two-body orbit of state `rho`, `u` (km, km/s,
+/// relative to the attracting body of `mu` km^3/s^2): `((v^2 - mu/r) rho - (rho . u) u) / mu`.
+pub fn eccentricity_vector(rho: Vec3, u: Vec3, mu: f64) -> Vec3 {
+    let r = norm(rho);
+    let v2 = dot(u, u);
+    let ru = dot(rho, u);
+    [0, 1, 2].map(|i| ((v2 - mu / r) * rho[i] - ru * u[i]) / mu)
+}
+
+/// The unit direction `S` of the motion along the incoming (`incoming`) or outgoing asymptote
+/// of the osculating hyperbola of `rho`, `u` about `mu`: with `h = rho x u`, the eccentricity
+/// vector `e` and `p = h x e / |h x e|`, `S = ±e/|e|^2 + sqrt(|e|^2 - 1)/|e| p` (+ incoming,
+/// - outgoing); NaN when the orbit is no hyperbola.
+pub fn asymptote(rho: Vec3, u: Vec3, mu: f64, incoming: bool) -> Vec3 {
+    let vinf2 = dot(u, u) - 2.0 * mu / norm(rho);
+    let h = cross(rho, u);
+    let hn = norm(h);
+    let ev = eccentricity_vector(rho, u, mu);
+    let e = norm(ev);
+    if !(vinf2 > 0.0 && hn > 0.0 && e > 1.0) {
+        return [f64::NAN; 3];
+    }
+    let (eh, hh) = (unit(ev), [h[0] / hn, h[1] / hn, h[2] / hn]);
+    let p = cross(hh, eh);
+    let sgn = if incoming { 1.0 } else { -1.0 };
+    let (ce, cp) = (sgn / e, (e * e - 1.0).sqrt() / e);
+    [0, 1, 2].map(|i| ce * eh[i] + cp * p[i])
+}
+
 /// The B-plane parameters `(B . T, B . R)` (km) of the osculating two-body orbit of state
 /// `rho`, `u` (km, km/s, relative to the attracting body of `mu` km^3/s^2), on its incoming
 /// asymptote (`incoming`) or its outgoing one; NaN when the orbit is not a hyperbola.
 ///
-/// With `S` the asymptote's unit direction (the motion along it), `h = rho x u`, the
-/// eccentricity vector `e` and `p = h x e / |h x e|`: `S = ±e/|e|^2 + sqrt(|e|^2 - 1)/|e| p`
-/// (+ incoming, - outgoing), `B = (|h| / v_inf) S x h/|h|` (from the body to the asymptote's
-/// closest point), `T = S x k / |S x k|` with `k` [`B_PLANE_POLE`], `R = S x T` (Vallado,
-/// *Fundamentals of Astrodynamics and Applications*, 4th ed., sec. 12.4).
+/// With `S` the asymptote's unit direction ([`asymptote`]) and `h = rho x u`:
+/// `B = (|h| / v_inf) S x h/|h|` (from the body to the asymptote's closest point),
+/// `T = S x k / |S x k|` with `k` [`B_PLANE_POLE`], `R = S x T` (Vallado, *Fundamentals of
+/// Astrodynamics and Applications*, 4th ed., sec. 12.4).
 pub fn b_plane_km(rho: Vec3, u: Vec3, mu: f64, incoming: bool) -> (f64, f64) {
-    let r = norm(rho);
-    let v2 = dot(u, u);
-    let vinf2 = v2 - 2.0 * mu / r;
+    let vinf2 = dot(u, u) - 2.0 * mu / norm(rho);
     let h = cross(rho, u);
     let hn = norm(h);
-    if !(vinf2 > 0.0 && hn > 0.0) {
+    let s = asymptote(rho, u, mu, incoming);
+    if !(vinf2 > 0.0 && hn > 0.0) || s.iter().any(|x| x.is_nan()) {
         return (f64::NAN, f64::NAN);
     }
-    let ru = dot(rho, u);
-    let ev = [0, 1, 2].map(|i| ((v2 - mu / r) * rho[i] - ru * u[i]) / mu);
-    let e = norm(ev);
-    let (eh, hh) = (unit(ev), [h[0] / hn, h[1] / hn, h[2] / hn]);
-    let p = cross(hh, eh);
-    let sgn = if incoming { 1.0 } else { -1.0 };
-    let (ce, cp) = (sgn / e, (e * e - 1.0).max(0.0).sqrt() / e);
-    let s = [0, 1, 2].map(|i| ce * eh[i] + cp * p[i]);
+    let hh = [h[0] / hn, h[1] / hn, h[2] / hn];
     let b = hn / vinf2.sqrt();
     let bv = cross(s, hh).map(|x| b * x);
     let t = unit(cross(s, B_PLANE_POLE));

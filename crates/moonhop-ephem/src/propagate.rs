@@ -78,7 +78,7 @@ impl<B: Bodies> Force<'_, B> {
 }
 
 /// The state alone (6).
-struct Plain<'f, 'b, B: Bodies>(&'f Force<'b, B>);
+pub(crate) struct Plain<'f, 'b, B: Bodies>(pub(crate) &'f Force<'b, B>);
 
 impl<B: Bodies> OdeSystem<6> for Plain<'_, '_, B> {
     fn rhs(&self, t: f64, y: &[f64; 6], dydt: &mut [f64; 6]) {
@@ -181,7 +181,7 @@ pub fn rate<B: Bodies>(force: &Force<'_, B>, t_s: f64, y: &[f64; 6]) -> [f64; 6]
     [y[3], y[4], y[5], a[0], a[1], a[2]]
 }
 
-fn options<const N: usize>(tol: &Tolerances) -> Options<N> {
+pub(crate) fn options<const N: usize>(tol: &Tolerances) -> Options<N> {
     let mut atol = [1.0; N];
     atol[..3].fill(tol.atol_km);
     atol[3..6].fill(tol.atol_kms);
@@ -191,7 +191,7 @@ fn options<const N: usize>(tol: &Tolerances) -> Options<N> {
     o
 }
 
-fn ode(e: moonhop_ode::OdeError) -> EphemError {
+pub(crate) fn ode(e: moonhop_ode::OdeError) -> EphemError {
     EphemError::Integration { reason: e.to_string() }
 }
 

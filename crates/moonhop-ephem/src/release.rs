@@ -26,15 +26,15 @@
 //! `v . Rhat`, as [`crate::leg`] decomposes a real arrival; `beta_f = asin(v . Hhat / |v|)`).
 
 use crate::bodies::{Bodies, Gm, RealBodies};
-use crate::ephemeris::{Ephemeris, MoonFrame, Vec3, cross, dot, norm, sub, unit};
+use crate::ephemeris::{Ephemeris, MoonFrame, Vec3, cross, dot, norm, sub};
 use crate::error::{EphemError, Result};
-use crate::orientation::{angle_deg, b_plane_km, ecliptic_pole, moon_pole};
-use crate::propagate::{Force, rate};
+use crate::orientation::{angle_deg, asymptote, b_plane_km, eccentricity_vector, ecliptic_pole, moon_pole};
+use crate::propagate::{Force, Plain, ode, options};
 use crate::time::{TdbSeconds, from_tdb_seconds, to_utc_string};
 use moonhop_core::constants::{R_EARTH, R_MOON, SECONDS_PER_DAY, moon_soi_km};
 use moonhop_core::{Subscript, Tolerances};
 use moonhop_ode::roots::brent;
-use moonhop_ode::{Dop853, OdeSystem, Options, StepOutcome};
+use moonhop_ode::{Dop853, StepOutcome};
 
 /// GM of the Earth the Horyu-VI release (Eq. (1) of its trajectory paper) was written with,
 /// km^3/s^2 (EGM96 / WGS 84).
@@ -256,29 +256,9 @@ pub struct FirstFlyby {
     pub theta_deg: f64,
 }
 
-/// The unit direction of motion along the incoming asymptote of the osculating hyperbola of
-/// `rho`, `u` about `mu` (the `S` of [`b_plane_km`], incoming); NaN when it is no hyperbola.
-fn incoming_asymptote(rho: Vec3, u: Vec3, mu: f64) -> Vec3 {
-    let r = norm(rho);
-    let v2 = dot(u, u);
-    let ru = dot(rho, u);
-    let ev = [0, 1, 2].map(|i| ((v2 - mu / r) * rho[i] - ru * u[i]) / mu);
-    let e = norm(ev);
-    if !(e > 1.0 && v2 - 2.0 * mu / r > 0.0) {
-        return [f64::NAN; 3];
-    }
-    let p = cross(unit(cross(rho, u)), unit(ev));
-    let (ce, cp) = (1.0 / e, (e * e - 1.0).sqrt() / e);
-    let eh = unit(ev);
-    [0, 1, 2].map(|i| ce * eh[i] + cp * p[i])
-}
-
 /// The osculating eccentricity of `rho`, `u` about `mu`.
 fn eccentricity(rho: Vec3, u: Vec3, mu: f64) -> f64 {
-    let r = norm(rho);
-    let v2 = dot(u, u);
-    let ru = dot(rho, u);
-    norm([0, 1, 2].map(|i| ((v2 - mu / r) * rho[i] - ru * u[i]) / mu))
+    norm(eccentricity_vector(rho, u, mu))
 }
 
 /// What a step of the flight can meet.
@@ -288,26 +268,6 @@ enum Event {
     Perilune,
     InsideEarth,
     InsideMoon,
-}
-
-/// The state alone, with the Moon's gravity.
-struct Rhs<'f, 'b, B: Bodies>(&'f Force<'b, B>);
-
-impl<B: Bodies> OdeSystem<6> for Rhs<'_, '_, B> {
-    fn rhs(&self, t: f64, y: &[f64; 6], dydt: &mut [f64; 6]) {
-        *dydt = rate(self.0, t, y);
-    }
-}
-
-/// The options of [`crate::propagate`]'s flights (error control on the state).
-fn options(tol: &Tolerances) -> Options<6> {
-    let mut o = Options::new(tol.rtol, [tol.atol_km, tol.atol_km, tol.atol_km, tol.atol_kms, tol.atol_kms, tol.atol_kms]);
-    o.max_steps = tol.max_steps;
-    o
-}
-
-fn ode(e: moonhop_ode::OdeError) -> EphemError {
-    EphemError::Integration { reason: e.to_string() }
 }
 
 fn utc(tdb_s: TdbSeconds) -> String {
@@ -330,7 +290,7 @@ pub fn first_periapsis(eph: &Ephemeris, release: &Release, set: &Settings) -> Re
     let real = RealBodies::new(eph, t0, set.max_days)?;
     let force = Force { bodies: &real, gm: Gm::DE421, moon_gravity: true };
     let soi = moon_soi_km();
-    let sys = Rhs(&force);
+    let sys = Plain(&force);
     let mut st = Dop853::new(&sys, 0.0, release.state(), t_end, options(&set.tol)).map_err(ode)?;
     // The relative state to the kernel's Moon, its radial rate (g_moon) and the geocentric one.
     let rel = |t: f64, y: &[f64; 6]| {
@@ -374,7 +334,7 @@ pub fn first_periapsis(eph: &Ephemeris, release: &Release, set: &Settings) -> Re
         events.sort_by(|a, b| a.0.total_cmp(&b.0));
         // An impact: the first surface crossing in [ta, t] (outside at ta, inside at t),
         // reported with the osculating periapsis about the body there.
-        let impact = |st: &mut Dop853<&Rhs<'_, '_, RealBodies<'_>>, 6>, moon: bool, t: f64| -> EphemError {
+        let impact = |st: &mut Dop853<&Plain<'_, '_, RealBodies<'_>>, 6>, moon: bool, t: f64| -> EphemError {
             let above = |s: f64, y: &[f64; 6]| if moon { norm(rel(s, y).0) - R_MOON } else { norm([y[0], y[1], y[2]]) - R_EARTH };
             let crossing = (|| {
                 let (ya, yt) = (st.dense(ta)?, st.dense(t)?);
@@ -455,7 +415,7 @@ fn describe(eph: &Ephemeris, t0: TdbSeconds, t: f64, y: [f64; 6], rho: Vec3, u: 
     let captured = !(ecc > 1.0);
     let energy2 = dot(u, u) - 2.0 * MU_MOON / r;
     let vinf = if !captured && energy2 > 0.0 { energy2.sqrt() } else { f64::NAN };
-    let s = incoming_asymptote(rho, u, MU_MOON);
+    let s = asymptote(rho, u, MU_MOON, true);
     let w = s.map(|x| vinf * x);
     let (vr, vv, vh) = (dot(w, f.r_hat), dot(w, f.v_hat), dot(w, f.h_hat));
     let arrival = if vr > 0.0 { Subscript::Outward } else { Subscript::Inward };
@@ -492,6 +452,7 @@ fn describe(eph: &Ephemeris, t0: TdbSeconds, t: f64, y: [f64; 6], rho: Vec3, u: 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::ephemeris::unit;
     use crate::leg::tests_kernel as kernel;
     use crate::time::parse_tdb_seconds;
 
