@@ -337,9 +337,12 @@ def fly_chains(eph: Ephemeris, start: str, index: ChainIndex, chain: Sequence[in
                lat0_deg: Sequence[float], tof_days: Sequence[float], vinf_f_kms: Sequence[float],
                objective: str, want: int, min_alt_km: float, max_tried: Optional[int] = None,
                batch: Optional[int] = None, capture_alt_km: Optional[float] = None, rtol: Optional[float] = None,
-               miss_tol_km: Optional[float] = None, samples_per_segment: int = 40) -> Dict[str, Any]:
+               miss_tol_km: Optional[float] = None, samples_per_segment: int = 40,
+               release_tdb_s: Optional[float] = None, release_state: Optional[Sequence[float]] = None,
+               release_max_days: float = 60.0) -> Dict[str, Any]:
     """The candidate chains flown from a date, massless then with the Moon's gravity, until
-    ``want`` fly; the tried ones with their outcomes, the best indices by real cost."""
+    ``want`` fly; the tried ones with their outcomes, the best indices by real cost. With a
+    release (epoch and state) whose first flyby is at ``start``, flown from the release state."""
 
 def ephemeris_se_rot(eph: Ephemeris, tdb_s: Sequence[float], r_km: Sequence[Sequence[float]]) -> npt.NDArray[np.float64]:
     """Geocentric ICRF positions (n, 3) at TDB epochs in the real se-rot frame."""

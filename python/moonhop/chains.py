@@ -66,7 +66,10 @@ class Encounter:
     spacecraft released at the Moon). ``epoch_days``: time of the encounter on the chain's clock.
     ``date``: the real date of epoch 0 (ISO 8601 UTC, set by :meth:`at_date`), and the kernel
     ``ephemeris`` it was read from (None: the default one); a search from an encounter with a
-    date flies its candidates in DE421 (see :func:`search`).
+    date flies its candidates in DE421 (see :func:`search`). ``release``: the release whose first
+    lunar flyby this encounter is (its TDB seconds, geocentric ICRF state and the days searched
+    for the flyby, set by :meth:`moonhop.ephemeris.FirstFlyby.encounter`): the flights then start at the release
+    state, with a correction manoeuvre there.
     """
 
     theta_deg: float
@@ -75,6 +78,7 @@ class Encounter:
     epoch_days: float = 0.0
     date: Optional[str] = None
     ephemeris: Optional[str] = None
+    release: Optional[Tuple[float, Tuple[float, ...], float]] = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "theta_deg", real("theta_deg", self.theta_deg))
@@ -312,11 +316,15 @@ def _fly(db: Database, found: "Chains", res: Mapping[str, Any], objective: str, 
     enc = found[0].encounter
     kernel = _open_ephemeris(enc.ephemeris)
     cap = None if capture_alt_km is None else real("capture_alt_km", capture_alt_km)
+    rel: Dict[str, Any] = {}
+    if enc.release is not None:
+        tdb_s, state, max_days = enc.release
+        rel = {"release_tdb_s": float(tdb_s), "release_state": [float(x) for x in state], "release_max_days": float(max_days)}
     out = _moonhop.fly_chains(
         kernel, str(enc.date), db.chain_index, [int(x) for x in res["chain"]], [str(n) for n in res["name"]],
         [float(x) for x in res["vinf_kms"]], [str(d) for d in res["departure"]], [float(x) for x in res["theta0_deg"]],
         [float(x) for x in res["lat0_deg"]], [float(x) for x in res["tof_days"]], [float(x) for x in res["vinf_f_kms"]],
-        objective, want, min_alt_km, max_tried=max_tried, capture_alt_km=cap, **db._table_tolerances())
+        objective, want, min_alt_km, max_tried=max_tried, capture_alt_km=cap, **rel, **db._table_tolerances())
     tried = out["tried"]
     best = Chains()
     for i in out["best"]:

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
@@ -187,7 +187,8 @@ class GravityChain:
     outgoing asymptote at the release, its incoming one elsewhere; ``T = S x k / |S x k|`` with
     ``S`` the asymptote's direction and ``k`` the ICRF pole, ``R = S x T``).
     ``trajectory``: ``tdb_s``, ``date`` and the geocentric ICRF state ``x_km`` ... ``vz_kms``.
-    ``nodes``: the shooting's nodes, ``kind`` (the periapses' and ``free``), ``date``, ``tdb_s`` and the
+    ``nodes``: the shooting's nodes, ``kind`` (the periapses', ``free`` and, for a chain from a
+    release state, ``deployment`` first), ``date``, ``tdb_s`` and the
     states arriving and leaving (``y_in``, ``y_out``: lists of six)."""
 
     status: str
@@ -204,6 +205,9 @@ class GravityChain:
     scp_steps: int
     #: The kernel it was flown in (None: the default one).
     ephemeris: Optional[str] = None
+    #: The correction manoeuvre at a release state (a chain from
+    #: :meth:`FirstFlyby.encounter`; included in ``total_dv_kms``), km/s; 0 otherwise.
+    deploy_dv_kms: float = 0.0
 
     @property
     def ok(self) -> bool:
@@ -293,7 +297,8 @@ class GravityChain:
                             nodes=nodes, total_dv_kms=float(d["total_dv_kms"]),
                             restored_dv_kms=float(d["restored_dv_kms"]), max_pos_defect_km=float(d["max_pos_defect_km"]),
                             max_vel_defect_kms=float(d["max_vel_defect_kms"]), newton_steps=int(d["newton_steps"]),
-                            scp_steps=int(d["scp_steps"]), ephemeris=ephemeris)
+                            scp_steps=int(d["scp_steps"]), ephemeris=ephemeris,
+                            deploy_dv_kms=float(d.get("deploy_dv_kms", 0.0)))
 
 
 @dataclass(frozen=True)
@@ -517,14 +522,17 @@ class FirstFlyby:
     def encounter(self) -> "Encounter":
         """The :class:`moonhop.chains.Encounter` at the periapsis date with the incoming
         ``vinf_local_kms``: ``db.chains(flyby.encounter(), ...)`` searches chains from this
-        flyby (flown in DE421 from that date). Raises :class:`moonhop.InvalidInputError` for a
+        flyby, and flies them in DE421 from the release state itself (a correction manoeuvre
+        there retargets the flyby; ``GravityChain.deploy_dv_kms``). Raises :class:`moonhop.InvalidInputError` for a
         captured release (it has no v-infinity)."""
         from .chains import Encounter
 
         if self.captured:
             raise InvalidInputError(f"invalid flyby on {self.date}: the release is captured by the Moon "
                                     f"(eccentricity {self.ecc:.6f} < 1), it has no v-infinity to start a chain from")
-        return Encounter.at_date(self.date, vinf_local_kms=self.vinf_local_kms, ephemeris=self.ephemeris)
+        enc = Encounter.at_date(self.date, vinf_local_kms=self.vinf_local_kms, ephemeris=self.ephemeris)
+        state = tuple(float(x) for x in self.release_state)
+        return replace(enc, release=(float(self.release_tdb_s), state, self.since_release_days + 1.0))
 
 
 def _six(name: str, x: Any) -> List[float]:

@@ -26,7 +26,7 @@ from moonhop.chains import Encounter
 
 from ephem_reference import J2000_JD, kernel_path, tdb_jd
 from hostile_common import assert_one_line_error, run
-from test_ephem_legs import GM_EARTH, GM_MOON, GM_SUN
+from test_ephem_legs import GM_EARTH, GM_MOON, GM_SUN, fly_scipy
 
 pytest.importorskip("jplephem")
 scipy_integrate = pytest.importorskip("scipy.integrate")
@@ -374,3 +374,28 @@ def test_cli_flyby_json_matches_the_python_api(horyu_later: me.FirstFlyby) -> No
 def test_cli_bad_input_is_one_line_exit_2(args: List[str], names: List[str]) -> None:
     r = run(["flyby", *args, "--ephemeris", kernel_path()])
     assert_one_line_error(r, " ".join(args), names)
+
+
+def test_val_chains_from_a_release_fly_from_the_release_state(horyu_later: me.FirstFlyby) -> None:
+    """A search from the flyby of a release flies its chains from the release state itself: the
+    first node is the deployment, at the release epoch with the release state arriving; its
+    correction manoeuvre is the jump of the velocity there and is counted in the impulses; the
+    first periapsis is a flyby (the natural one, retargeted); every segment between two nodes,
+    flown again by scipy's DOP853 over jplephem's bodies (test_ephem_legs.fly_scipy), meets the
+    next node within 1 km."""
+    found = moonhop.Database.default().chains(horyu_later.encounter(), max_legs=2, top=1, objective="max_vinf")
+    assert len(found) == 1, found.flights
+    g = found[0].gravity
+    assert g is not None and g.ok, g
+    nodes = list(g.nodes.iter_rows(named=True))
+    first = nodes[0]
+    assert first["kind"] == "deployment" and abs(first["tdb_s"] - horyu_later.release_tdb_s) < 1e-6
+    assert np.allclose(first["y_in"], horyu_later.release_state, rtol=0, atol=1e-9)
+    dv = np.array(first["y_out"]) - np.array(first["y_in"])
+    assert np.allclose(dv[:3], 0.0) and abs(np.linalg.norm(dv[3:]) - g.deploy_dv_kms) < 1e-12
+    assert g.deploy_dv_kms > 0.0
+    assert abs(g.total_dv_kms - g.deploy_dv_kms - float(g.periapses["dv_kms"].sum())) < 1e-9
+    assert g.periapses["kind"].to_list()[0] == "flyby" and "release" not in g.periapses["kind"].to_list()
+    for a, b in zip(nodes, nodes[1:]):
+        y, _ = fly_scipy(a["date"], np.array(a["y_out"]), b["tdb_s"] - a["tdb_s"], True)
+        assert np.linalg.norm(y[:3] - np.array(b["y_in"])[:3]) < 1.0, (found[0].names, a["kind"], a["date"])

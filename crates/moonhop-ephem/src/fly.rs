@@ -19,7 +19,8 @@ use rayon::prelude::*;
 
 use crate::chain::{Patched, patched_on_table};
 use crate::leg::{Settings as LegSettings, TableLeg};
-use crate::shoot::{NodeKind, Settings as ShootSettings, Shot, Status as ShotStatus, shoot};
+use crate::release::{FirstFlyby, Release};
+use crate::shoot::{NodeKind, Settings as ShootSettings, Shot, Status as ShotStatus, shoot, shoot_from_release};
 use crate::time::TdbSeconds;
 use crate::{EphemError, Ephemeris, Result};
 
@@ -158,6 +159,7 @@ pub fn table_legs(c: &FoundChain) -> Vec<TableLeg> {
 /// `min_vinf`, the impulses plus the burn at the last periapsis into the orbit of that
 /// periapsis and `capture_apo_alt_km` (km/s; none when the arrival is already slower);
 /// `min_dv`, the impulses (km/s); `min_tof`, the time from release to the last periapsis (s).
+/// A chain flown from a release state counts its correction manoeuvre with the impulses.
 pub fn real_cost(shot: &Shot, objective: Objective, capture_apo_alt_km: f64) -> f64 {
     let Some(end) = shot.periapses.iter().rev().find(|p| p.kind == NodeKind::End) else { return f64::INFINITY };
     match objective {
@@ -168,11 +170,12 @@ pub fn real_cost(shot: &Shot, objective: Objective, capture_apo_alt_km: f64) -> 
             shot.total_dv_kms + burn
         }
         Objective::MinDv => shot.total_dv_kms,
-        Objective::MinTof => end.tdb_s - shot.periapses[0].tdb_s,
+        Objective::MinTof => end.tdb_s - shot.nodes.first().map_or(end.tdb_s, |n| n.tdb_s),
     }
 }
 
 /// One candidate flown.
+#[allow(clippy::too_many_arguments)]
 fn fly_one(
     eph: &Ephemeris,
     index: &BranchIndex,
@@ -182,12 +185,16 @@ fn fly_one(
     legs: &[TableLeg],
     objective: Objective,
     set: &Settings,
+    deploy: Option<(&Release, &FirstFlyby)>,
 ) -> Result<Tried> {
     let patched = patched_on_table(eph, index, exact, t0, legs, set.shoot.min_alt_km, &set.legs)?;
     if let Some(leg) = patched.lost_leg {
         return Ok(Tried { rank, outcome: Outcome::LegLost { leg }, patched, shot: None });
     }
-    let shot = shoot(eph, t0, &patched, &set.shoot)?;
+    let shot = match deploy {
+        None => shoot(eph, t0, &patched, &set.shoot)?,
+        Some((r, f)) => shoot_from_release(eph, r, f, &patched, &set.shoot)?,
+    };
     let outcome = if shot.status == ShotStatus::Infeasible {
         Outcome::Infeasible
     } else {
@@ -209,6 +216,36 @@ pub fn fly(
     objective: Objective,
     set: &Settings,
 ) -> Result<Flown> {
+    fly_with(eph, index, exact, t0, candidates, objective, set, None)
+}
+
+/// [`fly`] for the candidates of a search from a release's first flyby `flyby`
+/// ([`crate::release::first_periapsis`] of `release`; the candidates start at its date): each
+/// flown from the release state itself ([`shoot_from_release`]), its correction manoeuvre costed.
+pub fn fly_from_release(
+    eph: &Ephemeris,
+    index: &BranchIndex,
+    exact: &ExactSettings,
+    release: &Release,
+    flyby: &FirstFlyby,
+    candidates: &[Vec<TableLeg>],
+    objective: Objective,
+    set: &Settings,
+) -> Result<Flown> {
+    fly_with(eph, index, exact, flyby.tdb_s, candidates, objective, set, Some((release, flyby)))
+}
+
+#[allow(clippy::too_many_arguments)]
+fn fly_with(
+    eph: &Ephemeris,
+    index: &BranchIndex,
+    exact: &ExactSettings,
+    t0: TdbSeconds,
+    candidates: &[Vec<TableLeg>],
+    objective: Objective,
+    set: &Settings,
+    deploy: Option<(&Release, &FirstFlyby)>,
+) -> Result<Flown> {
     set.validate()?;
     let mut tried: Vec<Tried> = Vec::new();
     let limit = candidates.len().min(set.max_tried);
@@ -217,7 +254,7 @@ pub fn fly(
         let end = (start + set.batch).min(limit);
         let batch: Vec<Result<Tried>> = (start..end)
             .into_par_iter()
-            .map(|k| fly_one(eph, index, exact, t0, k, &candidates[k], objective, set))
+            .map(|k| fly_one(eph, index, exact, t0, k, &candidates[k], objective, set, deploy))
             .collect();
         for (k, t) in (start..end).zip(batch) {
             // A candidate whose flight fails is dropped with the error, not the whole search.

@@ -17,7 +17,7 @@
 use crate::ephemeris::Ephemeris;
 use crate::error::{EphemError, Result};
 use crate::sampling::{Sampling, sample_nodes};
-use crate::shoot::Shot;
+use crate::shoot::{NodeKind, Shot};
 use crate::time::{TdbSeconds, to_tdb_string, to_utc_string};
 use moonhop_core::Tolerances;
 use std::io::Write;
@@ -260,9 +260,18 @@ pub fn shot_segments(eph: &Ephemeris, shot: &Shot, sampling: &Sampling, tol: &To
     Ok(segments_from_arcs(arcs, &leg_labels(shot)))
 }
 
-/// `leg k: release -> flyby` for each leg of a flown chain (its periapses' kinds).
+/// `leg k: release -> flyby` for each leg of a flown chain (the kinds of the nodes that end
+/// its arcs); a chain from a release state first has `release arc: deployment -> flyby`.
 pub fn leg_labels(shot: &Shot) -> Vec<String> {
-    shot.periapses.windows(2).enumerate().map(|(k, w)| format!("leg {}: {} -> {}", k + 1, w[0].kind.name(), w[1].kind.name())).collect()
+    let ends: Vec<NodeKind> = shot.nodes.iter().map(|n| n.kind).filter(|k| *k != NodeKind::Free).collect();
+    let deploy = usize::from(ends.first() == Some(&NodeKind::Deploy));
+    ends.windows(2)
+        .enumerate()
+        .map(|(k, w)| match k < deploy {
+            true => format!("release arc: {} -> {}", w[0].name(), w[1].name()),
+            false => format!("leg {}: {} -> {}", k + 1 - deploy, w[0].name(), w[1].name()),
+        })
+        .collect()
 }
 
 #[cfg(test)]

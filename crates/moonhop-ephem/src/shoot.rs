@@ -45,6 +45,7 @@ use crate::error::{EphemError, Result};
 use crate::lsq::DampedLsq;
 use crate::orientation::{angle_deg, b_plane_km, ecliptic_pole, moon_pole};
 use crate::propagate::{Force, flow_hinted, rate, states_at, transition, transition_hinted};
+use crate::release::{FirstFlyby, Release};
 use crate::time::TdbSeconds;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -188,6 +189,9 @@ pub enum NodeKind {
     End,
     /// A free state along a leg, at a fixed epoch (s from the start).
     Free,
+    /// A release state from the launcher (a deployment, [`crate::release::Release`]): a fixed
+    /// geocentric state at a fixed epoch, and a correction manoeuvre there (3-D, costed).
+    Deploy,
 }
 
 impl NodeKind {
@@ -197,6 +201,7 @@ impl NodeKind {
             NodeKind::Flyby => "flyby",
             NodeKind::End => "end",
             NodeKind::Free => "free",
+            NodeKind::Deploy => "deployment",
         }
     }
 }
@@ -244,8 +249,12 @@ pub struct Shot {
     pub scp_steps: usize,
     pub periapses: Vec<Periapsis>,
     pub nodes: Vec<Node>,
-    /// Sum of the impulses at the release and the flybys, km/s (without a capture burn).
+    /// Sum of the impulses at the release and the flybys, km/s (without a capture burn); with
+    /// a deployment, its correction manoeuvre included.
     pub total_dv_kms: f64,
+    /// The correction manoeuvre at a deployment, km/s (0 when the chain starts at a lunar
+    /// periapsis).
+    pub deploy_dv_kms: f64,
     /// Same, at the restored patched chain (before the convex programming).
     pub restored_dv_kms: f64,
     /// Largest defect left: position (km) and velocity (km/s).
@@ -345,6 +354,8 @@ impl Lin {
 struct Shooter<'a> {
     real: RealBodies<'a>,
     t0_tdb_s: TdbSeconds,
+    /// The deployment's state before its manoeuvre (node 0, [`NodeKind::Deploy`]).
+    deploy: Option<[f64; 6]>,
     kinds: Vec<NodeKind>,
     /// Epochs of the free nodes (unused for periapses).
     epochs: Vec<Epoch>,
@@ -430,10 +441,22 @@ impl Shooter<'_> {
             let t = e.wa * z[e.a * SLOT + 9] + e.wb * z[e.b * SLOT + 9] + e.c;
             let tdep = [(e.a, e.wa), (e.b, e.wb)]
                 .into_iter()
-                .filter(|&(p, w)| w != 0.0 && self.kinds[p] != NodeKind::Start)
+                .filter(|&(p, w)| w != 0.0 && !matches!(self.kinds[p], NodeKind::Start | NodeKind::Deploy))
                 .map(|(p, w)| (p * SLOT + 9, w, [0.0; 6]))
                 .collect();
             return Side { y, t, cols, tdep };
+        }
+        if self.kinds[j] == NodeKind::Deploy {
+            // The fixed state, its manoeuvre (slots 0-2) added on the way out.
+            let mut y = self.deploy.expect("a deployment state");
+            let mut cols = Vec::new();
+            if out {
+                for q in 0..3 {
+                    y[3 + q] += z[o + q];
+                    cols.push((o + q, std::array::from_fn(|k| if k == 3 + q { 1.0 } else { 0.0 })));
+                }
+            }
+            return Side { y, t: z[o + 9], cols, tdep: Vec::new() };
         }
         let t = z[o + 9];
         let (m, am) = self.moon(t);
@@ -564,6 +587,7 @@ impl Shooter<'_> {
                     s[o..o + 3].fill(FREE_POS_SCALE_KM);
                     s[o + 3..o + 6].fill(FREE_VEL_SCALE_KMS);
                 }
+                NodeKind::Deploy => s[o..o + 3].fill(IMPULSE_SCALE_KMS),
                 _ => {
                     s[o..o + 3].fill(PERI_VINF_SCALE_KMS);
                     s[o + 4] = PERI_PSI_SCALE_RAD;
@@ -589,6 +613,9 @@ impl Shooter<'_> {
         for (j, kind) in self.kinds.iter().enumerate() {
             if matches!(kind, NodeKind::Flyby | NodeKind::Start) {
                 dv += z[j * SLOT + 5].abs();
+            }
+            if *kind == NodeKind::Deploy {
+                dv += norm(v3(z, j * SLOT));
             }
         }
         let cap = match self.r_capture_km {
@@ -701,8 +728,9 @@ impl Shooter<'_> {
         }
         let flybys: Vec<usize> = (0..self.n()).filter(|&j| matches!(self.kinds[j], NodeKind::Flyby | NodeKind::Start)).collect();
         let capture = self.r_capture_km.is_some();
+        let deploy = (self.deploy.is_some()).then_some(0usize).filter(|&j| self.kinds[j] == NodeKind::Deploy);
         let na = active.len();
-        let ns = flybys.len() + usize::from(capture);
+        let ns = flybys.len() + usize::from(capture) + usize::from(deploy.is_some());
         let nx = na + ns;
         // Rows of A (triplets) and b, cone by cone: zero, nonnegative, second-order.
         let mut trip: Vec<(usize, usize, f64)> = Vec::new();
@@ -721,7 +749,12 @@ impl Shooter<'_> {
         let n_zero = row;
         // Trust box |w| <= trust (`widen` times wider on the impulses).
         for (k, &i) in active.iter().enumerate() {
-            let t = if i % SLOT == 5 && self.kinds[i / SLOT] != NodeKind::Free { trust * widen } else { trust };
+            let impulse = match self.kinds[i / SLOT] {
+                NodeKind::Free => false,
+                NodeKind::Deploy => i % SLOT < 3,
+                _ => i % SLOT == 5,
+            };
+            let t = if impulse { trust * widen } else { trust };
             trip.push((row, k, 1.0));
             b.push(t);
             row += 1;
@@ -732,7 +765,7 @@ impl Shooter<'_> {
         // Altitudes: rp + s w >= r_min.
         for j in 0..self.n() {
             let o = j * SLOT;
-            if self.kinds[j] == NodeKind::Free || col[o + 3] == usize::MAX {
+            if matches!(self.kinds[j], NodeKind::Free | NodeKind::Deploy) || col[o + 3] == usize::MAX {
                 continue;
             }
             trip.push((row, col[o + 3], -scales[o + 3]));
@@ -765,6 +798,20 @@ impl Shooter<'_> {
             b.push((2.0 * MU / z[o + 3]).sqrt());
             row += 5;
             socs.push(5);
+        }
+        // The deployment's manoeuvre: (s, dv + s w) in SOC(4).
+        if let Some(j) = deploy {
+            let o = j * SLOT;
+            trip.push((row, na + flybys.len() + usize::from(capture), -1.0));
+            b.push(0.0);
+            for q in 0..3 {
+                if col[o + q] != usize::MAX {
+                    trip.push((row + 1 + q, col[o + q], -scales[o + q]));
+                }
+                b.push(z[o + q]);
+            }
+            row += 4;
+            socs.push(4);
         }
         let nrows = row;
         let mut a_cols: Vec<Vec<(usize, f64)>> = vec![Vec::new(); nx];
@@ -875,7 +922,7 @@ impl Shooter<'_> {
             let kind = self.kinds[j];
             let tdb = self.t0_tdb_s + si.t;
             nodes.push(Node { kind, tdb_s: tdb, y_in: si.y, y_out: so.y });
-            if kind == NodeKind::Free {
+            if matches!(kind, NodeKind::Free | NodeKind::Deploy) {
                 continue;
             }
             let o = j * SLOT;
@@ -904,6 +951,10 @@ impl Shooter<'_> {
             });
         }
         let flyby_dv = self.objective(z).1;
+        let deploy_dv_kms = match self.kinds.first() {
+            Some(NodeKind::Deploy) => norm(v3(z, 0)),
+            _ => 0.0,
+        };
         Shot {
             status,
             newton_steps: newton,
@@ -911,6 +962,7 @@ impl Shooter<'_> {
             periapses,
             nodes,
             total_dv_kms: flyby_dv,
+            deploy_dv_kms,
             restored_dv_kms: restored_dv,
             max_pos_defect_km: lin.max_pos,
             max_vel_defect_kms: lin.max_vel,
@@ -963,8 +1015,10 @@ fn csc(m: usize, n: usize, cols: &mut [Vec<(usize, f64)>]) -> CscMatrix<f64> {
     CscMatrix::new(m, n, colptr, rowval, nzval)
 }
 
-/// The shooting problem of `chain` and its first guess.
-fn setup<'a>(eph: &'a Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: &Settings) -> Result<(Shooter<'a>, Vec<f64>)> {
+/// The shooting problem of `chain` and its first guess; with `deploy`, the chain starts at that
+/// release state instead of a lunar periapsis, its first periapsis a flyby of the release's
+/// natural first flyby (whose date is `start_tdb_s`, where `chain` starts).
+fn setup<'a>(eph: &'a Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: &Settings, deploy: Option<(&Release, &FirstFlyby)>) -> Result<(Shooter<'a>, Vec<f64>)> {
     let legs = &chain.legs;
     if legs.is_empty() || chain.lost_leg.is_some() {
         return Err(EphemError::InvalidInput {
@@ -977,7 +1031,19 @@ fn setup<'a>(eph: &'a Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: 
     let r_min = R_MOON + set.min_alt_km;
     let r_capture = set.capture_alt_km.map(|h| R_MOON + h);
     let total_s: f64 = legs.iter().map(|l| l.tof_days * SECONDS_PER_DAY).sum();
-    let real = RealBodies::new(eph, start_tdb_s, total_s / SECONDS_PER_DAY + 2.0)?;
+    // Epochs are seconds from the deployment, or from the chain's start without one.
+    let t_first = deploy.map_or(start_tdb_s, |(r, _)| r.tdb_s);
+    let offset = start_tdb_s - t_first;
+    if let Some((r, fb)) = deploy
+        && !(offset > 0.0 && (fb.tdb_s - start_tdb_s).abs() < 1.0 && (legs[0].departure_tdb_s - start_tdb_s).abs() < 1.0)
+    {
+        return Err(EphemError::InvalidInput {
+            name: "chain",
+            value: format!("first leg at TDB {} s, flyby at {} s, release at {} s", legs[0].departure_tdb_s, fb.tdb_s, r.tdb_s),
+            reason: "a chain from a release must start at the release's first flyby, after the release",
+        });
+    }
+    let real = RealBodies::new(eph, t_first, (offset + total_s) / SECONDS_PER_DAY + 2.0)?;
     let moon = |t: f64| real.geometry(t).moon;
     // Initial guess, a point of the homotopy's start (no lunar gravity): the periapses where the
     // patched conics put them, the massless legs' v-infinity vectors there and free states on
@@ -993,29 +1059,12 @@ fn setup<'a>(eph: &'a Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: 
         h_ref.push(h);
         z.extend_from_slice(&[w[0], w[1], w[2], rp, 0.0, ds, 0.0, 0.0, 0.0, t]);
     };
-    let mut leg_t0 = 0.0;
-    for (k, leg) in legs.iter().enumerate() {
-        let m0 = moon(leg_t0);
-        let h_moon = cross(m0.r_km, m0.v_kms);
-        let vout = sub(leg.v0_kms, m0.v_kms);
-        if k == 0 {
-            peri(NodeKind::Start, vout, R_MOON + set.start_alt_km, 0.0, leg_t0, h_moon, &mut kinds, &mut z, &mut h_ref, &mut epochs);
-        } else {
-            let vin = legs[k - 1].vinf_f_icrf_kms;
-            let bend = cross(vin, vout);
-            let h = if norm(bend) > 1e-9 * norm(vin) * norm(vout) { bend } else { h_moon };
-            let rp = (chain.flybys[k - 1].alt_km + R_MOON).max(r_min);
-            let ds = (dot(vout, vout) + 2.0 * MU / rp).sqrt() - (dot(vin, vin) + 2.0 * MU / rp).sqrt();
-            peri(NodeKind::Flyby, vin, rp, ds, leg_t0, h, &mut kinds, &mut z, &mut h_ref, &mut epochs);
-        }
-        let tof = leg.tof_days * SECONDS_PER_DAY;
-        let times = node_times(tof, set.segment_days * SECONDS_PER_DAY);
-        let lb = RealBodies::new(eph, leg.departure_tdb_s, leg.tof_days + 1.0)?;
-        let lf = Force { bodies: &lb, gm: Gm::DE421, moon_gravity: false };
-        let y0 = [leg.r0_km[0], leg.r0_km[1], leg.r0_km[2], leg.v0_kms[0], leg.v0_kms[1], leg.v0_kms[2]];
+    // Free states along an arc of `tof` s from node `dep` to node `arr`, at the arc's times
+    // `times` (from its start), with their states `ys`.
+    let near_s = NEAR_PERIAPSIS_DAYS[NEAR_PERIAPSIS_DAYS.len() - 1] * SECONDS_PER_DAY + 1.0;
+    let free_states = |tof: f64, times: &[f64], ys: Vec<[f64; 6]>, kinds: &mut Vec<NodeKind>, z: &mut Vec<f64>, h_ref: &mut Vec<Vec3>, epochs: &mut Vec<Epoch>| {
         let (dep, arr) = (kinds.len() - 1, kinds.len() + times.len());
-        let near_s = NEAR_PERIAPSIS_DAYS[NEAR_PERIAPSIS_DAYS.len() - 1] * SECONDS_PER_DAY + 1.0;
-        for (&t, y) in times.iter().zip(states_at(&lf, y0, &times, &set.tol)?) {
+        for (&t, y) in times.iter().zip(ys) {
             kinds.push(NodeKind::Free);
             // Next to a periapsis: a fixed offset from it; between: the same fraction of the
             // time between the innermost ones (so that the nodes stay in time order).
@@ -1031,6 +1080,50 @@ fn setup<'a>(eph: &'a Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: 
             h_ref.push([0.0; 3]);
             z.extend_from_slice(&[y[0], y[1], y[2], y[3], y[4], y[5], 0.0, 0.0, 0.0, 0.0]);
         }
+    };
+    if let Some((r, _)) = deploy {
+        // The deployment, then free states on its natural flight (with the Moon's gravity) to
+        // its first periapsis.
+        kinds.push(NodeKind::Deploy);
+        epochs.push(Epoch { a: 0, b: 0, wa: 0.0, wb: 0.0, c: 0.0 });
+        h_ref.push([0.0; 3]);
+        z.extend_from_slice(&[0.0; SLOT]);
+        let times = node_times(offset, set.segment_days * SECONDS_PER_DAY);
+        let nf = Force { bodies: &real, gm: Gm::DE421, moon_gravity: true };
+        let ys = states_at(&nf, r.state(), &times, &set.tol)?;
+        free_states(offset, &times, ys, &mut kinds, &mut z, &mut h_ref, &mut epochs);
+    }
+    let mut leg_t0 = offset;
+    for (k, leg) in legs.iter().enumerate() {
+        let m0 = moon(leg_t0);
+        let h_moon = cross(m0.r_km, m0.v_kms);
+        let vout = sub(leg.v0_kms, m0.v_kms);
+        // The v-infinity the periapsis that starts this leg is entered with, and the periapsis
+        // radius the patched conics put there.
+        let incoming = match (k, deploy) {
+            (0, None) => None,
+            (0, Some((_, fb))) => {
+                let vin = fb.vinf_in_icrf_kms;
+                Some((vin, (crate::chain::patched_flyby(start_tdb_s, vin, vout, set.min_alt_km)?.alt_km + R_MOON).max(r_min)))
+            }
+            _ => Some((legs[k - 1].vinf_f_icrf_kms, (chain.flybys[k - 1].alt_km + R_MOON).max(r_min))),
+        };
+        match incoming {
+            None => peri(NodeKind::Start, vout, R_MOON + set.start_alt_km, 0.0, leg_t0, h_moon, &mut kinds, &mut z, &mut h_ref, &mut epochs),
+            Some((vin, rp)) => {
+                let bend = cross(vin, vout);
+                let h = if norm(bend) > 1e-9 * norm(vin) * norm(vout) { bend } else { h_moon };
+                let ds = (dot(vout, vout) + 2.0 * MU / rp).sqrt() - (dot(vin, vin) + 2.0 * MU / rp).sqrt();
+                peri(NodeKind::Flyby, vin, rp, ds, leg_t0, h, &mut kinds, &mut z, &mut h_ref, &mut epochs);
+            }
+        }
+        let tof = leg.tof_days * SECONDS_PER_DAY;
+        let times = node_times(tof, set.segment_days * SECONDS_PER_DAY);
+        let lb = RealBodies::new(eph, leg.departure_tdb_s, leg.tof_days + 1.0)?;
+        let lf = Force { bodies: &lb, gm: Gm::DE421, moon_gravity: false };
+        let y0 = [leg.r0_km[0], leg.r0_km[1], leg.r0_km[2], leg.v0_kms[0], leg.v0_kms[1], leg.v0_kms[2]];
+        let ys = states_at(&lf, y0, &times, &set.tol)?;
+        free_states(tof, &times, ys, &mut kinds, &mut z, &mut h_ref, &mut epochs);
         leg_t0 += tof;
     }
     // The final encounter.
@@ -1038,10 +1131,11 @@ fn setup<'a>(eph: &'a Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: 
     let mf = moon(leg_t0);
     let rp = r_capture.unwrap_or(r_min.max(R_MOON + 1000.0));
     peri(NodeKind::End, last.vinf_f_icrf_kms, rp, 0.0, leg_t0, cross(mf.r_km, mf.v_kms), &mut kinds, &mut z, &mut h_ref, &mut epochs);
-    let vinf0_kms = norm(sub(legs[0].v0_kms, moon(0.0).v_kms));
+    let vinf0_kms = norm(sub(legs[0].v0_kms, moon(offset).v_kms));
     let shooter = Shooter {
         real,
-        t0_tdb_s: start_tdb_s,
+        t0_tdb_s: t_first,
+        deploy: deploy.map(|(r, _)| r.state()),
         kinds,
         epochs,
         vinf0_kms,
@@ -1057,9 +1151,8 @@ fn setup<'a>(eph: &'a Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: 
     };
     // Near each periapsis the massless legs pass through the Moon: the free states there start
     // on the hyperbola instead, flown with the Moon's gravity from the periapsis outward.
-    let near_s = NEAR_PERIAPSIS_DAYS[NEAR_PERIAPSIS_DAYS.len() - 1] * SECONDS_PER_DAY + 1.0;
     for j in 0..shooter.n() {
-        if shooter.kinds[j] == NodeKind::Free {
+        if matches!(shooter.kinds[j], NodeKind::Free | NodeKind::Deploy) {
             continue;
         }
         let t_p = z[j * SLOT + 9];
@@ -1086,7 +1179,20 @@ fn setup<'a>(eph: &'a Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: 
 /// The patched chain `chain` (every leg re-converged, massless Moon) flown with the Moon's
 /// gravity from `start_tdb_s` (see the module's notes).
 pub fn shoot(eph: &Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: &Settings) -> Result<Shot> {
-    let (shooter, z) = setup(eph, start_tdb_s, chain, set)?;
+    let (shooter, z) = setup(eph, start_tdb_s, chain, set, None)?;
+    let (status, newton, scp, restored, z, lin) = shooter.run(z)?;
+    Ok(shooter.describe(status, newton, scp, restored, &z, &lin))
+}
+
+/// The patched chain `chain`, which starts at `flyby` (the release's natural first lunar
+/// periapsis, [`crate::release::first_periapsis`]), flown with the Moon's gravity from the
+/// release state itself: a deployment node (the fixed state, a correction manoeuvre there),
+/// free states along the release's natural flight, then the chain with its first periapsis a
+/// flyby entered on the natural incoming v-infinity. The manoeuvre retargets that flyby (its
+/// B-plane and epoch) so that the first leg leaves it; it is costed with the flyby impulses
+/// (`Shot::deploy_dv_kms`, in `total_dv_kms`).
+pub fn shoot_from_release(eph: &Ephemeris, release: &Release, flyby: &FirstFlyby, chain: &Patched, set: &Settings) -> Result<Shot> {
+    let (shooter, z) = setup(eph, flyby.tdb_s, chain, set, Some((release, flyby)))?;
     let (status, newton, scp, restored, z, lin) = shooter.run(z)?;
     Ok(shooter.describe(status, newton, scp, restored, &z, &lin))
 }
@@ -1134,7 +1240,7 @@ mod tests {
     #[test]
     fn jacobian_matches_central_differences() {
         let (eph, t0, p) = coo();
-        let (sh, z) = setup(&eph, t0, &p, &Settings::default()).unwrap();
+        let (sh, z) = setup(&eph, t0, &p, &Settings::default(), None).unwrap();
         let base = sh.linearise(&z, true).unwrap();
         let sc = sh.scales();
         // The release, its first free state, the last free state and the final periapsis.

@@ -443,6 +443,7 @@ fn shot_dict<'py>(py: Python<'py>, s: &moonhop_ephem::shoot::Shot, path: &[(f64,
     d.set_item("newton_steps", s.newton_steps)?;
     d.set_item("scp_steps", s.scp_steps)?;
     d.set_item("total_dv_kms", s.total_dv_kms)?;
+    d.set_item("deploy_dv_kms", s.deploy_dv_kms)?;
     d.set_item("restored_dv_kms", s.restored_dv_kms)?;
     d.set_item("max_pos_defect_km", s.max_pos_defect_km)?;
     d.set_item("max_vel_defect_kms", s.max_vel_defect_kms)?;
@@ -502,8 +503,11 @@ pub fn ephemeris_se_rot<'py>(
 /// "tried" of the chains that fly, best first by real cost, "tried": [{"rank", "outcome"
 /// (flies, leg_lost, infeasible, failed), "cost" (NaN unless it flies), "reason", "ephemeris"
 /// (the dict of `ephemeris_chain`; "shot" with its trajectory for the chains in "best" only)}]}.
+/// With `release_tdb_s` and `release_state` (a release whose first lunar flyby is at `start`,
+/// found within `release_max_days`), every candidate is flown from the release state itself
+/// (`moonhop_ephem::fly::fly_from_release`: a correction manoeuvre at the release, costed).
 #[pyfunction]
-#[pyo3(signature = (eph, start, index, chain, names, vinf_kms, departures, theta0_deg, lat0_deg, tof_days, vinf_f_kms, objective, want, min_alt_km, max_tried=None, batch=None, capture_alt_km=None, rtol=None, miss_tol_km=None, samples_per_segment=40))]
+#[pyo3(signature = (eph, start, index, chain, names, vinf_kms, departures, theta0_deg, lat0_deg, tof_days, vinf_f_kms, objective, want, min_alt_km, max_tried=None, batch=None, capture_alt_km=None, rtol=None, miss_tol_km=None, samples_per_segment=40, release_tdb_s=None, release_state=None, release_max_days=60.0))]
 #[allow(clippy::too_many_arguments)]
 pub fn fly_chains<'py>(
     py: Python<'py>,
@@ -527,8 +531,12 @@ pub fn fly_chains<'py>(
     rtol: Option<f64>,
     miss_tol_km: Option<f64>,
     samples_per_segment: usize,
+    release_tdb_s: Option<f64>,
+    release_state: Option<[f64; 6]>,
+    release_max_days: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
-    use moonhop_ephem::fly::{Outcome as FlyOutcome, Settings as FlySettings, fly};
+    use moonhop_ephem::fly::{Outcome as FlyOutcome, Settings as FlySettings, fly, fly_from_release};
+    use moonhop_ephem::release::{Release, Settings as ReleaseSettings, first_periapsis};
     use moonhop_ephem::shoot::Settings as ShootSettings;
     let k = &eph.get().kernel;
     let ix = &index.get().index;
@@ -555,7 +563,18 @@ pub fn fly_chains<'py>(
                     shoot: ShootSettings { min_alt_km, start_alt_km: min_alt_km, capture_alt_km, ..ShootSettings::default() },
                     ..d
                 };
-                let f = fly(k, ix, &exact, t0, &candidates, objective, &set)?;
+                let f = match (release_tdb_s, release_state) {
+                    (None, None) => fly(k, ix, &exact, t0, &candidates, objective, &set)?,
+                    (Some(tr), Some(y)) => {
+                        let rel = Release::from_state(tr, [y[0], y[1], y[2]], [y[3], y[4], y[5]])?;
+                        let fb = first_periapsis(k, &rel, &ReleaseSettings { max_days: release_max_days, ..ReleaseSettings::default() })?;
+                        if (fb.tdb_s - t0).abs() > 1.0 {
+                            return Err(Failure::Input(format!("invalid start {start}: the release's first flyby is at TDB {} s, not there", fb.tdb_s)));
+                        }
+                        fly_from_release(k, ix, &exact, &rel, &fb, &candidates, objective, &set)?
+                    }
+                    _ => return Err(Failure::Input("invalid release: release_tdb_s and release_state go together".into())),
+                };
                 // The sampled trajectories of the chains returned (an infeasible shot's last
                 // iterate need not fly end to end).
                 let paths = f

@@ -65,7 +65,8 @@ pub fn gravity_samples<'py>(
                             "flyby" => NodeKind::Flyby,
                             "end" => NodeKind::End,
                             "free" => NodeKind::Free,
-                            other => return Err(Failure::Input(format!("invalid node kind {other:?} (expected release, flyby, end or free)"))),
+                            "deployment" => NodeKind::Deploy,
+                            other => return Err(Failure::Input(format!("invalid node kind {other:?} (expected deployment, release, flyby, end or free)"))),
                         };
                         Ok(Node { kind, tdb_s: tdb_s[i], y_in: y_in[i], y_out: y_out[i] })
                     })
