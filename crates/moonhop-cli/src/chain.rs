@@ -90,6 +90,20 @@ pub struct ChainArgs {
     /// their real cost (moonhop_ephem::fly), with the reasons the others were dropped.
     #[arg(long, value_name = "DATE", allow_hyphen_values = true)]
     pub date: Option<String>,
+    /// Start from a release state (a launcher's deployment) at --date instead of at the Moon:
+    /// the geocentric ICRF state "x,y,z,vx,vy,vz" (km, km/s). It is flown in DE421 with the
+    /// Moon's gravity to its first lunar flyby (as `moonhop flyby`), the chains are searched from
+    /// that flyby's incoming v-infinity, and each is flown from the release state itself with a
+    /// correction manoeuvre there (shown as the deployment's impulse, counted in the cost).
+    #[arg(long, value_name = "X,Y,Z,VX,VY,VZ", allow_hyphen_values = true, conflicts_with = "release_elements")]
+    pub release_state: Option<String>,
+    /// As --release-state, from Keplerian elements about the Earth, EME2000: "a,e,i,raan,argp,nu"
+    /// (km, deg), with --mu.
+    #[arg(long, value_name = "A,E,I,RAAN,ARGP,NU", allow_hyphen_values = true, requires = "mu")]
+    pub release_elements: Option<String>,
+    /// The Earth's GM --release-elements were written with, km^3/s^2.
+    #[arg(long, value_name = "MU", allow_hyphen_values = true, requires = "release_elements")]
+    pub mu: Option<f64>,
     /// DE421 kernel for --date (default: $MOONHOP_EPHEMERIS, then skyfield-data's).
     #[arg(long, value_name = "PATH", allow_hyphen_values = true)]
     pub ephemeris: Option<PathBuf>,
@@ -263,11 +277,33 @@ pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
             return Err(bad(flag, value, reason));
         }
     }
+    let from_release = args.release_state.is_some() || args.release_elements.is_some();
+    if from_release {
+        if args.date.is_none() {
+            return Err(bad("--release-state", "given", "needs --date (the release's epoch)"));
+        }
+        for (flag, given) in [("--vinf-kms", args.vinf_kms.is_some()), ("--vinf-local", args.vinf_local.is_some()), ("--start-family", args.start_family.is_some())] {
+            if given {
+                return Err(bad(flag, "given", "a chain from a release starts at the release's first flyby: give --release-state/--release-elements or this, not both"));
+            }
+        }
+    }
     // The kernel and the date's phase, first: a bad date or no kernel fails before the search.
+    // From a release, the date is the release's and the chain starts at its first lunar flyby.
+    let mut release = None;
     let dated = match &args.date {
         Some(d) => {
             let eph = crate::ephem::open(args.ephemeris.as_deref())?;
-            let t0 = moonhop_ephem::time::parse_tdb_seconds(d)?;
+            let mut t0 = moonhop_ephem::time::parse_tdb_seconds(d)?;
+            if from_release {
+                let r = crate::ephem::release_of(t0, args.release_state.as_deref(), args.release_elements.as_deref(), args.mu)?;
+                let f = moonhop_ephem::release::first_periapsis(&eph, &r, &moonhop_ephem::release::Settings::default())?;
+                if f.captured {
+                    return Err(bad("--release-state", "given", format!("the release is captured by the Moon at its first periapsis on {} (eccentricity {:.6} < 1): no v-infinity to start a chain from", utc(f.tdb_s), f.ecc)));
+                }
+                t0 = f.tdb_s;
+                release = Some((r, f));
+            }
             let theta = eph.phase_deg(t0)?;
             Some((eph, t0, theta))
         }
@@ -300,7 +336,10 @@ pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
             bad("--max-alt-km", args.max_alt_km, format!("must be at least --min-alt-km = {}", args.min_alt_km))
         });
     }
-    let vector = args.vinf_local.as_deref().map(parse_vector).transpose()?;
+    let vector = match &release {
+        Some((_, f)) => Some(f.vinf_local_kms),
+        None => args.vinf_local.as_deref().map(parse_vector).transpose()?,
+    };
     let opt = SearchOptions {
         max_legs: args.max_legs,
         min_legs: args.min_legs,
@@ -367,7 +406,14 @@ pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
     if let (true, Some((eph, t0, theta))) = (fly, &dated) {
         let exact = ExactSettings::for_table(Tolerances::with_rtol(db.meta.config.rtol), Some(db.meta.config.miss_tol_km)).map_err(from_chain)?;
         let candidates: Vec<_> = found.iter().map(table_legs).collect();
-        let flown = moonhop_ephem::fly::fly(eph, &index, &exact, *t0, &candidates, objective, &fly_set)?;
+        let flown = match &release {
+            None => moonhop_ephem::fly::fly(eph, &index, &exact, *t0, &candidates, objective, &fly_set)?,
+            Some((r, f)) => moonhop_ephem::fly::fly_from_release(eph, &index, &exact, r, f, &candidates, objective, &fly_set)?,
+        };
+        let start_json = match &release {
+            Some((r, f)) => Some(release_json(r, f)),
+            None => start_json,
+        };
         return print_flown(args, &found, &start, &flown, start_json, eph, *theta);
     }
     // Each chain flown in DE421 from the date, with a massless Moon.
@@ -495,7 +541,18 @@ fn print_flown(
         return crate::db::print(&(serde_json::to_string(&out)? + "\n"));
     }
     let mut text = String::new();
-    if let Some(d) = &args.date {
+    if let Some(f) = start_json.as_ref().and_then(|j| j.get("first_flyby")) {
+        text.push_str(&format!(
+            "release {}: first lunar flyby {} at {:.1} km, v-inf {:.4} km/s (B.T {:.1} km, B.R {:.1} km), solar phase {theta:.4} deg in {}\n",
+            args.date.as_deref().unwrap_or(""),
+            f["date"].as_str().unwrap_or(""),
+            f["alt_km"].as_f64().unwrap_or(f64::NAN),
+            f["vinf_kms"].as_f64().unwrap_or(f64::NAN),
+            f["b_t_km"].as_f64().unwrap_or(f64::NAN),
+            f["b_r_km"].as_f64().unwrap_or(f64::NAN),
+            eph.path().display()
+        ));
+    } else if let Some(d) = &args.date {
         text.push_str(&format!("start {d}: solar phase {theta:.4} deg in {}\n", eph.path().display()));
     }
     for (k, &i) in flown.best.iter().enumerate() {
@@ -574,6 +631,17 @@ fn ephemeris_json(p: &Patched) -> serde_json::Value {
 }
 
 /// A chain flown with the Moon's gravity (`moonhop_ephem::shoot`), as JSON.
+/// A release and its first lunar flyby (the start of a chain from a release state).
+fn release_json(r: &moonhop_ephem::release::Release, f: &moonhop_ephem::release::FirstFlyby) -> serde_json::Value {
+    serde_json::json!({
+        "release": { "date": utc(r.tdb_s), "tdb_s": r.tdb_s, "state": r.state() },
+        "first_flyby": {
+            "date": utc(f.tdb_s), "tdb_s": f.tdb_s, "alt_km": f.alt_km, "vinf_kms": f.vinf_kms,
+            "vinf_local_kms": f.vinf_local_kms, "b_t_km": f.b_t_km, "b_r_km": f.b_r_km, "theta_deg": f.theta_deg,
+        },
+    })
+}
+
 fn gravity_json(s: &Shot) -> serde_json::Value {
     let peri: Vec<serde_json::Value> = s
         .periapses
@@ -587,7 +655,7 @@ fn gravity_json(s: &Shot) -> serde_json::Value {
         })
         .collect();
     serde_json::json!({
-        "status": s.status.name(), "total_dv_kms": s.total_dv_kms, "restored_dv_kms": s.restored_dv_kms,
+        "status": s.status.name(), "total_dv_kms": s.total_dv_kms, "deploy_dv_kms": s.deploy_dv_kms, "restored_dv_kms": s.restored_dv_kms,
         "max_pos_defect_km": s.max_pos_defect_km, "periapses": peri,
     })
 }
@@ -595,6 +663,9 @@ fn gravity_json(s: &Shot) -> serde_json::Value {
 /// A chain flown with the Moon's gravity, as text.
 fn gravity_text(s: &Shot) -> String {
     let mut t = format!("  with the Moon's gravity: {}, impulses {:.2} m/s\n", s.status.name(), s.total_dv_kms * 1e3);
+    if let Some(d) = s.nodes.first().filter(|n| n.kind == moonhop_ephem::shoot::NodeKind::Deploy) {
+        t.push_str(&format!("    {:<8} {:<24}  correction manoeuvre {:.2} m/s\n", d.kind.name(), utc(d.tdb_s), s.deploy_dv_kms * 1e3));
+    }
     for p in &s.periapses {
         t.push_str(&format!(
             "    {:<8} {:<24}  altitude {:>10.1} km  impulse {:>8.2} m/s  v-inf in {:.4} out {:.4} km/s\n",

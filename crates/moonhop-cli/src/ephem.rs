@@ -205,14 +205,11 @@ fn six(flag: &str, text: &str) -> Result<[f64; 6], InputError> {
     <[f64; 6]>::try_from(v).map_err(|_| bad())
 }
 
-/// `moonhop flyby`.
-pub fn run_flyby(args: &FlybyArgs) -> anyhow::Result<()> {
-    use moonhop_ephem::release::{Elements, Release, Settings, first_periapsis};
-    let t0 = parse_tdb_seconds(&args.epoch).map_err(|e| InputError::new("--epoch", &args.epoch, e.to_string()))?;
-    if !(args.max_days.is_finite() && args.max_days > 0.0) {
-        return Err(InputError::new("--max-days", args.max_days, "must be finite and > 0").into());
-    }
-    let release = match (&args.release_state, &args.release_elements, args.mu) {
+/// The release of `--release-state` or `--release-elements` with `--mu` at `t0` (the flags of
+/// `moonhop flyby` and `moonhop chain`).
+pub(crate) fn release_of(t0: f64, state: Option<&str>, elements: Option<&str>, mu: Option<f64>) -> anyhow::Result<moonhop_ephem::release::Release> {
+    use moonhop_ephem::release::{Elements, Release};
+    Ok(match (state, elements, mu) {
         (Some(s), None, _) => {
             let y = six("--release-state", s)?;
             Release::from_state(t0, [y[0], y[1], y[2]], [y[3], y[4], y[5]])?
@@ -227,7 +224,17 @@ pub fn run_flyby(args: &FlybyArgs) -> anyhow::Result<()> {
         }
         // clap requires exactly one of the two, and --mu with the elements.
         _ => return Err(InputError::new("--release-state", "", "give exactly one of --release-state and --release-elements (with --mu)").into()),
-    };
+    })
+}
+
+/// `moonhop flyby`.
+pub fn run_flyby(args: &FlybyArgs) -> anyhow::Result<()> {
+    use moonhop_ephem::release::{Settings, first_periapsis};
+    let t0 = parse_tdb_seconds(&args.epoch).map_err(|e| InputError::new("--epoch", &args.epoch, e.to_string()))?;
+    if !(args.max_days.is_finite() && args.max_days > 0.0) {
+        return Err(InputError::new("--max-days", args.max_days, "must be finite and > 0").into());
+    }
+    let release = release_of(t0, args.release_state.as_deref(), args.release_elements.as_deref(), args.mu)?;
     let eph = open(args.ephemeris.as_deref())?;
     let f = first_periapsis(&eph, &release, &Settings { max_days: args.max_days, ..Settings::default() })?;
     let date = to_utc_string(from_tdb_seconds(f.tdb_s));

@@ -280,3 +280,28 @@ fn flyby_bad_input() {
     run(with(&[&["--epoch", "2017-12-15", "--max-days", "0"], &el[..]].concat()), "invalid --max-days");
     run(with(&["--epoch", "2017-12-15", "--release-elements", "7000,0.001,28.6,0,0,0", "--mu", HORYU_MU, "--max-days", "1"]), "closest approach to the Moon");
 }
+
+/// `moonhop chain --date --release-elements`: the chain starts at the release's first flyby (the
+/// one `moonhop flyby` finds) and is flown from the release state, its correction manoeuvre
+/// counted with the impulses; the flags' errors.
+#[test]
+fn chain_from_a_release_is_flown_from_the_release_state() {
+    let k = kernel();
+    let k = k.to_str().unwrap();
+    let d = db();
+    let epoch = "2017-12-15T16:56:42.2 TDB";
+    let v = json(&["chain", &d, "--date", epoch, "--release-elements", HORYU_ELEMENTS, "--mu", HORYU_MU, "--max-legs", "2", "--top", "1", "--ephemeris", k, "--json"]);
+    let f = json(&["flyby", "--epoch", epoch, "--release-elements", HORYU_ELEMENTS, "--mu", HORYU_MU, "--ephemeris", k, "--json"]);
+    assert_eq!(v["start"]["first_flyby"]["date"], f["flyby"]["utc"], "{}", v["start"]);
+    let g = &v["chains"][0]["ephemeris"]["gravity"];
+    assert_ne!(g["status"], "infeasible", "{g}");
+    let p = g["periapses"].as_array().unwrap();
+    assert_eq!(p[0]["kind"], "flyby");
+    let deploy = g["deploy_dv_kms"].as_f64().unwrap();
+    let total: f64 = p.iter().map(|x| x["dv_kms"].as_f64().unwrap()).sum::<f64>() + deploy;
+    assert!(deploy > 0.0 && (g["total_dv_kms"].as_f64().unwrap() - total).abs() < 1e-12, "{g}");
+    let el = ["--release-elements", HORYU_ELEMENTS, "--mu", HORYU_MU, "--ephemeris", k];
+    fails_with(&[&["chain", &d], &el[..]].concat(), 2, "needs --date");
+    fails_with(&[&["chain", &d, "--date", epoch, "--vinf-kms", "0.8"], &el[..]].concat(), 2, "--vinf-kms");
+    fails_with(&["chain", &d, "--date", epoch, "--release-state", "6000,0,0,0,8,0", "--ephemeris", k], 2, "lies inside the Earth");
+}
