@@ -71,15 +71,38 @@ def nearest(r: dict, lat, tof) -> tuple:
     return best
 
 
+def _miss_vector(v: float, th: float, dep: str, lat: float, tof: float) -> np.ndarray:
+    yf = M.propagate_final(v, th, dep, lat, tof, rtol=1e-13)[0]
+    m = M.moon_state(th, tof * M.DAY)
+    return np.array([yf[0] - m[0], yf[1] - m[1]])
+
+
 def refly(v: float, th: float, dep: str, lat: float, tof: float) -> dict:
-    """Miss and perigee of a transfer flown with scipy's DOP853 at rtol 1e-13."""
+    """Miss and perigee of a transfer flown with scipy's DOP853 at rtol 1e-13, and the
+    correction (lat0 deg, TOF d) that Newton's method in the reference model (central
+    differences) needs to bring the miss below 1e-4 km: at long TOF a miss of 1e-2 km is
+    1e-9 deg of lat0, below the two models' rounding, so the test of "a transfer" is that this
+    correction is tiny (NaN when Newton does not get there in 8 steps)."""
     sol = M.propagate_dense(v, th, dep, lat, tof, rtol=1e-13)
     tt = np.linspace(0.0, tof * M.DAY, 20001)
     y = sol.sol(tt)
     m = M.moon_state(th, tof * M.DAY)
     yf = sol.y[:, -1]
+    x = np.array([lat, tof])
+    f = _miss_vector(v, th, dep, *x)
+    dx = np.array([math.nan, math.nan])
+    for _ in range(8):
+        if np.hypot(*f) < 1e-4:
+            dx = x - np.array([lat, tof])
+            break
+        h = (1e-8, 1e-7)
+        J = np.column_stack([(_miss_vector(v, th, dep, *(x + e)) - _miss_vector(v, th, dep, *(x - e))) / (2 * hk)
+                             for e, hk in ((np.array([h[0], 0.0]), h[0]), (np.array([0.0, h[1]]), h[1]))])
+        x = x - np.linalg.solve(J, f)
+        f = _miss_vector(v, th, dep, *x)
     return {"miss_km": float(math.hypot(yf[0] - m[0], yf[1] - m[1])),
-            "perigee_km": float(np.hypot(y[0], y[1])[1:].min())}
+            "perigee_km": float(np.hypot(y[0], y[1])[1:].min()),
+            "newton_dlat_deg": float(dx[0]), "newton_dtof_days": float(dx[1])}
 
 
 def main(argv=None) -> dict:
@@ -146,7 +169,8 @@ def main(argv=None) -> dict:
                 res["extras"].append({"vinf_kms": v, "theta0_deg": th, "departure": dep, "name": t["name"],
                                       "lat0_deg": t["lat0_deg"], "tof_days": t["tof_days"],
                                       "perigee_moonhop_km": t["perigee_km"], "scipy_miss_km": f["miss_km"],
-                                      "scipy_perigee_km": f["perigee_km"]})
+                                      "scipy_perigee_km": f["perigee_km"], "scipy_dlat_deg": f["newton_dlat_deg"],
+                                      "scipy_dtof_days": f["newton_dtof_days"]})
         if db is not None and v in db.levels:
             trefs = [r for r in refs if r["tof_days"] <= db_tof]
             sols = db.solutions("*", v, th, departure=dep, threads=args.threads)

@@ -365,6 +365,16 @@ async fn trace_direction(r: &Rounds, w: &Walk<'_>, start: &Transfer, sign: f64, 
                 k_walk.set(k);
             }
             if !(xn[1] > 0.0) || xn[1] * SECONDS_PER_DAY > w.max_tof_s {
+                let last = members.last().unwrap_or(start);
+                if xn[1] > 0.0
+                    && last.status == Status::Converged
+                    && let Some(edge) = tof_edge(r, w, &x, &xn, &t).await
+                {
+                    if let Some((c, k)) = company.claims {
+                        c.claim(k, last, &edge);
+                    }
+                    members.push(edge);
+                }
                 return Traced { members, end: BranchEnd::TofRange };
             }
             let Some((dep, tof_s)) = point(w.vinf, w.sub, &xn) else {
@@ -513,6 +523,59 @@ async fn impact_edge(r: &Rounds, w: &Walk<'_>, (a, ta): (&X, &Transfer), (b, tb)
         }
     }
     best
+}
+
+/// A branch that leaves the TOF range gets a last converged member at most this far below the
+/// longest TOF (days), see [`tof_edge`].
+pub const TOF_EDGE_DAYS: f64 = 0.01;
+
+/// The last transfer before a walk's step left the TOF range: between the point `a` and the
+/// point `b` past `max_tof` of one step, the point where the TOF reaches `max_tof`, by regula
+/// falsi (Illinois) on the TOF along the chord as in [`impact_edge`]; described once within
+/// [`TOF_EDGE_DAYS`] of it or after [`IMPACT_EDGE_ITERATIONS`] corrections; `None` when no trial
+/// stayed in the range or the last one is not converged clear of the Earth.
+///
+/// Without it a branch ended up to one step (1 d of TOF) short of the longest TOF, and the
+/// transfers in that last step were in no segment of the table (seen: BCBoi at v-infinity
+/// 0.6 km/s, departure o, theta0 155 deg, TOF 179.986 d, the branch's last member at 155.81 deg
+/// and 179.912 d).
+async fn tof_edge(r: &Rounds, w: &Walk<'_>, a: &X, b: &X, t: &X) -> Option<Transfer> {
+    let max_days = w.max_tof_s / SECONDS_PER_DAY;
+    let room = |x: &X| max_days - x[1];
+    let (mut la, mut ga, mut lb, mut gb) = (0.0, room(a), 1.0, room(b));
+    if !(ga >= 0.0 && gb < 0.0) {
+        return None;
+    }
+    let mut best = None;
+    let mut last_side = 0;
+    for _ in 0..IMPACT_EDGE_ITERATIONS {
+        let lam = ((la * gb - lb * ga) / (gb - ga)).clamp(la + 0.01 * (lb - la), lb - 0.01 * (lb - la));
+        let xp = a + (b - a) * lam;
+        let Some(s) = correct_arclength(r, w.vinf, w.sub, &xp, &xp, t, w.cc, (0, w.cfg.max_iterations, false, f64::INFINITY)).await else {
+            break;
+        };
+        let g = room(&s.x);
+        if g >= 0.0 {
+            best = Some((s.x, s.iterations));
+            if g <= TOF_EDGE_DAYS {
+                break;
+            }
+            if last_side == -1 {
+                gb *= 0.5;
+            }
+            (la, ga, last_side) = (lam, g, -1);
+        } else {
+            if last_side == 1 {
+                ga *= 0.5;
+            }
+            (lb, gb, last_side) = (lam, g, 1);
+        }
+    }
+    let (x, iterations) = best?;
+    let (dep, tof_s) = point(w.vinf, w.sub, &x)?;
+    let rep = Report { status: Status::Converged, lat_rad: dep.lat_rad, tof_s, miss_km: f64::NAN, iterations };
+    let tr = r.describe(dep, rep, w.impact_radius_km).await?;
+    (tr.status == Status::Converged).then_some(tr)
 }
 
 /// The branch through a converged transfer, traced both ways, as a task of [`Rounds`].

@@ -157,3 +157,34 @@ fn val_scipy_a_branch_that_reaches_the_earth_holds_the_transfers_up_to_the_impac
     let tof = w[0].tof_days + f * (w[1].tof_days - w[0].tof_days);
     assert!((lat - lat_ref).abs() < 1e-2 && (tof - tof_ref).abs() < 1e-2, "interpolated ({lat}, {tof}) against ({lat_ref}, {tof_ref})");
 }
+
+/// A branch that leaves the TOF range ends with a converged member at most `TOF_EDGE_DAYS`
+/// below the longest TOF, so that the transfers up to it lie between two converged members.
+/// The case: the BCBoi branch at v-infinity 0.6 km/s, departure o, which the brute-force search
+/// (`data/reference/bruteforce-tof195/vinf0.6_theta155_o.csv`, scipy only) finds at theta0
+/// 155 deg, lat0 0.797150532689 deg, TOF 179.985753226637 d, 0.014 d below the 180 d bound.
+#[test]
+fn val_scipy_a_branch_that_leaves_the_tof_range_holds_the_transfers_up_to_the_bound() {
+    use moonhop_families::continuation::TOF_EDGE_DAYS;
+    use moonhop_families::corrector::Status;
+    let scan = ScanConfig { max_tof_days: 180.0, ..ScanConfig::default() };
+    let dep = Departure::new(0.6, 158f64.to_radians(), Subscript::Outward, 0.0).unwrap();
+    let sols = solve(&dep, &scan).unwrap();
+    let start = sols.iter().find(|s| s.name == "BCBoi" && (s.lat0_deg - 0.92).abs() < 0.1).expect("the BCBoi transfer near 179.7 d");
+    let b = trace(start, 1, &scan, &ContinuationConfig::default());
+    assert!(b.ends.contains(&BranchEnd::TofRange), "ends {:?}", b.ends);
+    let longest = b.members.iter().map(|m| m.tof_days).fold(0.0, f64::max);
+    assert!(longest <= 180.0 && longest >= 180.0 - TOF_EDGE_DAYS, "longest member TOF {longest} d");
+    let (lat_ref, tof_ref) = (0.797150532689, 179.985753226637);
+    let w = b
+        .members
+        .windows(2)
+        .find(|w| w.iter().all(|m| m.status == Status::Converged) && w[0].theta0_deg.min(w[1].theta0_deg) <= 155.0 && 155.0 <= w[0].theta0_deg.max(w[1].theta0_deg))
+        .expect("a segment of converged members across theta0 155 deg");
+    assert_meets_the_moon(&w[0]);
+    assert_meets_the_moon(&w[1]);
+    let f = (155.0 - w[0].theta0_deg) / (w[1].theta0_deg - w[0].theta0_deg);
+    let lat = w[0].lat0_deg + f * (w[1].lat0_deg - w[0].lat0_deg);
+    let tof = w[0].tof_days + f * (w[1].tof_days - w[0].tof_days);
+    assert!((lat - lat_ref).abs() < 1e-2 && (tof - tof_ref).abs() < 1e-2, "interpolated ({lat}, {tof}) against ({lat_ref}, {tof_ref})");
+}
