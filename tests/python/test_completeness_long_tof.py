@@ -42,9 +42,10 @@ def test_val_scipy_solve_finds_every_brute_force_transfer_up_to_195_days() -> No
 @pytest.mark.slow
 def test_val_scipy_the_shipped_database_holds_every_brute_force_transfer_up_to_its_max_tof() -> None:
     """Every reference transfer up to the table's TOF bound (180 d) is in the tables, but for
-    stretches of branches that dip under the bound for less than a degree of theta0 between
-    seed angles (ARCHITECTURE.md, "Earth impact"; one of 652: ADCio at 0.9 km/s, theta0 245 deg,
-    TOF 179.912 d): the misses allowed are within half a day of the bound, at most 0.2 %."""
+    branches inside the table's scope over a few degrees of theta0 between seed angles, next to
+    the bound (data/reference/README.md, "Result"; one of 652: ADCio at 0.9 km/s, theta0
+    245 deg, TOF 179.912 d): the misses allowed are within half a day of the bound, at most
+    0.2 %."""
     res = completeness.main(["--no-solve"])
     n = sum(c.get("table_clear", 0) for c in res["cases"])
     assert n >= 500, f"{n} reference transfers at the table's levels and TOF"
