@@ -486,7 +486,24 @@ const IMPACT_EDGE_ITERATIONS: usize = 8;
 /// radius, between the branch's impact member at 19.79 deg and its next member at 20.79 deg).
 async fn impact_edge(r: &Rounds, w: &Walk<'_>, (a, ta): (&X, &Transfer), (b, tb): (&X, &Transfer), t: &X) -> Option<Transfer> {
     let clear = |tr: &Transfer| tr.perigee_km - w.impact_radius_km;
-    let (mut la, mut ga, mut lb, mut gb) = (0.0, clear(ta), 1.0, clear(tb));
+    let found = edge_search(r, w, a, b, t, clear(ta), clear(tb), IMPACT_EDGE_KM, async |s: Step| {
+        let (dep, tof_s) = point(w.vinf, w.sub, &s.x)?;
+        let rep = Report { status: Status::Converged, lat_rad: dep.lat_rad, tof_s, miss_km: f64::NAN, iterations: s.iterations };
+        let tr = r.describe(dep, rep, w.impact_radius_km).await?;
+        Some((clear(&tr), tr))
+    })
+    .await;
+    found.filter(|tr| tr.status == Status::Converged)
+}
+
+/// Regula falsi (Illinois) along the chord from `a` (where the function is `ga >= 0`) to `b`
+/// (`gb < 0`) of one walk step: each trial point is corrected on the hyperplane through it
+/// normal to the step's tangent `t` and `eval`ed (the function's value there and what it
+/// describes); the last trial with a value >= 0 is returned once within `tol` of 0 or after
+/// [`IMPACT_EDGE_ITERATIONS`] corrections, `None` when no trial had one.
+#[allow(clippy::too_many_arguments)]
+async fn edge_search<T>(r: &Rounds, w: &Walk<'_>, a: &X, b: &X, t: &X, ga: f64, gb: f64, tol: f64, eval: impl AsyncFn(Step) -> Option<(f64, T)>) -> Option<T> {
+    let (mut la, mut ga, mut lb, mut gb) = (0.0, ga, 1.0, gb);
     if !(ga >= 0.0 && gb < 0.0) {
         return None;
     }
@@ -499,16 +516,10 @@ async fn impact_edge(r: &Rounds, w: &Walk<'_>, (a, ta): (&X, &Transfer), (b, tb)
         let Some(s) = correct_arclength(r, w.vinf, w.sub, &xp, &xp, t, w.cc, (0, w.cfg.max_iterations, false, f64::INFINITY)).await else {
             break;
         };
-        let Some((dep, tof_s)) = point(w.vinf, w.sub, &s.x) else { break };
-        let rep = Report { status: Status::Converged, lat_rad: dep.lat_rad, tof_s, miss_km: f64::NAN, iterations: s.iterations };
-        let Some(tr) = r.describe(dep, rep, w.impact_radius_km).await else { break };
-        let g = clear(&tr);
+        let Some((g, found)) = eval(s).await else { break };
         if g >= 0.0 {
-            let done = g <= IMPACT_EDGE_KM;
-            if tr.status == Status::Converged {
-                best = Some(tr);
-            }
-            if done {
+            best = Some(found);
+            if g <= tol {
                 break;
             }
             if last_side == -1 {
@@ -542,36 +553,7 @@ pub const TOF_EDGE_DAYS: f64 = 0.01;
 async fn tof_edge(r: &Rounds, w: &Walk<'_>, a: &X, b: &X, t: &X) -> Option<Transfer> {
     let max_days = w.max_tof_s / SECONDS_PER_DAY;
     let room = |x: &X| max_days - x[1];
-    let (mut la, mut ga, mut lb, mut gb) = (0.0, room(a), 1.0, room(b));
-    if !(ga >= 0.0 && gb < 0.0) {
-        return None;
-    }
-    let mut best = None;
-    let mut last_side = 0;
-    for _ in 0..IMPACT_EDGE_ITERATIONS {
-        let lam = ((la * gb - lb * ga) / (gb - ga)).clamp(la + 0.01 * (lb - la), lb - 0.01 * (lb - la));
-        let xp = a + (b - a) * lam;
-        let Some(s) = correct_arclength(r, w.vinf, w.sub, &xp, &xp, t, w.cc, (0, w.cfg.max_iterations, false, f64::INFINITY)).await else {
-            break;
-        };
-        let g = room(&s.x);
-        if g >= 0.0 {
-            best = Some((s.x, s.iterations));
-            if g <= TOF_EDGE_DAYS {
-                break;
-            }
-            if last_side == -1 {
-                gb *= 0.5;
-            }
-            (la, ga, last_side) = (lam, g, -1);
-        } else {
-            if last_side == 1 {
-                ga *= 0.5;
-            }
-            (lb, gb, last_side) = (lam, g, 1);
-        }
-    }
-    let (x, iterations) = best?;
+    let (x, iterations) = edge_search(r, w, a, b, t, room(a), room(b), TOF_EDGE_DAYS, async |s: Step| Some((room(&s.x), (s.x, s.iterations)))).await?;
     let (dep, tof_s) = point(w.vinf, w.sub, &x)?;
     let rep = Report { status: Status::Converged, lat_rad: dep.lat_rad, tof_s, miss_km: f64::NAN, iterations };
     let tr = r.describe(dep, rep, w.impact_radius_km).await?;
