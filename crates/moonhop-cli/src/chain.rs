@@ -2,7 +2,7 @@
 
 use moonhop_chains::flyby;
 use moonhop_chains::search::{self, FoundChain, Objective, SearchOptions, Start};
-use moonhop_chains::segments::{BranchIndex, BranchRows, Hit};
+use moonhop_chains::segments::{BranchIndex, Hit};
 use moonhop_chains::ChainError;
 use moonhop_core::Subscript;
 use moonhop_core::constants::R_MOON;
@@ -15,8 +15,7 @@ use moonhop_ephem::leg::Settings as LegSettings;
 use moonhop_ephem::shoot::{Settings as ShootSettings, Shot};
 use std::path::PathBuf;
 
-/// A start leg's speed must equal a table level within this, km/s.
-pub(crate) const LEVEL_MATCH_KMS: f64 = 1e-9;
+use crate::tables::{LEVEL_MATCH_KMS, rows_of};
 
 /// Arguments of `moonhop chain`.
 #[derive(Debug, Clone, clap::Args)]
@@ -162,24 +161,6 @@ fn from_chain(e: ChainError) -> anyhow::Error {
         ChainError::InvalidInput { name, value, reason } => bad(flag_of(name), value, reason),
         ChainError::UnknownObjective(o) => bad("--objective", o, "expected one of max_vinf, min_vinf, min_tof, min_dv"),
         other => other.into(),
-    }
-}
-
-pub(crate) fn rows_of(db: &moonhop_db::Database) -> BranchRows {
-    let r = &db.rows;
-    BranchRows {
-        name: r.iter().map(|t| t.name.clone()).collect(),
-        branch_id: r.iter().map(|t| t.branch_id).collect(),
-        branch_seq: r.iter().map(|t| t.branch_seq).collect(),
-        vinf_kms: r.iter().map(|t| t.vinf_kms).collect(),
-        theta0_deg: r.iter().map(|t| t.theta0_deg).collect(),
-        departure: r.iter().map(|t| t.departure).collect(),
-        lat0_deg: r.iter().map(|t| t.lat0_deg).collect(),
-        tof_days: r.iter().map(|t| t.tof_days).collect(),
-        vinf_f_kms: r.iter().map(|t| t.vinf_f_kms).collect(),
-        arrival: r.iter().map(|t| t.arrival).collect(),
-        lat_f_deg: r.iter().map(|t| t.lat_f_deg).collect(),
-        status: r.iter().map(|t| t.status).collect(),
     }
 }
 

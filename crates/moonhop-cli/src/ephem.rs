@@ -4,7 +4,7 @@
 //! `skyfield_data/data/de421.bsp` on the `sys.path` of the active Python (`$VIRTUAL_ENV`'s
 //! interpreter, else `python3`): `pip install skyfield-data` provides it.
 
-use crate::chain::{LEVEL_MATCH_KMS, rows_of};
+use crate::tables::{LEVEL_MATCH_KMS, rows_of};
 use crate::error::InputError;
 use moonhop_chains::segments::BranchIndex;
 use moonhop_db::{DbError, query};

@@ -11,6 +11,7 @@ mod ephem;
 mod error;
 mod propagate;
 mod solve;
+mod tables;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
