@@ -207,7 +207,9 @@ SHARD_VALUES = ["0/2", "3/2", "1/0", "a/b", "1/2/3", "-1/2", "1/1", "1/2", "2/2"
 THREAD_VALUES = ["1", "2", "1e3", "18446744073709551616", "+1"]
 BOOL_FLAGS = {"propagate": ["--json"], "solve": ["--keep-impacts", "--json"], "build": ["--force", "--keep-parts"],
               "info": ["--json"], "query": ["--json"], "validate": ["--json"], "chain": ["--json"], "phase": ["--json"],
-              "windows": ["--json"]}
+              "windows": ["--json"], "flyby": ["--json"]}
+#: Horyu-VI's release elements (a km, e, i, RAAN, argp, nu deg).
+HORYU_ELEMENTS = "206076.92,0.9667,28.61,65.96,47.92,148.41"
 #: The shipped database's v-infinity levels, km/s.
 LEVELS_KMS = [0.3, 0.6, 0.9, 1.2, 1.5, 1.8, 2.1]
 #: `windows`' valid --from dates (its --to is 2030-03-01) and --to dates (its --from is
@@ -303,6 +305,14 @@ def subcommands(w: Dict[str, Any]) -> Dict[str, Sub]:
              Flag("--max-dv-kms", non_negative, ["0.1"]), Flag("--max-total-dv-kms", non_negative, ["0.2"]),
              Flag("--max-tof-days", positive, ["100"]), Flag("--max-leg-tof-days", positive, ["60"]),
              Flag("--families", family, FAMILY_VALUES)]),
+        # Horyu-VI's elements released 2 h after the paper's epoch: a flyby 4 d later.
+        "flyby": Sub(
+            ["flyby", "--epoch", "2017-12-15T16:56:42.2 TDB", "--release-elements", HORYU_ELEMENTS, "--mu", "398600.4418"],
+            [Flag("--epoch", never), Flag("--release-elements", never),
+             # The other values give no flyby (an impact or a miss): an error of the elements with --mu.
+             Flag("--mu", never, ["1e3"]),
+             Flag("--max-days", lambda v: (x := num(v)) is not None and 4.2 < x <= 400, ["60", "400", "401"]),
+             Flag("--release-state", never, ["1,2,3,4,5,6"]), Flag("--ephemeris", never, paths)]),
         "phase": Sub(
             ["phase", "2022-11-16T06:47:44Z"],
             [Flag("DATE", date_in_kernel, list(DATES), positional=1), Flag("--ephemeris", never, paths)]),

@@ -278,7 +278,8 @@ pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
             let mut t0 = moonhop_ephem::time::parse_tdb_seconds(d)?;
             if from_release {
                 let r = crate::ephem::release_of(t0, args.release_state.as_deref(), args.release_elements.as_deref(), args.mu)?;
-                let f = moonhop_ephem::release::first_periapsis(&eph, &r, &moonhop_ephem::release::Settings::default())?;
+                let f = moonhop_ephem::release::first_periapsis(&eph, &r, &moonhop_ephem::release::Settings::default())
+                    .map_err(|e| crate::ephem::release_error(e, args.release_state.as_deref(), args.release_elements.as_deref(), args.mu))?;
                 if f.captured {
                     return Err(bad("--release-state", "given", format!("the release is captured by the Moon at its first periapsis on {} (eccentricity {:.6} < 1): no v-infinity to start a chain from", utc(f.tdb_s), f.ecc)));
                 }

@@ -227,16 +227,33 @@ pub(crate) fn release_of(t0: f64, state: Option<&str>, elements: Option<&str>, m
     })
 }
 
+/// A flight's verdict on a release (an impact, no flyby) as the error of the flags that gave
+/// it; other errors unchanged.
+pub(crate) fn release_error(e: moonhop_ephem::EphemError, state: Option<&str>, elements: Option<&str>, mu: Option<f64>) -> anyhow::Error {
+    match e {
+        moonhop_ephem::EphemError::InvalidInput { name: "release", value, reason } => {
+            let (flag, given) = match (state, elements) {
+                (Some(s), _) => ("--release-state".to_string(), s.to_string()),
+                (None, e) => ("--release-elements".to_string(), format!("{} (--mu {})", e.unwrap_or(""), mu.map_or(String::new(), |m| format!("{m:e}")))),
+            };
+            InputError::new(flag, given, format!("{value}: {reason}")).into()
+        }
+        other => other.into(),
+    }
+}
+
 /// `moonhop flyby`.
 pub fn run_flyby(args: &FlybyArgs) -> anyhow::Result<()> {
     use moonhop_ephem::release::{Settings, first_periapsis};
     let t0 = parse_tdb_seconds(&args.epoch).map_err(|e| InputError::new("--epoch", &args.epoch, e.to_string()))?;
-    if !(args.max_days.is_finite() && args.max_days > 0.0) {
-        return Err(InputError::new("--max-days", args.max_days, "must be finite and > 0").into());
+    let max = moonhop_ephem::release::MAX_DAYS;
+    if !(args.max_days.is_finite() && args.max_days > 0.0 && args.max_days <= max) {
+        return Err(InputError::new("--max-days", format!("{:e}", args.max_days), format!("must be finite, > 0 and at most {max}")).into());
     }
     let release = release_of(t0, args.release_state.as_deref(), args.release_elements.as_deref(), args.mu)?;
     let eph = open(args.ephemeris.as_deref())?;
-    let f = first_periapsis(&eph, &release, &Settings { max_days: args.max_days, ..Settings::default() })?;
+    let f = first_periapsis(&eph, &release, &Settings { max_days: args.max_days, ..Settings::default() })
+        .map_err(|e| release_error(e, args.release_state.as_deref(), args.release_elements.as_deref(), args.mu))?;
     let date = to_utc_string(from_tdb_seconds(f.tdb_s));
     let days = f.since_release_s / 86_400.0;
     if args.json {

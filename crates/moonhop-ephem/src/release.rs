@@ -174,6 +174,9 @@ impl Release {
     }
 }
 
+/// Longest flight [`first_periapsis`] searches, days.
+pub const MAX_DAYS: f64 = 400.0;
+
 /// Settings of [`first_periapsis`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Settings {
@@ -196,8 +199,8 @@ impl Settings {
     /// Checks the settings: `max_days` finite and > 0, `event_tol_s` finite and > 0, the
     /// integrator's tolerances positive.
     pub fn validate(&self) -> Result<()> {
-        if !(self.max_days.is_finite() && self.max_days > 0.0) {
-            return Err(invalid("max_days", self.max_days, "must be finite and > 0"));
+        if !(self.max_days.is_finite() && self.max_days > 0.0 && self.max_days <= MAX_DAYS) {
+            return Err(invalid("max_days", self.max_days, "must be finite, > 0 and at most 400"));
         }
         if !(self.event_tol_s.is_finite() && self.event_tol_s > 0.0) {
             return Err(invalid("event_tol_s", self.event_tol_s, "must be finite and > 0"));
