@@ -728,7 +728,7 @@ impl Shooter<'_> {
         }
         let flybys: Vec<usize> = (0..self.n()).filter(|&j| matches!(self.kinds[j], NodeKind::Flyby | NodeKind::Start)).collect();
         let capture = self.r_capture_km.is_some();
-        let deploy = (self.deploy.is_some()).then_some(0usize).filter(|&j| self.kinds[j] == NodeKind::Deploy);
+        let deploy = (self.kinds.first() == Some(&NodeKind::Deploy)).then_some(0usize);
         let na = active.len();
         let ns = flybys.len() + usize::from(capture) + usize::from(deploy.is_some());
         let nx = na + ns;

@@ -8,7 +8,7 @@
 use moonhop_core::constants::SECONDS_PER_DAY;
 use moonhop_core::{Departure, Subscript};
 use moonhop_families::corrector::correct;
-use moonhop_families::scan::{ScanConfig, lat_grid, scan, seeds};
+use moonhop_families::scan::{ScanConfig, lat_grid, mutual_matches, scan, seeds};
 
 fn main() {
     let a: Vec<String> = std::env::args().collect();
@@ -49,7 +49,7 @@ fn main() {
             }
             let ta: Vec<f64> = w[0].approaches.iter().map(|p| p.t_s).collect();
             let tb: Vec<f64> = w[1].approaches.iter().map(|p| p.t_s).collect();
-            let m = mutual(&ta, &tb, cfg.match_days * SECONDS_PER_DAY);
+            let m = mutual_matches(&ta, &tb, cfg.match_days * SECONDS_PER_DAY);
             let ea = w[0].impact_s.unwrap_or(f64::INFINITY).min(w[1].impact_s.unwrap_or(f64::INFINITY));
             let ua = w[0].approaches.iter().enumerate().any(|(i, p)| p.dist_km < dmax && p.t_s < ea && !m.iter().any(|x| x.0 == i));
             let ub = w[1].approaches.iter().enumerate().any(|(j, p)| p.dist_km < dmax && p.t_s < ea && !m.iter().any(|x| x.1 == j));
@@ -98,19 +98,4 @@ fn main() {
             );
         }
     }
-}
-
-fn mutual(a: &[f64], b: &[f64], max_dt: f64) -> Vec<(usize, usize)> {
-    let nearest = |t: f64, v: &[f64]| -> Option<usize> {
-        v.iter().enumerate().min_by(|x, y| (x.1 - t).abs().total_cmp(&(y.1 - t).abs())).map(|(i, _)| i)
-    };
-    let mut out = Vec::new();
-    for (i, &ta) in a.iter().enumerate() {
-        if let Some(j) = nearest(ta, b) {
-            if (b[j] - ta).abs() <= max_dt && nearest(b[j], a) == Some(i) {
-                out.push((i, j));
-            }
-        }
-    }
-    out
 }

@@ -285,7 +285,7 @@ fn sample(lat_rad: f64, log: moonhop_core::Result<moonhop_core::propagate::Event
 }
 
 /// Index pairs of events matched by time both ways (each the other's nearest), within `max_dt`.
-fn mutual_matches(a: &[f64], b: &[f64], max_dt: f64) -> Vec<(usize, usize)> {
+pub fn mutual_matches(a: &[f64], b: &[f64], max_dt: f64) -> Vec<(usize, usize)> {
     let nearest = |t: f64, v: &[f64]| -> Option<usize> {
         v.iter().enumerate().min_by(|x, y| (x.1 - t).abs().total_cmp(&(y.1 - t).abs())).map(|(i, _)| i)
     };
