@@ -19,6 +19,7 @@ __all__ = [
     "MAX_VINF_KMS",
     "MISS_TOL_FRACTION",
     "fly_chains",
+    "fly_pool",
     "FLY_MAX_LEG_REVS",
     "FLY_MAX_TRIED",
     "QUERY_ALL_STATUSES",
@@ -339,10 +340,15 @@ def fly_chains(eph: Ephemeris, start: str, index: ChainIndex, chain: Sequence[in
                batch: Optional[int] = None, capture_alt_km: Optional[float] = None, rtol: Optional[float] = None,
                miss_tol_km: Optional[float] = None, samples_per_segment: int = 40,
                release_tdb_s: Optional[float] = None, release_state: Optional[Sequence[float]] = None,
-               release_max_days: float = 60.0) -> Dict[str, Any]:
+               release_max_days: float = 60.0, screen: bool = True, max_alt_km: Optional[float] = None,
+               max_dv_kms: Optional[float] = None) -> Dict[str, Any]:
     """The candidate chains flown from a date, massless then with the Moon's gravity, until
     ``want`` fly; the tried ones with their outcomes, the best indices by real cost. With a
-    release (epoch and state) whose first flyby is at ``start``, flown from the release state."""
+    release (epoch and state) whose first flyby is at ``start``, flown from the release state.
+    With ``screen``, the candidates screened in the model first (outcome ``screened``)."""
+
+def fly_pool(max_tried: Optional[int] = None, screen: bool = True) -> int:
+    """Candidates the model search should propose for flights of at most ``max_tried``."""
 
 def ephemeris_se_rot(eph: Ephemeris, tdb_s: Sequence[float], r_km: Sequence[Sequence[float]]) -> npt.NDArray[np.float64]:
     """Geocentric ICRF positions (n, 3) at TDB epochs in the real se-rot frame."""

@@ -174,6 +174,7 @@ def search(
     max_tried: Optional[int] = None,
     capture_alt_km: Optional[float] = None,
     max_leg_revs: Optional[int] = None,
+    screen: Optional[bool] = None,
 ) -> "Chains":
     """Search chains of up to ``max_legs`` legs (after ``start``) linked by lunar flybys.
 
@@ -216,7 +217,7 @@ def search(
             invariant (``moonhop_chains::search`` documents the bound).
         fly: fly the candidates in DE421 from the start's date (the default when the start
             carries one, :meth:`Encounter.at_date`; False for the model search alone, a quick
-            look). The model search then proposes up to ``max_tried`` candidates (default 40,
+            look). Up to ``max_tried`` candidates of the model search are then flown (default 40,
             legs of at most ``max_leg_revs`` revolutions, default 3:
             ``moonhop_ephem::fly::DEFAULT_MAX_LEG_REVS`` says why); they are flown in
             batches, each leg re-converged with a massless Moon, then the chain with the
@@ -230,6 +231,14 @@ def search(
             gravity) and :attr:`Chain.real_cost`; :attr:`Chains.flights` counts the
             candidates tried and :attr:`Chains.dropped` lists the others with the reason.
         max_leg_revs: most revolutions of one leg (any by default without flights).
+        screen: with the flights (default True), the model search proposes several times
+            ``max_tried`` candidates (``moonhop_ephem::fly::POOL_PER_TRIED``) and each is
+            screened in the model first (``moonhop_chains::screen``): its legs continued to
+            their exact speeds and phases, dropped when a leg has no solution there, passes
+            through the Moon's sphere of influence mid-leg, lies near the end of its family's
+            coverage, or a flyby leaves the altitude band; the others are flown best first by
+            the objective on their exact legs. False flies the candidates in the model
+            search's order, as it gave them.
 
     Returns:
         :class:`Chains`, best first (ties broken by fewer legs then TOF; with flights, by
@@ -262,7 +271,7 @@ def search(
     flights = enc.date is not None if fly is None else switch("fly", fly)
     if flights and enc.date is None:
         raise InvalidInputError("fly=True needs a start with a date (Encounter.at_date)")
-    for nm, opt in (("max_tried", max_tried), ("capture_alt_km", capture_alt_km)):
+    for nm, opt in (("max_tried", max_tried), ("capture_alt_km", capture_alt_km), ("screen", screen)):
         if opt is not None and not flights:
             raise InvalidInputError(f"{nm} needs the flights from a date (a start from Encounter.at_date, fly not False)")
     if max_tried is not None and (isinstance(max_tried, bool) or not isinstance(max_tried, (int, np.integer)) or max_tried < 1):
@@ -271,9 +280,10 @@ def search(
         raise InvalidInputError(f"invalid max_leg_revs = {max_leg_revs!r}: expected an integer")
     if flights and max_leg_revs is None:
         max_leg_revs = _moonhop.FLY_MAX_LEG_REVS
+    screened = True if screen is None else switch("screen", screen)
     want = int(top)
     if flights:
-        top = int(max_tried) if max_tried is not None else _moonhop.FLY_MAX_TRIED
+        top = _moonhop.fly_pool(None if max_tried is None else int(max_tried), screened)
     names = db.family_names(families) if families is not None else None
     res = _moonhop.search_chains(
         db.chain_index, enc.theta_deg, epoch_days=enc.epoch_days,
@@ -288,7 +298,7 @@ def search(
     if n_chains == 0:
         out = Chains()
         if flights:
-            out.flights = {"candidates": 0, "tried": 0, "fly": 0, "leg_lost": 0, "infeasible": 0, "failed": 0}
+            out.flights = dict.fromkeys(_FLIGHT_COUNTS, 0)
         return out
     chain_of = np.asarray(res["chain"], dtype=np.int64)
     leg_no = np.arange(len(chain_of), dtype=np.int64) - np.searchsorted(chain_of, chain_of, side="left")
@@ -303,11 +313,16 @@ def search(
                           vinf_tol_kms=vinf_tol_kms) for part in parts])
     if not flights:
         return found
-    return _fly(db, found, res, objective, want, min_alt_km, capture_alt_km, max_tried)
+    return _fly(db, found, res, objective, want, min_alt_km, capture_alt_km, max_tried,
+                {"screen": screened, "max_alt_km": max_alt_km, "max_dv_kms": budgets.get("max_dv_kms")})
+
+
+#: The counts of :attr:`Chains.flights`.
+_FLIGHT_COUNTS = ("candidates", "tried", "fly", "leg_lost", "infeasible", "failed", "screened")
 
 
 def _fly(db: Database, found: "Chains", res: Mapping[str, Any], objective: str, want: int, min_alt_km: float,
-         capture_alt_km: Optional[float], max_tried: Optional[int]) -> "Chains":
+         capture_alt_km: Optional[float], max_tried: Optional[int], screen: Mapping[str, Any]) -> "Chains":
     """The candidates ``found`` (and their columns ``res``) flown from their start's date by
     ``_moonhop.fly_chains``: the ones that fly, best first by real cost."""
     from . import ephemeris as eph_mod
@@ -324,7 +339,7 @@ def _fly(db: Database, found: "Chains", res: Mapping[str, Any], objective: str, 
         kernel, str(enc.date), db.chain_index, [int(x) for x in res["chain"]], [str(n) for n in res["name"]],
         [float(x) for x in res["vinf_kms"]], [str(d) for d in res["departure"]], [float(x) for x in res["theta0_deg"]],
         [float(x) for x in res["lat0_deg"]], [float(x) for x in res["tof_days"]], [float(x) for x in res["vinf_f_kms"]],
-        objective, want, min_alt_km, max_tried=max_tried, capture_alt_km=cap, **rel, **db._table_tolerances())
+        objective, want, min_alt_km, max_tried=max_tried, capture_alt_km=cap, **rel, **screen, **db._table_tolerances())
     tried = out["tried"]
     best = Chains()
     for i in out["best"]:
@@ -334,9 +349,10 @@ def _fly(db: Database, found: "Chains", res: Mapping[str, Any], objective: str, 
         c.real_cost = float(t["cost"])
         c.model_rank = int(t["rank"])
         best.append(c)
-    count = {k: sum(t["outcome"] == k for t in tried) for k in ("flies", "leg_lost", "infeasible", "failed")}
-    best.flights = {"candidates": int(out["candidates"]), "tried": len(tried), "fly": count["flies"],
-                    "leg_lost": count["leg_lost"], "infeasible": count["infeasible"], "failed": count["failed"]}
+    count = {k: sum(t["outcome"] == k for t in tried) for k in ("flies", "leg_lost", "infeasible", "failed", "screened")}
+    best.flights = {"candidates": int(out["candidates"]), "tried": len(tried) - count["screened"], "fly": count["flies"],
+                    "leg_lost": count["leg_lost"], "infeasible": count["infeasible"], "failed": count["failed"],
+                    "screened": count["screened"]}
     drop = [t for t in tried if t["outcome"] != "flies"]
     best.dropped = pl.DataFrame({
         "model_rank": [int(t["rank"]) for t in drop],
@@ -768,10 +784,11 @@ class Chains(List[Chain]):
     """The chains of a search, best first, with their tables stacked (column ``chain``).
 
     After a search that flies its candidates (a start with a date): :attr:`flights`, the
-    counts ``candidates`` (the model search's), ``tried``, ``fly``, ``leg_lost`` (a leg did
-    not re-converge in DE421 with a massless Moon), ``infeasible`` (no flyable chain with the
-    Moon's gravity), ``failed`` (a flight's integration failed); :attr:`dropped`, one row per candidate tried that does not fly:
-    ``model_rank``, ``names``, ``outcome``, ``reason``."""
+    counts ``candidates`` (the model search's), ``tried`` (flown), ``fly``, ``leg_lost`` (a leg
+    did not re-converge in DE421 with a massless Moon), ``infeasible`` (no flyable chain with
+    the Moon's gravity), ``failed`` (a flight's integration failed), ``screened`` (dropped by
+    the model screen, never flown); :attr:`dropped`, one row per candidate looked at that does
+    not fly: ``model_rank``, ``names``, ``outcome``, ``reason``."""
 
     flights: Optional[Dict[str, int]] = None
     dropped: Optional[pl.DataFrame] = None

@@ -59,17 +59,35 @@ def test_real_cost_order_and_counts(flown) -> None:  # type: ignore[no-untyped-d
     assert costs == sorted(costs)
     f = flown.flights
     assert f["tried"] == f["fly"] + f["leg_lost"] + f["infeasible"] + f["failed"] and f["fly"] >= len(flown)
-    assert f["tried"] <= f["candidates"] <= moonhop._moonhop.FLY_MAX_TRIED
-    assert flown.dropped.height == f["leg_lost"] + f["infeasible"] + f["failed"]
+    assert f["tried"] <= moonhop._moonhop.FLY_MAX_TRIED
+    # Flown, dropped by the screen, or left when enough flew.
+    assert f["tried"] + f["screened"] <= f["candidates"] <= moonhop._moonhop.fly_pool()
+    assert flown.dropped.height == f["leg_lost"] + f["infeasible"] + f["failed"] + f["screened"]
     assert all(r for r in flown.dropped["reason"])
+    rules = {"no_exact_leg", "flyby_altitude", "mid_leg_pass", "near_coverage_end"}
+    for r in flown.dropped.filter(pl.col("outcome") == "screened")["reason"]:
+        assert r.split("(")[1].split(")")[0] in rules, r
     ranks = [c.model_rank for c in flown] + flown.dropped["model_rank"].to_list()
-    assert len(set(ranks)) == len(ranks)
+    # Those that fly beyond the chains returned (a batch can bring more than asked) are in neither.
+    assert len(set(ranks)) == len(ranks) == f["tried"] + f["screened"] - (f["fly"] - len(flown))
 
 
 def test_cli_flies_the_same_chains(flown, moonhop_bin) -> None:  # type: ignore[no-untyped-def]
     d = cli_chains(moonhop_bin, "--date", DATE, "--vinf-kms", "0.6", "--max-legs", "2", "--top", "2")
     assert [[l["name"] for l in c["legs"]] for c in d["chains"]] == [c.names for c in flown]
     assert [c["real_cost"] for c in d["chains"]] == pytest.approx([c.real_cost for c in flown], abs=1e-9)
+
+
+def test_without_the_screen_the_model_order_is_flown(db, flown) -> None:  # type: ignore[no-untyped-def]
+    """screen=False: the model search's first candidates flown in its order, none screened."""
+    few = db.chains(Encounter.at_date(DATE, vinf_kms=0.6), max_tried=4, screen=False, **SEARCH)
+    f = few.flights
+    assert f["screened"] == 0 and f["candidates"] == moonhop._moonhop.fly_pool(4, False) == 4
+    assert f["tried"] == f["fly"] + f["leg_lost"] + f["infeasible"] + f["failed"] <= 4
+    tried = sorted([c.model_rank for c in few] + few.dropped["model_rank"].to_list())
+    assert tried == list(range(f["tried"]))
+    with pytest.raises(InvalidInputError, match="screen"):
+        db.chains(Encounter(theta_deg=10.0, vinf_kms=0.6), screen=False)
 
 
 def test_model_only_and_bad_input(db) -> None:  # type: ignore[no-untyped-def]

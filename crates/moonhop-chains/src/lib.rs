@@ -15,6 +15,9 @@
 //!   chosen, or where the family has solutions when it has none there.
 //! - [`search`]: the beam search of chains over those segments, ballistic or with a
 //!   powered-flyby budget, ranked by final v-infinity, time of flight or estimated delta-v.
+//! - [`screen`]: a candidate chain's legs continued to their exact speeds and phases, and the
+//!   model's reasons it would not fly in the real ephemeris (no exact leg, flyby altitude,
+//!   a mid-leg pass through the sphere of influence, the end of a family's coverage).
 //!
 //! v-infinity vectors are in the Moon's local (Rhat, Vhat) basis, km/s (SPEC §2). Units: km,
 //! s, km/s, rad inside; days and degrees only at the edges.
@@ -24,6 +27,7 @@ pub mod exact;
 pub mod flyby;
 pub mod leg;
 pub mod optimize;
+pub mod screen;
 pub mod search;
 pub mod segments;
 

@@ -2,6 +2,7 @@
 
 use moonhop_chains::flyby;
 use moonhop_chains::search::{self, FoundChain, Objective, SearchOptions, Start};
+use moonhop_chains::screen::ScreenSettings;
 use moonhop_chains::segments::{BranchIndex, Hit};
 use moonhop_chains::ChainError;
 use moonhop_core::Subscript;
@@ -113,6 +114,11 @@ pub struct ChainArgs {
     /// (patched-conic flybys, the cost on top of the model), none with the Moon's gravity.
     #[arg(long)]
     pub patched_only: bool,
+    /// With --date: fly the model search's candidates as it ranked them, without the model
+    /// screen (moonhop_chains::screen) that drops those that cannot fly and ranks the rest on
+    /// their exact legs.
+    #[arg(long)]
+    pub no_screen: bool,
     /// Most revolutions of one leg (default with the flights of --date: 3,
     /// moonhop_ephem::fly::DEFAULT_MAX_LEG_REVS; else any).
     #[arg(long, value_name = "N", allow_hyphen_values = true)]
@@ -219,7 +225,7 @@ pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
     if args.model_only && args.patched_only {
         return Err(bad("--patched-only", "true", "give --model-only or --patched-only, not both"));
     }
-    for (flag, given) in [("--model-only", args.model_only), ("--patched-only", args.patched_only), ("--max-tried", args.max_tried.is_some())] {
+    for (flag, given) in [("--model-only", args.model_only), ("--patched-only", args.patched_only), ("--max-tried", args.max_tried.is_some()), ("--no-screen", args.no_screen)] {
         if given && args.date.is_none() {
             return Err(bad(flag, "given", "needs --date"));
         }
@@ -339,6 +345,7 @@ pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
         ..SearchOptions::default()
     };
     opt.validate().map_err(from_chain)?;
+    fly_set.screen = (!args.no_screen).then(|| ScreenSettings::for_search(&opt));
     let start_enc = if encounter {
         let theta = finite("--theta-deg", theta_arg.ok_or_else(|| bad("--theta-deg", "none", "an encounter needs its phase (--theta-deg or --date)"))?)?;
         let speed = match (args.vinf_kms, vector) {
@@ -369,7 +376,7 @@ pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
         }
     };
     let names: Option<Vec<String>> = families.map(|p| p.select(index.names.iter().map(String::as_str)));
-    let top = if fly { fly_set.max_tried } else { opt.top };
+    let top = if fly { fly_set.pool() } else { opt.top };
     let max_leg_revs = args.max_leg_revs.or(fly.then_some(moonhop_ephem::fly::DEFAULT_MAX_LEG_REVS));
     let opt = SearchOptions { families: names, top, max_leg_revs, ..opt };
     let found = search::search(&index, &start, &opt).map_err(from_chain)?;
@@ -474,6 +481,7 @@ fn print_flown(
 ) -> anyhow::Result<()> {
     let count = |name: &str| flown.tried.iter().filter(|t| t.outcome.name() == name).count();
     let failed = count("failed");
+    let screened = count("screened");
     let mut written: Vec<String> = Vec::new();
     if let Some(dir) = &args.oem_dir {
         for (k, &i) in flown.best.iter().enumerate() {
@@ -489,8 +497,9 @@ fn print_flown(
         }
     }
     let summary = serde_json::json!({
-        "candidates": flown.candidates, "tried": flown.tried.len(), "fly": count("flies"),
+        "candidates": flown.candidates, "tried": flown.tried.len() - screened, "fly": count("flies"),
         "leg_lost": count("leg_lost"), "infeasible": count("infeasible"), "failed": failed,
+        "screened": screened,
     });
     if args.json {
         let chains: Vec<serde_json::Value> = flown
@@ -547,9 +556,10 @@ fn print_flown(
         }
     }
     text.push_str(&format!(
-        "flights: {} of {} candidates tried: {} fly, {} lost a leg in DE421, {} infeasible with the Moon's gravity, {} failed\n",
-        flown.tried.len(),
+        "flights: {} of {} candidates flown ({} screened out in the model): {} fly, {} lost a leg in DE421, {} infeasible with the Moon's gravity, {} failed\n",
+        flown.tried.len() - screened,
         flown.candidates,
+        screened,
         count("flies"),
         count("leg_lost"),
         count("infeasible"),

@@ -2,7 +2,13 @@
 //! they really cost (SPEC §8, "a chain flies").
 //!
 //! The model search ([`moonhop_chains::search`], milliseconds) proposes candidates in its
-//! order. They are flown in batches of [`Settings::batch`], the candidates of a batch in
+//! order ([`POOL_PER_TRIED`] times as many as may be flown). Each is first screened in the
+//! model ([`moonhop_chains::screen`], in parallel): its legs continued to their exact speeds and
+//! phases, and dropped when a leg has no solution there, passes through the Moon's sphere of
+//! influence mid-leg, lies near the end of its family's coverage, or a flyby leaves the
+//! altitude band. Those that pass are ranked by the objective on their exact legs (ties by the
+//! model's order) and flown in that order, their exact legs as the start of the
+//! re-convergence. They are flown in batches of [`Settings::batch`], the candidates of a batch in
 //! parallel: each chain's legs re-converged one after the other with a massless Moon
 //! ([`crate::chain::patched_on_table`]), then, when none was lost, the chain flown with the
 //! Moon's gravity ([`crate::shoot::shoot`]). A candidate that loses a leg or is infeasible with
@@ -13,7 +19,8 @@
 
 use moonhop_chains::exact::Settings as ExactSettings;
 use moonhop_chains::flyby::CaptureOrbit;
-use moonhop_chains::search::{FoundChain, Objective};
+use moonhop_chains::screen::{Planned, ScreenSettings, Screened, Screener};
+use moonhop_chains::search::{DEFAULT_MAX_ALT_KM, FoundChain, Objective};
 use moonhop_chains::segments::BranchIndex;
 use rayon::prelude::*;
 
@@ -34,6 +41,13 @@ use crate::{EphemError, Ephemeris, Result};
 /// Moon's ±5 % distance swing moves each loop's encounter.
 pub const DEFAULT_MAX_LEG_REVS: usize = 3;
 
+/// Candidates the model search proposes per candidate that may be flown
+/// ([`Settings::max_tried`]) when the screen is on: it drops most of them. At the Artemis I
+/// date (2022-11-16T06:47:44Z), from 0.6 and 1.2 km/s, escapes and captures, the screen
+/// dropped 272 to 297 of the 320 candidates; with 4 per flight (160 candidates) the escape and
+/// the capture from 1.2 km/s found 4 and 3 of the 5 chains asked for, with 8 all 5.
+pub const POOL_PER_TRIED: usize = 8;
+
 /// Options of [`fly`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Settings {
@@ -47,13 +61,25 @@ pub struct Settings {
     /// The capture orbit of the `min_vinf` cost: a burn at the last periapsis into an orbit of
     /// this apoapsis altitude (km), the periapsis where the chain arrives.
     pub capture_apo_alt_km: f64,
+    /// The model screen of the candidates before they are flown (`None`: every candidate flown
+    /// as the search gave it, in its order).
+    pub screen: Option<ScreenSettings>,
     pub legs: LegSettings,
     pub shoot: ShootSettings,
 }
 
 impl Default for Settings {
     fn default() -> Self {
-        Self { want: 5, max_tried: 40, batch: 8, capture_apo_alt_km: 10_000.0, legs: LegSettings::default(), shoot: ShootSettings::default() }
+        let shoot = ShootSettings::default();
+        Self {
+            want: 5,
+            max_tried: 40,
+            batch: 8,
+            capture_apo_alt_km: 10_000.0,
+            screen: Some(ScreenSettings::new(shoot.min_alt_km, DEFAULT_MAX_ALT_KM)),
+            legs: LegSettings::default(),
+            shoot,
+        }
     }
 }
 
@@ -74,6 +100,12 @@ impl Settings {
         }
         self.shoot.validate()
     }
+
+    /// Candidates to ask the model search for: [`POOL_PER_TRIED`] per flight with the screen,
+    /// one per flight without.
+    pub fn pool(&self) -> usize {
+        self.max_tried.saturating_mul(if self.screen.is_some() { POOL_PER_TRIED } else { 1 })
+    }
 }
 
 /// What became of one candidate.
@@ -89,16 +121,19 @@ pub enum Outcome {
     Infeasible,
     /// A flight failed (an integration error: a trial through the Earth or the Moon).
     Failed { reason: String },
+    /// Dropped by the model screen before any flight (the rule's name and the reason).
+    Screened { rule: &'static str, reason: String },
 }
 
 impl Outcome {
-    /// The outcome's name in tables: `flies`, `leg_lost`, `infeasible`.
+    /// The outcome's name in tables: `flies`, `leg_lost`, `infeasible`, `failed`, `screened`.
     pub fn name(&self) -> &'static str {
         match self {
             Outcome::Flies { .. } => "flies",
             Outcome::LegLost { .. } => "leg_lost",
             Outcome::Infeasible => "infeasible",
             Outcome::Failed { .. } => "failed",
+            Outcome::Screened { .. } => "screened",
         }
     }
 }
@@ -122,6 +157,7 @@ impl Tried {
             Outcome::LegLost { leg } => format!("leg {leg} lost in DE421: {}", self.patched.lost_reason.as_deref().unwrap_or("")),
             Outcome::Infeasible => "infeasible with the Moon's gravity (no flyable chain near the patched one)".to_string(),
             Outcome::Failed { reason } => format!("flight failed: {reason}"),
+            Outcome::Screened { rule, reason } => format!("screened in the model ({rule}): {reason}"),
             Outcome::Flies { .. } => String::new(),
         }
     }
@@ -130,7 +166,8 @@ impl Tried {
 /// The result of [`fly`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct Flown {
-    /// Every candidate tried, in the model's order.
+    /// Every candidate looked at: those flown, in the order they were flown (the screen's), then
+    /// those the screen dropped, in the model's order.
     pub tried: Vec<Tried>,
     /// Indices into `tried` of the chains that fly, best first by real cost (at most `want`).
     pub best: Vec<usize>,
@@ -235,6 +272,71 @@ pub fn fly_from_release(
     fly_with(eph, index, exact, flyby.tdb_s, candidates, objective, set, Some((release, flyby)))
 }
 
+/// A candidate's legs as the screen takes them.
+fn planned(legs: &[TableLeg]) -> Vec<Planned> {
+    legs.iter()
+        .map(|l| Planned { name: l.name.clone(), departure: l.departure, vinf_kms: l.vinf_kms, theta0_deg: l.theta0_deg, tof_days: l.tof_days })
+        .collect()
+}
+
+/// Exact legs as the re-convergence takes them.
+fn exact_legs(s: &Screened) -> Vec<TableLeg> {
+    s.legs
+        .iter()
+        .map(|t| TableLeg {
+            name: t.name.clone(),
+            vinf_kms: t.vinf_kms,
+            departure: t.departure,
+            theta0_deg: t.theta0_deg,
+            lat0_deg: t.lat0_deg,
+            tof_days: t.tof_days,
+            vinf_f_kms: t.vinf_f_kms,
+        })
+        .collect()
+}
+
+/// A candidate waiting for its flight: its model rank and the legs to fly.
+struct Queued {
+    rank: usize,
+    legs: Vec<TableLeg>,
+}
+
+/// The candidates in the order they are flown, and those the screen dropped (in the model's
+/// order): without a screen, all of them as the search gave them; with it, those that pass
+/// by their exact score, ties by model rank, with their exact legs (screened in parallel).
+fn flight_order(
+    index: &BranchIndex,
+    exact: &ExactSettings,
+    candidates: &[Vec<TableLeg>],
+    objective: Objective,
+    screen: Option<&ScreenSettings>,
+) -> (Vec<Queued>, Vec<Tried>) {
+    let Some(sc) = screen else {
+        return (candidates.iter().enumerate().map(|(rank, c)| Queued { rank, legs: c.clone() }).collect(), Vec::new());
+    };
+    let screener = Screener::new(index, exact, *sc);
+    let screened: Vec<_> = candidates.par_iter().map(|c| screener.screen(None, &planned(c), objective)).collect();
+    let mut pass: Vec<(f64, Queued)> = Vec::new();
+    let mut out = Vec::new();
+    for (rank, r) in screened.into_iter().enumerate() {
+        match r {
+            Ok(s) => pass.push((s.score, Queued { rank, legs: exact_legs(&s) })),
+            Err(why) => out.push(Tried {
+                rank,
+                outcome: Outcome::Screened { rule: why.name(), reason: why.to_string() },
+                patched: no_patch(),
+                shot: None,
+            }),
+        }
+    }
+    pass.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.rank.cmp(&b.1.rank)));
+    (pass.into_iter().map(|(_, q)| q).collect(), out)
+}
+
+fn no_patch() -> Patched {
+    Patched { legs: Vec::new(), table_legs: Vec::new(), flybys: Vec::new(), lost_leg: None, lost_reason: None }
+}
+
 #[allow(clippy::too_many_arguments)]
 fn fly_with(
     eph: &Ephemeris,
@@ -247,23 +349,17 @@ fn fly_with(
     deploy: Option<(&Release, &FirstFlyby)>,
 ) -> Result<Flown> {
     set.validate()?;
+    let (order, mut dropped) = flight_order(index, exact, candidates, objective, set.screen.as_ref());
     let mut tried: Vec<Tried> = Vec::new();
-    let limit = candidates.len().min(set.max_tried);
+    let limit = order.len().min(set.max_tried);
     let mut start = 0;
     while start < limit && tried.iter().filter(|t| matches!(t.outcome, Outcome::Flies { .. })).count() < set.want {
         let end = (start + set.batch).min(limit);
-        let batch: Vec<Result<Tried>> = (start..end)
-            .into_par_iter()
-            .map(|k| fly_one(eph, index, exact, t0, k, &candidates[k], objective, set, deploy))
-            .collect();
-        for (k, t) in (start..end).zip(batch) {
+        let batch: Vec<Result<Tried>> =
+            order[start..end].par_iter().map(|q| fly_one(eph, index, exact, t0, q.rank, &q.legs, objective, set, deploy)).collect();
+        for (q, t) in order[start..end].iter().zip(batch) {
             // A candidate whose flight fails is dropped with the error, not the whole search.
-            tried.push(t.unwrap_or_else(|e| Tried {
-                rank: k,
-                outcome: Outcome::Failed { reason: e.to_string() },
-                patched: Patched { legs: Vec::new(), table_legs: Vec::new(), flybys: Vec::new(), lost_leg: None, lost_reason: None },
-                shot: None,
-            }));
+            tried.push(t.unwrap_or_else(|e| Tried { rank: q.rank, outcome: Outcome::Failed { reason: e.to_string() }, patched: no_patch(), shot: None }));
         }
         start = end;
     }
@@ -277,5 +373,6 @@ fn fly_with(
         .collect();
     best.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
     best.truncate(set.want);
+    tried.append(&mut dropped);
     Ok(Flown { tried, best: best.into_iter().map(|(_, i)| i).collect(), candidates: candidates.len() })
 }

@@ -506,8 +506,12 @@ pub fn ephemeris_se_rot<'py>(
 /// With `release_tdb_s` and `release_state` (a release whose first lunar flyby is at `start`,
 /// found within `release_max_days`), every candidate is flown from the release state itself
 /// (`moonhop_ephem::fly::fly_from_release`: a correction manoeuvre at the release, costed).
+/// With `screen` (the default) the candidates are first screened in the model
+/// (`moonhop_chains::screen`, the search's altitude band `min_alt_km`..`max_alt_km` and, when
+/// `max_dv_kms` makes its flybys powered, no exact speeds) and flown in the screen's order;
+/// those dropped follow in "tried" with outcome "screened".
 #[pyfunction]
-#[pyo3(signature = (eph, start, index, chain, names, vinf_kms, departures, theta0_deg, lat0_deg, tof_days, vinf_f_kms, objective, want, min_alt_km, max_tried=None, batch=None, capture_alt_km=None, rtol=None, miss_tol_km=None, samples_per_segment=40, release_tdb_s=None, release_state=None, release_max_days=60.0))]
+#[pyo3(signature = (eph, start, index, chain, names, vinf_kms, departures, theta0_deg, lat0_deg, tof_days, vinf_f_kms, objective, want, min_alt_km, max_tried=None, batch=None, capture_alt_km=None, rtol=None, miss_tol_km=None, samples_per_segment=40, release_tdb_s=None, release_state=None, release_max_days=60.0, screen=true, max_alt_km=None, max_dv_kms=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn fly_chains<'py>(
     py: Python<'py>,
@@ -534,7 +538,12 @@ pub fn fly_chains<'py>(
     release_tdb_s: Option<f64>,
     release_state: Option<[f64; 6]>,
     release_max_days: f64,
+    screen: bool,
+    max_alt_km: Option<f64>,
+    max_dv_kms: Option<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
+    use moonhop_chains::screen::ScreenSettings;
+    use moonhop_chains::search::SearchOptions;
     use moonhop_ephem::fly::{Outcome as FlyOutcome, Settings as FlySettings, fly, fly_from_release};
     use moonhop_ephem::release::{Release, Settings as ReleaseSettings, first_periapsis};
     use moonhop_ephem::shoot::Settings as ShootSettings;
@@ -561,6 +570,10 @@ pub fn fly_chains<'py>(
                     max_tried: max_tried.unwrap_or(d.max_tried),
                     batch: batch.unwrap_or(d.batch),
                     shoot: ShootSettings { min_alt_km, start_alt_km: min_alt_km, capture_alt_km, ..ShootSettings::default() },
+                    screen: screen.then(|| {
+                        let o = SearchOptions::default();
+                        ScreenSettings::for_search(&SearchOptions { min_alt_km, max_alt_km: max_alt_km.unwrap_or(o.max_alt_km), max_dv_kms, ..o })
+                    }),
                     ..d
                 };
                 let f = match (release_tdb_s, release_state) {
@@ -607,6 +620,16 @@ pub fn fly_chains<'py>(
     }
     d.set_item("tried", tried)?;
     Ok(d)
+}
+
+/// Candidates the model search should propose for flights of at most `max_tried` (default
+/// `moonhop_ephem::fly::Settings`'s) candidates, with or without the model screen
+/// (`moonhop_ephem::fly::Settings::pool`).
+#[pyfunction]
+#[pyo3(signature = (max_tried=None, screen=true))]
+pub fn fly_pool(max_tried: Option<usize>, screen: bool) -> usize {
+    let d = moonhop_ephem::fly::Settings::default();
+    moonhop_ephem::fly::Settings { max_tried: max_tried.unwrap_or(d.max_tried), screen: if screen { d.screen } else { None }, ..d }.pool()
 }
 
 /// A release flown in DE421 with the Moon's gravity to its first lunar periapsis inside the

@@ -448,6 +448,7 @@ fn _moonhop(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(ephem::next_date_with_phase, m)?)?;
     m.add_function(wrap_pyfunction!(ephem::ephemeris_chain, m)?)?;
     m.add_function(wrap_pyfunction!(ephem::fly_chains, m)?)?;
+    m.add_function(wrap_pyfunction!(ephem::fly_pool, m)?)?;
     m.add_function(wrap_pyfunction!(ephem::ephemeris_se_rot, m)?)?;
     m.add_function(wrap_pyfunction!(ephem::first_flyby, m)?)?;
     m.add_function(wrap_pyfunction!(oem::sampling_defaults, m)?)?;
