@@ -10,9 +10,14 @@ in a homotopy parameter. All of it runs in Rust (``moonhop-ephem``); this module
 
 Each re-converged leg is a row: ``date`` (departure, ISO 8601 UTC, to the millisecond),
 ``tdb_s`` (the same, exactly: TDB seconds past J2000), ``status``
-(``converged``; ``family_changed``: converged but named differently, e.g. another arrival
-subscript or revolution count; ``impact``: its perigee is inside the Earth; ``failed``),
-``method`` (``direct`` or ``homotopy``) and ``homotopy_steps``, ``name`` (of the solution),
+(``converged``: in the table's family; ``family_changed``: converged in another family, i.e.
+another arrival subscript, or revolutions that do not pair up with the table leg's within
+5 d once the real Moon's distance swing is set aside; ``impact``: its perigee is inside the
+Earth; ``failed``), ``method`` (``direct`` or ``homotopy``) and ``homotopy_steps``, ``name``
+(the solution's family: the table's when it kept it), ``flown_name`` (the name the DE421
+flight gives by the tables' rule with the Moon's instantaneous distance; it differs from
+``name`` where the swing of that distance adds or moves a revolution break of a leg that
+kept its family),
 ``lat0_deg``, ``beta_deg`` (out of the Moon's orbital plane), ``tof_days``, ``miss_km``, the
 departure state ``r0_km``, ``v0_kms`` (geocentric ICRF), the arrival excess velocity
 ``vinf_f_icrf_kms`` (ICRF), ``vinf_f_kms``, ``lat_f_deg``, ``beta_f_deg``, ``arrival``,
@@ -78,6 +83,7 @@ class EphemerisLeg:
     method: str
     homotopy_steps: int
     name: str
+    flown_name: str
     lat0_deg: float
     beta_deg: float
     tof_days: float

@@ -587,7 +587,7 @@ fn ephemeris_json(p: &Patched) -> serde_json::Value {
         .map(|(k, (l, t))| {
             serde_json::json!({
                 "leg": k, "date": utc(l.departure_tdb_s), "tdb_s": l.departure_tdb_s, "table_name": t.name,
-                "table_theta0_deg": t.theta0_deg, "name": l.name, "status": l.status.name(), "lat0_deg": l.lat0_deg,
+                "table_theta0_deg": t.theta0_deg, "name": l.name, "flown_name": l.flown_name, "status": l.status.name(), "lat0_deg": l.lat0_deg,
                 "beta_deg": l.beta_deg, "tof_days": l.tof_days, "miss_km": l.miss_km, "vinf_f_kms": l.vinf_f_kms,
                 "lat_f_deg": l.lat_f_deg, "beta_f_deg": l.beta_f_deg, "theta_f_deg": l.theta_f_deg,
                 "d_lat0_deg": l.d_lat0_deg, "d_tof_days": l.d_tof_days, "d_vinf_f_kms": l.d_vinf_f_kms,

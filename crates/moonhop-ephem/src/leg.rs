@@ -20,14 +20,31 @@
 //! same outcomes; larger first steps (0.5, 1) change family twice as often.
 //! Far from the Moon (miss above [`SWITCH_KM`]) the propagations run at [`COARSE_RTOL`].
 //!
-//! The result is named as the tables name their legs (SPEC §3), with the Moon's instantaneous
+//! The flight is named as the tables name their legs (SPEC §3), with the Moon's instantaneous
 //! distance in place of `aM`: revolution breaks at the crossings of `|r| = |rM(t)|` in the
-//! arrival's direction and at the apsides on the wrong side of it.
+//! arrival's direction and at the apsides on the wrong side of it ([`EphemerisLeg::flown_name`]).
+//!
+//! Whether the leg is still the table's family (SPEC §8) is decided by identity by continuation
+//! with a band on the Moon's distance, because the real Moon's distance swings by
+//! ±[`MOON_DISTANCE_BAND`] about `aM` and a loop that hovers near it crosses `|rM(t)|` where
+//! the model's circle is crossed once or not at all, which adds or moves breaks. The leg keeps
+//! the table's family when its flown name is the table's, or else when all of these hold:
+//! - it arrives with the table's subscript (another arrival subscript is always a change);
+//! - the table leg flown in the model laid at the date (circle `aM`) has the table's name;
+//! - the banded breaks ([`banded_breaks`]) of the two flights pair up one to one, and every
+//!   revolution boundary (each break, and the arrival) moved by at most [`KEEP_FAMILY_DAYS`]:
+//!   the re-convergence continued the table leg without a jump.
+//!
+//! Banded breaks: an excursion across the Moon's distance between two consecutive crossings
+//! whose trajectory reaches no apsis beyond the band (`| |r| / |rM| - 1 | > MOON_DISTANCE_BAND`)
+//! is the Moon's swing, not a loop of the leg: its two crossings are dropped and the apsides
+//! inside it count as on the side the leg stayed on; then the breaks of SPEC §3 (crossings in
+//! the arrival's direction, perigees outside, apogees inside).
 
 use crate::bodies::{Bodies, Blend, ModelBodies, RealBodies};
 use crate::ephemeris::{Ephemeris, Geometry, MoonFrame, Vec3, dot, norm};
 use crate::error::{EphemError, Result};
-use crate::propagate::{Flown, Force, fly};
+use crate::propagate::{Event, Flown, Force, fly};
 use crate::time::TdbSeconds;
 use moonhop_core::constants::{A_MOON, R_EARTH, SECONDS_PER_DAY};
 use moonhop_core::propagate::{Apsis, Crossing};
@@ -46,6 +63,19 @@ pub const COARSE_RTOL: f64 = 1e-10;
 pub const SWITCH_KM: f64 = 1.0;
 /// A miss tolerance this loose (km) is judged on the coarse propagations.
 pub const COARSE_ENOUGH_KM: f64 = 0.1;
+
+/// Half-width of the band about the Moon's distance, as a fraction of `|rM(t)|`, inside which
+/// an excursion without an apsis beyond it is the Moon's swing rather than a loop (see the
+/// module's notes): the real Moon's mean orbital eccentricity, 0.055, the relative swing of its
+/// distance about its mean within a month (DE421, 2025-2035: 356,445 to 406,691 km, `aM` - 7.3 %
+/// to + 5.8 %, the Sun's perturbation of the eccentricity included).
+pub const MOON_DISTANCE_BAND: f64 = 0.055;
+/// Largest move of a revolution boundary (a break or the arrival), days, of a leg that keeps
+/// the table's family when its flown name differs: a sixth of a revolution letter's month
+/// (`naming::MONTH_DAYS / 6` = 5 d). Legs whose flown name is the table's move their breaks by
+/// up to 4.6 d (q99 of 119 such legs of docs/ephemeris-legs.md's sample); the next branch of a
+/// family meets the Moon a lunar month (~27 d) earlier or later.
+pub const KEEP_FAMILY_DAYS: f64 = naming::MONTH_DAYS / 6.0;
 
 /// A leg of the tables, the start of a re-convergence.
 #[derive(Debug, Clone, PartialEq)]
@@ -106,9 +136,12 @@ impl Default for Settings {
 /// How a re-convergence ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Status {
-    /// Converged; same family as the table leg; perigee above the Earth's surface.
+    /// Converged; same family as the table leg (its flown name is the table's, or it continued
+    /// the table leg without a jump: see the module's notes); perigee above the Earth's surface.
     Converged,
-    /// Converged, but named differently (another arrival subscript or revolution count).
+    /// Converged, but another family: another arrival subscript, or breaks (revolutions) that
+    /// do not pair up with the table leg's within [`KEEP_FAMILY_DAYS`] once the Moon's swing is
+    /// set aside.
     FamilyChanged,
     /// Converged, but its perigee is inside the Earth.
     Impact,
@@ -141,8 +174,14 @@ pub enum Method {
 pub struct EphemerisLeg {
     pub status: Status,
     pub method: Method,
-    /// The family name of the solution (SPEC §3, see the module's notes); the table's when failed.
+    /// The family of the solution: the table leg's name when it keeps the table's family
+    /// (status `Converged` or `Impact` with the same family, and when failed), else its
+    /// [`flown_name`](Self::flown_name).
     pub name: String,
+    /// The name the DE421 flight itself gives by the tables' rule (SPEC §3) with `|rM(t)|` in
+    /// place of `aM`; the table's when failed. It differs from `name` when the leg kept the
+    /// table's family although the Moon's swing added or moved a break.
+    pub flown_name: String,
     pub departure_tdb_s: TdbSeconds,
     pub lat0_deg: f64,
     pub beta_deg: f64,
@@ -330,8 +369,8 @@ fn solve3(mut a: [[f64; 3]; 3], mut b: Vec3) -> Option<Vec3> {
     x.iter().all(|v| v.is_finite()).then_some(x)
 }
 
-/// The family name of a flown leg (see the module's notes) and its lowest perigee, km.
-fn name_of(flown: &Flown, departure: Subscript, arrival: Subscript, tof_s: f64) -> (String, f64) {
+/// The family name of a flown leg (see the module's notes).
+fn name_of(flown: &Flown, departure: Subscript, arrival: Subscript, tof_s: f64) -> String {
     let crossings: Vec<Crossing> =
         flown.crossings.iter().map(|c| Crossing { t_s: c.t_s, outward: c.rising, moon_dist_km: f64::NAN, phase_err_rad: f64::NAN }).collect();
     // NOTE: the naming rule compares apsides with aM; scaling each apsis by aM / |rM(t)| makes
@@ -339,9 +378,89 @@ fn name_of(flown: &Flown, departure: Subscript, arrival: Subscript, tof_s: f64) 
     let apsides: Vec<Apsis> =
         flown.apsides.iter().map(|a| Apsis { t_s: a.t_s, r_km: a.r_km * A_MOON / a.moon_r_km, perigee: a.rising, pos_km: [f64::NAN; 2] }).collect();
     let breaks = naming::revolution_breaks(&crossings, &apsides, arrival, tof_s);
-    let name = naming::family_name(&naming::revolution_days(&breaks, tof_s), departure, arrival);
-    let perigee = flown.apsides.iter().filter(|a| a.rising).map(|a| a.r_km).fold(f64::INFINITY, f64::min);
-    (name, perigee)
+    naming::family_name(&naming::revolution_days(&breaks, tof_s), departure, arrival)
+}
+
+/// The revolution breaks of a flown leg with the band on the Moon's distance (see the module's
+/// notes), s, in order: the SPEC §3 breaks once every excursion across `|rM(t)|` that reaches no
+/// apsis beyond `band` (a fraction of `|rM|`) is set aside.
+pub fn banded_breaks(crossings: &[Event], apsides: &[Event], arrival: Subscript, tof_s: f64, band: f64) -> Vec<f64> {
+    let inside = |t: f64| t > naming::ARRIVAL_GUARD_S && t < tof_s - naming::ARRIVAL_GUARD_S;
+    let cr: Vec<&Event> = crossings.iter().filter(|c| inside(c.t_s)).collect();
+    let ap: Vec<&Event> = apsides.iter().filter(|a| inside(a.t_s)).collect();
+    let beyond = |a: &Event| (a.r_km / a.moon_r_km - 1.0).abs() > band;
+    // Consecutive crossings alternate in direction; each pair bounds an excursion.
+    let mut kept = vec![true; cr.len()];
+    let mut swings: Vec<(f64, f64)> = Vec::new();
+    let mut k = 0;
+    while k + 1 < cr.len() {
+        let (t1, t2) = (cr[k].t_s, cr[k + 1].t_s);
+        if ap.iter().any(|a| a.t_s > t1 && a.t_s < t2 && beyond(a)) {
+            k += 1;
+        } else {
+            (kept[k], kept[k + 1]) = (false, false);
+            swings.push((t1, t2));
+            k += 2;
+        }
+    }
+    let outward = arrival == Subscript::Outward;
+    let mut b: Vec<f64> = cr.iter().zip(&kept).filter(|(c, k)| **k && c.rising == outward).map(|(c, _)| c.t_s).collect();
+    for a in ap {
+        // The side the leg is on: the apsis's own, but the other one inside a swing set aside.
+        let outside = (a.r_km > a.moon_r_km) != swings.iter().any(|&(t1, t2)| a.t_s > t1 && a.t_s < t2);
+        if a.rising == outside {
+            b.push(a.t_s);
+        }
+    }
+    b.sort_by(f64::total_cmp);
+    b
+}
+
+/// What the family test compares of a flight: its name (SPEC §3 with `|rM(t)|`), arrival
+/// subscript, banded breaks ([`banded_breaks`]) and TOF, s.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Boundaries {
+    pub name: String,
+    pub arrival: Subscript,
+    pub breaks_s: Vec<f64>,
+    pub tof_s: f64,
+}
+
+impl Boundaries {
+    fn of(flown: &Flown, departure: Subscript, arrival: Subscript, tof_s: f64) -> Self {
+        Self { name: name_of(flown, departure, arrival, tof_s), arrival, breaks_s: banded_breaks(&flown.crossings, &flown.apsides, arrival, tof_s, MOON_DISTANCE_BAND), tof_s }
+    }
+
+    /// The table leg flown unchanged in `model` (the model laid at the date, where it is a
+    /// solution): what a DE421 flight is compared with. `None` if it cannot be flown.
+    fn of_table<M: Bodies>(model: &M, leg: &TableLeg, set: &Settings) -> Option<Self> {
+        let x = X { lat: leg.lat0_deg.to_radians(), beta: 0.0, tof_s: leg.tof_days * SECONDS_PER_DAY };
+        let e = problem(model, leg, set).eval(x, true, true).ok()?;
+        Some(Self::of(&e.flown, leg.departure, arrival_of(&e), x.tof_s))
+    }
+}
+
+/// Whether a converged flight keeps the family `table_name` (see the module's notes): its own
+/// name is the table's, or `table` (the table leg flown in the model, named `table_name`)
+/// arrives as it does and every revolution boundary of the two (banded breaks paired in
+/// order, then the arrival) is within [`KEEP_FAMILY_DAYS`].
+pub fn same_family(table_name: &str, table: Option<&Boundaries>, flight: &Boundaries) -> bool {
+    let tol_s = KEEP_FAMILY_DAYS * SECONDS_PER_DAY;
+    flight.name == table_name
+        || table.is_some_and(|t| {
+            t.name == table_name
+                && t.arrival == flight.arrival
+                && t.breaks_s.len() == flight.breaks_s.len()
+                && t.breaks_s.iter().chain([&t.tof_s]).zip(flight.breaks_s.iter().chain([&flight.tof_s])).all(|(a, b)| (a - b).abs() <= tol_s)
+        })
+}
+
+/// The arrival subscript of an evaluated leg: outward when it meets the Moon moving away from
+/// the Earth relative to it.
+fn arrival_of(e: &Eval) -> Subscript {
+    let (y, m) = (&e.flown.y, e.moon_f.moon);
+    let vf = [y[3] - m.v_kms[0], y[4] - m.v_kms[1], y[5] - m.v_kms[2]];
+    if dot(vf, e.moon_f.moon_frame().r_hat) > 0.0 { Subscript::Outward } else { Subscript::Inward }
 }
 
 fn check_table(leg: &TableLeg) -> Result<()> {
@@ -395,6 +514,8 @@ pub fn reconverge_many(eph: &Ephemeris, legs: &[(TdbSeconds, TableLeg)], set: &S
 /// (the general form of [`reconverge`], for any pair of body sources).
 pub fn reconverge_between<M: Bodies, R: Bodies>(model: &M, real: &R, t0_tdb_s: TdbSeconds, leg: &TableLeg, set: &Settings) -> EphemerisLeg {
     let x0 = X { lat: leg.lat0_deg.to_radians(), beta: 0.0, tof_s: leg.tof_days * SECONDS_PER_DAY };
+    let table = Boundaries::of_table(model, leg, set);
+    let table = table.as_ref();
     let at = |s: f64| Blend { model, real, s };
     let mut spent = 0;
     let b1 = at(1.0);
@@ -403,7 +524,7 @@ pub fn reconverge_between<M: Bodies, R: Bodies>(model: &M, real: &R, t0_tdb_s: T
     let direct = |spent: &mut usize| -> Option<EphemerisLeg> {
         let (xd, ed, ok, it) = p1.correct(x0, set, set.miss_tol_km, set.direct_iterations);
         *spent += it;
-        ok.then(|| finish(&p1, xd, ed, leg, t0_tdb_s, Method::Direct, 0)).flatten()
+        ok.then(|| finish(&p1, xd, ed, leg, table, t0_tdb_s, Method::Direct, 0)).flatten()
     };
     // Continuation from the model (s = 0) to DE421 (s = 1).
     let homotopy = |spent: &mut usize| -> Option<EphemerisLeg> {
@@ -439,7 +560,7 @@ pub fn reconverge_between<M: Bodies, R: Bodies>(model: &M, real: &R, t0_tdb_s: T
                 }
             }
         }
-        finish(&p1, x, last, leg, t0_tdb_s, Method::Homotopy { steps }, 0)
+        finish(&p1, x, last, leg, table, t0_tdb_s, Method::Homotopy { steps }, 0)
     };
     let same = |l: &Option<EphemerisLeg>| l.as_ref().is_some_and(|l| l.status == Status::Converged);
     // The homotopy follows the family from the table; the direct solution is the fallback.
@@ -453,7 +574,7 @@ pub fn reconverge_between<M: Bodies, R: Bodies>(model: &M, real: &R, t0_tdb_s: T
     let best = if same(&second) && !same(&first) { second } else { first.or(second) };
     match best {
         Some(b) => EphemerisLeg { iterations: spent, ..b },
-        None => failed(&p1, x0, leg, t0_tdb_s, spent),
+        None => failed(&p1, x0, leg, table, t0_tdb_s, spent),
     }
 }
 
@@ -469,23 +590,25 @@ fn problem<'a, B: Bodies>(b: &'a B, leg: &TableLeg, set: &Settings) -> Problem<'
 
 /// The description of a converged point (with events); `None` if it cannot be flown again.
 /// `e`: the corrector's last evaluation at `x`, reused when it was flown at full quality.
-fn finish<B: Bodies>(p: &Problem<'_, B>, x: X, e: Option<Eval>, leg: &TableLeg, t0: TdbSeconds, method: Method, iterations: usize) -> Option<EphemerisLeg> {
+#[allow(clippy::too_many_arguments)]
+fn finish<B: Bodies>(p: &Problem<'_, B>, x: X, e: Option<Eval>, leg: &TableLeg, table: Option<&Boundaries>, t0: TdbSeconds, method: Method, iterations: usize) -> Option<EphemerisLeg> {
     let e = match e {
         Some(e) if e.final_quality => e,
         _ => p.eval(x, true, true).ok()?,
     };
-    Some(describe(p, x, &e, leg, t0, method, iterations, true))
+    Some(describe(p, x, &e, leg, table, t0, method, iterations, true))
 }
 
-fn failed<B: Bodies>(p: &Problem<'_, B>, x: X, leg: &TableLeg, t0: TdbSeconds, iterations: usize) -> EphemerisLeg {
+fn failed<B: Bodies>(p: &Problem<'_, B>, x: X, leg: &TableLeg, table: Option<&Boundaries>, t0: TdbSeconds, iterations: usize) -> EphemerisLeg {
     match p.eval(x, true, true) {
-        Ok(e) => describe(p, x, &e, leg, t0, Method::Direct, iterations, false),
+        Ok(e) => describe(p, x, &e, leg, table, t0, Method::Direct, iterations, false),
         Err(_) => {
             let (y0, _) = p.departure(x);
             EphemerisLeg {
                 status: Status::Failed,
                 method: Method::Direct,
                 name: leg.name.clone(),
+                flown_name: leg.name.clone(),
                 departure_tdb_s: t0,
                 lat0_deg: leg.lat0_deg,
                 beta_deg: 0.0,
@@ -510,20 +633,22 @@ fn failed<B: Bodies>(p: &Problem<'_, B>, x: X, leg: &TableLeg, t0: TdbSeconds, i
 }
 
 #[allow(clippy::too_many_arguments)]
-fn describe<B: Bodies>(p: &Problem<'_, B>, x: X, e: &Eval, leg: &TableLeg, t0: TdbSeconds, method: Method, iterations: usize, converged: bool) -> EphemerisLeg {
+fn describe<B: Bodies>(p: &Problem<'_, B>, x: X, e: &Eval, leg: &TableLeg, table: Option<&Boundaries>, t0: TdbSeconds, method: Method, iterations: usize, converged: bool) -> EphemerisLeg {
     let y = &e.flown.y;
     let m = e.moon_f.moon;
     let vf = [y[3] - m.v_kms[0], y[4] - m.v_kms[1], y[5] - m.v_kms[2]];
     let f = e.moon_f.moon_frame();
     let (vr, vv, vh) = (dot(vf, f.r_hat), dot(vf, f.v_hat), dot(vf, f.h_hat));
     let speed = norm(vf);
-    let arrival = if vr > 0.0 { Subscript::Outward } else { Subscript::Inward };
-    let (name, perigee) = name_of(&e.flown, leg.departure, arrival, x.tof_s);
+    let arrival = arrival_of(e);
+    let flight = Boundaries::of(&e.flown, leg.departure, arrival, x.tof_s);
+    let perigee = e.flown.apsides.iter().filter(|a| a.rising).map(|a| a.r_km).fold(f64::INFINITY, f64::min);
+    let same_family = same_family(&leg.name, table, &flight);
     let status = if !converged {
         Status::Failed
     } else if perigee < R_EARTH {
         Status::Impact
-    } else if name != leg.name {
+    } else if !same_family {
         Status::FamilyChanged
     } else {
         Status::Converged
@@ -534,7 +659,8 @@ fn describe<B: Bodies>(p: &Problem<'_, B>, x: X, e: &Eval, leg: &TableLeg, t0: T
     EphemerisLeg {
         status,
         method,
-        name: if converged { name } else { leg.name.clone() },
+        name: if !converged || same_family { leg.name.clone() } else { flight.name.clone() },
+        flown_name: if converged { flight.name } else { leg.name.clone() },
         departure_tdb_s: t0,
         lat0_deg,
         beta_deg: x.beta.to_degrees(),
@@ -608,6 +734,107 @@ mod tests {
         let y = crate::propagate::states_at(&f, y0, &[r.tof_days * SECONDS_PER_DAY], &Settings::default().tol).unwrap()[0];
         let mr = tilted.geometry(r.tof_days * SECONDS_PER_DAY).moon.r_km;
         assert!(norm([y[0] - mr[0], y[1] - mr[1], y[2] - mr[2]]) < 1e-3);
+    }
+
+    const D: f64 = SECONDS_PER_DAY;
+
+    fn cross(t_days: f64, r_km: f64, outward: bool) -> Event {
+        Event { t_s: t_days * D, r_km, moon_r_km: r_km, rising: outward }
+    }
+    fn apsis(t_days: f64, r_km: f64, moon_r_km: f64, perigee: bool) -> Event {
+        Event { t_s: t_days * D, r_km, moon_r_km, rising: perigee }
+    }
+    fn days(b: &[f64]) -> Vec<f64> {
+        b.iter().map(|t| t / D).collect()
+    }
+
+    /// A 90-day `ii` leg that loops out (apogee 1.6 aM) and back in (perigee at 10,000 km),
+    /// then hovers: its second apogee, 395,000 km, is 2.8 % beyond `aM`. Against the circle
+    /// `aM` that apogee is outside, the loop is a shallow excursion (33 to 53 d) and SPEC §3
+    /// breaks it at its inward crossing; with the band the excursion is set aside and the break
+    /// is the apogee (45 d), inside the leg's side. Against the real Moon (rising to 404,000
+    /// km at 45 d, then falling) the same path crosses `|rM(t)|` four times in the hover,
+    /// two pairs with no apsis beyond the band: set aside, they leave the same two breaks,
+    /// where SPEC §3 counts four (27, 38, 45, 55 d: `AAAABii`).
+    fn hovering_leg(real_moon: bool) -> (Vec<Event>, Vec<Event>) {
+        let a = A_MOON;
+        let mut c = vec![cross(5.0, a, true), cross(27.0, a, false), cross(33.0, a, true)];
+        let mut ap = vec![apsis(2.0, 1e4, a, true), apsis(16.0, 1.6 * a, a, false), apsis(30.0, 1e4, a, true), apsis(58.0, 1e4, a, true), apsis(75.0, 1.5 * a, a, false)];
+        if real_moon {
+            // The Moon overtakes the leg outward at 38 d, the leg's apogee is below it, the
+            // Moon falls back below the leg at 52 d, the leg then crosses in at 55 d.
+            c.extend([cross(38.0, 3.9e5, false), cross(52.0, 3.93e5, true), cross(55.0, 3.8e5, false), cross(61.0, a, true)]);
+            ap.push(apsis(45.0, 3.95e5, 4.04e5, false));
+        } else {
+            c.extend([cross(53.0, a, false), cross(61.0, a, true)]);
+            ap.push(apsis(45.0, 3.95e5, a, false));
+        }
+        c.sort_by(|x, y| x.t_s.total_cmp(&y.t_s));
+        ap.sort_by(|x, y| x.t_s.total_cmp(&y.t_s));
+        (c, ap)
+    }
+
+    #[test]
+    fn banded_breaks_set_the_moons_swing_aside() {
+        let tof = 90.0 * D;
+        let (c, ap) = hovering_leg(true);
+        let b = banded_breaks(&c, &ap, Subscript::Inward, tof, MOON_DISTANCE_BAND);
+        assert_eq!(days(&b), vec![27.0, 45.0]);
+        assert_eq!(naming::family_name(&naming::revolution_days(&b, tof), Subscript::Inward, Subscript::Inward), "AABii");
+        // SPEC §3 as it stands, against |rM(t)|, counts every crossing of the hover.
+        let fl = Flown { y: [0.0; crate::propagate::SENS_LEN], crossings: c, apsides: ap };
+        assert_eq!(name_of(&fl, Subscript::Inward, Subscript::Inward, tof), "AAAABii");
+        // The same path against the circle: the same banded breaks.
+        let (c, ap) = hovering_leg(false);
+        assert_eq!(days(&banded_breaks(&c, &ap, Subscript::Inward, tof, MOON_DISTANCE_BAND)), vec![27.0, 45.0]);
+    }
+
+    #[test]
+    fn banded_breaks_keep_a_loop_beyond_the_band() {
+        // io leg: in, perigee, out (5 d); a loop dips inside the Moon's distance between 40 and
+        // 50 d to a perigee at `depth` of |rM|; out again, apogee, in, perigee, out to the Moon
+        // at 100 d. Arrival outward: outward crossings break.
+        let a = A_MOON;
+        let leg = |depth: f64| {
+            let c = vec![cross(5.0, a, true), cross(40.0, a, false), cross(50.0, a, true), cross(90.0, a, false)];
+            let ap = vec![apsis(2.0, 1e4, a, true), apsis(20.0, 1.8 * a, a, false), apsis(45.0, depth * a, a, true), apsis(70.0, 1.7 * a, a, false), apsis(95.0, 1e4, a, true)];
+            (c, ap)
+        };
+        let tof = 100.0 * D;
+        // A real loop (perigee at 0.8 aM): the §3 breaks, crossings out at 5 and 50 d.
+        let (c, ap) = leg(0.8);
+        assert_eq!(days(&banded_breaks(&c, &ap, Subscript::Outward, tof, MOON_DISTANCE_BAND)), vec![5.0, 50.0]);
+        // Cross-check with the tables' own rule (moonhop_families::naming).
+        let cr: Vec<Crossing> = c.iter().map(|e| Crossing { t_s: e.t_s, outward: e.rising, moon_dist_km: 0.0, phase_err_rad: 0.0 }).collect();
+        let aps: Vec<Apsis> = ap.iter().map(|e| Apsis { t_s: e.t_s, r_km: e.r_km, perigee: e.rising, pos_km: [0.0; 2] }).collect();
+        assert_eq!(days(&naming::revolution_breaks(&cr, &aps, Subscript::Outward, tof)), vec![5.0, 50.0]);
+        // A dip of 2 %: the loop stayed outside, its perigee (45 d) is the break.
+        let (c, ap) = leg(0.98);
+        assert_eq!(days(&banded_breaks(&c, &ap, Subscript::Outward, tof, MOON_DISTANCE_BAND)), vec![5.0, 45.0]);
+        // Just beyond the band it is a loop again.
+        let (c, ap) = leg(1.0 - MOON_DISTANCE_BAND - 1e-3);
+        assert_eq!(days(&banded_breaks(&c, &ap, Subscript::Outward, tof, MOON_DISTANCE_BAND)), vec![5.0, 50.0]);
+    }
+
+    #[test]
+    fn family_kept_by_a_shift_changed_by_another_arrival_or_revolution() {
+        let b = |name: &str, arrival, breaks: &[f64], tof: f64| Boundaries { name: name.into(), arrival, breaks_s: breaks.iter().map(|t| t * D).collect(), tof_s: tof * D };
+        let table = b("AABii", Subscript::Inward, &[27.0, 45.0], 90.0);
+        // The hovering leg above, moved by 2-4 d: its own name has five letters, the family is kept.
+        let moved = b("AAAABii", Subscript::Inward, &[29.0, 48.0], 93.0);
+        assert!(same_family("AABii", Some(&table), &moved));
+        // Another arrival subscript.
+        assert!(!same_family("AABii", Some(&table), &b("AABio", Subscript::Outward, &[29.0, 48.0], 93.0)));
+        // Another revolution.
+        assert!(!same_family("AABii", Some(&table), &b("AAAABii", Subscript::Inward, &[27.0, 45.0, 70.0], 90.0)));
+        // A boundary moved by more than KEEP_FAMILY_DAYS (here the arrival).
+        let far = 90.0 + KEEP_FAMILY_DAYS + 0.1;
+        assert!(!same_family("AABii", Some(&table), &b("AAAABii", Subscript::Inward, &[27.0, 45.0], far)));
+        assert!(same_family("AABii", Some(&table), &b("AAAABii", Subscript::Inward, &[27.0, 45.0], far - 0.2)));
+        // Without a model flight of the table's name only the name decides.
+        assert!(!same_family("AABii", None, &moved));
+        assert!(!same_family("AABii", Some(&b("AAAABii", Subscript::Inward, &[27.0, 45.0], 90.0)), &moved));
+        assert!(same_family("AAAABii", None, &moved));
     }
 
     #[test]

@@ -309,6 +309,7 @@ fn leg_columns<'py>(py: Python<'py>, legs: &[moonhop_ephem::leg::EphemerisLeg]) 
     d.set_item("method", legs.iter().map(|l| if l.method == Method::Direct { "direct" } else { "homotopy" }).collect::<Vec<_>>())?;
     d.set_item("homotopy_steps", legs.iter().map(|l| match l.method { Method::Homotopy { steps } => steps, Method::Direct => 0 }).collect::<Vec<_>>())?;
     d.set_item("name", legs.iter().map(|l| l.name.clone()).collect::<Vec<_>>())?;
+    d.set_item("flown_name", legs.iter().map(|l| l.flown_name.clone()).collect::<Vec<_>>())?;
     d.set_item("arrival", legs.iter().map(|l| l.arrival.as_char().to_string()).collect::<Vec<_>>())?;
     d.set_item("iterations", legs.iter().map(|l| l.iterations).collect::<Vec<_>>())?;
     for (key, f) in [
