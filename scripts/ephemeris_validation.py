@@ -1,7 +1,7 @@
 """The validation table of ephemeris legs: random legs of the shipped database at
 random dates 2025-2035, re-converged in DE421 (massless Moon), summarised by family letter.
 
-    .venv/bin/python scripts/ephemeris_validation.py [--n 240] [--seed 2025] [--out docs/ephemeris-legs.md]
+    .venv/bin/python scripts/ephemeris_validation.py [--n 240] [--seed 2025] [--out docs/ephemeris-legs.md] [--legs legs.parquet]
 
 Each leg: a random converged row of ``data/moonhop-default.parquet`` (as many for each first
 letter of the family name), departing at the first
@@ -28,8 +28,9 @@ from moonhop import ephemeris as me
 _REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def sample(db: moonhop.Database, n: int, seed: int) -> tuple[pl.DataFrame, list[str]]:
-    df = db.transfers.filter(pl.col("status") == "converged").with_columns(pl.col("name").str.slice(0, 1).alias("_letter"))
+def sample(db: moonhop.Database, n: int, seed: int, min_revs: int = 1) -> tuple[pl.DataFrame, list[str]]:
+    df = db.transfers.filter((pl.col("status") == "converged") & (pl.col("revs") >= min_revs))
+    df = df.with_columns(pl.col("name").str.slice(0, 1).alias("_letter"))
     rng = np.random.default_rng(seed)
     letters = sorted(df["_letter"].unique().to_list())
     # The same number of legs for every letter (A rows outnumber D rows 30 to 1).
@@ -55,6 +56,7 @@ def summary(df: pl.DataFrame) -> pl.DataFrame:
         pl.len().alias("legs"),
         frac("converged").round(0).alias("converged %"),
         frac("family_changed").round(0).alias("family changed %"),
+        (((pl.col("status") == "converged") & (pl.col("flown_name") != pl.col("name"))).mean() * 100.0).round(0).alias("kept, flown name differs %"),
         frac("impact").round(0).alias("impact %"),
         frac("failed").round(0).alias("failed %"),
         ((pl.col("method") == "homotopy").mean() * 100.0).round(0).alias("by homotopy %"),
@@ -78,14 +80,18 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=240)
     ap.add_argument("--seed", type=int, default=2025)
+    ap.add_argument("--min-revs", type=int, default=1, help="only legs of at least this many revolutions")
     ap.add_argument("--out", default=os.path.join(_REPO, "docs", "ephemeris-legs.md"))
+    ap.add_argument("--legs", help="also write every leg's row (the table leg's name as table_name) to this Parquet file")
     a = ap.parse_args()
     db = moonhop.Database.default()
-    rows, dates = sample(db, a.n, a.seed)
+    rows, dates = sample(db, a.n, a.seed, a.min_revs)
     t0 = time.perf_counter()
     out = me.reconverge_many(rows, dates)
     wall = time.perf_counter() - t0
     out = out.with_columns(pl.Series("letter", [n[0] for n in rows["name"].to_list()]))
+    if a.legs:
+        out.with_columns(pl.Series("table_name", rows["name"].to_list())).write_parquet(a.legs)
     table = pl.concat([summary(out), summary(out.with_columns(pl.lit("all").alias("letter")))])
     print(table)
     print(f"{a.n} legs re-converged in {wall:.1f} s wall")

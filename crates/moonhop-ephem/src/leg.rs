@@ -35,11 +35,12 @@
 //!   revolution boundary (each break, and the arrival) moved by at most [`KEEP_FAMILY_DAYS`]:
 //!   the re-convergence continued the table leg without a jump.
 //!
-//! Banded breaks: an excursion across the Moon's distance between two consecutive crossings
-//! whose trajectory reaches no apsis beyond the band (`| |r| / |rM| - 1 | > MOON_DISTANCE_BAND`)
-//! is the Moon's swing, not a loop of the leg: its two crossings are dropped and the apsides
-//! inside it count as on the side the leg stayed on; then the breaks of SPEC §3 (crossings in
-//! the arrival's direction, perigees outside, apogees inside).
+//! Banded breaks: the side of the Moon's distance the leg is on changes only at an apsis beyond
+//! the band (`| |r| / |rM| - 1 | > MOON_DISTANCE_BAND`), so the crossings of the Moon's swing
+//! (two or four where the circle is crossed once, or none where an apsis grazes it) do not
+//! count; then the breaks of SPEC §3 on that side (a change in the arrival's direction, a
+//! perigee outside, an apogee inside). A loop whose apsis stays within the band is counted at
+//! its apsis, in both flights alike.
 
 use crate::bodies::{Bodies, Blend, ModelBodies, RealBodies};
 use crate::ephemeris::{Ephemeris, Geometry, MoonFrame, Vec3, dot, norm};
@@ -381,36 +382,31 @@ fn name_of(flown: &Flown, departure: Subscript, arrival: Subscript, tof_s: f64) 
     naming::family_name(&naming::revolution_days(&breaks, tof_s), departure, arrival)
 }
 
-/// The revolution breaks of a flown leg with the band on the Moon's distance (see the module's
-/// notes), s, in order: the SPEC §3 breaks once every excursion across `|rM(t)|` that reaches no
-/// apsis beyond `band` (a fraction of `|rM|`) is set aside.
-pub fn banded_breaks(crossings: &[Event], apsides: &[Event], arrival: Subscript, tof_s: f64, band: f64) -> Vec<f64> {
+/// The revolution breaks of a flown leg with a hysteresis band on the Moon's distance (see the
+/// module's notes), s, in order. The side of `|rM(t)|` the leg is on starts as its departure's
+/// (outside for `o`) and changes only at an apsis beyond `band` (`| |r| / |rM| - 1 | > band`)
+/// on the other side; a change in the arrival's direction breaks at the last crossing of
+/// `|rM(t)|` in that direction since the previous apsis (their mid-time if none was recorded).
+/// Every perigee while outside and every apogee while inside breaks too (SPEC §3's loops that
+/// stayed outside or inside), so an apsis within the band counts on the side the leg is on.
+pub fn banded_breaks(crossings: &[Event], apsides: &[Event], departure: Subscript, arrival: Subscript, tof_s: f64, band: f64) -> Vec<f64> {
     let inside = |t: f64| t > naming::ARRIVAL_GUARD_S && t < tof_s - naming::ARRIVAL_GUARD_S;
-    let cr: Vec<&Event> = crossings.iter().filter(|c| inside(c.t_s)).collect();
-    let ap: Vec<&Event> = apsides.iter().filter(|a| inside(a.t_s)).collect();
-    let beyond = |a: &Event| (a.r_km / a.moon_r_km - 1.0).abs() > band;
-    // Consecutive crossings alternate in direction; each pair bounds an excursion.
-    let mut kept = vec![true; cr.len()];
-    let mut swings: Vec<(f64, f64)> = Vec::new();
-    let mut k = 0;
-    while k + 1 < cr.len() {
-        let (t1, t2) = (cr[k].t_s, cr[k + 1].t_s);
-        if ap.iter().any(|a| a.t_s > t1 && a.t_s < t2 && beyond(a)) {
-            k += 1;
-        } else {
-            (kept[k], kept[k + 1]) = (false, false);
-            swings.push((t1, t2));
-            k += 2;
+    let arrival_out = arrival == Subscript::Outward;
+    let mut outside = departure == Subscript::Outward;
+    let (mut prev_s, mut b) = (0.0, Vec::new());
+    for a in apsides.iter().filter(|a| inside(a.t_s)) {
+        let f = a.r_km / a.moon_r_km - 1.0;
+        if f.abs() > band && (f > 0.0) != outside {
+            outside = f > 0.0;
+            if outside == arrival_out {
+                let c = crossings.iter().filter(|c| c.rising == outside && c.t_s > prev_s && c.t_s < a.t_s && inside(c.t_s)).map(|c| c.t_s).last();
+                b.push(c.unwrap_or(0.5 * (prev_s + a.t_s)));
+            }
         }
-    }
-    let outward = arrival == Subscript::Outward;
-    let mut b: Vec<f64> = cr.iter().zip(&kept).filter(|(c, k)| **k && c.rising == outward).map(|(c, _)| c.t_s).collect();
-    for a in ap {
-        // The side the leg is on: the apsis's own, but the other one inside a swing set aside.
-        let outside = (a.r_km > a.moon_r_km) != swings.iter().any(|&(t1, t2)| a.t_s > t1 && a.t_s < t2);
         if a.rising == outside {
             b.push(a.t_s);
         }
+        prev_s = a.t_s;
     }
     b.sort_by(f64::total_cmp);
     b
@@ -428,7 +424,7 @@ pub struct Boundaries {
 
 impl Boundaries {
     fn of(flown: &Flown, departure: Subscript, arrival: Subscript, tof_s: f64) -> Self {
-        Self { name: name_of(flown, departure, arrival, tof_s), arrival, breaks_s: banded_breaks(&flown.crossings, &flown.apsides, arrival, tof_s, MOON_DISTANCE_BAND), tof_s }
+        Self { name: name_of(flown, departure, arrival, tof_s), arrival, breaks_s: banded_breaks(&flown.crossings, &flown.apsides, departure, arrival, tof_s, MOON_DISTANCE_BAND), tof_s }
     }
 
     /// The table leg flown unchanged in `model` (the model laid at the date, where it is a
@@ -750,12 +746,11 @@ mod tests {
 
     /// A 90-day `ii` leg that loops out (apogee 1.6 aM) and back in (perigee at 10,000 km),
     /// then hovers: its second apogee, 395,000 km, is 2.8 % beyond `aM`. Against the circle
-    /// `aM` that apogee is outside, the loop is a shallow excursion (33 to 53 d) and SPEC §3
-    /// breaks it at its inward crossing; with the band the excursion is set aside and the break
-    /// is the apogee (45 d), inside the leg's side. Against the real Moon (rising to 404,000
-    /// km at 45 d, then falling) the same path crosses `|rM(t)|` four times in the hover,
-    /// two pairs with no apsis beyond the band: set aside, they leave the same two breaks,
-    /// where SPEC §3 counts four (27, 38, 45, 55 d: `AAAABii`).
+    /// `aM` that apogee is outside, within the band, so the leg stays on its side (inside) and
+    /// the apogee is the break (45 d), where SPEC §3 breaks at the inward crossing (53 d).
+    /// Against the real Moon (rising to 404,000 km at 45 d, then falling) the same path
+    /// crosses `|rM(t)|` four times in the hover: the side does not change, the same two
+    /// breaks remain, where SPEC §3 counts four (27, 38, 45, 55 d: `AAAABii`).
     fn hovering_leg(real_moon: bool) -> (Vec<Event>, Vec<Event>) {
         let a = A_MOON;
         let mut c = vec![cross(5.0, a, true), cross(27.0, a, false), cross(33.0, a, true)];
@@ -778,7 +773,7 @@ mod tests {
     fn banded_breaks_set_the_moons_swing_aside() {
         let tof = 90.0 * D;
         let (c, ap) = hovering_leg(true);
-        let b = banded_breaks(&c, &ap, Subscript::Inward, tof, MOON_DISTANCE_BAND);
+        let b = banded_breaks(&c, &ap, Subscript::Inward, Subscript::Inward, tof, MOON_DISTANCE_BAND);
         assert_eq!(days(&b), vec![27.0, 45.0]);
         assert_eq!(naming::family_name(&naming::revolution_days(&b, tof), Subscript::Inward, Subscript::Inward), "AABii");
         // SPEC §3 as it stands, against |rM(t)|, counts every crossing of the hover.
@@ -786,7 +781,7 @@ mod tests {
         assert_eq!(name_of(&fl, Subscript::Inward, Subscript::Inward, tof), "AAAABii");
         // The same path against the circle: the same banded breaks.
         let (c, ap) = hovering_leg(false);
-        assert_eq!(days(&banded_breaks(&c, &ap, Subscript::Inward, tof, MOON_DISTANCE_BAND)), vec![27.0, 45.0]);
+        assert_eq!(days(&banded_breaks(&c, &ap, Subscript::Inward, Subscript::Inward, tof, MOON_DISTANCE_BAND)), vec![27.0, 45.0]);
     }
 
     #[test]
@@ -803,17 +798,56 @@ mod tests {
         let tof = 100.0 * D;
         // A real loop (perigee at 0.8 aM): the §3 breaks, crossings out at 5 and 50 d.
         let (c, ap) = leg(0.8);
-        assert_eq!(days(&banded_breaks(&c, &ap, Subscript::Outward, tof, MOON_DISTANCE_BAND)), vec![5.0, 50.0]);
+        assert_eq!(days(&banded_breaks(&c, &ap, Subscript::Inward, Subscript::Outward, tof, MOON_DISTANCE_BAND)), vec![5.0, 50.0]);
         // Cross-check with the tables' own rule (moonhop_families::naming).
         let cr: Vec<Crossing> = c.iter().map(|e| Crossing { t_s: e.t_s, outward: e.rising, moon_dist_km: 0.0, phase_err_rad: 0.0 }).collect();
         let aps: Vec<Apsis> = ap.iter().map(|e| Apsis { t_s: e.t_s, r_km: e.r_km, perigee: e.rising, pos_km: [0.0; 2] }).collect();
         assert_eq!(days(&naming::revolution_breaks(&cr, &aps, Subscript::Outward, tof)), vec![5.0, 50.0]);
         // A dip of 2 %: the loop stayed outside, its perigee (45 d) is the break.
         let (c, ap) = leg(0.98);
-        assert_eq!(days(&banded_breaks(&c, &ap, Subscript::Outward, tof, MOON_DISTANCE_BAND)), vec![5.0, 45.0]);
+        assert_eq!(days(&banded_breaks(&c, &ap, Subscript::Inward, Subscript::Outward, tof, MOON_DISTANCE_BAND)), vec![5.0, 45.0]);
         // Just beyond the band it is a loop again.
         let (c, ap) = leg(1.0 - MOON_DISTANCE_BAND - 1e-3);
-        assert_eq!(days(&banded_breaks(&c, &ap, Subscript::Outward, tof, MOON_DISTANCE_BAND)), vec![5.0, 50.0]);
+        assert_eq!(days(&banded_breaks(&c, &ap, Subscript::Inward, Subscript::Outward, tof, MOON_DISTANCE_BAND)), vec![5.0, 50.0]);
+    }
+
+    #[test]
+    fn banded_breaks_ignore_a_grazing_apogee_and_a_swing_at_departure() {
+        // A 40-day oo leg: out (apogee 0.3 beyond), in (perigee at 0.1 |rM|), up to an apogee
+        // that grazes the Moon's distance at 12 d, down, up through it (22 d) to an apogee 0.3
+        // beyond, in, and out to the Moon. SPEC §3 against the circle, with the grazing
+        // apogee's two crossings 0.2 d apart recorded: breaks at the outward crossings 11.9 and
+        // 22 d. With the band, the grazing apogee is the break (the leg stayed inside).
+        let a = A_MOON;
+        let base_c = [cross(5.0, a, false), cross(22.0, a, true), cross(28.0, a, false)];
+        let ap = vec![apsis(3.0, 1.3 * a, a, false), apsis(8.0, 0.1 * a, a, true), apsis(12.0, 1.002 * a, a, false), apsis(17.0, 0.1 * a, a, true), apsis(25.0, 1.3 * a, a, false), apsis(31.0, 0.1 * a, a, true)];
+        let tof = 40.0 * D;
+        let oo = |c: &[Event], ap: &[Event]| days(&banded_breaks(c, ap, Subscript::Outward, Subscript::Outward, tof, MOON_DISTANCE_BAND));
+        let mut c = base_c.to_vec();
+        c.extend([cross(11.9, a, true), cross(12.1, a, false)]);
+        c.sort_by(|x, y| x.t_s.total_cmp(&y.t_s));
+        let cr: Vec<Crossing> = c.iter().map(|e| Crossing { t_s: e.t_s, outward: e.rising, moon_dist_km: 0.0, phase_err_rad: 0.0 }).collect();
+        let aps: Vec<Apsis> = ap.iter().map(|e| Apsis { t_s: e.t_s, r_km: e.r_km, perigee: e.rising, pos_km: [0.0; 2] }).collect();
+        assert_eq!(days(&naming::revolution_breaks(&cr, &aps, Subscript::Outward, tof)), vec![11.9, 22.0]);
+        assert_eq!(oo(&c, &ap), vec![12.0, 22.0]);
+        // The grazing pair not recorded (an apsis within ~100 km of the distance, SPEC §7):
+        // SPEC §3 loses a revolution, the banded breaks do not change.
+        let cr_missed: Vec<Crossing> = cr.iter().filter(|x| (x.t_s / D - 12.0).abs() > 0.5).cloned().collect();
+        assert_eq!(days(&naming::revolution_breaks(&cr_missed, &aps, Subscript::Outward, tof)), vec![22.0]);
+        assert_eq!(oo(&base_c, &ap), vec![12.0, 22.0]);
+        // The real Moon rising faster than the leg just after departure: the leg falls
+        // inside |rM(t)| at 0.2 d, its first apogee is 0.1 % inside it, and it stays inside.
+        // SPEC §3 breaks at that apogee (a loop that stayed inside) and, the grazing pair not
+        // recorded, not at 12 d; the band keeps the departure's side, outside, until the perigee.
+        let mut c2 = base_c.to_vec();
+        c2.insert(0, cross(0.2, a, false));
+        c2.retain(|x| x.t_s != 5.0 * D);
+        let mut ap2 = ap.clone();
+        ap2[0] = apsis(0.3, 0.999 * a, a, false);
+        let cr2: Vec<Crossing> = c2.iter().map(|e| Crossing { t_s: e.t_s, outward: e.rising, moon_dist_km: 0.0, phase_err_rad: 0.0 }).collect();
+        let aps2: Vec<Apsis> = ap2.iter().map(|e| Apsis { t_s: e.t_s, r_km: e.r_km, perigee: e.rising, pos_km: [0.0; 2] }).collect();
+        assert_eq!(days(&naming::revolution_breaks(&cr2, &aps2, Subscript::Outward, tof)), vec![0.3, 22.0]);
+        assert_eq!(oo(&c2, &ap2), vec![12.0, 22.0]);
     }
 
     #[test]
