@@ -28,7 +28,7 @@ from moonhop import ephemeris as me
 _REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def sample(db: moonhop.Database, n: int, seed: int, min_revs: int = 1) -> tuple[pl.DataFrame, list[str]]:
+def sample(db: moonhop.Database, n: int, seed: int, min_revs: int = 0) -> tuple[pl.DataFrame, list[str]]:
     df = db.transfers.filter((pl.col("status") == "converged") & (pl.col("revs") >= min_revs))
     df = df.with_columns(pl.col("name").str.slice(0, 1).alias("_letter"))
     rng = np.random.default_rng(seed)
@@ -80,7 +80,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=240)
     ap.add_argument("--seed", type=int, default=2025)
-    ap.add_argument("--min-revs", type=int, default=1, help="only legs of at least this many revolutions")
+    ap.add_argument("--min-revs", type=int, default=0, help="only legs with at least this many revolution breaks (the tables' revs column: letters - 1)")
     ap.add_argument("--out", default=os.path.join(_REPO, "docs", "ephemeris-legs.md"))
     ap.add_argument("--legs", help="also write every leg's row (the table leg's name as table_name) to this Parquet file")
     a = ap.parse_args()

@@ -65,17 +65,17 @@ pub const SWITCH_KM: f64 = 1.0;
 /// A miss tolerance this loose (km) is judged on the coarse propagations.
 pub const COARSE_ENOUGH_KM: f64 = 0.1;
 
-/// Half-width of the band about the Moon's distance, as a fraction of `|rM(t)|`, inside which
-/// an excursion without an apsis beyond it is the Moon's swing rather than a loop (see the
-/// module's notes): the real Moon's mean orbital eccentricity, 0.055, the relative swing of its
-/// distance about its mean within a month (DE421, 2025-2035: 356,445 to 406,691 km, `aM` - 7.3 %
-/// to + 5.8 %, the Sun's perturbation of the eccentricity included).
+/// Half-width of the hysteresis band about the Moon's distance, as a fraction of `|rM(t)|`:
+/// the leg changes side of the Moon's distance only at an apsis beyond it ([`banded_breaks`]).
+/// The real Moon's mean orbital eccentricity, 0.055: the swing of its distance about `aM`
+/// (DE421, 2025-2035: 356,446 to 406,691 km, `aM` - 7.3 % to + 5.8 %).
 pub const MOON_DISTANCE_BAND: f64 = 0.055;
 /// Largest move of a revolution boundary (a break or the arrival), days, of a leg that keeps
 /// the table's family when its flown name differs: a sixth of a revolution letter's month
-/// (`naming::MONTH_DAYS / 6` = 5 d). Legs whose flown name is the table's move their breaks by
-/// up to 4.6 d (q99 of 119 such legs of docs/ephemeris-legs.md's sample); the next branch of a
-/// family meets the Moon a lunar month (~27 d) earlier or later.
+/// (`naming::MONTH_DAYS / 6` = 5 d); the same branch's next solution meets the Moon a lunar
+/// month (~27 d) earlier or later. In docs/ephemeris-legs.md's sample the legs kept this way
+/// moved their arrival by at most 3.5 d, and the legs with the table's arrival subscript and
+/// as many letters that are not kept moved by 6.8 d or more.
 pub const KEEP_FAMILY_DAYS: f64 = naming::MONTH_DAYS / 6.0;
 
 /// A leg of the tables, the start of a re-convergence.
