@@ -55,8 +55,8 @@ def summary(df: pl.DataFrame) -> pl.DataFrame:
     return df.group_by("letter").agg(
         pl.len().alias("legs"),
         frac("converged").round(0).alias("converged %"),
-        frac("family_changed").round(0).alias("family changed %"),
         (((pl.col("status") == "converged") & (pl.col("flown_name") != pl.col("name"))).mean() * 100.0).round(0).alias("kept, flown name differs %"),
+        frac("family_changed").round(0).alias("family changed %"),
         frac("impact").round(0).alias("impact %"),
         frac("failed").round(0).alias("failed %"),
         ((pl.col("method") == "homotopy").mean() * 100.0).round(0).alias("by homotopy %"),
