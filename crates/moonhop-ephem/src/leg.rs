@@ -399,7 +399,7 @@ pub fn banded_breaks(crossings: &[Event], apsides: &[Event], departure: Subscrip
         if f.abs() > band && (f > 0.0) != outside {
             outside = f > 0.0;
             if outside == arrival_out {
-                let c = crossings.iter().filter(|c| c.rising == outside && c.t_s > prev_s && c.t_s < a.t_s && inside(c.t_s)).map(|c| c.t_s).last();
+                let c = crossings.iter().rev().find(|c| c.rising == outside && c.t_s > prev_s && c.t_s < a.t_s && inside(c.t_s)).map(|c| c.t_s);
                 b.push(c.unwrap_or(0.5 * (prev_s + a.t_s)));
             }
         }
