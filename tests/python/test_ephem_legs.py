@@ -165,6 +165,34 @@ def test_model_date_gives_back_the_table_leg_nearly(db: moonhop.Database) -> Non
     assert miss < 1e-2
 
 
+def _perigees(r_km: F) -> int:
+    d = np.diff(r_km)
+    return int(np.count_nonzero((d[:-1] < 0.0) & (d[1:] >= 0.0)))
+
+
+# Legs of docs/ephemeris-legs.md's samples that change name in DE421 but not family: a
+# 12-revolution leg whose apogees hover within 1 % of the Moon's distance (the first falls
+# 0.1 % inside it right after departure, which the tables' rule with |rM(t)| counts as a
+# revolution), and a 2-revolution leg whose second revolution, 60.9 d, shrinks below 60 d.
+@pytest.mark.parametrize("name, vinf_kms, theta0_deg, date, flown_name", [
+    ("AAAAAAAAAAAAoo", 0.6, 314.24103486873304, "2034-03-30T17:28:06.939Z", "AAAAAAAAAAAAAoo"),
+    ("CCoo", 0.9, 154.28990717829245, "2030-01-31T15:33:51.029Z", "CBoo"),
+])
+def test_leg_that_moves_a_little_keeps_its_family(db: moonhop.Database, name: str, vinf_kms: float, theta0_deg: float,
+                                                  date: str, flown_name: str) -> None:
+    row = db.transfers.filter((pl.col("name") == name) & (pl.col("vinf_kms") == vinf_kms)
+                              & ((pl.col("theta0_deg") - theta0_deg).abs() < 1e-9)).row(0, named=True)
+    leg = me.reconverge(row, date)
+    assert (leg.status, leg.name, leg.flown_name) == ("converged", name, flown_name), leg
+    assert abs(leg.d_tof_days) < 0.5
+    # As many loops as the table leg: perigee passages, which do not depend on the Moon's
+    # distance, counted on the DE421 flight and on the model's.
+    n = 40_000
+    s = leg.states(n)
+    m = moonhop.Transfer.from_row(row).propagate(n_points=n)
+    assert _perigees(np.hypot(s["x_km"], np.hypot(s["y_km"], s["z_km"])).to_numpy()) == _perigees(np.hypot(m["x_km"], m["y_km"]).to_numpy())
+
+
 def test_next_date_with_phase_against_jplephem() -> None:
     from ephem_reference import phase_deg, wrap180
 
