@@ -24,9 +24,9 @@
 //! distance in place of `aM`: revolution breaks at the crossings of `|r| = |rM(t)|` in the
 //! arrival's direction and at the apsides on the wrong side of it ([`EphemerisLeg::flown_name`]).
 //!
-//! Whether the leg is still the table's family (SPEC §8) is decided by identity by continuation
-//! with a band on the Moon's distance, because the real Moon's distance swings by
-//! ±[`MOON_DISTANCE_BAND`] about `aM` and a loop that hovers near it crosses `|rM(t)|` where
+//! Whether the leg is still the table's family (SPEC §8) is decided by identity by continuation,
+//! judged with a hysteresis band on the Moon's distance, because the real Moon's distance swings
+//! by about ±[`MOON_DISTANCE_BAND`] about `aM` and a loop that hovers near it crosses `|rM(t)|` where
 //! the model's circle is crossed once or not at all, which adds or moves breaks. The leg keeps
 //! the table's family when its flown name is the table's, or else when all of these hold:
 //! - it arrives with the table's subscript (another arrival subscript is always a change);
@@ -140,9 +140,9 @@ pub enum Status {
     /// Converged; same family as the table leg (its flown name is the table's, or it continued
     /// the table leg without a jump: see the module's notes); perigee above the Earth's surface.
     Converged,
-    /// Converged, but another family: another arrival subscript, or breaks (revolutions) that
-    /// do not pair up with the table leg's within [`KEEP_FAMILY_DAYS`] once the Moon's swing is
-    /// set aside.
+    /// Converged, but another family: another arrival subscript, or revolution breaks, judged
+    /// with the hysteresis band ([`banded_breaks`]), that do not pair up with the table leg's
+    /// within [`KEEP_FAMILY_DAYS`].
     FamilyChanged,
     /// Converged, but its perigee is inside the Earth.
     Impact,
