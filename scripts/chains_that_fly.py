@@ -3,13 +3,15 @@
 For the Artemis I launch day and ten dates of 2025-2030, escapes (``max_vinf``) and captures
 (``min_vinf``) from a release at 0.6 and at 1.2 km/s: ``db.chains(Encounter.at_date(date,
 vinf_kms=v), objective=..., top=5)`` with its defaults (up to 3 legs; the candidates flown in
-DE421 with a massless Moon, then with the Moon's gravity, until 5 fly or 40 were tried). One row
+DE421 with a massless Moon, then with the Moon's gravity, until 5 fly or 40 were tried, after the
+model screen of ``moonhop_chains::screen``). One row
 per call: how many of the 5 fly, the candidates tried and why the others were dropped, the best
 real cost beside the model's best of the same call (the model search alone, ``fly=False``), and
 the time. Writes docs/chains-that-fly.md.
 
     python scripts/chains_that_fly.py            # about half an hour on 2 cores
     python scripts/chains_that_fly.py --from-log LOG   # the page from the rows a run printed
+    python scripts/chains_that_fly.py --no-screen --dates 4 --out /tmp/p.md   # the model's order
 
 Each row is printed as soon as its call returns; ``--from-log`` writes the page from the rows
 of an interrupted run (its complete dates).
@@ -52,6 +54,7 @@ def main() -> int:
     ap.add_argument("--out", default=os.path.join(_REPO, "docs", "chains-that-fly.md"))
     ap.add_argument("--dates", type=int, default=len(DATES))
     ap.add_argument("--from-log", help="write the page from the rows printed by a run")
+    ap.add_argument("--no-screen", action="store_true", help="fly the model search's order (screen=False)")
     a = ap.parse_args()
     if a.from_log:
         with open(a.from_log) as fh:
@@ -65,7 +68,7 @@ def main() -> int:
     for date in DATES[: a.dates]:
         for objective, v in SEARCHES:
             t0 = time.perf_counter()
-            cs = db.chains(Encounter.at_date(date, vinf_kms=v), objective=objective, top=5)
+            cs = db.chains(Encounter.at_date(date, vinf_kms=v), objective=objective, top=5, screen=not a.no_screen)
             dt = time.perf_counter() - t0
             f = cs.flights or {}
             best = real_best(cs[0], objective) if len(cs) else "—"
@@ -73,12 +76,22 @@ def main() -> int:
             rank = cs[0].model_rank if len(cs) else "—"
             row = (f"| {date[:10]} | {'escape' if objective == 'max_vinf' else 'capture'} | {v} | {len(cs)} | "
                    f"{f.get('tried', 0)} of {f.get('candidates', 0)} | {f.get('leg_lost', 0)} | {f.get('infeasible', 0)} | "
-                   f"{f.get('failed', 0)} | "
+                   f"{f.get('failed', 0)} | {f.get('screened', 0)} | "
                    f"{names} | {rank} | {best} | {model_best(db, date, v, objective)} | {dt:.1f} |")
             rows.append(row)
             print(row, flush=True)
     write_page(a.out, rows, a.dates)
     return 0
+
+
+def _database() -> str:
+    """The shipped database the rows were measured on: its sha256's first 8 digits, its rows."""
+    import hashlib
+
+    path = os.path.join(_REPO, "data", "moonhop-default.parquet")
+    with open(path, "rb") as fh:
+        sha = hashlib.sha256(fh.read()).hexdigest()
+    return f"the shipped database (data/moonhop-default.parquet, sha `{sha[:8]}…`, {moonhop.Database.default().transfers.height:,} rows)"
 
 
 def write_page(out: str, rows: List[str], n_dates: int) -> None:
@@ -91,24 +104,31 @@ answers (`moonhop_ephem::fly`): each candidate's legs re-converged in DE421 with
 Moon, each later leg its family's table leg at the real arrival phase, then the whole chain
 flown with the Moon's gravity (multiple shooting between lunar periapses from a release 100 km
 above the Moon, the impulses minimised), in batches of 8, until 5 fly or 40 candidates were
-tried. The candidates: chains of up to 3 legs, flybys between 100 and 30,000 km up, legs of at
-most 3 revolutions (ARCHITECTURE.md says why). What is returned flies, best first by its real
+tried. The candidates: the model search's first 320 chains of up to 3 legs, flybys between 100
+and 30,000 km up, legs of at most 3 revolutions (ARCHITECTURE.md says why), screened in the
+model first (`moonhop_chains::screen`: legs continued to their exact speeds and phases; dropped
+when a leg has no solution there, passes inside the Moon's sphere of influence mid-leg, or lies
+within 3 deg of the end of its family's coverage, or a flyby leaves the band) and flown best
+first by the objective on their exact legs. What is returned flies, best first by its real
 cost. Reproduce with
 
     python scripts/chains_that_fly.py
 
+Measured on {_database()}.
+
 - *fly*: chains returned (asked: 5).
 - *tried*: candidates flown, of those the model search proposed; *leg lost*: a leg did not
   re-converge in DE421; *infeasible*: no flyable chain with gravity near the patched one;
-  *failed*: a flight's integration failed (a trial through the Earth or the Moon).
+  *failed*: a flight's integration failed (a trial through the Earth or the Moon); *screened*:
+  dropped by the model screen, never flown.
 - *best*: the first chain returned, its rank in the model search (0 the first) and its real
   cost: the osculating v∞ at its last periapsis for escapes, the impulses plus the burn into a
   100 km x 10,000 km-class orbit at its last periapsis for captures.
 - *model's best*: the model search's first chain of the same call (`fly=False`), its final v∞.
 - *s*: seconds for the call with the flights, one run on a shared 2-core machine.
 
-| date | search | release v∞ (km/s) | fly | tried | leg lost | infeasible | failed | best chain | its model rank | best real | model's best | s |
-| --- | --- | ---: | ---: | --- | ---: | ---: | ---: | --- | ---: | ---: | ---: | ---: |
+| date | search | release v∞ (km/s) | fly | tried | leg lost | infeasible | failed | screened | best chain | its model rank | best real | model's best | s |
+| --- | --- | ---: | ---: | --- | ---: | ---: | ---: | ---: | --- | ---: | ---: | ---: | ---: |
 """
     fly5 = sum(r.split("|")[4].strip() == "5" for r in rows)
     tail = (f"\n{fly5} of {len(rows)} calls returned 5 chains that fly (dates: the first {n_dates} of "

@@ -20,6 +20,9 @@ __all__ = [
     "MISS_TOL_FRACTION",
     "fly_chains",
     "fly_pool",
+    "sweep_dates",
+    "sweep_window",
+    "SWEEP_COLUMNS",
     "FLY_MAX_LEG_REVS",
     "FLY_MAX_TRIED",
     "QUERY_ALL_STATUSES",
@@ -349,6 +352,17 @@ def fly_chains(eph: Ephemeris, start: str, index: ChainIndex, chain: Sequence[in
 
 def fly_pool(max_tried: Optional[int] = None, screen: bool = True) -> int:
     """Candidates the model search should propose for flights of at most ``max_tried``."""
+
+SWEEP_COLUMNS: List[str]
+
+def sweep_dates(start: str, end: str, step_days: float) -> List[float]:
+    """The dates (TDB s) of a launch window: ``start`` then every ``step_days`` of UTC to ``end``."""
+
+def sweep_window(eph: Ephemeris, index: ChainIndex, tdb_s: Sequence[float], vinf_kms: float,
+                 objectives: Sequence[str], max_legs: int = 3, want: int = 5, max_tried: Optional[int] = None,
+                 min_alt_km: float = 100.0, rtol: Optional[float] = None, miss_tol_km: Optional[float] = None,
+                 progress: bool = True) -> Dict[str, Any]:
+    """The best chain that flies from each date and objective: the columns of ``SWEEP_COLUMNS``."""
 
 def ephemeris_se_rot(eph: Ephemeris, tdb_s: Sequence[float], r_km: Sequence[Sequence[float]]) -> npt.NDArray[np.float64]:
     """Geocentric ICRF positions (n, 3) at TDB epochs in the real se-rot frame."""

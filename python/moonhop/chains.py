@@ -33,7 +33,7 @@ import polars as pl
 from . import _moonhop, flyby
 from .flyby import bend_rad, max_bend_rad
 from ._moonhop import IntegrationError, InvalidInputError
-from ._checks import real, switch
+from ._checks import real, switch, text
 from ._propagate import propagate
 from ._transfer import Transfer, arrival_phase_deg, vinf_local
 
@@ -360,6 +360,94 @@ def _fly(db: Database, found: "Chains", res: Mapping[str, Any], objective: str, 
         "outcome": [str(t["outcome"]) for t in drop], "reason": [str(t["reason"]) for t in drop],
     }, schema={"model_rank": pl.Int64, "names": pl.String, "outcome": pl.String, "reason": pl.String})
     return best
+
+
+def launch_window(
+    db: Database,
+    start: Any,
+    end: Any,
+    vinf_kms: float,
+    step_days: float = 1.0,
+    objectives: Sequence[str] = ("max_vinf", "min_vinf"),
+    max_legs: int = 3,
+    top: int = 5,
+    max_tried: Optional[int] = None,
+    min_alt_km: float = 100.0,
+    ephemeris: Optional[str] = None,
+    client: Any = None,
+    chunk_dates: int = 4,
+    progress: bool = True,
+) -> pl.DataFrame:
+    """A launch window: for each date from ``start`` to ``end`` every ``step_days`` and each
+    objective, the best chain that flies from an encounter at the date with a release at
+    ``vinf_kms`` (``moonhop_ephem::sweep``: the search, the model screen and the flights with
+    the Moon's gravity of :func:`search`, until ``top`` fly or ``max_tried`` were flown; the
+    best of them by real cost). ``max_vinf`` is the best escape (highest real final
+    v-infinity), ``min_vinf`` the best capture (lowest impulses plus the burn into a capture
+    orbit at the last periapsis).
+
+    The dates run in parallel in Rust (a progress bar on stderr when it is a terminal). With
+    ``client`` (a ``dask.distributed.Client``), the dates go to its workers ``chunk_dates`` at a
+    time, each chunk the same computation as a local run, so the rows are the same. The
+    workers open the database from its path and the kernel from ``ephemeris`` (or their own
+    discovery).
+
+    Returns one row per (date, objective), date-major, with the columns of
+    ``_moonhop.SWEEP_COLUMNS``: ``date`` (UTC), ``tdb_s``, ``theta_deg`` (the date's solar
+    phase), ``objective``, ``candidates`` / ``tried`` / ``fly`` / ``screened`` (as
+    :attr:`Chains.flights`), and for the best chain ``names``, ``model_rank``, ``real_cost``
+    (:attr:`Chain.real_cost`), ``final_vinf_kms`` (osculating at the last periapsis),
+    ``dv_kms`` (the flight's impulses), ``tof_days``, ``end_alt_km``; null when none flies,
+    ``error`` when the date's search or flights failed. :func:`moonhop.plot.launch_window`
+    draws it.
+    """
+    from .dates import _date_text, _open_ephemeris
+
+    v = real("vinf_kms", vinf_kms)
+    objs = [text("objectives", o) for o in ([objectives] if isinstance(objectives, str) else list(objectives))]
+    for o in objs:
+        if o not in OBJECTIVES:
+            raise InvalidInputError(f"invalid objectives: {o!r} is not one of {', '.join(OBJECTIVES)}")
+    if not objs:
+        raise InvalidInputError("invalid objectives: none given")
+    for nm, val in (("max_legs", max_legs), ("top", top), ("chunk_dates", chunk_dates)) + ((("max_tried", max_tried),) if max_tried is not None else ()):
+        if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < 1:
+            raise InvalidInputError(f"invalid {nm} = {val!r}: expected an integer >= 1")
+    kernel = _open_ephemeris(ephemeris)
+    dates = _moonhop.sweep_dates(_date_text("start", start), _date_text("end", end), real("step_days", step_days))
+    kw: Dict[str, Any] = dict(vinf_kms=v, objectives=objs, max_legs=int(max_legs), want=int(top),
+                              max_tried=None if max_tried is None else int(max_tried),
+                              min_alt_km=real("min_alt_km", min_alt_km), **db._table_tolerances())
+    if client is None:
+        cols = _moonhop.sweep_window(kernel, db.chain_index, dates, progress=bool(progress), **kw)
+        return _window_frame([cols])
+    if db.path is None:
+        raise InvalidInputError("client= needs a database opened from a file (its workers open it by path)")
+    chunks = [dates[i:i + int(chunk_dates)] for i in range(0, len(dates), int(chunk_dates))]
+    futures = client.map(_window_chunk, [os.fspath(db.path)] * len(chunks), [ephemeris] * len(chunks), chunks,
+                         [kw] * len(chunks), pure=False)
+    return _window_frame(client.gather(futures))
+
+
+def _window_chunk(db_path: str, ephemeris: Optional[str], dates: List[float], kw: Dict[str, Any]) -> Dict[str, Any]:
+    """One chunk of a distributed :func:`launch_window`, on a worker."""
+    from .database import Database as _Db
+    from .dates import _open_ephemeris
+
+    db = _Db.open(db_path)
+    return dict(_moonhop.sweep_window(_open_ephemeris(ephemeris), db.chain_index, dates, progress=False, **kw))
+
+
+def _window_frame(parts: Sequence[Mapping[str, Any]]) -> pl.DataFrame:
+    """The rows of :func:`launch_window` from the binding's column dicts, in order."""
+    schema = {"date": pl.String, "tdb_s": pl.Float64, "theta_deg": pl.Float64, "objective": pl.String,
+              "candidates": pl.Int64, "tried": pl.Int64, "fly": pl.Int64, "screened": pl.Int64, "names": pl.String,
+              "model_rank": pl.Int64, "real_cost": pl.Float64, "final_vinf_kms": pl.Float64, "dv_kms": pl.Float64,
+              "tof_days": pl.Float64, "end_alt_km": pl.Float64, "error": pl.String}
+    assert list(schema) == list(_moonhop.SWEEP_COLUMNS), "the columns are moonhop_ephem::sweep::COLUMNS"
+    frames = [pl.DataFrame({c: p[c] for c in schema}, schema=schema) for p in parts]
+    df = pl.concat(frames) if frames else pl.DataFrame(schema=schema)
+    return df.with_columns([pl.col(c).fill_nan(None) for c in schema if schema[c] == pl.Float64 and c not in ("tdb_s", "theta_deg")])
 
 
 def _real_pair(name: str, value: Any, expected: str) -> Tuple[float, float]:

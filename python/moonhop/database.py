@@ -343,6 +343,13 @@ class Database:
 
         return search(self, start, max_legs=max_legs, max_dv_kms=max_dv_kms, **kw)
 
+    def launch_window(self, start: Any, end: Any, vinf_kms: float, **kw: Any) -> pl.DataFrame:
+        """For each date from ``start`` to ``end`` and each objective, the best chain that flies
+        from the date; see :func:`moonhop.chains.launch_window`."""
+        from .chains import launch_window
+
+        return launch_window(self, start, end, vinf_kms, **kw)
+
     def windows(self, family: Union[str, Sequence[str]], vinf_kms: float, start: Any, end: Any,
                 ephemeris: Optional[str] = None) -> pl.DataFrame:
         """The date intervals in which the families matching ``family`` exist at the level

@@ -13,6 +13,7 @@ matplotlib Axes, so that plots can be overlaid, arranged in subplots and saved b
   Figures 10-12), ``se-rot`` (Sun on -x, Figures 14-16) or ``moon-rot``.
 - :func:`chain`: the legs of a flyby chain, one colour per leg, in a frame common to every leg.
 - :func:`globe`: departure and arrival v-infinity vectors in the Moon's (Rhat, Vhat) plane.
+- :func:`launch_window`: the cost of the best chain that flies against the launch date.
 
 Conventions (SPEC §1, §6): positions are Earth-centred, in km and drawn in units of
 ``km_per_unit`` km (default 10^6 km, named in the axis labels); angles in degrees; ``theta0``
@@ -793,6 +794,51 @@ def flyby_dv(chain: Any, ax: Optional["Axes"] = None, **bar_kw: Any) -> "Axes":
     status = f", {opt['status']}" if "status" in opt else ""
     ax.set_title(f"Delta-v per flyby: total {total:.1f} m/s{status}")
     ax.grid(alpha=0.3, axis="y")
+    return ax
+
+
+def launch_window(window: pl.DataFrame, ax: Optional["Axes"] = None, **plot_kw: Any) -> "Axes":
+    """The cost of the best chain that flies against the launch date (the porkchop of a launch
+    slip), one line per objective: the real final v-infinity (km/s) of the best escape
+    (``max_vinf``), the impulses plus capture burn (m/s) of the best capture (``min_vinf``) on a
+    second axis, the impulses (m/s) for ``min_dv``, the time (days) for ``min_tof``; dates where
+    none flies are left out (a gap in the line, marked by an ``x`` on the date axis).
+
+    Args:
+        window: the table of :func:`moonhop.chains.launch_window` (``tdb_s``, ``date``,
+            ``objective``, ``real_cost``, ``final_vinf_kms``, ``dv_kms``, ``tof_days``).
+        ax: Axes to draw into (a new figure when None).
+        **plot_kw: passed to ``Axes.plot``.
+    """
+    df = _check_table(window, ["tdb_s", "date", "objective", "real_cost", "final_vinf_kms", "dv_kms", "tof_days"], "window")
+    ax = _axes(ax, (8.0, 4.5))
+    t0 = float(df["tdb_s"].to_numpy().min()) if df.height else 0.0
+    what = {"max_vinf": ("final_vinf_kms", 1.0, "best escape: real final v-infinity (km/s)"),
+            "min_vinf": ("real_cost", 1000.0, "best capture: impulses + capture burn (m/s)"),
+            "min_dv": ("dv_kms", 1000.0, "least impulses (m/s)"),
+            "min_tof": ("tof_days", 1.0, "shortest time (days)")}
+    axes = [ax]
+    styles = _styles(len(what))
+    for k, (obj, (col, scale, label)) in enumerate(what.items()):
+        rows = df.filter(pl.col("objective") == obj).sort("tdb_s")
+        if not rows.height:
+            continue
+        target = ax if len(axes) == 1 and not ax.get_lines() else ax.twinx()
+        if target is not ax:
+            axes.append(target)
+        days = (rows["tdb_s"].to_numpy() - t0) / 86400.0
+        y = rows[col].cast(pl.Float64).fill_null(float("nan")).to_numpy() * scale
+        colour, _ = styles[k]
+        target.plot(days, y, marker="o", color=colour, label=label, gid="moonhop-window", **plot_kw)
+        miss = ~np.isfinite(y)
+        if miss.any():
+            floor = float(np.nanmin(y)) if np.isfinite(y).any() else 0.0
+            target.plot(days[miss], np.full(int(miss.sum()), floor), "x", color=colour, gid="moonhop-window-none")
+        target.set_ylabel(label, color=colour)
+    first = df["date"][0] if df.height else ""
+    ax.set_xlabel(f"days after {first}")
+    ax.set_title("Launch window: the best chain that flies from each date")
+    ax.grid(alpha=0.3)
     return ax
 
 

@@ -138,7 +138,7 @@ pub struct ChainArgs {
     pub json: bool,
 }
 
-fn bad(flag: &'static str, value: impl std::fmt::Display, reason: impl Into<String>) -> anyhow::Error {
+pub(crate) fn bad(flag: &'static str, value: impl std::fmt::Display, reason: impl Into<String>) -> anyhow::Error {
     DbError::InvalidArgument { name: flag, value: value.to_string(), reason: reason.into() }.into()
 }
 
@@ -162,7 +162,7 @@ fn flag_of(name: &str) -> &'static str {
     }
 }
 
-fn from_chain(e: ChainError) -> anyhow::Error {
+pub(crate) fn from_chain(e: ChainError) -> anyhow::Error {
     match e {
         ChainError::InvalidInput { name, value, reason } => bad(flag_of(name), value, reason),
         ChainError::UnknownObjective(o) => bad("--objective", o, "expected one of max_vinf, min_vinf, min_tof, min_dv"),

@@ -11,6 +11,7 @@ mod ephem;
 mod error;
 mod propagate;
 mod solve;
+mod sweep;
 mod tables;
 
 use clap::{Parser, Subcommand};
@@ -47,6 +48,9 @@ enum Command {
     Phase(ephem::PhaseArgs),
     Windows(ephem::WindowsArgs),
     Flyby(ephem::FlybyArgs),
+    /// A launch window: the best chain that flies (DE421, the Moon's gravity) from each date of
+    /// a range, per objective (the best escape, the best capture).
+    Sweep(sweep::Args),
 }
 
 fn run(cli: &Cli) -> anyhow::Result<()> {
@@ -62,6 +66,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         Command::Phase(args) => ephem::run_phase(args),
         Command::Windows(args) => ephem::run_windows(args),
         Command::Flyby(args) => ephem::run_flyby(args),
+        Command::Sweep(args) => sweep::run(args),
     }
 }
 

@@ -43,6 +43,7 @@ pub mod propagate;
 pub mod release;
 pub mod sampling;
 pub mod shoot;
+pub mod sweep;
 pub mod time;
 pub mod windows;
 

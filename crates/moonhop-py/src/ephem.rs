@@ -623,6 +623,94 @@ pub fn fly_chains<'py>(
     Ok(d)
 }
 
+/// The dates of a launch window (`moonhop_ephem::sweep::dates`): `start` (ISO 8601), then
+/// every `step_days` up to `end`, as TDB seconds.
+#[pyfunction]
+pub fn sweep_dates(py: Python<'_>, start: String, end: String, step_days: f64) -> PyResult<Vec<f64>> {
+    guarded(|| {
+        let (a, b) = (parse_tdb_seconds(&start)?, parse_tdb_seconds(&end)?);
+        Ok(moonhop_ephem::sweep::dates(a, b, step_days).map_err(|e| match e {
+            EphemError::InvalidInput { name: "to", value, reason } => EphemError::InvalidInput { name: "end", value, reason },
+            other => other,
+        })?)
+    })
+    .map_err(|f| f.into_pyerr(py))
+}
+
+/// A launch window (`moonhop_ephem::sweep::sweep`): for each date (TDB s) and objective, the
+/// best chain that flies from an encounter at the date's phase with speed `vinf_kms`. Returns
+/// the columns of `moonhop_ephem::sweep::COLUMNS` (row order: date-major), with a progress bar
+/// on stderr when `progress` and stderr is a terminal.
+#[pyfunction]
+#[pyo3(signature = (eph, index, tdb_s, vinf_kms, objectives, max_legs=3, want=5, max_tried=None, min_alt_km=100.0, rtol=None, miss_tol_km=None, progress=true))]
+#[allow(clippy::too_many_arguments)]
+pub fn sweep_window<'py>(
+    py: Python<'py>,
+    eph: &Bound<'py, Ephemeris>,
+    index: &Bound<'py, ChainIndex>,
+    tdb_s: Vec<f64>,
+    vinf_kms: f64,
+    objectives: Vec<String>,
+    max_legs: usize,
+    want: usize,
+    max_tried: Option<usize>,
+    min_alt_km: f64,
+    rtol: Option<f64>,
+    miss_tol_km: Option<f64>,
+    progress: bool,
+) -> PyResult<Bound<'py, PyDict>> {
+    use moonhop_chains::screen::ScreenSettings;
+    use moonhop_chains::search::{Objective, SearchOptions};
+    use moonhop_ephem::fly::Settings as FlySettings;
+    use moonhop_ephem::shoot::Settings as ShootSettings;
+    use std::io::IsTerminal;
+    let k = &eph.get().kernel;
+    let ix = &index.get().index;
+    let rows = py
+        .detach(|| {
+            guarded(|| {
+                let objectives = objectives.iter().map(|o| Objective::parse(o)).collect::<Result<Vec<_>, _>>().map_err(crate::chains::from_chain)?;
+                let opt = SearchOptions { max_legs, min_alt_km, ..SearchOptions::default() };
+                opt.validate().map_err(crate::chains::from_chain)?;
+                let d = FlySettings::default();
+                let set = FlySettings {
+                    want,
+                    max_tried: max_tried.unwrap_or(d.max_tried),
+                    screen: Some(ScreenSettings::for_search(&opt)),
+                    shoot: ShootSettings { min_alt_km, start_alt_km: min_alt_km, ..ShootSettings::default() },
+                    ..d
+                };
+                let exact = crate::chains::table_settings(rtol, miss_tol_km)?;
+                let n = (tdb_s.len() * objectives.len()) as u64;
+                let target = if progress && std::io::stderr().is_terminal() { indicatif::ProgressDrawTarget::stderr() } else { indicatif::ProgressDrawTarget::hidden() };
+                let pb = indicatif::ProgressBar::with_draw_target(Some(n), target);
+                let rows = moonhop_ephem::sweep::sweep(k, ix, &exact, &tdb_s, vinf_kms, &objectives, &opt, &set, &|| pb.inc(1))?;
+                pb.finish_and_clear();
+                Ok(rows)
+            })
+        })
+        .map_err(|f| f.into_pyerr(py))?;
+    let d = PyDict::new(py);
+    let col = |f: &dyn Fn(&moonhop_ephem::sweep::Row) -> Option<f64>| rows.iter().map(|r| f(r).unwrap_or(f64::NAN)).collect::<Vec<f64>>();
+    d.set_item("date", rows.iter().map(|r| moonhop_ephem::time::to_utc_string(moonhop_ephem::time::from_tdb_seconds(r.tdb_s))).collect::<Vec<_>>())?;
+    d.set_item("tdb_s", col(&|r| Some(r.tdb_s)))?;
+    d.set_item("theta_deg", col(&|r| Some(r.theta_deg)))?;
+    d.set_item("objective", rows.iter().map(|r| r.objective.as_str()).collect::<Vec<_>>())?;
+    d.set_item("candidates", rows.iter().map(|r| r.candidates).collect::<Vec<_>>())?;
+    d.set_item("tried", rows.iter().map(|r| r.tried).collect::<Vec<_>>())?;
+    d.set_item("fly", rows.iter().map(|r| r.fly).collect::<Vec<_>>())?;
+    d.set_item("screened", rows.iter().map(|r| r.screened).collect::<Vec<_>>())?;
+    d.set_item("names", rows.iter().map(|r| r.best.as_ref().map(|b| b.names.join(" > "))).collect::<Vec<_>>())?;
+    d.set_item("model_rank", rows.iter().map(|r| r.best.as_ref().map(|b| b.model_rank)).collect::<Vec<_>>())?;
+    d.set_item("real_cost", col(&|r| r.best.as_ref().map(|b| b.real_cost)))?;
+    d.set_item("final_vinf_kms", col(&|r| r.best.as_ref().map(|b| b.final_vinf_kms)))?;
+    d.set_item("dv_kms", col(&|r| r.best.as_ref().map(|b| b.dv_kms)))?;
+    d.set_item("tof_days", col(&|r| r.best.as_ref().map(|b| b.tof_days)))?;
+    d.set_item("end_alt_km", col(&|r| r.best.as_ref().map(|b| b.end_alt_km)))?;
+    d.set_item("error", rows.iter().map(|r| r.error.clone()).collect::<Vec<_>>())?;
+    Ok(d)
+}
+
 /// Candidates the model search should propose for flights of at most `max_tried` (default
 /// `moonhop_ephem::fly::Settings`'s) candidates, with or without the model screen
 /// (`moonhop_ephem::fly::Settings::pool`).

@@ -449,6 +449,9 @@ fn _moonhop(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(ephem::ephemeris_chain, m)?)?;
     m.add_function(wrap_pyfunction!(ephem::fly_chains, m)?)?;
     m.add_function(wrap_pyfunction!(ephem::fly_pool, m)?)?;
+    m.add_function(wrap_pyfunction!(ephem::sweep_window, m)?)?;
+    m.add_function(wrap_pyfunction!(ephem::sweep_dates, m)?)?;
+    m.add("SWEEP_COLUMNS", moonhop_ephem::sweep::COLUMNS.to_vec())?;
     m.add_function(wrap_pyfunction!(ephem::ephemeris_se_rot, m)?)?;
     m.add_function(wrap_pyfunction!(ephem::first_flyby, m)?)?;
     m.add_function(wrap_pyfunction!(oem::sampling_defaults, m)?)?;
