@@ -424,22 +424,14 @@ def launch_window(
     if db.path is None:
         raise InvalidInputError("client= needs a database opened from a file (its workers open it by path)")
     chunks = [dates[i:i + int(chunk_dates)] for i in range(0, len(dates), int(chunk_dates))]
-    futures = client.map(_window_chunk, [os.fspath(db.path)] * len(chunks), [ephemeris] * len(chunks), chunks,
+    futures = client.map(db._sweep_chunk, [os.fspath(db.path)] * len(chunks), [ephemeris] * len(chunks), chunks,
                          [kw] * len(chunks), pure=False)
     return _window_frame(client.gather(futures))
 
 
-def _window_chunk(db_path: str, ephemeris: Optional[str], dates: List[float], kw: Dict[str, Any]) -> Dict[str, Any]:
-    """One chunk of a distributed :func:`launch_window`, on a worker."""
-    from .database import Database as _Db
-    from .dates import _open_ephemeris
-
-    db = _Db.open(db_path)
-    return dict(_moonhop.sweep_window(_open_ephemeris(ephemeris), db.chain_index, dates, progress=False, **kw))
-
-
 def _window_frame(parts: Sequence[Mapping[str, Any]]) -> pl.DataFrame:
-    """The rows of :func:`launch_window` from the binding's column dicts, in order."""
+    """The rows of :func:`launch_window` from the binding's column dicts (of
+    ``_moonhop.sweep_window``), in order."""
     schema = {"date": pl.String, "tdb_s": pl.Float64, "theta_deg": pl.Float64, "objective": pl.String,
               "candidates": pl.Int64, "tried": pl.Int64, "fly": pl.Int64, "screened": pl.Int64, "names": pl.String,
               "model_rank": pl.Int64, "real_cost": pl.Float64, "final_vinf_kms": pl.Float64, "dv_kms": pl.Float64,

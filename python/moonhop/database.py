@@ -350,6 +350,15 @@ class Database:
 
         return launch_window(self, start, end, vinf_kms, **kw)
 
+    @staticmethod
+    def _sweep_chunk(db_path: str, ephemeris: Optional[str], dates: List[float], kw: Dict[str, Any]) -> Dict[str, Any]:
+        """One chunk of a distributed :func:`moonhop.chains.launch_window`, on a Dask worker:
+        the database opened from its path, the binding's columns."""
+        from .dates import _open_ephemeris
+
+        db = Database.open(db_path)
+        return dict(_moonhop.sweep_window(_open_ephemeris(ephemeris), db.chain_index, dates, progress=False, **kw))
+
     def windows(self, family: Union[str, Sequence[str]], vinf_kms: float, start: Any, end: Any,
                 ephemeris: Optional[str] = None) -> pl.DataFrame:
         """The date intervals in which the families matching ``family`` exist at the level
