@@ -237,8 +237,9 @@ def search(
             their exact speeds and phases, dropped when a leg has no solution there, passes
             through the Moon's sphere of influence mid-leg, lies near the end of its family's
             coverage, or a flyby leaves the altitude band; the others are flown best first by
-            the objective on their exact legs. False flies the candidates in the model
-            search's order, as it gave them.
+            the objective on their exact legs, then (if they run out before ``max_tried``
+            flights) the dropped ones in the model's order. False flies the candidates in the
+            model search's order, as it gave them.
 
     Returns:
         :class:`Chains`, best first (ties broken by fewer legs then TOF; with flights, by

@@ -8,7 +8,9 @@
 //! influence mid-leg, lies near the end of its family's coverage, or a flyby leaves the
 //! altitude band. Those that pass are ranked by the objective on their exact legs (ties by the
 //! model's order) and flown in that order, their exact legs as the start of the
-//! re-convergence. They are flown in batches of [`Settings::batch`], the candidates of a batch in
+//! re-convergence; when they run out before [`Settings::max_tried`] flights, those it dropped
+//! follow in the model's order (the screen orders the flights, it never makes fewer of them).
+//! They are flown in batches of [`Settings::batch`], the candidates of a batch in
 //! parallel: each chain's legs re-converged one after the other with a massless Moon
 //! ([`crate::chain::patched_on_table`]), then, when none was lost, the chain flown with the
 //! Moon's gravity ([`crate::shoot::shoot`]). A candidate that loses a leg or is infeasible with
@@ -167,7 +169,7 @@ impl Tried {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Flown {
     /// Every candidate looked at: those flown, in the order they were flown (the screen's), then
-    /// those the screen dropped, in the model's order.
+    /// those the screen dropped that no flight reached, in the model's order.
     pub tried: Vec<Tried>,
     /// Indices into `tried` of the chains that fly, best first by real cost (at most `want`).
     pub best: Vec<usize>,
@@ -295,24 +297,28 @@ fn exact_legs(s: &Screened) -> Vec<TableLeg> {
         .collect()
 }
 
-/// A candidate waiting for its flight: its model rank and the legs to fly.
+/// A candidate waiting for its flight: its model rank, the legs to fly and, for one the
+/// screen dropped, what it says when no flight reaches it.
 struct Queued {
     rank: usize,
     legs: Vec<TableLeg>,
+    screened: Option<Tried>,
 }
 
-/// The candidates in the order they are flown, and those the screen dropped (in the model's
-/// order): without a screen, all of them as the search gave them; with it, those that pass
-/// by their exact score, ties by model rank, with their exact legs (screened in parallel).
+/// The candidates in the order they are flown: without a screen, all of them as the search
+/// gave them; with it (screened in parallel), first those that pass, by their exact score,
+/// ties by model rank, with their exact legs, then those it dropped, in the model's order with
+/// their table legs (flown only when the others ran out before `max_tried` flights: the
+/// screen orders the flights, it never makes fewer of them).
 fn flight_order(
     index: &BranchIndex,
     exact: &ExactSettings,
     candidates: &[Vec<TableLeg>],
     objective: Objective,
     screen: Option<&ScreenSettings>,
-) -> (Vec<Queued>, Vec<Tried>) {
+) -> Vec<Queued> {
     let Some(sc) = screen else {
-        return (candidates.iter().enumerate().map(|(rank, c)| Queued { rank, legs: c.clone() }).collect(), Vec::new());
+        return candidates.iter().enumerate().map(|(rank, c)| Queued { rank, legs: c.clone(), screened: None }).collect();
     };
     let screener = Screener::new(index, exact, *sc);
     let screened: Vec<_> = candidates.par_iter().map(|c| screener.screen(None, &planned(c), objective)).collect();
@@ -320,17 +326,21 @@ fn flight_order(
     let mut out = Vec::new();
     for (rank, r) in screened.into_iter().enumerate() {
         match r {
-            Ok(s) => pass.push((s.score, Queued { rank, legs: exact_legs(&s) })),
-            Err(why) => out.push(Tried {
+            Ok(s) => pass.push((s.score, Queued { rank, legs: exact_legs(&s), screened: None })),
+            Err(why) => out.push(Queued {
                 rank,
-                outcome: Outcome::Screened { rule: why.name(), reason: why.to_string() },
-                patched: no_patch(),
-                shot: None,
+                legs: candidates[rank].clone(),
+                screened: Some(Tried {
+                    rank,
+                    outcome: Outcome::Screened { rule: why.name(), reason: why.to_string() },
+                    patched: no_patch(),
+                    shot: None,
+                }),
             }),
         }
     }
     pass.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.rank.cmp(&b.1.rank)));
-    (pass.into_iter().map(|(_, q)| q).collect(), out)
+    pass.into_iter().map(|(_, q)| q).chain(out).collect()
 }
 
 fn no_patch() -> Patched {
@@ -349,7 +359,7 @@ fn fly_with(
     deploy: Option<(&Release, &FirstFlyby)>,
 ) -> Result<Flown> {
     set.validate()?;
-    let (order, mut dropped) = flight_order(index, exact, candidates, objective, set.screen.as_ref());
+    let order = flight_order(index, exact, candidates, objective, set.screen.as_ref());
     let mut tried: Vec<Tried> = Vec::new();
     let limit = order.len().min(set.max_tried);
     let mut start = 0;
@@ -373,6 +383,9 @@ fn fly_with(
         .collect();
     best.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
     best.truncate(set.want);
+    // Those the screen dropped and no flight reached, in the model's order.
+    let mut dropped: Vec<Tried> = order.into_iter().skip(start).filter_map(|q| q.screened).collect();
+    dropped.sort_by_key(|t| t.rank);
     tried.append(&mut dropped);
     Ok(Flown { tried, best: best.into_iter().map(|(_, i)| i).collect(), candidates: candidates.len() })
 }
