@@ -31,7 +31,7 @@ import tempfile
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 # Config keys that former binaries do not know (each takes its former behaviour by default).
-NEWER_KEYS = ("integrator", "scan_rtol", "scan_refine_levels")
+NEWER_KEYS = ("integrator", "scan_rtol", "scan_refine_levels", "seed_tof_margin_days")
 
 
 def build(exe: str, config: str, threads: int, extra_toml: str = "", old: bool = False) -> dict:

@@ -24,6 +24,8 @@ pub const MAX_VINF_KMS: f64 = 5.0;
 /// row still meets `miss_tol_km` when re-propagated at a tighter tolerance (the build's own
 /// integration error at arrival is up to 5e-4 km at rtol 2e-14 over 180 days, `data/default-build.toml`).
 pub const CONVERGE_FRACTION: f64 = 0.1;
+/// Default of [`BuildConfig::seed_tof_margin_days`], days.
+pub const DEFAULT_SEED_TOF_MARGIN_DAYS: f64 = 20.0;
 /// Branch ids of work item `k` are `k * BRANCH_ID_STRIDE + j`.
 pub const BRANCH_ID_STRIDE: u64 = 1_000_000;
 
@@ -62,6 +64,10 @@ pub struct BuildConfig {
     pub mirror_seeds: bool,
     /// Extra seed scans in the middle of the widest theta0 holes left by the seeds (0: none).
     pub reseed_scans: usize,
+    /// The seed and reseed scans reach this far past `max_tof_days`, days (0: not at all); a
+    /// branch they meet only there is walked in theta0 until it enters the range, and traced
+    /// from there (`moonhop_families::continuation::LevelConfig::seed_tof_margin_days`).
+    pub seed_tof_margin_days: f64,
     /// Largest continuation step (scaled units: deg of latitude, days, deg of theta0); it bounds
     /// the theta0 spacing of a branch's rows.
     pub ds_max: f64,
@@ -88,6 +94,7 @@ impl Default for BuildConfig {
             impact_alt_km: 100.0,
             mirror_seeds: true,
             reseed_scans: 4,
+            seed_tof_margin_days: DEFAULT_SEED_TOF_MARGIN_DAYS,
             ds_max: 1.0,
             integrator: "batched".into(),
         }
@@ -200,6 +207,8 @@ impl BuildConfig {
         if self.reseed_scans > 64 {
             return Err(config_err("reseed_scans", format!("{} is more than 64", self.reseed_scans)));
         }
+        let room = MAX_TOF_DAYS - self.max_tof_days;
+        finite_in("seed_tof_margin_days", self.seed_tof_margin_days, 0.0, room, &format!("must lie in [0, {room}] (max_tof_days plus it at most {MAX_TOF_DAYS})"))?;
         if !["batched", "scalar"].contains(&self.integrator.as_str()) {
             return Err(config_err("integrator", format!("{:?} is neither \"batched\" nor \"scalar\"", self.integrator)));
         }
@@ -248,7 +257,14 @@ impl BuildConfig {
         };
         let d = ContinuationConfig::default();
         let continuation = ContinuationConfig { ds_max: self.ds_max, ds_init: d.ds_init.min(self.ds_max), ..d };
-        LevelConfig { scan, continuation, seed_theta0_deg: self.seed_theta0_deg.clone(), mirror_seeds: self.mirror_seeds, reseed_scans: self.reseed_scans }
+        LevelConfig {
+            scan,
+            continuation,
+            seed_theta0_deg: self.seed_theta0_deg.clone(),
+            mirror_seeds: self.mirror_seeds,
+            reseed_scans: self.reseed_scans,
+            seed_tof_margin_days: self.seed_tof_margin_days,
+        }
     }
 
     /// The config as TOML (what the database metadata records).

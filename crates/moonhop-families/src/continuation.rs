@@ -246,6 +246,8 @@ async fn correct_arclength(
 struct Traced {
     members: Vec<Transfer>,
     end: BranchEnd,
+    /// Where a walk from beyond the TOF range stepped into it ([`Walk::entry_tof_s`]).
+    entry: Option<X>,
 }
 
 /// The last accepted point of each direction of one branch, so that on a closed curve the two
@@ -301,6 +303,9 @@ struct Walk<'a> {
     cfg: &'a ContinuationConfig,
     max_tof_s: f64,
     impact_radius_km: f64,
+    /// A walk that starts beyond the table's TOF range: it ends at its first point with a TOF
+    /// at most this (s), which it returns as [`Traced::entry`] ([`approach_in`]).
+    entry_tof_s: Option<f64>,
 }
 
 async fn trace_direction(r: &Rounds, w: &Walk<'_>, start: &Transfer, sign: f64, company: &Company<'_>) -> Traced {
@@ -329,17 +334,22 @@ async fn trace_direction(r: &Rounds, w: &Walk<'_>, start: &Transfer, sign: f64, 
     let mut hist = std::collections::VecDeque::from([(0.0, x0)]);
     loop {
         if company.frontiers.borrow()[other].met {
-            return Traced { members, end: BranchEnd::Closed };
+            return Traced { members, end: BranchEnd::Closed, entry: None };
         }
         if company.claims.is_some_and(|(c, k)| c.cancelled(k)) {
-            return Traced { members, end: BranchEnd::Lost };
+            return Traced { members, end: BranchEnd::Lost, entry: None };
         }
         if members.len() >= cfg.max_points {
-            return Traced { members, end: BranchEnd::MaxPoints };
+            return Traced { members, end: BranchEnd::MaxPoints, entry: None };
         }
         let Some(t) = rows.as_ref().and_then(|rows| tangent(rows, &prev_t)) else {
-            return Traced { members, end: BranchEnd::Lost };
+            return Traced { members, end: BranchEnd::Lost, entry: None };
         };
+        if let Some(e) = w.entry_tof_s
+            && !heading_in(&x, &t, e / SECONDS_PER_DAY, cfg.ds_max * cfg.max_points.saturating_sub(members.len()) as f64)
+        {
+            return Traced { members, end: BranchEnd::MaxPoints, entry: None };
+        }
         let jump_ok = |s: &Step, xp: &X, ds: f64| (s.x - xp).norm() <= cfg.max_jump * ds;
         let step = loop {
             if ds < cfg.ds_min {
@@ -356,13 +366,16 @@ async fn trace_direction(r: &Rounds, w: &Walk<'_>, start: &Transfer, sign: f64, 
             }
         };
         let Some((mut s, xp)) = step else {
-            return Traced { members, end: BranchEnd::Lost };
+            return Traced { members, end: BranchEnd::Lost, entry: None };
         };
         let mut verify = !s.verified;
         let (tr, grown) = loop {
             let xn = s.x;
             if let Some(k) = s.quadratic {
                 k_walk.set(k);
+            }
+            if w.entry_tof_s.is_some_and(|e| xn[1] > 0.0 && xn[1] * SECONDS_PER_DAY <= e) {
+                return Traced { members, end: BranchEnd::TofRange, entry: Some(xn) };
             }
             if !(xn[1] > 0.0) || xn[1] * SECONDS_PER_DAY > w.max_tof_s {
                 let last = members.last().unwrap_or(start);
@@ -375,10 +388,10 @@ async fn trace_direction(r: &Rounds, w: &Walk<'_>, start: &Transfer, sign: f64, 
                     }
                     members.push(edge);
                 }
-                return Traced { members, end: BranchEnd::TofRange };
+                return Traced { members, end: BranchEnd::TofRange, entry: None };
             }
             let Some((dep, tof_s)) = point(w.vinf, w.sub, &xn) else {
-                return Traced { members, end: BranchEnd::Lost };
+                return Traced { members, end: BranchEnd::Lost, entry: None };
             };
             let rep = Report { status: Status::Converged, lat_rad: dep.lat_rad, tof_s, miss_km: f64::NAN, iterations: s.iterations };
             // The description of this point and the first correction of the next step go in the
@@ -399,7 +412,7 @@ async fn trace_direction(r: &Rounds, w: &Walk<'_>, start: &Transfer, sign: f64, 
                 _ => (described.await, None),
             };
             let Some(tr) = tr else {
-                return Traced { members, end: BranchEnd::Lost };
+                return Traced { members, end: BranchEnd::Lost, entry: None };
             };
             if verify && s.from_miss > 0.0 {
                 // The unevaluated step's miss, measured by the description.
@@ -413,7 +426,7 @@ async fn trace_direction(r: &Rounds, w: &Walk<'_>, start: &Transfer, sign: f64, 
             verify = false;
             match correct(xn, xp, t, s.iterations, false, f64::INFINITY).await {
                 Some(v) if jump_ok(&v, &xp, ds) => s = v,
-                _ => return Traced { members, end: BranchEnd::Lost },
+                _ => return Traced { members, end: BranchEnd::Lost, entry: None },
             }
         };
         let xn = s.x;
@@ -429,7 +442,7 @@ async fn trace_direction(r: &Rounds, w: &Walk<'_>, start: &Transfer, sign: f64, 
         ds = grown;
         // Back at the start (theta0 modulo 360): the branch is a closed curve.
         if comes_back(x - x0, arclength, cfg.ds_max) {
-            return Traced { members, end: BranchEnd::Closed };
+            return Traced { members, end: BranchEnd::Closed, entry: None };
         }
         // Or where the other direction stands, walking towards this one: the curve is closed
         // and the two walks cover it; this point is kept and the walks end.
@@ -459,12 +472,44 @@ async fn trace_direction(r: &Rounds, w: &Walk<'_>, start: &Transfer, sign: f64, 
         }
         members.push(tr);
         if impact {
-            return Traced { members, end: BranchEnd::EarthImpact };
+            return Traced { members, end: BranchEnd::EarthImpact, entry: None };
         }
         if met {
-            return Traced { members, end: BranchEnd::Closed };
+            return Traced { members, end: BranchEnd::Closed, entry: None };
+        }
+        if let Some(e) = w.entry_tof_s
+            && !approaching(&members, e / SECONDS_PER_DAY, cfg.max_points)
+        {
+            return Traced { members, end: BranchEnd::MaxPoints, entry: None };
         }
     }
+}
+
+/// Does a walk from beyond the TOF range, at `x` with tangent `t`, head into the range (TOF at
+/// most `entry_days`) within the arclength `left`? Along its tangent, the TOF must come down and
+/// reach the range within it.
+fn heading_in(x: &X, t: &X, entry_days: f64, left: f64) -> bool {
+    -t[1] > 0.0 && x[1] - entry_days <= -t[1] * left
+}
+
+/// Points over which a walk from beyond the TOF range measures how fast it comes down
+/// ([`approaching`]).
+pub const APPROACH_WINDOW_POINTS: usize = 8;
+
+/// Does a walk from beyond the TOF range (its members so far) still come down towards the
+/// range, at most `entry_days`, fast enough to get there within `max_points`? The TOF's descent
+/// per point over the last [`APPROACH_WINDOW_POINTS`] points, kept up, must bring it into the
+/// range within the points left. Many branches beyond the range keep their TOF for tens of
+/// degrees of theta0 (the many-revolution families AAAAAAAAio ... at v-infinity 0.9 km/s change
+/// by 0.1 d over 60 deg): a walk along one stops after the window instead of the whole budget.
+fn approaching(members: &[Transfer], entry_days: f64, max_points: usize) -> bool {
+    let n = members.len();
+    if n < APPROACH_WINDOW_POINTS {
+        return true;
+    }
+    let now = members[n - 1].tof_days;
+    let rate = (members[n - APPROACH_WINDOW_POINTS].tof_days - now) / (APPROACH_WINDOW_POINTS - 1) as f64;
+    rate > 0.0 && now - entry_days <= rate * max_points.saturating_sub(n) as f64
 }
 
 /// A branch that ends at an Earth impact gets a last converged member whose perigee lies at
@@ -573,6 +618,21 @@ async fn trace_claimed(
     cfg: &ContinuationConfig,
     claims: Option<(&Claims<'_>, usize)>,
 ) -> Branch {
+    trace_entering(r, start, id, scan, cfg, claims, None).await.0
+}
+
+/// [`trace_claimed`], and with `entry_tof_days` a walk from beyond the table's TOF range: each
+/// direction ends where it first steps to a TOF at most `entry_tof_days`, and that point is
+/// returned (backward direction first).
+async fn trace_entering(
+    r: &Rounds,
+    start: &Transfer,
+    id: u64,
+    scan: &ScanConfig,
+    cfg: &ContinuationConfig,
+    claims: Option<(&Claims<'_>, usize)>,
+    entry_tof_days: Option<f64>,
+) -> (Branch, [Option<X>; 2]) {
     let cc = CorrectorConfig { max_iterations: cfg.max_iterations, ..scan.corrector };
     let w = Walk {
         vinf: start.vinf_kms,
@@ -581,11 +641,13 @@ async fn trace_claimed(
         cfg,
         max_tof_s: scan.max_tof_days * SECONDS_PER_DAY,
         impact_radius_km: R_EARTH + scan.impact_alt_km,
+        entry_tof_s: entry_tof_days.map(|d| d * SECONDS_PER_DAY),
     };
     let frontiers = std::cell::RefCell::new([Frontier::default(), Frontier::default()]);
     let (c0, c1) = (Company { frontiers: &frontiers, dir: 0, claims }, Company { frontiers: &frontiers, dir: 1, claims });
     let (bwd, fwd) = join2(trace_direction(r, &w, start, -1.0, &c0), trace_direction(r, &w, start, 1.0, &c1)).await;
     let met = frontiers.borrow().iter().any(|f| f.met);
+    let entries = [bwd.entry, fwd.entry];
     let mut members: Vec<Transfer> = bwd.members.into_iter().rev().collect();
     members.push(start.clone());
     if met || fwd.end != BranchEnd::Closed || bwd.end != BranchEnd::Closed {
@@ -598,7 +660,7 @@ async fn trace_claimed(
         m.branch_id = id;
         m.branch_seq = k as u32;
     }
-    Branch { id, members, ends: [bwd.end, fwd.end] }
+    (Branch { id, members, ends: [bwd.end, fwd.end] }, entries)
 }
 
 /// Traces the branch through a converged transfer, both ways (scalar propagations).
@@ -657,6 +719,11 @@ pub struct LevelConfig {
     /// Extra seed scans placed in the middle of the widest theta0 holes of the families found so
     /// far (largest first), after the configured seeds and the mirrored ones.
     pub reseed_scans: usize,
+    /// The seed scans (and reseed scans) reach this far past the scan's `max_tof_days`, days
+    /// (0: not at all). A transfer found there, beyond the table's range, on no walk yet, is
+    /// walked in theta0 until its branch enters the range ([`APPROACH_MAX_POINTS`] points per
+    /// direction at most), and the branch is traced from there; nothing beyond the range is kept.
+    pub seed_tof_margin_days: f64,
 }
 
 /// Holes in the theta0 coverage of every family (name) of `branches`, widest first: centre and
@@ -685,55 +752,57 @@ pub fn holes(branches: &[Branch], join_deg: f64) -> Vec<(f64, f64)> {
 
 /// Builds every branch of one (v-infinity, departure) level: seed scans at the configured theta0
 /// values in order, each seed not already on a branch traced (in parallel, kept in seed order,
-/// later seeds on an earlier branch dropped), then the mirrored seeds. `id_base` numbers the
-/// branches. Propagations of corrections and continuation run on `engine`.
+/// later seeds on an earlier branch dropped), with the branches that the scan meets only beyond
+/// the TOF range ([`LevelConfig::seed_tof_margin_days`]), then the mirrored seeds, then the
+/// reseed scans. `id_base` numbers the branches. Propagations of corrections and continuation
+/// run on `engine`.
 pub fn build_level(vinf_kms: f64, sub: Subscript, cfg: &LevelConfig, id_base: u64, engine: Engine) -> Result<Vec<Branch>> {
     let r = Rounds::new(engine, cfg.scan.corrector.tol);
     r.block_on(build_level_in(&r, vinf_kms, sub, cfg, id_base))
 }
 
+/// The branches of a level build so far, the walks from beyond the TOF range
+/// ([`approach_in`]), and the next branch id.
+struct LevelState {
+    branches: Vec<Branch>,
+    outside: Vec<Branch>,
+    next_id: u64,
+}
+
+/// Points per direction of a walk from a transfer beyond the table's TOF range
+/// ([`LevelConfig::seed_tof_margin_days`]) before it is given up. Such a walk needs at least one
+/// point per day of TOF it comes down (the steps are at most `ds_max` = 1 in deg and days
+/// combined); the branch of ADCio at v-infinity 0.9 km/s, departure i, in the table's range
+/// between theta0 242.8 and 245.3 deg only, is met by the seed scan at 270 deg at 199.0 d and
+/// enters the range after 37 points.
+pub const APPROACH_MAX_POINTS: usize = 64;
+
 /// [`build_level`] as a task of [`Rounds`], so that several levels advance in the same rounds.
 pub async fn build_level_in(r: &Rounds, vinf_kms: f64, sub: Subscript, cfg: &LevelConfig, id_base: u64) -> Result<Vec<Branch>> {
     cfg.scan.validate()?;
-    let mut branches: Vec<Branch> = Vec::new();
-    let mut next_id = id_base;
+    let beyond = ScanConfig { max_tof_days: cfg.scan.max_tof_days + cfg.seed_tof_margin_days.max(0.0), ..cfg.scan };
+    beyond.validate()?;
+    let mut st = LevelState { branches: Vec::new(), outside: Vec::new(), next_id: id_base };
     let mut seeds_all: Vec<Transfer> = Vec::new();
     for &th in &cfg.seed_theta0_deg {
-        let dep = Departure::new(vinf_kms, th.to_radians(), sub, 0.0)?;
-        let sols = crate::scan::solve_in(r, &dep, &cfg.scan).await?;
-        let fresh: Vec<Transfer> = sols
-            .into_iter()
-            .filter(|s| s.status == Status::Converged && !branches.iter().any(|b| branch_contains(b, s)))
-            .collect();
-        seeds_all.extend(fresh.iter().cloned());
-        add_branches(r, &mut branches, &mut next_id, fresh, cfg).await;
+        let fresh = seed_scan(r, vinf_kms, sub, th, cfg, &beyond, &mut st).await?;
+        seeds_all.extend(fresh);
     }
     if cfg.mirror_seeds {
-        let mirrored: Vec<Transfer> = seeds_all.iter().map(mirror).collect();
-        let seeds: Vec<(Departure, f64)> = mirrored
-            .iter()
-            .filter_map(|m| Departure::new(vinf_kms, m.theta0_deg.to_radians(), sub, m.lat0_deg.to_radians()).ok().map(|d| (d, m.tof_days)))
-            .collect();
-        let tasks: Vec<Task<'_, Option<Transfer>>> = seeds
-            .iter()
-            .map(|(d, tof)| {
-                let s = [crate::scan::Seed { lat_rad: d.lat_rad, tof_s: tof * SECONDS_PER_DAY }];
-                Box::pin(async move { solve_from_seeds_in(r, d, &s, &cfg.scan).await.into_iter().next() }) as Task<'_, _>
-            })
-            .collect();
-        let corrected: Vec<Transfer> = join_all(tasks).await.into_iter().flatten().collect();
+        let points: Vec<X> = seeds_all.iter().map(mirror).map(|m| X::new(m.lat0_deg, m.tof_days, m.theta0_deg)).collect();
+        let corrected = correct_points(r, vinf_kms, sub, &points, &cfg.scan).await;
         let fresh: Vec<Transfer> = corrected
             .into_iter()
-            .filter(|s| s.status == Status::Converged && !branches.iter().any(|b| branch_contains(b, s)))
+            .filter(|s| s.status == Status::Converged && !st.branches.iter().any(|b| branch_contains(b, s)))
             .collect();
-        add_branches(r, &mut branches, &mut next_id, fresh, cfg).await;
+        add_branches(r, &mut st.branches, &mut st.next_id, fresh, cfg).await;
     }
     // Reseed in the widest holes; an angle already scanned is not scanned again.
     let join = 2.0 * cfg.continuation.ds_max.max(1.0);
     let mut tried: Vec<f64> = cfg.seed_theta0_deg.clone();
     let near = |t: f64, u: f64| wrap180_deg(t - u).abs() < 2.0;
     for _ in 0..cfg.reseed_scans {
-        let Some(th) = holes(&branches, join)
+        let Some(th) = holes(&st.branches, join)
             .into_iter()
             .map(|(c, _)| (c * 1e6).round() / 1e6)
             .find(|&c| !tried.iter().any(|&t| near(t, c)))
@@ -741,15 +810,100 @@ pub async fn build_level_in(r: &Rounds, vinf_kms: f64, sub: Subscript, cfg: &Lev
             break;
         };
         tried.push(th);
-        let dep = Departure::new(vinf_kms, th.to_radians(), sub, 0.0)?;
-        let fresh: Vec<Transfer> = crate::scan::solve_in(r, &dep, &cfg.scan)
-            .await?
-            .into_iter()
-            .filter(|s| s.status == Status::Converged && !branches.iter().any(|b| branch_contains(b, s)))
-            .collect();
-        add_branches(r, &mut branches, &mut next_id, fresh, cfg).await;
+        seed_scan(r, vinf_kms, sub, th, cfg, &beyond, &mut st).await?;
     }
-    Ok(branches)
+    Ok(st.branches)
+}
+
+/// One seed scan at `theta0_deg` (to the TOF of `beyond`): the branches through its transfers
+/// in the TOF range that lie on no branch yet, and those through the transfers beyond it that
+/// lie on no walk yet, traced from where their walks enter the range ([`approach_in`]). Returns
+/// the scan's fresh transfers in the range (the seeds that are mirrored).
+async fn seed_scan(
+    r: &Rounds,
+    vinf_kms: f64,
+    sub: Subscript,
+    theta0_deg: f64,
+    cfg: &LevelConfig,
+    beyond: &ScanConfig,
+    st: &mut LevelState,
+) -> Result<Vec<Transfer>> {
+    let dep = Departure::new(vinf_kms, theta0_deg.to_radians(), sub, 0.0)?;
+    let max_days = cfg.scan.max_tof_days;
+    let past_range = |s: &Transfer| beyond.max_tof_days > max_days && s.tof_days > max_days;
+    let (past, fresh): (Vec<Transfer>, Vec<Transfer>) = crate::scan::solve_in(r, &dep, beyond)
+        .await?
+        .into_iter()
+        .filter(|s| s.status == Status::Converged && !st.branches.iter().any(|b| branch_contains(b, s)))
+        .partition(past_range);
+    let LevelState { branches, outside, next_id } = st;
+    let ((), (walks, entries)) = join2(
+        add_branches(r, branches, next_id, fresh.clone(), cfg),
+        approach_in(r, &past, outside, beyond, max_days, &cfg.continuation),
+    )
+    .await;
+    outside.extend(walks);
+    let entered: Vec<Transfer> = correct_points(r, vinf_kms, sub, &entries, &cfg.scan)
+        .await
+        .into_iter()
+        .filter(|s| s.status == Status::Converged && !branches.iter().any(|b| branch_contains(b, s)))
+        .collect();
+    add_branches(r, branches, next_id, entered, cfg).await;
+    Ok(fresh)
+}
+
+/// Walks from transfers beyond the table's TOF range (`seeds`, in order; those on a walk of
+/// `outside` are not walked again), in theta0 both ways with the TOF bound of `beyond`, each
+/// direction until it steps into the range (TOF at most `max_days`), leaves `beyond`'s range,
+/// hits the Earth, or has walked [`APPROACH_MAX_POINTS`] points. A walk that passes through a
+/// later seed stops that one, as in [`trace_seeds_in`]. Returns the walks and the points where
+/// they entered the range, in seed order (backward direction first).
+async fn approach_in(
+    r: &Rounds,
+    seeds: &[Transfer],
+    outside: &[Branch],
+    beyond: &ScanConfig,
+    max_days: f64,
+    cfg: &ContinuationConfig,
+) -> (Vec<Branch>, Vec<X>) {
+    let cfg = ContinuationConfig { max_points: cfg.max_points.min(APPROACH_MAX_POINTS), ..*cfg };
+    let on_walk: Vec<bool> = seeds.iter().map(|s| outside.iter().any(|k| branch_contains(k, s))).collect();
+    let claims = Claims { seeds, cancelled: std::cell::RefCell::new(on_walk) };
+    let none = || (Branch { id: 0, members: Vec::new(), ends: [BranchEnd::Lost; 2] }, [None, None]);
+    let tasks: Vec<Task<'_, (Branch, [Option<X>; 2])>> = seeds
+        .iter()
+        .enumerate()
+        .map(|(k, s)| match claims.cancelled(k) {
+            true => Box::pin(std::future::ready(none())) as Task<'_, _>,
+            false => Box::pin(trace_entering(r, s, 0, beyond, &cfg, Some((&claims, k)), Some(max_days))),
+        })
+        .collect();
+    let mut walks = Vec::new();
+    let mut entries = Vec::new();
+    for (b, e) in join_all(tasks).await {
+        if !b.members.is_empty() {
+            walks.push(b);
+        }
+        entries.extend(e.into_iter().flatten());
+    }
+    (walks, entries)
+}
+
+/// Points `(lat0 deg, TOF d, theta0 deg)` near transfers, each corrected at its theta0 (in
+/// parallel); the converged ones in order.
+async fn correct_points(r: &Rounds, vinf_kms: f64, sub: Subscript, points: &[X], scan: &ScanConfig) -> Vec<Transfer> {
+    let seeds: Vec<(Departure, f64)> = points
+        .iter()
+        .filter_map(|x| Departure::new(vinf_kms, x[2].to_radians(), sub, x[0].to_radians()).ok().map(|d| (d, x[1])))
+        .collect();
+    let tasks: Vec<Task<'_, Option<Transfer>>> = seeds
+        .iter()
+        .map(|(d, tof)| {
+            let s = [crate::scan::Seed { lat_rad: d.lat_rad, tof_s: tof * SECONDS_PER_DAY }];
+            Box::pin(async move { solve_from_seeds_in(r, d, &s, scan).await.into_iter().next() }) as Task<'_, _>
+        })
+        .collect();
+    join_all(tasks).await.into_iter().flatten().collect()
 }
 
 async fn add_branches(r: &Rounds, branches: &mut Vec<Branch>, next_id: &mut u64, fresh: Vec<Transfer>, cfg: &LevelConfig) {
