@@ -752,20 +752,22 @@ pub fn holes(branches: &[Branch], join_deg: f64) -> Vec<(f64, f64)> {
 
 /// Builds every branch of one (v-infinity, departure) level: seed scans at the configured theta0
 /// values in order, each seed not already on a branch traced (in parallel, kept in seed order,
-/// later seeds on an earlier branch dropped), with the branches that the scan meets only beyond
-/// the TOF range ([`LevelConfig::seed_tof_margin_days`]), then the mirrored seeds, then the
-/// reseed scans. `id_base` numbers the branches. Propagations of corrections and continuation
-/// run on `engine`.
+/// later seeds on an earlier branch dropped), then the mirrored seeds, then the reseed scans,
+/// and last the branches that the seed and reseed scans meet only beyond the TOF range
+/// ([`LevelConfig::seed_tof_margin_days`]), traced from where their walks entered it. `id_base`
+/// numbers the branches. Propagations of corrections and continuation run on `engine`.
 pub fn build_level(vinf_kms: f64, sub: Subscript, cfg: &LevelConfig, id_base: u64, engine: Engine) -> Result<Vec<Branch>> {
     let r = Rounds::new(engine, cfg.scan.corrector.tol);
     r.block_on(build_level_in(&r, vinf_kms, sub, cfg, id_base))
 }
 
 /// The branches of a level build so far, the walks from beyond the TOF range
-/// ([`approach_in`]), and the next branch id.
+/// ([`approach_in`]), the points where they entered the range (traced last), and the next
+/// branch id.
 struct LevelState {
     branches: Vec<Branch>,
     outside: Vec<Branch>,
+    entries: Vec<X>,
     next_id: u64,
 }
 
@@ -773,8 +775,8 @@ struct LevelState {
 /// ([`LevelConfig::seed_tof_margin_days`]) before it is given up. Such a walk needs at least one
 /// point per day of TOF it comes down (the steps are at most `ds_max` = 1 in deg and days
 /// combined); the branch of ADCio at v-infinity 0.9 km/s, departure i, in the table's range
-/// between theta0 242.8 and 245.3 deg only, is met by the seed scan at 270 deg at 199.0 d and
-/// enters the range after 37 points.
+/// between theta0 242.8 and 245.3 deg only, is met by the seed scan at 270 deg at 199.0 d,
+/// some 25 deg of theta0 away.
 pub const APPROACH_MAX_POINTS: usize = 64;
 
 /// [`build_level`] as a task of [`Rounds`], so that several levels advance in the same rounds.
@@ -782,7 +784,7 @@ pub async fn build_level_in(r: &Rounds, vinf_kms: f64, sub: Subscript, cfg: &Lev
     cfg.scan.validate()?;
     let beyond = ScanConfig { max_tof_days: cfg.scan.max_tof_days + cfg.seed_tof_margin_days.max(0.0), ..cfg.scan };
     beyond.validate()?;
-    let mut st = LevelState { branches: Vec::new(), outside: Vec::new(), next_id: id_base };
+    let mut st = LevelState { branches: Vec::new(), outside: Vec::new(), entries: Vec::new(), next_id: id_base };
     let mut seeds_all: Vec<Transfer> = Vec::new();
     for &th in &cfg.seed_theta0_deg {
         let fresh = seed_scan(r, vinf_kms, sub, th, cfg, &beyond, &mut st).await?;
@@ -812,13 +814,22 @@ pub async fn build_level_in(r: &Rounds, vinf_kms: f64, sub: Subscript, cfg: &Lev
         tried.push(th);
         seed_scan(r, vinf_kms, sub, th, cfg, &beyond, &mut st).await?;
     }
+    // Last, the branches where the walks from beyond the range entered it: before the reseeds
+    // they would move the holes, and the reseed scans with them.
+    let entered: Vec<Transfer> = correct_points(r, vinf_kms, sub, &st.entries, &cfg.scan)
+        .await
+        .into_iter()
+        .filter(|s| s.status == Status::Converged && !st.branches.iter().any(|b| branch_contains(b, s)))
+        .collect();
+    add_branches(r, &mut st.branches, &mut st.next_id, entered, cfg).await;
     Ok(st.branches)
 }
 
 /// One seed scan at `theta0_deg` (to the TOF of `beyond`): the branches through its transfers
-/// in the TOF range that lie on no branch yet, and those through the transfers beyond it that
-/// lie on no walk yet, traced from where their walks enter the range ([`approach_in`]). Returns
-/// the scan's fresh transfers in the range (the seeds that are mirrored).
+/// in the TOF range that lie on no branch yet, and, in the same rounds, the walks from its
+/// transfers beyond the range that lie on no walk yet ([`approach_in`]), whose points of entry
+/// into the range are kept in `st` for the end of the level. Returns the scan's fresh transfers
+/// in the range (the seeds that are mirrored).
 async fn seed_scan(
     r: &Rounds,
     vinf_kms: f64,
@@ -836,19 +847,14 @@ async fn seed_scan(
         .into_iter()
         .filter(|s| s.status == Status::Converged && !st.branches.iter().any(|b| branch_contains(b, s)))
         .partition(past_range);
-    let LevelState { branches, outside, next_id } = st;
-    let ((), (walks, entries)) = join2(
+    let LevelState { branches, outside, entries, next_id } = st;
+    let ((), (walks, entered)) = join2(
         add_branches(r, branches, next_id, fresh.clone(), cfg),
         approach_in(r, &past, outside, beyond, max_days, &cfg.continuation),
     )
     .await;
     outside.extend(walks);
-    let entered: Vec<Transfer> = correct_points(r, vinf_kms, sub, &entries, &cfg.scan)
-        .await
-        .into_iter()
-        .filter(|s| s.status == Status::Converged && !branches.iter().any(|b| branch_contains(b, s)))
-        .collect();
-    add_branches(r, branches, next_id, entered, cfg).await;
+    entries.extend(entered);
     Ok(fresh)
 }
 

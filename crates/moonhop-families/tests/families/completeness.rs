@@ -10,18 +10,18 @@ use moonhop_families::scan::{ScanConfig, solve_in};
 const LAT_TOL_DEG: f64 = 1e-6;
 const TOF_TOL_DAYS: f64 = 1e-6;
 
-struct Ref {
-    sub: Subscript,
-    lat0_deg: f64,
-    tof_days: f64,
-    perigee_km: f64,
+pub(crate) struct Ref {
+    pub(crate) sub: Subscript,
+    pub(crate) lat0_deg: f64,
+    pub(crate) tof_days: f64,
+    pub(crate) perigee_km: f64,
 }
 
 fn reference() -> Vec<Ref> {
     read_reference(concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/reference/bruteforce_vinf1.2_theta60.csv"))
 }
 
-fn read_reference(path: &str) -> Vec<Ref> {
+pub(crate) fn read_reference(path: &str) -> Vec<Ref> {
     let text = std::fs::read_to_string(path).expect("reference CSV");
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();

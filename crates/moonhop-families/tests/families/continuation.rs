@@ -5,7 +5,7 @@ use moonhop_core::globe::moon_se_rot;
 use moonhop_core::propagate::final_state;
 use moonhop_core::{Departure, Subscript, Tolerances};
 use moonhop_families::Transfer;
-use moonhop_families::continuation::{BranchEnd, ContinuationConfig, branch_contains, holes, trace, trace_in, trace_seeds_in};
+use moonhop_families::continuation::{BranchEnd, ContinuationConfig, LevelConfig, branch_contains, build_level, holes, trace, trace_in, trace_seeds_in};
 use moonhop_families::rounds::{Engine, Rounds};
 use moonhop_families::scan::{ScanConfig, solve};
 
@@ -187,4 +187,45 @@ fn val_scipy_a_branch_that_leaves_the_tof_range_holds_the_transfers_up_to_the_bo
     let lat = w[0].lat0_deg + f * (w[1].lat0_deg - w[0].lat0_deg);
     let tof = w[0].tof_days + f * (w[1].tof_days - w[0].tof_days);
     assert!((lat - lat_ref).abs() < 1e-2 && (tof - tof_ref).abs() < 1e-2, "interpolated ({lat}, {tof}) against ({lat_ref}, {tof_ref})");
+}
+
+/// A branch inside the TOF range over a few degrees of theta0 only, between the seed angles, is
+/// reached from a seed scan that meets it beyond the range (`LevelConfig::seed_tof_margin_days`):
+/// the brute-force search (`data/reference/bruteforce-tof195/vinf0.9_theta245_i_lat-45to45.csv`,
+/// scipy only) finds at theta0 245 deg, departure i, a transfer 0.09 d below the 180 d bound
+/// (ADCio) whose branch is in the range over 242.8-245.3 deg only; the seed scan at 270 deg meets
+/// that branch at 199 d. With a margin of 0 the level built from that seed scan misses it.
+#[test]
+fn val_scipy_a_branch_met_only_beyond_the_tof_range_is_traced_inside_it() {
+    use moonhop_families::corrector::Status;
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/reference/bruteforce-tof195/vinf0.9_theta245_i_lat-45to45.csv");
+    let refs: Vec<_> = crate::completeness::read_reference(path).into_iter().filter(|r| r.tof_days > 179.5 && r.tof_days <= 180.0).collect();
+    assert_eq!(refs.len(), 1, "the reference transfer next to the bound");
+    let (lat_ref, tof_ref) = (refs[0].lat0_deg, refs[0].tof_days);
+    let holds = |margin: f64| {
+        let cfg = LevelConfig {
+            scan: ScanConfig { max_tof_days: 180.0, ..ScanConfig::default() },
+            continuation: ContinuationConfig::default(),
+            seed_theta0_deg: vec![270.0],
+            mirror_seeds: false,
+            reseed_scans: 0,
+            seed_tof_margin_days: margin,
+        };
+        let branches = build_level(0.9, Subscript::Inward, &cfg, 0, Engine::Batched).unwrap();
+        assert!(branches.iter().flat_map(|b| &b.members).all(|m| m.tof_days <= 180.0), "a member beyond the range");
+        branches.iter().any(|b| {
+            b.members.windows(2).any(|w| {
+                let (a, c) = (w[0].theta0_deg.min(w[1].theta0_deg), w[0].theta0_deg.max(w[1].theta0_deg));
+                if !(w.iter().all(|m| m.status == Status::Converged) && a <= 245.0 && 245.0 <= c && c - a < 2.0) {
+                    return false;
+                }
+                let f = (245.0 - w[0].theta0_deg) / (w[1].theta0_deg - w[0].theta0_deg);
+                let lat = w[0].lat0_deg + f * (w[1].lat0_deg - w[0].lat0_deg);
+                let tof = w[0].tof_days + f * (w[1].tof_days - w[0].tof_days);
+                (lat - lat_ref).abs() < 1e-2 && (tof - tof_ref).abs() < 1e-2
+            })
+        })
+    };
+    assert!(holds(20.0), "no branch holds the transfer at ({lat_ref}, {tof_ref}) with the margin");
+    assert!(!holds(0.0), "the level without the margin holds it too: the case no longer tests the margin");
 }
