@@ -41,14 +41,13 @@ def test_val_scipy_solve_finds_every_brute_force_transfer_up_to_195_days() -> No
 
 @pytest.mark.slow
 def test_val_scipy_the_shipped_database_holds_every_brute_force_transfer_up_to_its_max_tof() -> None:
-    """Every reference transfer up to the table's TOF bound (180 d) is in the tables, but for
-    branches inside the table's scope over a few degrees of theta0 between seed angles, next to
-    the bound (data/reference/README.md, "Result"; one of 652: ADCio at 0.9 km/s, theta0
-    245 deg, TOF 179.912 d): the misses allowed are within half a day of the bound, at most
-    0.2 %."""
+    """Every reference transfer up to the table's TOF bound (180 d) is in the tables, also those
+    on branches inside the table's scope over a few degrees of theta0 only, between seed angles,
+    which the seed scans meet beyond the bound (`seed_tof_margin_days`; data/reference/README.md,
+    "Result": ADCio at 0.9 km/s, theta0 245 deg, TOF 179.912 d, on a branch inside the range over
+    242.8-245.3 deg only, was the one of 652 missing without it)."""
     res = completeness.main(["--no-solve"])
     n = sum(c.get("table_clear", 0) for c in res["cases"])
     assert n >= 500, f"{n} reference transfers at the table's levels and TOF"
     missed = res["table_missed"]
-    assert all(m["tof_days"] > 179.5 for m in missed), missed
-    assert len(missed) <= 0.002 * n, f"{len(missed)} of {n} missing: {missed}"
+    assert not missed, f"{len(missed)} of {n} missing: {missed}"

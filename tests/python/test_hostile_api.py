@@ -360,7 +360,8 @@ def test_chain_to_ephemeris(one_leg: Any, kw: Dict[str, Any]) -> None:
 # --- builds (configs as dicts; the output's directory does not exist, so nothing is built) -----
 
 CONFIG_KEYS = ["vinf_kms", "departures", "max_tof_days", "max_revs", "seed_theta0_deg", "lat_step_deg", "miss_tol_km",
-               "rtol", "scan_rtol", "scan_refine_levels", "impact_alt_km", "mirror_seeds", "reseed_scans", "ds_max", "integrator", "warp", "",
+               "rtol", "scan_rtol", "scan_refine_levels", "impact_alt_km", "mirror_seeds", "reseed_scans", "seed_tof_margin_days", "ds_max",
+               "integrator", "warp", "",
                "VINF_KMS"]
 CONFIG_VALUES = st.one_of(
     st.sampled_from(HOSTILE_NUMBERS[:-3] + [None, True, "i", "", [], ["i", "i"], ["x"], [1.2, 1.2], [NAN], {"a": 1},

@@ -162,7 +162,8 @@ def test_nan_rows(tiny: Path, tmp_path: Path) -> None:
 # --- configs ----------------------------------------------------------------------------------
 
 KEYS = ["vinf_kms", "departures", "max_tof_days", "max_revs", "seed_theta0_deg", "lat_step_deg", "miss_tol_km", "rtol",
-        "scan_rtol", "scan_refine_levels", "impact_alt_km", "mirror_seeds", "reseed_scans", "ds_max", "integrator", "warp", "Vinf_kms", "vinf-kms",
+        "scan_rtol", "scan_refine_levels", "impact_alt_km", "mirror_seeds", "reseed_scans", "seed_tof_margin_days", "ds_max",
+        "integrator", "warp", "Vinf_kms", "vinf-kms",
         "[table]", "a.b"]
 VALUES = ["nan", "inf", "-inf", "-1", "0", "1e308", '""', '"abc"', "400", '"20:10"', '"x"', "[]", "[nan]", '["x"]',
           '["i", "i"]', "[1.2, 1.2]", "true", "{a = 1}", "18446744073709551616", "1979-05-27", "[[1.0]]", "'''\n'''",

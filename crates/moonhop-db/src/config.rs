@@ -341,4 +341,17 @@ mod tests {
             assert_eq!(level.scan.validate().is_ok(), ok, "the scan's own rtol {r}");
         }
     }
+
+    /// The seed scans' margin past `max_tof_days` keeps their TOF within `MAX_TOF_DAYS`.
+    #[test]
+    fn seed_tof_margin_days_stays_within_the_longest_tof() {
+        let room = MAX_TOF_DAYS - BuildConfig::default().max_tof_days;
+        for (m, ok) in [(0.0, true), (20.0, true), (room, true), (room + 1e-9, false), (-1.0, false), (f64::NAN, false), (f64::INFINITY, false)] {
+            let cfg = BuildConfig { seed_tof_margin_days: m, ..BuildConfig::default() };
+            assert_eq!(cfg.validate().is_ok(), ok, "seed_tof_margin_days {m}");
+        }
+        let at_max = BuildConfig { max_tof_days: MAX_TOF_DAYS, seed_tof_margin_days: 0.0, ..BuildConfig::default() };
+        assert!(at_max.validate().is_ok());
+        assert!(BuildConfig { seed_tof_margin_days: 1.0, ..at_max }.validate().is_err());
+    }
 }
