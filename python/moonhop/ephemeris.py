@@ -214,6 +214,9 @@ class GravityChain:
     #: The correction manoeuvre at a release state (a chain from
     #: :meth:`FirstFlyby.encounter`; included in ``total_dv_kms``), km/s; 0 otherwise.
     deploy_dv_kms: float = 0.0
+    #: True when the restoration with the Moon's full gravity found no flyable chain and the one
+    #: that turned the Moon's gravity on in steps did (``moonhop_ephem::shoot::GRAVITY_RAMP``).
+    gravity_ramp: bool = False
 
     @property
     def ok(self) -> bool:
@@ -304,7 +307,8 @@ class GravityChain:
                             restored_dv_kms=float(d["restored_dv_kms"]), max_pos_defect_km=float(d["max_pos_defect_km"]),
                             max_vel_defect_kms=float(d["max_vel_defect_kms"]), newton_steps=int(d["newton_steps"]),
                             scp_steps=int(d["scp_steps"]), ephemeris=ephemeris,
-                            deploy_dv_kms=float(d.get("deploy_dv_kms", 0.0)))
+                            deploy_dv_kms=float(d.get("deploy_dv_kms", 0.0)),
+                            gravity_ramp=bool(d.get("gravity_ramp", False)))
 
 
 @dataclass(frozen=True)

@@ -102,3 +102,22 @@ def test_model_only_and_bad_input(db) -> None:  # type: ignore[no-untyped-def]
         db.chains(enc, max_tried=0)
     with pytest.raises(InvalidInputError, match="max_alt_km"):
         db.chains(enc, max_alt_km=50.0, fly=False)
+
+
+def test_val_chains_flown_along_the_gravity_ramp_fly_again_in_scipy(db) -> None:  # type: ignore[no-untyped-def]
+    """Slow one-leg captures from 0.6 km/s at the Artemis I date: the restoration with the Moon's
+    full gravity stalls on most of them, the one that turns the Moon's gravity on in steps flies
+    them (``gravity_ramp``); each is flown again by scipy with the Moon's full gravity between
+    its nodes, within 1 km."""
+    pytest.importorskip("jplephem")
+    found = db.chains(Encounter.at_date(DATE, vinf_kms=0.6), max_legs=1, top=3, objective="min_vinf")
+    assert len(found) == 3, found.flights
+    ramped = [c for c in found if c.gravity.gravity_ramp]
+    assert ramped, [c.names for c in found]
+    for c in ramped:
+        g = c.gravity
+        assert g.ok and g.max_pos_defect_km < 1e-3, g
+        nodes = list(g.nodes.iter_rows(named=True))
+        for a, b in zip(nodes, nodes[1:]):
+            y, _ = fly_scipy(a["date"], np.array(a["y_out"]), b["tdb_s"] - a["tdb_s"], True)
+            assert np.linalg.norm(y[:3] - np.array(b["y_in"])[:3]) < 1.0, (c.names, a["kind"], a["date"])

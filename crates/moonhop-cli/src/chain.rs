@@ -647,7 +647,7 @@ fn gravity_json(s: &Shot) -> serde_json::Value {
         })
         .collect();
     serde_json::json!({
-        "status": s.status.name(), "total_dv_kms": s.total_dv_kms, "deploy_dv_kms": s.deploy_dv_kms, "restored_dv_kms": s.restored_dv_kms,
+        "status": s.status.name(), "total_dv_kms": s.total_dv_kms, "deploy_dv_kms": s.deploy_dv_kms, "restored_dv_kms": s.restored_dv_kms, "gravity_ramp": s.gravity_ramp,
         "max_pos_defect_km": s.max_pos_defect_km, "periapses": peri,
     })
 }

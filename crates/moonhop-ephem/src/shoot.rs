@@ -23,8 +23,13 @@
 //!    ([`crate::chain::Patched`]: hyperbolas at the flybys, free states on its massless legs,
 //!    re-flown with gravity next to the periapses) to a chain that flies whatever its
 //!    impulses. A periapsis radius that a step would take below `R_moon + min_alt_km` is held
-//!    there; a restoration that does not halve the defects in 40 iterations gives up
-//!    ([`Status::Infeasible`]).
+//!    there; a restoration that does not halve the defects in 40 iterations gives up. It is
+//!    then tried again with the Moon's gravity turned on in steps ([`GRAVITY_RAMP`]: from the
+//!    patched chain at 5 % of the Moon's GM, each step restored from the one before, the last at
+//!    full gravity); where a step finds no flyable chain either, the chain is
+//!    [`Status::Infeasible`]. At the Artemis I release day, from 0.6 km/s, the ramp turns 5 of
+//!    the 7 one-leg captures the full-gravity restoration could not fly into chains that fly
+//!    (`Shot::gravity_ramp`), and the search for 5 captures from there finds 5 where it found 2.
 //! 2. Sequential convex programming: the sum of the impulses `|ds|` (plus the speed at a
 //!    capture's periapsis, the burn less a constant) minimised over the linearised constraints
 //!    in a box trust region (every periapsis at or above `R_moon + min_alt_km`), a
@@ -88,6 +93,11 @@ const NEAR_PERIAPSIS_DAYS: [f64; 6] = [0.02, 0.05, 0.1, 0.25, 0.75, 1.5];
 /// Shortest `segment_days`: shorter segments only add unknowns (1e-3 d would make 10^5 of
 /// them on a 100-day leg).
 const MIN_SEGMENT_DAYS: f64 = 0.5;
+/// The fractions of the Moon's GM a restoration that failed at full gravity is retried along,
+/// each step restored from the one before: the patched chain's legs are massless, and where
+/// the Moon bends them much (slow encounters, long stays inside its sphere of influence) the
+/// step to full gravity at once is too far for the restoration.
+pub const GRAVITY_RAMP: [f64; 5] = [0.05, 0.2, 0.4, 0.7, 1.0];
 /// Restoration iterations after each convex program.
 const SCP_RESTORE_ITERATIONS: usize = 20;
 /// First damping of a restoration (Marquardt's scaling: the columns of unit norm). Small, as
@@ -260,6 +270,9 @@ pub struct Shot {
     /// Largest defect left: position (km) and velocity (km/s).
     pub max_pos_defect_km: f64,
     pub max_vel_defect_kms: f64,
+    /// The restoration with the Moon's full gravity found no flyable chain and the one along
+    /// [`GRAVITY_RAMP`] did (`false` also when neither did: `status` says so).
+    pub gravity_ramp: bool,
 }
 
 impl Shot {
@@ -367,6 +380,10 @@ struct Shooter<'a> {
     h_ref: Vec<Vec3>,
     /// Per segment, the first trial step of its flights (f64 bits; 0 until its first flight).
     hints: Vec<AtomicU64>,
+    /// The Moon's GM in the force and the periapses' hyperbolas, km^3/s^2: DE421's, or a
+    /// fraction of it on the ramp of a restoration that failed at full gravity
+    /// ([`GRAVITY_RAMP`]).
+    mu: f64,
 }
 
 /// A free node's epoch, `wa t_a + wb t_b + c` (s from the start) for the periapses `a`, `b` that
@@ -397,7 +414,7 @@ impl Shooter<'_> {
     }
 
     fn force(&self) -> Force<'_, RealBodies<'_>> {
-        Force { bodies: &self.real, gm: Gm::DE421, moon_gravity: true }
+        Force { bodies: &self.real, gm: Gm { moon: self.mu, ..Gm::DE421 }, moon_gravity: true }
     }
 
     /// The Moon's state and acceleration at `t` (s from start); the acceleration by central
@@ -420,8 +437,8 @@ impl Shooter<'_> {
         let v = norm(w);
         let sh = scale(1.0 / v, w);
         let n = rotate(normal_through(sh, self.h_ref[j]), sh, psi);
-        let half = (1.0 / (1.0 + rp * v * v / MU)).asin();
-        let speed = (v * v + 2.0 * MU / rp).sqrt();
+        let half = (1.0 / (1.0 + rp * v * v / self.mu)).asin();
+        let speed = (v * v + 2.0 * self.mu / rp).sqrt();
         if self.kinds[j] == NodeKind::Start {
             // The release's hyperbola (v-infinity `w`), then the impulse `ds` along it.
             let uh = rotate(sh, n, -half);
@@ -795,7 +812,7 @@ impl Shooter<'_> {
                 }
                 b.push(z[o + q]);
             }
-            b.push((2.0 * MU / z[o + 3]).sqrt());
+            b.push((2.0 * self.mu / z[o + 3]).sqrt());
             row += 5;
             socs.push(5);
         }
@@ -913,7 +930,8 @@ impl Shooter<'_> {
         Ok((status, z, lin))
     }
 
-    fn describe(&self, status: Status, newton: usize, scp: usize, restored_dv: f64, z: &[f64], lin: &Lin) -> Shot {
+    #[allow(clippy::too_many_arguments)]
+    fn describe(&self, status: Status, newton: usize, scp: usize, restored_dv: f64, z: &[f64], lin: &Lin, gravity_ramp: bool) -> Shot {
         let mut nodes = Vec::new();
         let mut periapses = Vec::new();
         for j in 0..self.n() {
@@ -928,11 +946,11 @@ impl Shooter<'_> {
             let o = j * SLOT;
             let (rho, ui, uo) = self.hyperbola(&z[o..o + 6], j);
             let r = norm(rho);
-            let vinf = |u: Vec3| (dot(u, u) - 2.0 * MU / r).max(0.0).sqrt();
+            let vinf = |u: Vec3| (dot(u, u) - 2.0 * self.mu / r).max(0.0).sqrt();
             let dv = if kind == NodeKind::End { 0.0 } else { norm(sub(uo, ui)) };
             let u = if kind == NodeKind::Start { uo } else { ui };
             let h = cross(rho, u);
-            let b = b_plane_km(rho, u, MU, kind != NodeKind::Start);
+            let b = b_plane_km(rho, u, self.mu, kind != NodeKind::Start);
             // At the release, "in" is the nominal release before its impulse.
             let (has_in, has_out) = (true, kind != NodeKind::End);
             periapses.push(Periapsis {
@@ -966,6 +984,7 @@ impl Shooter<'_> {
             restored_dv_kms: restored_dv,
             max_pos_defect_km: lin.max_pos,
             max_vel_defect_kms: lin.max_vel,
+            gravity_ramp,
         }
     }
 }
@@ -1018,7 +1037,15 @@ fn csc(m: usize, n: usize, cols: &mut [Vec<(usize, f64)>]) -> CscMatrix<f64> {
 /// The shooting problem of `chain` and its first guess; with `deploy`, the chain starts at that
 /// release state instead of a lunar periapsis, its first periapsis a flyby of the release's
 /// natural first flyby (whose date is `start_tdb_s`, where `chain` starts).
-fn setup<'a>(eph: &'a Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: &Settings, deploy: Option<(&Release, &FirstFlyby)>) -> Result<(Shooter<'a>, Vec<f64>)> {
+/// The shooter of `chain` and its first guess, with the Moon's GM `mu` (km^3/s^2).
+fn setup<'a>(
+    eph: &'a Ephemeris,
+    start_tdb_s: TdbSeconds,
+    chain: &Patched,
+    set: &Settings,
+    deploy: Option<(&Release, &FirstFlyby)>,
+    mu: f64,
+) -> Result<(Shooter<'a>, Vec<f64>)> {
     let legs = &chain.legs;
     if legs.is_empty() || chain.lost_leg.is_some() {
         return Err(EphemError::InvalidInput {
@@ -1089,7 +1116,7 @@ fn setup<'a>(eph: &'a Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: 
         h_ref.push([0.0; 3]);
         z.extend_from_slice(&[0.0; SLOT]);
         let times = node_times(offset, set.segment_days * SECONDS_PER_DAY);
-        let nf = Force { bodies: &real, gm: Gm::DE421, moon_gravity: true };
+        let nf = Force { bodies: &real, gm: Gm { moon: mu, ..Gm::DE421 }, moon_gravity: true };
         let ys = states_at(&nf, r.state(), &times, &set.tol)?;
         free_states(offset, &times, ys, &mut kinds, &mut z, &mut h_ref, &mut epochs);
     }
@@ -1113,7 +1140,7 @@ fn setup<'a>(eph: &'a Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: 
             Some((vin, rp)) => {
                 let bend = cross(vin, vout);
                 let h = if norm(bend) > 1e-9 * norm(vin) * norm(vout) { bend } else { h_moon };
-                let ds = (dot(vout, vout) + 2.0 * MU / rp).sqrt() - (dot(vin, vin) + 2.0 * MU / rp).sqrt();
+                let ds = (dot(vout, vout) + 2.0 * mu / rp).sqrt() - (dot(vin, vin) + 2.0 * mu / rp).sqrt();
                 peri(NodeKind::Flyby, vin, rp, ds, leg_t0, h, &mut kinds, &mut z, &mut h_ref, &mut epochs);
             }
         }
@@ -1144,6 +1171,7 @@ fn setup<'a>(eph: &'a Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: 
         set: *set,
         h_ref,
         hints: Vec::new(),
+        mu,
     };
     let shooter = Shooter {
         hints: shooter.segments().iter().map(|_| AtomicU64::new(0)).collect(),
@@ -1179,9 +1207,7 @@ fn setup<'a>(eph: &'a Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: 
 /// The patched chain `chain` (every leg re-converged, massless Moon) flown with the Moon's
 /// gravity from `start_tdb_s` (see the module's notes).
 pub fn shoot(eph: &Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: &Settings) -> Result<Shot> {
-    let (shooter, z) = setup(eph, start_tdb_s, chain, set, None)?;
-    let (status, newton, scp, restored, z, lin) = shooter.run(z)?;
-    Ok(shooter.describe(status, newton, scp, restored, &z, &lin))
+    fly_chain(eph, start_tdb_s, chain, set, None)
 }
 
 /// The patched chain `chain`, which starts at `flyby` (the release's natural first lunar
@@ -1192,9 +1218,30 @@ pub fn shoot(eph: &Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: &Se
 /// B-plane and epoch) so that the first leg leaves it; it is costed with the flyby impulses
 /// (`Shot::deploy_dv_kms`, in `total_dv_kms`).
 pub fn shoot_from_release(eph: &Ephemeris, release: &Release, flyby: &FirstFlyby, chain: &Patched, set: &Settings) -> Result<Shot> {
-    let (shooter, z) = setup(eph, flyby.tdb_s, chain, set, Some((release, flyby)))?;
+    fly_chain(eph, flyby.tdb_s, chain, set, Some((release, flyby)))
+}
+
+/// [`shoot`] and [`shoot_from_release`]: the restoration from the patched chain with the
+/// Moon's full gravity; where it finds no flyable chain, again along [`GRAVITY_RAMP`] (each
+/// step restored from the one before), then the convex programming at full gravity.
+fn fly_chain(eph: &Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: &Settings, deploy: Option<(&Release, &FirstFlyby)>) -> Result<Shot> {
+    let (shooter, z) = setup(eph, start_tdb_s, chain, set, deploy, MU)?;
     let (status, newton, scp, restored, z, lin) = shooter.run(z)?;
-    Ok(shooter.describe(status, newton, scp, restored, &z, &lin))
+    if status != Status::Infeasible {
+        return Ok(shooter.describe(status, newton, scp, restored, &z, &lin, false));
+    }
+    let mut ramp_newton = newton;
+    let (mut ramp, mut zr) = setup(eph, start_tdb_s, chain, set, deploy, GRAVITY_RAMP[0] * MU)?;
+    let scales = ramp.scales();
+    for &f in &GRAVITY_RAMP {
+        ramp.mu = f * MU;
+        match ramp.restore(zr, &scales, set.restore_iterations, &mut ramp_newton)? {
+            Some((zn, _)) => zr = zn,
+            None => return Ok(shooter.describe(status, newton, scp, restored, &z, &lin, false)),
+        }
+    }
+    let (status, n2, scp, restored, zr, lin) = ramp.run(zr)?;
+    Ok(ramp.describe(status, ramp_newton + n2, scp, restored, &zr, &lin, true))
 }
 
 #[cfg(test)]
@@ -1219,6 +1266,42 @@ mod tests {
         (eph, t0, p)
     }
 
+    /// A slow one-leg capture from the Artemis I release day (the table's BBBii leg from
+    /// 0.6 km/s, arriving at 0.17 km/s after 143 d): the restoration at the Moon's full gravity
+    /// stalls, the one along the ramp finds a chain that flies, its periapses real ones.
+    #[test]
+    fn val_a_slow_capture_flies_along_the_gravity_ramp() {
+        let eph = kernel();
+        let t0 = parse_tdb_seconds("2022-11-16T06:47:44Z").unwrap();
+        let legs = [leg("BBBii", 0.6, Subscript::Inward, 86.95593544210803, -5.506326553697503, 143.42790233520975, 0.17182203471698645)];
+        let p = patched(&eph, t0, &legs, 100.0, &LegSettings::default()).unwrap();
+        assert!(p.lost_leg.is_none(), "{:?}", p.lost_reason);
+        let set = Settings::default();
+        // At full gravity at once: no flyable chain.
+        let (sh, z) = setup(&eph, t0, &p, &set, None, MU).unwrap();
+        assert_eq!(sh.run(z).unwrap().0, Status::Infeasible);
+        let shot = shoot(&eph, t0, &p, &set).unwrap();
+        assert_ne!(shot.status, Status::Infeasible);
+        assert!(shot.gravity_ramp);
+        assert!(shot.max_pos_defect_km <= set.feas_tol_km && shot.max_vel_defect_kms * VEL_ROW_S <= set.feas_tol_km);
+        for (pa, node) in shot.periapses.iter().zip(shot.nodes.iter().filter(|n| n.kind != NodeKind::Free)) {
+            let m = eph.geometry(node.tdb_s).unwrap().moon;
+            let rho = sub([node.y_in[0], node.y_in[1], node.y_in[2]], m.r_km);
+            let u = sub([node.y_in[3], node.y_in[4], node.y_in[5]], m.v_kms);
+            assert!(dot(rho, u).abs() < 1e-6 * norm(rho) * norm(u));
+            assert!((norm(rho) - R_MOON - pa.alt_km).abs() < 1e-6 && pa.alt_km >= 100.0 - 1e-6);
+        }
+        // The Moon's full gravity in the force: each segment flown again with DE421's GM meets
+        // the next node.
+        let real = RealBodies::new(&eph, t0, 150.0).unwrap();
+        for w in shot.nodes.windows(2) {
+            let lb = Shifted { inner: &real, dt: w[0].tdb_s - t0 };
+            let f = Force { bodies: &lb, gm: Gm::DE421, moon_gravity: true };
+            let y = states_at(&f, w[0].y_out, &[w[1].tdb_s - w[0].tdb_s], &set.tol).unwrap()[0];
+            assert!(norm(sub([y[0], y[1], y[2]], [w[1].y_in[0], w[1].y_in[1], w[1].y_in[2]])) < 1e-2, "{:?}", w[0].kind);
+        }
+    }
+
     #[test]
     fn settings_refuse_segments_that_only_add_unknowns() {
         let ok = |d: f64| Settings { segment_days: d, ..Settings::default() }.validate().is_ok();
@@ -1240,7 +1323,7 @@ mod tests {
     #[test]
     fn jacobian_matches_central_differences() {
         let (eph, t0, p) = coo();
-        let (sh, z) = setup(&eph, t0, &p, &Settings::default(), None).unwrap();
+        let (sh, z) = setup(&eph, t0, &p, &Settings::default(), None, MU).unwrap();
         let base = sh.linearise(&z, true).unwrap();
         let sc = sh.scales();
         // The release, its first free state, the last free state and the final periapsis.

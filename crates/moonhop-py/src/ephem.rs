@@ -448,6 +448,7 @@ fn shot_dict<'py>(py: Python<'py>, s: &moonhop_ephem::shoot::Shot, path: &[(f64,
     d.set_item("restored_dv_kms", s.restored_dv_kms)?;
     d.set_item("max_pos_defect_km", s.max_pos_defect_km)?;
     d.set_item("max_vel_defect_kms", s.max_vel_defect_kms)?;
+    d.set_item("gravity_ramp", s.gravity_ramp)?;
     let p = PyDict::new(py);
     let pa = &s.periapses;
     p.set_item("kind", pa.iter().map(|x| x.kind.name()).collect::<Vec<_>>())?;
