@@ -18,6 +18,10 @@
 //! - [`fly`]: the model search's candidates flown from a date, ranked by their real cost.
 //! - [`release`]: a release ("bus stop": a geocentric state or Keplerian elements at an epoch)
 //!   flown with the Moon's gravity to its first lunar periapsis, the flyby a chain starts from.
+//! - [`thrust`]: low thrust (SPEC §10): a spacecraft's engine, the force plus its thrust and
+//!   mass flow, thrust segments held constant in ICRF or in a velocity frame, flown with the
+//!   shadow switches of a solar-electric engine and the propellant limit as events.
+//! - [`shadow`]: conical shadows of the Earth and the Moon (umbra, penumbra, lit fraction).
 //! - [`orientation`]: the ecliptic and lunar poles, for inclinations; the B-plane of a
 //!   hyperbola.
 //! - [`sampling`]: flown trajectories sampled densely enough to be interpolated (the step a
@@ -42,8 +46,10 @@ pub mod orientation;
 pub mod propagate;
 pub mod release;
 pub mod sampling;
+pub mod shadow;
 pub mod shoot;
 pub mod sweep;
+pub mod thrust;
 pub mod time;
 pub mod windows;
 

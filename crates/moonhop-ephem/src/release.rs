@@ -58,7 +58,7 @@ pub struct Elements {
     pub nu_deg: f64,
 }
 
-fn invalid(name: &'static str, value: impl std::fmt::Display, reason: &'static str) -> EphemError {
+pub(crate) fn invalid(name: &'static str, value: impl std::fmt::Display, reason: &'static str) -> EphemError {
     EphemError::InvalidInput { name, value: value.to_string(), reason }
 }
 

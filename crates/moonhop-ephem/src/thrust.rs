@@ -1,0 +1,448 @@
+//! Low thrust (SPEC §10): a spacecraft's electric engine added to the SPEC §8 force, and the
+//! flight of thrust segments held constant (zero-order hold).
+//!
+//! The state is `y = (r, v, m)`: geocentric position (km) and velocity (km/s) in ICRF axes,
+//! mass (kg), time in seconds on the clock of the [`Bodies`]. With thrust `F` (N), exhaust
+//! speed `c = Isp g0` (m/s, `g0 = 9.80665 m/s^2`) and a control `u` of norm `|u| <= 1`
+//! (throttle times direction):
+//!
+//! ```text
+//! r' = v
+//! v' = a_grav(t, r) + 1e-3 (F / m) d          km/s^2 (F / m in N/kg = m/s^2)
+//! m' = -F |u| / c                             kg/s
+//! ```
+//!
+//! `a_grav` is [`Force::acceleration`] (the Earth, the Sun and, with `moon_gravity`, the Moon
+//! as point masses; low-thrust flight is meant with the Moon's gravity). `d` is `u` written in
+//! ICRF from the segment's [`ThrustFrame`]:
+//!
+//! - [`ThrustFrame::Icrf`]: `d = u` (Horyu-VI's inertial arcs).
+//! - [`ThrustFrame::EarthVelocity`], [`ThrustFrame::MoonVelocity`]: the local frame of the
+//!   velocity relative to the Earth (`r`, `v`) or to the Moon (`r - rM`, `v - vM`, DE421's
+//!   Moon). Its axes, in this order: along-track `T = v / |v|`, normal `N = r x v / |r x v|`
+//!   (the orbit's angular momentum), co-normal `B = T x N` (right-handed, `T x N = B`; on a
+//!   circular orbit `B = r / |r|`, outward). `d = u_1 T + u_2 N + u_3 B`: `u = (1, 0, 0)` is
+//!   LunaH-Map's V+ burn, `(-1, 0, 0)` its anti-velocity burn. The frame turns with the
+//!   state; `u` is constant in it. A radial state (`r x v = 0`) has no normal and fails as a
+//!   non-finite integration.
+//!
+//! **Propellant.** The mass never goes below the dry mass `wet_mass_kg - propellant_kg`: when
+//! it reaches it while the engine is on, the flight stops there with
+//! [`FlightStatus::PropellantExhausted`] (the crossing of `m = m_dry` located on the dense
+//! output) instead of going on.
+//!
+//! **Shadows.** A [`Spacecraft::solar_electric`] engine thrusts only while the whole solar
+//! disc is visible: it is off in the umbra *and the penumbra* of the Earth and of the Moon
+//! ([`crate::shadow`]). Rule chosen because electric propulsion units shut down when the
+//! arrays' power falls below what they need, and the penumbra is where it falls; a
+//! throttle following the lit fraction would assume the engine runs at any power, which
+//! neither Horyu-VI's Hall thrusters nor LunaH-Map's ion engine do. It is conservative (a
+//! design that flies with it flies with more thrust) and costs little: a crossing of the
+//! Earth's penumbra at the Moon's distance is ~3,600 km wide, about an hour at 1 km/s. It also
+//! makes the switch one event: the sign change of `min(c - (a + b))` over the Earth and the
+//! Moon ([`crate::shadow::sunlit_margin_both_rad`]).
+//!
+//! **Switches as events.** The engine's state is part of the equations, not read from the
+//! shadow inside the right-hand side: each integration runs with the engine on or off, and
+//! the right-hand side is smooth. On every accepted step the margin is sampled on the dense
+//! output at most [`Settings::shadow_scan_s`] apart (so that a shadow passage inside one long
+//! step is not stepped over); at the first sample where it crosses the way that switches the
+//! engine (lit to shadow while lit, shadow to lit while in shadow), Brent's method locates the
+//! crossing to [`Settings::event_tol_s`], and the integration restarts there from the dense
+//! state with the engine switched. Only crossings in that direction are looked for, so a
+//! restart a few microseconds on either side of the root does not find it again. The
+//! shadow is followed through every segment, coasts too, so that the engine's state at a
+//! segment's start is known from the flight so far (at the flight's start, from the margin
+//! there: lit when positive); a passage shorter than the scan interval can be missed.
+
+use crate::bodies::Bodies;
+use crate::ephemeris::{State, Vec3, cross, norm, sub, unit};
+use crate::error::Result;
+use crate::propagate::{Force, ode, options};
+use crate::release::invalid;
+use crate::shadow::{Occulter, sunlit_margin_both_rad};
+use moonhop_core::Tolerances;
+use moonhop_ode::{Dop853, OdeSystem, Options, StepOutcome, roots::brent};
+
+/// Standard gravity, m/s^2 (the exhaust speed `c = Isp g0`).
+pub const G0_M_S2: f64 = 9.806_65;
+/// Kilometres per metre: N/kg (m/s^2) to km/s^2, m/s to km/s.
+const KM_PER_M: f64 = 1e-3;
+/// Length of the state: r (km), v (km/s), m (kg).
+pub const STATE_LEN: usize = 7;
+/// Absolute tolerance of the integrator on the mass, kg.
+pub const MASS_ATOL_KG: f64 = 1e-9;
+/// Slack on `|u| <= 1`, for unit vectors normalised in floating point.
+pub const THROTTLE_SLACK: f64 = 1e-12;
+
+/// A spacecraft with one engine (SPEC §10).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Spacecraft {
+    /// Mass at release, with the propellant, kg.
+    pub wet_mass_kg: f64,
+    /// The engine's thrust at full throttle, N.
+    pub thrust_n: f64,
+    /// Specific impulse, s.
+    pub isp_s: f64,
+    /// Propellant that may be used, kg (the dry mass is `wet_mass_kg - propellant_kg`).
+    pub propellant_kg: f64,
+    /// A solar-electric engine: no thrust in the shadows (see the module's notes).
+    pub solar_electric: bool,
+}
+
+impl Spacecraft {
+    /// LunaH-Map: 14 kg wet with 1.5 kg of propellant, an ion engine of 0.65 mN at 1,200 s,
+    /// solar-electric.
+    pub const LUNAH_MAP: Spacecraft = Spacecraft { wet_mass_kg: 14.0, thrust_n: 0.65e-3, isp_s: 1200.0, propellant_kg: 1.5, solar_electric: true };
+    /// Horyu-VI: 20 kg, four Hall thrusters of 600 uN in all at 1,000 s, the 3 kg tank,
+    /// solar-electric.
+    pub const HORYU_VI: Spacecraft = Spacecraft { wet_mass_kg: 20.0, thrust_n: 600e-6, isp_s: 1000.0, propellant_kg: 3.0, solar_electric: true };
+
+    /// Checks the spacecraft: every number finite, the wet mass, thrust and Isp > 0, the
+    /// propellant >= 0 and below the wet mass (a positive dry mass).
+    pub fn validate(&self) -> Result<()> {
+        for (name, v) in [("wet_mass_kg", self.wet_mass_kg), ("thrust_n", self.thrust_n), ("isp_s", self.isp_s), ("propellant_kg", self.propellant_kg)] {
+            if !v.is_finite() {
+                return Err(invalid(name, v, "must be finite"));
+            }
+        }
+        for (name, v) in [("wet_mass_kg", self.wet_mass_kg), ("thrust_n", self.thrust_n), ("isp_s", self.isp_s)] {
+            if v <= 0.0 {
+                return Err(invalid(name, v, "must be > 0"));
+            }
+        }
+        if self.propellant_kg < 0.0 {
+            return Err(invalid("propellant_kg", self.propellant_kg, "must be >= 0"));
+        }
+        if self.propellant_kg >= self.wet_mass_kg {
+            return Err(invalid("propellant_kg", self.propellant_kg, "must be below wet_mass_kg (the dry mass must stay > 0)"));
+        }
+        Ok(())
+    }
+
+    /// The mass without propellant, kg.
+    pub fn dry_mass_kg(&self) -> f64 {
+        self.wet_mass_kg - self.propellant_kg
+    }
+
+    /// The exhaust speed `Isp g0`, km/s.
+    pub fn exhaust_speed_kms(&self) -> f64 {
+        self.isp_s * G0_M_S2 * KM_PER_M
+    }
+
+    /// The mass flow at full throttle, `F / (Isp g0)`, kg/s.
+    pub fn mass_flow_kg_s(&self) -> f64 {
+        self.thrust_n / (self.isp_s * G0_M_S2)
+    }
+
+    /// The velocity change of thrusting from the wet mass down to `m_kg`, `c ln(m0 / m)`, km/s.
+    pub fn delta_v_kms(&self, m_kg: f64) -> f64 {
+        self.exhaust_speed_kms() * (self.wet_mass_kg / m_kg).ln()
+    }
+}
+
+/// The frame in which a segment's thrust direction is held (see the module's notes).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ThrustFrame {
+    /// Inertial: ICRF axes.
+    Icrf,
+    /// Along-track, normal, co-normal of the velocity relative to the Earth.
+    EarthVelocity,
+    /// Along-track, normal, co-normal of the velocity relative to the Moon.
+    MoonVelocity,
+}
+
+impl ThrustFrame {
+    /// The frame's axes in ICRF, rows (along-track, normal, co-normal) for the velocity
+    /// frames, the identity for ICRF, at geocentric `r_km`, `v_kms` with the Moon at `moon`.
+    pub fn axes(self, r_km: Vec3, v_kms: Vec3, moon: &State) -> [Vec3; 3] {
+        let (r, v) = match self {
+            Self::Icrf => return [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+            Self::EarthVelocity => (r_km, v_kms),
+            Self::MoonVelocity => (sub(r_km, moon.r_km), sub(v_kms, moon.v_kms)),
+        };
+        let t = unit(v);
+        let n = unit(cross(r, v));
+        [t, n, cross(t, n)]
+    }
+
+    /// `u` (components in this frame) written in ICRF.
+    pub fn to_icrf(self, u: Vec3, r_km: Vec3, v_kms: Vec3, moon: &State) -> Vec3 {
+        if self == Self::Icrf {
+            return u;
+        }
+        let [t, n, b] = self.axes(r_km, v_kms, moon);
+        [0, 1, 2].map(|i| u[0] * t[i] + u[1] * n[i] + u[2] * b[i])
+    }
+}
+
+/// A thrust segment: `u` constant in `frame` for `duration_s`; `u = 0` is a coast.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Segment {
+    pub frame: ThrustFrame,
+    /// Throttle times direction, in `frame`'s components; `|u| <= 1`.
+    pub u: Vec3,
+    /// Length, s.
+    pub duration_s: f64,
+}
+
+impl Segment {
+    /// A coast of `duration_s`.
+    pub fn coast(duration_s: f64) -> Self {
+        Self { frame: ThrustFrame::Icrf, u: [0.0; 3], duration_s }
+    }
+
+    /// The throttle `|u|`.
+    pub fn throttle(&self) -> f64 {
+        norm(self.u)
+    }
+
+    /// Checks the segment: finite, `|u| <= 1` (to [`THROTTLE_SLACK`]), `duration_s >= 0`.
+    pub fn validate(&self) -> Result<()> {
+        if self.u.iter().any(|x| !x.is_finite()) {
+            return Err(invalid("u", format!("{:?}", self.u), "must be finite"));
+        }
+        if self.throttle() > 1.0 + THROTTLE_SLACK {
+            return Err(invalid("u", format!("{:?}", self.u), "must have a norm (the throttle) <= 1"));
+        }
+        if !(self.duration_s.is_finite() && self.duration_s >= 0.0) {
+            return Err(invalid("duration_s", self.duration_s, "must be finite and >= 0"));
+        }
+        Ok(())
+    }
+}
+
+/// How a flight of segments is integrated.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Settings {
+    /// The integrator's tolerances on r and v (the mass's is [`MASS_ATOL_KG`]).
+    pub tol: Tolerances,
+    /// Location tolerance of a shadow switch or of the propellant's end, s.
+    pub event_tol_s: f64,
+    /// Largest interval between two samples of the shadow margin within a step, s.
+    pub shadow_scan_s: f64,
+}
+
+impl Default for Settings {
+    /// The default tolerances, events to 1 us, the shadow sampled at least every 10 minutes.
+    fn default() -> Self {
+        Self { tol: Tolerances::default(), event_tol_s: 1e-6, shadow_scan_s: 600.0 }
+    }
+}
+
+impl Settings {
+    /// Checks the settings: every number finite and > 0.
+    pub fn validate(&self) -> Result<()> {
+        let t = &self.tol;
+        if !(t.rtol.is_finite() && t.rtol > 0.0 && t.atol_km.is_finite() && t.atol_km > 0.0 && t.atol_kms.is_finite() && t.atol_kms > 0.0) {
+            return Err(invalid("tolerances", format!("rtol {} atol {} km {} km/s", t.rtol, t.atol_km, t.atol_kms), "must be finite and > 0"));
+        }
+        for (name, v) in [("event_tol_s", self.event_tol_s), ("shadow_scan_s", self.shadow_scan_s)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(invalid(name, v, "must be finite and > 0"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// How a flight ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FlightStatus {
+    /// Every segment was flown.
+    Completed,
+    /// The mass reached the dry mass during `segment` (its index); the flight stops there.
+    PropellantExhausted { segment: usize },
+}
+
+/// A crossing of a shadow's outer edge (the penumbra's) while the shadows are followed (a
+/// solar-electric spacecraft).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ShadowCrossing {
+    /// Time, s (the clock of the bodies).
+    pub t_s: f64,
+    /// Index of the segment it happened in.
+    pub segment: usize,
+    /// Into the shadow (the engine turns off), or out of it.
+    pub entering: bool,
+    /// The body whose shadow it is.
+    pub body: Occulter,
+}
+
+/// A flight of segments.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Flight {
+    /// Time at the end (the last segment's, or where the propellant ran out), s.
+    pub t_s: f64,
+    /// The state there: r (km), v (km/s), m (kg).
+    pub y: [f64; STATE_LEN],
+    pub status: FlightStatus,
+    /// Shadow crossings, in time order.
+    pub shadows: Vec<ShadowCrossing>,
+    /// Time the engine was on, s.
+    pub burn_s: f64,
+}
+
+/// The equations of motion with the engine on (`accel_km = 1e-3 F`, `flow_kg_s = F |u| / c`)
+/// or off.
+struct Powered<'f, 'b, B: Bodies> {
+    force: &'f Force<'b, B>,
+    frame: ThrustFrame,
+    u: Vec3,
+    /// `1e-3 F`, kN (km/s^2 times kg).
+    accel_km: f64,
+    flow_kg_s: f64,
+    on: bool,
+}
+
+impl<B: Bodies> OdeSystem<STATE_LEN> for Powered<'_, '_, B> {
+    fn rhs(&self, t: f64, y: &[f64; STATE_LEN], dydt: &mut [f64; STATE_LEN]) {
+        let (r, v) = ([y[0], y[1], y[2]], [y[3], y[4], y[5]]);
+        let mut a = self.force.acceleration(t, r, None);
+        dydt[..3].copy_from_slice(&v);
+        if self.on {
+            let moon = if self.frame == ThrustFrame::MoonVelocity { self.force.bodies.geometry(t).moon } else { State { r_km: [0.0; 3], v_kms: [0.0; 3] } };
+            let d = self.frame.to_icrf(self.u, r, v, &moon);
+            let k = self.accel_km / y[6];
+            for i in 0..3 {
+                a[i] += k * d[i];
+            }
+            dydt[6] = -self.flow_kg_s;
+        } else {
+            dydt[6] = 0.0;
+        }
+        dydt[3..6].copy_from_slice(&a);
+    }
+}
+
+fn options7(tol: &Tolerances) -> Options<STATE_LEN> {
+    let mut o = options::<STATE_LEN>(tol);
+    o.atol[6] = MASS_ATOL_KG;
+    o.n_err = STATE_LEN;
+    o
+}
+
+/// The shadow margin of the state `y` at `t_s` ([`sunlit_margin_both_rad`]).
+fn margin<B: Bodies>(force: &Force<'_, B>, t_s: f64, y: &[f64; STATE_LEN]) -> (f64, Occulter) {
+    sunlit_margin_both_rad([y[0], y[1], y[2]], force.bodies.sun_km(t_s), force.bodies.moon_km(t_s))
+}
+
+/// What ends an integration early.
+enum Stop {
+    Shadow(Occulter),
+    Propellant,
+}
+
+/// Flies `segments` one after the other from the state `y0` (r km, v km/s, m kg) at `t0_s`
+/// (the clock of `force.bodies`, which must cover the whole flight: [`crate::bodies::RealBodies`]
+/// checks its span when it is built), with `spacecraft`'s engine (see the module's notes).
+/// The mass must lie between the dry and the wet mass.
+pub fn fly_segments<B: Bodies>(force: &Force<'_, B>, spacecraft: &Spacecraft, t0_s: f64, y0: [f64; STATE_LEN], segments: &[Segment], set: &Settings) -> Result<Flight> {
+    spacecraft.validate()?;
+    set.validate()?;
+    if !t0_s.is_finite() {
+        return Err(invalid("t0_s", t0_s, "must be finite"));
+    }
+    if y0.iter().any(|x| !x.is_finite()) {
+        return Err(invalid("state", format!("{y0:?}"), "must be finite"));
+    }
+    let dry = spacecraft.dry_mass_kg();
+    if !(y0[6] >= dry && y0[6] <= spacecraft.wet_mass_kg) {
+        return Err(invalid("mass_kg", y0[6], "must lie between the dry and the wet mass"));
+    }
+    for s in segments {
+        s.validate()?;
+    }
+    let follow = spacecraft.solar_electric;
+    let mut lit = !follow || margin(force, t0_s, &y0).0 > 0.0;
+    let (mut t, mut y) = (t0_s, y0);
+    let mut flight = Flight { t_s: t, y, status: FlightStatus::Completed, shadows: Vec::new(), burn_s: 0.0 };
+    let mut hint: Option<f64> = None;
+    for (k, seg) in segments.iter().enumerate() {
+        let t_end = t + seg.duration_s;
+        let throttle = seg.throttle();
+        while t < t_end {
+            let on = throttle > 0.0 && lit;
+            if on && y[6] <= dry {
+                flight.status = FlightStatus::PropellantExhausted { segment: k };
+                break;
+            }
+            let sys = Powered { force, frame: seg.frame, u: seg.u, accel_km: spacecraft.thrust_n * KM_PER_M, flow_kg_s: spacecraft.thrust_n * throttle / (spacecraft.isp_s * G0_M_S2), on };
+            let mut opts = options7(&set.tol);
+            opts.h_init = hint;
+            let mut st = Dop853::new(sys, t, y, t_end, opts).map_err(ode)?;
+            let mut g_prev = if follow { margin(force, t, &y).0 } else { 0.0 };
+            let stop = loop {
+                let done = st.step().map_err(ode)? == StepOutcome::ReachedEnd;
+                hint = Some(st.next_step_size().abs()).filter(|h| h.is_finite() && *h > 0.0);
+                let (ta, tb) = (st.t_prev(), st.t());
+                // The first crossing in this step: shadow (sampled) or the propellant's end.
+                let mut found: Option<(f64, Stop)> = None;
+                if follow {
+                    let n = ((tb - ta) / set.shadow_scan_s).ceil().max(1.0) as usize;
+                    let mut s0 = ta;
+                    for i in 1..=n {
+                        let s1 = if i == n { tb } else { ta + (tb - ta) * i as f64 / n as f64 };
+                        let g1 = margin(force, s1, &st.dense(s1).map_err(ode)?).0;
+                        let switches = if lit { g_prev > 0.0 && g1 <= 0.0 } else { g_prev <= 0.0 && g1 > 0.0 };
+                        if switches {
+                            let ts = brent(|s| st.dense(s).map(|y| margin(force, s, &y).0), s0, s1, g_prev, g1, set.event_tol_s).map_err(ode)?;
+                            let body = margin(force, ts, &st.dense(ts).map_err(ode)?).1;
+                            found = Some((ts, Stop::Shadow(body)));
+                            break;
+                        }
+                        (s0, g_prev) = (s1, g1);
+                    }
+                }
+                if on && st.y()[6] <= dry {
+                    let (ma, mb) = (st.y_prev()[6] - dry, st.y()[6] - dry);
+                    let tm = brent(|s| st.dense(s).map(|y| y[6] - dry), ta, tb, ma, mb, set.event_tol_s).map_err(ode)?;
+                    if found.as_ref().is_none_or(|(ts, _)| tm < *ts) {
+                        found = Some((tm, Stop::Propellant));
+                    }
+                }
+                if let Some((te, why)) = found {
+                    let mut ye = st.dense(te).map_err(ode)?;
+                    if matches!(why, Stop::Propellant) {
+                        // NOTE: the located root is within event_tol_s of m = m_dry; the mass
+                        // is set to it exactly so that it is never reported below.
+                        ye[6] = dry;
+                    }
+                    if on {
+                        flight.burn_s += te - t;
+                    }
+                    (t, y) = (te, ye);
+                    break Some(why);
+                }
+                if done {
+                    if on {
+                        flight.burn_s += t_end - t;
+                    }
+                    (t, y) = (t_end, *st.y());
+                    break None;
+                }
+            };
+            match stop {
+                Some(Stop::Shadow(body)) => {
+                    flight.shadows.push(ShadowCrossing { t_s: t, segment: k, entering: lit, body });
+                    lit = !lit;
+                }
+                Some(Stop::Propellant) => {
+                    flight.status = FlightStatus::PropellantExhausted { segment: k };
+                    break;
+                }
+                None => {}
+            }
+        }
+        if flight.status != FlightStatus::Completed {
+            break;
+        }
+    }
+    (flight.t_s, flight.y) = (t, y);
+    Ok(flight)
+}
+
+/// Flies one segment: [`fly_segments`] of `[segment]`.
+pub fn fly_segment<B: Bodies>(force: &Force<'_, B>, spacecraft: &Spacecraft, t0_s: f64, y0: [f64; STATE_LEN], segment: &Segment, set: &Settings) -> Result<Flight> {
+    fly_segments(force, spacecraft, t0_s, y0, std::slice::from_ref(segment), set)
+}
