@@ -446,3 +446,264 @@ pub fn fly_segments<B: Bodies>(force: &Force<'_, B>, spacecraft: &Spacecraft, t0
 pub fn fly_segment<B: Bodies>(force: &Force<'_, B>, spacecraft: &Spacecraft, t0_s: f64, y0: [f64; STATE_LEN], segment: &Segment, set: &Settings) -> Result<Flight> {
     fly_segments(force, spacecraft, t0_s, y0, std::slice::from_ref(segment), set)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bodies::{Gm, RealBodies};
+    use crate::ephemeris::{Geometry, dot};
+    use crate::error::EphemError;
+
+    /// No gravity at all: the Moon and the Sun far away and every GM zero.
+    struct Void;
+    impl Bodies for Void {
+        fn geometry(&self, _t: f64) -> Geometry {
+            Geometry { moon: State { r_km: [1e30, 0.0, 0.0], v_kms: [0.0; 3] }, sun_r_km: [-1e30, 0.0, 0.0] }
+        }
+        fn gm(&self) -> Gm {
+            Gm { earth: 0.0, moon: 0.0, sun: 0.0 }
+        }
+    }
+
+    /// A spacecraft that is not solar-electric (no shadow in the void test bodies anyway).
+    const SC: Spacecraft = Spacecraft { solar_electric: false, ..Spacecraft::LUNAH_MAP };
+
+    /// Tolerated difference from the closed forms of free space: km, km/s, kg.
+    const FREE_POS_KM: f64 = 1e-6;
+    const FREE_VEL_KMS: f64 = 1e-12;
+    const FREE_MASS_KG: f64 = 1e-12;
+
+    /// In free space with thrust along a fixed direction the rocket equation holds exactly:
+    /// `m1 = m0 - F t / c`, `dv = c ln(m0 / m1)`, and the distance flown is
+    /// `c/k ((1 - k t) ln(1 - k t) + k t)` with `k = F / (c m0)`; in ICRF and along-track in
+    /// the Earth-velocity frame (which stays along the velocity).
+    #[test]
+    fn val_rocket_equation_in_free_space() {
+        let force = Force { bodies: &Void, gm: Void.gm(), moon_gravity: true };
+        let set = Settings::default();
+        let (c, t) = (SC.exhaust_speed_kms(), 20.0 * 86_400.0);
+        let m1 = SC.wet_mass_kg - SC.mass_flow_kg_s() * t;
+        let dv = c * (SC.wet_mass_kg / m1).ln();
+        let k = SC.mass_flow_kg_s() / SC.wet_mass_kg;
+        let dist = c / k * ((1.0 - k * t) * (1.0 - k * t).ln() + k * t);
+        let dir = unit([0.2, -0.4, 0.9]);
+        for (frame, u, along) in [(ThrustFrame::Icrf, dir, dir), (ThrustFrame::EarthVelocity, [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])] {
+            let v0 = if frame == ThrustFrame::Icrf { [0.0; 3] } else { [0.0, 1.0, 0.0] };
+            let y0 = [1e5, 0.0, 0.0, v0[0], v0[1], v0[2], SC.wet_mass_kg];
+            let f = fly_segment(&force, &SC, 0.0, y0, &Segment { frame, u, duration_s: t }, &set).unwrap();
+            assert_eq!(f.status, FlightStatus::Completed);
+            assert!((f.y[6] - m1).abs() < FREE_MASS_KG, "{frame:?} mass {} vs {m1}", f.y[6]);
+            assert!((f.burn_s - t).abs() < 1e-9 && (SC.delta_v_kms(f.y[6]) - dv).abs() < FREE_VEL_KMS);
+            for i in 0..3 {
+                let (dv_i, dr_i) = (f.y[3 + i] - v0[i], f.y[i] - y0[i] - v0[i] * t);
+                assert!((dv_i - dv * along[i]).abs() < FREE_VEL_KMS, "{frame:?} v{i}: {dv_i} vs {}", dv * along[i]);
+                assert!((dr_i - dist * along[i]).abs() < FREE_POS_KM, "{frame:?} r{i}: {dr_i} vs {}", dist * along[i]);
+            }
+        }
+    }
+
+    /// The throttle scales the mass flow and the acceleration; a coast keeps the mass; a list
+    /// of segments is flown one after the other (the same end as two separate flights).
+    #[test]
+    fn val_throttle_and_segments_in_free_space() {
+        let force = Force { bodies: &Void, gm: Void.gm(), moon_gravity: true };
+        let set = Settings::default();
+        let y0 = [1e5, 0.0, 0.0, 0.0, 0.0, 0.0, SC.wet_mass_kg];
+        let half = Segment { frame: ThrustFrame::Icrf, u: [0.0, 0.5, 0.0], duration_s: 1.0e6 };
+        let segs = [half, Segment::coast(3.0e5), Segment { frame: ThrustFrame::Icrf, u: [0.0, 0.0, -1.0], duration_s: 2.0e5 }];
+        let f = fly_segments(&force, &SC, 0.0, y0, &segs, &set).unwrap();
+        let used = SC.mass_flow_kg_s() * (0.5 * 1.0e6 + 2.0e5);
+        assert!((SC.wet_mass_kg - f.y[6] - used).abs() < FREE_MASS_KG, "{} vs {used}", SC.wet_mass_kg - f.y[6]);
+        assert!((f.burn_s - 1.2e6).abs() < 1e-9 && f.t_s == 1.5e6);
+        let a = fly_segment(&force, &SC, 0.0, y0, &half, &set).unwrap();
+        let b = fly_segments(&force, &SC, a.t_s, a.y, &segs[1..], &set).unwrap();
+        assert!(b.y.iter().zip(f.y).all(|(p, q)| (p - q).abs() <= 1e-9 * q.abs().max(1.0)), "{:?} vs {:?}", b.y, f.y);
+        let dv_y = SC.exhaust_speed_kms() * (SC.wet_mass_kg / (SC.wet_mass_kg - 0.5 * SC.mass_flow_kg_s() * 1.0e6)).ln();
+        assert!((f.y[4] - dv_y).abs() < FREE_VEL_KMS, "{} vs {dv_y}", f.y[4]);
+    }
+
+    /// The mass never goes below the dry mass: the flight stops where the propellant runs out,
+    /// `propellant c / F` after the start, with the status saying so.
+    #[test]
+    fn val_propellant_limit_stops_the_flight() {
+        let force = Force { bodies: &Void, gm: Void.gm(), moon_gravity: true };
+        let set = Settings::default();
+        let y0 = [1e5, 0.0, 0.0, 0.0, 0.0, 0.0, SC.wet_mass_kg];
+        let t_empty = SC.propellant_kg / SC.mass_flow_kg_s();
+        let segs = [Segment::coast(1.0e5), Segment { frame: ThrustFrame::Icrf, u: [1.0, 0.0, 0.0], duration_s: 2.0 * t_empty }, Segment::coast(1.0e5)];
+        let f = fly_segments(&force, &SC, 0.0, y0, &segs, &set).unwrap();
+        assert_eq!(f.status, FlightStatus::PropellantExhausted { segment: 1 });
+        assert_eq!(f.y[6], SC.dry_mass_kg());
+        assert!((f.t_s - (1.0e5 + t_empty)).abs() < 10.0 * set.event_tol_s, "{} vs {}", f.t_s, 1.0e5 + t_empty);
+        assert!((f.burn_s - t_empty).abs() < 10.0 * set.event_tol_s);
+        // From the dry mass, a thrust segment stops at once; a coast flies.
+        let dry = [1e5, 0.0, 0.0, 0.0, 0.0, 0.0, SC.dry_mass_kg()];
+        let f = fly_segments(&force, &SC, 0.0, dry, &segs[1..], &set).unwrap();
+        assert_eq!((f.status, f.t_s), (FlightStatus::PropellantExhausted { segment: 0 }, 0.0));
+        let f = fly_segment(&force, &SC, 0.0, dry, &segs[0], &set).unwrap();
+        assert_eq!((f.status, f.t_s, f.y[6]), (FlightStatus::Completed, 1.0e5, SC.dry_mass_kg()));
+    }
+
+    /// The velocity frames: the triad is orthonormal and right-handed, along the velocity,
+    /// normal to the orbit, co-normal outward on a circular orbit; the Moon's is relative to it.
+    #[test]
+    fn val_velocity_frames() {
+        let moon = State { r_km: [3.8e5, 1.0e4, 0.0], v_kms: [-0.03, 1.0, 0.05] };
+        let (r, v) = ([7.0e4, 0.0, 0.0], [0.0, 2.4, 0.0]);
+        let [t, n, b] = ThrustFrame::EarthVelocity.axes(r, v, &moon);
+        assert_eq!((t, n, b), ([0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]));
+        let (r, v) = ([3.9e5, -2.0e4, 3.0e3], [0.2, 0.7, -0.4]);
+        let [t, n, b] = ThrustFrame::MoonVelocity.axes(r, v, &moon);
+        let (rel_r, rel_v) = (sub(r, moon.r_km), sub(v, moon.v_kms));
+        let close = |a: Vec3, b: Vec3| norm(sub(a, b)) < 1e-15;
+        assert!(close(t, unit(rel_v)) && close(n, unit(cross(rel_r, rel_v))) && close(cross(t, n), b) && close(cross(n, b), t));
+        assert!(dot(t, n).abs() < 1e-15 && dot(n, b).abs() < 1e-15 && dot(b, t).abs() < 1e-15);
+        let d = ThrustFrame::MoonVelocity.to_icrf([0.6, 0.0, 0.8], r, v, &moon);
+        assert!(close(d, [0, 1, 2].map(|i| 0.6 * t[i] + 0.8 * b[i])));
+        assert_eq!(ThrustFrame::Icrf.to_icrf([0.1, 0.2, 0.3], r, v, &moon), [0.1, 0.2, 0.3]);
+    }
+
+    /// Every invalid field is a one-line `InvalidInput` naming it.
+    #[test]
+    fn val_bad_input_names_the_field() {
+        let good = Spacecraft::HORYU_VI;
+        good.validate().unwrap();
+        let nan = f64::NAN;
+        let cases: [(Spacecraft, &str); 12] = [
+            (Spacecraft { wet_mass_kg: nan, ..good }, "wet_mass_kg"),
+            (Spacecraft { wet_mass_kg: 0.0, ..good }, "wet_mass_kg"),
+            (Spacecraft { wet_mass_kg: -20.0, ..good }, "wet_mass_kg"),
+            (Spacecraft { thrust_n: -600e-6, ..good }, "thrust_n"),
+            (Spacecraft { thrust_n: 0.0, ..good }, "thrust_n"),
+            (Spacecraft { thrust_n: f64::INFINITY, ..good }, "thrust_n"),
+            (Spacecraft { isp_s: -1000.0, ..good }, "isp_s"),
+            (Spacecraft { isp_s: 0.0, ..good }, "isp_s"),
+            (Spacecraft { isp_s: nan, ..good }, "isp_s"),
+            (Spacecraft { propellant_kg: -0.1, ..good }, "propellant_kg"),
+            (Spacecraft { propellant_kg: 20.0, ..good }, "propellant_kg"),
+            (Spacecraft { propellant_kg: 25.0, ..good }, "propellant_kg"),
+        ];
+        let one_line = |e: EphemError, field: &str| {
+            let text = e.to_string();
+            assert!(matches!(e, EphemError::InvalidInput { name, .. } if name == field), "{text}");
+            assert!(text.contains(field) && !text.contains('\n'), "{text}");
+        };
+        for (sc, field) in cases {
+            one_line(sc.validate().unwrap_err(), field);
+        }
+        let seg = Segment { frame: ThrustFrame::Icrf, u: [1.0, 0.0, 0.0], duration_s: 10.0 };
+        for (s, field) in [
+            (Segment { u: [0.8, 0.7, 0.0], ..seg }, "u"),
+            (Segment { u: [nan, 0.0, 0.0], ..seg }, "u"),
+            (Segment { duration_s: -1.0, ..seg }, "duration_s"),
+            (Segment { duration_s: f64::INFINITY, ..seg }, "duration_s"),
+        ] {
+            one_line(s.validate().unwrap_err(), field);
+        }
+        Segment { u: unit([1.0, 1.0, 1.0]), ..seg }.validate().unwrap();
+        let force = Force { bodies: &Void, gm: Void.gm(), moon_gravity: true };
+        let y0 = [1e5, 0.0, 0.0, 0.0, 0.0, 0.0, good.wet_mass_kg];
+        let set = Settings::default();
+        let fly = |sc: &Spacecraft, y: [f64; 7], segs: &[Segment], set: &Settings| fly_segments(&force, sc, 0.0, y, segs, set).unwrap_err();
+        one_line(fly(&Spacecraft { isp_s: 0.0, ..good }, y0, &[seg], &set), "isp_s");
+        one_line(fly(&good, [1e5, 0.0, 0.0, 0.0, 0.0, 0.0, 16.0], &[seg], &set), "mass_kg");
+        one_line(fly(&good, [1e5, 0.0, 0.0, 0.0, 0.0, 0.0, 21.0], &[seg], &set), "mass_kg");
+        one_line(fly(&good, [nan, 0.0, 0.0, 0.0, 0.0, 0.0, 20.0], &[seg], &set), "state");
+        one_line(fly(&good, y0, &[seg, Segment { u: [0.0, 2.0, 0.0], ..seg }], &set), "u");
+        one_line(fly(&good, y0, &[seg], &Settings { shadow_scan_s: 0.0, ..set }), "shadow_scan_s");
+        one_line(fly(&good, y0, &[seg], &Settings { event_tol_s: nan, ..set }), "event_tol_s");
+    }
+
+    /// One row of `data/reference/thrust/thrust_scipy.csv` (see its README).
+    struct Case {
+        name: String,
+        spacecraft: Spacecraft,
+        t0_tdb_s: f64,
+        y0: [f64; 7],
+        segments: Vec<Segment>,
+        yf: [f64; 7],
+        burn_s: f64,
+    }
+
+    fn reference_cases() -> Vec<Case> {
+        let text = include_str!("../../../data/reference/thrust/thrust_scipy.csv");
+        let num = |s: &str| s.parse::<f64>().unwrap_or_else(|e| panic!("{s}: {e}"));
+        text.lines()
+            .skip(1)
+            .map(|line| {
+                let c: Vec<&str> = line.split(',').collect();
+                assert_eq!(c.len(), 24, "{line}");
+                let seg = |s: &str| {
+                    let p: Vec<&str> = s.split(':').collect();
+                    let frame = match p[0] {
+                        "icrf" => ThrustFrame::Icrf,
+                        "earth_velocity" => ThrustFrame::EarthVelocity,
+                        "moon_velocity" => ThrustFrame::MoonVelocity,
+                        f => panic!("frame {f}"),
+                    };
+                    Segment { frame, u: [num(p[1]), num(p[2]), num(p[3])], duration_s: num(p[4]) }
+                };
+                let state = |k: usize| std::array::from_fn(|i| num(c[k + i]));
+                Case {
+                    name: c[0].to_string(),
+                    spacecraft: Spacecraft { thrust_n: num(c[2]), isp_s: num(c[3]), wet_mass_kg: num(c[4]), propellant_kg: num(c[5]), solar_electric: c[6] == "1" },
+                    t0_tdb_s: num(c[7]),
+                    y0: state(8),
+                    segments: c[15].split(';').map(seg).collect(),
+                    yf: state(16),
+                    burn_s: num(c[23]),
+                }
+            })
+            .collect()
+    }
+
+    /// Tolerated differences from the scipy reference: km, km/s, kg, s.
+    const SCIPY_POS_KM: f64 = 1e-3;
+    const SCIPY_VEL_KMS: f64 = 5e-8;
+    const SCIPY_MASS_KG: f64 = 1e-12;
+    const SCIPY_SHADOW_S: f64 = 1e-4;
+
+    /// Each reference arc flown by moonhop in DE421 with the Moon's gravity ends where scipy's
+    /// DOP853 over jplephem ends it (`scripts/reference/thrust_scipy.py`: its own force,
+    /// thrust, frames, mass flow and shadows), and crosses the shadows' edges when it does.
+    #[test]
+    fn val_scipy_thrust_arcs_in_de421() {
+        let eph = crate::leg::tests_kernel();
+        let shadows = include_str!("../../../data/reference/thrust/thrust_scipy_shadows.csv");
+        let set = Settings::default();
+        let cases = reference_cases();
+        assert_eq!(cases.len(), 6);
+        let mut n_shadows = 0;
+        for case in &cases {
+            let span_s: f64 = case.segments.iter().map(|s| s.duration_s).sum();
+            let bodies = RealBodies::new(&eph, case.t0_tdb_s, span_s / 86_400.0 + 1.0).unwrap();
+            let force = Force { bodies: &bodies, gm: bodies.gm(), moon_gravity: true };
+            let f = fly_segments(&force, &case.spacecraft, 0.0, case.y0, &case.segments, &set).unwrap();
+            assert_eq!(f.status, FlightStatus::Completed, "{}", case.name);
+            let dr = norm(sub([f.y[0], f.y[1], f.y[2]], [case.yf[0], case.yf[1], case.yf[2]]));
+            let dv = norm(sub([f.y[3], f.y[4], f.y[5]], [case.yf[3], case.yf[4], case.yf[5]]));
+            let dm = (f.y[6] - case.yf[6]).abs();
+            let db = (f.burn_s - case.burn_s).abs();
+            eprintln!("{}: |dr| {dr:.3e} km, |dv| {dv:.3e} km/s, |dm| {dm:.3e} kg, burn {db:.3e} s, {} crossings", case.name, f.shadows.len());
+            assert!(dr < SCIPY_POS_KM && dv < SCIPY_VEL_KMS && dm < SCIPY_MASS_KG && db < SCIPY_SHADOW_S, "{}", case.name);
+            let want: Vec<(usize, f64, bool, &str)> = shadows
+                .lines()
+                .skip(1)
+                .map(|l| l.split(',').collect::<Vec<_>>())
+                .filter(|c| c[0] == case.name)
+                .map(|c| (c[1].parse().unwrap(), c[2].parse().unwrap(), c[3] == "1", c[4]))
+                .collect();
+            assert_eq!(f.shadows.len(), want.len(), "{}", case.name);
+            for (got, (seg, t, entering, body)) in f.shadows.iter().zip(&want) {
+                let name = match got.body {
+                    Occulter::Earth => "earth",
+                    Occulter::Moon => "moon",
+                };
+                eprintln!("  {} {} at {:.6} s: {:.3e} s from scipy's", if got.entering { "enters" } else { "leaves" }, name, got.t_s, got.t_s - t);
+                assert!((got.t_s - t).abs() < SCIPY_SHADOW_S && got.segment == *seg && got.entering == *entering && name == *body, "{}: {got:?} vs {t}", case.name);
+            }
+            n_shadows += want.len();
+        }
+        assert!(n_shadows >= 8, "the reference must cross shadows");
+    }
+}
