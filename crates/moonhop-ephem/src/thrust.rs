@@ -544,6 +544,50 @@ mod tests {
         assert_eq!((f.status, f.t_s, f.y[6]), (FlightStatus::Completed, 1.0e5, SC.dry_mass_kg()));
     }
 
+    /// No gravity, the Sun on +x at 1 AU, the Earth's shadow along -x (the Moon far away on +y).
+    struct SunOnX;
+    impl Bodies for SunOnX {
+        fn geometry(&self, _t: f64) -> Geometry {
+            Geometry { moon: State { r_km: [0.0, 1e30, 0.0], v_kms: [0.0; 3] }, sun_r_km: [crate::constants::AU_DE421_KM, 0.0, 0.0] }
+        }
+        fn gm(&self) -> Gm {
+            Gm { earth: 0.0, moon: 0.0, sun: 0.0 }
+        }
+    }
+
+    /// A solar-electric spacecraft crossing the Earth's shadow on a straight line (a feeble
+    /// thrust: the line moves by micrometres) is off exactly between the penumbra cone's
+    /// edges, computed here from the cone (vertex `R_E AU / (R_S + R_E)` toward the Sun,
+    /// half-angle `asin((R_S + R_E) / AU)`); a spacecraft that is not solar-electric thrusts
+    /// throughout.
+    #[test]
+    fn val_engine_is_off_across_the_penumbra_cone() {
+        use crate::constants::AU_DE421_KM;
+        use crate::shadow::R_SUN_KM;
+        use moonhop_core::constants::R_EARTH;
+        let force = Force { bodies: &SunOnX, gm: SunOnX.gm(), moon_gravity: true };
+        let (d, speed, y_start) = (2.0e5, 1.5, -2.0e4);
+        let half_angle = ((R_SUN_KM + R_EARTH) / AU_DE421_KM).asin();
+        let rho = (R_EARTH * AU_DE421_KM / (R_SUN_KM + R_EARTH) + d) * half_angle.tan();
+        let (t_in, t_out) = ((-rho - y_start) / speed, (rho - y_start) / speed);
+        let t_end = 2.0 * (t_out - y_start / speed);
+        let y0 = [-d, y_start, 0.0, 0.0, speed, 0.0, SC.wet_mass_kg];
+        let seg = Segment { frame: ThrustFrame::Icrf, u: [0.0, 0.0, 1e-6], duration_s: t_end };
+        let set = Settings::default();
+        let sep = Spacecraft { solar_electric: true, ..SC };
+        let f = fly_segment(&force, &sep, 0.0, y0, &seg, &set).unwrap();
+        assert_eq!(f.shadows.len(), 2, "{:?}", f.shadows);
+        let (a, b) = (f.shadows[0], f.shadows[1]);
+        assert!(a.entering && !b.entering && a.body == Occulter::Earth && b.body == Occulter::Earth);
+        eprintln!("penumbra cone: in {:.3e} s, out {:.3e} s from the cone's; burn {:.3e} s", a.t_s - t_in, b.t_s - t_out, f.burn_s - (t_end - (t_out - t_in)));
+        assert!((a.t_s - t_in).abs() < 1e-4 && (b.t_s - t_out).abs() < 1e-4, "{} vs {t_in}, {} vs {t_out}", a.t_s, b.t_s);
+        assert!((f.burn_s - (t_end - (t_out - t_in))).abs() < 1e-4);
+        let used = 1e-6 * SC.mass_flow_kg_s() * f.burn_s;
+        assert!((SC.wet_mass_kg - f.y[6] - used).abs() < FREE_MASS_KG);
+        let f = fly_segment(&force, &SC, 0.0, y0, &seg, &set).unwrap();
+        assert!(f.shadows.is_empty() && f.burn_s == t_end);
+    }
+
     /// The velocity frames: the triad is orthonormal and right-handed, along the velocity,
     /// normal to the orbit, co-normal outward on a circular orbit; the Moon's is relative to it.
     #[test]
