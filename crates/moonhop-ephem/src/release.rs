@@ -205,12 +205,16 @@ impl Settings {
         if !(self.event_tol_s.is_finite() && self.event_tol_s > 0.0) {
             return Err(invalid("event_tol_s", self.event_tol_s, "must be finite and > 0"));
         }
-        let t = &self.tol;
-        if !(t.rtol.is_finite() && t.rtol > 0.0 && t.atol_km.is_finite() && t.atol_km > 0.0 && t.atol_kms.is_finite() && t.atol_kms > 0.0) {
-            return Err(invalid("tolerances", format!("rtol {} atol {} km {} km/s", t.rtol, t.atol_km, t.atol_kms), "must be finite and > 0"));
-        }
-        Ok(())
+        check_tolerances(&self.tol)
     }
+}
+
+/// Checks an integrator's tolerances: `rtol`, `atol_km` and `atol_kms` finite and > 0.
+pub(crate) fn check_tolerances(t: &Tolerances) -> Result<()> {
+    if !(t.rtol.is_finite() && t.rtol > 0.0 && t.atol_km.is_finite() && t.atol_km > 0.0 && t.atol_kms.is_finite() && t.atol_kms > 0.0) {
+        return Err(invalid("tolerances", format!("rtol {} atol {} km {} km/s", t.rtol, t.atol_km, t.atol_kms), "must be finite and > 0"));
+    }
+    Ok(())
 }
 
 /// The first lunar periapsis of a release.

@@ -59,7 +59,7 @@ use crate::bodies::Bodies;
 use crate::ephemeris::{State, Vec3, cross, norm, sub, unit};
 use crate::error::Result;
 use crate::propagate::{Force, ode, options};
-use crate::release::invalid;
+use crate::release::{check_tolerances, invalid};
 use crate::shadow::{Occulter, sunlit_margin_both_rad};
 use moonhop_core::Tolerances;
 use moonhop_ode::{Dop853, OdeSystem, Options, StepOutcome, roots::brent};
@@ -231,12 +231,9 @@ impl Default for Settings {
 }
 
 impl Settings {
-    /// Checks the settings: every number finite and > 0.
+    /// Checks the settings: every number finite and > 0 (the tolerances as a release's).
     pub fn validate(&self) -> Result<()> {
-        let t = &self.tol;
-        if !(t.rtol.is_finite() && t.rtol > 0.0 && t.atol_km.is_finite() && t.atol_km > 0.0 && t.atol_kms.is_finite() && t.atol_kms > 0.0) {
-            return Err(invalid("tolerances", format!("rtol {} atol {} km {} km/s", t.rtol, t.atol_km, t.atol_kms), "must be finite and > 0"));
-        }
+        check_tolerances(&self.tol)?;
         for (name, v) in [("event_tol_s", self.event_tol_s), ("shadow_scan_s", self.shadow_scan_s)] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(invalid(name, v, "must be finite and > 0"));
@@ -656,6 +653,9 @@ mod tests {
         one_line(fly(&good, y0, &[seg, Segment { u: [0.0, 2.0, 0.0], ..seg }], &set), "u");
         one_line(fly(&good, y0, &[seg], &Settings { shadow_scan_s: 0.0, ..set }), "shadow_scan_s");
         one_line(fly(&good, y0, &[seg], &Settings { event_tol_s: nan, ..set }), "event_tol_s");
+        let loose = Tolerances { rtol: 0.0, ..Tolerances::default() };
+        one_line(fly(&good, y0, &[seg], &Settings { tol: loose, ..set }), "tolerances");
+        one_line(fly(&good, y0, &[seg], &Settings { tol: Tolerances { atol_kms: -1.0, ..Tolerances::default() }, ..set }), "tolerances");
     }
 
     /// One row of `data/reference/thrust/thrust_scipy.csv` (see its README).
