@@ -13,7 +13,8 @@ Integrator: scipy `solve_ivp(method="DOP853")`, rtol 1e-12, atol 1e-6 km, 1e-12 
 Ephemeris: `jplephem` over `de421.bsp` (the `skyfield-data` copy unless --kernel is given).
 
 Writes `data/reference/thrust/thrust_scipy.csv` (one row per case: the spacecraft, the start,
-the segments, the end state) and `thrust_scipy_shadows.csv` (the shadow crossings), see
+the segments, the end state) and `thrust_scipy_shadows.csv` (the crossings of the shadows'
+outer edges, which switch the engine, and of the umbrae, recorded only), see
 `data/reference/thrust/README.md`.
 
     .venv/bin/python scripts/reference/thrust_scipy.py
@@ -109,6 +110,15 @@ def margins(kernel, tdb_s, r):
     return out
 
 
+def umbra_margin(kernel, tdb_s, r, body_name):
+    """c - (b - a) for one body: < 0 exactly in its umbra."""
+    s = kernel.sun_km(tdb_s) - r
+    body, radius = (np.zeros(3), R_EARTH_KM) if body_name == "earth" else (kernel.moon_km(tdb_s), R_MOON_KM)
+    d = body - r
+    c = math.atan2(np.linalg.norm(np.cross(s, d)), np.dot(s, d))
+    return c - (math.asin(radius / np.linalg.norm(d)) - math.asin(R_SUN_KM / np.linalg.norm(s)))
+
+
 def margin(kernel, tdb_s, r):
     """The smaller margin: > 0 exactly when the whole solar disc is visible."""
     return min(margins(kernel, tdb_s, r).values())
@@ -125,7 +135,7 @@ def fly(kernel, sc, solar_electric, y0, segments):
     c_m_s = sc["isp_s"] * G0_M_S2
     t, y = 0.0, np.array(y0, dtype=float)
     lit = (not solar_electric) or margin(kernel, T0_TDB_S, y[:3]) > 0.0
-    burn_s, shadows = 0.0, []
+    burn_s, shadows, umbra = 0.0, [], []
     for k, (frame, u, duration_s) in enumerate(segments):
         t_end = t + duration_s
         throttle = float(np.linalg.norm(u))
@@ -159,11 +169,26 @@ def fly(kernel, sc, solar_electric, y0, segments):
                 empty_event.terminal = True
                 empty_event.direction = -1.0
                 events.append(empty_event)
+            n_terminal = len(events)
+            umbra_kinds = []
+            if solar_electric:
+                # Umbra entries and exits, recorded only (not switches: the engine is already off).
+                for body_name in ("earth", "moon"):
+                    for direction in (-1.0, 1.0):
+
+                        def umbra_event(s, y, body_name=body_name):
+                            return umbra_margin(kernel, T0_TDB_S + s, y[:3], body_name)
+
+                        umbra_event.direction = direction
+                        events.append(umbra_event)
+                        umbra_kinds.append((body_name, direction < 0.0))
             sol = solve_ivp(rhs, (t, t_end), y, method="DOP853", rtol=RTOL, atol=ATOL, events=events or None)
             if not sol.success:
                 raise RuntimeError(sol.message)
+            for (body_name, entering), times in zip(umbra_kinds, sol.t_events[n_terminal:]):
+                umbra.extend((k, float(te), entering, body_name) for te in times)
             if sol.status == 1:
-                hits = [(te[0], ye[0], i) for i, (te, ye) in enumerate(zip(sol.t_events, sol.y_events)) if len(te)]
+                hits = [(te[0], ye[0], i) for i, (te, ye) in enumerate(zip(sol.t_events[:n_terminal], sol.y_events[:n_terminal])) if len(te)]
                 te, ye, which = min(hits, key=lambda h: h[0])
                 if on:
                     burn_s += te - t
@@ -177,7 +202,7 @@ def fly(kernel, sc, solar_electric, y0, segments):
                 if on:
                     burn_s += t_end - t
                 t, y = t_end, sol.y[:, -1]
-    return y, burn_s, shadows
+    return y, burn_s, shadows, sorted(umbra, key=lambda e: e[1])
 
 
 def unit(x):
@@ -240,7 +265,7 @@ def main():
     os.makedirs(args.out_dir, exist_ok=True)
     rows, shadow_rows = [], []
     for name, sc, solar, y0, segs in cases(kernel):
-        yf, burn_s, shadows = fly(kernel, sc, solar, y0, segs)
+        yf, burn_s, shadows, umbra = fly(kernel, sc, solar, y0, segs)
         seg_text = ";".join(f"{f}:{float(u[0])!r}:{float(u[1])!r}:{float(u[2])!r}:{float(d)!r}" for f, u, d in segs)
         rows.append(
             [name, sc["name"], repr(sc["thrust_n"]), repr(sc["isp_s"]), repr(sc["wet_mass_kg"]), repr(sc["propellant_kg"]), int(solar), repr(T0_TDB_S)]
@@ -249,9 +274,10 @@ def main():
             + [repr(float(x)) for x in yf]
             + [repr(float(burn_s))]
         )
-        for k, t, entering, body in shadows:
-            shadow_rows.append([name, k, repr(float(t)), int(entering), body])
-        print(f"{name}: m_f = {yf[6]:.9f} kg, burn {burn_s / DAY_S:.6f} d, {len(shadows)} shadow crossings")
+        for edge, crossings in (("penumbra", shadows), ("umbra", umbra)):
+            for k, t, entering, body in crossings:
+                shadow_rows.append([name, k, repr(float(t)), int(entering), body, edge])
+        print(f"{name}: m_f = {yf[6]:.9f} kg, burn {burn_s / DAY_S:.6f} d, {len(shadows)} shadow crossings, {len(umbra)} umbra")
     head = ["case", "spacecraft", "thrust_n", "isp_s", "wet_mass_kg", "propellant_kg", "solar_electric", "t0_tdb_s"]
     head += ["x0_km", "y0_km", "z0_km", "vx0_kms", "vy0_kms", "vz0_kms", "m0_kg", "segments"]
     head += ["xf_km", "yf_km", "zf_km", "vxf_kms", "vyf_kms", "vzf_kms", "mf_kg", "burn_s"]
@@ -261,7 +287,7 @@ def main():
         w.writerows(rows)
     with open(os.path.join(args.out_dir, "thrust_scipy_shadows.csv"), "w", newline="") as f:
         w = csv.writer(f, lineterminator="\n")
-        w.writerow(["case", "segment", "t_s", "entering", "body"])
+        w.writerow(["case", "segment", "t_s", "entering", "body", "edge"])
         w.writerows(shadow_rows)
 
 

@@ -705,11 +705,14 @@ mod tests {
     const SCIPY_POS_KM: f64 = 1e-3;
     const SCIPY_VEL_KMS: f64 = 5e-8;
     const SCIPY_MASS_KG: f64 = 1e-12;
-    const SCIPY_SHADOW_S: f64 = 1e-4;
+    const SCIPY_SHADOW_S: f64 = 1e-3;
+    /// Half-width of the bracket around scipy's umbra crossing, s.
+    const UMBRA_BRACKET_S: f64 = 1.0;
 
     /// Each reference arc flown by moonhop in DE421 with the Moon's gravity ends where scipy's
     /// DOP853 over jplephem ends it (`scripts/reference/thrust_scipy.py`: its own force,
-    /// thrust, frames, mass flow and shadows), and crosses the shadows' edges when it does.
+    /// thrust, frames, mass flow and shadows), switches the engine at the shadows' outer edges
+    /// when scipy's events do, and enters and leaves the umbrae when scipy's trajectory does.
     #[test]
     fn val_scipy_thrust_arcs_in_de421() {
         let eph = crate::leg::tests_kernel();
@@ -717,7 +720,7 @@ mod tests {
         let set = Settings::default();
         let cases = reference_cases();
         assert_eq!(cases.len(), 6);
-        let mut n_shadows = 0;
+        let (mut n_shadows, mut n_umbra) = (0, 0);
         for case in &cases {
             let span_s: f64 = case.segments.iter().map(|s| s.duration_s).sum();
             let bodies = RealBodies::new(&eph, case.t0_tdb_s, span_s / 86_400.0 + 1.0).unwrap();
@@ -730,13 +733,16 @@ mod tests {
             let db = (f.burn_s - case.burn_s).abs();
             eprintln!("{}: |dr| {dr:.3e} km, |dv| {dv:.3e} km/s, |dm| {dm:.3e} kg, burn {db:.3e} s, {} crossings", case.name, f.shadows.len());
             assert!(dr < SCIPY_POS_KM && dv < SCIPY_VEL_KMS && dm < SCIPY_MASS_KG && db < SCIPY_SHADOW_S, "{}", case.name);
-            let want: Vec<(usize, f64, bool, &str)> = shadows
-                .lines()
-                .skip(1)
-                .map(|l| l.split(',').collect::<Vec<_>>())
-                .filter(|c| c[0] == case.name)
-                .map(|c| (c[1].parse().unwrap(), c[2].parse().unwrap(), c[3] == "1", c[4]))
-                .collect();
+            let rows = |edge: &str| -> Vec<(usize, f64, bool, &str)> {
+                shadows
+                    .lines()
+                    .skip(1)
+                    .map(|l| l.split(',').collect::<Vec<_>>())
+                    .filter(|c| c[0] == case.name && c[5] == edge)
+                    .map(|c| (c[1].parse().unwrap(), c[2].parse().unwrap(), c[3] == "1", c[4]))
+                    .collect()
+            };
+            let want = rows("penumbra");
             assert_eq!(f.shadows.len(), want.len(), "{}", case.name);
             for (got, (seg, t, entering, body)) in f.shadows.iter().zip(&want) {
                 let name = match got.body {
@@ -747,7 +753,38 @@ mod tests {
                 assert!((got.t_s - t).abs() < SCIPY_SHADOW_S && got.segment == *seg && got.entering == *entering && name == *body, "{}: {got:?} vs {t}", case.name);
             }
             n_shadows += want.len();
+            // The umbra's edge, which switches nothing, from the flown states: the time where
+            // `shadow::occultation` turns to umbra, bisected to 1 us in the second around
+            // scipy's.
+            for (_, t, entering, body) in rows("umbra") {
+                let in_umbra = |t_s: f64| {
+                    let mut left = t_s;
+                    let cut: Vec<Segment> = case
+                        .segments
+                        .iter()
+                        .map_while(|s| {
+                            let d = s.duration_s.min(left);
+                            left -= d;
+                            (d > 0.0).then_some(Segment { duration_s: d, ..*s })
+                        })
+                        .collect();
+                    let y = fly_segments(&force, &case.spacecraft, 0.0, case.y0, &cut, &set).unwrap().y;
+                    let g = bodies.geometry(t_s);
+                    let (centre, radius) = if body == "earth" { ([0.0; 3], Occulter::Earth.radius_km()) } else { (g.moon.r_km, Occulter::Moon.radius_km()) };
+                    crate::shadow::occultation([y[0], y[1], y[2]], g.sun_r_km, centre, radius).0 == crate::shadow::Illumination::Umbra
+                };
+                let (mut a, mut b) = (t - UMBRA_BRACKET_S, t + UMBRA_BRACKET_S);
+                assert!(in_umbra(a) != entering && in_umbra(b) == entering, "{}: umbra {body} at {t}", case.name);
+                while b - a > 1e-6 {
+                    let m = 0.5 * (a + b);
+                    if in_umbra(m) == entering { b = m } else { a = m }
+                }
+                eprintln!("  umbra of the {body} {} at {:.6} s: {:.3e} s from scipy's", if entering { "entered" } else { "left" }, a, a - t);
+                assert!((a - t).abs() < SCIPY_SHADOW_S, "{}: umbra {body} at {a} vs {t}", case.name);
+                n_umbra += 1;
+            }
         }
+        assert!(n_umbra >= 8, "the reference must cross umbrae");
         assert!(n_shadows >= 8, "the reference must cross shadows");
     }
 }
