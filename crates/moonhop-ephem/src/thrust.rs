@@ -66,7 +66,7 @@ use moonhop_ode::{Dop853, OdeSystem, Options, StepOutcome, roots::brent};
 
 /// Standard gravity, m/s^2 (the exhaust speed `c = Isp g0`).
 pub const G0_M_S2: f64 = 9.806_65;
-/// Kilometres per metre: N/kg (m/s^2) to km/s^2, m/s to km/s.
+/// Kilometres per metre: N to kN (so that kN/kg is km/s^2), m/s to km/s.
 const KM_PER_M: f64 = 1e-3;
 /// Length of the state: r (km), v (km/s), m (kg).
 pub const STATE_LEN: usize = 7;
@@ -260,7 +260,7 @@ pub struct ShadowCrossing {
     pub t_s: f64,
     /// Index of the segment it happened in.
     pub segment: usize,
-    /// Into the shadow (the engine turns off), or out of it.
+    /// Into the shadow (a thrusting engine turns off), or out of it.
     pub entering: bool,
     /// The body whose shadow it is.
     pub body: Occulter,
@@ -280,14 +280,13 @@ pub struct Flight {
     pub burn_s: f64,
 }
 
-/// The equations of motion with the engine on (`accel_km = 1e-3 F`, `flow_kg_s = F |u| / c`)
-/// or off.
+/// The equations of motion with the engine on (`flow_kg_s = F |u| / c`) or off.
 struct Powered<'f, 'b, B: Bodies> {
     force: &'f Force<'b, B>,
     frame: ThrustFrame,
     u: Vec3,
-    /// `1e-3 F`, kN (km/s^2 times kg).
-    accel_km: f64,
+    /// The thrust at full throttle in kN: divided by the mass in kg, km/s^2.
+    thrust_kn: f64,
     flow_kg_s: f64,
     on: bool,
 }
@@ -300,7 +299,7 @@ impl<B: Bodies> OdeSystem<STATE_LEN> for Powered<'_, '_, B> {
         if self.on {
             let moon = if self.frame == ThrustFrame::MoonVelocity { self.force.bodies.geometry(t).moon } else { State { r_km: [0.0; 3], v_kms: [0.0; 3] } };
             let d = self.frame.to_icrf(self.u, r, v, &moon);
-            let k = self.accel_km / y[6];
+            let k = self.thrust_kn / y[6];
             for i in 0..3 {
                 a[i] += k * d[i];
             }
@@ -312,7 +311,7 @@ impl<B: Bodies> OdeSystem<STATE_LEN> for Powered<'_, '_, B> {
     }
 }
 
-fn options7(tol: &Tolerances) -> Options<STATE_LEN> {
+fn mass_options(tol: &Tolerances) -> Options<STATE_LEN> {
     let mut o = options::<STATE_LEN>(tol);
     o.atol[6] = MASS_ATOL_KG;
     o.n_err = STATE_LEN;
@@ -364,8 +363,8 @@ pub fn fly_segments<B: Bodies>(force: &Force<'_, B>, spacecraft: &Spacecraft, t0
                 flight.status = FlightStatus::PropellantExhausted { segment: k };
                 break;
             }
-            let sys = Powered { force, frame: seg.frame, u: seg.u, accel_km: spacecraft.thrust_n * KM_PER_M, flow_kg_s: spacecraft.thrust_n * throttle / (spacecraft.isp_s * G0_M_S2), on };
-            let mut opts = options7(&set.tol);
+            let sys = Powered { force, frame: seg.frame, u: seg.u, thrust_kn: spacecraft.thrust_n * KM_PER_M, flow_kg_s: spacecraft.thrust_n * throttle / (spacecraft.isp_s * G0_M_S2), on };
+            let mut opts = mass_options(&set.tol);
             opts.h_init = hint;
             let mut st = Dop853::new(sys, t, y, t_end, opts).map_err(ode)?;
             let mut g_prev = if follow { margin(force, t, &y).0 } else { 0.0 };
