@@ -103,8 +103,9 @@ def write_page(out: str, rows: List[str], n_dates: int) -> None:
 answers (`moonhop_ephem::fly`): each candidate's legs re-converged in DE421 with a massless
 Moon, each later leg its family's table leg at the real arrival phase, then the whole chain
 flown with the Moon's gravity (multiple shooting between lunar periapses from a release 100 km
-above the Moon, the impulses minimised), in batches of 8, until 5 fly or 40 candidates were
-tried. The candidates: the model search's first 320 chains of up to 3 legs, flybys between 100
+above the Moon, the impulses minimised; a restoration that stalls on a chain arriving slower
+than 0.6 km/s is tried again with the Moon's gravity turned on in steps, `moonhop_ephem::shoot`),
+in batches of 8, until 5 fly or 40 candidates were tried. The candidates: the model search's first 320 chains of up to 3 legs, flybys between 100
 and 30,000 km up, legs of at most 3 revolutions (ARCHITECTURE.md says why), screened in the
 model first (`moonhop_chains::screen`: legs continued to their exact speeds and phases; dropped
 when a leg has no solution there, passes inside the Moon's sphere of influence mid-leg, or lies

@@ -27,9 +27,11 @@
 //!    then tried again with the Moon's gravity turned on in steps ([`GRAVITY_RAMP`]: from the
 //!    patched chain at 5 % of the Moon's GM, each step restored from the one before, the last at
 //!    full gravity); where a step finds no flyable chain either, the chain is
-//!    [`Status::Infeasible`]. At the Artemis I release day, from 0.6 km/s, the ramp turns 5 of
-//!    the 7 one-leg captures the full-gravity restoration could not fly into chains that fly
-//!    (`Shot::gravity_ramp`), and the search for 5 captures from there finds 5 where it found 2.
+//!    [`Status::Infeasible`]. The ramp is tried for slow arrivals only
+//!    ([`RAMP_MAX_ARRIVAL_VINF_KMS`]). At the Artemis I release day, from 0.6 km/s, the ramp
+//!    turns 5 of the 7 one-leg captures the full-gravity restoration could not fly into chains
+//!    that fly (`Shot::gravity_ramp`), and the search for 5 captures from there finds 5 where
+//!    it found 2.
 //! 2. Sequential convex programming: the sum of the impulses `|ds|` (plus the speed at a
 //!    capture's periapsis, the burn less a constant) minimised over the linearised constraints
 //!    in a box trust region (every periapsis at or above `R_moon + min_alt_km`), a
@@ -98,6 +100,14 @@ const MIN_SEGMENT_DAYS: f64 = 0.5;
 /// the Moon bends them much (slow encounters, long stays inside its sphere of influence) the
 /// step to full gravity at once is too far for the restoration.
 pub const GRAVITY_RAMP: [f64; 5] = [0.05, 0.2, 0.4, 0.7, 1.0];
+/// The gravity ramp is tried only for chains whose patched arrival at the Moon is slower than
+/// this (km/s): where the Moon bends the approach much. Measured on the searches from 0.6 and
+/// 1.2 km/s, escapes and captures, `--top 5`, at 2022-11-16, 2025-02-03, 2026-03-07 and
+/// 2028-09-11 (16 searches, every chain whose full-gravity restoration failed ramped: 194):
+/// the ramp flew 7 of the 134 that arrive below 0.6 km/s (arrivals 0.17-0.49 km/s) and none
+/// of the 60 that arrive faster (38 of them escapes, arriving at 0.94 km/s or more), which it
+/// only made slower to give up on.
+pub const RAMP_MAX_ARRIVAL_VINF_KMS: f64 = 0.6;
 /// Restoration iterations after each convex program.
 const SCP_RESTORE_ITERATIONS: usize = 20;
 /// First damping of a restoration (Marquardt's scaling: the columns of unit norm). Small, as
@@ -1228,6 +1238,10 @@ fn fly_chain(eph: &Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: &Se
     let (shooter, z) = setup(eph, start_tdb_s, chain, set, deploy, MU)?;
     let (status, newton, scp, restored, z, lin) = shooter.run(z)?;
     if status != Status::Infeasible {
+        return Ok(shooter.describe(status, newton, scp, restored, &z, &lin, false));
+    }
+    let arrival_kms = chain.legs.last().map_or(f64::INFINITY, |l| norm(l.vinf_f_icrf_kms));
+    if arrival_kms >= RAMP_MAX_ARRIVAL_VINF_KMS {
         return Ok(shooter.describe(status, newton, scp, restored, &z, &lin, false));
     }
     let mut ramp_newton = newton;
