@@ -21,6 +21,8 @@
 //! - [`thrust`]: low thrust (SPEC §10): a spacecraft's engine, the force plus its thrust and
 //!   mass flow, thrust segments held constant in ICRF or in a velocity frame, flown with the
 //!   shadow switches of a solar-electric engine and the propellant limit as events.
+//! - [`thrust_stm`]: the partials of a thrust segment's end state in its start state, control,
+//!   duration and start epoch (variational equations, saltation at the shadow switches).
 //! - [`shadow`]: conical shadows of the Earth and the Moon (umbra, penumbra, lit fraction).
 //! - [`orientation`]: the ecliptic and lunar poles, for inclinations; the B-plane of a
 //!   hyperbola.
@@ -50,6 +52,7 @@ pub mod shadow;
 pub mod shoot;
 pub mod sweep;
 pub mod thrust;
+pub mod thrust_stm;
 pub mod time;
 pub mod windows;
 

@@ -280,47 +280,76 @@ pub struct Flight {
     pub burn_s: f64,
 }
 
-/// The equations of motion with the engine on (`flow_kg_s = F |u| / c`) or off.
-struct Powered<'f, 'b, B: Bodies> {
-    force: &'f Force<'b, B>,
-    frame: ThrustFrame,
-    u: Vec3,
+/// The equations of motion of a segment with the engine on (`flow_kg_s = F |u| / c`) or off.
+pub(crate) struct Powered<'f, 'b, B: Bodies> {
+    pub(crate) force: &'f Force<'b, B>,
+    pub(crate) frame: ThrustFrame,
+    pub(crate) u: Vec3,
     /// The thrust at full throttle in kN: divided by the mass in kg, km/s^2.
-    thrust_kn: f64,
-    flow_kg_s: f64,
-    on: bool,
+    pub(crate) thrust_kn: f64,
+    pub(crate) flow_kg_s: f64,
+    /// The engine may thrust here (it is not solar-electric, or it is in sunlight).
+    pub(crate) lit: bool,
+    /// It thrusts: `lit` and a throttle above zero.
+    pub(crate) on: bool,
 }
 
-impl<B: Bodies> OdeSystem<STATE_LEN> for Powered<'_, '_, B> {
-    fn rhs(&self, t: f64, y: &[f64; STATE_LEN], dydt: &mut [f64; STATE_LEN]) {
+impl<'f, 'b, B: Bodies> Powered<'f, 'b, B> {
+    /// The equations of `segment` flown by `spacecraft`, `lit` or not.
+    pub(crate) fn new(force: &'f Force<'b, B>, spacecraft: &Spacecraft, segment: &Segment, lit: bool) -> Self {
+        let throttle = segment.throttle();
+        let flow_kg_s = spacecraft.thrust_n * throttle / (spacecraft.isp_s * G0_M_S2);
+        Self { force, frame: segment.frame, u: segment.u, thrust_kn: spacecraft.thrust_n * KM_PER_M, flow_kg_s, lit, on: throttle > 0.0 && lit }
+    }
+
+    /// The Moon's state at `t_s` when the frame needs it (lit, in the Moon-velocity frame),
+    /// else zero.
+    pub(crate) fn moon(&self, t_s: f64) -> State {
+        if self.lit && self.frame == ThrustFrame::MoonVelocity { self.force.bodies.geometry(t_s).moon } else { State { r_km: [0.0; 3], v_kms: [0.0; 3] } }
+    }
+
+    /// The right-hand side at `t_s` of the state `y` (its first [`STATE_LEN`] components).
+    pub(crate) fn rate(&self, t_s: f64, y: &[f64]) -> [f64; STATE_LEN] {
         let (r, v) = ([y[0], y[1], y[2]], [y[3], y[4], y[5]]);
-        let mut a = self.force.acceleration(t, r, None);
-        dydt[..3].copy_from_slice(&v);
+        let mut a = self.force.acceleration(t_s, r, None);
+        let mut mdot = 0.0;
         if self.on {
-            let moon = if self.frame == ThrustFrame::MoonVelocity { self.force.bodies.geometry(t).moon } else { State { r_km: [0.0; 3], v_kms: [0.0; 3] } };
-            let d = self.frame.to_icrf(self.u, r, v, &moon);
+            let d = self.frame.to_icrf(self.u, r, v, &self.moon(t_s));
             let k = self.thrust_kn / y[6];
             for i in 0..3 {
                 a[i] += k * d[i];
             }
-            dydt[6] = -self.flow_kg_s;
-        } else {
-            dydt[6] = 0.0;
+            mdot = -self.flow_kg_s;
         }
-        dydt[3..6].copy_from_slice(&a);
+        [v[0], v[1], v[2], a[0], a[1], a[2], mdot]
     }
 }
 
-fn mass_options(tol: &Tolerances) -> Options<STATE_LEN> {
-    let mut o = options::<STATE_LEN>(tol);
+impl<B: Bodies> OdeSystem<STATE_LEN> for Powered<'_, '_, B> {
+    fn rhs(&self, t: f64, y: &[f64; STATE_LEN], dydt: &mut [f64; STATE_LEN]) {
+        *dydt = self.rate(t, y);
+    }
+}
+
+/// The integrator's options: the tolerances on r and v, [`MASS_ATOL_KG`] on the mass, the
+/// error measured on the state alone (sensitivities after it leave the steps to it).
+pub(crate) fn mass_options<const N: usize>(tol: &Tolerances) -> Options<N> {
+    let mut o = options::<N>(tol);
     o.atol[6] = MASS_ATOL_KG;
     o.n_err = STATE_LEN;
     o
 }
 
-/// The shadow margin of the state `y` at `t_s` ([`sunlit_margin_both_rad`]).
-fn margin<B: Bodies>(force: &Force<'_, B>, t_s: f64, y: &[f64; STATE_LEN]) -> (f64, Occulter) {
+/// The shadow margin of the state `y` (its position, `y[..3]`) at `t_s`
+/// ([`sunlit_margin_both_rad`]).
+fn margin<B: Bodies>(force: &Force<'_, B>, t_s: f64, y: &[f64]) -> (f64, Occulter) {
     sunlit_margin_both_rad([y[0], y[1], y[2]], force.bodies.sun_km(t_s), force.bodies.moon_km(t_s))
+}
+
+/// Whether `spacecraft`'s engine may thrust at `t_s` in the state `y` (its position): always
+/// when it is not solar-electric, else when the shadow margin is positive.
+pub(crate) fn lit_at<B: Bodies>(force: &Force<'_, B>, spacecraft: &Spacecraft, t_s: f64, y: &[f64]) -> bool {
+    !spacecraft.solar_electric || margin(force, t_s, y).0 > 0.0
 }
 
 /// What ends an integration early.
@@ -334,6 +363,12 @@ enum Stop {
 /// checks its span when it is built), with `spacecraft`'s engine (see the module's notes).
 /// The mass must lie between the dry and the wet mass.
 pub fn fly_segments<B: Bodies>(force: &Force<'_, B>, spacecraft: &Spacecraft, t0_s: f64, y0: [f64; STATE_LEN], segments: &[Segment], set: &Settings) -> Result<Flight> {
+    check_flight(spacecraft, t0_s, &y0, segments, set)?;
+    Ok(fly_with(force, spacecraft, t0_s, y0, segments, set, |p| p, |_, _, _, _, _| ())?.0)
+}
+
+/// Checks the inputs of [`fly_segments`] (`y0`: the state, r km, v km/s, m kg).
+pub(crate) fn check_flight(spacecraft: &Spacecraft, t0_s: f64, y0: &[f64; STATE_LEN], segments: &[Segment], set: &Settings) -> Result<()> {
     spacecraft.validate()?;
     set.validate()?;
     if !t0_s.is_finite() {
@@ -342,17 +377,34 @@ pub fn fly_segments<B: Bodies>(force: &Force<'_, B>, spacecraft: &Spacecraft, t0
     if y0.iter().any(|x| !x.is_finite()) {
         return Err(invalid("state", format!("{y0:?}"), "must be finite"));
     }
-    let dry = spacecraft.dry_mass_kg();
-    if !(y0[6] >= dry && y0[6] <= spacecraft.wet_mass_kg) {
+    if !(y0[6] >= spacecraft.dry_mass_kg() && y0[6] <= spacecraft.wet_mass_kg) {
         return Err(invalid("mass_kg", y0[6], "must lie between the dry and the wet mass"));
     }
-    for s in segments {
-        s.validate()?;
-    }
+    segments.iter().try_for_each(Segment::validate)
+}
+
+/// The flight of [`fly_segments`] (inputs checked) with a state of `N >= STATE_LEN`
+/// components: the first [`STATE_LEN`] are `(r, v, m)`, the others ride along (the
+/// sensitivities of [`crate::thrust_stm`]). Each integration's equations are `system` of the
+/// engine's equations (which it extends); at a shadow switch, `switch(before, after, t_s, y,
+/// body)` may change the extra components of the state `y` at the switch. The step control,
+/// the events and the switches are those of the state alone. Returns the flight and the whole
+/// state at its end.
+pub(crate) fn fly_with<'f, 'b, B: Bodies, S: OdeSystem<N>, const N: usize>(
+    force: &'f Force<'b, B>,
+    spacecraft: &Spacecraft,
+    t0_s: f64,
+    y0: [f64; N],
+    segments: &[Segment],
+    set: &Settings,
+    system: impl Fn(Powered<'f, 'b, B>) -> S,
+    mut switch: impl FnMut(&Powered<'f, 'b, B>, &Powered<'f, 'b, B>, f64, &mut [f64; N], Occulter),
+) -> Result<(Flight, [f64; N])> {
+    let dry = spacecraft.dry_mass_kg();
     let follow = spacecraft.solar_electric;
-    let mut lit = !follow || margin(force, t0_s, &y0).0 > 0.0;
+    let mut lit = lit_at(force, spacecraft, t0_s, &y0);
     let (mut t, mut y) = (t0_s, y0);
-    let mut flight = Flight { t_s: t, y, status: FlightStatus::Completed, shadows: Vec::new(), burn_s: 0.0 };
+    let mut flight = Flight { t_s: t, y: [0.0; STATE_LEN], status: FlightStatus::Completed, shadows: Vec::new(), burn_s: 0.0 };
     let mut hint: Option<f64> = None;
     for (k, seg) in segments.iter().enumerate() {
         let t_end = t + seg.duration_s;
@@ -363,10 +415,10 @@ pub fn fly_segments<B: Bodies>(force: &Force<'_, B>, spacecraft: &Spacecraft, t0
                 flight.status = FlightStatus::PropellantExhausted { segment: k };
                 break;
             }
-            let sys = Powered { force, frame: seg.frame, u: seg.u, thrust_kn: spacecraft.thrust_n * KM_PER_M, flow_kg_s: spacecraft.thrust_n * throttle / (spacecraft.isp_s * G0_M_S2), on };
+            let engine = |lit| Powered::new(force, spacecraft, seg, lit);
             let mut opts = mass_options(&set.tol);
             opts.h_init = hint;
-            let mut st = Dop853::new(sys, t, y, t_end, opts).map_err(ode)?;
+            let mut st = Dop853::new(system(engine(lit)), t, y, t_end, opts).map_err(ode)?;
             let mut g_prev = if follow { margin(force, t, &y).0 } else { 0.0 };
             let stop = loop {
                 let done = st.step().map_err(ode)? == StepOutcome::ReachedEnd;
@@ -422,6 +474,7 @@ pub fn fly_segments<B: Bodies>(force: &Force<'_, B>, spacecraft: &Spacecraft, t0
                 Some(Stop::Shadow(body)) => {
                     flight.shadows.push(ShadowCrossing { t_s: t, segment: k, entering: lit, body });
                     lit = !lit;
+                    switch(&engine(!lit), &engine(lit), t, &mut y, body);
                 }
                 Some(Stop::Propellant) => {
                     flight.status = FlightStatus::PropellantExhausted { segment: k };
@@ -434,8 +487,9 @@ pub fn fly_segments<B: Bodies>(force: &Force<'_, B>, spacecraft: &Spacecraft, t0
             break;
         }
     }
-    (flight.t_s, flight.y) = (t, y);
-    Ok(flight)
+    flight.t_s = t;
+    flight.y.copy_from_slice(&y[..STATE_LEN]);
+    Ok((flight, y))
 }
 
 /// Flies one segment: [`fly_segments`] of `[segment]`.
