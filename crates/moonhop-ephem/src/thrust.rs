@@ -498,14 +498,14 @@ pub fn fly_segment<B: Bodies>(force: &Force<'_, B>, spacecraft: &Spacecraft, t0_
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::bodies::{Gm, RealBodies};
     use crate::ephemeris::{Geometry, dot};
     use crate::error::EphemError;
 
     /// No gravity at all: the Moon and the Sun far away and every GM zero.
-    struct Void;
+    pub(crate) struct Void;
     impl Bodies for Void {
         fn geometry(&self, _t: f64) -> Geometry {
             Geometry { moon: State { r_km: [1e30, 0.0, 0.0], v_kms: [0.0; 3] }, sun_r_km: [-1e30, 0.0, 0.0] }
@@ -712,17 +712,17 @@ mod tests {
     }
 
     /// One row of `data/reference/thrust/thrust_scipy.csv` (see its README).
-    struct Case {
-        name: String,
-        spacecraft: Spacecraft,
-        t0_tdb_s: f64,
-        y0: [f64; 7],
-        segments: Vec<Segment>,
-        yf: [f64; 7],
-        burn_s: f64,
+    pub(crate) struct Case {
+        pub(crate) name: String,
+        pub(crate) spacecraft: Spacecraft,
+        pub(crate) t0_tdb_s: f64,
+        pub(crate) y0: [f64; 7],
+        pub(crate) segments: Vec<Segment>,
+        pub(crate) yf: [f64; 7],
+        pub(crate) burn_s: f64,
     }
 
-    fn reference_cases() -> Vec<Case> {
+    pub(crate) fn reference_cases() -> Vec<Case> {
         let text = include_str!("../../../data/reference/thrust/thrust_scipy.csv");
         let num = |s: &str| s.parse::<f64>().unwrap_or_else(|e| panic!("{s}: {e}"));
         text.lines()

@@ -280,3 +280,285 @@ fn saltation<B: Bodies>(before: &Powered<'_, '_, B>, after: &Powered<'_, '_, B>,
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bodies::RealBodies;
+    use crate::ephemeris::unit;
+    use crate::thrust::fly_segment;
+    use crate::thrust::tests::{Case, Void, reference_cases};
+
+    /// Central-difference steps of the 12 parameters: `r0` km, `v0` km/s, `m0` kg, `u`, the
+    /// duration s, the start epoch s (chosen where truncation, `(h / scale)^2`, and the
+    /// integrator's noise over `2 h` are both below 1e-8 of the partials; see the report each
+    /// test prints).
+    const STEPS: [f64; 12] = [1.0, 1.0, 1.0, 1e-5, 1e-5, 1e-5, 3e-3, H_U, H_U, H_U, 1.0, 10.0];
+    const H_U: f64 = 1e-3;
+    /// The round-off of the end state's differences (km, km/s, kg): a block of partials whose
+    /// change of the end state over the two steps is below `FLOOR / CD_REL` is compared with
+    /// that change instead of its own.
+    const FLOOR: [f64; 3] = [1e-9, 1e-12, 1e-13];
+    /// Tolerated relative difference between the analytic partials and central differences.
+    const CD_REL: f64 = 1e-6;
+    /// The same near the Moon (the Moon-velocity arcs, 20,000 km and a few thousand km from
+    /// it), where central differences meet a noise floor that no tolerance lowers: the epoch,
+    /// ~7.2e8 s TDB, is rounded to 1.2e-7 s in every evaluation of the Moon (1.2e-7 km at
+    /// 1 km/s), which moves the end state by ~1e-11 km/s, ~1e-3 of the change that the small
+    /// partials in the mass and the control make over a step (measured: those differences
+    /// wander by 1e-5 between rtol 1e-12 and 1e-15 while the analytic partials stay within
+    /// 1e-9, and shrink as 1 / h when the steps grow).
+    const CD_REL_NEAR_MOON: f64 = 5e-5;
+    /// Tolerated relative difference across shadow switches.
+    const CD_REL_SHADOW: f64 = 1e-6;
+    /// Least relative difference the partials without the saltation must show.
+    const NO_JUMP_REL: f64 = 1e-2;
+
+    /// Settings with tolerances 100 times tighter than the defaults (rtol 1e-14) and the
+    /// switches located to 1e-9 s, so that the integrator's noise over a central difference
+    /// stays below ~1e-8 of the partials.
+    fn tight() -> Settings {
+        let tol = moonhop_core::Tolerances { rtol: 1e-14, atol_km: 1e-8, atol_kms: 1e-14, ..Default::default() };
+        Settings { tol, event_tol_s: 1e-9, ..Settings::default() }
+    }
+
+    /// The end state of the segment with parameter `j` (0-6 `y0`, 7-9 `u`, 10 the duration,
+    /// 11 the start epoch) moved by `h`.
+    fn end_state<B: Bodies>(force: &Force<'_, B>, sc: &Spacecraft, t0_s: f64, y0: [f64; STATE_LEN], seg: &Segment, set: &Settings, j: usize, h: f64) -> [f64; STATE_LEN] {
+        let (mut t0, mut y, mut s) = (t0_s, y0, *seg);
+        match j {
+            0..7 => y[j] += h,
+            7..10 => s.u[j - 7] += h,
+            10 => s.duration_s += h,
+            _ => t0 += h,
+        }
+        fly_segment(force, sc, t0, y, &s, set).unwrap().y
+    }
+
+    /// The analytic partials in parameter `j` (as [`end_state`]).
+    fn column(s: &SegmentSensitivities, j: usize) -> [f64; STATE_LEN] {
+        std::array::from_fn(|i| match j {
+            0..7 => s.stm[i][j],
+            7..10 => s.du[i][j - 7],
+            10 => s.d_duration[i],
+            _ => s.d_start[i],
+        })
+    }
+
+    /// The largest relative difference between `sens` and central differences of the flight,
+    /// over the blocks (r, v, m) of every parameter, and where it is.
+    fn worst<B: Bodies>(force: &Force<'_, B>, sc: &Spacecraft, t0_s: f64, y0: [f64; STATE_LEN], seg: &Segment, set: &Settings, sens: &SegmentSensitivities) -> (f64, String) {
+        let names = ["x0", "y0", "z0", "vx0", "vy0", "vz0", "m0", "u1", "u2", "u3", "duration", "start"];
+        let mut out = (0.0_f64, String::new());
+        for (j, &h) in STEPS.iter().enumerate() {
+            if out.0.is_nan() {
+                break;
+            }
+            let (p, m) = (end_state(force, sc, t0_s, y0, seg, set, j, h), end_state(force, sc, t0_s, y0, seg, set, j, -h));
+            let an = column(sens, j);
+            for (b, rows) in [0..3, 3..6, 6..7].into_iter().enumerate() {
+                let fd: Vec<f64> = rows.clone().map(|i| (p[i] - m[i]) / (2.0 * h)).collect();
+                let diff = rows.clone().zip(&fd).map(|(i, f)| (f - an[i]).powi(2)).sum::<f64>().sqrt();
+                let scale = rows.clone().map(|i| an[i] * an[i]).sum::<f64>().sqrt();
+                let rel = diff / scale.max(FLOOR[b] / (2.0 * h * CD_REL));
+                if rel >= out.0 || rel.is_nan() {
+                    out = (rel, format!("d {} / d {}: {:?} vs {:?}", ["r", "v", "m"][b], names[j], &an[rows], fd));
+                }
+            }
+        }
+        out
+    }
+
+    /// A reference arc's start (its bodies an hour before, so that the start epoch can move)
+    /// with the first segment's frame, `u` scaled by `throttle` and `duration_s`.
+    fn arc<'e>(eph: &'e crate::ephemeris::Ephemeris, cases: &[Case], name: &str, throttle: f64, duration_s: f64) -> (RealBodies<'e>, Spacecraft, [f64; STATE_LEN], Segment) {
+        let case = cases.iter().find(|c| c.name == name).unwrap();
+        let bodies = RealBodies::new(eph, case.t0_tdb_s - 3600.0, duration_s / 86_400.0 + 1.0).unwrap();
+        let mut y0 = case.y0;
+        // Below the wet mass, so that the mass can move both ways.
+        y0[6] -= 0.1;
+        let seg = case.segments[0];
+        (bodies, case.spacecraft, y0, Segment { u: seg.u.map(|x| throttle * x), duration_s, ..seg })
+    }
+
+    /// Every partial of a segment against central differences of the flight in DE421 with the
+    /// Moon's gravity: thrust in ICRF, in the Earth-velocity and in the Moon-velocity frames
+    /// (a direction with all three components, near the Moon), and a coast (whose control
+    /// partials are those of a small thrust).
+    #[test]
+    fn val_partials_match_central_differences_in_de421() {
+        let eph = crate::leg::tests_kernel();
+        let cases = reference_cases();
+        let set = tight();
+        for (name, throttle, days, u, tol) in [
+            ("icrf_moon_distance", 0.9, 3.0, None, CD_REL),
+            ("earth_velocity", 0.9, 3.0, None, CD_REL),
+            ("moon_velocity", 0.9, 1.0, Some(unit([-1.0, 0.4, -0.3])), CD_REL_NEAR_MOON),
+            ("coast_between_arcs", 0.0, 2.0, None, CD_REL),
+        ] {
+            let (bodies, sc, y0, mut seg) = arc(&eph, &cases, name, throttle, days * 86_400.0);
+            if let Some(u) = u {
+                seg.u = u.map(|x| throttle * x);
+            }
+            let force = Force { bodies: &bodies, gm: bodies.gm(), moon_gravity: true };
+            let s = fly_segment_sensitivities(&force, &sc, 3600.0, y0, &seg, &set).unwrap();
+            assert_eq!(s.flight, fly_segment(&force, &sc, 3600.0, y0, &seg, &set).unwrap(), "{name}: the same flight");
+            let (rel, at) = worst(&force, &sc, 3600.0, y0, &seg, &set, &s);
+            eprintln!("{name} ({:?}, {} shadow crossings): largest relative difference {rel:.2e} at {at}", seg.frame, s.flight.shadows.len());
+            assert!(rel < tol, "{name}: {rel:.3e} at {at}");
+        }
+    }
+
+    /// The Jacobians of the thrust direction in the velocity frames against central
+    /// differences of [`ThrustFrame::to_icrf`] (steps 1e-3 km, 1e-9 km/s).
+    #[test]
+    fn val_direction_jacobian_matches_central_differences() {
+        let moon = State { r_km: [3.8e5, 1.0e4, 2.0e3], v_kms: [-0.03, 1.0, 0.05] };
+        let (r, v) = ([3.7e5, 3.0e4, 1.0e4], [0.2, 0.7, -0.4]);
+        let u = [-0.5, 0.3, 0.6];
+        let mut worst = 0.0_f64;
+        for frame in [ThrustFrame::EarthVelocity, ThrustFrame::MoonVelocity] {
+            let (d, _, dd_dr, dd_dv) = direction_jacobian(frame, u, r, v, &moon);
+            assert_eq!(d, frame.to_icrf(u, r, v, &moon));
+            for j in 0..6 {
+                let h = if j < 3 { 1e-3 } else { 1e-9 };
+                let at = |s: f64| {
+                    let (mut r, mut v) = (r, v);
+                    if j < 3 { r[j] += s } else { v[j - 3] += s }
+                    frame.to_icrf(u, r, v, &moon)
+                };
+                let (p, m) = (at(h), at(-h));
+                let an: Vec3 = std::array::from_fn(|i| if j < 3 { dd_dr[i][j] } else { dd_dv[i][j - 3] });
+                let fd: Vec3 = std::array::from_fn(|i| (p[i] - m[i]) / (2.0 * h));
+                let rel = norm(sub(an, fd)) / norm(an);
+                worst = worst.max(rel);
+                assert!(rel < 1e-6, "{frame:?} column {j}: {an:?} vs {fd:?}");
+            }
+        }
+        eprintln!("direction Jacobians: largest relative difference {worst:.2e}");
+    }
+
+    /// Across the shadows: a solar-electric segment whose engine turns off in the Earth's
+    /// shadow (ending inside it, or crossing it) in ICRF and in the Earth-velocity frame, and
+    /// one through the Moon's shadow in the Moon-velocity frame. The partials with the
+    /// saltation agree with central differences of the flight (whose switches move); without
+    /// it they must not (the jump is what makes them right).
+    #[test]
+    fn val_saltation_at_shadow_switches_matches_central_differences() {
+        let eph = crate::leg::tests_kernel();
+        let cases = reference_cases();
+        let set = tight();
+        for (name, frame, u, duration_s, n_switches, tol) in [
+            ("earth_shadow", ThrustFrame::Icrf, [0.0, 0.54, 0.72], 78_000.0, 1, CD_REL_SHADOW),
+            ("earth_shadow", ThrustFrame::Icrf, [0.0, 0.54, 0.72], 100_000.0, 2, CD_REL_SHADOW),
+            ("earth_shadow", ThrustFrame::EarthVelocity, [0.9, 0.1, -0.2], 100_000.0, 2, CD_REL_SHADOW),
+            ("moon_shadow", ThrustFrame::MoonVelocity, [0.9, 0.0, 0.1], 30_000.0, 2, CD_REL_NEAR_MOON),
+        ] {
+            let (bodies, sc, y0, seg) = arc(&eph, &cases, name, 1.0, duration_s);
+            let seg = Segment { frame, u, ..seg };
+            assert!(sc.solar_electric);
+            let force = Force { bodies: &bodies, gm: bodies.gm(), moon_gravity: true };
+            let with = fly_segment_sensitivities(&force, &sc, 3600.0, y0, &seg, &set).unwrap();
+            assert_eq!(with.flight.shadows.len(), n_switches, "{name}: {:?}", with.flight.shadows);
+            let (rel, at) = worst(&force, &sc, 3600.0, y0, &seg, &set, &with);
+            let without = sensitivities(&force, &sc, 3600.0, y0, &seg, &set, false).unwrap();
+            let (rel_without, at_without) = worst(&force, &sc, 3600.0, y0, &seg, &set, &without);
+            eprintln!("{name} {frame:?} {duration_s} s, {n_switches} switches: with the jumps {rel:.2e} at {at}; without {rel_without:.2e} at {at_without}");
+            assert!(rel < tol, "{name} {frame:?}: {rel:.3e} at {at}");
+            assert!(rel_without > NO_JUMP_REL, "{name} {frame:?}: without the jumps only {rel_without:.3e} at {at_without}");
+        }
+    }
+
+    /// Tolerated relative difference from the closed forms of free space.
+    const FREE_REL: f64 = 1e-9;
+    /// Tolerated magnitude where a closed form is zero: km, km/s, kg per unit of the
+    /// parameter.
+    const FREE_ZERO: [f64; 3] = [1e-9, 1e-12, 1e-12];
+
+    /// In free space with thrust along a fixed ICRF direction `e` at throttle `s` for `T`,
+    /// the partials are the rocket equation's: with `x = F s T / (c m0)` the propellant
+    /// fraction, `dv = -c ln(1 - x)` and the distance `D = (c T / x) ((1 - x) ln(1 - x) + x)`
+    /// along `e`, `d m1/d T = -F s / c`, `d m1/d m0 = 1`, `d v1/d m0 = -c x / ((1 - x) m0) e`,
+    /// `d r1/d m0 = -(x / m0) D'(x) e` with `D'(x) = c T (-ln(1 - x) - x) / x^2`,
+    /// `d v1/d u = phi I + s phi' e e^T` with `phi = dv / s` (and likewise `r1` with `D / s`),
+    /// `d m1/d u = -(F / c) T e`; `r1 = r0 + v0 T + D e` with `d r1/d v0 = T I`; and the start
+    /// epoch moves nothing. In the Earth-velocity frame along-track from a velocity along the
+    /// thrust, the path is the same straight line and the mass and along-track partials are
+    /// the same.
+    #[test]
+    fn val_free_space_partials_are_the_rocket_equation() {
+        let force = Force { bodies: &Void, gm: Void.gm(), moon_gravity: true };
+        let sc = Spacecraft { solar_electric: false, ..Spacecraft::LUNAH_MAP };
+        let (c, flow) = (sc.exhaust_speed_kms(), sc.mass_flow_kg_s());
+        let (t, s, m0) = (20.0 * 86_400.0, 0.8, sc.wet_mass_kg - 0.5);
+        let (q, x) = (flow * t / m0, flow * t * s / m0);
+        let (dv, d) = (-c * (1.0 - x).ln(), c * t / x * ((1.0 - x) * (1.0 - x).ln() + x));
+        let d_prime = c * t * (-(1.0 - x).ln() - x) / (x * x);
+        let (phi, phi_prime) = (dv / s, c * q / ((1.0 - x) * s) + c * (1.0 - x).ln() / (s * s));
+        let (psi, psi_prime) = (d / s, d_prime * q / s - d / (s * s));
+        let m1 = m0 * (1.0 - x);
+        let mut worst = 0.0_f64;
+        for frame in [ThrustFrame::Icrf, ThrustFrame::EarthVelocity] {
+            let (e, v0) = match frame {
+                ThrustFrame::Icrf => (unit([0.2, -0.4, 0.9]), [0.1, -0.2, 0.3]),
+                _ => ([0.0, 1.0, 0.0], [0.0, 1.5, 0.0]),
+            };
+            let u = if frame == ThrustFrame::Icrf { e.map(|x| s * x) } else { [s, 0.0, 0.0] };
+            let y0 = [1e5, 0.0, 0.0, v0[0], v0[1], v0[2], m0];
+            let got = fly_segment_sensitivities(&force, &sc, 0.0, y0, &Segment { frame, u, duration_s: t }, &Settings::default()).unwrap();
+            assert_eq!(got.flight.status, crate::thrust::FlightStatus::Completed);
+            let v1: Vec3 = std::array::from_fn(|i| v0[i] + dv * e[i]);
+            let eye = |i: usize, j: usize| f64::from(u8::from(i == j));
+            // The columns in closed form, with the parameter's index in `column` (in the
+            // Earth-velocity frame: the mass, the duration, the start and the along-track
+            // control only).
+            let mut want: Vec<(usize, [f64; STATE_LEN])> = vec![
+                (6, std::array::from_fn(|i| match i {
+                    0..3 => -(x / m0) * d_prime * e[i],
+                    3..6 => -c * x / ((1.0 - x) * m0) * e[i - 3],
+                    _ => 1.0,
+                })),
+                (10, std::array::from_fn(|i| match i {
+                    0..3 => v1[i],
+                    3..6 => sc.thrust_n * 1e-3 * s / m1 * e[i - 3],
+                    _ => -flow * s,
+                })),
+                (11, [0.0; STATE_LEN]),
+            ];
+            let control = |j: usize, ej: f64| -> [f64; STATE_LEN] {
+                std::array::from_fn(|i| match i {
+                    0..3 => psi * eye(i, j) + s * psi_prime * e[i] * ej,
+                    3..6 => phi * eye(i - 3, j) + s * phi_prime * e[i - 3] * ej,
+                    _ => -flow * t * ej,
+                })
+            };
+            if frame == ThrustFrame::Icrf {
+                for j in 0..6 {
+                    want.push((j, std::array::from_fn(|i| eye(i, j) + if j >= 3 && i < 3 { t * eye(i, j - 3) } else { 0.0 })));
+                }
+                want.extend((0..3).map(|j| (7 + j, control(j, e[j]))));
+            } else {
+                // Along-track: d = u1 T with T = e, so d (v1, r1) / d u1 = (phi + s phi') e.
+                want.push((7, std::array::from_fn(|i| match i {
+                    0..3 => (psi + s * psi_prime) * e[i],
+                    3..6 => (phi + s * phi_prime) * e[i - 3],
+                    _ => -flow * t,
+                })));
+            }
+            for (j, w) in want {
+                let g = column(&got, j);
+                for (b, rows) in [0..3, 3..6, 6..7].into_iter().enumerate() {
+                    let diff = rows.clone().map(|i| (g[i] - w[i]).powi(2)).sum::<f64>().sqrt();
+                    let scale = rows.clone().map(|i| w[i] * w[i]).sum::<f64>().sqrt();
+                    if scale == 0.0 {
+                        assert!(diff < FREE_ZERO[b], "{frame:?} column {j} block {b}: {:?} vs 0", &g[rows]);
+                    } else {
+                        worst = worst.max(diff / scale);
+                        assert!(diff < FREE_REL * scale, "{frame:?} column {j} block {b}: {:?} vs {:?}", &g[rows.clone()], &w[rows]);
+                    }
+                }
+            }
+        }
+        eprintln!("free space: largest relative difference from the closed forms {worst:.2e}");
+    }
+}
