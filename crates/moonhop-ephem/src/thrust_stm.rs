@@ -561,4 +561,30 @@ mod tests {
         }
         eprintln!("free space: largest relative difference from the closed forms {worst:.2e}");
     }
+
+    /// A segment that runs out of propellant returns the partials of the state where it
+    /// stopped as the end of a segment cut there: the same (to 1e-6) as those of a segment
+    /// whose duration ends a microsecond before the stop (or within 1e-12 where they are
+    /// round-off: the start epoch moves nothing in free space), with the engine's rate there.
+    #[test]
+    fn val_exhausted_segment_partials_are_the_stopped_states() {
+        let force = Force { bodies: &Void, gm: Void.gm(), moon_gravity: true };
+        let sc = Spacecraft { solar_electric: false, ..Spacecraft::LUNAH_MAP };
+        let set = Settings::default();
+        let y0 = [1e5, 0.0, 0.0, 0.1, 0.2, 0.0, sc.wet_mass_kg];
+        let t_empty = sc.propellant_kg / sc.mass_flow_kg_s();
+        let seg = Segment { frame: ThrustFrame::Icrf, u: [0.0, 0.6, 0.8], duration_s: 2.0 * t_empty };
+        let stopped = fly_segment_sensitivities(&force, &sc, 0.0, y0, &seg, &set).unwrap();
+        assert_eq!(stopped.flight.status, crate::thrust::FlightStatus::PropellantExhausted { segment: 0 });
+        let cut = Segment { duration_s: stopped.flight.t_s - 1e-6, ..seg };
+        let before = fly_segment_sensitivities(&force, &sc, 0.0, y0, &cut, &set).unwrap();
+        assert_eq!(before.flight.status, crate::thrust::FlightStatus::Completed);
+        for j in 0..12 {
+            let (a, b) = (column(&stopped, j), column(&before, j));
+            for i in 0..STATE_LEN {
+                assert!((a[i] - b[i]).abs() <= 1e-6 * b[i].abs() + 1e-12, "column {j} row {i}: {} vs {}", a[i], b[i]);
+            }
+        }
+        assert!((stopped.d_duration[6] + sc.mass_flow_kg_s()).abs() < 1e-18);
+    }
 }
