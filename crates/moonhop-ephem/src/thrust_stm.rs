@@ -231,12 +231,21 @@ impl<B: Bodies> OdeSystem<SENS_LEN> for Variational<'_, '_, B> {
     fn rhs(&self, t: f64, y: &[f64; SENS_LEN], dydt: &mut [f64; SENS_LEN]) {
         let (f, jac, bu) = linearised(&self.0, t, y);
         dydt[..STATE_LEN].copy_from_slice(&f);
-        for i in 0..STATE_LEN {
-            for j in 0..STATE_LEN {
-                dydt[PHI + STATE_LEN * i + j] = (0..STATE_LEN).map(|k| jac[i][k] * y[PHI + STATE_LEN * k + j]).sum();
-            }
-            for j in 0..CONTROL_LEN {
-                dydt[PU + CONTROL_LEN * i + j] = bu[i][j] + (0..STATE_LEN).map(|k| jac[i][k] * y[PU + CONTROL_LEN * k + j]).sum::<f64>();
+        // A's rows: 0-2 are (0, I, 0), so those of Phi' and P' are rows 3-5 of Phi and P; row
+        // 6 is zero (the mass flow is constant), so row 6 of Phi' is zero and of P' is B's.
+        for (first, cols, b) in [(PHI, STATE_LEN, None), (PU, CONTROL_LEN, Some(&bu))] {
+            for j in 0..cols {
+                let col: [f64; STATE_LEN] = std::array::from_fn(|k| y[first + cols * k + j]);
+                for i in 0..3 {
+                    dydt[first + cols * i + j] = col[3 + i];
+                    dydt[first + cols * (3 + i) + j] = (0..STATE_LEN).map(|k| jac[3 + i][k] * col[k]).sum::<f64>();
+                }
+                dydt[first + cols * 6 + j] = 0.0;
+                if let Some(b) = b {
+                    for i in 0..STATE_LEN {
+                        dydt[first + cols * i + j] += b[i][j];
+                    }
+                }
             }
         }
     }
