@@ -364,7 +364,7 @@ enum Stop {
 /// The mass must lie between the dry and the wet mass.
 pub fn fly_segments<B: Bodies>(force: &Force<'_, B>, spacecraft: &Spacecraft, t0_s: f64, y0: [f64; STATE_LEN], segments: &[Segment], set: &Settings) -> Result<Flight> {
     check_flight(spacecraft, t0_s, &y0, segments, set)?;
-    Ok(fly_with(force, spacecraft, t0_s, y0, segments, set, |p| p, |_, _, _, _, _| ())?.0)
+    Ok(fly_with(force, spacecraft, t0_s, y0, segments, set, &mut StateOnly)?.0)
 }
 
 /// Checks the inputs of [`fly_segments`] (`y0`: the state, r km, v km/s, m kg).
@@ -383,22 +383,41 @@ pub(crate) fn check_flight(spacecraft: &Spacecraft, t0_s: f64, y0: &[f64; STATE_
     segments.iter().try_for_each(Segment::validate)
 }
 
+/// What rides along the state in [`fly_with`]: the equations that extend the engine's, and
+/// what a shadow switch does to the extra components.
+pub(crate) trait Riders<'f, 'b, B: Bodies, const N: usize> {
+    /// The equations of one integration.
+    type System: OdeSystem<N>;
+    /// The equations that extend `engine`'s.
+    fn system(&self, engine: Powered<'f, 'b, B>) -> Self::System;
+    /// Changes the extra components of the state `y` at a switch at `t_s` into or out of
+    /// `body`'s shadow, from `before`'s equations to `after`'s.
+    fn switch(&mut self, before: &Powered<'f, 'b, B>, after: &Powered<'f, 'b, B>, t_s: f64, y: &mut [f64; N], body: Occulter);
+}
+
+/// Nothing rides along: the state alone.
+struct StateOnly;
+
+impl<'f, 'b: 'f, B: Bodies + 'b> Riders<'f, 'b, B, STATE_LEN> for StateOnly {
+    type System = Powered<'f, 'b, B>;
+    fn system(&self, engine: Powered<'f, 'b, B>) -> Self::System {
+        engine
+    }
+    fn switch(&mut self, _: &Powered<'f, 'b, B>, _: &Powered<'f, 'b, B>, _: f64, _: &mut [f64; STATE_LEN], _: Occulter) {}
+}
+
 /// The flight of [`fly_segments`] (inputs checked) with a state of `N >= STATE_LEN`
-/// components: the first [`STATE_LEN`] are `(r, v, m)`, the others ride along (the
-/// sensitivities of [`crate::thrust_stm`]). Each integration's equations are `system` of the
-/// engine's equations (which it extends); at a shadow switch, `switch(before, after, t_s, y,
-/// body)` may change the extra components of the state `y` at the switch. The step control,
-/// the events and the switches are those of the state alone. Returns the flight and the whole
-/// state at its end.
-pub(crate) fn fly_with<'f, 'b, B: Bodies, S: OdeSystem<N>, const N: usize>(
+/// components: the first [`STATE_LEN`] are `(r, v, m)`, the others are `riders` (the
+/// sensitivities of [`crate::thrust_stm`]). The step control, the events and the switches are
+/// those of the state alone. Returns the flight and the whole state at its end.
+pub(crate) fn fly_with<'f, 'b, B: Bodies, const N: usize>(
     force: &'f Force<'b, B>,
     spacecraft: &Spacecraft,
     t0_s: f64,
     y0: [f64; N],
     segments: &[Segment],
     set: &Settings,
-    system: impl Fn(Powered<'f, 'b, B>) -> S,
-    mut switch: impl FnMut(&Powered<'f, 'b, B>, &Powered<'f, 'b, B>, f64, &mut [f64; N], Occulter),
+    riders: &mut impl Riders<'f, 'b, B, N>,
 ) -> Result<(Flight, [f64; N])> {
     let dry = spacecraft.dry_mass_kg();
     let follow = spacecraft.solar_electric;
@@ -418,7 +437,7 @@ pub(crate) fn fly_with<'f, 'b, B: Bodies, S: OdeSystem<N>, const N: usize>(
             let engine = |lit| Powered::new(force, spacecraft, seg, lit);
             let mut opts = mass_options(&set.tol);
             opts.h_init = hint;
-            let mut st = Dop853::new(system(engine(lit)), t, y, t_end, opts).map_err(ode)?;
+            let mut st = Dop853::new(riders.system(engine(lit)), t, y, t_end, opts).map_err(ode)?;
             let mut g_prev = if follow { margin(force, t, &y).0 } else { 0.0 };
             let stop = loop {
                 let done = st.step().map_err(ode)? == StepOutcome::ReachedEnd;
@@ -474,7 +493,7 @@ pub(crate) fn fly_with<'f, 'b, B: Bodies, S: OdeSystem<N>, const N: usize>(
                 Some(Stop::Shadow(body)) => {
                     flight.shadows.push(ShadowCrossing { t_s: t, segment: k, entering: lit, body });
                     lit = !lit;
-                    switch(&engine(!lit), &engine(lit), t, &mut y, body);
+                    riders.switch(&engine(!lit), &engine(lit), t, &mut y, body);
                 }
                 Some(Stop::Propellant) => {
                     flight.status = FlightStatus::PropellantExhausted { segment: k };

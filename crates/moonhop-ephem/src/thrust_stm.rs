@@ -80,7 +80,7 @@ use crate::ephemeris::{State, Vec3, cross, dot, norm, sub};
 use crate::error::Result;
 use crate::propagate::Force;
 use crate::shadow::{Occulter, sunlit_margin_rad};
-use crate::thrust::{Flight, Powered, STATE_LEN, Segment, Settings, Spacecraft, ThrustFrame, check_flight, fly_with, lit_at};
+use crate::thrust::{Flight, Powered, STATE_LEN, Segment, Settings, Spacecraft, ThrustFrame, Riders, check_flight, fly_with, lit_at};
 use moonhop_ode::OdeSystem;
 
 /// Components of a segment's control `u`.
@@ -132,13 +132,8 @@ fn sensitivities<B: Bodies>(force: &Force<'_, B>, spacecraft: &Spacecraft, t0_s:
         y[PHI + (STATE_LEN + 1) * i] = 1.0;
     }
     let lit0 = lit_at(force, spacecraft, t0_s, &y0);
-    let mut lit1 = lit0;
-    let (flight, y1) = fly_with(force, spacecraft, t0_s, y, std::slice::from_ref(segment), set, Variational, |before, after, t, y, body| {
-        lit1 = after.lit;
-        if jumps {
-            saltation(before, after, t, y, body);
-        }
-    })?;
+    let mut riders = Partials { jumps, lit_end: lit0 };
+    let (flight, y1) = fly_with(force, spacecraft, t0_s, y, std::slice::from_ref(segment), set, &mut riders)?;
     let mut stm = [[0.0; STATE_LEN]; STATE_LEN];
     let mut du = [[0.0; CONTROL_LEN]; STATE_LEN];
     for i in 0..STATE_LEN {
@@ -146,7 +141,7 @@ fn sensitivities<B: Bodies>(force: &Force<'_, B>, spacecraft: &Spacecraft, t0_s:
         du[i].copy_from_slice(&y1[PU + CONTROL_LEN * i..PU + CONTROL_LEN * (i + 1)]);
     }
     let f0 = Powered::new(force, spacecraft, segment, lit0).rate(t0_s, &y0);
-    let d_duration = Powered::new(force, spacecraft, segment, lit1).rate(flight.t_s, &flight.y);
+    let d_duration = Powered::new(force, spacecraft, segment, riders.lit_end).rate(flight.t_s, &flight.y);
     let d_start = std::array::from_fn(|i| d_duration[i] - (0..STATE_LEN).map(|j| stm[i][j] * f0[j]).sum::<f64>());
     Ok(SegmentSensitivities { flight, stm, du, d_duration, d_start })
 }
@@ -216,8 +211,8 @@ fn linearised<B: Bodies>(p: &Powered<'_, '_, B>, t_s: f64, y: &[f64]) -> ([f64; 
         let throttle = norm(p.u);
         if throttle > 0.0 {
             f[6] = -p.flow_kg_s;
-            for j in 0..CONTROL_LEN {
-                bu[6][j] = -p.flow_kg_s * p.u[j] / (throttle * throttle);
+            for (b, uj) in bu[6].iter_mut().zip(p.u) {
+                *b = -p.flow_kg_s * uj / (throttle * throttle);
             }
         }
     }
@@ -247,6 +242,26 @@ impl<B: Bodies> OdeSystem<SENS_LEN> for Variational<'_, '_, B> {
                     }
                 }
             }
+        }
+    }
+}
+
+/// The partials riding along the state: the variational equations, and the jumps at the
+/// shadow switches (when `jumps`), noting whether the engine is lit at the end.
+struct Partials {
+    jumps: bool,
+    lit_end: bool,
+}
+
+impl<'f, 'b: 'f, B: Bodies + 'b> Riders<'f, 'b, B, SENS_LEN> for Partials {
+    type System = Variational<'f, 'b, B>;
+    fn system(&self, engine: Powered<'f, 'b, B>) -> Self::System {
+        Variational(engine)
+    }
+    fn switch(&mut self, before: &Powered<'f, 'b, B>, after: &Powered<'f, 'b, B>, t_s: f64, y: &mut [f64; SENS_LEN], body: Occulter) {
+        self.lit_end = after.lit;
+        if self.jumps {
+            saltation(before, after, t_s, y, body);
         }
     }
 }
@@ -332,8 +347,9 @@ mod tests {
     }
 
     /// The end state of the segment with parameter `j` (0-6 `y0`, 7-9 `u`, 10 the duration,
-    /// 11 the start epoch) moved by `h`.
-    fn end_state<B: Bodies>(force: &Force<'_, B>, sc: &Spacecraft, t0_s: f64, y0: [f64; STATE_LEN], seg: &Segment, set: &Settings, j: usize, h: f64) -> [f64; STATE_LEN] {
+    /// 11 the start epoch) moved by `h`, `(j, h) = shift`.
+    fn end_state<B: Bodies>(force: &Force<'_, B>, sc: &Spacecraft, t0_s: f64, y0: [f64; STATE_LEN], seg: &Segment, set: &Settings, shift: (usize, f64)) -> [f64; STATE_LEN] {
+        let (j, h) = shift;
         let (mut t0, mut y, mut s) = (t0_s, y0, *seg);
         match j {
             0..7 => y[j] += h,
@@ -363,7 +379,7 @@ mod tests {
             if out.0.is_nan() {
                 break;
             }
-            let (p, m) = (end_state(force, sc, t0_s, y0, seg, set, j, h), end_state(force, sc, t0_s, y0, seg, set, j, -h));
+            let (p, m) = (end_state(force, sc, t0_s, y0, seg, set, (j, h)), end_state(force, sc, t0_s, y0, seg, set, (j, -h)));
             let an = column(sens, j);
             for (b, rows) in [0..3, 3..6, 6..7].into_iter().enumerate() {
                 let fd: Vec<f64> = rows.clone().map(|i| (p[i] - m[i]) / (2.0 * h)).collect();
