@@ -54,6 +54,11 @@
 //! shadow is followed through every segment, coasts too, so that the engine's state at a
 //! segment's start is known from the flight so far (at the flight's start, from the margin
 //! there: lit when positive); a passage shorter than the scan interval can be missed.
+//!
+//! **Sensitivities.** [`crate::thrust_stm`] flies a segment with its transition matrix and its
+//! partials in the control, the duration and the start epoch through the same driver
+//! (`fly_with`, whose step control and events see the state alone), so that its flight is this
+//! module's, step for step.
 
 use crate::bodies::Bodies;
 use crate::ephemeris::{State, Vec3, cross, norm, sub, unit};

@@ -61,16 +61,17 @@
 //! shadow depends on the position only. The margin's gradient is computed here by central
 //! differences of [`sunlit_margin_rad`] (no analytic gradient is written): in `r` with a step
 //! of [`MARGIN_STEP_REL`] of the distance to the occulter, in `t` (the Sun and the Moon
-//! moving, `r` held) with [`MARGIN_STEP_S`]; truncation and round-off are then ~1e-10 and
-//! ~1e-12 of the gradient. A coast's switch changes no rate (`f+ = f-`): `S = I`, only `B`
-//! switches. A grazing passage (`dg/dt + (dg/dy) f- -> 0`) makes `S` unbounded, as the
-//! switch time's sensitivity truly is.
+//! moving, `r` held) with [`MARGIN_STEP_S`]; truncation and round-off are then estimated at
+//! ~1e-10 and ~1e-12 of the gradient (the margin varies on the scale of that distance). A
+//! coast's switch changes no rate (`f+ = f-`): `S = I`, only `B` switches. A grazing passage
+//! (`dg/dt + (dg/dy) f- -> 0`) makes `S` unbounded, as the switch time's sensitivity truly
+//! is.
 //!
 //! **Propellant.** When the mass reaches the dry mass the flight stops there
-//! ([`crate::thrust::FlightStatus::PropellantExhausted`]). The partials returned are then those of the
-//! stopped state as the end of a segment cut at the stop: `stm`, `du` of `y(t_stop)` with
-//! `t_stop` held, `d_duration` the rate just before the stop (engine on), `d_start` from the
-//! same identity. They are not the derivatives of a flight whose stop moves with the
+//! ([`crate::thrust::FlightStatus::PropellantExhausted`]). The partials returned are then
+//! those of the stopped state as the end of a segment cut at the stop: `stm`, `du` of
+//! `y(t_stop)` with `t_stop` held, `d_duration` the rate just before the stop (engine on),
+//! `d_start` from the same identity. They are not the derivatives of a flight whose stop moves with the
 //! parameters; the transcription keeps `m >= m_dry` as a constraint on its nodes (so that a
 //! feasible point never stops), and these partials linearise that constraint where a trial
 //! point overshoots it.
@@ -313,10 +314,12 @@ mod tests {
     use crate::thrust::fly_segment;
     use crate::thrust::tests::{Case, Void, reference_cases};
 
-    /// Central-difference steps of the 12 parameters: `r0` km, `v0` km/s, `m0` kg, `u`, the
-    /// duration s, the start epoch s (chosen where truncation, `(h / scale)^2`, and the
-    /// integrator's noise over `2 h` are both below 1e-8 of the partials; see the report each
-    /// test prints).
+    /// Central-difference steps of the 12 parameters: `r0` 1 km, `v0` 1e-5 km/s, `m0` 3e-3 kg,
+    /// `u` 1e-3, the duration 1 s, the start epoch 10 s. Chosen by trying 0.3 to 10 times
+    /// these: smaller, the integrator's noise over `2 h` grows as `1 / h` (in the mass and
+    /// control columns first, whose partials move the end state least); larger, truncation
+    /// grows as `h^2` (first in the mass row of the control, `|u|` being curved, ~5e-7 here,
+    /// and in the start epoch near the Moon).
     const STEPS: [f64; 12] = [1.0, 1.0, 1.0, 1e-5, 1e-5, 1e-5, 3e-3, H_U, H_U, H_U, 1.0, 10.0];
     const H_U: f64 = 1e-3;
     /// The round-off of the end state's differences (km, km/s, kg): a block of partials whose
@@ -325,13 +328,13 @@ mod tests {
     const FLOOR: [f64; 3] = [1e-9, 1e-12, 1e-13];
     /// Tolerated relative difference between the analytic partials and central differences.
     const CD_REL: f64 = 1e-6;
-    /// The same near the Moon (the Moon-velocity arcs, 20,000 km and a few thousand km from
-    /// it), where central differences meet a noise floor that no tolerance lowers: the epoch,
-    /// ~7.2e8 s TDB, is rounded to 1.2e-7 s in every evaluation of the Moon (1.2e-7 km at
-    /// 1 km/s), which moves the end state by ~1e-11 km/s, ~1e-3 of the change that the small
-    /// partials in the mass and the control make over a step (measured: those differences
-    /// wander by 1e-5 between rtol 1e-12 and 1e-15 while the analytic partials stay within
-    /// 1e-9, and shrink as 1 / h when the steps grow).
+    /// The same near the Moon (the Moon-velocity arcs, one 20,000 km from it), where central
+    /// differences meet a noise floor that no tolerance lowers (measured: in the mass and
+    /// control columns they wander by 1e-5 between rtol 1e-12 and 1e-15 while the analytic
+    /// partials stay within 1e-9 of each other, and the difference shrinks as `1 / h` when
+    /// the steps grow). It is of the size that the epoch's rounding gives: ~7.2e8 s TDB is
+    /// rounded to 1.2e-7 s in every evaluation of the Moon (1.2e-7 km at 1 km/s), ~1e-11
+    /// km/s at the end.
     const CD_REL_NEAR_MOON: f64 = 5e-5;
     /// Tolerated relative difference across shadow switches.
     const CD_REL_SHADOW: f64 = 1e-6;
