@@ -54,6 +54,11 @@
 //! shadow is followed through every segment, coasts too, so that the engine's state at a
 //! segment's start is known from the flight so far (at the flight's start, from the margin
 //! there: lit when positive); a passage shorter than the scan interval can be missed.
+//!
+//! **Sensitivities.** [`crate::thrust_stm`] flies a segment with its transition matrix and its
+//! partials in the control, the duration and the start epoch through the same driver
+//! (`fly_with`, whose step control and events see the state alone), so that its flight is this
+//! module's, step for step.
 
 use crate::bodies::Bodies;
 use crate::ephemeris::{State, Vec3, cross, norm, sub, unit};
@@ -280,47 +285,76 @@ pub struct Flight {
     pub burn_s: f64,
 }
 
-/// The equations of motion with the engine on (`flow_kg_s = F |u| / c`) or off.
-struct Powered<'f, 'b, B: Bodies> {
-    force: &'f Force<'b, B>,
-    frame: ThrustFrame,
-    u: Vec3,
+/// The equations of motion of a segment with the engine on (`flow_kg_s = F |u| / c`) or off.
+pub(crate) struct Powered<'f, 'b, B: Bodies> {
+    pub(crate) force: &'f Force<'b, B>,
+    pub(crate) frame: ThrustFrame,
+    pub(crate) u: Vec3,
     /// The thrust at full throttle in kN: divided by the mass in kg, km/s^2.
-    thrust_kn: f64,
-    flow_kg_s: f64,
-    on: bool,
+    pub(crate) thrust_kn: f64,
+    pub(crate) flow_kg_s: f64,
+    /// The engine may thrust here (it is not solar-electric, or it is in sunlight).
+    pub(crate) lit: bool,
+    /// It thrusts: `lit` and a throttle above zero.
+    pub(crate) on: bool,
 }
 
-impl<B: Bodies> OdeSystem<STATE_LEN> for Powered<'_, '_, B> {
-    fn rhs(&self, t: f64, y: &[f64; STATE_LEN], dydt: &mut [f64; STATE_LEN]) {
+impl<'f, 'b, B: Bodies> Powered<'f, 'b, B> {
+    /// The equations of `segment` flown by `spacecraft`, `lit` or not.
+    pub(crate) fn new(force: &'f Force<'b, B>, spacecraft: &Spacecraft, segment: &Segment, lit: bool) -> Self {
+        let throttle = segment.throttle();
+        let flow_kg_s = spacecraft.thrust_n * throttle / (spacecraft.isp_s * G0_M_S2);
+        Self { force, frame: segment.frame, u: segment.u, thrust_kn: spacecraft.thrust_n * KM_PER_M, flow_kg_s, lit, on: throttle > 0.0 && lit }
+    }
+
+    /// The Moon's state at `t_s` when the frame needs it (lit, in the Moon-velocity frame),
+    /// else zero.
+    pub(crate) fn moon(&self, t_s: f64) -> State {
+        if self.lit && self.frame == ThrustFrame::MoonVelocity { self.force.bodies.geometry(t_s).moon } else { State { r_km: [0.0; 3], v_kms: [0.0; 3] } }
+    }
+
+    /// The right-hand side at `t_s` of the state `y` (its first [`STATE_LEN`] components).
+    pub(crate) fn rate(&self, t_s: f64, y: &[f64]) -> [f64; STATE_LEN] {
         let (r, v) = ([y[0], y[1], y[2]], [y[3], y[4], y[5]]);
-        let mut a = self.force.acceleration(t, r, None);
-        dydt[..3].copy_from_slice(&v);
+        let mut a = self.force.acceleration(t_s, r, None);
+        let mut mdot = 0.0;
         if self.on {
-            let moon = if self.frame == ThrustFrame::MoonVelocity { self.force.bodies.geometry(t).moon } else { State { r_km: [0.0; 3], v_kms: [0.0; 3] } };
-            let d = self.frame.to_icrf(self.u, r, v, &moon);
+            let d = self.frame.to_icrf(self.u, r, v, &self.moon(t_s));
             let k = self.thrust_kn / y[6];
             for i in 0..3 {
                 a[i] += k * d[i];
             }
-            dydt[6] = -self.flow_kg_s;
-        } else {
-            dydt[6] = 0.0;
+            mdot = -self.flow_kg_s;
         }
-        dydt[3..6].copy_from_slice(&a);
+        [v[0], v[1], v[2], a[0], a[1], a[2], mdot]
     }
 }
 
-fn mass_options(tol: &Tolerances) -> Options<STATE_LEN> {
-    let mut o = options::<STATE_LEN>(tol);
+impl<B: Bodies> OdeSystem<STATE_LEN> for Powered<'_, '_, B> {
+    fn rhs(&self, t: f64, y: &[f64; STATE_LEN], dydt: &mut [f64; STATE_LEN]) {
+        *dydt = self.rate(t, y);
+    }
+}
+
+/// The integrator's options: the tolerances on r and v, [`MASS_ATOL_KG`] on the mass, the
+/// error measured on the state alone (sensitivities after it leave the steps to it).
+pub(crate) fn mass_options<const N: usize>(tol: &Tolerances) -> Options<N> {
+    let mut o = options::<N>(tol);
     o.atol[6] = MASS_ATOL_KG;
     o.n_err = STATE_LEN;
     o
 }
 
-/// The shadow margin of the state `y` at `t_s` ([`sunlit_margin_both_rad`]).
-fn margin<B: Bodies>(force: &Force<'_, B>, t_s: f64, y: &[f64; STATE_LEN]) -> (f64, Occulter) {
+/// The shadow margin of the state `y` (its position, `y[..3]`) at `t_s`
+/// ([`sunlit_margin_both_rad`]).
+fn margin<B: Bodies>(force: &Force<'_, B>, t_s: f64, y: &[f64]) -> (f64, Occulter) {
     sunlit_margin_both_rad([y[0], y[1], y[2]], force.bodies.sun_km(t_s), force.bodies.moon_km(t_s))
+}
+
+/// Whether `spacecraft`'s engine may thrust at `t_s` in the state `y` (its position): always
+/// when it is not solar-electric, else when the shadow margin is positive.
+pub(crate) fn lit_at<B: Bodies>(force: &Force<'_, B>, spacecraft: &Spacecraft, t_s: f64, y: &[f64]) -> bool {
+    !spacecraft.solar_electric || margin(force, t_s, y).0 > 0.0
 }
 
 /// What ends an integration early.
@@ -334,6 +368,12 @@ enum Stop {
 /// checks its span when it is built), with `spacecraft`'s engine (see the module's notes).
 /// The mass must lie between the dry and the wet mass.
 pub fn fly_segments<B: Bodies>(force: &Force<'_, B>, spacecraft: &Spacecraft, t0_s: f64, y0: [f64; STATE_LEN], segments: &[Segment], set: &Settings) -> Result<Flight> {
+    check_flight(spacecraft, t0_s, &y0, segments, set)?;
+    Ok(fly_with(force, spacecraft, t0_s, y0, segments, set, &mut StateOnly)?.0)
+}
+
+/// Checks the inputs of [`fly_segments`] (`y0`: the state, r km, v km/s, m kg).
+pub(crate) fn check_flight(spacecraft: &Spacecraft, t0_s: f64, y0: &[f64; STATE_LEN], segments: &[Segment], set: &Settings) -> Result<()> {
     spacecraft.validate()?;
     set.validate()?;
     if !t0_s.is_finite() {
@@ -342,17 +382,53 @@ pub fn fly_segments<B: Bodies>(force: &Force<'_, B>, spacecraft: &Spacecraft, t0
     if y0.iter().any(|x| !x.is_finite()) {
         return Err(invalid("state", format!("{y0:?}"), "must be finite"));
     }
-    let dry = spacecraft.dry_mass_kg();
-    if !(y0[6] >= dry && y0[6] <= spacecraft.wet_mass_kg) {
+    if !(y0[6] >= spacecraft.dry_mass_kg() && y0[6] <= spacecraft.wet_mass_kg) {
         return Err(invalid("mass_kg", y0[6], "must lie between the dry and the wet mass"));
     }
-    for s in segments {
-        s.validate()?;
+    segments.iter().try_for_each(Segment::validate)
+}
+
+/// What rides along the state in [`fly_with`]: the equations that extend the engine's, and
+/// what a shadow switch does to the extra components.
+pub(crate) trait Riders<'f, 'b, B: Bodies, const N: usize> {
+    /// The equations of one integration.
+    type System: OdeSystem<N>;
+    /// The equations that extend `engine`'s.
+    fn system(&self, engine: Powered<'f, 'b, B>) -> Self::System;
+    /// Changes the extra components of the state `y` at a switch at `t_s` into or out of
+    /// `body`'s shadow, from `before`'s equations to `after`'s.
+    fn switch(&mut self, before: &Powered<'f, 'b, B>, after: &Powered<'f, 'b, B>, t_s: f64, y: &mut [f64; N], body: Occulter);
+}
+
+/// Nothing rides along: the state alone.
+struct StateOnly;
+
+impl<'f, 'b: 'f, B: Bodies + 'b> Riders<'f, 'b, B, STATE_LEN> for StateOnly {
+    type System = Powered<'f, 'b, B>;
+    fn system(&self, engine: Powered<'f, 'b, B>) -> Self::System {
+        engine
     }
+    fn switch(&mut self, _: &Powered<'f, 'b, B>, _: &Powered<'f, 'b, B>, _: f64, _: &mut [f64; STATE_LEN], _: Occulter) {}
+}
+
+/// The flight of [`fly_segments`] (inputs checked) with a state of `N >= STATE_LEN`
+/// components: the first [`STATE_LEN`] are `(r, v, m)`, the others are `riders` (the
+/// sensitivities of [`crate::thrust_stm`]). The step control, the events and the switches are
+/// those of the state alone. Returns the flight and the whole state at its end.
+pub(crate) fn fly_with<'f, 'b, B: Bodies, const N: usize>(
+    force: &'f Force<'b, B>,
+    spacecraft: &Spacecraft,
+    t0_s: f64,
+    y0: [f64; N],
+    segments: &[Segment],
+    set: &Settings,
+    riders: &mut impl Riders<'f, 'b, B, N>,
+) -> Result<(Flight, [f64; N])> {
+    let dry = spacecraft.dry_mass_kg();
     let follow = spacecraft.solar_electric;
-    let mut lit = !follow || margin(force, t0_s, &y0).0 > 0.0;
+    let mut lit = lit_at(force, spacecraft, t0_s, &y0);
     let (mut t, mut y) = (t0_s, y0);
-    let mut flight = Flight { t_s: t, y, status: FlightStatus::Completed, shadows: Vec::new(), burn_s: 0.0 };
+    let mut flight = Flight { t_s: t, y: [0.0; STATE_LEN], status: FlightStatus::Completed, shadows: Vec::new(), burn_s: 0.0 };
     let mut hint: Option<f64> = None;
     for (k, seg) in segments.iter().enumerate() {
         let t_end = t + seg.duration_s;
@@ -363,10 +439,10 @@ pub fn fly_segments<B: Bodies>(force: &Force<'_, B>, spacecraft: &Spacecraft, t0
                 flight.status = FlightStatus::PropellantExhausted { segment: k };
                 break;
             }
-            let sys = Powered { force, frame: seg.frame, u: seg.u, thrust_kn: spacecraft.thrust_n * KM_PER_M, flow_kg_s: spacecraft.thrust_n * throttle / (spacecraft.isp_s * G0_M_S2), on };
+            let engine = |lit| Powered::new(force, spacecraft, seg, lit);
             let mut opts = mass_options(&set.tol);
             opts.h_init = hint;
-            let mut st = Dop853::new(sys, t, y, t_end, opts).map_err(ode)?;
+            let mut st = Dop853::new(riders.system(engine(lit)), t, y, t_end, opts).map_err(ode)?;
             let mut g_prev = if follow { margin(force, t, &y).0 } else { 0.0 };
             let stop = loop {
                 let done = st.step().map_err(ode)? == StepOutcome::ReachedEnd;
@@ -422,6 +498,7 @@ pub fn fly_segments<B: Bodies>(force: &Force<'_, B>, spacecraft: &Spacecraft, t0
                 Some(Stop::Shadow(body)) => {
                     flight.shadows.push(ShadowCrossing { t_s: t, segment: k, entering: lit, body });
                     lit = !lit;
+                    riders.switch(&engine(!lit), &engine(lit), t, &mut y, body);
                 }
                 Some(Stop::Propellant) => {
                     flight.status = FlightStatus::PropellantExhausted { segment: k };
@@ -434,8 +511,9 @@ pub fn fly_segments<B: Bodies>(force: &Force<'_, B>, spacecraft: &Spacecraft, t0
             break;
         }
     }
-    (flight.t_s, flight.y) = (t, y);
-    Ok(flight)
+    flight.t_s = t;
+    flight.y.copy_from_slice(&y[..STATE_LEN]);
+    Ok((flight, y))
 }
 
 /// Flies one segment: [`fly_segments`] of `[segment]`.
@@ -444,14 +522,14 @@ pub fn fly_segment<B: Bodies>(force: &Force<'_, B>, spacecraft: &Spacecraft, t0_
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::bodies::{Gm, RealBodies};
     use crate::ephemeris::{Geometry, dot};
     use crate::error::EphemError;
 
     /// No gravity at all: the Moon and the Sun far away and every GM zero.
-    struct Void;
+    pub(crate) struct Void;
     impl Bodies for Void {
         fn geometry(&self, _t: f64) -> Geometry {
             Geometry { moon: State { r_km: [1e30, 0.0, 0.0], v_kms: [0.0; 3] }, sun_r_km: [-1e30, 0.0, 0.0] }
@@ -658,17 +736,17 @@ mod tests {
     }
 
     /// One row of `data/reference/thrust/thrust_scipy.csv` (see its README).
-    struct Case {
-        name: String,
-        spacecraft: Spacecraft,
-        t0_tdb_s: f64,
-        y0: [f64; 7],
-        segments: Vec<Segment>,
-        yf: [f64; 7],
-        burn_s: f64,
+    pub(crate) struct Case {
+        pub(crate) name: String,
+        pub(crate) spacecraft: Spacecraft,
+        pub(crate) t0_tdb_s: f64,
+        pub(crate) y0: [f64; 7],
+        pub(crate) segments: Vec<Segment>,
+        pub(crate) yf: [f64; 7],
+        pub(crate) burn_s: f64,
     }
 
-    fn reference_cases() -> Vec<Case> {
+    pub(crate) fn reference_cases() -> Vec<Case> {
         let text = include_str!("../../../data/reference/thrust/thrust_scipy.csv");
         let num = |s: &str| s.parse::<f64>().unwrap_or_else(|e| panic!("{s}: {e}"));
         text.lines()
