@@ -200,7 +200,7 @@ fn chain_date_gravity_flies_with_the_moons_gravity() {
         assert!(!x["reason"].as_str().unwrap().is_empty(), "{x}");
     }
     let text = String::from_utf8(moonhop(&args).stdout).unwrap();
-    assert!(text.contains("candidates tried") && text.contains("with the Moon's gravity"), "{text}");
+    assert!(text.contains("candidates flown") && text.contains("screened out in the model") && text.contains("with the Moon's gravity"), "{text}");
     // The chain as a CCSDS OEM file.
     let dir = std::env::temp_dir().join(format!("moonhop-oem-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
