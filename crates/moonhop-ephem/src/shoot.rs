@@ -1236,9 +1236,13 @@ pub fn shoot_from_release(eph: &Ephemeris, release: &Release, flyby: &FirstFlyby
 /// step restored from the one before), then the convex programming at full gravity.
 fn fly_chain(eph: &Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: &Settings, deploy: Option<(&Release, &FirstFlyby)>) -> Result<Shot> {
     let (shooter, z) = setup(eph, start_tdb_s, chain, set, deploy, MU)?;
-    let (status, newton, scp, restored, z, lin) = shooter.run(z)?;
+    let (mut status, newton, scp, restored, z, lin) = shooter.run(z)?;
     if status != Status::Infeasible {
-        return Ok(shooter.describe(status, newton, scp, restored, &z, &lin, false));
+        let shot = shooter.describe(status, newton, scp, restored, &z, &lin, false);
+        if in_time_order(&shot) {
+            return Ok(shot);
+        }
+        status = Status::Infeasible;
     }
     let arrival_kms = chain.legs.last().map_or(f64::INFINITY, |l| norm(l.vinf_f_icrf_kms));
     if arrival_kms >= RAMP_MAX_ARRIVAL_VINF_KMS {
@@ -1254,8 +1258,18 @@ fn fly_chain(eph: &Ephemeris, start_tdb_s: TdbSeconds, chain: &Patched, set: &Se
             None => return Ok(shooter.describe(status, newton, scp, restored, &z, &lin, false)),
         }
     }
-    let (status, n2, scp, restored, zr, lin) = ramp.run(zr)?;
-    Ok(ramp.describe(status, ramp_newton + n2, scp, restored, &zr, &lin, true))
+    let (status_r, n2, scp_r, restored_r, zr, lin_r) = ramp.run(zr)?;
+    let shot = ramp.describe(status_r, ramp_newton + n2, scp_r, restored_r, &zr, &lin_r, true);
+    if in_time_order(&shot) {
+        return Ok(shot);
+    }
+    Ok(shooter.describe(status, newton, scp, restored, &z, &lin, false))
+}
+
+/// A flown chain's nodes follow one another in time (a restoration may move a periapsis past
+/// the next one: a leg of negative duration, no chain); the others are infeasible.
+fn in_time_order(shot: &Shot) -> bool {
+    shot.nodes.windows(2).all(|w| w[1].tdb_s > w[0].tdb_s)
 }
 
 #[cfg(test)]
