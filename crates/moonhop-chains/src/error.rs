@@ -1,7 +1,7 @@
 //! Errors of the chain engine: bad input, and an exact transfer that does not exist; outcomes of the optimiser are data
 //! ([`crate::optimize::Status`]).
 
-use crate::segments::Arc;
+use crate::arc::Arc;
 use moonhop_core::CoreError;
 
 /// What can go wrong before an algorithm starts.
@@ -22,12 +22,15 @@ pub enum ChainError {
     /// A family without a solution at a (v-infinity, theta0) (`exact::BranchIndex::transfer`):
     /// the level searched (none for an empty table) and the theta0 arcs its segments cover
     /// there.
-    #[error("{}", crate::exact::no_solution_message(family, *vinf_kms, *theta0_deg, *level_kms, covered))]
+    #[error("{}", no_solution_message(family, *vinf_kms, *theta0_deg, *level_kms, covered))]
     NoSolution { family: String, vinf_kms: f64, theta0_deg: f64, level_kms: Option<f64>, covered: Vec<Arc> },
     /// The model rejected an input.
     #[error(transparent)]
     Core(#[from] CoreError),
 }
+
+/// Most covered arcs a [`ChainError::NoSolution`] message lists.
+pub const MAX_LISTED_ARCS: usize = 8;
 
 /// Result alias of this crate.
 pub type Result<T> = std::result::Result<T, ChainError>;
@@ -49,4 +52,23 @@ pub(crate) fn non_negative(name: &'static str, value: f64) -> Result<f64> {
 /// `value` if it is finite.
 pub(crate) fn finite(name: &'static str, value: f64) -> Result<f64> {
     if value.is_finite() { Ok(value) } else { Err(invalid(name, value, "must be finite")) }
+}
+
+/// The message of [`ChainError::NoSolution`]: the arcs as `[from, to]` (deg, one decimal; an
+/// arc through 360 has `from > to`), at most [`MAX_LISTED_ARCS`] of them, then ` ...`.
+pub(crate) fn no_solution_message(family: &str, vinf_kms: f64, theta0_deg: f64, level_kms: Option<f64>, covered: &[Arc]) -> String {
+    let head = format!("family '{family}' has no solution at vinf_kms = {vinf_kms:?}, theta0_deg = {theta0_deg:?}");
+    let Some(level) = level_kms else { return format!("{head} (the table has no rows)") };
+    let arcs: Vec<String> = covered
+        .iter()
+        .take(MAX_LISTED_ARCS)
+        .map(|a| {
+            let (from, to) = if a.len_deg >= 360.0 { (0.0, 360.0) } else { (a.start_deg, a.start_deg + a.len_deg) };
+            let to = if to > 360.0 { to - 360.0 } else { to };
+            format!("[{from:.1}, {to:.1}]")
+        })
+        .collect();
+    let more = if covered.len() > MAX_LISTED_ARCS { " ..." } else { "" };
+    let have = if arcs.is_empty() { "nothing".to_string() } else { arcs.join(", ") + more };
+    format!("{head} (at {level:?} km/s it covers theta0 in: {have})")
 }

@@ -20,8 +20,9 @@
 //! The corrector runs at the table's integration tolerances and a tenth of its miss tolerance
 //! ([`Settings::for_table`]).
 
+pub use crate::error::MAX_LISTED_ARCS;
 use crate::error::{ChainError, Result, finite, positive};
-use crate::segments::{Arc, BranchIndex};
+use crate::segments::BranchIndex;
 use moonhop_core::constants::{R_EARTH, SECONDS_PER_DAY};
 use moonhop_core::{Departure, Subscript, Tolerances};
 use moonhop_families::vinf::{Guess, correct_all};
@@ -34,8 +35,6 @@ pub const SAME_LAT_PER_DEG: f64 = 1e5;
 pub const SAME_TOF_PER_DAY: f64 = 1e4;
 /// The corrector's miss tolerance as a fraction of the table's.
 pub const MISS_TOL_FRACTION: f64 = 0.1;
-/// Most covered arcs a [`ChainError::NoSolution`] message lists.
-pub const MAX_LISTED_ARCS: usize = 8;
 
 /// What to solve for: the families (a pattern), v-infinity (km/s), theta0 (deg, any turn) and
 /// the departure subscript (both without one).
@@ -193,28 +192,10 @@ impl BranchIndex {
     }
 }
 
-/// The message of [`ChainError::NoSolution`]: the arcs as `[from, to]` (deg, one decimal; an
-/// arc through 360 has `from > to`), at most [`MAX_LISTED_ARCS`] of them, then ` ...`.
-pub(crate) fn no_solution_message(family: &str, vinf_kms: f64, theta0_deg: f64, level_kms: Option<f64>, covered: &[Arc]) -> String {
-    let head = format!("family '{family}' has no solution at vinf_kms = {vinf_kms:?}, theta0_deg = {theta0_deg:?}");
-    let Some(level) = level_kms else { return format!("{head} (the table has no rows)") };
-    let arcs: Vec<String> = covered
-        .iter()
-        .take(MAX_LISTED_ARCS)
-        .map(|a| {
-            let (from, to) = if a.len_deg >= 360.0 { (0.0, 360.0) } else { (a.start_deg, a.start_deg + a.len_deg) };
-            let to = if to > 360.0 { to - 360.0 } else { to };
-            format!("[{from:.1}, {to:.1}]")
-        })
-        .collect();
-    let more = if covered.len() > MAX_LISTED_ARCS { " ..." } else { "" };
-    let have = if arcs.is_empty() { "nothing".to_string() } else { arcs.join(", ") + more };
-    format!("{head} (at {level:?} km/s it covers theta0 in: {have})")
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::error::no_solution_message;
     use crate::segments::BranchRows;
     use crate::segments::tests::{push_member, table};
 

@@ -22,6 +22,7 @@
 //! v-infinity vectors are in the Moon's local (Rhat, Vhat) basis, km/s (SPEC §2). Units: km,
 //! s, km/s, rad inside; days and degrees only at the edges.
 
+mod arc;
 pub mod error;
 pub mod exact;
 pub mod flyby;

@@ -16,6 +16,7 @@
 //! The table comes in as plain columns ([`BranchRows`]); [`BranchIndex`] holds the segments of
 //! every (v-infinity level, departure) pair, built once.
 
+pub use crate::arc::Arc;
 use crate::error::{ChainError, Result};
 use moonhop_core::Subscript;
 use moonhop_families::Status;
@@ -214,21 +215,6 @@ impl Segments {
                 lat_f_deg: lerp(&table.lat_f_deg),
             });
         }
-    }
-}
-
-/// A closed arc of theta0: from `start_deg` (in [0, 360)) counter-clockwise over `len_deg`
-/// (in (0, 360]; 360 is the whole circle).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Arc {
-    pub start_deg: f64,
-    pub len_deg: f64,
-}
-
-impl Arc {
-    /// True when `theta_deg` lies on the arc (ends included).
-    pub fn contains(&self, theta_deg: f64) -> bool {
-        self.len_deg >= 360.0 || (theta_deg - self.start_deg).rem_euclid(360.0) <= self.len_deg
     }
 }
 
