@@ -19,6 +19,7 @@ mod error;
 pub mod frames;
 pub mod globe;
 pub mod jacobi;
+mod lanes;
 pub mod propagate;
 pub mod sundman;
 

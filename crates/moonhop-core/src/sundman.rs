@@ -29,7 +29,7 @@
 //! integration accuracy (they are other steps of the same equations), which is what
 //! `moonhop validate` checks on every row.
 
-use crate::batch::{SunEarthLanes, accel, accel_gradient, column_rate, state_rate};
+use crate::lanes::{SunEarthLanes, accel, accel_gradient, column_rate, state_rate};
 use crate::constants::A_MOON;
 use crate::dynamics::SunEarth;
 use crate::propagate::Tolerances;
