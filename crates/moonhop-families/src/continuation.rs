@@ -15,7 +15,8 @@
 //! that passes through another seed stops the later one of the two ([`trace_seeds_in`]); each
 //! point's description runs in the same round as the first correction of the next step.
 
-use crate::corrector::{CorrectorConfig, Eval, Report, Status};
+use crate::corrector::{CorrectorConfig, Report, Status};
+use crate::residual::Eval;
 use crate::rounds::{Engine, Rounds, Task, join2, join_all};
 use crate::error::Result;
 use crate::scan::{ScanConfig, solve_from_seeds_in};

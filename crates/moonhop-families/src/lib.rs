@@ -10,6 +10,8 @@ pub mod corrector;
 mod error;
 pub mod naming;
 pub mod pattern;
+mod report;
+mod residual;
 pub mod rounds;
 pub mod scan;
 pub mod threads;

@@ -253,7 +253,7 @@ fn propagate_lats(dep: &Departure, lats: &[f64], t_end: f64, tol: &Tolerances, e
             .map(|&lat| sample(lat, propagate_events(&dep.with_lat(lat).state_se_rot(), dep.theta0_rad, t_end, tol, ev)))
             .collect();
     }
-    let chunks: Vec<&[f64]> = lats.chunks(crate::rounds::chunk_len(lats.len())).collect();
+    let chunks: Vec<&[f64]> = lats.chunks(crate::threads::chunk_len(lats.len())).collect();
     chunks
         .par_iter()
         .flat_map_iter(|lats| {

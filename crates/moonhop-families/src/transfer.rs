@@ -1,6 +1,8 @@
 //! A converged Moon-to-Moon transfer with everything a database row holds.
 
-use crate::corrector::{Report, Status};
+use crate::report::{Report, Status};
+use crate::residual::miss_vector;
+use crate::threads::longest_first;
 use crate::naming::{family_name, revolution_breaks, revolution_days};
 use moonhop_core::constants::{A_MOON, SECONDS_PER_DAY};
 use moonhop_core::frames::se_rot_to_eci;
@@ -105,9 +107,9 @@ const DESCRIBE_EVENTS: EventConfig = EventConfig { impact_radius_km: 0.0, approa
 /// [`describe`] of many corrected transfers (departure, report, impact radius) at once: the
 /// propagations with events through the lane-parallel integrator
 /// (`moonhop_core::batch::propagate_events_many`), longest first in chunks in parallel
-/// ([`crate::rounds::longest_first`]), results in order.
+/// ([`crate::threads::longest_first`]), results in order.
 pub fn describe_many(reqs: &[(Departure, Report, f64)], tol: &Tolerances) -> Vec<Option<Transfer>> {
-    crate::rounds::longest_first(reqs, |(_, r, _)| r.tof_s, |chunk| {
+    longest_first(reqs, |(_, r, _)| r.tof_s, |chunk| {
         let deps: Vec<Departure> = chunk.iter().map(|(d, r, _)| d.with_lat(r.lat_rad)).collect();
         let y0s: Vec<[f64; 4]> = deps.iter().map(Departure::state_se_rot).collect();
         let th: Vec<f64> = deps.iter().map(|d| d.theta0_rad).collect();
@@ -126,7 +128,7 @@ fn from_log(dep: &Departure, report: &Report, log: &EventLog, impact_radius_km: 
         return None;
     }
     let eci = se_rot_to_eci(report.tof_s, &log.state);
-    let miss = crate::corrector::miss_vector(d.theta0_rad, report.tof_s, &log.state);
+    let miss = miss_vector(d.theta0_rad, report.tof_s, &log.state);
     let arr = decompose_arrival(d.theta0_rad, report.tof_s, &eci);
     let breaks = revolution_breaks(&log.crossings, &log.apsides, arr.subscript, report.tof_s);
     let rev_days = revolution_days(&breaks, report.tof_s);
