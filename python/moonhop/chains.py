@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import polars as pl
@@ -35,10 +35,9 @@ from .flyby import bend_rad, max_bend_rad
 from ._moonhop import IntegrationError, InvalidInputError
 from ._checks import real, switch, text
 from ._propagate import propagate
+from ._encounter import Encounter as Encounter
+from ._table import Table
 from ._transfer import Transfer, arrival_phase_deg, vinf_local
-
-if TYPE_CHECKING:
-    from .database import Database
 
 __all__ = ["Chain", "Chains", "Encounter", "OBJECTIVES", "escapes", "search"]
 
@@ -56,86 +55,7 @@ _LEG_SCHEMA: Dict[str, Any] = {
 }
 
 
-@dataclass(frozen=True)
-class Encounter:
-    """A lunar encounter where a chain starts.
-
-    ``theta_deg``: the Moon's solar phase angle at the encounter (deg). ``vinf_local_kms``: the
-    incoming v-infinity in the Moon's (Rhat, Vhat) basis (km/s), whose flyby the first leg must
-    satisfy; or, without it, ``vinf_kms`` alone: a departure of that speed in any direction (a
-    spacecraft released at the Moon). ``epoch_days``: time of the encounter on the chain's clock.
-    ``date``: the real date of epoch 0 (ISO 8601 UTC, set by :meth:`at_date`), and the kernel
-    ``ephemeris`` it was read from (None: the default one); a search from an encounter with a
-    date flies its candidates in DE421 (see :func:`search`). ``release``: the release whose first
-    lunar flyby this encounter is (its TDB seconds, geocentric ICRF state and the days searched
-    for the flyby, set by :meth:`moonhop.ephemeris.FirstFlyby.encounter`): the flights then start at the release
-    state, with a correction manoeuvre there.
-    """
-
-    theta_deg: float
-    vinf_kms: Optional[float] = None
-    vinf_local_kms: Optional[Tuple[float, float]] = None
-    epoch_days: float = 0.0
-    date: Optional[str] = None
-    ephemeris: Optional[str] = None
-    release: Optional[Tuple[float, Tuple[float, ...], float]] = None
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "theta_deg", real("theta_deg", self.theta_deg))
-        object.__setattr__(self, "epoch_days", real("epoch_days", self.epoch_days))
-        if self.vinf_kms is not None:
-            object.__setattr__(self, "vinf_kms", real("vinf_kms", self.vinf_kms))
-        if self.vinf_local_kms is not None:
-            vec = tuple(real("vinf_local_kms", x) for x in np.ravel(np.asarray(self.vinf_local_kms, dtype=object)))
-            object.__setattr__(self, "vinf_local_kms", vec)
-        if not math.isfinite(self.theta_deg):
-            raise InvalidInputError(f"invalid theta_deg = {self.theta_deg}: must be finite")
-        if not math.isfinite(self.epoch_days):
-            raise InvalidInputError(f"invalid epoch_days = {self.epoch_days}: must be finite")
-        if self.vinf_local_kms is not None:
-            v = np.asarray(self.vinf_local_kms, dtype=np.float64)
-            if v.shape != (2,) or not np.all(np.isfinite(v)) or np.hypot(*v) <= 0:
-                raise InvalidInputError(f"invalid vinf_local_kms = {self.vinf_local_kms!r}: expected 2 finite numbers, not both 0")
-            mag = float(np.hypot(*v))
-            if self.vinf_kms is not None and abs(mag - self.vinf_kms) > 1e-9 * max(1.0, mag):
-                raise InvalidInputError(f"vinf_kms = {self.vinf_kms} disagrees with |vinf_local_kms| = {mag}")
-            object.__setattr__(self, "vinf_kms", mag)
-        elif self.vinf_kms is None or not (math.isfinite(self.vinf_kms) and self.vinf_kms > 0):
-            raise InvalidInputError(f"invalid vinf_kms = {self.vinf_kms}: an encounter needs a positive v-infinity or a vector")
-
-    @classmethod
-    def at_epoch(cls, epoch_days: float, theta_at_zero_deg: float, vinf_kms: Optional[float] = None,
-                 vinf_local_kms: Optional[Tuple[float, float]] = None) -> "Encounter":
-        """The encounter at ``epoch_days`` (days) on a clock where the Moon's solar phase was
-        ``theta_at_zero_deg`` (deg) at epoch 0: ``theta = theta_at_zero + (wM - wS) epoch``."""
-        if not (math.isfinite(epoch_days) and math.isfinite(theta_at_zero_deg)):
-            raise InvalidInputError(f"invalid epoch_days/theta_at_zero_deg = {epoch_days}/{theta_at_zero_deg}: must be finite")
-        theta = float(arrival_phase_deg(theta_at_zero_deg, epoch_days))
-        return cls(theta_deg=theta, vinf_kms=vinf_kms, vinf_local_kms=vinf_local_kms, epoch_days=epoch_days)
-
-    @classmethod
-    def at_date(cls, date: Any, vinf_kms: Optional[float] = None,
-                vinf_local_kms: Optional[Tuple[float, float]] = None, ephemeris: Optional[str] = None) -> "Encounter":
-        """The encounter at a real date (ISO 8601 UTC string or datetime, see
-        :mod:`moonhop.dates`): its phase is the DE421 solar phase there, its epoch 0."""
-        from .dates import _date_text, phase_at
-
-        theta = phase_at(date, ephemeris=ephemeris)
-        if not isinstance(theta, float):
-            raise InvalidInputError(f"invalid date {date!r}: expected one date, not a sequence of them")
-        enc = cls.at_epoch(0.0, theta, vinf_kms=vinf_kms, vinf_local_kms=vinf_local_kms)
-        return replace(enc, date=_date_text("date", date), ephemeris=None if ephemeris is None else os.fspath(ephemeris))
-
-    @classmethod
-    def after(cls, leg: Union[Transfer, Mapping[str, Any]], epoch_days: float = 0.0) -> "Encounter":
-        """The arrival encounter of a leg (its arrival phase and v-infinity vector)."""
-        t = leg if isinstance(leg, Transfer) else Transfer.from_row(leg)
-        v = vinf_local(t.vinf_f_kms, t.lat_f_deg, t.arrival)[0]
-        return cls(theta_deg=float(t.theta_f_deg), vinf_local_kms=(float(v[0]), float(v[1])),
-                   epoch_days=epoch_days + t.tof_days)
-
-
-def _start(db: Database, start: Any) -> Tuple[Optional[Transfer], Encounter]:
+def _start(db: Table, start: Any) -> Tuple[Optional[Transfer], Encounter]:
     if isinstance(start, Encounter):
         return None, start
     if isinstance(start, pl.DataFrame):
@@ -152,7 +72,7 @@ def _start(db: Database, start: Any) -> Tuple[Optional[Transfer], Encounter]:
 
 
 def search(
-    db: Database,
+    db: Table,
     start: Any,
     max_legs: int = 3,
     min_alt_km: float = 100.0,
@@ -322,7 +242,7 @@ def search(
 _FLIGHT_COUNTS = ("candidates", "tried", "fly", "leg_lost", "infeasible", "failed", "screened")
 
 
-def _fly(db: Database, found: "Chains", res: Mapping[str, Any], objective: str, want: int, min_alt_km: float,
+def _fly(db: Table, found: "Chains", res: Mapping[str, Any], objective: str, want: int, min_alt_km: float,
          capture_alt_km: Optional[float], max_tried: Optional[int], screen: Mapping[str, Any]) -> "Chains":
     """The candidates ``found`` (and their columns ``res``) flown from their start's date by
     ``_moonhop.fly_chains``: the ones that fly, best first by real cost."""
@@ -364,7 +284,7 @@ def _fly(db: Database, found: "Chains", res: Mapping[str, Any], objective: str, 
 
 
 def launch_window(
-    db: Database,
+    db: Table,
     start: Any,
     end: Any,
     vinf_kms: float,
@@ -470,7 +390,7 @@ def _table_legs(legs: pl.DataFrame) -> List[_Leg]:
     return [{c: x[c] for c in _LEG_COLS[:12]} for x in legs.iter_rows(named=True)]
 
 
-def _chain(db: Database, first: Optional[Transfer], enc: Encounter, legs: Sequence[_Leg],
+def _chain(db: Table, first: Optional[Transfer], enc: Encounter, legs: Sequence[_Leg],
            min_alt_km: float, vinf_tol_kms: float, refined: bool = False, status: Optional[List[str]] = None,
            miss: Optional[List[float]] = None, table_names: Optional[List[str]] = None) -> "Chain":
     rows = [{c: leg[c] for c in _LEG_COLS[:12]} for leg in legs]
@@ -495,7 +415,7 @@ class Chain:
     can change ``name``)) and :attr:`flybys` (one row per flyby, see there). The
     ``start`` leg, when the chain started from one, is not among the legs."""
 
-    db: Database
+    db: Table
     start: Optional[Transfer]
     encounter: Encounter
     legs: pl.DataFrame

@@ -19,7 +19,7 @@ import importlib.util
 import math
 import os
 import sys
-from typing import TYPE_CHECKING, Any, Dict, List, Optional, Tuple, Union
+from typing import Any, Dict, List, Optional, Tuple, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -28,9 +28,7 @@ import polars as pl
 from . import _moonhop
 from ._checks import real
 from ._moonhop import InvalidInputError
-
-if TYPE_CHECKING:
-    from .database import Database
+from ._table import Table
 
 __all__ = ["ephemeris", "phase_at", "next_date_with_phase", "windows", "DateLike"]
 
@@ -158,7 +156,7 @@ def _date_text(name: str, d: Any) -> str:
     return (_UNIX + _dt.timedelta(seconds=s, microseconds=rem // 1000)).isoformat() + "Z"
 
 
-def windows(db: "Database", family: Any, vinf_kms: float, start: DateLike, end: DateLike,
+def windows(db: Table, family: Any, vinf_kms: float, start: DateLike, end: DateLike,
             ephemeris: Optional[Union[str, "os.PathLike[str]"]] = None) -> pl.DataFrame:
     """The date intervals between ``start`` and ``end`` in which the families matching
     ``family`` (:func:`moonhop.database.name_pattern`) exist at the table level ``vinf_kms``:

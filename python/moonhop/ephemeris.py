@@ -35,7 +35,7 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -44,10 +44,8 @@ import polars as pl
 from . import _moonhop
 from ._checks import real
 from ._moonhop import InvalidInputError
+from ._encounter import Encounter
 from .dates import DateLike, _date_text, _open_ephemeris
-
-if TYPE_CHECKING:
-    from .chains import Encounter
 
 #: Columns of a geocentric ICRF state, km and km/s.
 _STATE_COLUMNS = ("x_km", "y_km", "z_km", "vx_kms", "vy_kms", "vz_kms")
@@ -529,14 +527,12 @@ class FirstFlyby:
     #: The kernel it was flown in (None: the default one).
     ephemeris: Optional[str] = None
 
-    def encounter(self) -> "Encounter":
+    def encounter(self) -> Encounter:
         """The :class:`moonhop.chains.Encounter` at the periapsis date with the incoming
         ``vinf_local_kms``: ``db.chains(flyby.encounter(), ...)`` searches chains from this
         flyby, and flies them in DE421 from the release state itself (a correction manoeuvre
         there retargets the flyby; ``GravityChain.deploy_dv_kms``). Raises :class:`moonhop.InvalidInputError` for a
         captured release (it has no v-infinity)."""
-        from .chains import Encounter
-
         if self.captured:
             raise InvalidInputError(f"invalid flyby on {self.date}: the release is captured by the Moon "
                                     f"(eccentricity {self.ecc:.6f} < 1), it has no v-infinity to start a chain from")
