@@ -119,30 +119,18 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         "date", "theta", "objective", "fly", "tried", "real_cost", "final_vinf", "dv_m_s", "tof_d"
     );
     for (r, rec) in rows.iter().zip(&records) {
-        match &r.best {
-            Some(b) => text.push_str(&format!(
-                "{:<24} {:>8.3} {:<9} {:>3} {:>6} {:>10.4} {:>10.4} {:>9.1} {:>8.2}  {}\n",
-                rec[0].as_str().unwrap_or(""),
-                r.theta_deg,
-                r.objective.as_str(),
-                r.fly,
-                r.tried,
+        let head = format!("{:<24} {:>8.3} {:<9} {:>3} {:>6}", rec[0].as_str().unwrap_or(""), r.theta_deg, r.objective.as_str(), r.fly, r.tried);
+        text.push_str(&match &r.best {
+            Some(b) => format!(
+                "{head} {:>10.4} {:>10.4} {:>9.1} {:>8.2}  {}\n",
                 b.real_cost,
                 b.final_vinf_kms,
                 1000.0 * b.dv_kms,
                 b.tof_days,
                 b.names.join(" > ")
-            )),
-            None => text.push_str(&format!(
-                "{:<24} {:>8.3} {:<9} {:>3} {:>6}  {}\n",
-                rec[0].as_str().unwrap_or(""),
-                r.theta_deg,
-                r.objective.as_str(),
-                r.fly,
-                r.tried,
-                r.error.as_deref().unwrap_or("no chain flies")
-            )),
-        }
+            ),
+            None => format!("{head}  {}\n", r.error.as_deref().unwrap_or("no chain flies")),
+        });
     }
     crate::db::print(&text)
 }

@@ -111,15 +111,7 @@ pub fn patched_on_table(
         let pat = FamilyPattern::new(&m.name).map_err(|e| e.to_string())?;
         let req = Request { families: &pat, vinf_kms: m.vinf_kms, theta0_deg: prev.theta_f_deg, departure: Some(m.departure) };
         let t = index.transfer(&req, &m.name, Some(m.tof_days), exact).map_err(|e| format!("no {} leg at the real phase: {e}", m.name))?.transfer;
-        Ok(TableLeg {
-            name: t.name,
-            vinf_kms: t.vinf_kms,
-            departure: t.departure,
-            theta0_deg: t.theta0_deg,
-            lat0_deg: t.lat0_deg,
-            tof_days: t.tof_days,
-            vinf_f_kms: t.vinf_f_kms,
-        })
+        Ok(TableLeg::from(&t))
     })
 }
 

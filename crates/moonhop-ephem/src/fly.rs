@@ -283,18 +283,7 @@ fn planned(legs: &[TableLeg]) -> Vec<Planned> {
 
 /// Exact legs as the re-convergence takes them.
 fn exact_legs(s: &Screened) -> Vec<TableLeg> {
-    s.legs
-        .iter()
-        .map(|t| TableLeg {
-            name: t.name.clone(),
-            vinf_kms: t.vinf_kms,
-            departure: t.departure,
-            theta0_deg: t.theta0_deg,
-            lat0_deg: t.lat0_deg,
-            tof_days: t.tof_days,
-            vinf_f_kms: t.vinf_f_kms,
-        })
-        .collect()
+    s.legs.iter().map(TableLeg::from).collect()
 }
 
 /// A candidate waiting for its flight: its model rank, the legs to fly and, for one the

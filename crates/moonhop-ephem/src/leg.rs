@@ -90,6 +90,21 @@ pub struct TableLeg {
     pub vinf_f_kms: f64,
 }
 
+impl From<&moonhop_families::Transfer> for TableLeg {
+    /// A transfer of the tables (or an exact one at any phase) as the start of a re-convergence.
+    fn from(t: &moonhop_families::Transfer) -> Self {
+        TableLeg {
+            name: t.name.clone(),
+            vinf_kms: t.vinf_kms,
+            departure: t.departure,
+            theta0_deg: t.theta0_deg,
+            lat0_deg: t.lat0_deg,
+            tof_days: t.tof_days,
+            vinf_f_kms: t.vinf_f_kms,
+        }
+    }
+}
+
 /// Settings of the re-convergence.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Settings {
