@@ -20,6 +20,7 @@ of an interrupted run (its complete dates).
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import time
@@ -55,6 +56,7 @@ def main() -> int:
     ap.add_argument("--dates", type=int, default=len(DATES))
     ap.add_argument("--from-log", help="write the page from the rows printed by a run")
     ap.add_argument("--no-screen", action="store_true", help="fly the model search's order (screen=False)")
+    ap.add_argument("--dump", help="also write every candidate looked at (Chains.tried) of every call, as JSON lines")
     a = ap.parse_args()
     if a.from_log:
         with open(a.from_log) as fh:
@@ -80,6 +82,10 @@ def main() -> int:
                    f"{names} | {rank} | {best} | {model_best(db, date, v, objective)} | {dt:.1f} |")
             rows.append(row)
             print(row, flush=True)
+            if a.dump and cs.tried is not None:
+                with open(a.dump, "a") as fh:
+                    fh.write(json.dumps({"date": date, "objective": objective, "vinf_kms": v, "seconds": dt,
+                                         "tried": cs.tried.to_dicts()}) + "\n")
     write_page(a.out, rows, a.dates)
     return 0
 

@@ -340,7 +340,7 @@ def fly_chains(eph: Ephemeris, start: str, index: ChainIndex, chain: Sequence[in
                vinf_kms: Sequence[float], departures: Sequence[str], theta0_deg: Sequence[float],
                lat0_deg: Sequence[float], tof_days: Sequence[float], vinf_f_kms: Sequence[float],
                objective: str, want: int, min_alt_km: float, max_tried: Optional[int] = None,
-               batch: Optional[int] = None, capture_alt_km: Optional[float] = None, rtol: Optional[float] = None,
+               capture_alt_km: Optional[float] = None, rtol: Optional[float] = None,
                miss_tol_km: Optional[float] = None, samples_per_segment: int = 40,
                release_tdb_s: Optional[float] = None, release_state: Optional[Sequence[float]] = None,
                release_max_days: float = 60.0, screen: bool = True, max_alt_km: Optional[float] = None,

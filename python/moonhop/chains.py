@@ -239,7 +239,7 @@ def search(
 
 
 #: The counts of :attr:`Chains.flights`.
-_FLIGHT_COUNTS = ("candidates", "tried", "fly", "leg_lost", "infeasible", "failed", "screened")
+_FLIGHT_COUNTS = ("candidates", "tried", "fly", "leg_lost", "infeasible", "off_band", "duplicate", "failed", "screened")
 
 
 def _fly(db: Table, found: "Chains", res: Mapping[str, Any], objective: str, want: int, min_alt_km: float,
@@ -270,16 +270,14 @@ def _fly(db: Table, found: "Chains", res: Mapping[str, Any], objective: str, wan
         c.real_cost = float(t["cost"])
         c.model_rank = int(t["rank"])
         best.append(c)
-    count = {k: sum(t["outcome"] == k for t in tried) for k in ("flies", "leg_lost", "infeasible", "failed", "screened")}
-    best.flights = {"candidates": int(out["candidates"]), "tried": len(tried) - count["screened"], "fly": count["flies"],
-                    "leg_lost": count["leg_lost"], "infeasible": count["infeasible"], "failed": count["failed"],
-                    "screened": count["screened"]}
-    drop = [t for t in tried if t["outcome"] != "flies"]
-    best.dropped = pl.DataFrame({
-        "model_rank": [int(t["rank"]) for t in drop],
-        "names": [" > ".join(found[int(t["rank"])].names) for t in drop],
-        "outcome": [str(t["outcome"]) for t in drop], "reason": [str(t["reason"]) for t in drop],
-    }, schema={"model_rank": pl.Int64, "names": pl.String, "outcome": pl.String, "reason": pl.String})
+    best.flights = {k: int(out["counts"][k]) for k in _FLIGHT_COUNTS}
+    best.tried = pl.DataFrame({
+        "model_rank": [int(t["rank"]) for t in tried],
+        "names": [" > ".join(found[int(t["rank"])].names) for t in tried],
+        "outcome": [str(t["outcome"]) for t in tried], "cost": [float(t["cost"]) for t in tried],
+        "reason": [str(t["reason"]) for t in tried],
+    }, schema={"model_rank": pl.Int64, "names": pl.String, "outcome": pl.String, "cost": pl.Float64, "reason": pl.String})
+    best.dropped = best.tried.filter(pl.col("outcome") != "flies").drop("cost")
     return best
 
 
@@ -787,11 +785,16 @@ class Chains(List[Chain]):
     After a search that flies its candidates (a start with a date): :attr:`flights`, the
     counts ``candidates`` (the model search's), ``tried`` (flown), ``fly``, ``leg_lost`` (a leg
     did not re-converge in DE421 with a massless Moon), ``infeasible`` (no flyable chain with
-    the Moon's gravity), ``failed`` (a flight's integration failed), ``screened`` (dropped by
-    the model screen, never flown); :attr:`dropped`, one row per candidate looked at that does
-    not fly: ``model_rank``, ``names``, ``outcome``, ``reason``."""
+    the Moon's gravity), ``off_band`` (flown with gravity, but a flyby or the last periapsis
+    above the flyby band: no lunar encounter there), ``duplicate`` (flown onto the trajectory of
+    a cheaper chain that flies), ``failed`` (a flight's integration failed), ``screened``
+    (dropped by the model screen, never flown); :attr:`tried`, one row per candidate looked at,
+    in the order flown (those the screen dropped that no flight reached last): ``model_rank``,
+    ``names``, ``outcome``, ``cost`` (the real cost, NaN unless it flies), ``reason``;
+    :attr:`dropped`, the rows of :attr:`tried` that do not fly (without ``cost``)."""
 
     flights: Optional[Dict[str, int]] = None
+    tried: Optional[pl.DataFrame] = None
     dropped: Optional[pl.DataFrame] = None
 
     @property

@@ -18,7 +18,7 @@ from moonhop import InvalidInputError
 from moonhop.chains import Encounter
 
 from test_chain_search import cli_chains, moonhop_bin  # noqa: F401  (the binary's fixture)
-from test_ephem_legs import _close_kernel, fly_scipy  # noqa: F401  (the fixture closes jplephem)
+from test_ephem_legs import _close_kernel, bodies, fly_scipy  # noqa: F401  (the fixture closes jplephem)
 
 DATE = "2022-11-16T06:47:44Z"
 SEARCH = dict(max_legs=2, top=2, objective="max_vinf")
@@ -46,6 +46,20 @@ def test_val_returned_chains_fly_again_in_scipy_with_jplephem(flown) -> None:  #
             assert np.linalg.norm(y[:3] - np.array(b["y_in"])[:3]) < 1.0, (c.names, a["kind"], a["date"])
 
 
+def test_val_returned_chains_meet_the_moon_within_the_flyby_band(flown) -> None:  # type: ignore[no-untyped-def]
+    """Every flyby and last periapsis of a returned chain is a lunar encounter: its altitude
+    above the Moon (jplephem's Moon at the node's epoch) at most the band's 30,000 km."""
+    for c in flown:
+        nodes = [n for n in c.gravity.nodes.iter_rows(named=True) if n["kind"] in ("flyby", "end")]
+        assert nodes and nodes[-1]["kind"] == "end"
+        at = bodies(c.flown.legs["date"][0])
+        t0 = c.gravity.nodes["tdb_s"][0]
+        for n in nodes:
+            rm, _, _ = at(n["tdb_s"] - t0)
+            alt = np.linalg.norm(np.array(n["y_in"])[:3] - rm) - 1737.4
+            assert 100.0 - 1.0 < alt <= 30_000.0, (c.names, n["kind"], alt)
+
+
 def test_real_cost_order_and_counts(flown) -> None:  # type: ignore[no-untyped-def]
     costs = []
     for c in flown:
@@ -58,11 +72,16 @@ def test_real_cost_order_and_counts(flown) -> None:  # type: ignore[no-untyped-d
         costs.append(c.real_cost)
     assert costs == sorted(costs)
     f = flown.flights
-    assert f["tried"] == f["fly"] + f["leg_lost"] + f["infeasible"] + f["failed"] and f["fly"] >= len(flown)
+    lost = f["leg_lost"] + f["infeasible"] + f["off_band"] + f["duplicate"] + f["failed"]
+    assert f["tried"] == f["fly"] + lost and f["fly"] >= len(flown)
     assert f["tried"] <= moonhop._moonhop.FLY_MAX_TRIED
     # Flown, dropped by the screen, or left when enough flew.
     assert f["tried"] + f["screened"] <= f["candidates"] <= moonhop._moonhop.fly_pool()
-    assert flown.dropped.height == f["leg_lost"] + f["infeasible"] + f["failed"] + f["screened"]
+    assert flown.dropped.height == lost + f["screened"]
+    # Chains.tried: every candidate looked at, in the order flown; its costs those returned.
+    assert flown.tried.height == f["tried"] + f["screened"]
+    flies = flown.tried.filter(pl.col("outcome") == "flies")
+    assert sorted(flies["cost"].to_list())[: len(flown)] == pytest.approx([c.real_cost for c in flown], abs=1e-12)
     assert all(r for r in flown.dropped["reason"])
     rules = {"no_exact_leg", "flyby_altitude", "mid_leg_pass", "near_coverage_end"}
     for r in flown.dropped.filter(pl.col("outcome") == "screened")["reason"]:
@@ -83,7 +102,7 @@ def test_without_the_screen_the_model_order_is_flown(db, flown) -> None:  # type
     few = db.chains(Encounter.at_date(DATE, vinf_kms=0.6), max_tried=4, screen=False, **SEARCH)
     f = few.flights
     assert f["screened"] == 0 and f["candidates"] == moonhop._moonhop.fly_pool(4, False) == 4
-    assert f["tried"] == f["fly"] + f["leg_lost"] + f["infeasible"] + f["failed"] <= 4
+    assert f["tried"] == f["fly"] + f["leg_lost"] + f["infeasible"] + f["off_band"] + f["duplicate"] + f["failed"] <= 4
     tried = sorted([c.model_rank for c in few] + few.dropped["model_rank"].to_list())
     assert tried == list(range(f["tried"]))
     with pytest.raises(InvalidInputError, match="screen"):

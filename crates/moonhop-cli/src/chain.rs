@@ -245,11 +245,8 @@ pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
             return Err(bad("--capture-alt-km", h, "needs --date and the flights with gravity (not --model-only or --patched-only)"));
         }
     }
-    let mut fly_set = FlySettings {
-        want: args.top,
-        shoot: ShootSettings { min_alt_km: args.min_alt_km, start_alt_km: args.min_alt_km, capture_alt_km: args.capture_alt_km, ..ShootSettings::default() },
-        ..FlySettings::default()
-    };
+    let mut fly_set = FlySettings::for_search(&SearchOptions { min_alt_km: args.min_alt_km, max_alt_km: args.max_alt_km, ..SearchOptions::default() }, args.top);
+    fly_set.shoot.capture_alt_km = args.capture_alt_km;
     if let Some(n) = args.max_tried {
         fly_set.max_tried = n;
     }
@@ -257,6 +254,7 @@ pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
         if let Err(moonhop_ephem::EphemError::InvalidInput { name, value, reason }) = fly_set.validate() {
             let flag = match name {
                 "capture_alt_km" => "--capture-alt-km",
+                "max_alt_km" => "--max-alt-km",
                 "max_tried" => "--max-tried",
                 "want" => "--top",
                 _ => "--min-alt-km",
@@ -479,8 +477,8 @@ fn print_flown(
     eph: &moonhop_ephem::Ephemeris,
     theta: f64,
 ) -> anyhow::Result<()> {
-    let count = |name: &str| flown.tried.iter().filter(|t| t.outcome.name() == name).count();
-    let failed = count("failed");
+    let counts = flown.counts();
+    let count = |name: &str| counts.iter().find(|c| c.0 == name).map_or(0, |c| c.1);
     let screened = count("screened");
     let mut written: Vec<String> = Vec::new();
     if let Some(dir) = &args.oem_dir {
@@ -496,11 +494,10 @@ fn print_flown(
             written.push(path.display().to_string());
         }
     }
-    let summary = serde_json::json!({
-        "candidates": flown.candidates, "tried": flown.tried.len() - screened, "fly": count("flies"),
-        "leg_lost": count("leg_lost"), "infeasible": count("infeasible"), "failed": failed,
-        "screened": screened,
-    });
+    let mut summary = serde_json::json!({ "candidates": flown.candidates, "tried": flown.flown() });
+    for (name, n) in counts {
+        summary[if name == "flies" { "fly" } else { name }] = n.into();
+    }
     if args.json {
         let chains: Vec<serde_json::Value> = flown
             .best
@@ -556,14 +553,17 @@ fn print_flown(
         }
     }
     text.push_str(&format!(
-        "flights: {} of {} candidates flown ({} screened out in the model): {} fly, {} lost a leg in DE421, {} infeasible with the Moon's gravity, {} failed\n",
-        flown.tried.len() - screened,
+        "flights: {} of {} candidates flown ({} screened out in the model): {} fly, {} lost a leg in DE421, {} infeasible with the Moon's gravity, \
+         {} flew above the flyby band, {} duplicated a cheaper chain, {} failed\n",
+        flown.flown(),
         flown.candidates,
         screened,
         count("flies"),
         count("leg_lost"),
         count("infeasible"),
-        failed
+        count("off_band"),
+        count("duplicate"),
+        count("failed")
     ));
     if flown.best.len() < args.top {
         text.push_str(&format!(

@@ -6,12 +6,10 @@ use std::path::PathBuf;
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use moonhop_chains::exact::Settings as ExactSettings;
-use moonhop_chains::screen::ScreenSettings;
 use moonhop_chains::search::{Objective, SearchOptions};
 use moonhop_chains::segments::BranchIndex;
 use moonhop_core::Tolerances;
 use moonhop_ephem::fly::Settings as FlySettings;
-use moonhop_ephem::shoot::Settings as ShootSettings;
 use moonhop_ephem::sweep::{COLUMNS, Row, dates, sweep};
 use moonhop_ephem::time::{from_tdb_seconds, parse_tdb_seconds, to_utc_string};
 
@@ -74,14 +72,8 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     })?;
     let opt = SearchOptions { max_legs: args.max_legs, min_alt_km: args.min_alt_km, ..SearchOptions::default() };
     opt.validate().map_err(from_chain)?;
-    let d = FlySettings::default();
-    let set = FlySettings {
-        want: args.top,
-        max_tried: args.max_tried.unwrap_or(d.max_tried),
-        screen: Some(ScreenSettings::for_search(&opt)),
-        shoot: ShootSettings { min_alt_km: args.min_alt_km, start_alt_km: args.min_alt_km, ..ShootSettings::default() },
-        ..d
-    };
+    let d = FlySettings::for_search(&opt, args.top);
+    let set = FlySettings { max_tried: args.max_tried.unwrap_or(d.max_tried), ..d };
     if let Err(moonhop_ephem::EphemError::InvalidInput { name, value, reason }) = set.validate() {
         return Err(bad(if name == "want" { "--top" } else { "--max-tried" }, value, reason));
     }

@@ -10,21 +10,28 @@
 //! model's order) and flown in that order, their exact legs as the start of the
 //! re-convergence; when they run out before [`Settings::max_tried`] flights, those it dropped
 //! follow in the model's order (the screen orders the flights, it never makes fewer of them).
-//! They are flown in batches of [`Settings::batch`], the candidates of a batch in
-//! parallel: each chain's legs re-converged one after the other with a massless Moon
+//! They are flown in that order, as many at a time as there are threads (each worker takes
+//! the next candidate as soon as its flight ends): each chain's legs re-converged one after the other with a massless Moon
 //! ([`crate::chain::patched_on_table`]), then, when none was lost, the chain flown with the
 //! Moon's gravity ([`crate::shoot::shoot`]). A candidate that loses a leg or is infeasible with
-//! gravity is kept apart with the reason. Batches go on until [`Settings::want`] candidates fly
-//! or [`Settings::max_tried`] were tried; the batches are fixed by the candidates' order and
-//! the batch size alone, so the result does not depend on the thread count. The candidates that
+//! gravity is kept apart with the reason, and so is one that flies but not as a chain of lunar
+//! encounters: a flyby or its last periapsis above [`Settings::max_alt_km`] (where a "flyby"
+//! is no hyperbola about the Moon and a capture burn means nothing), or the same trajectory as
+//! a cheaper chain that flies (two candidates re-converged onto one chain, [`same_flight`]).
+//! The flights stop at the first candidate with which [`Settings::want`] of those before it fly
+//! (every one before it flown; flights other workers had begun past it are dropped), or after
+//! [`Settings::max_tried`]: the result depends on the candidates' order alone, not on the
+//! thread count. The candidates that
 //! fly are then ranked by their real cost ([`real_cost`]), ties by the model's order.
 
 use moonhop_chains::exact::Settings as ExactSettings;
 use moonhop_chains::flyby::CaptureOrbit;
 use moonhop_chains::screen::{Planned, ScreenSettings, Screened, Screener};
-use moonhop_chains::search::{DEFAULT_MAX_ALT_KM, FoundChain, Objective};
+use moonhop_chains::search::{DEFAULT_MAX_ALT_KM, FoundChain, Objective, SearchOptions};
 use moonhop_chains::segments::BranchIndex;
 use rayon::prelude::*;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering as AtomicOrdering};
 
 use crate::chain::{Patched, patched_on_table};
 use crate::leg::{Settings as LegSettings, TableLeg};
@@ -57,15 +64,15 @@ pub struct Settings {
     pub want: usize,
     /// Most candidates flown.
     pub max_tried: usize,
-    /// Candidates flown together (in parallel); a batch is finished before the count of chains
-    /// that fly is looked at.
-    pub batch: usize,
     /// The capture orbit of the `min_vinf` cost: a burn at the last periapsis into an orbit of
     /// this apoapsis altitude (km), the periapsis where the chain arrives.
     pub capture_apo_alt_km: f64,
     /// The model screen of the candidates before they are flown (`None`: every candidate flown
     /// as the search gave it, in its order).
     pub screen: Option<ScreenSettings>,
+    /// Highest periapsis altitude of a flyby or of the last periapsis with gravity, km (the
+    /// search's flyby band: a chain flown above it is [`Outcome::OffBand`]).
+    pub max_alt_km: f64,
     pub legs: LegSettings,
     pub shoot: ShootSettings,
 }
@@ -76,9 +83,9 @@ impl Default for Settings {
         Self {
             want: 5,
             max_tried: 40,
-            batch: 8,
             capture_apo_alt_km: 10_000.0,
             screen: Some(ScreenSettings::new(shoot.min_alt_km, DEFAULT_MAX_ALT_KM)),
+            max_alt_km: DEFAULT_MAX_ALT_KM,
             legs: LegSettings::default(),
             shoot,
         }
@@ -86,12 +93,28 @@ impl Default for Settings {
 }
 
 impl Settings {
+    /// The defaults for the candidates of a search with `opt`: its altitude band for the screen
+    /// and the flights (released at its lowest altitude), `want` chains that fly.
+    pub fn for_search(opt: &SearchOptions, want: usize) -> Self {
+        let d = Self::default();
+        Self {
+            want,
+            screen: Some(ScreenSettings::for_search(opt)),
+            max_alt_km: opt.max_alt_km,
+            shoot: ShootSettings { min_alt_km: opt.min_alt_km, start_alt_km: opt.min_alt_km, ..d.shoot },
+            ..d
+        }
+    }
+
     /// The settings' own checks (an `InvalidInput` naming the field).
     pub fn validate(&self) -> Result<()> {
-        for (name, v) in [("want", self.want), ("max_tried", self.max_tried), ("batch", self.batch)] {
+        for (name, v) in [("want", self.want), ("max_tried", self.max_tried)] {
             if v == 0 {
                 return Err(EphemError::InvalidInput { name, value: "0".into(), reason: "must be at least 1" });
             }
+        }
+        if !(self.max_alt_km >= self.shoot.min_alt_km) {
+            return Err(EphemError::InvalidInput { name: "max_alt_km", value: self.max_alt_km.to_string(), reason: "must be at least min_alt_km (the flyby band's lower end)" });
         }
         if !(self.capture_apo_alt_km.is_finite() && self.capture_apo_alt_km >= 0.0) {
             return Err(EphemError::InvalidInput {
@@ -125,15 +148,26 @@ pub enum Outcome {
     Failed { reason: String },
     /// Dropped by the model screen before any flight (the rule's name and the reason).
     Screened { rule: &'static str, reason: String },
+    /// Flown with gravity, but a periapsis (`node`, a flyby or the end) lies `alt_km` up, above
+    /// [`Settings::max_alt_km`]: no lunar encounter there.
+    OffBand { node: NodeKind, alt_km: f64 },
+    /// Flown with gravity onto the same trajectory ([`same_flight`]) as the candidate of model
+    /// rank `of_rank`, which costs no more.
+    Duplicate { of_rank: usize },
 }
 
 impl Outcome {
-    /// The outcome's name in tables: `flies`, `leg_lost`, `infeasible`, `failed`, `screened`.
+    /// Every outcome's name, in the order of [`Flown::counts`].
+    pub const NAMES: [&'static str; 7] = ["flies", "leg_lost", "infeasible", "off_band", "duplicate", "failed", "screened"];
+
+    /// The outcome's name in tables (one of [`Outcome::NAMES`]).
     pub fn name(&self) -> &'static str {
         match self {
             Outcome::Flies { .. } => "flies",
             Outcome::LegLost { .. } => "leg_lost",
             Outcome::Infeasible => "infeasible",
+            Outcome::OffBand { .. } => "off_band",
+            Outcome::Duplicate { .. } => "duplicate",
             Outcome::Failed { .. } => "failed",
             Outcome::Screened { .. } => "screened",
         }
@@ -160,6 +194,10 @@ impl Tried {
             Outcome::Infeasible => "infeasible with the Moon's gravity (no flyable chain near the patched one)".to_string(),
             Outcome::Failed { reason } => format!("flight failed: {reason}"),
             Outcome::Screened { rule, reason } => format!("screened in the model ({rule}): {reason}"),
+            Outcome::OffBand { node, alt_km } => {
+                format!("flown with the Moon's gravity, its {} periapsis is {alt_km:.0} km up, above the flyby band: no lunar encounter there", node.name())
+            }
+            Outcome::Duplicate { of_rank } => format!("flies the trajectory of model rank {of_rank}, which costs no more"),
             Outcome::Flies { .. } => String::new(),
         }
     }
@@ -176,6 +214,38 @@ pub struct Flown {
     /// Candidates the model search proposed.
     pub candidates: usize,
 }
+
+impl Flown {
+    /// How many candidates ended in each outcome, in the order of [`Outcome::NAMES`].
+    pub fn counts(&self) -> [(&'static str, usize); 7] {
+        Outcome::NAMES.map(|n| (n, self.tried.iter().filter(|t| t.outcome.name() == n).count()))
+    }
+
+    /// Candidates flown (every one but those the screen dropped that no flight reached).
+    pub fn flown(&self) -> usize {
+        self.tried.iter().filter(|t| !matches!(t.outcome, Outcome::Screened { .. })).count()
+    }
+}
+
+/// Two chains flown with gravity are the same flight when their lunar periapses (release,
+/// flybys, end) pair up, each within [`SAME_FLIGHT_S`] and [`SAME_FLIGHT_KM`] of the other.
+/// Distinct chains of one search differ by days at their later periapses; candidates whose
+/// legs re-converge onto one DE421 chain (two table families continued into the same flown one)
+/// meet within minutes and a few km.
+pub fn same_flight(a: &Shot, b: &Shot) -> bool {
+    let peri = |s: &Shot| s.nodes.iter().filter(|n| n.kind != NodeKind::Free && n.kind != NodeKind::Deploy).copied().collect::<Vec<_>>();
+    let (pa, pb) = (peri(a), peri(b));
+    pa.len() == pb.len()
+        && pa.iter().zip(&pb).all(|(x, y)| {
+            let d = (0..3).map(|k| (x.y_in[k] - y.y_in[k]).powi(2)).sum::<f64>().sqrt();
+            x.kind == y.kind && (x.tdb_s - y.tdb_s).abs() <= SAME_FLIGHT_S && d <= SAME_FLIGHT_KM
+        })
+}
+
+/// [`same_flight`]'s epoch tolerance, s.
+pub const SAME_FLIGHT_S: f64 = 3600.0;
+/// [`same_flight`]'s position tolerance (geocentric, at each periapsis), km.
+pub const SAME_FLIGHT_KM: f64 = 500.0;
 
 /// A candidate's legs as the DE421 re-convergence takes them.
 pub fn table_legs(c: &FoundChain) -> Vec<TableLeg> {
@@ -234,10 +304,11 @@ fn fly_one(
         None => shoot(eph, t0, &patched, &set.shoot)?,
         Some((r, f)) => shoot_from_release(eph, r, f, &patched, &set.shoot)?,
     };
-    let outcome = if shot.status == ShotStatus::Infeasible {
-        Outcome::Infeasible
-    } else {
-        Outcome::Flies { cost: real_cost(&shot, objective, set.capture_apo_alt_km) }
+    let high = shot.periapses.iter().filter(|p| matches!(p.kind, NodeKind::Flyby | NodeKind::End)).find(|p| p.alt_km > set.max_alt_km);
+    let outcome = match (shot.status, high) {
+        (ShotStatus::Infeasible, _) => Outcome::Infeasible,
+        (_, Some(p)) => Outcome::OffBand { node: p.kind, alt_km: p.alt_km },
+        _ => Outcome::Flies { cost: real_cost(&shot, objective, set.capture_apo_alt_km) },
     };
     Ok(Tried { rank, outcome, patched, shot: Some(shot) })
 }
@@ -332,6 +403,73 @@ fn flight_order(
     pass.into_iter().map(|(_, q)| q).chain(out).collect()
 }
 
+/// The candidates `queue` flown in their order until `want` fly: as many workers as rayon has
+/// threads, each taking the next candidate not yet taken; the flights stop at the first
+/// candidate with which `want` of those before it (itself included) fly ([`mark_duplicate`]
+/// applied in the same order). Returns those, every one flown: the flights other workers had
+/// started past it are dropped, so the result depends on the order alone, not on the threads.
+fn fly_in_order(queue: &[Queued], want: usize, fly: &(dyn Fn(&Queued) -> Tried + Sync)) -> Vec<Tried> {
+    struct Done {
+        slots: Vec<Option<Tried>>,
+        /// The leading slots filled and looked at, and the chains that fly among them.
+        settled: usize,
+        fly: usize,
+    }
+    let next = AtomicUsize::new(0);
+    let stop = AtomicUsize::new(usize::MAX);
+    let done = Mutex::new(Done { slots: (0..queue.len()).map(|_| None).collect(), settled: 0, fly: 0 });
+    let workers = rayon::current_num_threads().clamp(1, queue.len().max(1));
+    rayon::scope(|sc| {
+        for _ in 0..workers {
+            sc.spawn(|_| {
+                loop {
+                    let i = next.fetch_add(1, AtomicOrdering::SeqCst);
+                    if i >= queue.len() || i > stop.load(AtomicOrdering::SeqCst) {
+                        break;
+                    }
+                    let t = fly(&queue[i]);
+                    let mut d = done.lock().unwrap_or_else(|p| p.into_inner());
+                    d.slots[i] = Some(t);
+                    while d.fly < want && d.settled < queue.len() && d.slots[d.settled].is_some() {
+                        let j = d.settled;
+                        let mut prefix: Vec<Tried> = d.slots[..=j].iter_mut().map(|x| x.take().expect("settled")).collect();
+                        mark_duplicate(&mut prefix);
+                        d.fly = prefix.iter().filter(|t| matches!(t.outcome, Outcome::Flies { .. })).count();
+                        for (x, t) in d.slots.iter_mut().zip(prefix) {
+                            *x = Some(t);
+                        }
+                        d.settled = j + 1;
+                        if d.fly >= want {
+                            stop.store(j, AtomicOrdering::SeqCst);
+                        }
+                    }
+                }
+            });
+        }
+    });
+    let d = done.into_inner().unwrap_or_else(|p| p.into_inner());
+    d.slots.into_iter().take(d.settled).map(|t| t.expect("settled")).collect()
+}
+
+/// The last of `tried`, when it flies the same trajectory as an earlier chain that flies: the
+/// dearer of the two (the later on a tie) becomes [`Outcome::Duplicate`] of the other.
+fn mark_duplicate(tried: &mut [Tried]) {
+    let Some((last, earlier)) = tried.split_last_mut() else { return };
+    let (Outcome::Flies { cost }, Some(shot)) = (&last.outcome, &last.shot) else { return };
+    let cost = *cost;
+    for e in earlier.iter_mut() {
+        let (Outcome::Flies { cost: c }, Some(s)) = (&e.outcome, &e.shot) else { continue };
+        if same_flight(shot, s) {
+            if cost < *c {
+                e.outcome = Outcome::Duplicate { of_rank: last.rank };
+            } else {
+                last.outcome = Outcome::Duplicate { of_rank: e.rank };
+            }
+            return;
+        }
+    }
+}
+
 fn no_patch() -> Patched {
     Patched { legs: Vec::new(), table_legs: Vec::new(), flybys: Vec::new(), lost_leg: None, lost_reason: None }
 }
@@ -349,19 +487,13 @@ fn fly_with(
 ) -> Result<Flown> {
     set.validate()?;
     let order = flight_order(index, exact, candidates, objective, set.screen.as_ref());
-    let mut tried: Vec<Tried> = Vec::new();
     let limit = order.len().min(set.max_tried);
-    let mut start = 0;
-    while start < limit && tried.iter().filter(|t| matches!(t.outcome, Outcome::Flies { .. })).count() < set.want {
-        let end = (start + set.batch).min(limit);
-        let batch: Vec<Result<Tried>> =
-            order[start..end].par_iter().map(|q| fly_one(eph, index, exact, t0, q.rank, &q.legs, objective, set, deploy)).collect();
-        for (q, t) in order[start..end].iter().zip(batch) {
-            // A candidate whose flight fails is dropped with the error, not the whole search.
-            tried.push(t.unwrap_or_else(|e| Tried { rank: q.rank, outcome: Outcome::Failed { reason: e.to_string() }, patched: no_patch(), shot: None }));
-        }
-        start = end;
-    }
+    let mut tried = fly_in_order(&order[..limit], set.want, &|q: &Queued| {
+        // A candidate whose flight fails is dropped with the error, not the whole search.
+        fly_one(eph, index, exact, t0, q.rank, &q.legs, objective, set, deploy)
+            .unwrap_or_else(|e| Tried { rank: q.rank, outcome: Outcome::Failed { reason: e.to_string() }, patched: no_patch(), shot: None })
+    });
+    let start = tried.len();
     let mut best: Vec<(f64, usize)> = tried
         .iter()
         .enumerate()
@@ -377,4 +509,69 @@ fn fly_with(
     dropped.sort_by_key(|t| t.rank);
     tried.append(&mut dropped);
     Ok(Flown { tried, best: best.into_iter().map(|(_, i)| i).collect(), candidates: candidates.len() })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::shoot::{Node, Status};
+
+    fn shot(epochs: &[f64], shift_km: f64) -> Shot {
+        let kinds = [NodeKind::Start, NodeKind::Free, NodeKind::Flyby, NodeKind::End];
+        let nodes = epochs
+            .iter()
+            .zip(kinds)
+            .map(|(&t, kind)| {
+                let y = [380_000.0 + shift_km, 1_000.0, -2_000.0, 0.1, 1.0, 0.0];
+                Node { kind, tdb_s: t, y_in: y, y_out: y }
+            })
+            .collect();
+        Shot {
+            status: Status::Converged,
+            newton_steps: 0,
+            scp_steps: 0,
+            periapses: Vec::new(),
+            nodes,
+            total_dv_kms: 0.0,
+            deploy_dv_kms: 0.0,
+            restored_dv_kms: 0.0,
+            max_pos_defect_km: 0.0,
+            max_vel_defect_kms: 0.0,
+            gravity_ramp: false,
+        }
+    }
+
+    fn tried(rank: usize, cost: f64, s: Shot) -> Tried {
+        Tried { rank, outcome: Outcome::Flies { cost }, patched: no_patch(), shot: Some(s) }
+    }
+
+    #[test]
+    fn the_same_flight_is_every_periapsis_close_in_time_and_place() {
+        let t = [0.0, 4e5, 2e6, 5e6];
+        let a = shot(&t, 0.0);
+        assert!(same_flight(&a, &shot(&t, 0.9 * SAME_FLIGHT_KM)));
+        assert!(!same_flight(&a, &shot(&t, 1.1 * SAME_FLIGHT_KM)));
+        // The free node's epoch does not count; a periapsis's does.
+        assert!(same_flight(&a, &shot(&[0.0, 9e5, 2e6, 5e6], 0.0)));
+        assert!(!same_flight(&a, &shot(&[0.0, 4e5, 2e6, 5e6 + 1.1 * SAME_FLIGHT_S], 0.0)));
+        // A chain of fewer periapses is another flight.
+        let mut b = shot(&t, 0.0);
+        b.nodes.remove(2);
+        assert!(!same_flight(&a, &b));
+    }
+
+    #[test]
+    fn of_two_flights_onto_one_trajectory_the_dearer_is_the_duplicate() {
+        let t = [0.0, 4e5, 2e6, 5e6];
+        let mut v = vec![tried(3, 0.2, shot(&t, 0.0)), tried(5, 0.1, shot(&[0.0, 4e5, 3e6, 6e6], 0.0)), tried(7, 0.15, shot(&t, 10.0))];
+        mark_duplicate(&mut v[..2]);
+        assert!(matches!(v[1].outcome, Outcome::Flies { .. }), "different flights");
+        mark_duplicate(&mut v);
+        assert_eq!(v[0].outcome, Outcome::Duplicate { of_rank: 7 });
+        assert_eq!(v[2].outcome, Outcome::Flies { cost: 0.15 });
+        // A later one that costs no less is the duplicate.
+        v.push(tried(9, 0.15, shot(&t, -10.0)));
+        mark_duplicate(&mut v);
+        assert_eq!(v[3].outcome, Outcome::Duplicate { of_rank: 7 });
+    }
 }

@@ -156,10 +156,11 @@ fn one(
             return Ok(row);
         }
     };
-    let count = |name: &str| flown.tried.iter().filter(|x| x.outcome.name() == name).count();
+    let counts = flown.counts();
+    let count = |name: &str| counts.iter().find(|c| c.0 == name).map_or(0, |c| c.1);
     row.candidates = flown.candidates;
     row.screened = count("screened");
-    row.tried = flown.tried.len() - row.screened;
+    row.tried = flown.flown();
     row.fly = count("flies");
     row.best = flown.best.first().and_then(|&i| {
         let tr = &flown.tried[i];

@@ -500,11 +500,12 @@ pub fn ephemeris_se_rot<'py>(
 /// legs as the columns of `ephemeris_chain`, `chain` the candidate of each leg (best first,
 /// consecutive). Each candidate's legs re-converged in DE421 with a massless Moon (every later
 /// leg its family's table leg at the real arrival phase), then flown with the Moon's gravity
-/// (released `min_alt_km` above the Moon, captured at `capture_alt_km` when given), in batches
+/// (released `min_alt_km` above the Moon, captured at `capture_alt_km` when given), in order
 /// until `want` fly or `max_tried` were tried. Returns {"candidates": int, "best": indices into
 /// "tried" of the chains that fly, best first by real cost, "tried": [{"rank", "outcome"
-/// (flies, leg_lost, infeasible, failed), "cost" (NaN unless it flies), "reason", "ephemeris"
-/// (the dict of `ephemeris_chain`; "shot" with its trajectory for the chains in "best" only)}]}.
+/// (`moonhop_ephem::fly::Outcome::NAMES`), "cost" (NaN unless it flies), "reason", "ephemeris"
+/// (the dict of `ephemeris_chain`; "shot" with its trajectory for the chains in "best" only)}],
+/// "counts": {"candidates", "tried" (flown), "fly" and every other outcome: how many}}.
 /// With `release_tdb_s` and `release_state` (a release whose first lunar flyby is at `start`,
 /// found within `release_max_days`), every candidate is flown from the release state itself
 /// (`moonhop_ephem::fly::fly_from_release`: a correction manoeuvre at the release, costed).
@@ -513,7 +514,7 @@ pub fn ephemeris_se_rot<'py>(
 /// `max_dv_kms` makes its flybys powered, no exact speeds) and flown in the screen's order;
 /// those dropped follow in "tried" with outcome "screened".
 #[pyfunction]
-#[pyo3(signature = (eph, start, index, chain, names, vinf_kms, departures, theta0_deg, lat0_deg, tof_days, vinf_f_kms, objective, want, min_alt_km, max_tried=None, batch=None, capture_alt_km=None, rtol=None, miss_tol_km=None, samples_per_segment=40, release_tdb_s=None, release_state=None, release_max_days=60.0, screen=true, max_alt_km=None, max_dv_kms=None))]
+#[pyo3(signature = (eph, start, index, chain, names, vinf_kms, departures, theta0_deg, lat0_deg, tof_days, vinf_f_kms, objective, want, min_alt_km, max_tried=None, capture_alt_km=None, rtol=None, miss_tol_km=None, samples_per_segment=40, release_tdb_s=None, release_state=None, release_max_days=60.0, screen=true, max_alt_km=None, max_dv_kms=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn fly_chains<'py>(
     py: Python<'py>,
@@ -532,7 +533,6 @@ pub fn fly_chains<'py>(
     want: usize,
     min_alt_km: f64,
     max_tried: Option<usize>,
-    batch: Option<usize>,
     capture_alt_km: Option<f64>,
     rtol: Option<f64>,
     miss_tol_km: Option<f64>,
@@ -566,18 +566,13 @@ pub fn fly_chains<'py>(
                 let objective = moonhop_chains::search::Objective::parse(objective).map_err(crate::chains::from_chain)?;
                 let t0 = parse_tdb_seconds(&start)?;
                 let exact = crate::chains::table_settings(rtol, miss_tol_km)?;
-                let d = FlySettings::default();
-                let set = FlySettings {
-                    want,
-                    max_tried: max_tried.unwrap_or(d.max_tried),
-                    batch: batch.unwrap_or(d.batch),
-                    shoot: ShootSettings { min_alt_km, start_alt_km: min_alt_km, capture_alt_km, ..ShootSettings::default() },
-                    screen: screen.then(|| {
-                        let o = SearchOptions::default();
-                        ScreenSettings::for_search(&SearchOptions { min_alt_km, max_alt_km: max_alt_km.unwrap_or(o.max_alt_km), max_dv_kms, ..o })
-                    }),
-                    ..d
-                };
+                let o = SearchOptions::default();
+                let d = FlySettings::for_search(&SearchOptions { min_alt_km, max_alt_km: max_alt_km.unwrap_or(o.max_alt_km), max_dv_kms, ..o }, want);
+                let mut set = FlySettings { max_tried: max_tried.unwrap_or(d.max_tried), ..d };
+                set.shoot.capture_alt_km = capture_alt_km;
+                if !screen {
+                    set.screen = None;
+                }
                 let f = match (release_tdb_s, release_state) {
                     (None, None) => fly(k, ix, &exact, t0, &candidates, objective, &set)?,
                     (Some(tr), Some(y)) => {
@@ -609,6 +604,14 @@ pub fn fly_chains<'py>(
     let d = PyDict::new(py);
     d.set_item("candidates", f.candidates)?;
     d.set_item("best", f.best.clone())?;
+    // `moonhop_ephem::fly::Flown::counts`: every outcome's count, and the candidates flown.
+    let counts = PyDict::new(py);
+    counts.set_item("candidates", f.candidates)?;
+    counts.set_item("tried", f.flown())?;
+    for (name, n) in f.counts() {
+        counts.set_item(if name == "flies" { "fly" } else { name }, n)?;
+    }
+    d.set_item("counts", counts)?;
     let tried = pyo3::types::PyList::empty(py);
     for (t, path) in f.tried.iter().zip(&paths) {
         let e = PyDict::new(py);
@@ -673,14 +676,8 @@ pub fn sweep_window<'py>(
                 let objectives = objectives.iter().map(|o| Objective::parse(o)).collect::<Result<Vec<_>, _>>().map_err(crate::chains::from_chain)?;
                 let opt = SearchOptions { max_legs, min_alt_km, ..SearchOptions::default() };
                 opt.validate().map_err(crate::chains::from_chain)?;
-                let d = FlySettings::default();
-                let set = FlySettings {
-                    want,
-                    max_tried: max_tried.unwrap_or(d.max_tried),
-                    screen: Some(ScreenSettings::for_search(&opt)),
-                    shoot: ShootSettings { min_alt_km, start_alt_km: min_alt_km, ..ShootSettings::default() },
-                    ..d
-                };
+                let d = FlySettings::for_search(&opt, want);
+                let set = FlySettings { max_tried: max_tried.unwrap_or(d.max_tried), ..d };
                 let exact = crate::chains::table_settings(rtol, miss_tol_km)?;
                 let n = (tdb_s.len() * objectives.len()) as u64;
                 let target = if progress && std::io::stderr().is_terminal() { indicatif::ProgressDrawTarget::stderr() } else { indicatif::ProgressDrawTarget::hidden() };
