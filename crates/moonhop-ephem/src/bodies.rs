@@ -58,20 +58,29 @@ pub const SUN_TABLE_STEP_S: f64 = 6.0 * 3600.0;
 /// below what moves a trajectory (the Sun's tidal acceleration changes by ~4e-17 km/s^2 per
 /// metre); `val_sun_table_matches_the_kernel` bounds it at 1e-3 km.
 #[derive(Debug, Clone)]
-struct SunTable {
+pub(crate) struct SunTable {
     r: Vec<Vec3>,
     v: Vec<Vec3>,
 }
 
 impl SunTable {
+    /// The Sun of the kernel from `t0` over `span_s` (both ends checked by the caller).
     fn new(eph: &Ephemeris, t0: TdbSeconds, span_s: f64) -> Self {
+        Self::moved(eph, t0, span_s, 0.0)
+    }
+
+    /// The Sun moved along its orbit by `tau_s` ([`Ephemeris::sun_state_moved_unchecked`]) from
+    /// `t0` over `span_s`; `t0 + tau_s` and `t0 + tau_s + span_s` checked by the caller.
+    pub(crate) fn moved(eph: &Ephemeris, t0: TdbSeconds, span_s: f64, tau_s: f64) -> Self {
         let n = (span_s / SUN_TABLE_STEP_S).ceil() as usize + 2;
-        let (r, v) = (0..n).map(|k| eph.sun_state_unchecked((t0 + k as f64 * SUN_TABLE_STEP_S).min(eph.range_tdb_s().1))).unzip();
+        // NOTE: the node past the span is clamped so that both of its epochs stay in the kernel.
+        let last = eph.range_tdb_s().1 - tau_s.max(0.0);
+        let (r, v) = (0..n).map(|k| eph.sun_state_moved_unchecked((t0 + k as f64 * SUN_TABLE_STEP_S).min(last), tau_s)).unzip();
         Self { r, v }
     }
 
     #[inline]
-    fn at(&self, t_s: f64) -> Vec3 {
+    pub(crate) fn at(&self, t_s: f64) -> Vec3 {
         let h = SUN_TABLE_STEP_S;
         let k = ((t_s / h).max(0.0) as usize).min(self.r.len() - 2);
         let u = t_s / h - k as f64;
@@ -98,9 +107,31 @@ impl<'a> RealBodies<'a> {
             return Err(EphemError::InvalidInput { name: "max_days", value: max_days.to_string(), reason: "must be finite and >= 0" });
         }
         eph.check_epoch(t0_tdb_s)?;
-        eph.check_epoch(t0_tdb_s + max_days * 86_400.0)?;
+        check_flight_end(eph, t0_tdb_s, max_days, t0_tdb_s + max_days * 86_400.0)?;
         Ok(Self { eph, t0_tdb_s, sun: SunTable::new(eph, t0_tdb_s, max_days * 86_400.0) })
     }
+
+    /// The kernel.
+    pub fn ephemeris(&self) -> &'a Ephemeris {
+        self.eph
+    }
+
+    /// The departure epoch, TDB s past J2000.
+    pub fn t0_tdb_s(&self) -> TdbSeconds {
+        self.t0_tdb_s
+    }
+}
+
+/// Checks `tdb_s`, an epoch a flight of `max_days` from `t0_tdb_s` needs, against the kernel's
+/// range; outside it, the error names the flight (its start and length) besides the date.
+pub(crate) fn check_flight_end(eph: &Ephemeris, t0_tdb_s: TdbSeconds, max_days: f64, tdb_s: TdbSeconds) -> Result<()> {
+    eph.check_epoch(tdb_s).map_err(|e| match e {
+        EphemError::OutOfRange { date, start, end } => {
+            let from = crate::time::to_utc_string(crate::time::from_tdb_seconds(t0_tdb_s));
+            EphemError::OutOfRange { date: format!("{date} (needed by a flight of {max_days} d from {from})"), start, end }
+        }
+        e => e,
+    })
 }
 
 impl Bodies for RealBodies<'_> {

@@ -327,10 +327,24 @@ impl Ephemeris {
 
     /// The geocentric Sun's position (km) and velocity (km/s) at a checked epoch.
     pub(crate) fn sun_state_unchecked(&self, tdb_s: TdbSeconds) -> (Vec3, Vec3) {
+        self.sun_state_moved_unchecked(tdb_s, 0.0)
+    }
+
+    /// The geocentric Sun moved along its orbit by `tau_s` (km, km/s): the Sun relative to the
+    /// Earth-Moon barycentre at `tdb_s + tau_s`, the Earth relative to the barycentre at
+    /// `tdb_s` (the Earth's monthly offset follows the Moon, which stays), both epochs checked.
+    /// `tau_s = 0` is [`Self::sun_state_unchecked`] bit for bit.
+    pub(crate) fn sun_state_moved_unchecked(&self, tdb_s: TdbSeconds, tau_s: f64) -> (Vec3, Vec3) {
         let (re, ve) = self.earth.eval::<true>(tdb_s);
+        let (rs, vs) = self.sun_wrt_emb_unchecked(tdb_s + tau_s);
+        (sub(rs, re), sub(vs, ve))
+    }
+
+    /// The Sun relative to the Earth-Moon barycentre (km, km/s) at a checked epoch.
+    pub(crate) fn sun_wrt_emb_unchecked(&self, tdb_s: TdbSeconds) -> (Vec3, Vec3) {
         let (rb, vb) = self.emb.eval::<true>(tdb_s);
         let (rs, vs) = self.sun.eval::<true>(tdb_s);
-        (sub(sub(rs, rb), re), sub(sub(vs, vb), ve))
+        (sub(rs, rb), sub(vs, vb))
     }
 
 

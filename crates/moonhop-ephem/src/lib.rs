@@ -21,8 +21,12 @@
 //! - [`thrust`]: low thrust (SPEC §10): a spacecraft's engine, the force plus its thrust and
 //!   mass flow, thrust segments held constant in ICRF or in a velocity frame, flown with the
 //!   shadow switches of a solar-electric engine and the propellant limit as events.
+//! - [`arc_table`]: thrust arcs typed as a table (a duration and two inertial angles per arc,
+//!   as Horyu-VI's paper prints them) turned into thrust segments; the paper's Table 1.
 //! - [`thrust_stm`]: the partials of a thrust segment's end state in its start state, control,
 //!   duration and start epoch (variational equations, saltation at the shadow switches).
+//! - [`sun_moved`]: DE421 with the Sun moved along its apparent orbit by a step of true
+//!   anomaly (Horyu-VI's Sun–Earth–Moon configurations), and the Sun–Earth–Moon angle.
 //! - [`shadow`]: conical shadows of the Earth and the Moon (umbra, penumbra, lit fraction).
 //! - [`orientation`]: the ecliptic and lunar poles, for inclinations; the B-plane of a
 //!   hyperbola.
@@ -34,6 +38,7 @@
 //!
 //! Units: km, s, km/s, rad inside; degrees and ISO dates at the edges, as everywhere.
 
+pub mod arc_table;
 pub mod bodies;
 pub mod chain;
 pub mod constants;
@@ -50,6 +55,7 @@ pub mod release;
 pub mod sampling;
 pub mod shadow;
 pub mod shoot;
+pub mod sun_moved;
 pub mod sweep;
 pub mod thrust;
 pub mod thrust_stm;

@@ -292,10 +292,22 @@ pub fn first_periapsis(eph: &Ephemeris, release: &Release, set: &Settings) -> Re
     set.validate()?;
     let release = Release::from_state(release.tdb_s, release.r_km, release.v_kms)?;
     release.check(eph)?;
+    let real = RealBodies::new(eph, release.tdb_s, set.max_days)?;
+    first_periapsis_with(eph, &real, &release, set)
+}
+
+/// [`first_periapsis`] among other bodies than DE421's own (e.g. the Sun moved,
+/// [`crate::sun_moved::SunMoved`]): `bodies`' clock starts at the release's epoch and covers
+/// `set.max_days` (the bodies check it when they are built), and the reported solar phase is
+/// theirs.
+pub fn first_periapsis_with<B: Bodies>(eph: &Ephemeris, bodies: &B, release: &Release, set: &Settings) -> Result<FirstFlyby> {
+    set.validate()?;
+    let release = Release::from_state(release.tdb_s, release.r_km, release.v_kms)?;
+    release.check(eph)?;
     let t0 = release.tdb_s;
     let t_end = set.max_days * SECONDS_PER_DAY;
-    let real = RealBodies::new(eph, t0, set.max_days)?;
-    let force = Force { bodies: &real, gm: Gm::DE421, moon_gravity: true };
+    let real = bodies;
+    let force = Force { bodies: real, gm: real.gm(), moon_gravity: true };
     let soi = moon_soi_km();
     let sys = Plain(&force);
     let mut st = Dop853::new(&sys, 0.0, release.state(), t_end, options(&set.tol)).map_err(ode)?;
@@ -341,7 +353,7 @@ pub fn first_periapsis(eph: &Ephemeris, release: &Release, set: &Settings) -> Re
         events.sort_by(|a, b| a.0.total_cmp(&b.0));
         // An impact: the first surface crossing in [ta, t] (outside at ta, inside at t),
         // reported with the osculating periapsis about the body there.
-        let impact = |st: &mut Dop853<&Plain<'_, '_, RealBodies<'_>>, 6>, moon: bool, t: f64| -> EphemError {
+        let impact = |st: &mut Dop853<&Plain<'_, '_, B>, 6>, moon: bool, t: f64| -> EphemError {
             let above = |s: f64, y: &[f64; 6]| if moon { norm(rel(s, y).0) - R_MOON } else { norm([y[0], y[1], y[2]]) - R_EARTH };
             let crossing = (|| {
                 let (ya, yt) = (st.dense(ta)?, st.dense(t)?);
@@ -390,7 +402,7 @@ pub fn first_periapsis(eph: &Ephemeris, release: &Release, set: &Settings) -> Re
                     if d < R_MOON {
                         return Err(impact(&mut st, true, t));
                     }
-                    return Ok(describe(eph, t0, t, y, rho, u));
+                    return Ok(describe(real, t0, t, y, rho, u));
                 }
             }
         }
@@ -413,9 +425,9 @@ pub fn first_periapsis(eph: &Ephemeris, release: &Release, set: &Settings) -> Re
     }
 }
 
-fn describe(eph: &Ephemeris, t0: TdbSeconds, t: f64, y: [f64; 6], rho: Vec3, u: Vec3) -> FirstFlyby {
+fn describe<B: Bodies>(bodies: &B, t0: TdbSeconds, t: f64, y: [f64; 6], rho: Vec3, u: Vec3) -> FirstFlyby {
     let tdb = t0 + t;
-    let g = eph.geometry_unchecked(tdb);
+    let g = bodies.geometry(t);
     let f = MoonFrame::from_state(&g.moon);
     let r = norm(rho);
     let ecc = eccentricity(rho, u, MU_MOON);
@@ -567,6 +579,12 @@ mod tests {
         fails(Release::from_state(t0, [m[0] + 1000.0, m[1], m[2]], [0.0; 3]), &set, "lies inside the Moon");
         let far = parse_tdb_seconds("2070-01-01").unwrap();
         fails(Release::from_state(far, [7000.0, 0.0, 0.0], [0.0, 8.0, 0.0]), &set, "outside the ephemeris kernel's range");
+        // A release inside the range whose flight would leave it: the error names the flight.
+        let late = eph.range_tdb_s().1 - 10.0 * SECONDS_PER_DAY;
+        let e = Release::from_state(late, [7000.0, 0.0, 0.0], [0.0, 8.0, 0.0]).and_then(|r| first_periapsis(&eph, &r, &set)).unwrap_err();
+        assert!(matches!(e, EphemError::OutOfRange { .. }), "{e}");
+        let m = message(e);
+        assert!(m.contains(&format!("(needed by a flight of 60 d from {})", utc(late))) && m.contains("outside the ephemeris kernel's range"), "{m}");
         let ok = Release::from_elements(t0, &horyu(), MU);
         for (s, needle) in [
             (Settings { max_days: 0.0, ..set }, "invalid max_days = 0"),
