@@ -133,6 +133,42 @@ duration_days alpha_deg beta_deg
 7.126  159.338  0.099
 ";
 
+/// Horyu-VI's Table 2 (theta_sm0 = 27.5 deg, the paper's Fig. 6: 165.9 d), as printed.
+pub const HORYU_VI_TABLE_2: &str = "\
+# Horyu-VI trajectory paper, Table 2 (theta_sm0 = 27.5 deg)
+duration_days alpha_deg beta_deg
+16.886  129.248 21.155
+11.009  113.292 27.056
+21.104 -104.280 18.406
+42.540   51.244 48.687
+49.601   73.611  0.435
+6.459   -53.544  7.504
+10.650  -77.522 -4.959
+7.699  -176.076  5.307
+";
+
+/// Horyu-VI's Table 3 (theta_sm0 = -63 deg, the paper's Fig. 7: 468.1 d), as printed.
+pub const HORYU_VI_TABLE_3: &str = "\
+# Horyu-VI trajectory paper, Table 3 (theta_sm0 = -63 deg)
+duration_days alpha_deg beta_deg
+4.112  -169.676  57.919
+14.176  -71.686 -22.700
+27.985  -69.839 -27.865
+7.112   -48.758  -8.150
+9.365   -43.015 -24.340
+23.736  -14.619 -10.417
+23.755    7.479  -5.122
+64.520  -11.906 -54.167
+65.219  170.868  30.101
+14.117  137.646  16.012
+54.853 -163.998 -35.248
+47.469 -160.880 -17.451
+42.336 -103.778  -7.758
+38.809  -55.258 -12.083
+25.368  -54.266 -21.555
+5.182    43.908  14.801
+";
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -152,6 +188,17 @@ mod tests {
         assert!(segs[0].u.iter().zip(want).all(|(x, y)| (x - y).abs() < 1e-15), "{:?}", segs[0].u);
         assert!(segs.iter().all(|s| s.frame == ThrustFrame::Icrf && (s.throttle() - 1.0).abs() < 1e-15));
         assert_eq!(segs[5].duration_s, 7.126 * 86_400.0);
+    }
+
+    /// The three tables add up to the times of flight the paper prints with its figures
+    /// (81.5, 165.9 and 468.1 d, to its 0.1 d) and have its numbers of arcs.
+    #[test]
+    fn val_tables_add_up_to_the_papers_times_of_flight() {
+        for (text, n, tf_days) in [(HORYU_VI_TABLE_1, 6, 81.5), (HORYU_VI_TABLE_2, 8, 165.9), (HORYU_VI_TABLE_3, 16, 468.1)] {
+            let arcs = parse(text).unwrap();
+            let total: f64 = arcs.iter().map(|a| a.duration_days).sum();
+            assert!(arcs.len() == n && (total - tf_days).abs() < 0.05, "{n} arcs, {total} d");
+        }
     }
 
     /// Commas, comments, a throttle column and a coast.

@@ -22,7 +22,7 @@
 //!   mass flow, thrust segments held constant in ICRF or in a velocity frame, flown with the
 //!   shadow switches of a solar-electric engine and the propellant limit as events.
 //! - [`arc_table`]: thrust arcs typed as a table (a duration and two inertial angles per arc,
-//!   as Horyu-VI's paper prints them) turned into thrust segments; the paper's Table 1.
+//!   as Horyu-VI's paper prints them) turned into thrust segments; the paper's Tables 1-3.
 //! - [`thrust_stm`]: the partials of a thrust segment's end state in its start state, control,
 //!   duration and start epoch (variational equations, saltation at the shadow switches).
 //! - [`sun_moved`]: DE421 with the Sun moved along its apparent orbit by a step of true
