@@ -309,6 +309,29 @@ mod tests {
         assert!(worst_tau < JPL_TAU_S && worst_sun < JPL_SUN_KM && worst_theta < JPL_THETA_DEG, "{worst_tau} s, {worst_sun} km, {worst_theta} deg");
     }
 
+    /// The release flown among the moved bodies: with a step of 0 it is `first_periapsis`'s
+    /// flight exactly; with the Sun moved by -30 deg Horyu-VI's release flies by instead of
+    /// hitting the Moon, at a periapsis (`rho . u = 0`) whose solar phase is the moved Sun's.
+    #[test]
+    fn val_first_periapsis_among_moved_bodies() {
+        use crate::release::{Elements, MU_EARTH_HORYU_KM3_S2, Release, Settings, first_periapsis, first_periapsis_with};
+        let eph = kernel();
+        let el = Elements { a_km: 206_076.92, e: 0.9667, i_deg: 28.61, raan_deg: 65.96, argp_deg: 47.92, nu_deg: 148.41 };
+        let set = Settings::default();
+        for t0 in [horyu_epoch(), horyu_epoch() + 7200.0] {
+            let rel = Release::from_elements(t0, &el, MU_EARTH_HORYU_KM3_S2).unwrap();
+            let same = SunMoved::new(&eph, t0, set.max_days, 0.0).unwrap();
+            assert_eq!(first_periapsis_with(&eph, &same, &rel, &set), first_periapsis(&eph, &rel, &set));
+        }
+        let rel = Release::from_elements(horyu_epoch(), &el, MU_EARTH_HORYU_KM3_S2).unwrap();
+        assert!(first_periapsis(&eph, &rel, &set).unwrap_err().to_string().contains("impacts the Moon"));
+        let moved = SunMoved::new(&eph, horyu_epoch(), set.max_days, -30.0).unwrap();
+        let fl = first_periapsis_with(&eph, &moved, &rel, &set).unwrap();
+        assert!(dot(fl.rho_km, fl.u_kms).abs() < 1e-4 && fl.alt_km > 0.0 && fl.ecc > 1.0, "{fl:?}");
+        let phase = moved.geometry(fl.since_release_s).phase_deg();
+        assert!((fl.theta_deg - phase).abs() < 1e-12 && (fl.theta_deg - eph.phase_deg(fl.tdb_s).unwrap()).abs() > 10.0, "{} vs {phase}", fl.theta_deg);
+    }
+
     /// A step that is not finite, and a moved Sun read outside the kernel, are one-line errors.
     #[test]
     fn bad_moves_are_refused() {
