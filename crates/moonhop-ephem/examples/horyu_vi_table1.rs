@@ -1,10 +1,11 @@
 //! Horyu-VI's printed design flown as printed: the release of the paper's Eq. (1) at
 //! 2017-12-15 14:56:42.2 TDB, the Table 1 arcs (theta_sm0 = -5.78 deg: the Sun moved by -30 deg
 //! of true anomaly) in DE421 with the Moon's gravity, the Horyu-VI spacecraft with its engine
-//! off in shadow. Prints theta_sm0 in DE421 beside the paper's, the release's ballistic first
-//! lunar periapsis with the Sun moved and unmoved, and every lunar periapsis of the Table 1
-//! flight (and 10 days of coast after it) with the end state, beside the paper's 81.5 d,
-//! 0.43 kg, e = 0.93, h_p = 200 km. The arcs are a guess to re-target, not an answer: DE421 is
+//! off in shadow. Prints theta_sm0 in DE421 beside the paper's (and for the 36 configurations
+//! of a turn), the release's ballistic first lunar periapsis with the Sun moved and unmoved,
+//! and every local minimum of the distance to the Moon of the Table 1 flight (and of 10 days of
+//! coast after it) with the end state, beside the paper's 81.5 d, 0.43 kg, e = 0.93,
+//! h_p = 200 km. The arcs are a guess to re-target, not an answer: DE421 is
 //! not the paper's ephemeris and the table is rounded.
 //!
 //!     MOONHOP_EPHEMERIS=.../de421.bsp cargo run --release -p moonhop-ephem --example horyu_vi_table1
@@ -180,6 +181,12 @@ fn main() {
 
     println!("Horyu-VI, released {} (2017-12-15 14:56:42.2 TDB), Eq. (1) elements with muE = {MU_EARTH_HORYU_KM3_S2}", utc(t0));
     println!("theta_sm0 (DE421): unmoved {:+.3} deg; Sun moved by {dnu} deg of true anomaly {:+.3} deg; paper -5.78 deg", theta_sm0_deg(&eph, t0, 0.0).unwrap(), theta_sm0_deg(&eph, t0, dnu).unwrap());
+
+    let steps: Vec<String> = (-18..18).map(|k| format!("{:+}: {:+.2}", 10 * k, theta_sm0_deg(&eph, t0, 10.0 * k as f64).unwrap())).collect();
+    println!("theta_sm0 (DE421) of the 36 configurations, dnu deg: theta_sm0 deg");
+    for row in steps.chunks(9) {
+        println!("  {}", row.join(", "));
+    }
 
     println!("\nBallistic first lunar periapsis (release::first_periapsis, 60 d)");
     let set = release::Settings::default();

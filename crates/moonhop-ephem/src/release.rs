@@ -306,14 +306,13 @@ pub fn first_periapsis_with<B: Bodies>(eph: &Ephemeris, bodies: &B, release: &Re
     release.check(eph)?;
     let t0 = release.tdb_s;
     let t_end = set.max_days * SECONDS_PER_DAY;
-    let real = bodies;
-    let force = Force { bodies: real, gm: real.gm(), moon_gravity: true };
+    let force = Force { bodies, gm: bodies.gm(), moon_gravity: true };
     let soi = moon_soi_km();
     let sys = Plain(&force);
     let mut st = Dop853::new(&sys, 0.0, release.state(), t_end, options(&set.tol)).map_err(ode)?;
     // The relative state to the kernel's Moon, its radial rate (g_moon) and the geocentric one.
     let rel = |t: f64, y: &[f64; 6]| {
-        let m = real.geometry(t).moon;
+        let m = bodies.geometry(t).moon;
         (sub([y[0], y[1], y[2]], m.r_km), sub([y[3], y[4], y[5]], m.v_kms))
     };
     let g_moon = |t: f64, y: &[f64; 6]| {
@@ -402,7 +401,7 @@ pub fn first_periapsis_with<B: Bodies>(eph: &Ephemeris, bodies: &B, release: &Re
                     if d < R_MOON {
                         return Err(impact(&mut st, true, t));
                     }
-                    return Ok(describe(real, t0, t, y, rho, u));
+                    return Ok(describe(bodies, t0, t, y, rho, u));
                 }
             }
         }
