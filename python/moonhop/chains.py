@@ -239,7 +239,7 @@ def search(
 
 
 #: The counts of :attr:`Chains.flights`.
-_FLIGHT_COUNTS = ("candidates", "tried", "fly", "leg_lost", "infeasible", "off_band", "duplicate", "failed", "screened")
+_FLIGHT_COUNTS = ("candidates", "tried", "fly", "leg_lost", "infeasible", "outside_soi", "duplicate", "failed", "screened")
 
 
 def _fly(db: Table, found: "Chains", res: Mapping[str, Any], objective: str, want: int, min_alt_km: float,
@@ -785,8 +785,8 @@ class Chains(List[Chain]):
     After a search that flies its candidates (a start with a date): :attr:`flights`, the
     counts ``candidates`` (the model search's), ``tried`` (flown), ``fly``, ``leg_lost`` (a leg
     did not re-converge in DE421 with a massless Moon), ``infeasible`` (no flyable chain with
-    the Moon's gravity), ``off_band`` (flown with gravity, but a flyby or the last periapsis
-    above the flyby band: no lunar encounter there), ``duplicate`` (flown onto the trajectory of
+    the Moon's gravity), ``outside_soi`` (flown with gravity, but a flyby or the last periapsis
+    outside the Moon's sphere of influence: no lunar encounter there), ``duplicate`` (flown onto the trajectory of
     a cheaper chain that flies), ``failed`` (a flight's integration failed), ``screened``
     (dropped by the model screen, never flown); :attr:`tried`, one row per candidate looked at,
     in the order flown (those the screen dropped that no flight reached last): ``model_rank``,

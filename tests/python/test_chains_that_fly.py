@@ -46,9 +46,11 @@ def test_val_returned_chains_fly_again_in_scipy_with_jplephem(flown) -> None:  #
             assert np.linalg.norm(y[:3] - np.array(b["y_in"])[:3]) < 1.0, (c.names, a["kind"], a["date"])
 
 
-def test_val_returned_chains_meet_the_moon_within_the_flyby_band(flown) -> None:  # type: ignore[no-untyped-def]
-    """Every flyby and last periapsis of a returned chain is a lunar encounter: its altitude
-    above the Moon (jplephem's Moon at the node's epoch) at most the band's 30,000 km."""
+def test_val_returned_chains_meet_the_moon_inside_its_sphere_of_influence(flown) -> None:  # type: ignore[no-untyped-def]
+    """Every flyby and last periapsis of a returned chain is a lunar encounter: its distance
+    from the Moon (jplephem's Moon at the node's epoch) inside Laplace's sphere of influence,
+    aM (muM / muE)^(2/5) with the SPEC's constants (66,183 km)."""
+    soi = 384_400.0 * (4_902.800066 / 398_600.4418) ** 0.4  # SPEC: aM, muM, muE
     for c in flown:
         nodes = [n for n in c.gravity.nodes.iter_rows(named=True) if n["kind"] in ("flyby", "end")]
         assert nodes and nodes[-1]["kind"] == "end"
@@ -56,8 +58,8 @@ def test_val_returned_chains_meet_the_moon_within_the_flyby_band(flown) -> None:
         t0 = c.gravity.nodes["tdb_s"][0]
         for n in nodes:
             rm, _, _ = at(n["tdb_s"] - t0)
-            alt = np.linalg.norm(np.array(n["y_in"])[:3] - rm) - 1737.4
-            assert 100.0 - 1.0 < alt <= 30_000.0, (c.names, n["kind"], alt)
+            d = np.linalg.norm(np.array(n["y_in"])[:3] - rm)
+            assert 1737.4 + 100.0 - 1.0 < d <= soi, (c.names, n["kind"], d)
 
 
 def test_real_cost_order_and_counts(flown) -> None:  # type: ignore[no-untyped-def]
@@ -72,7 +74,7 @@ def test_real_cost_order_and_counts(flown) -> None:  # type: ignore[no-untyped-d
         costs.append(c.real_cost)
     assert costs == sorted(costs)
     f = flown.flights
-    lost = f["leg_lost"] + f["infeasible"] + f["off_band"] + f["duplicate"] + f["failed"]
+    lost = f["leg_lost"] + f["infeasible"] + f["outside_soi"] + f["duplicate"] + f["failed"]
     assert f["tried"] == f["fly"] + lost and f["fly"] >= len(flown)
     assert f["tried"] <= moonhop._moonhop.FLY_MAX_TRIED
     # Flown, dropped by the screen, or left when enough flew.
@@ -102,7 +104,7 @@ def test_without_the_screen_the_model_order_is_flown(db, flown) -> None:  # type
     few = db.chains(Encounter.at_date(DATE, vinf_kms=0.6), max_tried=4, screen=False, **SEARCH)
     f = few.flights
     assert f["screened"] == 0 and f["candidates"] == moonhop._moonhop.fly_pool(4, False) == 4
-    assert f["tried"] == f["fly"] + f["leg_lost"] + f["infeasible"] + f["off_band"] + f["duplicate"] + f["failed"] <= 4
+    assert f["tried"] == f["fly"] + f["leg_lost"] + f["infeasible"] + f["outside_soi"] + f["duplicate"] + f["failed"] <= 4
     tried = sorted([c.model_rank for c in few] + few.dropped["model_rank"].to_list())
     assert tried == list(range(f["tried"]))
     with pytest.raises(InvalidInputError, match="screen"):

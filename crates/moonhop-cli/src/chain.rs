@@ -554,14 +554,14 @@ fn print_flown(
     }
     text.push_str(&format!(
         "flights: {} of {} candidates flown ({} screened out in the model): {} fly, {} lost a leg in DE421, {} infeasible with the Moon's gravity, \
-         {} flew above the flyby band, {} duplicated a cheaper chain, {} failed\n",
+         {} flew outside the Moon's sphere of influence, {} duplicated a cheaper chain, {} failed\n",
         flown.flown(),
         flown.candidates,
         screened,
         count("flies"),
         count("leg_lost"),
         count("infeasible"),
-        count("off_band"),
+        count("outside_soi"),
         count("duplicate"),
         count("failed")
     ));

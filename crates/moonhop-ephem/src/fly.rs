@@ -15,8 +15,9 @@
 //! ([`crate::chain::patched_on_table`]), then, when none was lost, the chain flown with the
 //! Moon's gravity ([`crate::shoot::shoot`]). A candidate that loses a leg or is infeasible with
 //! gravity is kept apart with the reason, and so is one that flies but not as a chain of lunar
-//! encounters: a flyby or its last periapsis above [`Settings::max_alt_km`] (where a "flyby"
-//! is no hyperbola about the Moon and a capture burn means nothing), or the same trajectory as
+//! encounters: a flyby or its last periapsis outside the Moon's sphere of influence
+//! ([`Settings::max_encounter_alt_km`]: there the Earth's pull dominates, a "flyby" is no
+//! hyperbola about the Moon and a capture burn means nothing), or the same trajectory as
 //! a cheaper chain that flies (two candidates re-converged onto one chain, [`same_flight`]).
 //! The flights stop at the first candidate with which [`Settings::want`] of those before it fly
 //! (every one before it flown; flights other workers had begun past it are dropped), or after
@@ -29,6 +30,7 @@ use moonhop_chains::flyby::CaptureOrbit;
 use moonhop_chains::screen::{Planned, ScreenSettings, Screened, Screener};
 use moonhop_chains::search::{DEFAULT_MAX_ALT_KM, FoundChain, Objective, SearchOptions};
 use moonhop_chains::segments::BranchIndex;
+use moonhop_core::constants::{R_MOON, moon_soi_km};
 use rayon::prelude::*;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering as AtomicOrdering};
@@ -70,9 +72,14 @@ pub struct Settings {
     /// The model screen of the candidates before they are flown (`None`: every candidate flown
     /// as the search gave it, in its order).
     pub screen: Option<ScreenSettings>,
-    /// Highest periapsis altitude of a flyby or of the last periapsis with gravity, km (the
-    /// search's flyby band: a chain flown above it is [`Outcome::OffBand`]).
-    pub max_alt_km: f64,
+    /// Highest periapsis altitude of a flyby or of the last periapsis with gravity, km: the
+    /// Moon's sphere of influence by default (a chain flown above it is [`Outcome::OutsideSoi`]).
+    /// The model's flyby band (`SearchOptions::max_alt_km`, 30,000 km) is narrower: there the
+    /// patched conics must hold; with the Moon's gravity flown, a periapsis the shooting moved
+    /// up to the sphere's edge is still a lunar encounter. Of the 41 flights of 17 searches
+    /// (the first of `scripts/chains_that_fly.py`) whose periapses rose above 30,000 km, 28
+    /// stayed inside the sphere (31,000-63,000 km up) and 13 left it (70,000-528,000 km).
+    pub max_encounter_alt_km: f64,
     pub legs: LegSettings,
     pub shoot: ShootSettings,
 }
@@ -85,7 +92,7 @@ impl Default for Settings {
             max_tried: 40,
             capture_apo_alt_km: 10_000.0,
             screen: Some(ScreenSettings::new(shoot.min_alt_km, DEFAULT_MAX_ALT_KM)),
-            max_alt_km: DEFAULT_MAX_ALT_KM,
+            max_encounter_alt_km: moon_soi_km() - R_MOON,
             legs: LegSettings::default(),
             shoot,
         }
@@ -93,14 +100,13 @@ impl Default for Settings {
 }
 
 impl Settings {
-    /// The defaults for the candidates of a search with `opt`: its altitude band for the screen
-    /// and the flights (released at its lowest altitude), `want` chains that fly.
+    /// The defaults for the candidates of a search with `opt`: its altitude band for the screen,
+    /// the flights released at its lowest altitude, `want` chains that fly.
     pub fn for_search(opt: &SearchOptions, want: usize) -> Self {
         let d = Self::default();
         Self {
             want,
             screen: Some(ScreenSettings::for_search(opt)),
-            max_alt_km: opt.max_alt_km,
             shoot: ShootSettings { min_alt_km: opt.min_alt_km, start_alt_km: opt.min_alt_km, ..d.shoot },
             ..d
         }
@@ -113,8 +119,12 @@ impl Settings {
                 return Err(EphemError::InvalidInput { name, value: "0".into(), reason: "must be at least 1" });
             }
         }
-        if !(self.max_alt_km >= self.shoot.min_alt_km) {
-            return Err(EphemError::InvalidInput { name: "max_alt_km", value: self.max_alt_km.to_string(), reason: "must be at least min_alt_km (the flyby band's lower end)" });
+        if !(self.max_encounter_alt_km >= self.shoot.min_alt_km) {
+            return Err(EphemError::InvalidInput {
+                name: "max_encounter_alt_km",
+                value: self.max_encounter_alt_km.to_string(),
+                reason: "must be at least min_alt_km",
+            });
         }
         if !(self.capture_apo_alt_km.is_finite() && self.capture_apo_alt_km >= 0.0) {
             return Err(EphemError::InvalidInput {
@@ -149,8 +159,8 @@ pub enum Outcome {
     /// Dropped by the model screen before any flight (the rule's name and the reason).
     Screened { rule: &'static str, reason: String },
     /// Flown with gravity, but a periapsis (`node`, a flyby or the end) lies `alt_km` up, above
-    /// [`Settings::max_alt_km`]: no lunar encounter there.
-    OffBand { node: NodeKind, alt_km: f64 },
+    /// [`Settings::max_encounter_alt_km`]: no lunar encounter there.
+    OutsideSoi { node: NodeKind, alt_km: f64 },
     /// Flown with gravity onto the same trajectory ([`same_flight`]) as the candidate of model
     /// rank `of_rank`, which costs no more.
     Duplicate { of_rank: usize },
@@ -158,7 +168,7 @@ pub enum Outcome {
 
 impl Outcome {
     /// Every outcome's name, in the order of [`Flown::counts`].
-    pub const NAMES: [&'static str; 7] = ["flies", "leg_lost", "infeasible", "off_band", "duplicate", "failed", "screened"];
+    pub const NAMES: [&'static str; 7] = ["flies", "leg_lost", "infeasible", "outside_soi", "duplicate", "failed", "screened"];
 
     /// The outcome's name in tables (one of [`Outcome::NAMES`]).
     pub fn name(&self) -> &'static str {
@@ -166,7 +176,7 @@ impl Outcome {
             Outcome::Flies { .. } => "flies",
             Outcome::LegLost { .. } => "leg_lost",
             Outcome::Infeasible => "infeasible",
-            Outcome::OffBand { .. } => "off_band",
+            Outcome::OutsideSoi { .. } => "outside_soi",
             Outcome::Duplicate { .. } => "duplicate",
             Outcome::Failed { .. } => "failed",
             Outcome::Screened { .. } => "screened",
@@ -194,8 +204,8 @@ impl Tried {
             Outcome::Infeasible => "infeasible with the Moon's gravity (no flyable chain near the patched one)".to_string(),
             Outcome::Failed { reason } => format!("flight failed: {reason}"),
             Outcome::Screened { rule, reason } => format!("screened in the model ({rule}): {reason}"),
-            Outcome::OffBand { node, alt_km } => {
-                format!("flown with the Moon's gravity, its {} periapsis is {alt_km:.0} km up, above the flyby band: no lunar encounter there", node.name())
+            Outcome::OutsideSoi { node, alt_km } => {
+                format!("flown with the Moon's gravity, its {} periapsis is {alt_km:.0} km up, outside the Moon's sphere of influence: no lunar encounter there", node.name())
             }
             Outcome::Duplicate { of_rank } => format!("flies the trajectory of model rank {of_rank}, which costs no more"),
             Outcome::Flies { .. } => String::new(),
@@ -304,10 +314,10 @@ fn fly_one(
         None => shoot(eph, t0, &patched, &set.shoot)?,
         Some((r, f)) => shoot_from_release(eph, r, f, &patched, &set.shoot)?,
     };
-    let high = shot.periapses.iter().filter(|p| matches!(p.kind, NodeKind::Flyby | NodeKind::End)).find(|p| p.alt_km > set.max_alt_km);
+    let high = shot.periapses.iter().filter(|p| matches!(p.kind, NodeKind::Flyby | NodeKind::End)).find(|p| p.alt_km > set.max_encounter_alt_km);
     let outcome = match (shot.status, high) {
         (ShotStatus::Infeasible, _) => Outcome::Infeasible,
-        (_, Some(p)) => Outcome::OffBand { node: p.kind, alt_km: p.alt_km },
+        (_, Some(p)) => Outcome::OutsideSoi { node: p.kind, alt_km: p.alt_km },
         _ => Outcome::Flies { cost: real_cost(&shot, objective, set.capture_apo_alt_km) },
     };
     Ok(Tried { rank, outcome, patched, shot: Some(shot) })
