@@ -78,6 +78,7 @@ def main() -> int:
             rank = cs[0].model_rank if len(cs) else "—"
             row = (f"| {date[:10]} | {'escape' if objective == 'max_vinf' else 'capture'} | {v} | {len(cs)} | "
                    f"{f.get('tried', 0)} of {f.get('candidates', 0)} | {f.get('leg_lost', 0)} | {f.get('infeasible', 0)} | "
+                   f"{f.get('outside_soi', 0)} | {f.get('duplicate', 0)} | "
                    f"{f.get('failed', 0)} | {f.get('screened', 0)} | "
                    f"{names} | {rank} | {best} | {model_best(db, date, v, objective)} | {dt:.1f} |")
             rows.append(row)
@@ -111,12 +112,14 @@ Moon, each later leg its family's table leg at the real arrival phase, then the 
 flown with the Moon's gravity (multiple shooting between lunar periapses from a release 100 km
 above the Moon, the impulses minimised; a restoration that stalls on a chain arriving slower
 than 0.6 km/s is tried again with the Moon's gravity turned on in steps, `moonhop_ephem::shoot`),
-in batches of 8, until 5 fly or 40 candidates were tried. The candidates: the model search's first 320 chains of up to 3 legs, flybys between 100
+one per thread at a time in the screen's order, until 5 fly or 40 candidates were tried. The candidates: the model search's first 320 chains of up to 3 legs, flybys between 100
 and 30,000 km up, legs of at most 3 revolutions (ARCHITECTURE.md says why), screened in the
 model first (`moonhop_chains::screen`: legs continued to their exact speeds and phases; dropped
 when a leg has no solution there, passes inside the Moon's sphere of influence mid-leg, or lies
 within 3 deg of the end of its family's coverage, or a flyby leaves the band) and flown best
-first by the objective on their exact legs. What is returned flies, best first by its real
+first by the objective on their exact legs. A flight whose flyby or last periapsis lies
+outside the Moon's sphere of influence (66,183 km: no lunar encounter there) or that flies the
+trajectory of a cheaper one does not count. What is returned flies, best first by its real
 cost. Reproduce with
 
     python scripts/chains_that_fly.py
@@ -126,16 +129,18 @@ Measured on {_database()}.
 - *fly*: chains returned (asked: 5).
 - *tried*: candidates flown, of those the model search proposed; *leg lost*: a leg did not
   re-converge in DE421; *infeasible*: no flyable chain with gravity near the patched one;
-  *failed*: a flight's integration failed (a trial through the Earth or the Moon); *screened*:
-  dropped by the model screen, never flown.
+  *outside SOI*: flown, but a flyby or the last periapsis outside the Moon's sphere of
+  influence; *dup*: flown onto the trajectory of a cheaper chain that flies; *failed*: a
+  flight's integration failed (a trial through the Earth or the Moon); *screened*: dropped by
+  the model screen, never flown.
 - *best*: the first chain returned, its rank in the model search (0 the first) and its real
   cost: the osculating v∞ at its last periapsis for escapes, the impulses plus the burn into a
   100 km x 10,000 km-class orbit at its last periapsis for captures.
 - *model's best*: the model search's first chain of the same call (`fly=False`), its final v∞.
 - *s*: seconds for the call with the flights, one run on a shared 2-core machine.
 
-| date | search | release v∞ (km/s) | fly | tried | leg lost | infeasible | failed | screened | best chain | its model rank | best real | model's best | s |
-| --- | --- | ---: | ---: | --- | ---: | ---: | ---: | ---: | --- | ---: | ---: | ---: | ---: |
+| date | search | release v∞ (km/s) | fly | tried | leg lost | infeasible | outside SOI | dup | failed | screened | best chain | its model rank | best real | model's best | s |
+| --- | --- | ---: | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | --- | ---: | ---: | ---: | ---: |
 """
     fly5 = sum(r.split("|")[4].strip() == "5" for r in rows)
     tail = (f"\n{fly5} of {len(rows)} calls returned 5 chains that fly (dates: the first {n_dates} of "

@@ -195,7 +195,7 @@ fn chain_date_gravity_flies_with_the_moons_gravity() {
     let f = &v["flights"];
     let tried = f["tried"].as_u64().unwrap();
     assert!(tried >= 1 && tried <= f["candidates"].as_u64().unwrap());
-    assert_eq!(tried, ["fly", "leg_lost", "infeasible", "failed"].iter().map(|k| f[*k].as_u64().unwrap()).sum::<u64>());
+    assert_eq!(tried, ["fly", "leg_lost", "infeasible", "outside_soi", "duplicate", "failed"].iter().map(|k| f[*k].as_u64().unwrap()).sum::<u64>());
     for x in v["dropped"].as_array().unwrap() {
         assert!(!x["reason"].as_str().unwrap().is_empty(), "{x}");
     }
