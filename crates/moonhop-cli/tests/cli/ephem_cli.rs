@@ -305,3 +305,22 @@ fn chain_from_a_release_is_flown_from_the_release_state() {
     fails_with(&[&["chain", &d, "--date", epoch, "--vinf-kms", "0.8"], &el[..]].concat(), 2, "--vinf-kms");
     fails_with(&["chain", &d, "--date", epoch, "--release-state", "6000,0,0,0,8,0", "--ephemeris", k], 2, "lies inside the Earth");
 }
+
+/// The flights of `moonhop chain --date` run one per thread in the screen's order and stop at
+/// the candidate with which `--top` fly: the same answer, to the byte, on 1 and on 3 threads (a
+/// candidate is dropped only by its own flight's outcome, whatever finished first; from 1.2
+/// km/s, 2 of the first 4 candidates fly).
+#[test]
+fn chain_date_flights_do_not_depend_on_the_threads() {
+    let k = kernel();
+    let d = db();
+    let args = ["chain", &d, "--date", "2022-11-16T06:47:44Z", "--vinf-kms", "1.2", "--max-legs", "2", "--top", "2", "--ephemeris", k.to_str().unwrap(), "--json"];
+    let run = |threads: &str| Command::new(env!("CARGO_BIN_EXE_moonhop")).args(args).env("RAYON_NUM_THREADS", threads).output().expect("runs");
+    let (one, three) = (run("1"), run("3"));
+    assert!(one.status.success() && three.status.success(), "{}", String::from_utf8_lossy(&one.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&one.stdout).unwrap();
+    // Enough flights for the order to matter: more than the threads, some that do not fly.
+    let f = &v["flights"];
+    assert!(f["tried"].as_u64().unwrap() > 3 && f["fly"].as_u64().unwrap() == 2, "{f}");
+    assert_eq!(String::from_utf8_lossy(&one.stdout), String::from_utf8_lossy(&three.stdout));
+}
