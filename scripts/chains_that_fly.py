@@ -57,6 +57,8 @@ def main() -> int:
     ap.add_argument("--from-log", help="write the page from the rows printed by a run")
     ap.add_argument("--no-screen", action="store_true", help="fly the model search's order (screen=False)")
     ap.add_argument("--dump", help="also write every candidate looked at (Chains.tried) of every call, as JSON lines")
+    ap.add_argument("--searches", default="escape,capture", help="the searches to run, of escape,capture (the page needs both)")
+    ap.add_argument("--skip-dates", type=int, default=0, help="start at this date of the list (a run resumed)")
     a = ap.parse_args()
     if a.from_log:
         with open(a.from_log) as fh:
@@ -67,8 +69,10 @@ def main() -> int:
         return 0
     db = moonhop.Database.default()
     rows: List[str] = []
-    for date in DATES[: a.dates]:
-        for objective, v in SEARCHES:
+    kinds = {"escape": "max_vinf", "capture": "min_vinf"}
+    wanted = {kinds[k] for k in a.searches.split(",")}
+    for date in DATES[a.skip_dates: a.dates]:
+        for objective, v in [s for s in SEARCHES if s[0] in wanted]:
             t0 = time.perf_counter()
             cs = db.chains(Encounter.at_date(date, vinf_kms=v), objective=objective, top=5, screen=not a.no_screen)
             dt = time.perf_counter() - t0
@@ -112,7 +116,8 @@ Moon, each later leg its family's table leg at the real arrival phase, then the 
 flown with the Moon's gravity (multiple shooting between lunar periapses from a release 100 km
 above the Moon, the impulses minimised; a restoration that stalls on a chain arriving slower
 than 0.6 km/s is tried again with the Moon's gravity turned on in steps, `moonhop_ephem::shoot`),
-one per thread at a time in the screen's order, until 5 fly or 40 candidates were tried. The candidates: the model search's first 320 chains of up to 3 legs, flybys between 100
+one per thread at a time in the screen's order, until 5 fly or 40 candidates were tried. The candidates: the model search's first 320 chains of up to 3 legs for escapes and 2 for captures
+(`moonhop_ephem::fly::DEFAULT_MAX_CAPTURE_LEGS` says why), flybys between 100
 and 30,000 km up, legs of at most 3 revolutions (ARCHITECTURE.md says why), screened in the
 model first (`moonhop_chains::screen`: legs continued to their exact speeds and phases; dropped
 when a leg has no solution there, passes inside the Moon's sphere of influence mid-leg, or lies

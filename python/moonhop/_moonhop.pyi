@@ -24,6 +24,7 @@ __all__ = [
     "sweep_window",
     "SWEEP_COLUMNS",
     "FLY_MAX_LEG_REVS",
+    "FLY_MAX_CAPTURE_LEGS",
     "FLY_MAX_TRIED",
     "QUERY_ALL_STATUSES",
     "QUERY_STATUS",
@@ -79,6 +80,9 @@ MISS_TOL_FRACTION: float
 #: The most revolutions of one leg among the candidates that a search flies from a date
 #: (``moonhop_ephem::fly::DEFAULT_MAX_LEG_REVS``).
 FLY_MAX_LEG_REVS: int
+#: The most legs of the candidates of a capture search (``min_vinf``) that a search flies from
+#: a date (``moonhop_ephem::fly::DEFAULT_MAX_CAPTURE_LEGS``).
+FLY_MAX_CAPTURE_LEGS: int
 #: The most candidates a search from a date flies (``moonhop_ephem::fly::Settings::max_tried``).
 FLY_MAX_TRIED: int
 
@@ -359,7 +363,7 @@ def sweep_dates(start: str, end: str, step_days: float) -> List[float]:
     """The dates (TDB s) of a launch window: ``start`` then every ``step_days`` of UTC to ``end``."""
 
 def sweep_window(eph: Ephemeris, index: ChainIndex, tdb_s: Sequence[float], vinf_kms: float,
-                 objectives: Sequence[str], max_legs: int = 3, want: int = 5, max_tried: Optional[int] = None,
+                 objectives: Sequence[str], max_legs: Optional[int] = None, want: int = 5, max_tried: Optional[int] = None,
                  min_alt_km: float = 100.0, rtol: Optional[float] = None, miss_tol_km: Optional[float] = None,
                  progress: bool = True) -> Dict[str, Any]:
     """The best chain that flies from each date and objective: the columns of ``SWEEP_COLUMNS``."""

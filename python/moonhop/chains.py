@@ -74,7 +74,7 @@ def _start(db: Table, start: Any) -> Tuple[Optional[Transfer], Encounter]:
 def search(
     db: Table,
     start: Any,
-    max_legs: int = 3,
+    max_legs: Optional[int] = None,
     min_alt_km: float = 100.0,
     vinf_tol_kms: float = 0.15,
     max_tof_days: Optional[float] = None,
@@ -105,7 +105,8 @@ def search(
         db: the database whose branches provide the legs.
         start: a leg (:class:`~moonhop.Transfer`, a row dict or a one-row DataFrame; the chain
             continues from its arrival) or an :class:`Encounter`.
-        max_legs: most legs after the start, >= 1.
+        max_legs: most legs after the start, >= 1 (default 3; with the flights, 2 for
+            ``min_vinf``: ``moonhop_ephem::fly::DEFAULT_MAX_CAPTURE_LEGS`` says why).
         min_alt_km: lowest flyby periapsis altitude, km (>= 0).
         max_alt_km: highest flyby periapsis altitude, km (default 30,000 km,
             ``moonhop_chains::search::DEFAULT_MAX_ALT_KM``: far above it the Earth's tide is
@@ -167,6 +168,10 @@ def search(
     """
     if objective not in OBJECTIVES:
         raise InvalidInputError(f"invalid objective = {objective!r}: expected one of {', '.join(OBJECTIVES)}")
+    first, enc = _start(db, start)
+    flights = enc.date is not None if fly is None else switch("fly", fly)
+    if max_legs is None:
+        max_legs = _moonhop.FLY_MAX_CAPTURE_LEGS if flights and objective == "min_vinf" else 3
     for nm, val, lo in (("max_legs", max_legs, 1), ("top", top, 1), ("beam", beam, 1), ("min_legs", min_legs, 1)):
         if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < lo:
             raise InvalidInputError(f"invalid {nm} = {val!r}: expected an integer >= {lo}")
@@ -188,8 +193,6 @@ def search(
             budgets[nm] = x
     if max_alt_km is not None:
         max_alt_km = real("max_alt_km", max_alt_km)  # its bounds: SearchOptions::validate
-    first, enc = _start(db, start)
-    flights = enc.date is not None if fly is None else switch("fly", fly)
     if flights and enc.date is None:
         raise InvalidInputError("fly=True needs a start with a date (Encounter.at_date)")
     for nm, opt in (("max_tried", max_tried), ("capture_alt_km", capture_alt_km), ("screen", screen)):
@@ -288,7 +291,7 @@ def launch_window(
     vinf_kms: float,
     step_days: float = 1.0,
     objectives: Sequence[str] = ("max_vinf", "min_vinf"),
-    max_legs: int = 3,
+    max_legs: Optional[int] = None,
     top: int = 5,
     max_tried: Optional[int] = None,
     min_alt_km: float = 100.0,
@@ -303,7 +306,8 @@ def launch_window(
     the Moon's gravity of :func:`search`, until ``top`` fly or ``max_tried`` were flown; the
     best of them by real cost). ``max_vinf`` is the best escape (highest real final
     v-infinity), ``min_vinf`` the best capture (lowest impulses plus the burn into a capture
-    orbit at the last periapsis).
+    orbit at the last periapsis). Chains of up to ``max_legs`` legs (default: as
+    :func:`search` with the flights, 3 for ``max_vinf`` and 2 for ``min_vinf``).
 
     The dates run in parallel in Rust (a progress bar on stderr when it is a terminal). With
     ``client`` (a ``dask.distributed.Client``), the dates go to its workers ``chunk_dates`` at a
@@ -329,12 +333,13 @@ def launch_window(
             raise InvalidInputError(f"invalid objectives: {o!r} is not one of {', '.join(OBJECTIVES)}")
     if not objs:
         raise InvalidInputError("invalid objectives: none given")
-    for nm, val in (("max_legs", max_legs), ("top", top), ("chunk_dates", chunk_dates)) + ((("max_tried", max_tried),) if max_tried is not None else ()):
+    given = ((("max_tried", max_tried),) if max_tried is not None else ()) + ((("max_legs", max_legs),) if max_legs is not None else ())
+    for nm, val in (("top", top), ("chunk_dates", chunk_dates)) + given:
         if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < 1:
             raise InvalidInputError(f"invalid {nm} = {val!r}: expected an integer >= 1")
     kernel = _open_ephemeris(ephemeris)
     dates = _moonhop.sweep_dates(_date_text("start", start), _date_text("end", end), real("step_days", step_days))
-    kw: Dict[str, Any] = dict(vinf_kms=v, objectives=objs, max_legs=int(max_legs), want=int(top),
+    kw: Dict[str, Any] = dict(vinf_kms=v, objectives=objs, max_legs=None if max_legs is None else int(max_legs), want=int(top),
                               max_tried=None if max_tried is None else int(max_tried),
                               min_alt_km=real("min_alt_km", min_alt_km), **db._table_tolerances())
     if client is None:

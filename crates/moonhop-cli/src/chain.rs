@@ -42,9 +42,10 @@ pub struct ChainArgs {
     /// The start leg's theta0, deg.
     #[arg(long, value_name = "DEG", allow_hyphen_values = true)]
     pub start_theta0_deg: Option<f64>,
-    /// Most legs after the start.
-    #[arg(long, default_value_t = 3, allow_hyphen_values = true)]
-    pub max_legs: usize,
+    /// Most legs after the start [default: 3; with --date and the flights, 2 for min_vinf:
+    /// moonhop_ephem::fly::DEFAULT_MAX_CAPTURE_LEGS says why].
+    #[arg(long, allow_hyphen_values = true)]
+    pub max_legs: Option<usize>,
     /// Fewest legs of a chain shown.
     #[arg(long, default_value_t = 1, allow_hyphen_values = true)]
     pub min_legs: usize,
@@ -326,8 +327,9 @@ pub fn run_chain(args: &ChainArgs) -> anyhow::Result<()> {
         Some((_, f)) => Some(f.vinf_local_kms),
         None => args.vinf_local.as_deref().map(parse_vector).transpose()?,
     };
+    let default_legs = if fly { moonhop_ephem::fly::default_max_legs(objective) } else { SearchOptions::default().max_legs };
     let opt = SearchOptions {
-        max_legs: args.max_legs,
+        max_legs: args.max_legs.unwrap_or(default_legs),
         min_legs: args.min_legs,
         min_alt_km: args.min_alt_km,
         max_alt_km: args.max_alt_km,

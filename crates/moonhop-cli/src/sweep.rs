@@ -37,9 +37,10 @@ pub struct Args {
     /// min_tof, min_dv.
     #[arg(long, value_name = "LIST", default_value = "max_vinf,min_vinf")]
     pub objectives: String,
-    /// Most legs of a chain.
-    #[arg(long, value_name = "N", default_value_t = 3, allow_hyphen_values = true)]
-    pub max_legs: usize,
+    /// Most legs of a chain [default: 3 for max_vinf, 2 for min_vinf:
+    /// moonhop_ephem::fly::DEFAULT_MAX_CAPTURE_LEGS says why].
+    #[arg(long, value_name = "N", allow_hyphen_values = true)]
+    pub max_legs: Option<usize>,
     /// Chains that must fly at a date before its best is chosen among them.
     #[arg(long, value_name = "N", default_value_t = 5, allow_hyphen_values = true)]
     pub top: usize,
@@ -70,7 +71,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
         moonhop_ephem::EphemError::InvalidInput { value, reason, .. } => bad("--step-days", value, reason),
         other => other.into(),
     })?;
-    let opt = SearchOptions { max_legs: args.max_legs, min_alt_km: args.min_alt_km, ..SearchOptions::default() };
+    let opt = SearchOptions { max_legs: args.max_legs.unwrap_or(SearchOptions::default().max_legs), min_alt_km: args.min_alt_km, ..SearchOptions::default() };
     opt.validate().map_err(from_chain)?;
     let d = FlySettings::for_search(&opt, args.top);
     let set = FlySettings { max_tried: args.max_tried.unwrap_or(d.max_tried), ..d };
@@ -86,7 +87,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
     if let Ok(style) = ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} dates x objectives") {
         pb.set_style(style.progress_chars("=> "));
     }
-    let rows = sweep(&eph, &index, &exact, &dates, args.vinf_kms, &objectives, &opt, &set, &|| pb.inc(1))
+    let rows = sweep(&eph, &index, &exact, &dates, args.vinf_kms, &objectives, args.max_legs, &opt, &set, &|| pb.inc(1))
         .map_err(|e| match e {
             moonhop_ephem::EphemError::InvalidInput { name: "vinf_kms", value, reason } => bad("--vinf-kms", value, reason),
             other => other.into(),

@@ -52,6 +52,24 @@ use crate::{EphemError, Ephemeris, Result};
 /// Moon's ±5 % distance swing moves each loop's encounter.
 pub const DEFAULT_MAX_LEG_REVS: usize = 3;
 
+/// The most legs of the candidates of a capture search (`min_vinf`) that flies them (the
+/// CLI's, Python's and the sweep's default with a date; the other objectives keep the search's
+/// 3). Measured with `scripts/chains_that_fly.py` (11 dates 2022-2030): candidates of 3 legs
+/// flew with gravity in 15 of 258 capture flights (6 %), of 2 legs in 4 of 32, of 1 leg in 6
+/// of 9, and the capture searches from 0.6 km/s returned 5 chains that fly in 1 of 11 calls.
+/// With at most 2 legs the same calls at 2022-11-16, 2025-02-03 and 2026-03-07 returned 5, 5
+/// and 5 (were 3, 0 and 2), best real costs 228, 283 and 307 m/s (were 228, none and 204).
+pub const DEFAULT_MAX_CAPTURE_LEGS: usize = 2;
+
+/// The most legs of a search from a date that flies its candidates, by objective
+/// ([`DEFAULT_MAX_CAPTURE_LEGS`] for `min_vinf`, the search's default otherwise).
+pub fn default_max_legs(objective: Objective) -> usize {
+    match objective {
+        Objective::MinVinf => DEFAULT_MAX_CAPTURE_LEGS,
+        _ => SearchOptions::default().max_legs,
+    }
+}
+
 /// Candidates the model search proposes per candidate that may be flown
 /// ([`Settings::max_tried`]) when the screen is on: it drops most of them. At the Artemis I
 /// date (2022-11-16T06:47:44Z), from 0.6 and 1.2 km/s, escapes and captures, the screen

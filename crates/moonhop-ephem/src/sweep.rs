@@ -5,7 +5,8 @@
 //! Each (date, objective) is one job: the date's solar phase in DE421, the model search from
 //! an encounter at it with the release speed ([`moonhop_chains::search`], asked for
 //! [`Settings::pool`](crate::fly::Settings::pool) candidates, legs of at most
-//! [`DEFAULT_MAX_LEG_REVS`] revolutions unless the options say otherwise), then [`fly`]: the
+//! [`DEFAULT_MAX_LEG_REVS`] revolutions and of at most [`default_max_legs`] legs unless the
+//! options say otherwise), then [`fly`]: the
 //! screen, the flights with the Moon's gravity, the chains that fly ranked by their real cost.
 //! The first of them is the date's answer. Jobs run in parallel (rayon) and are independent:
 //! a row depends only on its date, objective and the settings, so a sweep split in any way (over
@@ -18,7 +19,7 @@ use moonhop_chains::segments::BranchIndex;
 use moonhop_core::constants::SECONDS_PER_DAY;
 use rayon::prelude::*;
 
-use crate::fly::{DEFAULT_MAX_LEG_REVS, Outcome, Settings as FlySettings, fly, table_legs};
+use crate::fly::{DEFAULT_MAX_LEG_REVS, Outcome, Settings as FlySettings, default_max_legs, fly, table_legs};
 use crate::shoot::NodeKind;
 use crate::time::{TdbSeconds, from_tdb_seconds, tdb_seconds};
 use hifitime::{TimeScale, Unit};
@@ -96,7 +97,8 @@ pub struct Row {
 /// Every (date, objective) of `dates` x `objectives`, date-major (the order of the rows), in
 /// parallel; `progress` is called once per finished job (from any thread). The search starts
 /// at an encounter at each date's phase with speed `vinf_kms`; `opt` gives the rest of the
-/// search (its `objective` and `top` are set per job), `set` the flights.
+/// search (its `objective` and `top` are set per job, its `max_legs` by `max_legs` or else
+/// [`default_max_legs`] of the job's objective), `set` the flights.
 #[allow(clippy::too_many_arguments)]
 pub fn sweep(
     eph: &Ephemeris,
@@ -105,6 +107,7 @@ pub fn sweep(
     dates: &[TdbSeconds],
     vinf_kms: f64,
     objectives: &[Objective],
+    max_legs: Option<usize>,
     opt: &SearchOptions,
     set: &FlySettings,
     progress: &(dyn Fn() + Sync),
@@ -119,7 +122,8 @@ pub fn sweep(
     let jobs: Vec<(TdbSeconds, Objective)> = dates.iter().flat_map(|&t| objectives.iter().map(move |&o| (t, o))).collect();
     jobs.par_iter()
         .map(|&(t, objective)| {
-            let r = one(eph, index, exact, t, vinf_kms, objective, opt, set);
+            let o = SearchOptions { max_legs: max_legs.unwrap_or(default_max_legs(objective)), ..opt.clone() };
+            let r = one(eph, index, exact, t, vinf_kms, objective, &o, set);
             progress();
             r
         })

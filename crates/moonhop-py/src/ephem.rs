@@ -646,7 +646,7 @@ pub fn sweep_dates(py: Python<'_>, start: String, end: String, step_days: f64) -
 /// the columns of `moonhop_ephem::sweep::COLUMNS` (row order: date-major), with a progress bar
 /// on stderr when `progress` and stderr is a terminal.
 #[pyfunction]
-#[pyo3(signature = (eph, index, tdb_s, vinf_kms, objectives, max_legs=3, want=5, max_tried=None, min_alt_km=100.0, rtol=None, miss_tol_km=None, progress=true))]
+#[pyo3(signature = (eph, index, tdb_s, vinf_kms, objectives, max_legs=None, want=5, max_tried=None, min_alt_km=100.0, rtol=None, miss_tol_km=None, progress=true))]
 #[allow(clippy::too_many_arguments)]
 pub fn sweep_window<'py>(
     py: Python<'py>,
@@ -655,7 +655,7 @@ pub fn sweep_window<'py>(
     tdb_s: Vec<f64>,
     vinf_kms: f64,
     objectives: Vec<String>,
-    max_legs: usize,
+    max_legs: Option<usize>,
     want: usize,
     max_tried: Option<usize>,
     min_alt_km: f64,
@@ -674,7 +674,7 @@ pub fn sweep_window<'py>(
         .detach(|| {
             guarded(|| {
                 let objectives = objectives.iter().map(|o| Objective::parse(o)).collect::<Result<Vec<_>, _>>().map_err(crate::chains::from_chain)?;
-                let opt = SearchOptions { max_legs, min_alt_km, ..SearchOptions::default() };
+                let opt = SearchOptions { max_legs: max_legs.unwrap_or(SearchOptions::default().max_legs), min_alt_km, ..SearchOptions::default() };
                 opt.validate().map_err(crate::chains::from_chain)?;
                 let d = FlySettings::for_search(&opt, want);
                 let set = FlySettings { max_tried: max_tried.unwrap_or(d.max_tried), ..d };
@@ -682,7 +682,7 @@ pub fn sweep_window<'py>(
                 let n = (tdb_s.len() * objectives.len()) as u64;
                 let target = if progress && std::io::stderr().is_terminal() { indicatif::ProgressDrawTarget::stderr() } else { indicatif::ProgressDrawTarget::hidden() };
                 let pb = indicatif::ProgressBar::with_draw_target(Some(n), target);
-                let rows = moonhop_ephem::sweep::sweep(k, ix, &exact, &tdb_s, vinf_kms, &objectives, &opt, &set, &|| pb.inc(1))?;
+                let rows = moonhop_ephem::sweep::sweep(k, ix, &exact, &tdb_s, vinf_kms, &objectives, max_legs, &opt, &set, &|| pb.inc(1))?;
                 pb.finish_and_clear();
                 Ok(rows)
             })

@@ -435,6 +435,7 @@ fn _moonhop(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<chains::ChainIndex>()?;
     m.add("MISS_TOL_FRACTION", moonhop_chains::exact::MISS_TOL_FRACTION)?;
     m.add("FLY_MAX_LEG_REVS", moonhop_ephem::fly::DEFAULT_MAX_LEG_REVS)?;
+    m.add("FLY_MAX_CAPTURE_LEGS", moonhop_ephem::fly::DEFAULT_MAX_CAPTURE_LEGS)?;
     m.add("FLY_MAX_TRIED", moonhop_ephem::fly::Settings::default().max_tried)?;
     m.add_class::<pattern::FamilyPattern>()?;
     tables::register(m)?;
