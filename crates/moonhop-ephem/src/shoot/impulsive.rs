@@ -49,15 +49,11 @@ use crate::bodies::{Bodies, Gm, RealBodies};
 use crate::chain::Patched;
 use crate::ephemeris::{Ephemeris, Vec3, cross, dot, norm, sub, unit};
 use crate::error::{EphemError, Result};
-use crate::lsq::DampedLsq;
 use crate::orientation::{angle_deg, b_plane_km, ecliptic_pole, moon_pole};
 use crate::propagate::{Force, flow_hinted, rate, states_at, transition, transition_hinted};
 use crate::release::{FirstFlyby, Release};
 use crate::time::TdbSeconds;
-use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SecondOrderConeT, SolverStatus, SupportedConeT, ZeroConeT,
-};
+use super::core::{self, Cone, ConicProgram, Defects, Lin, LoopEnd, Row, Trial, TrustRadius, VEL_ROW_S};
 use moonhop_core::Tolerances;
 use moonhop_core::constants::{R_MOON, SECONDS_PER_DAY, moon_soi_km};
 use rayon::prelude::*;
@@ -67,8 +63,6 @@ const MU: f64 = Gm::DE421.moon;
 /// Unknown slots per node: a (3), b (3), c (3), t (1). Periapsis: rho, u_in, u_out, t (s from
 /// the chain's start); free state: r, v, unused, unused.
 const SLOT: usize = 10;
-/// Velocity rows are multiplied by this (s), so that every row reads in km.
-const VEL_ROW_S: f64 = 1e5;
 /// Scales of the unknowns (the minimum-norm metric and the trust region's box).
 const FREE_POS_SCALE_KM: f64 = 1e3;
 const FREE_VEL_SCALE_KMS: f64 = 1e-2;
@@ -110,14 +104,8 @@ pub const GRAVITY_RAMP: [f64; 5] = [0.05, 0.2, 0.4, 0.7, 1.0];
 pub const RAMP_MAX_ARRIVAL_VINF_KMS: f64 = 0.6;
 /// Restoration iterations after each convex program.
 const SCP_RESTORE_ITERATIONS: usize = 20;
-/// First damping of a restoration (Marquardt's scaling: the columns of unit norm). Small, as
-/// for a good first guess: the gain ratio of these steps stays near 0.6, where the damping
-/// hardly falls, and a first damping of 1e-3 crawls for a hundred iterations.
-const FIRST_LAMBDA: f64 = 1e-6;
 /// Step budget of one segment's flight (a segment takes tens of steps).
 const SEGMENT_MAX_STEPS: usize = 5_000;
-/// A restoration stops when this many iterations have not halved the defects' norm.
-const STALL_ITERATIONS: usize = 40;
 
 /// Options of [`shoot`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -351,29 +339,6 @@ fn normal_through(s: Vec3, h: Vec3) -> Vec3 {
     if norm(hs) > 1e-9 { unit(hs) } else { unit(cross(s, [0.0, 0.0, 1.0])) }
 }
 
-/// One equality row: value (km) and sparse gradient over the unknowns.
-#[derive(Clone)]
-struct Row {
-    c: f64,
-    g: Vec<(usize, f64)>,
-}
-
-#[derive(Clone)]
-struct Lin {
-    eq: Vec<Row>,
-    max_pos: f64,
-    max_vel: f64,
-}
-
-impl Lin {
-    fn max_abs(&self) -> f64 {
-        self.eq.iter().map(|r| r.c.abs()).fold(0.0, f64::max)
-    }
-    fn sq(&self) -> f64 {
-        self.eq.iter().map(|r| r.c * r.c).sum()
-    }
-}
-
 struct Shooter<'a> {
     real: RealBodies<'a>,
     t0_tdb_s: TdbSeconds,
@@ -524,7 +489,7 @@ impl Shooter<'_> {
     }
 
     /// Every equality row at `z` (with gradients when asked).
-    fn linearise(&self, z: &[f64], grads: bool) -> Result<Lin> {
+    fn rows(&self, z: &[f64], grads: bool) -> Result<Lin> {
         let segs = self.segments();
         // A trial whose segment falls into the Moon (an impulse that stops the craft at a
         // periapsis) fails on its step budget instead of grinding to the default one.
@@ -655,139 +620,44 @@ impl Shooter<'_> {
         (dv + cap, dv)
     }
 
-    fn feasible(&self, lin: &Lin) -> bool {
-        lin.max_abs() <= self.set.feas_tol_km
-    }
-
     /// Newton on the equalities from `z` to a flyable chain; `None` where there is none near
-    /// (a restoration that stalls, or a point whose trajectory cannot be flown).
+    /// (a restoration that stalls, or a point whose trajectory cannot be flown). A periapsis
+    /// radius that a step would take below `r_min_km` is held there for the rest of the
+    /// restoration (removed from the unknowns).
     fn restore(&self, z: Vec<f64>, scales: &[f64], iterations: usize, steps: &mut usize) -> Result<Option<(Vec<f64>, Lin)>> {
-        match self.restore_from(z, scales, iterations, steps) {
-            Err(EphemError::Integration { .. }) => Ok(None),
-            r => r,
-        }
-    }
-
-    fn restore_from(&self, mut z: Vec<f64>, scales: &[f64], iterations: usize, steps: &mut usize) -> Result<Option<(Vec<f64>, Lin)>> {
-        let mut lin = self.linearise(&z, true)?;
-        // A periapsis radius that a step would take below `r_min_km` is held there for the rest
-        // of the restoration (removed from the unknowns).
-        let mut scales = scales.to_vec();
-        let radii: Vec<usize> = (0..self.n()).filter(|&j| self.kinds[j] != NodeKind::Free).map(|j| j * SLOT + 3).filter(|&i| scales[i] > 0.0).collect();
-        let mut lambda_rel = FIRST_LAMBDA;
-        let mut nu = 2.0;
-        // The defects' norm at each iteration: a restoration that has not halved it in
-        // STALL_ITERATIONS iterations stops.
-        let mut merits: Vec<f64> = Vec::new();
-        for it in 0..iterations {
-            if self.feasible(&lin) {
-                return Ok(Some((z, lin)));
-            }
-            merits.push(lin.sq().sqrt());
-            if it >= STALL_ITERATIONS && merits[it] > 0.5 * merits[it - STALL_ITERATIONS] {
-                return Ok(None);
-            }
-            let active: Vec<usize> = (0..scales.len()).filter(|&i| scales[i] > 0.0).collect();
-            let mut col = vec![usize::MAX; scales.len()];
-            for (k, &i) in active.iter().enumerate() {
-                col[i] = k;
-            }
-            let (m, n) = (lin.eq.len(), active.len());
-            let (col, sc) = (&col, &scales);
-            let triplets = lin.eq.iter().enumerate().flat_map(|(r, row)| row.g.iter().filter(|&&(i, _)| col[i] != usize::MAX).map(move |&(i, v)| (r, col[i], v * sc[i])));
-            let c: Vec<f64> = lin.eq.iter().map(|r| r.c).collect();
-            // min |A w + c|^2 + lambda |D w|^2 (Marquardt's scaling), by a sparse factorisation
-            // per trial lambda (crate::lsq).
-            let mut lsq = DampedLsq::new(m, n, triplets, c.clone());
-            let m0 = lin.sq();
-            let mut accepted = None;
-            for _ in 0..20 {
-                let Some(v) = lsq.step(lambda_rel) else {
-                    lambda_rel *= nu;
-                    nu *= 2.0;
-                    continue;
-                };
-                let mut zt = z.clone();
-                for (k, &i) in active.iter().enumerate() {
-                    zt[i] += v[k] * scales[i];
-                }
-                let mut held = Vec::new();
-                for &i in &radii {
-                    if zt[i] < self.r_min_km && scales[i] > 0.0 {
-                        zt[i] = self.r_min_km;
-                        held.push(i);
-                    }
-                }
-                *steps += 1;
-                // The model's decrease: |c|^2 - |c + A w|^2.
-                let predicted = m0 - lsq.apply(&v).iter().zip(&c).map(|(a, b)| (a + b).powi(2)).sum::<f64>();
-                // A trial whose segments cannot be flown counts as no decrease.
-                if let Ok(l) = self.linearise(&zt, false) {
-                    let actual = m0 - l.sq();
-                    if actual > 0.0 && predicted > 0.0 {
-                        let rho = actual / predicted;
-                        lambda_rel = (lambda_rel * (1.0f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3))).max(1e-15);
-                        nu = 2.0;
-                        accepted = Some((zt, held));
-                        break;
-                    }
-                }
-                lambda_rel *= nu;
-                nu *= 2.0;
-            }
-            let Some((zt, held)) = accepted else { return Ok(None) };
-            for i in held {
-                scales[i] = 0.0;
-            }
-            z = zt;
-            lin = self.linearise(&z, true)?;
-        }
-        Ok(self.feasible(&lin).then_some((z, lin)))
+        let floors: Vec<(usize, f64)> =
+            (0..self.n()).filter(|&j| self.kinds[j] != NodeKind::Free).map(|j| j * SLOT + 3).filter(|&i| scales[i] > 0.0).map(|i| (i, self.r_min_km)).collect();
+        core::restore(self, z, scales, &floors, self.set.feas_tol_km, iterations, steps)
     }
 
     /// The convex subproblem at a flyable `z`: the step that minimises the linearised
     /// impulses within the trust region `trust` (scaled units).
     fn subproblem(&self, z: &[f64], lin: &Lin, scales: &[f64], trust: f64, widen: f64) -> Option<Vec<f64>> {
-        let active: Vec<usize> = (0..scales.len()).filter(|&i| scales[i] > 0.0).collect();
-        let mut col = vec![usize::MAX; scales.len()];
-        for (k, &i) in active.iter().enumerate() {
-            col[i] = k;
-        }
+        let active = core::Active::from_scales(scales);
+        let col = &active.col;
         let flybys: Vec<usize> = (0..self.n()).filter(|&j| matches!(self.kinds[j], NodeKind::Flyby | NodeKind::Start)).collect();
         let capture = self.r_capture_km.is_some();
         let deploy = (self.kinds.first() == Some(&NodeKind::Deploy)).then_some(0usize);
         let na = active.len();
         let ns = flybys.len() + usize::from(capture) + usize::from(deploy.is_some());
         let nx = na + ns;
-        // Rows of A (triplets) and b, cone by cone: zero, nonnegative, second-order.
-        let mut trip: Vec<(usize, usize, f64)> = Vec::new();
-        let mut b: Vec<f64> = Vec::new();
-        let mut row = 0usize;
+        // Rows of A and b, cone by cone: zero, nonnegative, second-order.
+        let mut prog = ConicProgram::default();
         // Linearised equalities, in the scaled step w = dz / s: J S w = -c.
         for r in &lin.eq {
-            for &(i, v) in &r.g {
-                if col[i] != usize::MAX {
-                    trip.push((row, col[i], v * scales[i]));
-                }
-            }
-            b.push(-r.c);
-            row += 1;
+            prog.row(r.g.iter().filter(|&&(i, _)| col[i] != usize::MAX).map(|&(i, v)| (col[i], v * scales[i])), -r.c);
         }
-        let n_zero = row;
+        prog.close(Cone::Zero);
         // Trust box |w| <= trust (`widen` times wider on the impulses).
-        for (k, &i) in active.iter().enumerate() {
+        for (k, &i) in active.idx.iter().enumerate() {
             let impulse = match self.kinds[i / SLOT] {
                 NodeKind::Free => false,
                 NodeKind::Deploy => i % SLOT < 3,
                 _ => i % SLOT == 5,
             };
             let t = if impulse { trust * widen } else { trust };
-            trip.push((row, k, 1.0));
-            b.push(t);
-            row += 1;
-            trip.push((row, k, -1.0));
-            b.push(t);
-            row += 1;
+            prog.row([(k, 1.0)], t);
+            prog.row([(k, -1.0)], t);
         }
         // Altitudes: rp + s w >= r_min.
         for j in 0..self.n() {
@@ -795,76 +665,42 @@ impl Shooter<'_> {
             if matches!(self.kinds[j], NodeKind::Free | NodeKind::Deploy) || col[o + 3] == usize::MAX {
                 continue;
             }
-            trip.push((row, col[o + 3], -scales[o + 3]));
-            b.push(z[o + 3] - self.r_min_km);
-            row += 1;
+            prog.row([(col[o + 3], -scales[o + 3])], z[o + 3] - self.r_min_km);
         }
-        let n_nonneg = row - n_zero;
+        prog.close(Cone::Nonnegative);
         // Impulse cones: (s_k, ds + s w) in SOC(2); the capture's (s, w + s dw, sqrt(2 mu/rp))
         // in SOC(5), the speed at the capture periapsis.
-        let mut socs = Vec::new();
         for (k, &j) in flybys.iter().enumerate() {
             let o = j * SLOT;
-            trip.push((row, na + k, -1.0));
-            b.push(0.0);
-            trip.push((row + 1, col[o + 5], -scales[o + 5]));
-            b.push(z[o + 5]);
-            row += 2;
-            socs.push(2);
+            prog.row([(na + k, -1.0)], 0.0);
+            prog.row([(col[o + 5], -scales[o + 5])], z[o + 5]);
+            prog.close(Cone::SecondOrder);
         }
         if capture {
             let o = (self.n() - 1) * SLOT;
-            trip.push((row, na + flybys.len(), -1.0));
-            b.push(0.0);
+            prog.row([(na + flybys.len(), -1.0)], 0.0);
             for q in 0..3 {
-                if col[o + q] != usize::MAX {
-                    trip.push((row + 1 + q, col[o + q], -scales[o + q]));
-                }
-                b.push(z[o + q]);
+                prog.row((col[o + q] != usize::MAX).then(|| (col[o + q], -scales[o + q])), z[o + q]);
             }
-            b.push((2.0 * self.mu / z[o + 3]).sqrt());
-            row += 5;
-            socs.push(5);
+            prog.row([], (2.0 * self.mu / z[o + 3]).sqrt());
+            prog.close(Cone::SecondOrder);
         }
         // The deployment's manoeuvre: (s, dv + s w) in SOC(4).
         if let Some(j) = deploy {
             let o = j * SLOT;
-            trip.push((row, na + flybys.len() + usize::from(capture), -1.0));
-            b.push(0.0);
+            prog.row([(na + flybys.len() + usize::from(capture), -1.0)], 0.0);
             for q in 0..3 {
-                if col[o + q] != usize::MAX {
-                    trip.push((row + 1 + q, col[o + q], -scales[o + q]));
-                }
-                b.push(z[o + q]);
+                prog.row((col[o + q] != usize::MAX).then(|| (col[o + q], -scales[o + q])), z[o + q]);
             }
-            row += 4;
-            socs.push(4);
+            prog.close(Cone::SecondOrder);
         }
-        let nrows = row;
-        let mut a_cols: Vec<Vec<(usize, f64)>> = vec![Vec::new(); nx];
-        for (r, c, v) in trip {
-            a_cols[c].push((r, v));
-        }
-        let a = csc(nrows, nx, &mut a_cols);
         // Objective: sum s_k plus a small proximal term on w (a unique step where flat).
-        let mut p_cols: Vec<Vec<(usize, f64)>> = vec![Vec::new(); nx];
-        for (k, pc) in p_cols.iter_mut().enumerate().take(na) {
-            pc.push((k, 1e-9));
-        }
-        let p = csc(nx, nx, &mut p_cols);
+        let p_diag: Vec<(usize, f64)> = (0..na).map(|k| (k, 1e-9)).collect();
         let mut q = vec![0.0; nx];
         q[na..].fill(1.0);
-        let mut cones: Vec<SupportedConeT<f64>> = vec![ZeroConeT(n_zero), NonnegativeConeT(n_nonneg)];
-        cones.extend(socs.into_iter().map(SecondOrderConeT));
-        let settings = DefaultSettings { verbose: false, max_iter: 200, ..DefaultSettings::default() };
-        let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).ok()?;
-        solver.solve();
-        if !matches!(solver.solution.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
-            return None;
-        }
-        let x = &solver.solution.x;
+        let (x, _) = prog.solve(nx, &p_diag, &q)?;
         let mut dz = vec![0.0; scales.len()];
-        for (k, &i) in active.iter().enumerate() {
+        for (k, &i) in active.idx.iter().enumerate() {
             dz[i] = x[k] * scales[i];
         }
         Some(dz)
@@ -904,39 +740,32 @@ impl Shooter<'_> {
 
     /// Sequential convex programming from the flyable `z`, the impulses' trust box `widen`
     /// times the others'.
-    fn programs(&self, mut z: Vec<f64>, mut lin: Lin, widen: f64, newton: &mut usize, scp: &mut usize) -> Result<(Status, Vec<f64>, Lin)> {
+    fn programs(&self, z: Vec<f64>, lin: Lin, widen: f64, newton: &mut usize, scp: &mut usize) -> Result<(Status, Vec<f64>, Lin)> {
         let scales = self.scales();
-        let mut trust = 10.0;
-        let mut status = Status::MaxIterations;
-        let mut f = self.objective(&z).0;
-        for _ in 0..self.set.scp_iterations {
-            if trust < 1e-3 || f < ZERO_DV_KMS {
-                status = Status::Converged;
-                break;
-            }
-            *scp += 1;
-            let Some(dz) = self.subproblem(&z, &lin, &scales, trust, widen) else {
-                trust *= 0.25;
-                continue;
-            };
-            let zt: Vec<f64> = z.iter().zip(&dz).map(|(a, d)| a + d).collect();
-            let r = self.restore(zt, &scales, SCP_RESTORE_ITERATIONS, newton)?;
-            match r {
-                Some((zn, ln)) if self.objective(&zn).0 < f - 1e-7 => {
-                    let fnew = self.objective(&zn).0;
-                    let gain = f - fnew;
-                    z = zn;
-                    lin = ln;
-                    f = fnew;
-                    trust = (trust * 2.0).min(MAX_TRUST);
-                    if gain < 1e-6 {
-                        status = Status::Converged;
-                        break;
+        let radius = TrustRadius { start: 10.0, min: 1e-3, max: MAX_TRUST, shrink: 0.25 };
+        let (end, (z, lin), _) = core::trust_region(
+            (z, lin),
+            radius,
+            self.set.scp_iterations,
+            |(z, _)| self.objective(z).0 < ZERO_DV_KMS,
+            |(z, lin), trust| {
+                let f = self.objective(z).0;
+                let Some(dz) = self.subproblem(z, lin, &scales, trust, widen) else { return Ok(Trial::Reject) };
+                let zt: Vec<f64> = z.iter().zip(&dz).map(|(a, d)| a + d).collect();
+                Ok(match self.restore(zt, &scales, SCP_RESTORE_ITERATIONS, newton)? {
+                    Some((zn, ln)) if self.objective(&zn).0 < f - 1e-7 => {
+                        let gain = f - self.objective(&zn).0;
+                        Trial::Accept { point: (zn, ln), radius_factor: 2.0, done: gain < 1e-6 }
                     }
-                }
-                _ => trust *= 0.25,
-            }
-        }
+                    _ => Trial::Reject,
+                })
+            },
+            scp,
+        )?;
+        let status = match end {
+            LoopEnd::Converged => Status::Converged,
+            LoopEnd::MaxIterations => Status::MaxIterations,
+        };
         Ok((status, z, lin))
     }
 
@@ -999,6 +828,12 @@ impl Shooter<'_> {
     }
 }
 
+impl Defects for Shooter<'_> {
+    fn linearise(&self, z: &[f64], grads: bool) -> Result<Lin> {
+        self.rows(z, grads)
+    }
+}
+
 /// Epochs of the free states along a leg of `tof` seconds (from its departure): close to the
 /// periapses at both ends ([`NEAR_PERIAPSIS_DAYS`], where the hyperbola bends the trajectory),
 /// then at most `seg` apart.
@@ -1019,29 +854,6 @@ fn node_times(tof: f64, seg: f64) -> Vec<f64> {
         t.push(0.5 * tof);
     }
     t
-}
-
-/// A compressed-column matrix from per-column (row, value) lists.
-fn csc(m: usize, n: usize, cols: &mut [Vec<(usize, f64)>]) -> CscMatrix<f64> {
-    let mut colptr = Vec::with_capacity(n + 1);
-    let mut rowval = Vec::new();
-    let mut nzval = Vec::new();
-    colptr.push(0);
-    for c in cols.iter_mut() {
-        c.sort_by_key(|e| e.0);
-        let mut last = usize::MAX;
-        for &(r, v) in c.iter() {
-            if r == last {
-                *nzval.last_mut().expect("a value") += v;
-            } else {
-                rowval.push(r);
-                nzval.push(v);
-                last = r;
-            }
-        }
-        colptr.push(rowval.len());
-    }
-    CscMatrix::new(m, n, colptr, rowval, nzval)
 }
 
 /// The shooting problem of `chain` and its first guess; with `deploy`, the chain starts at that
