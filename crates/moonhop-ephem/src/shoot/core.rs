@@ -58,6 +58,10 @@ impl Lin {
     pub(crate) fn sq(&self) -> f64 {
         self.eq.iter().map(|r| r.c * r.c).sum()
     }
+    /// The sum of the rows' absolute values (the l1 norm of the defects).
+    pub(crate) fn l1(&self) -> f64 {
+        self.eq.iter().map(|r| r.c.abs()).sum()
+    }
 }
 
 /// A problem's equality rows as a function of the unknowns.
@@ -270,6 +274,8 @@ pub(crate) enum Trial<P> {
     Accept { point: P, radius_factor: f64, done: bool },
     /// Stay; the radius shrinks.
     Reject,
+    /// The current point is the answer (no step can improve it).
+    Converged,
 }
 
 /// The radius of a trust region and how it moves.
@@ -319,6 +325,7 @@ pub(crate) fn trust_region<P>(
                 }
             }
             Trial::Reject => r *= radius.shrink,
+            Trial::Converged => return Ok((LoopEnd::Converged, point, r)),
         }
     }
     Ok((LoopEnd::MaxIterations, point, r))
