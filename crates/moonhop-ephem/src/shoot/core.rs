@@ -99,8 +99,8 @@ impl Active {
 
 /// [`restore_from`], where a trial point whose trajectory cannot be flown (an integration
 /// error) is no restoration (`None`) rather than an error.
-pub(crate) fn restore(p: &impl Defects, z: Vec<f64>, scales: &[f64], floors: &[(usize, f64)], feas_tol: f64, iterations: usize, steps: &mut usize) -> Result<Option<(Vec<f64>, Lin)>> {
-    match restore_from(p, z, scales, floors, feas_tol, iterations, steps) {
+pub(crate) fn restore(p: &impl Defects, z: Vec<f64>, scales: &[f64], bounds: &[(usize, f64, f64)], feas_tol: f64, iterations: usize, steps: &mut usize) -> Result<Option<(Vec<f64>, Lin)>> {
+    match restore_from(p, z, scales, bounds, feas_tol, iterations, steps) {
         Err(EphemError::Integration { .. }) => Ok(None),
         r => r,
     }
@@ -108,10 +108,10 @@ pub(crate) fn restore(p: &impl Defects, z: Vec<f64>, scales: &[f64], floors: &[(
 
 /// Levenberg-Marquardt on `p`'s equalities from `z` to a point where every row is at most
 /// `feas_tol`, moving the unknowns of nonzero `scales` (in those scales); `None` where there
-/// is none near (a restoration that stalls or whose dampings all fail). An unknown `i` of a
-/// floor `(i, lo)` that a step would take below `lo` is held there for the rest of the
-/// restoration. `steps` counts the trial steps.
-pub(crate) fn restore_from(p: &impl Defects, mut z: Vec<f64>, scales: &[f64], floors: &[(usize, f64)], feas_tol: f64, iterations: usize, steps: &mut usize) -> Result<Option<(Vec<f64>, Lin)>> {
+/// is none near (a restoration that stalls or whose dampings all fail). An unknown `i` of
+/// bounds `(i, lo, hi)` that a step would take out of `[lo, hi]` is held at the bound for the
+/// rest of the restoration. `steps` counts the trial steps.
+pub(crate) fn restore_from(p: &impl Defects, mut z: Vec<f64>, scales: &[f64], bounds: &[(usize, f64, f64)], feas_tol: f64, iterations: usize, steps: &mut usize) -> Result<Option<(Vec<f64>, Lin)>> {
     let feasible = |lin: &Lin| lin.max_abs() <= feas_tol;
     let mut lin = p.linearise(&z, true)?;
     let mut scales = scales.to_vec();
@@ -147,9 +147,9 @@ pub(crate) fn restore_from(p: &impl Defects, mut z: Vec<f64>, scales: &[f64], fl
                 zt[i] += v[k] * scales[i];
             }
             let mut held = Vec::new();
-            for &(i, lo) in floors {
-                if zt[i] < lo && scales[i] > 0.0 {
-                    zt[i] = lo;
+            for &(i, lo, hi) in bounds {
+                if scales[i] > 0.0 && !(lo..=hi).contains(&zt[i]) {
+                    zt[i] = zt[i].clamp(lo, hi);
                     held.push(i);
                 }
             }
@@ -219,10 +219,11 @@ impl ConicProgram {
             Cone::SecondOrder => SecondOrderConeT(n),
         });
     }
-    /// Solves over `nx` unknowns with the diagonal quadratic `p_diag` ((j, P_jj) entries) and
-    /// the linear objective `q`: the solution `x` and the rows' dual variables `y`, or `None`
-    /// when Clarabel does not solve it (to its reduced accuracy at worst).
-    pub(crate) fn solve(&self, nx: usize, p_diag: &[(usize, f64)], q: &[f64]) -> Option<(Vec<f64>, Vec<f64>)> {
+    /// Solves over `nx` unknowns with the quadratic `p` ((i, j, P_ij) entries of its upper
+    /// triangle, `i <= j`, duplicates summed) and the linear objective `q`: the solution `x`
+    /// and the rows' dual variables `z` (`P x + q + A^T z = 0`), or `None` when Clarabel does
+    /// not solve it (to its reduced accuracy at worst).
+    pub(crate) fn solve(&self, nx: usize, p: &[(usize, usize, f64)], q: &[f64]) -> Option<(Vec<f64>, Vec<f64>)> {
         assert_eq!(self.open, 0, "every row belongs to a cone");
         let mut a_cols: Vec<Vec<(usize, f64)>> = vec![Vec::new(); nx];
         for &(r, c, v) in &self.trip {
@@ -230,8 +231,9 @@ impl ConicProgram {
         }
         let a = csc(self.b.len(), nx, &mut a_cols);
         let mut p_cols: Vec<Vec<(usize, f64)>> = vec![Vec::new(); nx];
-        for &(k, v) in p_diag {
-            p_cols[k].push((k, v));
+        for &(i, j, v) in p {
+            debug_assert!(i <= j, "the upper triangle");
+            p_cols[j].push((i, v));
         }
         let p = csc(nx, nx, &mut p_cols);
         let settings = DefaultSettings { verbose: false, max_iter: CONE_MAX_ITER, ..DefaultSettings::default() };

@@ -625,8 +625,8 @@ impl Shooter<'_> {
     /// radius that a step would take below `r_min_km` is held there for the rest of the
     /// restoration (removed from the unknowns).
     fn restore(&self, z: Vec<f64>, scales: &[f64], iterations: usize, steps: &mut usize) -> Result<Option<(Vec<f64>, Lin)>> {
-        let floors: Vec<(usize, f64)> =
-            (0..self.n()).filter(|&j| self.kinds[j] != NodeKind::Free).map(|j| j * SLOT + 3).filter(|&i| scales[i] > 0.0).map(|i| (i, self.r_min_km)).collect();
+        let floors: Vec<(usize, f64, f64)> =
+            (0..self.n()).filter(|&j| self.kinds[j] != NodeKind::Free).map(|j| j * SLOT + 3).filter(|&i| scales[i] > 0.0).map(|i| (i, self.r_min_km, f64::INFINITY)).collect();
         core::restore(self, z, scales, &floors, self.set.feas_tol_km, iterations, steps)
     }
 
@@ -695,7 +695,7 @@ impl Shooter<'_> {
             prog.close(Cone::SecondOrder);
         }
         // Objective: sum s_k plus a small proximal term on w (a unique step where flat).
-        let p_diag: Vec<(usize, f64)> = (0..na).map(|k| (k, 1e-9)).collect();
+        let p_diag: Vec<(usize, usize, f64)> = (0..na).map(|k| (k, k, 1e-9)).collect();
         let mut q = vec![0.0; nx];
         q[na..].fill(1.0);
         let (x, _) = prog.solve(nx, &p_diag, &q)?;

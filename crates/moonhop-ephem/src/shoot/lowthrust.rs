@@ -72,8 +72,11 @@ use crate::time::TdbSeconds;
 use moonhop_core::constants::{R_MOON, SECONDS_PER_DAY, moon_soi_km};
 use rayon::prelude::*;
 
-/// Mass rows are multiplied by this (km per kg), so that they read in km like the others.
-pub const MASS_ROW_KM_PER_KG: f64 = 100.0;
+/// Mass rows are multiplied by this (km per kg), so that they read in km like the others: a
+/// gram of mass defect weighs as 10 km. Lighter (100 km/kg was tried), the penalty let an
+/// infeasible solve keep its nodes' masses above what the flights leave (a tank too small
+/// for the target then stalled mid-tank instead of ending at the dry mass).
+pub const MASS_ROW_KM_PER_KG: f64 = 1e4;
 /// The eccentricity row of a capture, km per unit of eccentricity (about a velocity row's
 /// weight at a periapsis 200 km up: `de = 2 rp v dv / mu`).
 const ECC_ROW_KM: f64 = 1e4;
@@ -92,6 +95,17 @@ const MAX_TRUST: f64 = 4.0;
 pub const MIN_TRUST: f64 = 1e-9;
 /// A step is accepted when the merit falls by this fraction of the predicted decrease.
 const ACCEPT_RATIO: f64 = 0.1;
+/// A step is restored to feasibility when the point it starts from has no row above this, km.
+const RESTORE_FROM_KM: f64 = 1.0;
+/// A restored step meets every row to this, km: below the feasibility tolerance, so that what
+/// the restoration leaves weighs less in the merit than what a step near the optimum gains,
+/// and above the integrator's noise (the rows of a restored point wander by ~5e-10 km: a
+/// tolerance of 1e-9 failed one restoration in three).
+const RESTORE_TOL_KM: f64 = 1e-8;
+/// An arc whose throttle is within this of 1 keeps its control in a restoration.
+const SATURATED: f64 = 1e-6;
+/// Iterations of the restoration of a step from a nearly feasible point.
+const RESTORE_ITERATIONS: usize = 20;
 /// Proximal weight on the scaled step (a unique step where the model is flat).
 const PROXIMAL: f64 = 1e-9;
 /// Central-difference steps of the end conditions: position (km), velocity (km/s), epoch (s).
@@ -201,9 +215,11 @@ pub struct Settings {
 
 impl Default for Settings {
     /// The flight's default tolerances, no operational limits, rows within 1e-6 km, steps
-    /// predicting below 1e-10, a penalty of 1 per km, 100 iterations.
+    /// predicting below 1e-10, a penalty of 1e-3 per km (a kilometre of miss costs ~1e-5 kg
+    /// of propellant to remove on these spacecraft: the penalty is exact with a margin of 100),
+    /// 1,000 iterations.
     fn default() -> Self {
-        Self { flight: thrust::Settings::default(), max_arc_s: None, min_coast_s: None, feas_tol_km: 1e-6, opt_tol: 1e-10, penalty_per_km: 1.0, max_iterations: 100 }
+        Self { flight: thrust::Settings::default(), max_arc_s: None, min_coast_s: None, feas_tol_km: 1e-6, opt_tol: 1e-10, penalty_per_km: 1e-3, max_iterations: 1000 }
     }
 }
 
@@ -243,7 +259,8 @@ pub enum Status {
     MaxIterations,
     /// No step lowers the merit and the rows are not met: no trajectory near this one.
     Infeasible,
-    /// As [`Status::Infeasible`], with the end at the dry mass: the propellant does not suffice.
+    /// As [`Status::Infeasible`], with the end at the dry mass or controls that would burn more
+    /// than the tank holds: the propellant does not suffice.
     PropellantExceeded,
 }
 
@@ -335,6 +352,64 @@ struct Point {
     merit: f64,
 }
 
+/// A convex step: the change of the unknowns, the model's merit there, and the multipliers of
+/// the rows (the equalities', then the inequalities').
+struct Step {
+    dz: Vec<f64>,
+    model: f64,
+    lambda: Vec<f64>,
+}
+
+/// The gradient of the Lagrangian `J + lambda . rows` at `p` in the scaled active unknowns.
+fn lagrangian_gradient(tr: &Transcription, p: &Point, lambda: &[f64], active: &Active, scales: &[f64]) -> Vec<f64> {
+    let mut g = vec![0.0; active.len()];
+    let mut add = |i: usize, v: f64| {
+        if active.col[i] != usize::MAX {
+            g[active.col[i]] += v * scales[i];
+        }
+    };
+    for (i, v) in tr.objective(&p.z).1 {
+        add(i, v);
+    }
+    for (row, l) in p.lin.eq.iter().chain(&p.ineq).zip(lambda) {
+        for &(i, v) in &row.g {
+            add(i, l * v);
+        }
+    }
+    g
+}
+
+/// Powell's damped BFGS update of `b` from the step `s` and the gradient change `y`; the
+/// first pair sets `b` to `(y.y / s.y) I` first. A pair with `s.y <= 0` is skipped while `b`
+/// is zero.
+fn bfgs_update(b: &mut [Vec<f64>], s: &[f64], y: &[f64]) {
+    let n = s.len();
+    let sy: f64 = s.iter().zip(y).map(|(a, c)| a * c).sum();
+    let zero = b.iter().all(|r| r.iter().all(|&v| v == 0.0));
+    if zero {
+        if sy <= 0.0 {
+            return;
+        }
+        let g = y.iter().map(|v| v * v).sum::<f64>() / sy;
+        for (i, r) in b.iter_mut().enumerate() {
+            r[i] = g;
+        }
+    }
+    let bs: Vec<f64> = (0..n).map(|i| (0..n).map(|j| b[i][j] * s[j]).sum()).collect();
+    let sbs: f64 = s.iter().zip(&bs).map(|(a, c)| a * c).sum();
+    if sbs <= 0.0 {
+        return;
+    }
+    let theta = if sy >= 0.2 * sbs { 1.0 } else { 0.8 * sbs / (sbs - sy) };
+    let r: Vec<f64> = (0..n).map(|i| theta * y[i] + (1.0 - theta) * bs[i]).collect();
+    let sr: f64 = s.iter().zip(&r).map(|(a, c)| a * c).sum();
+    for i in 0..n {
+        for j in 0..n {
+            b[i][j] += r[i] * r[j] / sr - bs[i] * bs[j] / sbs;
+        }
+    }
+}
+
 impl Transcription<'_> {
     fn n(&self) -> usize {
         self.plans.len()
@@ -420,7 +495,7 @@ impl Transcription<'_> {
         Ok(z)
     }
 
-    /// `z` moved into the bounds that the flights need: `|u| <= sigma <= 1`, the durations in
+    /// `z` moved into the bounds that the flights need: `|u| = sigma <= 1`, the durations in
     /// theirs, the masses between the dry and the wet mass (a convex step meets them to
     /// Clarabel's accuracy only).
     fn project(&self, z: &mut [f64]) {
@@ -433,7 +508,9 @@ impl Transcription<'_> {
                         *x /= a;
                     }
                 }
-                z[o + 3] = z[o + 3].clamp(a.min(1.0), 1.0);
+                // The bound tight on the throttle: the surrogate is then the propellant (a
+                // restoration that moves u moves it too, both ways).
+                z[o + 3] = a.min(1.0);
             }
             z[o + 4] = z[o + 4].clamp(p.min_duration_s, p.max_duration_s);
         }
@@ -611,9 +688,9 @@ impl Transcription<'_> {
         Ok(Point { z, lin, ineq, merit })
     }
 
-    /// The convex step at `p` within the radius `trust`: the step `dz` and the model's merit
-    /// there, or `None` where Clarabel does not solve it.
-    fn subproblem(&self, p: &Point, scales: &[f64], trust: f64, mu: f64) -> Option<(Vec<f64>, f64)> {
+    /// The convex step at `p` within the radius `trust`, with the curvature `hess` (in the
+    /// scaled step of the active unknowns), or `None` where Clarabel does not solve it.
+    fn subproblem(&self, p: &Point, scales: &[f64], trust: f64, mu: f64, hess: &[Vec<f64>]) -> Option<Step> {
         let active = Active::from_scales(scales);
         let col = &active.col;
         let na = active.len();
@@ -682,14 +759,27 @@ impl Transcription<'_> {
             }
         }
         q[na..].fill(mu);
-        let p_diag: Vec<(usize, f64)> = (0..na).map(|k| (k, PROXIMAL)).collect();
-        let (x, _) = prog.solve(nx, &p_diag, &q)?;
-        let model = j0 + q.iter().zip(&x).map(|(a, b)| a * b).sum::<f64>();
+        // The quasi-Newton curvature of the Lagrangian (upper triangle) and a proximal term.
+        let mut p_upper: Vec<(usize, usize, f64)> = (0..na).map(|k| (k, k, PROXIMAL)).collect();
+        for i in 0..na {
+            for j in i..na {
+                if hess[i][j] != 0.0 {
+                    p_upper.push((i, j, hess[i][j]));
+                }
+            }
+        }
+        let (x, duals) = prog.solve(nx, &p_upper, &q)?;
+        let w = &x[..na];
+        let quad: f64 = 0.5 * (0..na).map(|i| w[i] * ((0..na).map(|j| hess[i][j] * w[j]).sum::<f64>() + PROXIMAL * w[i])).sum::<f64>();
+        let model = j0 + q.iter().zip(&x).map(|(a, b)| a * b).sum::<f64>() + quad;
+        // The multipliers of the linearised rows: each defect's two rows (+ and -), then each
+        // inequality's first row.
+        let lambda: Vec<f64> = (0..ne).map(|r| duals[2 * r] - duals[2 * r + 1]).chain((0..ni).map(|i| duals[2 * ne + 2 * i])).collect();
         let mut dz = vec![0.0; z.len()];
         for (k, &i) in active.idx.iter().enumerate() {
             dz[i] = x[k] * scales[i];
         }
-        Some((dz, model))
+        Some(Step { dz, model, lambda })
     }
 
     fn describe(&self, status: Status, iterations: usize, p: &Point, history: Vec<Iteration>) -> Result<Solution> {
@@ -794,6 +884,25 @@ pub fn solve(eph: &Ephemeris, problem: &Problem, set: &Settings) -> Result<Solut
     let start = tr.point(tr.first_guess()?, mu)?;
     let mut history = Vec::new();
     let mut iterations = 0;
+    // The restoration moves the nodes, the durations (held in their bounds) and the controls
+    // of the arcs below full throttle (a step past |u| = 1 cannot be flown); the throttle
+    // bounds stay. The nodes' masses are held between the dry and the wet mass.
+    let restore_scales = |z: &[f64]| {
+        let mut s = scales.clone();
+        for k in 0..tr.n() {
+            let o = tr.ctrl(k);
+            s[o + 3] = 0.0;
+            if norm([z[o], z[o + 1], z[o + 2]]) > 1.0 - SATURATED {
+                s[o..o + 3].fill(0.0);
+            }
+        }
+        s
+    };
+    let mut bounds: Vec<(usize, f64, f64)> = (1..=tr.n()).map(|k| (tr.node(k) + 6, tr.sc.dry_mass_kg(), tr.sc.wet_mass_kg)).collect();
+    bounds.extend(tr.plans.iter().enumerate().map(|(k, p)| (tr.ctrl(k) + 4, p.min_duration_s, p.max_duration_s)));
+    let mut restore_steps = 0;
+    let active = Active::from_scales(&scales);
+    let mut hess = vec![vec![0.0; active.len()]; active.len()];
     let radius = TrustRadius { start: FIRST_TRUST, min: MIN_TRUST, max: MAX_TRUST, shrink: 0.25 };
     let (end, p, _) = core::trust_region(
         start,
@@ -803,7 +912,7 @@ pub fn solve(eph: &Ephemeris, problem: &Problem, set: &Settings) -> Result<Solut
         |p: &Point, trust| {
             let feasible = p.lin.max_abs() <= set.feas_tol_km && p.ineq.iter().all(|r| r.c <= set.feas_tol_km);
             let mut entry = Iteration { merit: p.merit, max_defect_km: p.lin.max_abs(), propellant_kg: tr.sc.wet_mass_kg - p.z[tr.node(tr.n()) + 6], trust_radius: trust, accepted: false };
-            let Some((dz, model)) = tr.subproblem(p, &scales, trust, mu) else {
+            let Some(Step { dz, model, lambda }) = tr.subproblem(p, &scales, trust, mu, &hess) else {
                 history.push(entry);
                 return Ok(Trial::Reject);
             };
@@ -814,18 +923,41 @@ pub fn solve(eph: &Ephemeris, problem: &Problem, set: &Settings) -> Result<Solut
             }
             let mut zt: Vec<f64> = p.z.iter().zip(&dz).map(|(a, d)| a + d).collect();
             tr.project(&mut zt);
-            let trial = match tr.rows(&zt, false) {
-                Ok((lin, ineq)) => Some(tr.merit(&zt, &lin, &ineq, mu)),
-                // A trial whose segments cannot be flown is a rejected step.
-                Err(EphemError::Integration { .. }) => None,
-                Err(e) => return Err(e),
+            // From a nearly feasible point the step is restored to feasibility before it is
+            // measured (the linear model's second-order defects would otherwise cost more merit
+            // than the step gains, the more so the closer to the optimum: steps shrink to
+            // nothing, the Maratos effect of exact penalties).
+            let zt = if p.lin.max_abs() <= RESTORE_FROM_KM {
+                match core::restore(&tr, zt.clone(), &restore_scales(&zt), &bounds, RESTORE_TOL_KM.min(set.feas_tol_km), RESTORE_ITERATIONS, &mut restore_steps)? {
+                    Some((mut zr, _)) => {
+                        tr.project(&mut zr);
+                        Some(zr)
+                    }
+                    None => None,
+                }
+            } else {
+                Some(zt)
             };
+            let trial = match zt.as_ref().map(|zt| tr.rows(zt, false)) {
+                Some(Ok((lin, ineq))) => Some(tr.merit(zt.as_ref().expect("a trial"), &lin, &ineq, mu)),
+                // A trial whose segments cannot be flown is a rejected step.
+                Some(Err(EphemError::Integration { .. })) | None => None,
+                Some(Err(e)) => return Err(e),
+            };
+            let zt = zt.unwrap_or_default();
             let outcome = match trial {
                 Some(m) if predicted > 0.0 && (p.merit - m) >= ACCEPT_RATIO * predicted => {
                     let ratio = (p.merit - m) / predicted;
                     let factor = if ratio > 0.75 { 2.0 } else if ratio < 0.25 { 0.5 } else { 1.0 };
                     entry.accepted = true;
-                    Trial::Accept { point: tr.point(zt, mu)?, radius_factor: factor, done: false }
+                    let next = tr.point(zt, mu)?;
+                    // The curvature from the step taken and the Lagrangian's gradients at both
+                    // ends, with the step's multipliers.
+                    let step: Vec<f64> = active.idx.iter().map(|&i| (next.z[i] - p.z[i]) / scales[i]).collect();
+                    let (g1, g0) = (lagrangian_gradient(&tr, &next, &lambda, &active, &scales), lagrangian_gradient(&tr, p, &lambda, &active, &scales));
+                    let dg: Vec<f64> = g1.iter().zip(&g0).map(|(a, b)| a - b).collect();
+                    bfgs_update(&mut hess, &step, &dg);
+                    Trial::Accept { point: next, radius_factor: factor, done: false }
                 }
                 _ => Trial::Reject,
             };
@@ -835,7 +967,10 @@ pub fn solve(eph: &Ephemeris, problem: &Problem, set: &Settings) -> Result<Solut
         &mut iterations,
     )?;
     let feasible = p.lin.max_abs() <= set.feas_tol_km && p.ineq.iter().all(|r| r.c <= set.feas_tol_km);
-    let at_dry = p.z[tr.node(tr.n()) + 6] <= tr.sc.dry_mass_kg() + 1e-9;
+    // Out of propellant: the last node at the dry mass, or controls that burn more than the
+    // tank holds (an infeasible point may keep its nodes' masses above what its flights leave).
+    let demand_kg: f64 = (0..tr.n()).map(|k| tr.sc.mass_flow_kg_s() * tr.segment(&p.z, k).throttle() * p.z[tr.ctrl(k) + 4]).sum();
+    let at_dry = p.z[tr.node(tr.n()) + 6] <= tr.sc.dry_mass_kg() + 1e-9 || demand_kg >= tr.sc.propellant_kg;
     let status = match (end, feasible) {
         (LoopEnd::MaxIterations, _) => Status::MaxIterations,
         (LoopEnd::Converged, true) => Status::Converged,
@@ -935,5 +1070,144 @@ mod tests {
         eprintln!("{} iterations, propellant {:.9} kg (the known control: {known_kg:.9} kg), {:.6} d", s.iterations, s.propellant_kg, s.tof_s / DAY);
         assert!(s.propellant_kg < known_kg);
         assert!(s.history.iter().any(|h| !h.accepted) && s.history.iter().filter(|h| h.accepted).count() > 3);
+    }
+
+    /// Settings whose flights are 100 times tighter than the defaults (rtol 1e-14), so that the
+    /// integrator's noise over a central difference stays below ~1e-8 of the partials.
+    fn tight() -> Settings {
+        let tol = moonhop_core::Tolerances { rtol: 1e-14, atol_km: 1e-8, atol_kms: 1e-14, ..Default::default() };
+        Settings { flight: thrust::Settings { tol, event_tol_s: 1e-9, ..thrust::Settings::default() }, ..Settings::default() }
+    }
+
+    /// Central-difference steps of the unknowns: position 1 km, velocity 1e-5 km/s, mass
+    /// 3e-3 kg (as the segment partials' test), the control and its bound 1e-3, a duration 1 s.
+    fn step(i: usize, tr: &Transcription) -> f64 {
+        if i < NODE * tr.n() {
+            [1.0, 1.0, 1.0, 1e-5, 1e-5, 1e-5, 3e-3][i % NODE]
+        } else if (i - NODE * tr.n()) % CONTROL == 4 {
+            1.0
+        } else {
+            1e-3
+        }
+    }
+    /// Tolerated difference between the rows' gradients and central differences of the rows,
+    /// relative to the column's largest entry (the end condition's partials are themselves
+    /// central differences, with steps a thousand times smaller).
+    const JAC_REL: f64 = 1e-6;
+
+    /// Every column of the rows' gradients (the defects, a capture's equalities and its
+    /// eccentricity and inclination rows) against central differences of the rows, at a
+    /// point off the solution with thrust in the Earth-velocity frame and in ICRF.
+    #[test]
+    fn val_jacobian_matches_central_differences() {
+        let (eph, mut problem, _) = small();
+        problem.segments[0] = SegmentPlan::arc(ThrustFrame::EarthVelocity, [0.5, -0.3, 0.4], 1.3 * DAY, 0.5 * DAY, 2.5 * DAY);
+        problem.segments[2].u = [-0.2, 0.6, 0.3];
+        problem.target = Target::Capture(Capture { periapsis_alt_km: 200.0, max_eccentricity: 0.9, incl_band_deg: Some((10.0, 30.0)) });
+        let tr = transcription(&eph, &problem, &tight()).unwrap();
+        let mut z = tr.first_guess().unwrap();
+        // Off the flight: every node moved.
+        for k in 1..=tr.n() {
+            let o = tr.node(k);
+            z[o] += 30.0 * k as f64;
+            z[o + 4] -= 2e-4;
+            z[o + 6] -= 1e-3;
+        }
+        let (lin, ineq) = tr.rows(&z, true).unwrap();
+        let base: Vec<&Row> = lin.eq.iter().chain(&ineq).collect();
+        assert_eq!(base.len(), NODE * tr.n() + 2 + 3);
+        let scales = tr.scales();
+        let (mut worst, mut checked) = (0.0f64, 0);
+        for i in (0..z.len()).filter(|&i| scales[i] > 0.0) {
+            let h = step(i, &tr);
+            let (mut zp, mut zm) = (z.clone(), z.clone());
+            zp[i] += h;
+            zm[i] -= h;
+            let ((lp, ip), (lm, im)) = (tr.rows(&zp, false).unwrap(), tr.rows(&zm, false).unwrap());
+            let fd: Vec<f64> = lp.eq.iter().chain(&ip).zip(lm.eq.iter().chain(&im)).map(|(a, b)| (a.c - b.c) / (2.0 * h)).collect();
+            let an: Vec<f64> = base.iter().map(|r| r.g.iter().filter(|(k, _)| *k == i).map(|(_, v)| v).sum()).collect();
+            let big = an.iter().chain(&fd).map(|x| x.abs()).fold(0.0, f64::max);
+            // A throttle bound moves no row (the flights see |u|); every other unknown does.
+            if (i - NODE * tr.n().min(i / NODE)) % CONTROL == 3 && i >= NODE * tr.n() {
+                assert_eq!(big, 0.0, "sigma {i}");
+                continue;
+            }
+            assert!(big > 0.0, "unknown {i} moves no row");
+            for (r, (a, f)) in an.iter().zip(&fd).enumerate() {
+                let rel = (a - f).abs() / big;
+                worst = worst.max(rel);
+                assert!(rel <= JAC_REL, "unknown {i}, row {r}: {a} vs {f}");
+            }
+            checked += 1;
+        }
+        eprintln!("{checked} columns, worst relative difference {worst:.2e}");
+        assert_eq!(checked, NODE * tr.n() + 2 * 4 + 1);
+    }
+
+    /// Bad input is a one-line `InvalidInput` naming the field.
+    #[test]
+    fn bad_input_names_the_field() {
+        let (eph, problem, _) = small();
+        let capture = |c: Capture| Problem { target: Target::Capture(c), ..problem.clone() };
+        let ok = Capture { periapsis_alt_km: 200.0, max_eccentricity: 0.9, incl_band_deg: None };
+        let plan = |f: &dyn Fn(&mut SegmentPlan)| {
+            let mut p = problem.clone();
+            f(&mut p.segments[0]);
+            p
+        };
+        let set = Settings::default();
+        let cases: Vec<(Problem, Settings, &str)> = vec![
+            (Problem { segments: Vec::new(), ..problem.clone() }, set, "segments"),
+            (plan(&|s| s.min_duration_s = -1.0), set, "segment duration bounds"),
+            (plan(&|s| s.max_duration_s = 0.1 * DAY), set, "segment duration bounds"),
+            (plan(&|s| s.max_duration_s = f64::NAN), set, "segment duration bounds"),
+            (plan(&|s| s.duration_s = f64::INFINITY), set, "duration_s"),
+            (plan(&|s| s.u = [0.9, 0.9, 0.0]), set, "u"),
+            (capture(Capture { periapsis_alt_km: -10.0, ..ok }), set, "periapsis_alt_km"),
+            (capture(Capture { periapsis_alt_km: 1e6, ..ok }), set, "periapsis_alt_km"),
+            (capture(Capture { max_eccentricity: 1.0, ..ok }), set, "max_eccentricity"),
+            (capture(Capture { incl_band_deg: Some((40.0, 30.0)), ..ok }), set, "incl_band_deg"),
+            (Problem { target: Target::State([f64::NAN; 6]), ..problem.clone() }, set, "target state"),
+            (problem.clone(), Settings { max_arc_s: Some(0.2 * DAY), ..set }, "segment duration bounds"),
+            (problem.clone(), Settings { min_coast_s: Some(-1.0), ..set }, "min_coast_s"),
+            (problem.clone(), Settings { penalty_per_km: 0.0, ..set }, "penalty_per_km"),
+            (problem.clone(), Settings { max_iterations: 0, ..set }, "max_iterations"),
+            (Problem { spacecraft: Spacecraft { thrust_n: -1.0, ..problem.spacecraft }, ..problem.clone() }, set, "thrust_n"),
+        ];
+        for (p, s, name) in cases {
+            match solve(&eph, &p, &s) {
+                Err(e @ EphemError::InvalidInput { name: n, .. }) => {
+                    assert_eq!(n, name, "{e}");
+                    assert!(!e.to_string().contains('\n'), "{e}");
+                }
+                other => panic!("{name}: {other:?}"),
+            }
+        }
+        // A shortest coast longer than a coast may last, and a release outside the kernel.
+        let p = Problem { release: Release { tdb_s: 4e9, ..problem.release }, ..problem.clone() };
+        assert!(matches!(solve(&eph, &p, &set), Err(EphemError::OutOfRange { .. })));
+    }
+
+    /// Every status is reached: the iteration budget, a tank too small for the target (the
+    /// optimum needs 9.5 g), and a target no thrust reaches in the fixed time.
+    #[test]
+    fn statuses_are_reached() {
+        let (eph, problem, _) = small();
+        let s = solve(&eph, &problem, &Settings { max_iterations: 3, ..Settings::default() }).unwrap();
+        assert_eq!((s.status, s.iterations, s.history.len()), (Status::MaxIterations, 3, 3));
+        let small_tank = Problem { spacecraft: Spacecraft { propellant_kg: 0.005, ..problem.spacecraft }, ..problem.clone() };
+        let s = solve(&eph, &small_tank, &Settings::default()).unwrap();
+        assert_eq!(s.status, Status::PropellantExceeded, "{:?}", s.history.last());
+        assert!(s.max_defect_km > 1.0);
+        let Target::State(mut far) = problem.target else { unreachable!() };
+        far[0] += 5e4;
+        let mut fixed = Problem { target: Target::State(far), ..problem.clone() };
+        for p in &mut fixed.segments {
+            p.min_duration_s = p.duration_s;
+            p.max_duration_s = p.duration_s;
+        }
+        let s = solve(&eph, &fixed, &Settings::default()).unwrap();
+        assert_eq!(s.status, Status::Infeasible, "{:?}", s.history.last());
+        assert!(s.max_defect_km > 1e4);
     }
 }
