@@ -44,20 +44,29 @@
 //! and solves, with Clarabel,
 //!
 //! ```text
-//! min  J(z) + dJ dz + mu (sum_r t_r + sum_i s_i)
+//! min  J(z) + dJ dz + dw' B dw / 2 + mu (sum_r t_r + sum_i s_i)
 //!      t_r >= |c_r + G_r dz|,  s_i >= max(0, g_i + H_i dz),  the constraints above,
-//!      |dz_j| <= Delta scale_j
+//!      |dw_j| <= Delta,  dw = dz / scale
 //! ```
 //!
 //! an exact l1 penalty (weight [`Settings::penalty_per_km`]) on the defects `c` and on the
 //! violated inequalities `g`, so that a start that misses its target by thousands of km still
-//! gets a step. A step is accepted when the true merit `J + mu (|c|_1 + |g+|_1)`, every segment
-//! flown again, falls by at least a tenth of the model's predicted decrease; the radius is then
-//! doubled above three quarters of it and halved below a quarter, and quartered after a
-//! rejection (the trust-region loop of the shooting's core, shared with the impulsive chains).
-//! The solve ends when the predicted decrease falls below [`Settings::opt_tol`] or the radius
-//! below [`MIN_TRUST`]: converged when every row is within [`Settings::feas_tol_km`], else
-//! infeasible (or out of propellant, when the last node sits at the dry mass).
+//! gets a step, and `B` a Powell-damped BFGS estimate of the Lagrangian's curvature (from the
+//! steps taken and the convex steps' multipliers; zero before the first pair). From a point
+//! whose rows are all within [`RESTORE_FROM_KM`] the step is first restored to feasibility by
+//! the shooting core's Levenberg-Marquardt restoration (the nodes, the durations and the
+//! controls of the arcs below full throttle move; bounds held), then measured: a step is
+//! accepted when the true merit `J + mu (|c|_1 + |g+|_1)`, every segment flown again, falls by
+//! at least a tenth of the model's predicted decrease; the radius is then doubled above three
+//! quarters of it and halved below a quarter, and quartered after a rejection (the core's
+//! trust-region loop, shared with the impulsive chains). The solve ends when the predicted
+//! decrease falls below [`Settings::opt_tol`] or the radius below [`MIN_TRUST`]: converged
+//! when every row is within [`Settings::feas_tol_km`], else infeasible (or out of
+//! propellant, [`Status::PropellantExceeded`]).
+//!
+//! NOTE: on the small problem of the tests (three segments over 4 d) the solve takes ~600
+//! iterations: near the optimum about a third of the trials fail their restoration and most
+//! steps are cut by the radius.
 
 use super::core::{self, Active, Cone, ConicProgram, Defects, Lin, LoopEnd, Row, Trial, TrustRadius, VEL_ROW_S};
 use crate::bodies::{Bodies, Gm, RealBodies};
@@ -96,7 +105,7 @@ pub const MIN_TRUST: f64 = 1e-9;
 /// A step is accepted when the merit falls by this fraction of the predicted decrease.
 const ACCEPT_RATIO: f64 = 0.1;
 /// A step is restored to feasibility when the point it starts from has no row above this, km.
-const RESTORE_FROM_KM: f64 = 1.0;
+pub const RESTORE_FROM_KM: f64 = 1.0;
 /// A restored step meets every row to this, km: below the feasibility tolerance, so that what
 /// the restoration leaves weighs less in the merit than what a step near the optimum gains,
 /// and above the integrator's noise (the rows of a restored point wander by ~5e-10 km: a
@@ -1209,5 +1218,46 @@ mod tests {
         let s = solve(&eph, &fixed, &Settings::default()).unwrap();
         assert_eq!(s.status, Status::Infeasible, "{:?}", s.history.last());
         assert!(s.max_defect_km > 1e4);
+    }
+
+    /// Tolerated relative difference between moonhop's optimal propellant and scipy SLSQP's.
+    const SLSQP_PROPELLANT_REL: f64 = 0.01;
+    /// The target as scipy flies the known control and as moonhop does, km: the same problem.
+    const SLSQP_TARGET_KM: f64 = 1e-2;
+
+    /// A number at the top level of the reference's JSON (indented by 2: `"key": value`).
+    fn json_number(text: &str, key: &str) -> f64 {
+        let pat = format!("\n  \"{key}\": ");
+        let at = text.find(&pat).unwrap_or_else(|| panic!("{key}")) + pat.len();
+        text[at..].split([',', '\n', '}']).next().unwrap().trim().parse().unwrap_or_else(|e| panic!("{key}: {e}"))
+    }
+
+    /// A list of numbers at the top level of the reference's JSON (`"key": [a, b, ...]`).
+    fn json_numbers(text: &str, key: &str) -> Vec<f64> {
+        let pat = format!("\n  \"{key}\": [");
+        let at = text.find(&pat).unwrap_or_else(|| panic!("{key}")) + pat.len();
+        text[at..text[at..].find(']').unwrap() + at].split(',').map(|x| x.trim().parse().unwrap()).collect()
+    }
+
+    /// The small problem solved by scipy SLSQP over the same problem with its own flights
+    /// (`scripts/reference/lowthrust_slsqp.py`, `data/reference/lowthrust/small_slsqp.json`):
+    /// the same start and target, and moonhop's optimal propellant within 1 % of SLSQP's.
+    #[test]
+    fn val_scipy_slsqp_small_problem() {
+        let text = include_str!("../../../../data/reference/lowthrust/small_slsqp.json");
+        assert!(text.contains("\"success\": true"), "the reference did not converge");
+        let (eph, problem, _) = small();
+        let Target::State(target) = problem.target else { unreachable!() };
+        let theirs = json_numbers(text, "target");
+        let start = json_numbers(text, "start");
+        assert_eq!(json_number(text, "t0_tdb_s"), problem.release.tdb_s);
+        assert_eq!(start[..3], problem.release.r_km[..]);
+        assert!(norm(sub([theirs[0], theirs[1], theirs[2]], [target[0], target[1], target[2]])) < SLSQP_TARGET_KM);
+        let s = solve(&eph, &problem, &Settings::default()).unwrap();
+        assert_eq!(s.status, Status::Converged);
+        let slsqp_kg = json_number(text, "propellant_kg");
+        let rel = (s.propellant_kg - slsqp_kg).abs() / slsqp_kg;
+        eprintln!("propellant: moonhop {:.9} kg, SLSQP {slsqp_kg:.9} kg, relative difference {rel:.2e}", s.propellant_kg);
+        assert!(rel < SLSQP_PROPELLANT_REL);
     }
 }
