@@ -64,9 +64,9 @@
 //! when every row is within [`Settings::feas_tol_km`], else infeasible (or out of
 //! propellant, [`Status::PropellantExceeded`]).
 //!
-//! NOTE: on the small problem of the tests (three segments over 4 d) the solve takes ~600
-//! iterations: near the optimum about a third of the trials fail their restoration and most
-//! steps are cut by the radius.
+//! NOTE: on the small problem of the tests (three segments over 4 d) the solve takes ~350
+//! iterations: most steps near the optimum are cut by the trust radius, and some trials fail
+//! their restoration at the rows' noise floor ([`RESTORE_TOL_KM`]).
 
 use super::core::{self, Active, Cone, ConicProgram, Defects, Lin, LoopEnd, Row, Trial, TrustRadius, VEL_ROW_S};
 use crate::bodies::{Bodies, Gm, RealBodies};
@@ -106,11 +106,12 @@ pub const MIN_TRUST: f64 = 1e-9;
 const ACCEPT_RATIO: f64 = 0.1;
 /// A step is restored to feasibility when the point it starts from has no row above this, km.
 pub const RESTORE_FROM_KM: f64 = 1.0;
-/// A restored step meets every row to this, km: below the feasibility tolerance, so that what
-/// the restoration leaves weighs less in the merit than what a step near the optimum gains,
-/// and above the integrator's noise (the rows of a restored point wander by ~5e-10 km: a
-/// tolerance of 1e-9 failed one restoration in three).
-const RESTORE_TOL_KM: f64 = 1e-8;
+/// A restored step meets every row to this, km (at most the feasibility tolerance). Not less:
+/// the rows' noise is ~1e-6 km-equivalent (mass rows: the integrator's ~1e-10 kg times
+/// [`MASS_ROW_KM_PER_KG`]; velocity rows ~1e-11 km/s times 1e5 s), and a tolerance of 1e-8
+/// failed about a third of the restorations near the optimum, their dampings all refused
+/// (629 iterations for the small problem of the tests, 349 with 1e-6, the same optimum).
+pub const RESTORE_TOL_KM: f64 = 1e-6;
 /// An arc whose throttle is within this of 1 keeps its control in a restoration.
 const SATURATED: f64 = 1e-6;
 /// Iterations of the restoration of a step from a nearly feasible point.
