@@ -336,7 +336,7 @@ class Database:
 
     # -- chains ------------------------------------------------------------------------------
 
-    def chains(self, start: Any, max_legs: int = 3, max_dv_kms: Optional[float] = None, **kw: Any) -> Any:
+    def chains(self, start: Any, max_legs: Optional[int] = None, max_dv_kms: Optional[float] = None, **kw: Any) -> Any:
         """Search chains of legs linked by lunar flybys, ballistic or, with ``max_dv_kms``
         (km/s per flyby), powered; see :func:`moonhop.chains.search`."""
         from .chains import search
