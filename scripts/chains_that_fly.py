@@ -105,6 +105,21 @@ def _database() -> str:
     return f"the shipped database (data/moonhop-default.parquet, sha `{sha[:8]}…`, {moonhop.Database.default().transfers.height:,} rows)"
 
 
+#: How the rows were measured and what came before them (the page's history).
+HISTORY = """The rows: the escapes of the first 8 dates from one run, the escapes of the last 3 and every
+capture from two runs after captures were limited to 2 legs (the escapes' code is the same in
+all three; `--searches` and `--skip-dates`, then `--from-log`). Builds and tests ran on the
+machine meanwhile: the *s* column is not a benchmark (benches/chain_fly.py is).
+
+Before: with the flights in batches of 8, flights whose last periapsis left the Moon's sphere
+of influence (up to 528,000 km up) counted as flying, and captures of up to 3 legs, 28 of 44
+calls returned 5 (means of 5 asked: escapes 4.7 and 4.4, captures 2.7 and 4.6 from 0.6 and 1.2
+km/s). With the sphere's rule and still 3 legs for captures (the first run of these rows,
+stopped after 8 dates), the captures from 0.6 km/s returned 5 in 0 of 8 calls (mean 1.9) and
+from 1.2 km/s in 3 of 7 (3.9). Before the screen, its fallback and the gravity ramp: 16 of 44
+(4.3, 4.1, 0.7, 2.1)."""
+
+
 def write_page(out: str, rows: List[str], n_dates: int) -> None:
     """docs/chains-that-fly.md from its table rows."""
     head = f"""# Chains that fly (DE421, the Moon's gravity)
@@ -130,6 +145,8 @@ cost. Reproduce with
     python scripts/chains_that_fly.py
 
 Measured on {_database()}.
+
+{HISTORY}
 
 - *fly*: chains returned (asked: 5).
 - *tried*: candidates flown, of those the model search proposed; *leg lost*: a leg did not
