@@ -25,6 +25,8 @@
 //!   as Horyu-VI's paper prints them) turned into thrust segments; the paper's Tables 1-3.
 //! - [`thrust_stm`]: the partials of a thrust segment's end state in its start state, control,
 //!   duration and start epoch (variational equations, saltation at the shadow switches).
+//! - [`thrust_track`]: a thrust flight from a release followed in pieces: its samples, its
+//!   arcs as flown between the shadow switches, its close approaches to the Moon.
 //! - [`sun_moved`]: DE421 with the Sun moved along its apparent orbit by a step of true
 //!   anomaly (Horyu-VI's Sun–Earth–Moon configurations), and the Sun–Earth–Moon angle.
 //! - [`shadow`]: conical shadows of the Earth and the Moon (umbra, penumbra, lit fraction).
@@ -59,6 +61,7 @@ pub mod sun_moved;
 pub mod sweep;
 pub mod thrust;
 pub mod thrust_stm;
+pub mod thrust_track;
 pub mod time;
 pub mod windows;
 

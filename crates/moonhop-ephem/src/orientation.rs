@@ -40,9 +40,15 @@ pub fn moon_pole(tdb_s: TdbSeconds) -> Vec3 {
 pub fn se_rot_axes(eph: &Ephemeris, tdb_s: TdbSeconds) -> Result<[Vec3; 3]> {
     eph.check_epoch(tdb_s)?;
     let (rs, vs) = eph.sun_state_unchecked(tdb_s);
-    let x = unit([-rs[0], -rs[1], -rs[2]]);
-    let z = unit(cross(rs, vs));
-    Ok([x, cross(z, x), z])
+    Ok(se_rot_axes_of(rs, vs))
+}
+
+/// The axes of [`se_rot_axes`] for a geocentric Sun at `sun_r_km` moving at `sun_v_kms` (any
+/// Sun: DE421's, or one moved along its orbit, [`crate::sun_moved`]); rows, from ICRF.
+pub fn se_rot_axes_of(sun_r_km: Vec3, sun_v_kms: Vec3) -> [Vec3; 3] {
+    let x = unit([-sun_r_km[0], -sun_r_km[1], -sun_r_km[2]]);
+    let z = unit(cross(sun_r_km, sun_v_kms));
+    [x, cross(z, x), z]
 }
 
 /// Geocentric ICRF positions (km) at TDB epochs in the real `se-rot` frame ([`se_rot_axes`]).

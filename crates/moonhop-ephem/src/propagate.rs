@@ -52,27 +52,40 @@ fn point_mass(mu: f64, d: Vec3, a: &mut Vec3, g: Option<&mut Mat3>) {
     }
 }
 
+/// The tidal (third-body) acceleration of a body of GM `mu` at geocentric `p` on geocentric
+/// `r`, `-mu ((r - p)/|r - p|^3 + p/|p|^3)` (its direct pull minus the Earth's, the indirect
+/// term), added into `a`; with `g`, its gradient in `r` (the direct term's alone) added in.
+#[inline(always)]
+fn third_body(mu: f64, r: Vec3, p: Vec3, a: &mut Vec3, g: Option<&mut Mat3>) {
+    point_mass(mu, [r[0] - p[0], r[1] - p[1], r[2] - p[2]], a, g);
+    let pp = dot(p, p);
+    let k = mu / (pp * pp.sqrt());
+    for i in 0..3 {
+        a[i] -= k * p[i];
+    }
+}
+
 impl<B: Bodies> Force<'_, B> {
     /// The acceleration at `r` and time `t_s`; with `grad`, the gravity gradient into it.
     #[inline]
     pub fn acceleration(&self, t_s: f64, r: Vec3, mut grad: Option<&mut Mat3>) -> Vec3 {
         let mut a = [0.0; 3];
         point_mass(self.gm.earth, r, &mut a, grad.as_deref_mut());
-        let third = |mu: f64, p: Vec3, a: &mut Vec3, g: Option<&mut Mat3>| {
-            point_mass(mu, [r[0] - p[0], r[1] - p[1], r[2] - p[2]], a, g);
-            // The Earth's indirect acceleration toward the body (no gradient in r).
-            let pp = dot(p, p);
-            let k = mu / (pp * pp.sqrt());
-            for i in 0..3 {
-                a[i] -= k * p[i];
-            }
-        };
         if self.moon_gravity {
-            third(self.gm.sun, self.bodies.sun_km(t_s), &mut a, grad.as_deref_mut());
-            third(self.gm.moon, self.bodies.moon_km(t_s), &mut a, grad);
+            third_body(self.gm.sun, r, self.bodies.sun_km(t_s), &mut a, grad.as_deref_mut());
+            third_body(self.gm.moon, r, self.bodies.moon_km(t_s), &mut a, grad);
         } else {
-            third(self.gm.sun, self.bodies.sun_km(t_s), &mut a, grad);
+            third_body(self.gm.sun, r, self.bodies.sun_km(t_s), &mut a, grad);
         }
+        a
+    }
+
+    /// The Sun's gradient (tidal) acceleration at geocentric `r` and time `t_s`,
+    /// `g_S = -muS ((r - rS)/|r - rS|^3 + rS/|rS|^3)`, km/s^2: the solar term of
+    /// [`Self::acceleration`] alone (Horyu-VI's trajectory paper, Eq. (9), its Fig. 5).
+    pub fn sun_gradient_kms2(&self, t_s: f64, r: Vec3) -> Vec3 {
+        let mut a = [0.0; 3];
+        third_body(self.gm.sun, r, self.bodies.sun_km(t_s), &mut a, None);
         a
     }
 }
@@ -357,6 +370,28 @@ mod tests {
 
     fn force(b: &ModelBodies, moon_gravity: bool) -> Force<'_, ModelBodies> {
         Force { bodies: b, gm: Gm::MODEL, moon_gravity }
+    }
+
+    /// The Sun's gradient acceleration is the quadrupole tide `muS/|rS|^3 (3 (r . s) s - r)`
+    /// (`s` the Sun's direction) to first order in `|r|/|rS|`, and the solar term of the force:
+    /// the force with the Earth's and the Moon's GM set to zero.
+    #[test]
+    fn val_sun_gradient_is_the_solar_tide() {
+        let b = ModelBodies::new([0.1, 0.2, 1.0], [1.0, 0.0, 0.0], 0.7);
+        let f = force(&b, true);
+        let r = [3.0e5, -2.5e5, 4.0e4];
+        let t = 1.0e6;
+        let g = f.sun_gradient_kms2(t, r);
+        let rs = b.sun_km(t);
+        let d = dot(rs, rs).sqrt();
+        let s = [rs[0] / d, rs[1] / d, rs[2] / d];
+        let k = f.gm.sun / (d * d * d);
+        let rs_dot = dot(r, s);
+        let tide = [0, 1, 2].map(|i| k * (3.0 * rs_dot * s[i] - r[i]));
+        let rel = ((0..3).map(|i| (g[i] - tide[i]).powi(2)).sum::<f64>() / dot(tide, tide)).sqrt();
+        assert!(rel < 3.0 * dot(r, r).sqrt() / d, "relative difference {rel}");
+        let sun_only = Force { gm: Gm { earth: 0.0, moon: 0.0, ..Gm::MODEL }, ..f };
+        assert_eq!(sun_only.acceleration(t, r, None), g);
     }
 
     /// The sensitivities against central differences of the plain propagation.

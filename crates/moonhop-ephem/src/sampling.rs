@@ -51,7 +51,7 @@ impl Sampling {
     }
 
     /// The step after the state `y` at `t_s`.
-    fn step_s<B: Bodies>(&self, force: &Force<'_, B>, t_s: f64, y: &[f64; 6]) -> f64 {
+    pub(crate) fn step_s<B: Bodies>(&self, force: &Force<'_, B>, t_s: f64, y: &[f64; 6]) -> f64 {
         (self.step_fraction * time_scale_s(force, t_s, y)).clamp(MIN_STEP_S, self.max_step_s)
     }
 }

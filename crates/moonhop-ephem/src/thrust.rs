@@ -140,6 +140,12 @@ impl Spacecraft {
         self.thrust_n / (self.isp_s * G0_M_S2)
     }
 
+    /// The thrust acceleration `1e-3 F throttle / m` at mass `m_kg` and `throttle` (`|u|`),
+    /// km/s^2.
+    pub fn thrust_acceleration_kms2(&self, throttle: f64, m_kg: f64) -> f64 {
+        self.thrust_n * KM_PER_M * throttle / m_kg
+    }
+
     /// The velocity change of thrusting from the wet mass down to `m_kg`, `c ln(m0 / m)`, km/s.
     pub fn delta_v_kms(&self, m_kg: f64) -> f64 {
         self.exhaust_speed_kms() * (self.wet_mass_kg / m_kg).ln()

@@ -719,6 +719,24 @@ pub fn fly_pool(max_tried: Option<usize>, screen: bool) -> usize {
     moonhop_ephem::fly::Settings { max_tried: max_tried.unwrap_or(d.max_tried), screen: if screen { d.screen } else { None }, ..d }.pool()
 }
 
+/// The release at `epoch` (ISO 8601, UTC unless it names a time scale) of exactly one of
+/// `state` (geocentric ICRF, km, km/s) or `elements` with `mu_km3_s2`
+/// (`moonhop_ephem::release::Release::from_state` / `from_elements`).
+pub(crate) fn release_of(epoch: &str, state: Option<[f64; 6]>, elements: Option<[f64; 6]>, mu_km3_s2: Option<f64>) -> Result<moonhop_ephem::release::Release, Failure> {
+    use moonhop_ephem::release::{Elements, Release};
+    let t0 = parse_tdb_seconds(epoch)?;
+    Ok(match (state, elements, mu_km3_s2) {
+        (Some(s), None, None) => Release::from_state(t0, [s[0], s[1], s[2]], [s[3], s[4], s[5]])?,
+        (Some(_), None, Some(_)) => return Err(Failure::Input("invalid mu_km3_s2: it goes with elements, not with a state".into())),
+        (None, Some(e), Some(mu)) => {
+            let el = Elements { a_km: e[0], e: e[1], i_deg: e[2], raan_deg: e[3], argp_deg: e[4], nu_deg: e[5] };
+            Release::from_elements(t0, &el, mu)?
+        }
+        (None, Some(_), None) => return Err(Failure::Input("invalid mu_km3_s2 = None: elements need the mu they were written with".into())),
+        (Some(_), Some(_), _) | (None, None, _) => return Err(Failure::Input("invalid release: give exactly one of state and elements".into())),
+    })
+}
+
 /// A release flown in DE421 with the Moon's gravity to its first lunar periapsis inside the
 /// Moon's sphere of influence (`moonhop_ephem::release::first_periapsis`). The release is at
 /// `epoch` (ISO 8601, UTC unless it names a time scale: `... TDB`), given as exactly one of
@@ -737,24 +755,12 @@ pub fn first_flyby<'py>(
     mu_km3_s2: Option<f64>,
     max_days: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
-    use moonhop_ephem::release::{Elements, Release, Settings, first_periapsis};
+    use moonhop_ephem::release::{Settings, first_periapsis};
     let k = &eph.get().kernel;
     let (rel, f) = py
         .detach(|| {
             guarded(|| {
-                let t0 = parse_tdb_seconds(&epoch)?;
-                let rel = match (state, elements, mu_km3_s2) {
-                    (Some(s), None, None) => Release::from_state(t0, [s[0], s[1], s[2]], [s[3], s[4], s[5]])?,
-                    (Some(_), None, Some(_)) => return Err(Failure::Input("invalid mu_km3_s2: it goes with elements, not with a state".into())),
-                    (None, Some(e), Some(mu)) => {
-                        let el = Elements { a_km: e[0], e: e[1], i_deg: e[2], raan_deg: e[3], argp_deg: e[4], nu_deg: e[5] };
-                        Release::from_elements(t0, &el, mu)?
-                    }
-                    (None, Some(_), None) => return Err(Failure::Input("invalid mu_km3_s2 = None: elements need the mu they were written with".into())),
-                    (Some(_), Some(_), _) | (None, None, _) => {
-                        return Err(Failure::Input("invalid release: give exactly one of state and elements".into()));
-                    }
-                };
+                let rel = release_of(&epoch, state, elements, mu_km3_s2)?;
                 let set = Settings { max_days, ..Settings::default() };
                 let f = first_periapsis(k, &rel, &set)?;
                 Ok((rel, f))

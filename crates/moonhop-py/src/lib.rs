@@ -13,6 +13,7 @@ mod chains;
 mod correct;
 mod ephem;
 mod errors;
+mod lowthrust;
 mod oem;
 mod pattern;
 mod tables;
@@ -458,5 +459,12 @@ fn _moonhop(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(oem::gravity_samples, m)?)?;
     m.add_function(wrap_pyfunction!(oem::leg_samples, m)?)?;
     m.add_function(wrap_pyfunction!(oem::write_oem, m)?)?;
+    m.add_function(wrap_pyfunction!(lowthrust::spacecraft_preset, m)?)?;
+    m.add_function(wrap_pyfunction!(lowthrust::spacecraft_check, m)?)?;
+    m.add_function(wrap_pyfunction!(lowthrust::spacecraft_delta_v, m)?)?;
+    m.add_function(wrap_pyfunction!(lowthrust::horyu_vi_table, m)?)?;
+    m.add_function(wrap_pyfunction!(lowthrust::arc_table_columns, m)?)?;
+    m.add_function(wrap_pyfunction!(lowthrust::release_state, m)?)?;
+    m.add_function(wrap_pyfunction!(lowthrust::fly_arcs, m)?)?;
     Ok(())
 }
