@@ -47,6 +47,13 @@ __all__ = [
     "leg_samples",
     "sampling_defaults",
     "write_oem",
+    "spacecraft_preset",
+    "spacecraft_check",
+    "spacecraft_delta_v",
+    "horyu_vi_table",
+    "arc_table_columns",
+    "release_state",
+    "fly_arcs",
     "next_date_with_phase",
     "flybys",
     "max_bend",
@@ -446,3 +453,29 @@ def merge(
     Refuses shards of different configs, overlapping shards, an incomplete set and an ``out`` of
     another config. Keys as :func:`build` without the ``items_*``, ``up_to_date`` and ``wall_s``.
     """
+
+def spacecraft_preset(name: str) -> Tuple[float, float, float, float, bool]:
+    """A spacecraft constant of ``moonhop_ephem::thrust::Spacecraft`` (``lunah_map``, ``horyu_vi``):
+    (wet_mass_kg, thrust_n, isp_s, propellant_kg, solar_electric)."""
+
+def spacecraft_check(c: Tuple[float, float, float, float, bool]) -> Tuple[float, float, float]:
+    """Checks a spacecraft; returns its dry mass (kg), exhaust speed (km/s), mass flow (kg/s)."""
+
+def spacecraft_delta_v(c: Tuple[float, float, float, float, bool], m_kg: float) -> float:
+    """The Δv of thrusting from the wet mass down to ``m_kg``, km/s."""
+
+def horyu_vi_table(n: int) -> str:
+    """Horyu-VI's arc table ``n`` (1, 2 or 3) as its paper prints it."""
+
+def arc_table_columns(text: Optional[str] = None, rows: Optional[Sequence[Sequence[float]]] = None) -> Dict[str, Any]:
+    """An arc table read from ``text`` or ``rows`` (duration_days, alpha_deg, beta_deg, throttle),
+    with each arc's unit direction in ICRF."""
+
+def release_state(epoch: str, state: Optional[Sequence[float]] = None, elements: Optional[Sequence[float]] = None,
+                  mu_km3_s2: Optional[float] = None) -> Tuple[float, str, List[float]]:
+    """A release's (tdb_s, date UTC, state) from a state or elements with ``mu_km3_s2``."""
+
+def fly_arcs(eph: Ephemeris, c: Tuple[float, float, float, float, bool], tdb_s: float, state: Sequence[float],
+             rows: Sequence[Sequence[float]], sun_shift_deg: float = 0.0, coast_after_days: float = 0.0,
+             step_fraction: Optional[float] = None, max_step_s: Optional[float] = None) -> Dict[str, Any]:
+    """An arc table flown from a release in DE421 with the Moon's gravity (see ``moonhop.lowthrust.fly``)."""

@@ -14,6 +14,10 @@ matplotlib Axes, so that plots can be overlaid, arranged in subplots and saved b
 - :func:`chain`: the legs of a flyby chain, one colour per leg, in a frame common to every leg.
 - :func:`globe`: departure and arrival v-infinity vectors in the Moon's (Rhat, Vhat) plane.
 - :func:`launch_window`: the cost of the best chain that flies against the launch date.
+- :func:`lowthrust_trajectory`, :func:`lowthrust_accelerations`, :func:`lowthrust_mass`: a
+  low-thrust flight (:class:`moonhop.lowthrust.LowThrustFlight`): its path in ICRF or in the
+  Sun–Earth rotating frame with the thrust arcs drawn thicker, its thrust and solar-gradient
+  accelerations over time (Horyu-VI's Fig. 5), its mass over time.
 
 Conventions (SPEC §1, §6): positions are Earth-centred, in km and drawn in units of
 ``km_per_unit`` km (default 10^6 km, named in the axis labels); angles in degrees; ``theta0``
@@ -40,7 +44,8 @@ from ._propagate import propagate
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
-__all__ = ["chain", "coverage", "ephemeris_chain", "flyby_dv", "globe", "tof_vs_theta0", "trajectory", "vinf_f_vs_theta0", "vs_theta0"]
+__all__ = ["chain", "coverage", "ephemeris_chain", "flyby_dv", "globe", "lowthrust_accelerations", "lowthrust_mass",
+           "lowthrust_trajectory", "tof_vs_theta0", "trajectory", "vinf_f_vs_theta0", "vs_theta0"]
 
 _C = constants()
 A_MOON_KM: float = _C["a_moon_km"]
@@ -901,5 +906,86 @@ def globe(
     ax.set_ylabel("v∞ · Vhat (km/s), along the Moon's motion >0")
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(True, lw=0.3, alpha=0.5)
+    ax.legend(fontsize="small", loc="best")
+    return ax
+
+
+# --------------------------------------------------------------------------------------------
+# Low thrust
+
+
+def _days(flight: Any) -> npt.NDArray[np.float64]:
+    """Days since the release of each sample of a :class:`moonhop.lowthrust.LowThrustFlight`."""
+    t: npt.NDArray[np.float64] = (flight.trajectory["tdb_s"].to_numpy() - flight.release.tdb_s) / SECONDS_PER_DAY
+    return t
+
+
+def lowthrust_trajectory(flight: Any, frame: str = "icrf", km_per_unit: float = 1e6, legend: bool = True,
+                         ax: Optional["Axes"] = None) -> "Axes":
+    """A low-thrust flight's path projected on the x-y plane of ``frame``: ``"icrf"``
+    (geocentric ICRF, its equator) or ``"se-rot"`` (the Sun–Earth rotating frame of the flight's
+    Sun: x away from the Sun, the plane of the Sun's apparent orbit; the trajectory's
+    ``x_se_km``, ``y_se_km``). Coasts and shadows thin and grey, thrust arcs thick and
+    coloured (gid ``"moonhop-thrust"``), the whole path gid ``"moonhop-trajectory"``, the close
+    approaches to the Moon dots (gid ``"moonhop-approach"``), the Earth gid ``"moonhop-earth"``.
+    Returns the Axes."""
+    frame = text("frame", frame)
+    if frame not in ("icrf", "se-rot"):
+        raise InvalidInputError(f"invalid frame = {frame!r}: expected 'icrf' or 'se-rot'")
+    km_per_unit = _positive("km_per_unit", km_per_unit)
+    ax = _axes(ax, (7.0, 7.0))
+    tr = flight.trajectory
+    xc, yc = ("x_km", "y_km") if frame == "icrf" else ("x_se_km", "y_se_km")
+    x, y = tr[xc].to_numpy() / km_per_unit, tr[yc].to_numpy() / km_per_unit
+    on = tr["thrusting"].to_numpy()
+    ax.plot(x, y, color="0.55", lw=0.8, gid="moonhop-trajectory", label="coast or shadow", zorder=3)
+    # The thrust arcs: each run of thrusting samples, joined to the sample that ends it.
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(np.int8), [0]])))
+    for k, (a, b) in enumerate(zip(edges[::2], edges[1::2])):
+        stop = min(b + 1, len(x))
+        ax.plot(x[a:stop], y[a:stop], color="tab:blue", lw=2.2, gid="moonhop-thrust", zorder=4,
+                label="thrust" if k == 0 else None)
+    ax.plot([0.0], [0.0], "o", color="tab:green", ms=6, gid="moonhop-earth", label="Earth", zorder=5)
+    ap = flight.approaches
+    if ap.height:
+        idx = np.searchsorted(tr["tdb_s"].to_numpy(), ap["tdb_s"].to_numpy()).clip(0, len(x) - 1)
+        ax.plot(x[idx], y[idx], "o", color="0.2", ms=4, gid="moonhop-approach", label="closest to the Moon", zorder=6)
+    ax.set_aspect("equal", adjustable="datalim")
+    u = _unit_label(km_per_unit)
+    names = ("x ICRF", "y ICRF") if frame == "icrf" else ("x se-rot (anti-Sun)", "y se-rot")
+    ax.set_xlabel(f"{names[0]} ({u})")
+    ax.set_ylabel(f"{names[1]} ({u})")
+    ax.set_title(f"low thrust from {flight.release.date[:10]}, Sun moved {flight.sun_shift_deg:g} deg, {frame}", fontsize="medium")
+    if legend:
+        ax.legend(fontsize="small", loc="best")
+    return ax
+
+
+def lowthrust_accelerations(flight: Any, ax: Optional["Axes"] = None) -> "Axes":
+    """The norms of the thrust acceleration (gid ``"moonhop-thrust-acceleration"``) and of the
+    Sun's gradient acceleration (gid ``"moonhop-sun-gradient"``) of a low-thrust flight against
+    the days since the release, log scale, km/s^2 (Horyu-VI's trajectory paper, Fig. 5).
+    Returns the Axes."""
+    ax = _axes(ax, (7.5, 4.0))
+    t = _days(flight)
+    tr = flight.trajectory
+    thrust = tr["thrust_kms2"].to_numpy().copy()
+    thrust[thrust <= 0.0] = np.nan
+    ax.semilogy(t, tr["sun_gradient_kms2"].to_numpy(), color="tab:red", gid="moonhop-sun-gradient", label="solar gradient")
+    ax.semilogy(t, thrust, color="tab:blue", gid="moonhop-thrust-acceleration", label="thrust")
+    ax.set_xlabel("days since release")
+    ax.set_ylabel("acceleration (km/s²)")
+    ax.legend(fontsize="small", loc="best")
+    return ax
+
+
+def lowthrust_mass(flight: Any, ax: Optional["Axes"] = None) -> "Axes":
+    """The mass of a low-thrust flight against the days since the release (gid
+    ``"moonhop-mass"``), the dry mass dashed. Returns the Axes."""
+    ax = _axes(ax, (7.5, 4.0))
+    ax.plot(_days(flight), flight.trajectory["mass_kg"].to_numpy(), color="tab:purple", gid="moonhop-mass", label="mass")
+    ax.axhline(flight.spacecraft.dry_mass_kg, color="0.5", ls="--", lw=0.8, label="dry mass")
+    ax.set_xlabel("days since release")
+    ax.set_ylabel("mass (kg)")
     ax.legend(fontsize="small", loc="best")
     return ax

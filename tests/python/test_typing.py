@@ -26,6 +26,6 @@ def test_stubs_match_the_compiled_module() -> None:
 def test_package_type_checks_strictly() -> None:
     files = [os.path.join("python", "moonhop", f) for f in
              ("__init__.py", "database.py", "chains.py", "_encounter.py", "_table.py", "dates.py", "ephemeris.py", "_checks.py",
-              "_propagate.py", "_transfer.py", "flyby.py", "build.py", "_data.py", "plot.py")]
+              "_propagate.py", "_transfer.py", "flyby.py", "build.py", "_data.py", "plot.py", "lowthrust.py")]
     p = run("mypy", "--strict", "--no-incremental", *files)
     assert p.returncode == 0, p.stdout + p.stderr
