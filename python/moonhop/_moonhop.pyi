@@ -54,6 +54,7 @@ __all__ = [
     "arc_table_columns",
     "release_state",
     "fly_arcs",
+    "thrust_arc_segments",
     "next_date_with_phase",
     "flybys",
     "max_bend",
@@ -479,3 +480,7 @@ def fly_arcs(eph: Ephemeris, c: Tuple[float, float, float, float, bool], tdb_s: 
              rows: Sequence[Sequence[float]], sun_shift_deg: float = 0.0, coast_after_days: float = 0.0,
              step_fraction: Optional[float] = None, max_step_s: Optional[float] = None) -> Dict[str, Any]:
     """An arc table flown from a release in DE421 with the Moon's gravity (see ``moonhop.lowthrust.fly``)."""
+
+def thrust_arc_segments(tdb_s: Sequence[float], states: Sequence[Sequence[float]], segment: Sequence[int]
+                        ) -> Tuple[List[Tuple[List[float], List[List[float]]]], List[List[str]]]:
+    """A thrust flight's samples cut into OEM segments, one per thrust segment: (segments, comments)."""

@@ -245,23 +245,11 @@ class LowThrustFlight:
         """The mass history: ``tdb_s``, ``date``, ``mass_kg``."""
         return self.trajectory.select("tdb_s", "date", "mass_kg")
 
-    def _oem_segments(self) -> tuple[List[Any], List[List[str]]]:
-        """One OEM segment per input arc (the thrust is discontinuous between them), each from
-        its first sample to the next arc's first."""
+    def _oem_segments(self) -> Any:
+        """One OEM segment per input arc (``moonhop_ephem::oem::thrust_arc_segments``)."""
         tr = self.trajectory
-        seg = tr["segment"].to_numpy()
-        t = tr["tdb_s"].to_numpy()
-        y = tr.select(_STATE_COLUMNS).to_numpy()
-        out, labels = [], []
-        for k in np.unique(seg):
-            idx = np.flatnonzero(seg == k)
-            stop = min(idx[-1] + 2, len(t))
-            sl = slice(int(idx[0]), int(stop))
-            if stop - idx[0] < 2:
-                continue
-            out.append((t[sl].tolist(), y[sl].tolist()))
-            labels.append([f"arc {int(k) + 1} of the arc table"])
-        return out, labels
+        return _moonhop.thrust_arc_segments(tr["tdb_s"].to_list(), tr.select(_STATE_COLUMNS).to_numpy().tolist(),
+                                            tr["segment"].to_list())
 
     def to_oem(self, path: PathLike, object_name: str = "MOONHOP", object_id: str = "MOONHOP", *,
                comments: Sequence[str] = (), interpolation: Optional[str] = "LAGRANGE",

@@ -9,6 +9,7 @@ mod chain;
 mod db;
 mod ephem;
 mod error;
+mod lowthrust;
 mod propagate;
 mod solve;
 mod sweep;
@@ -51,6 +52,8 @@ enum Command {
     /// A launch window: the best chain that flies (DE421, the Moon's gravity) from each date of
     /// a range, per objective (the best escape, the best capture).
     Sweep(sweep::Args),
+    /// Low-thrust trajectories (SPEC §10): thrust arcs flown from a release in DE421.
+    Lowthrust(lowthrust::Args),
 }
 
 fn run(cli: &Cli) -> anyhow::Result<()> {
@@ -67,6 +70,7 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
         Command::Windows(args) => ephem::run_windows(args),
         Command::Flyby(args) => ephem::run_flyby(args),
         Command::Sweep(args) => sweep::run(args),
+        Command::Lowthrust(args) => lowthrust::run(args),
     }
 }
 

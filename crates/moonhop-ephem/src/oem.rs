@@ -253,6 +253,28 @@ pub fn segments_from_arcs(arcs: Vec<Vec<(TdbSeconds, [f64; 6])>>, labels: &[Stri
         .collect()
 }
 
+/// A thrust flight's samples as OEM segments, one per thrust segment (the thrust, so the
+/// acceleration, jumps between them and an interpolator must not straddle the jump): samples
+/// (TDB s, state, the index of the segment flown from there) in time order; each OEM segment
+/// runs from its first sample to the next segment's first (the boundary is in both), its
+/// comment `arc k of the arc table` (from 1). A segment with a single sample (the last one's
+/// end, or a zero-length arc) is left out.
+pub fn thrust_arc_segments(samples: &[(TdbSeconds, [f64; 6], usize)]) -> Vec<OemSegment> {
+    let mut out = Vec::new();
+    let mut start = 0;
+    while start < samples.len() {
+        let k = samples[start].2;
+        let end = samples[start..].iter().position(|s| s.2 != k).map_or(samples.len(), |p| start + p);
+        let stop = (end + 1).min(samples.len());
+        if stop - start >= 2 {
+            let states = samples[start..stop].iter().map(|s| (s.0, s.1)).collect();
+            out.push(OemSegment { comments: vec![format!("arc {} of the arc table", k + 1)], states, useable: None });
+        }
+        start = end;
+    }
+    out
+}
+
 /// A chain flown with the Moon's gravity as OEM segments: one per leg, from a periapsis to the
 /// next ([`sample_nodes`], sampled by `sampling`), each with a comment naming its ends.
 pub fn shot_segments(eph: &Ephemeris, shot: &Shot, sampling: &Sampling, tol: &Tolerances) -> Result<Vec<OemSegment>> {
@@ -276,6 +298,19 @@ pub fn leg_labels(shot: &Shot) -> Vec<String> {
 
 #[cfg(test)]
 mod tests {
+    /// The samples of three thrust segments give three OEM segments that share their
+    /// boundary samples; a last sample alone (the end) makes none.
+    #[test]
+    fn thrust_arcs_share_their_boundaries() {
+        let y = [1.0; 6];
+        let s = [(0.0, y, 0), (1.0, y, 0), (2.0, y, 1), (3.0, y, 1), (4.0, y, 2), (5.0, y, 2)];
+        let segs = super::thrust_arc_segments(&s);
+        let times: Vec<Vec<f64>> = segs.iter().map(|g| g.states.iter().map(|x| x.0).collect()).collect();
+        assert_eq!(times, vec![vec![0.0, 1.0, 2.0], vec![2.0, 3.0, 4.0], vec![4.0, 5.0]]);
+        assert_eq!(segs[1].comments, vec!["arc 2 of the arc table".to_string()]);
+        assert!(super::thrust_arc_segments(&[(0.0, y, 0), (1.0, y, 1)]).len() == 1);
+    }
+
     use super::*;
 
     fn header() -> OemHeader {

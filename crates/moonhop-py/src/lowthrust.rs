@@ -237,3 +237,18 @@ pub fn fly_arcs<'py>(
     d.set_item("shadows", sh)?;
     Ok(d)
 }
+
+/// A thrust flight's samples (`tdb_s`, states (n, 6), the segment flown from each) cut into
+/// OEM segments, one per thrust segment (`moonhop_ephem::oem::thrust_arc_segments`): a list of
+/// (tdb_s, states) and one list of comment lines per segment.
+#[pyfunction]
+#[allow(clippy::type_complexity)]
+pub fn thrust_arc_segments(py: Python<'_>, tdb_s: Vec<f64>, states: Vec<[f64; 6]>, segment: Vec<usize>) -> PyResult<(Vec<(Vec<f64>, Vec<[f64; 6]>)>, Vec<Vec<String>>)> {
+    if tdb_s.len() != states.len() || segment.len() != states.len() {
+        return Err(crate::errors::invalid_input(py, format!("invalid samples: {} epochs, {} states, {} segment indices", tdb_s.len(), states.len(), segment.len())));
+    }
+    let samples: Vec<(f64, [f64; 6], usize)> = tdb_s.into_iter().zip(states).zip(segment).map(|((t, y), k)| (t, y, k)).collect();
+    let segs = moonhop_ephem::oem::thrust_arc_segments(&samples);
+    let labels = segs.iter().map(|s| s.comments.clone()).collect();
+    Ok((segs.into_iter().map(|s| s.states.into_iter().unzip()).collect(), labels))
+}

@@ -5,3 +5,4 @@ mod cli;
 mod db_cli;
 mod solve_cli;
 mod ephem_cli;
+mod lowthrust_cli;

@@ -1,0 +1,316 @@
+//! `moonhop lowthrust fly`: an arc table of thrust arcs flown from a release in DE421 with the
+//! Moon's gravity (`moonhop_ephem::thrust_track::fly_release`), the Sun optionally moved along
+//! its apparent orbit (Horyu-VI's configurations).
+
+use crate::ephem::{open, release_error, release_of};
+use crate::error::InputError;
+use moonhop_ephem::arc_table;
+use moonhop_ephem::oem::{OemHeader, thrust_arc_segments, write_oem_file};
+use moonhop_ephem::sampling::Sampling;
+use moonhop_ephem::shadow::Occulter;
+use moonhop_ephem::thrust::{FlightStatus, Segment, Settings, Spacecraft, ThrustFrame};
+use moonhop_ephem::thrust_track::{Impact, ReleaseFlight, fly_release};
+use moonhop_ephem::time::{from_tdb_seconds, parse_tdb_seconds, to_utc_string};
+use std::path::PathBuf;
+
+/// Low-thrust trajectories: thrust arcs flown from a release.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, clap::Subcommand)]
+pub enum Command {
+    /// Fly an arc table (durations and ICRF angles, as Horyu-VI's paper prints them) from a
+    /// release in DE421 with the Moon's gravity; print the arcs as flown, the close approaches
+    /// to the Moon and the propellant.
+    Fly(FlyArgs),
+}
+
+/// The spacecraft presets of `moonhop_ephem::thrust::Spacecraft`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Preset {
+    /// 14 kg wet, 1.5 kg of propellant, 0.65 mN at 1,200 s, solar-electric.
+    LunahMap,
+    /// 20 kg, the 3 kg tank, 600 uN at 1,000 s, solar-electric.
+    HoryuVi,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct FlyArgs {
+    /// The release's date, ISO 8601 (UTC unless it names a time scale: "2017-12-15T14:56:42.2 TDB").
+    #[arg(long, value_name = "DATE", allow_hyphen_values = true)]
+    pub date: String,
+    /// The geocentric ICRF state "x,y,z,vx,vy,vz" (km, km/s).
+    #[arg(long, value_name = "X,Y,Z,VX,VY,VZ", allow_hyphen_values = true, conflicts_with = "release_elements", required_unless_present = "release_elements")]
+    pub release_state: Option<String>,
+    /// Keplerian elements about the Earth, EME2000: "a,e,i,raan,argp,nu" (km, deg; a < 0 with e > 1).
+    #[arg(long, value_name = "A,E,I,RAAN,ARGP,NU", allow_hyphen_values = true, requires = "mu")]
+    pub release_elements: Option<String>,
+    /// The Earth's GM the elements were written with, km^3/s^2 (Horyu-VI's: 398600.4418).
+    #[arg(long, value_name = "MU", allow_hyphen_values = true, requires = "release_elements")]
+    pub mu: Option<f64>,
+    /// The arc table: one arc per line, "duration_days alpha_deg beta_deg [throttle]" (ICRF angles).
+    #[arg(long, value_name = "FILE", conflicts_with = "horyu_table", required_unless_present = "horyu_table")]
+    pub arcs: Option<PathBuf>,
+    /// Horyu-VI's Table 1, 2 or 3 as its trajectory paper prints it.
+    #[arg(long, value_name = "N", allow_hyphen_values = true)]
+    pub horyu_table: Option<i64>,
+    /// Move the Sun along its apparent orbit by this step of true anomaly from its DE421
+    /// position at the release, deg (Horyu-VI's Table 1: -30).
+    #[arg(long, value_name = "D", default_value_t = 0.0, allow_hyphen_values = true)]
+    pub sun_shift_deg: f64,
+    /// A coast flown after the last arc, days.
+    #[arg(long, value_name = "N", default_value_t = 0.0, allow_hyphen_values = true)]
+    pub coast_after_days: f64,
+    /// A spacecraft preset (default: horyu-vi, unless the engine is given by the flags below).
+    #[arg(long, value_enum, conflicts_with_all = ["thrust_n", "isp_s", "mass_kg", "propellant_kg"])]
+    pub spacecraft: Option<Preset>,
+    /// The engine's thrust, N (with --isp-s, --mass-kg and --propellant-kg; solar-electric).
+    #[arg(long, value_name = "N", allow_hyphen_values = true, requires_all = ["isp_s", "mass_kg", "propellant_kg"])]
+    pub thrust_n: Option<f64>,
+    /// The specific impulse, s.
+    #[arg(long, value_name = "S", allow_hyphen_values = true, requires = "thrust_n")]
+    pub isp_s: Option<f64>,
+    /// The wet mass at release, kg.
+    #[arg(long, value_name = "KG", allow_hyphen_values = true, requires = "thrust_n")]
+    pub mass_kg: Option<f64>,
+    /// The propellant that may be used, kg.
+    #[arg(long, value_name = "KG", allow_hyphen_values = true, requires = "thrust_n")]
+    pub propellant_kg: Option<f64>,
+    /// The DE421 kernel (default: $MOONHOP_EPHEMERIS, then skyfield-data's de421.bsp).
+    #[arg(long, value_name = "PATH", allow_hyphen_values = true)]
+    pub ephemeris: Option<PathBuf>,
+    /// Write the trajectory as a CCSDS OEM file (KVN, EARTH, ICRF, TDB; one segment per arc;
+    /// no mass: an OEM carries states only).
+    #[arg(long, value_name = "FILE")]
+    pub oem: Option<PathBuf>,
+    /// Print one JSON object instead of tables.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn utc(tdb_s: f64) -> String {
+    to_utc_string(from_tdb_seconds(tdb_s))
+}
+
+fn body(b: Occulter) -> &'static str {
+    match b {
+        Occulter::Earth => "earth",
+        Occulter::Moon => "moon",
+    }
+}
+
+/// The spacecraft of the flags.
+fn spacecraft(args: &FlyArgs) -> anyhow::Result<Spacecraft> {
+    let sc = match (args.spacecraft, args.thrust_n) {
+        (Some(Preset::LunahMap), _) => Spacecraft::LUNAH_MAP,
+        (Some(Preset::HoryuVi), _) | (None, None) => Spacecraft::HORYU_VI,
+        (None, Some(thrust_n)) => Spacecraft {
+            thrust_n,
+            isp_s: args.isp_s.unwrap_or(f64::NAN),
+            wet_mass_kg: args.mass_kg.unwrap_or(f64::NAN),
+            propellant_kg: args.propellant_kg.unwrap_or(f64::NAN),
+            solar_electric: true,
+        },
+    };
+    sc.validate().map_err(|e| match e {
+        moonhop_ephem::EphemError::InvalidInput { name, value, reason } => {
+            let flag = match name {
+                "wet_mass_kg" => "--mass-kg",
+                "thrust_n" => "--thrust-n",
+                "isp_s" => "--isp-s",
+                _ => "--propellant-kg",
+            };
+            anyhow::Error::from(InputError::new(flag, value, reason))
+        }
+        other => other.into(),
+    })?;
+    Ok(sc)
+}
+
+/// The arcs of `--arcs FILE` or `--horyu-table N`.
+fn arcs(args: &FlyArgs) -> anyhow::Result<Vec<arc_table::Arc>> {
+    let (flag, given, text) = match (&args.arcs, args.horyu_table) {
+        (Some(p), _) => {
+            let text = std::fs::read_to_string(p).map_err(|e| InputError::new("--arcs", p.display(), format!("cannot be read: {e}")))?;
+            ("--arcs", p.display().to_string(), text)
+        }
+        (None, Some(n)) => {
+            let text = match n {
+                1 => arc_table::HORYU_VI_TABLE_1,
+                2 => arc_table::HORYU_VI_TABLE_2,
+                3 => arc_table::HORYU_VI_TABLE_3,
+                _ => return Err(InputError::new("--horyu-table", n, "Horyu-VI's paper prints Tables 1, 2 and 3").into()),
+            };
+            ("--horyu-table", n.to_string(), text.to_string())
+        }
+        (None, None) => return Err(InputError::new("--arcs", "", "give --arcs FILE or --horyu-table N").into()),
+    };
+    let arcs = arc_table::parse(&text).map_err(|e| InputError::new(flag, &given, e.to_string()))?;
+    if arcs.is_empty() {
+        return Err(InputError::new(flag, given, "has no arc").into());
+    }
+    Ok(arcs)
+}
+
+fn status(f: &ReleaseFlight) -> &'static str {
+    match (f.track.impact, f.track.flight.status) {
+        (Some(Impact::Moon), _) => "moon_impact",
+        (Some(Impact::Earth), _) => "earth_impact",
+        (None, FlightStatus::PropellantExhausted { .. }) => "propellant_exhausted",
+        (None, FlightStatus::Completed) => "completed",
+    }
+}
+
+/// `moonhop lowthrust`.
+pub fn run(args: &Args) -> anyhow::Result<()> {
+    match &args.command {
+        Command::Fly(a) => run_fly(a),
+    }
+}
+
+/// `moonhop lowthrust fly`.
+pub fn run_fly(args: &FlyArgs) -> anyhow::Result<()> {
+    let t0 = parse_tdb_seconds(&args.date).map_err(|e| InputError::new("--date", &args.date, e.to_string()))?;
+    if !args.sun_shift_deg.is_finite() {
+        return Err(InputError::new("--sun-shift-deg", args.sun_shift_deg, "must be finite").into());
+    }
+    if !(args.coast_after_days.is_finite() && args.coast_after_days >= 0.0) {
+        return Err(InputError::new("--coast-after-days", args.coast_after_days, "must be finite and >= 0").into());
+    }
+    let sc = spacecraft(args)?;
+    let table = arcs(args)?;
+    let mut segments: Vec<Segment> = arc_table::to_segments(&table)?;
+    if args.coast_after_days > 0.0 {
+        segments.push(Segment::coast(args.coast_after_days * 86_400.0));
+    }
+    let release = release_of(t0, args.release_state.as_deref(), args.release_elements.as_deref(), args.mu)?;
+    let eph = open(args.ephemeris.as_deref())?;
+    let f = fly_release(&eph, &sc, &release, &segments, args.sun_shift_deg, &Settings::default(), &Sampling::default()).map_err(|e| match e {
+        moonhop_ephem::EphemError::InvalidInput { name: "release position", value, reason } => {
+            let flag = if args.release_state.is_some() { "--release-state" } else { "--release-elements" };
+            InputError::new(flag, value, reason).into()
+        }
+        other => release_error(other, args.release_state.as_deref(), args.release_elements.as_deref(), args.mu),
+    })?;
+    if let Some(path) = &args.oem {
+        let samples: Vec<(f64, [f64; 6], usize)> = f.samples.iter().map(|s| (s.tdb_s, std::array::from_fn(|i| s.sample.y[i]), s.sample.segment)).collect();
+        let mut header = OemHeader::new("MOONHOP", "MOONHOP");
+        header.comments = vec![
+            format!("moonhop lowthrust fly: arcs flown in DE421 with the Moon's gravity, Sun moved {} deg", args.sun_shift_deg),
+            format!("propellant {:.6} kg; the mass is not in this file (an OEM carries states only)", sc.wet_mass_kg - f.track.flight.y[6]),
+        ];
+        write_oem_file(path, &header, &thrust_arc_segments(&samples))?;
+    }
+    let tr = &f.track;
+    let used = sc.wet_mass_kg - tr.flight.y[6];
+    let end_tdb = release.tdb_s + tr.flight.t_s;
+    if args.json {
+        let arcs: Vec<serde_json::Value> = tr
+            .arcs
+            .iter()
+            .map(|a| {
+                serde_json::json!({
+                    "arc": a.segment + 1,
+                    "start_utc": utc(release.tdb_s + a.t0_s),
+                    "end_utc": utc(release.tdb_s + a.t1_s),
+                    "start_tdb_s": release.tdb_s + a.t0_s,
+                    "end_tdb_s": release.tdb_s + a.t1_s,
+                    "thrusting": a.thrusting,
+                    "shadow": a.shadow.map(body),
+                    "throttle": if a.thrusting { a.throttle } else { 0.0 },
+                    "frame": match a.frame { ThrustFrame::Icrf => "icrf", ThrustFrame::EarthVelocity => "earth_velocity", ThrustFrame::MoonVelocity => "moon_velocity" },
+                    "direction_icrf": a.direction_icrf,
+                })
+            })
+            .collect();
+        let approaches: Vec<serde_json::Value> = tr
+            .approaches
+            .iter()
+            .map(|p| {
+                serde_json::json!({
+                    "utc": utc(release.tdb_s + p.t_s),
+                    "tdb_s": release.tdb_s + p.t_s,
+                    "since_release_days": p.t_s / 86_400.0,
+                    "distance_km": p.distance_km,
+                    "alt_km": p.alt_km,
+                    "ecc": p.ecc,
+                    "vinf_kms": if p.vinf_kms.is_finite() { serde_json::json!(p.vinf_kms) } else { serde_json::Value::Null },
+                    "impact": p.impact,
+                    "state": p.y,
+                })
+            })
+            .collect();
+        let out = serde_json::json!({
+            "ephemeris": eph.path().display().to_string(),
+            "release": { "utc": utc(release.tdb_s), "tdb_s": release.tdb_s, "state": release.state() },
+            "spacecraft": { "wet_mass_kg": sc.wet_mass_kg, "thrust_n": sc.thrust_n, "isp_s": sc.isp_s, "propellant_kg": sc.propellant_kg, "solar_electric": sc.solar_electric },
+            "sun_shift_deg": args.sun_shift_deg,
+            "theta_sm0_deg": f.theta_sm0_deg,
+            "status": status(&f),
+            "end": { "utc": utc(end_tdb), "tdb_s": end_tdb, "state": tr.flight.y, "tof_days": tr.flight.t_s / 86_400.0 },
+            "propellant_kg": used,
+            "delta_v_kms": sc.delta_v_kms(tr.flight.y[6]),
+            "burn_days": tr.flight.burn_s / 86_400.0,
+            "shadow_crossings": tr.flight.shadows.len(),
+            "arcs": arcs,
+            "approaches": approaches,
+            "oem": args.oem.as_ref().map(|p| p.display().to_string()),
+        });
+        return crate::db::print(&(serde_json::to_string(&out)? + "\n"));
+    }
+    let mut s = format!(
+        "release {}; Sun moved {} deg (theta_sm0 {:+.3} deg); status {}\n",
+        utc(release.tdb_s),
+        args.sun_shift_deg,
+        f.theta_sm0_deg,
+        status(&f)
+    );
+    s += &format!("{:>3} {:<24} {:<24} {:>8} {:<14} {:>8} {:>8} {:>8}\n", "arc", "start_utc", "end_utc", "days", "engine", "dir_x", "dir_y", "dir_z");
+    for a in &tr.arcs {
+        let engine = match (a.thrusting, a.shadow) {
+            (true, _) => "on".to_string(),
+            (false, Some(b)) => format!("off ({} shadow)", body(b)),
+            (false, None) => "coast".to_string(),
+        };
+        let d = a.direction_icrf;
+        s += &format!(
+            "{:>3} {:<24} {:<24} {:>8.3} {:<14} {:>8.4} {:>8.4} {:>8.4}\n",
+            a.segment + 1,
+            utc(release.tdb_s + a.t0_s),
+            utc(release.tdb_s + a.t1_s),
+            (a.t1_s - a.t0_s) / 86_400.0,
+            engine,
+            d[0],
+            d[1],
+            d[2]
+        );
+    }
+    s += &format!("\n{:>3} {:<24} {:>8} {:>12} {:>12} {:>8} {:>9}\n", "#", "closest_utc", "day", "distance_km", "alt_km", "ecc", "vinf_kms");
+    for (k, p) in tr.approaches.iter().enumerate() {
+        s += &format!(
+            "{:>3} {:<24} {:>8.3} {:>12.1} {:>12.1} {:>8.4} {:>9.4}{}\n",
+            k + 1,
+            utc(release.tdb_s + p.t_s),
+            p.t_s / 86_400.0,
+            p.distance_km,
+            p.alt_km,
+            p.ecc,
+            p.vinf_kms,
+            if p.impact { " (impact)" } else { "" }
+        );
+    }
+    s += &format!(
+        "\npropellant {:.4} kg of {} kg (delta-v {:.2} m/s); engine on {:.3} d of {:.3} d; {} shadow crossings; end {}\n",
+        used,
+        sc.propellant_kg,
+        sc.delta_v_kms(tr.flight.y[6]) * 1e3,
+        tr.flight.burn_s / 86_400.0,
+        tr.flight.t_s / 86_400.0,
+        tr.flight.shadows.len(),
+        utc(end_tdb)
+    );
+    crate::db::print(&s)
+}
