@@ -207,7 +207,8 @@ class LowThrustFlight:
     ``approaches``: every local minimum of the distance to the Moon (and the sample inside it of
     an impact): ``date``, ``tdb_s``, ``since_release_days``, ``distance_km``, ``alt_km`` (above
     1737.4 km), ``ecc`` and ``vinf_kms`` (osculating selenocentric, DE421's GM of the Moon; NaN
-    v-infinity when bound), ``impact``, ``state`` (geocentric r, v, m). ``shadows``: the shadow
+    v-infinity when bound), ``impact``, ``inside_soi`` (within the Moon's sphere of influence),
+    ``state`` (geocentric r, v, m). ``shadows``: the shadow
     crossings (``date``, ``tdb_s``, ``segment``, ``entering``, ``body``). ``status``:
     ``completed``, ``propellant_exhausted``, ``moon_impact`` or ``earth_impact``."""
 
@@ -365,7 +366,7 @@ def fly(spacecraft: Spacecraft, release: Release, arcs: ArcTable, sun_shift_deg:
                                "state": pl.Series(ap["state"], dtype=pl.Array(pl.Float64, 7))},
                               schema_overrides={"tdb_s": pl.Float64, "since_release_days": pl.Float64, "distance_km": pl.Float64,
                                                 "alt_km": pl.Float64, "ecc": pl.Float64, "vinf_kms": pl.Float64,
-                                                "impact": pl.Boolean, "date": pl.String})
+                                                "impact": pl.Boolean, "inside_soi": pl.Boolean, "date": pl.String})
     sh = d["shadows"]
     shadows = pl.DataFrame(sh, schema_overrides={"tdb_s": pl.Float64, "date": pl.String, "segment": pl.Int64,
                                                  "entering": pl.Boolean, "body": pl.String})

@@ -140,3 +140,23 @@ def test_artemis_i_example(tmp_path) -> None:  # type: ignore[no-untyped-def]
     assert g["alt_km"][0] == pytest.approx(100.0, abs=1e-6) and g["alt_km"][-1] == pytest.approx(100.0, abs=1e-6)
     assert min(g["alt_km"]) >= 100.0 - 1e-6
     assert g["capture_dv_kms"] == pytest.approx(burn(g["vinf_in_kms"][-1]), rel=1e-12)
+
+
+def test_horyu_vi_table1_example(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """examples/horyu_vi_table1.py flies Table 1 as printed: its propellant is the mass flow
+    F / (Isp g0) of Horyu-VI's engine (600 uN, 1000 s) times the table's 81.539 d (all in
+    sunlight at full throttle), it says the arcs do not return to the Moon, and it saves its
+    three plots and the docs page."""
+    env = dict(os.environ, MPLBACKEND="Agg")
+    page = tmp_path / "page.md"
+    p = subprocess.run([sys.executable, os.path.join(_REPO, "examples", "horyu_vi_table1.py"), str(tmp_path), "--docs", str(page)],
+                       capture_output=True, text=True, env=env, cwd=str(tmp_path), timeout=600)
+    assert p.returncode == 0, p.stdout + p.stderr
+    used = 600e-6 / (1000.0 * 9.80665) * 81.539 * 86_400.0
+    line = [ln for ln in p.stdout.splitlines() if ln.strip().startswith("propellant, kg")][0]
+    assert float(line.split()[-1]) == pytest.approx(used, abs=1e-4)
+    assert "do not return to the Moon in DE421" in p.stdout
+    for name in ("trajectory", "accelerations", "mass"):
+        assert (tmp_path / f"horyu_vi_table1_{name}.png").stat().st_size > 10_000
+    words = " ".join(page.read_text().split())
+    assert "The printed arcs miss the Moon in DE421." in words and "a guess for the optimiser to re-target, not an answer" in words

@@ -328,3 +328,47 @@ def test_presets_are_the_papers() -> None:
     a, b = math.radians(131.268), math.radians(48.833)
     assert t1.arcs.row(3, named=True)["dir_z"] == pytest.approx(math.sin(b), abs=1e-15)
     assert t1.arcs.row(3, named=True)["dir_x"] == pytest.approx(math.cos(a) * math.cos(b), abs=1e-15)
+
+
+def test_plots_draw_the_thrust_arcs(flown: Any) -> None:
+    """The three plots (Agg): the thrust arcs are the thrusting samples (two runs here: the
+    coast between them is thin), both frames; the accelerations and the mass are the columns."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    for frame, cols in (("icrf", ("x_km", "y_km")), ("se-rot", ("x_se_km", "y_se_km"))):
+        ax = flown.plot_trajectory(frame)
+        thick = [ln for ln in ax.get_lines() if ln.get_gid() == "moonhop-thrust"]
+        assert len(thick) == 2
+        on = flown.trajectory.filter(flown.trajectory["thrusting"])
+        xs = np.concatenate([ln.get_xdata() for ln in thick])
+        assert np.isin(on[cols[0]].to_numpy() / 1e6, xs).all()
+        plt.close("all")
+    ax = flown.plot_accelerations()
+    g = [ln for ln in ax.get_lines() if ln.get_gid() == "moonhop-sun-gradient"][0]
+    assert np.array_equal(g.get_ydata(), flown.trajectory["sun_gradient_kms2"].to_numpy())
+    ax = flown.plot_mass()
+    m = [ln for ln in ax.get_lines() if ln.get_gid() == "moonhop-mass"][0]
+    assert np.array_equal(m.get_ydata(), flown.trajectory["mass_kg"].to_numpy())
+    plt.close("all")
+    with pytest.raises(moonhop.InvalidInputError):
+        flown.plot_trajectory("eci")
+
+
+def test_val_thrust_and_solar_gradient_accelerations(flown: Any, reference: Any) -> None:
+    """The columns of the paper's Fig. 5: the thrust acceleration ``1e-3 F |u| / m`` where the
+    engine is on, and the Sun's gradient ``-muS ((r - rS)/|r - rS|^3 + rS/|rS|^3)`` with the
+    reference's moved Sun, recomputed here at a few samples."""
+    sky = reference[0]
+    tr = flown.trajectory
+    for k in range(0, tr.height, max(1, tr.height // 7)):
+        r = tr.row(k, named=True)
+        t = r["tdb_s"] - t0_tdb_s()
+        thr = ROWS[r["segment"]][3] if r["thrusting"] else 0.0
+        assert r["thrust_kms2"] == pytest.approx(1e-3 * THRUST_N * thr / r["mass_kg"], rel=1e-12)
+        p = np.array([r["x_km"], r["y_km"], r["z_km"]])
+        s = sky.sun(t)
+        g = -GM_SUN * ((p - s) / np.linalg.norm(p - s) ** 3 + s / np.linalg.norm(s) ** 3)
+        assert r["sun_gradient_kms2"] == pytest.approx(float(np.linalg.norm(g)), rel=1e-6)

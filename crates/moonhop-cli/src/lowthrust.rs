@@ -239,6 +239,7 @@ pub fn run_fly(args: &FlyArgs) -> anyhow::Result<()> {
                     "ecc": p.ecc,
                     "vinf_kms": if p.vinf_kms.is_finite() { serde_json::json!(p.vinf_kms) } else { serde_json::Value::Null },
                     "impact": p.impact,
+                    "inside_soi": p.inside_soi,
                     "state": p.y,
                 })
             })

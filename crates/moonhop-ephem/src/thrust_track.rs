@@ -35,7 +35,7 @@ use crate::shadow::Occulter;
 use crate::sun_moved::{SunMoved, theta_sm_deg};
 use crate::thrust::{Flight, FlightStatus, STATE_LEN, Segment, Settings, ShadowCrossing, Spacecraft, ThrustFrame, check_flight, fly_segments};
 use crate::time::TdbSeconds;
-use moonhop_core::constants::{R_EARTH, R_MOON, SECONDS_PER_DAY};
+use moonhop_core::constants::{R_EARTH, R_MOON, SECONDS_PER_DAY, moon_soi_km};
 
 /// Location tolerance of a close approach to the Moon, s.
 pub const APPROACH_TOL_S: f64 = 1e-3;
@@ -62,6 +62,8 @@ pub struct Approach {
     pub vinf_kms: f64,
     /// Inside the Moon: the flight stopped here.
     pub impact: bool,
+    /// Inside the Moon's sphere of influence (`moonhop_core::constants::moon_soi_km`).
+    pub inside_soi: bool,
 }
 
 /// Which body a flight ended inside.
@@ -130,7 +132,8 @@ fn approach<B: Bodies>(b: &B, t_s: f64, y: &[f64; STATE_LEN], impact: bool) -> A
     let d = norm(rho);
     let energy2 = dot(u, u) - 2.0 * mu / d;
     let ecc = norm(eccentricity_vector(rho, u, mu));
-    Approach { t_s, y: *y, distance_km: d, alt_km: d - R_MOON, ecc, vinf_kms: if energy2 > 0.0 { energy2.sqrt() } else { f64::NAN }, impact }
+    let vinf_kms = if energy2 > 0.0 { energy2.sqrt() } else { f64::NAN };
+    Approach { t_s, y: *y, distance_km: d, alt_km: d - R_MOON, ecc, vinf_kms, impact, inside_soi: d < moon_soi_km() }
 }
 
 /// The unit ICRF direction of `segment` at the state `y` at `t_s` (zero for a coast).

@@ -224,6 +224,7 @@ pub fn fly_arcs<'py>(
     p.set_item("ecc", tr.approaches.iter().map(|x| x.ecc).collect::<Vec<_>>())?;
     p.set_item("vinf_kms", tr.approaches.iter().map(|x| x.vinf_kms).collect::<Vec<_>>())?;
     p.set_item("impact", tr.approaches.iter().map(|x| x.impact).collect::<Vec<_>>())?;
+    p.set_item("inside_soi", tr.approaches.iter().map(|x| x.inside_soi).collect::<Vec<_>>())?;
     p.set_item("state", tr.approaches.iter().map(|x| x.y.to_vec()).collect::<Vec<_>>())?;
     d.set_item("approaches", p)?;
 
