@@ -10,14 +10,15 @@
 //!
 //!     MOONHOP_EPHEMERIS=.../de421.bsp cargo run --release -p moonhop-ephem --example horyu_vi_table1
 
-use moonhop_core::constants::{R_MOON, moon_soi_km};
 use moonhop_ephem::bodies::{Bodies, RealBodies};
 use moonhop_ephem::ephemeris::Vec3;
 use moonhop_ephem::orientation::eccentricity_vector;
 use moonhop_ephem::propagate::Force;
 use moonhop_ephem::release::{self, Elements, MU_EARTH_HORYU_KM3_S2, Release, first_periapsis, first_periapsis_with};
 use moonhop_ephem::sun_moved::{SunMoved, theta_sm0_deg};
-use moonhop_ephem::thrust::{FlightStatus, Segment, Settings, Spacecraft, fly_segments};
+use moonhop_ephem::sampling::Sampling;
+use moonhop_ephem::thrust::{FlightStatus, Segment, Settings, Spacecraft};
+use moonhop_ephem::thrust_track::track;
 use moonhop_ephem::time::{from_tdb_seconds, parse_tdb_seconds, to_utc_string};
 use moonhop_ephem::{Ephemeris, arc_table};
 
@@ -37,137 +38,47 @@ fn dot(a: Vec3, b: Vec3) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
-/// A lunar periapsis (or the surface crossing of an impact) of a flight.
-struct Approach {
-    t_s: f64,
-    d_km: f64,
-    ecc: f64,
-    vinf_kms: f64,
-    impact: bool,
-}
-
-/// The flight's end and what it met.
-struct Tracked {
-    approaches: Vec<Approach>,
-    /// Time, state at the end of the last arc (before the coast after it).
-    t_f_s: f64,
-    y_f: [f64; 7],
-    burn_s: f64,
-    switches: usize,
-    exhausted: bool,
-}
-
-/// The selenocentric state of `y` at `t_s`.
-fn rel<B: Bodies>(b: &B, t_s: f64, y: &[f64; 7]) -> (Vec3, Vec3) {
-    let m = b.geometry(t_s).moon;
-    (sub([y[0], y[1], y[2]], m.r_km), sub([y[3], y[4], y[5]], m.v_kms))
-}
-
-fn approach<B: Bodies>(b: &B, t_s: f64, y: &[f64; 7], impact: bool) -> Approach {
-    let mu = b.gm().moon;
-    let (rho, u) = rel(b, t_s, y);
-    let d = dot(rho, rho).sqrt();
-    let e = eccentricity_vector(rho, u, mu);
-    let energy2 = dot(u, u) - 2.0 * mu / d;
-    Approach { t_s, d_km: d, ecc: dot(e, e).sqrt(), vinf_kms: if energy2 > 0.0 { energy2.sqrt() } else { f64::NAN }, impact }
-}
-
-/// Flies `segments` then a coast, in pieces short near the Moon (2 % of the distance at the
-/// relative speed, 30 s to 1 h), and locates every local minimum of the distance to the Moon
-/// (the radial rate from - to +, bisected on re-flights of the piece to 1 ms); stops at the
-/// first sample inside the Moon.
-fn track<B: Bodies>(force: &Force<'_, B>, sc: &Spacecraft, y0: [f64; 7], segments: &[Segment], set: &Settings) -> Tracked {
-    let b = force.bodies;
-    let radial = |t: f64, y: &[f64; 7]| {
-        let (rho, u) = rel(b, t, y);
-        dot(rho, u)
-    };
+fn print_flight<B: Bodies>(label: &str, force: &Force<'_, B>, t0: f64, sc: &Spacecraft, y0: [f64; 7], segments: &[Segment], set: &Settings) {
+    // The arcs, then a coast, followed by thrust_track::track (the close approaches located there).
     let mut all: Vec<Segment> = segments.to_vec();
     all.push(Segment::coast(COAST_AFTER_DAYS * DAY_S));
-    let n_arcs = segments.len();
-    let mut out = Tracked { approaches: Vec::new(), t_f_s: 0.0, y_f: y0, burn_s: 0.0, switches: 0, exhausted: false };
-    let (mut t, mut y) = (0.0, y0);
-    for (k, seg) in all.iter().enumerate() {
-        if k == n_arcs {
-            (out.t_f_s, out.y_f) = (t, y);
-        }
-        let t_end = t + seg.duration_s;
-        while t < t_end {
-            let (rho, u) = rel(b, t, &y);
-            let h = (0.02 * dot(rho, rho).sqrt() / dot(u, u).sqrt()).clamp(30.0, 3600.0).min(t_end - t);
-            let piece = |s: f64| fly_segments(force, sc, t, y, &[Segment { duration_s: s, ..*seg }], set).unwrap();
-            let f = piece(h);
-            out.burn_s += f.burn_s;
-            out.switches += f.shadows.len();
-            if f.status != FlightStatus::Completed {
-                out.exhausted = true;
-                (out.t_f_s, out.y_f) = (f.t_s, f.y);
-                return out;
-            }
-            let (rho1, _) = rel(b, f.t_s, &f.y);
-            if dot(rho1, rho1).sqrt() < R_MOON {
-                out.approaches.push(approach(b, f.t_s, &f.y, true));
-                if k < n_arcs {
-                    (out.t_f_s, out.y_f) = (f.t_s, f.y);
-                }
-                return out;
-            }
-            if radial(t, &y) < 0.0 && radial(f.t_s, &f.y) >= 0.0 {
-                let (mut lo, mut hi) = (0.0, h);
-                while hi - lo > 1e-3 {
-                    let mid = 0.5 * (lo + hi);
-                    let g = piece(mid);
-                    if radial(g.t_s, &g.y) < 0.0 { lo = mid } else { hi = mid }
-                }
-                let g = piece(hi);
-                out.approaches.push(approach(b, g.t_s, &g.y, false));
-            }
-            (t, y) = (f.t_s, f.y);
-        }
-    }
-    out
-}
-
-fn print_flight<B: Bodies>(label: &str, force: &Force<'_, B>, t0: f64, sc: &Spacecraft, y0: [f64; 7], segments: &[Segment], set: &Settings) {
-    let tr = track(force, sc, y0, segments, set);
+    let tr = track(force, sc, y0, &all, set, &Sampling::default()).unwrap();
     println!("\n{label}");
     println!("  {:<3} {:<24} {:>8} {:>12} {:>11} {:>9} {:>9}", "#", "closest to the Moon (UTC)", "day", "distance km", "altitude km", "e", "vinf km/s");
     for (i, a) in tr.approaches.iter().enumerate() {
         let what = if a.impact {
             " (inside the Moon: impact)"
-        } else if a.d_km > moon_soi_km() {
+        } else if !a.inside_soi {
             " (outside the sphere of influence)"
         } else {
             ""
         };
-        println!(
-            "  {:<3} {:<24} {:>8.3} {:>12.1} {:>11.1} {:>9.4} {:>9.4}{what}",
-            i + 1,
-            utc(t0 + a.t_s),
-            a.t_s / DAY_S,
-            a.d_km,
-            a.d_km - R_MOON,
-            a.ecc,
-            a.vinf_kms
-        );
+        println!("  {:<3} {:<24} {:>8.3} {:>12.1} {:>11.1} {:>9.4} {:>9.4}{what}", i + 1, utc(t0 + a.t_s), a.t_s / DAY_S, a.distance_km, a.alt_km, a.ecc, a.vinf_kms);
     }
-    if segments.iter().all(|s| s.duration_s == 0.0) {
+    let arcs_s: f64 = segments.iter().map(|s| s.duration_s).sum();
+    if arcs_s == 0.0 {
         return;
     }
-    let end = approach(force.bodies, tr.t_f_s, &tr.y_f, false);
-    let (_, u) = rel(force.bodies, tr.t_f_s, &tr.y_f);
+    // The end of the arcs: the last sample of the last arc (the propellant's end or an impact
+    // before it, if any).
+    let end = tr.samples.iter().rev().find(|p| p.t_s <= arcs_s).unwrap();
+    let moon = force.bodies.geometry(end.t_s).moon;
+    let (rho, u) = (sub([end.y[0], end.y[1], end.y[2]], moon.r_km), sub([end.y[3], end.y[4], end.y[5]], moon.v_kms));
+    let e = eccentricity_vector(rho, u, force.gm.moon);
+    let burn: f64 = tr.arcs.iter().filter(|a| a.thrusting).map(|a| a.t1_s - a.t0_s).sum();
+    let exhausted = matches!(tr.flight.status, FlightStatus::PropellantExhausted { .. });
     println!(
         "  end of the arcs: {} (day {:.3}{}), {:.1} km from the Moon's centre, {:.4} km/s relative, e {:.4}; propellant {:.4} kg, engine on {:.3} d of {:.3} d, {} shadow switches",
-        utc(t0 + tr.t_f_s),
-        tr.t_f_s / DAY_S,
-        if tr.exhausted { ", propellant exhausted" } else { "" },
-        end.d_km,
+        utc(t0 + end.t_s),
+        end.t_s / DAY_S,
+        if exhausted { ", propellant exhausted" } else { "" },
+        dot(rho, rho).sqrt(),
         dot(u, u).sqrt(),
-        end.ecc,
-        sc.wet_mass_kg - tr.y_f[6],
-        tr.burn_s / DAY_S,
-        tr.t_f_s / DAY_S,
-        tr.switches
+        dot(e, e).sqrt(),
+        sc.wet_mass_kg - end.y[6],
+        burn / DAY_S,
+        end.t_s / DAY_S,
+        tr.flight.shadows.len()
     );
 }
 
