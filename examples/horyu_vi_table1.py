@@ -124,8 +124,8 @@ paper's (the thrust is on for the whole 81.5 d), but the spacecraft does not com
 Moon: no close approach after the flyby is within the Moon's sphere of influence, and there is
 no lunar orbit to compare with the paper's e = 0.93 and h_p = 200 km. The paper names no
 ephemeris and rounds its table to 0.001 d and 0.001 deg; over 81 days of a trajectory shaped by
-the Sun's gradient that is enough to lose the Moon. These arcs are therefore a guess for the
-optimiser to re-target, not an answer.
+the Sun's gradient either may be enough to lose the Moon (which one is not established here).
+These arcs are therefore a guess for the optimiser to re-target, not an answer.
 
 ```text
 {output}
