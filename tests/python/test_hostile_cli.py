@@ -207,7 +207,7 @@ SHARD_VALUES = ["0/2", "3/2", "1/0", "a/b", "1/2/3", "-1/2", "1/1", "1/2", "2/2"
 THREAD_VALUES = ["1", "2", "1e3", "18446744073709551616", "+1"]
 BOOL_FLAGS = {"propagate": ["--json"], "solve": ["--keep-impacts", "--json"], "build": ["--force", "--keep-parts"],
               "info": ["--json"], "query": ["--json"], "validate": ["--json"], "chain": ["--json"], "phase": ["--json"],
-              "windows": ["--json"], "flyby": ["--json"]}
+              "windows": ["--json"], "flyby": ["--json"], "lowthrust": ["--json"]}
 #: Horyu-VI's release elements (a km, e, i, RAAN, argp, nu deg).
 HORYU_ELEMENTS = "206076.92,0.9667,28.61,65.96,47.92,148.41"
 #: The shipped database's v-infinity levels, km/s.
@@ -313,6 +313,18 @@ def subcommands(w: Dict[str, Any]) -> Dict[str, Sub]:
              Flag("--mu", never, ["1e3"]),
              Flag("--max-days", lambda v: (x := num(v)) is not None and 4.2 < x <= 400, ["60", "400", "401"]),
              Flag("--release-state", never, ["1,2,3,4,5,6"]), Flag("--ephemeris", never, paths)]),
+        # Horyu-VI's Table 1 from the paper's release (81.5 d, the Sun moved by -30 deg).
+        "lowthrust": Sub(
+            ["lowthrust", "fly", "--date", "2017-12-15T14:56:42.2 TDB", "--release-elements", HORYU_ELEMENTS, "--mu", "398600.4418",
+             "--horyu-table", "1", "--sun-shift-deg", "-30"],
+            [Flag("--date", never), Flag("--release-elements", never),
+             Flag("--horyu-table", lambda v: v in ("1", "2", "3"), ["1", "2", "3", "1.0"]),
+             # Any finite step whose moved Sun stays inside the kernel (a few turns at most).
+             Flag("--sun-shift-deg", lambda v: finite(v) and abs(float(v)) <= 3600, ["400", "-30", "1e5"]),
+             # The flight (81.539 d of arcs and the coast) at most 1000 d.
+             Flag("--coast-after-days", lambda v: non_negative(v) and float(v) <= 1000 - 81.539, ["10", "900", "918.5"]),
+             Flag("--spacecraft", lambda v: v in ("lunah-map", "horyu-vi"), ["lunah-map", "horyu-vi", "horyu_vi"]),
+             Flag("--arcs", never, paths), Flag("--ephemeris", never, paths)]),
         "phase": Sub(
             ["phase", "2022-11-16T06:47:44Z"],
             [Flag("DATE", date_in_kernel, list(DATES), positional=1), Flag("--ephemeris", never, paths)]),

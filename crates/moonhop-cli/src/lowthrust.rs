@@ -52,7 +52,7 @@ pub struct FlyArgs {
     #[arg(long, value_name = "MU", allow_hyphen_values = true, requires = "release_elements")]
     pub mu: Option<f64>,
     /// The arc table: one arc per line, "duration_days alpha_deg beta_deg [throttle]" (ICRF angles).
-    #[arg(long, value_name = "FILE", conflicts_with = "horyu_table", required_unless_present = "horyu_table")]
+    #[arg(long, value_name = "FILE", allow_hyphen_values = true, conflicts_with = "horyu_table", required_unless_present = "horyu_table")]
     pub arcs: Option<PathBuf>,
     /// Horyu-VI's Table 1, 2 or 3 as its trajectory paper prints it.
     #[arg(long, value_name = "N", allow_hyphen_values = true)]
@@ -65,7 +65,7 @@ pub struct FlyArgs {
     #[arg(long, value_name = "N", default_value_t = 0.0, allow_hyphen_values = true)]
     pub coast_after_days: f64,
     /// A spacecraft preset (default: horyu-vi, unless the engine is given by the flags below).
-    #[arg(long, value_enum, conflicts_with_all = ["thrust_n", "isp_s", "mass_kg", "propellant_kg"])]
+    #[arg(long, value_enum, allow_hyphen_values = true, conflicts_with_all = ["thrust_n", "isp_s", "mass_kg", "propellant_kg"])]
     pub spacecraft: Option<Preset>,
     /// The engine's thrust, N (with --isp-s, --mass-kg and --propellant-kg; solar-electric).
     #[arg(long, value_name = "N", allow_hyphen_values = true, requires_all = ["isp_s", "mass_kg", "propellant_kg"])]
@@ -177,8 +177,8 @@ pub fn run_fly(args: &FlyArgs) -> anyhow::Result<()> {
     if !args.sun_shift_deg.is_finite() {
         return Err(InputError::new("--sun-shift-deg", args.sun_shift_deg, "must be finite").into());
     }
-    if !(args.coast_after_days.is_finite() && args.coast_after_days >= 0.0) {
-        return Err(InputError::new("--coast-after-days", args.coast_after_days, "must be finite and >= 0").into());
+    if !(args.coast_after_days.is_finite() && args.coast_after_days >= 0.0 && args.coast_after_days <= moonhop_ephem::thrust_track::MAX_DAYS) {
+        return Err(InputError::new("--coast-after-days", args.coast_after_days, "must be finite, >= 0 and at most 1000").into());
     }
     let sc = spacecraft(args)?;
     let table = arcs(args)?;
@@ -192,6 +192,14 @@ pub fn run_fly(args: &FlyArgs) -> anyhow::Result<()> {
         moonhop_ephem::EphemError::InvalidInput { name: "release position", value, reason } => {
             let flag = if args.release_state.is_some() { "--release-state" } else { "--release-elements" };
             InputError::new(flag, value, reason).into()
+        }
+        // The moved Sun read outside the kernel, or a flight too long because of the coast.
+        moonhop_ephem::EphemError::OutOfRange { date, start, end } if date.contains("where the Sun moved") => {
+            InputError::new("--sun-shift-deg", args.sun_shift_deg, format!("moves the Sun to {date}, outside the kernel's range {start} to {end}")).into()
+        }
+        moonhop_ephem::EphemError::InvalidInput { name: "sun_shift_deg", value, reason } => InputError::new("--sun-shift-deg", value, reason).into(),
+        moonhop_ephem::EphemError::InvalidInput { name: "segments", value, reason } if args.coast_after_days > 0.0 => {
+            InputError::new("--coast-after-days", args.coast_after_days, format!("makes the flight {value}: {reason}")).into()
         }
         other => release_error(other, args.release_state.as_deref(), args.release_elements.as_deref(), args.mu),
     })?;

@@ -111,7 +111,11 @@ impl ApparentOrbit {
             return Err(invalid("dnu_deg", dnu_deg, "must be finite"));
         }
         let nu1 = self.nu0_rad + dnu_deg.to_radians();
-        Ok((self.mean_anomaly_rad(nu1) - self.mean_anomaly_rad(self.nu0_rad)) / self.mean_motion_rad_s)
+        let tau = (self.mean_anomaly_rad(nu1) - self.mean_anomaly_rad(self.nu0_rad)) / self.mean_motion_rad_s;
+        if !tau.is_finite() {
+            return Err(invalid("dnu_deg", format!("{dnu_deg:e}"), "is too large: the Sun's time shift along its orbit is not finite"));
+        }
+        Ok(tau)
     }
 }
 

@@ -290,7 +290,10 @@ pub fn fly_release(
     if !sun_shift_deg.is_finite() {
         return Err(invalid("sun_shift_deg", sun_shift_deg, "must be finite"));
     }
-    let bodies = SunMoved::new(eph, release.tdb_s, days + 1.0, sun_shift_deg)?;
+    let bodies = SunMoved::new(eph, release.tdb_s, days + 1.0, sun_shift_deg).map_err(|e| match e {
+        crate::EphemError::InvalidInput { name: "dnu_deg", value, reason } => crate::EphemError::InvalidInput { name: "sun_shift_deg", value, reason },
+        e => e,
+    })?;
     let force = Force { bodies: &bodies, gm: bodies.gm(), moon_gravity: true };
     let s = release.state();
     let y0 = [s[0], s[1], s[2], s[3], s[4], s[5], spacecraft.wet_mass_kg];
@@ -430,6 +433,7 @@ mod tests {
             (rel, Spacecraft { propellant_kg: 25.0, ..sc }, &seg[..], 0.0, "propellant_kg"),
             (rel, sc, &[Segment { duration_s: -1.0, ..seg[0] }][..], 0.0, "duration_s"),
             (rel, sc, &seg[..], f64::NAN, "sun_shift_deg"),
+            (rel, sc, &seg[..], 1e308, "invalid sun_shift_deg = 1e308: is too large"),
         ] {
             let m = fly_release(&eph, &s, &r, sg, shift, &set, &smp).unwrap_err().to_string();
             assert!(m.contains(needle) && !m.contains('\n'), "{m}");
