@@ -310,6 +310,11 @@ def test_bad_release() -> None:
     with pytest.raises(moonhop.InvalidInputError) as e:
         lt.fly(sc, late, lt.ArcTable.from_rows([(10.0, 0.0, 0.0)]))
     one_line(e, "needed by a flight of")
+    rel = lt.Release.from_elements(EPOCH, ELEMENTS, MU_ELEMENTS)
+    for shift, needle in [(float("nan"), "sun_shift_deg"), (1e308, "invalid sun_shift_deg = 1e308: is too large")]:
+        with pytest.raises(moonhop.InvalidInputError) as e:
+            lt.fly(sc, rel, arcs, shift)
+        one_line(e, needle)
     with pytest.raises(moonhop.InvalidInputError) as e:
         lt.Release.from_elements(EPOCH, (-1.0, 0.5, 0.0, 0.0, 0.0, 0.0), MU_ELEMENTS)
     one_line(e, "a_km")
