@@ -544,11 +544,9 @@ pub fn fly_chains<'py>(
     max_alt_km: Option<f64>,
     max_dv_kms: Option<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    use moonhop_chains::screen::ScreenSettings;
     use moonhop_chains::search::SearchOptions;
     use moonhop_ephem::fly::{Outcome as FlyOutcome, Settings as FlySettings, fly, fly_from_release};
     use moonhop_ephem::release::{Release, Settings as ReleaseSettings, first_periapsis};
-    use moonhop_ephem::shoot::Settings as ShootSettings;
     let k = &eph.get().kernel;
     let ix = &index.get().index;
     let flown = py
@@ -663,10 +661,8 @@ pub fn sweep_window<'py>(
     miss_tol_km: Option<f64>,
     progress: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
-    use moonhop_chains::screen::ScreenSettings;
     use moonhop_chains::search::{Objective, SearchOptions};
     use moonhop_ephem::fly::Settings as FlySettings;
-    use moonhop_ephem::shoot::Settings as ShootSettings;
     use std::io::IsTerminal;
     let k = &eph.get().kernel;
     let ix = &index.get().index;
