@@ -54,11 +54,9 @@ pub struct WindowsArgs {
 
 /// Fly a release (a geocentric state or Keplerian elements at an epoch) in DE421 with the
 /// Moon's gravity to its first lunar flyby, and print the flyby.
+/// A release given as a state or as elements (one of the two), the commands' shared flags.
 #[derive(Debug, clap::Args)]
-pub struct FlybyArgs {
-    /// The release's date, ISO 8601 (UTC unless it names a time scale: "2017-12-15T14:56:42.2 TDB").
-    #[arg(long, value_name = "DATE", allow_hyphen_values = true)]
-    pub epoch: String,
+pub struct ReleaseArgs {
     /// The geocentric ICRF state "x,y,z,vx,vy,vz" (km, km/s).
     #[arg(long, value_name = "X,Y,Z,VX,VY,VZ", allow_hyphen_values = true, conflicts_with = "release_elements", required_unless_present = "release_elements")]
     pub release_state: Option<String>,
@@ -68,6 +66,27 @@ pub struct FlybyArgs {
     /// The Earth's GM the elements were written with, km^3/s^2 (Horyu-VI's: 398600.4418).
     #[arg(long, value_name = "MU", allow_hyphen_values = true, requires = "release_elements")]
     pub mu: Option<f64>,
+}
+
+impl ReleaseArgs {
+    /// The release at `t0` (TDB s), its errors named by the flags.
+    pub fn at(&self, t0: f64) -> anyhow::Result<moonhop_ephem::release::Release> {
+        release_of(t0, self.release_state.as_deref(), self.release_elements.as_deref(), self.mu)
+    }
+
+    /// [`release_error`] for these flags.
+    pub fn error(&self, e: moonhop_ephem::EphemError) -> anyhow::Error {
+        release_error(e, self.release_state.as_deref(), self.release_elements.as_deref(), self.mu)
+    }
+}
+
+#[derive(Debug, clap::Args)]
+pub struct FlybyArgs {
+    /// The release's date, ISO 8601 (UTC unless it names a time scale: "2017-12-15T14:56:42.2 TDB").
+    #[arg(long, value_name = "DATE", allow_hyphen_values = true)]
+    pub epoch: String,
+    #[command(flatten)]
+    pub release: ReleaseArgs,
     /// The longest flight searched, days.
     #[arg(long, value_name = "N", default_value_t = 60.0, allow_hyphen_values = true)]
     pub max_days: f64,
@@ -250,10 +269,10 @@ pub fn run_flyby(args: &FlybyArgs) -> anyhow::Result<()> {
     if !(args.max_days.is_finite() && args.max_days > 0.0 && args.max_days <= max) {
         return Err(InputError::new("--max-days", format!("{:e}", args.max_days), format!("must be finite, > 0 and at most {max}")).into());
     }
-    let release = release_of(t0, args.release_state.as_deref(), args.release_elements.as_deref(), args.mu)?;
+    let release = args.release.at(t0)?;
     let eph = open(args.ephemeris.as_deref())?;
     let f = first_periapsis(&eph, &release, &Settings { max_days: args.max_days, ..Settings::default() })
-        .map_err(|e| release_error(e, args.release_state.as_deref(), args.release_elements.as_deref(), args.mu))?;
+        .map_err(|e| args.release.error(e))?;
     let date = to_utc_string(from_tdb_seconds(f.tdb_s));
     let days = f.since_release_s / 86_400.0;
     if args.json {

@@ -2,7 +2,7 @@
 //! Moon's gravity (`moonhop_ephem::thrust_track::fly_release`), the Sun optionally moved along
 //! its apparent orbit (Horyu-VI's configurations).
 
-use crate::ephem::{open, release_error, release_of};
+use crate::ephem::open;
 use crate::error::InputError;
 use moonhop_ephem::arc_table;
 use moonhop_ephem::oem::{OemHeader, thrust_arc_segments, write_oem_file};
@@ -42,15 +42,8 @@ pub struct FlyArgs {
     /// The release's date, ISO 8601 (UTC unless it names a time scale: "2017-12-15T14:56:42.2 TDB").
     #[arg(long, value_name = "DATE", allow_hyphen_values = true)]
     pub date: String,
-    /// The geocentric ICRF state "x,y,z,vx,vy,vz" (km, km/s).
-    #[arg(long, value_name = "X,Y,Z,VX,VY,VZ", allow_hyphen_values = true, conflicts_with = "release_elements", required_unless_present = "release_elements")]
-    pub release_state: Option<String>,
-    /// Keplerian elements about the Earth, EME2000: "a,e,i,raan,argp,nu" (km, deg; a < 0 with e > 1).
-    #[arg(long, value_name = "A,E,I,RAAN,ARGP,NU", allow_hyphen_values = true, requires = "mu")]
-    pub release_elements: Option<String>,
-    /// The Earth's GM the elements were written with, km^3/s^2 (Horyu-VI's: 398600.4418).
-    #[arg(long, value_name = "MU", allow_hyphen_values = true, requires = "release_elements")]
-    pub mu: Option<f64>,
+    #[command(flatten)]
+    pub release: crate::ephem::ReleaseArgs,
     /// The arc table: one arc per line, "duration_days alpha_deg beta_deg [throttle]" (ICRF angles).
     #[arg(long, value_name = "FILE", allow_hyphen_values = true, conflicts_with = "horyu_table", required_unless_present = "horyu_table")]
     pub arcs: Option<PathBuf>,
@@ -186,11 +179,11 @@ pub fn run_fly(args: &FlyArgs) -> anyhow::Result<()> {
     if args.coast_after_days > 0.0 {
         segments.push(Segment::coast(args.coast_after_days * 86_400.0));
     }
-    let release = release_of(t0, args.release_state.as_deref(), args.release_elements.as_deref(), args.mu)?;
+    let release = args.release.at(t0)?;
     let eph = open(args.ephemeris.as_deref())?;
     let f = fly_release(&eph, &sc, &release, &segments, args.sun_shift_deg, &Settings::default(), &Sampling::default()).map_err(|e| match e {
         moonhop_ephem::EphemError::InvalidInput { name: "release position", value, reason } => {
-            let flag = if args.release_state.is_some() { "--release-state" } else { "--release-elements" };
+            let flag = if args.release.release_state.is_some() { "--release-state" } else { "--release-elements" };
             InputError::new(flag, value, reason).into()
         }
         // The moved Sun read outside the kernel, or a flight too long because of the coast.
@@ -201,7 +194,7 @@ pub fn run_fly(args: &FlyArgs) -> anyhow::Result<()> {
         moonhop_ephem::EphemError::InvalidInput { name: "segments", value, reason } if args.coast_after_days > 0.0 => {
             InputError::new("--coast-after-days", args.coast_after_days, format!("makes the flight {value}: {reason}")).into()
         }
-        other => release_error(other, args.release_state.as_deref(), args.release_elements.as_deref(), args.mu),
+        other => args.release.error(other),
     })?;
     if let Some(path) = &args.oem {
         let samples: Vec<(f64, [f64; 6], usize)> = f.samples.iter().map(|s| (s.tdb_s, std::array::from_fn(|i| s.sample.y[i]), s.sample.segment)).collect();
