@@ -141,9 +141,11 @@ def search(
             look). Up to ``max_tried`` candidates of the model search are then flown (default 40,
             legs of at most ``max_leg_revs`` revolutions, default 3:
             ``moonhop_ephem::fly::DEFAULT_MAX_LEG_REVS`` says why); they are flown in
-            batches, each leg re-converged with a massless Moon, then the chain with the
-            Moon's gravity from a release ``min_alt_km`` above the Moon (captured at
-            ``capture_alt_km`` when given), until ``top`` fly (``moonhop_ephem::fly``).
+            order, one per thread at a time, each leg re-converged with a massless Moon, then
+            the chain with the Moon's gravity from a release ``min_alt_km`` above the Moon
+            (captured at ``capture_alt_km`` when given), until ``top`` fly
+            (``moonhop_ephem::fly``); a flight with a flyby or its last periapsis outside the
+            Moon's sphere of influence, or onto a cheaper chain's trajectory, does not count.
             The chains returned fly, best first by their real cost: the real final
             v-infinity for ``max_vinf``, the impulses plus the burn into a capture orbit at
             the last periapsis (apoapsis 10,000 km up) for ``min_vinf``, the impulses for
