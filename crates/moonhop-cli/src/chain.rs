@@ -479,8 +479,7 @@ fn print_flown(
     eph: &moonhop_ephem::Ephemeris,
     theta: f64,
 ) -> anyhow::Result<()> {
-    let counts = flown.counts();
-    let count = |name: &str| counts.iter().find(|c| c.0 == name).map_or(0, |c| c.1);
+    let count = |name: &str| flown.count(name);
     let screened = count("screened");
     let mut written: Vec<String> = Vec::new();
     if let Some(dir) = &args.oem_dir {
@@ -497,7 +496,7 @@ fn print_flown(
         }
     }
     let mut summary = serde_json::json!({ "candidates": flown.candidates, "tried": flown.flown() });
-    for (name, n) in counts {
+    for (name, n) in flown.counts() {
         summary[if name == "flies" { "fly" } else { name }] = n.into();
     }
     if args.json {

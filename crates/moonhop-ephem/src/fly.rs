@@ -246,7 +246,12 @@ pub struct Flown {
 impl Flown {
     /// How many candidates ended in each outcome, in the order of [`Outcome::NAMES`].
     pub fn counts(&self) -> [(&'static str, usize); 7] {
-        Outcome::NAMES.map(|n| (n, self.tried.iter().filter(|t| t.outcome.name() == n).count()))
+        Outcome::NAMES.map(|n| (n, self.count(n)))
+    }
+
+    /// How many candidates ended in the outcome named `name` (one of [`Outcome::NAMES`]).
+    pub fn count(&self, name: &str) -> usize {
+        self.tried.iter().filter(|t| t.outcome.name() == name).count()
     }
 
     /// Candidates flown (every one but those the screen dropped that no flight reached).

@@ -160,8 +160,7 @@ fn one(
             return Ok(row);
         }
     };
-    let counts = flown.counts();
-    let count = |name: &str| counts.iter().find(|c| c.0 == name).map_or(0, |c| c.1);
+    let count = |name: &str| flown.count(name);
     row.candidates = flown.candidates;
     row.screened = count("screened");
     row.tried = flown.flown();

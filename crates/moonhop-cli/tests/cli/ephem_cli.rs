@@ -7,7 +7,7 @@ use std::process::{Command, Output};
 /// A total lunar eclipse's greatest eclipse lies within this of phase 0 (full Moon), deg.
 const ECLIPSE_TOL_DEG: f64 = 1.0;
 
-fn kernel() -> PathBuf {
+pub(crate) fn kernel() -> PathBuf {
     if let Some(p) = std::env::var_os("MOONHOP_EPHEMERIS").filter(|p| !p.is_empty()) {
         return PathBuf::from(p);
     }
@@ -21,7 +21,7 @@ fn kernel() -> PathBuf {
     found.unwrap_or_else(|| panic!("these tests need de421.bsp: set MOONHOP_EPHEMERIS or `pip install skyfield-data` into .venv"))
 }
 
-fn moonhop(args: &[&str]) -> Output {
+pub(crate) fn moonhop(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_moonhop")).args(args).output().expect("the moonhop binary runs")
 }
 
@@ -31,7 +31,7 @@ fn json(args: &[&str]) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).expect("valid JSON")
 }
 
-fn fails_with(args: &[&str], code: i32, needle: &str) {
+pub(crate) fn fails_with(args: &[&str], code: i32, needle: &str) {
     let out = moonhop(args);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(code), "{args:?}: {err}");

@@ -1,8 +1,7 @@
 //! End-to-end tests of `moonhop lowthrust fly` (need de421.bsp: scripts/test.sh exports
 //! MOONHOP_EPHEMERIS; else the worktree's .venv with skyfield-data). They fail without it.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use crate::ephem_cli::{fails_with, kernel, moonhop};
 
 /// Horyu-VI's release (its trajectory paper's Eq. (1)) and the GM it was written with.
 const EPOCH: &str = "2017-12-15T14:56:42.2 TDB";
@@ -15,29 +14,8 @@ const G0: f64 = 9.80665;
 /// Table 1's arcs as the paper prints them, days.
 const TABLE_1_DAYS: [f64; 6] = [2.849, 18.899, 19.989, 22.069, 10.607, 7.126];
 
-fn kernel() -> PathBuf {
-    if let Some(p) = std::env::var_os("MOONHOP_EPHEMERIS").filter(|p| !p.is_empty()) {
-        return PathBuf::from(p);
-    }
-    let lib = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../.venv/lib");
-    let found = std::fs::read_dir(&lib).into_iter().flatten().flatten().map(|e| e.path().join("site-packages/skyfield_data/data/de421.bsp")).find(|p| p.is_file());
-    found.unwrap_or_else(|| panic!("these tests need de421.bsp: set MOONHOP_EPHEMERIS or `pip install skyfield-data` into .venv"))
-}
-
-fn moonhop(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_moonhop")).args(args).output().expect("the moonhop binary runs")
-}
-
 fn num(v: &serde_json::Value) -> f64 {
     v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
-}
-
-fn fails_with(args: &[&str], code: i32, needle: &str) {
-    let out = moonhop(args);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(code), "{args:?}: {err}");
-    assert!(err.contains(needle), "{args:?}: {err}");
-    assert_eq!(err.trim().lines().count(), 1, "one line: {err}");
 }
 
 /// Table 1 as printed with the Sun moved by -30 deg: every arc flown in sunlight at full
