@@ -55,6 +55,7 @@ __all__ = [
     "arc_table_columns",
     "release_state",
     "fly_arcs",
+    "design_capture",
     "thrust_arc_segments",
     "next_date_with_phase",
     "flybys",
@@ -484,6 +485,15 @@ def fly_arcs(eph: Ephemeris, c: Tuple[float, float, float, float, bool], tdb_s: 
              rows: Sequence[Sequence[float]], sun_shift_deg: float = 0.0, coast_after_days: float = 0.0,
              step_fraction: Optional[float] = None, max_step_s: Optional[float] = None) -> Dict[str, Any]:
     """An arc table flown from a release in DE421 with the Moon's gravity (see ``moonhop.lowthrust.fly``)."""
+
+def design_capture(eph: Ephemeris, c: Tuple[float, float, float, float, bool], tdb_s: float, state: Sequence[float],
+                   rows: Sequence[Sequence[float]], sun_shift_deg: float = 0.0, periapsis_alt_km: float = 200.0,
+                   max_eccentricity: float = 0.95, incl_band_deg: Optional[Tuple[float, float]] = None,
+                   segment_days: float = 2.0, duration_bounds: Optional[Tuple[float, float]] = None,
+                   objective: str = "propellant", max_iterations: Optional[int] = None, max_trust: Optional[float] = None,
+                   feas_tol_km: Optional[float] = None, max_arc_days: Optional[float] = None, min_coast_days: Optional[float] = None,
+                   nodes: Optional[Sequence[Sequence[float]]] = None, progress: bool = True) -> Dict[str, Any]:
+    """A low-thrust capture designed from a guess arc table (see ``moonhop.lowthrust.capture``)."""
 
 def thrust_arc_segments(tdb_s: Sequence[float], states: Sequence[Sequence[float]], segment: Sequence[int]
                         ) -> Tuple[List[Tuple[List[float], List[List[float]]]], List[List[str]]]:

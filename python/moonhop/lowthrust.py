@@ -34,7 +34,7 @@ from ._moonhop import InvalidInputError
 from .dates import DateLike, _date_text, _open_ephemeris
 from .ephemeris import MU_EARTH_HORYU_KM3S2, FirstFlyby, _six, first_flyby
 
-__all__ = ["ArcTable", "LowThrustFlight", "MU_EARTH_HORYU_KM3S2", "Release", "Spacecraft", "fly"]
+__all__ = ["ArcTable", "LowThrustDesign", "LowThrustFlight", "MU_EARTH_HORYU_KM3S2", "Release", "Spacecraft", "capture", "fly"]
 
 PathLike = Union[str, "os.PathLike[str]"]
 
@@ -379,3 +379,121 @@ def fly(spacecraft: Spacecraft, release: Release, arcs: ArcTable, sun_shift_deg:
                            end_state=np.asarray(d["end_state"], dtype=np.float64), trajectory=traj, arcs=flown,
                            approaches=approaches, shadows=shadows)
 
+
+
+@dataclass(frozen=True)
+class LowThrustDesign:
+    """A low-thrust capture designed by :func:`capture`.
+
+    ``status``: ``converged`` (every row of the transcription within its tolerance and no
+    convex step lowers the merit), ``max_iterations``, ``infeasible`` or
+    ``propellant_exceeded``. ``table``: the design as an :class:`ArcTable` (one row per
+    segment of the transcription, ICRF); ``flight``: that table flown from the release by
+    :func:`fly` (the trajectory, the arcs as flown, the approaches, OEM and Parquet exports,
+    the plots). ``end``: the end's osculating elements about DE421's Moon at the design's last
+    node (``alt_km``, ``radial_speed_kms``, ``eccentricity``, ``incl_lunar_equator_deg``).
+    ``nodes``: the multiple-shooting nodes (``tdb_s``, the state ``x_km`` ... ``vz_kms`` and
+    ``mass_kg``; the release first). ``history``: one row per convex step (``merit``,
+    ``max_defect_km``, ``propellant_kg``, ``trust_radius``, ``accepted``, ``worst_row``: where
+    the largest row is, ``7 k + i`` for component ``i`` (x, y, z, vx, vy, vz, m) of segment
+    ``k``'s defect, then the capture's rows: altitude, radial speed, eccentricity,
+    inclination)."""
+
+    spacecraft: Spacecraft
+    release: Release
+    sun_shift_deg: float
+    status: str
+    iterations: int
+    propellant_kg: float
+    tof_days: float
+    max_defect_km: float
+    end: Dict[str, float]
+    table: ArcTable
+    nodes: pl.DataFrame
+    history: pl.DataFrame
+    flight: LowThrustFlight
+
+    def warm_nodes(self) -> List[List[float]]:
+        """The nodes after the release, for ``capture(..., nodes=...)`` (a warm start)."""
+        return [[float(x) for x in r] for r in self.nodes.drop("tdb_s").slice(1).rows()]
+
+    def summary(self) -> str:
+        """The solve's outcome, the end's elements and the flight of the table, as text."""
+        e = self.end
+        head = [f"capture design: status {self.status} after {self.iterations} iterations; largest row {self.max_defect_km:.3g} km",
+                f"time of flight {self.tof_days:.3f} d; propellant {self.propellant_kg:.4f} kg of {self.spacecraft.propellant_kg:g}",
+                f"end: altitude {e['alt_km']:.3f} km, radial speed {e['radial_speed_kms'] * 1e3:.4f} m/s, "
+                f"e {e['eccentricity']:.4f}, inclination to the lunar equator {e['incl_lunar_equator_deg']:.2f} deg"]
+        return "\n".join(head + [self.flight.summary()])
+
+
+def capture(spacecraft: Spacecraft, release: Release, guess: ArcTable, sun_shift_deg: float = 0.0, *,
+            periapsis_alt_km: float = 200.0, max_eccentricity: float = 0.95,
+            incl_band_deg: Optional[Sequence[float]] = None, segment_days: float = 2.0,
+            duration_bounds: Optional[Sequence[float]] = None, objective: str = "propellant",
+            max_iterations: Optional[int] = None, max_trust: Optional[float] = None,
+            feas_tol_km: Optional[float] = None,
+            max_arc_days: Optional[float] = None, min_coast_days: Optional[float] = None,
+            nodes: Optional[Sequence[Sequence[float]]] = None, progress: bool = True,
+            ephemeris: Optional[PathLike] = None) -> LowThrustDesign:
+    """Designs a loose lunar capture from ``release`` with ``spacecraft``: multiple shooting
+    over the ``guess`` arc table cut into segments of at most ``segment_days`` (each duration
+    free within ``duration_bounds`` times its guess, default ``(0.05, 2)``), solved by
+    sequential convex programming with Clarabel (``moonhop_ephem::shoot::lowthrust``) in DE421
+    with the Moon's gravity, the Sun moved by ``sun_shift_deg``.
+
+    The end is a periapsis ``periapsis_alt_km`` above the Moon with an osculating eccentricity
+    of at most ``max_eccentricity`` (< 1), and an inclination to the lunar equator within
+    ``incl_band_deg`` (``(lo, hi)`` deg) when given. ``objective``: ``propellant`` or
+    ``time_of_flight``. ``max_iterations`` (default 1,000), ``max_trust``: the largest trust
+    radius (in the unknowns' scales: 1,000 km, 10 m/s, 0.1 kg, 6 h; default 16),
+    ``feas_tol_km``: the rows' tolerance (velocity rows are km/s times 1e5 s, mass rows kg
+    times 1e4; default 1e-3): ``Settings::design()``'s. ``max_arc_days``/``min_coast_days``: the
+    operations' longest arc and shortest coast. ``nodes``: a warm start
+    (:meth:`LowThrustDesign.warm_nodes` of a design over the same ``guess`` and
+    ``segment_days``). A progress bar on stderr when ``progress`` and stderr is a terminal.
+
+    Raises :class:`moonhop.InvalidInputError` (one line) for bad input (the spacecraft, the
+    release, an arc, a capture altitude outside the Moon's sphere of influence, an
+    eccentricity not in [0, 1), a setting); how the solve ended is the design's ``status``."""
+    for name, value in (("spacecraft", spacecraft), ("release", release), ("guess", guess)):
+        want = {"spacecraft": Spacecraft, "release": Release, "guess": ArcTable}[name]
+        if not isinstance(value, want):
+            raise InvalidInputError(f"invalid {name} = {value!r}: expected a moonhop.lowthrust.{want.__name__}")
+    band = None
+    if incl_band_deg is not None:
+        if len(incl_band_deg) != 2:
+            raise InvalidInputError(f"invalid incl_band_deg = {incl_band_deg!r}: expected (lo, hi) in degrees")
+        band = (real("incl_band_deg[0]", incl_band_deg[0]), real("incl_band_deg[1]", incl_band_deg[1]))
+    bounds = None
+    if duration_bounds is not None:
+        if len(duration_bounds) != 2:
+            raise InvalidInputError(f"invalid duration_bounds = {duration_bounds!r}: expected (lo, hi)")
+        bounds = (real("duration_bounds[0]", duration_bounds[0]), real("duration_bounds[1]", duration_bounds[1]))
+    shift = real("sun_shift_deg", sun_shift_deg)
+    eph = _open_ephemeris(ephemeris)
+    d = _moonhop.design_capture(
+        eph, spacecraft._tuple(), float(release.tdb_s), [float(x) for x in release.state], guess.rows(),
+        sun_shift_deg=shift, periapsis_alt_km=real("periapsis_alt_km", periapsis_alt_km),
+        max_eccentricity=real("max_eccentricity", max_eccentricity), incl_band_deg=band,
+        segment_days=real("segment_days", segment_days),
+        duration_bounds=bounds, objective=text("objective", objective),
+        max_iterations=None if max_iterations is None else whole("max_iterations", max_iterations),
+        max_trust=None if max_trust is None else real("max_trust", max_trust),
+        feas_tol_km=None if feas_tol_km is None else real("feas_tol_km", feas_tol_km),
+        max_arc_days=None if max_arc_days is None else real("max_arc_days", max_arc_days),
+        min_coast_days=None if min_coast_days is None else real("min_coast_days", min_coast_days),
+        nodes=None if nodes is None else [[real("nodes", x) for x in n] for n in nodes],
+        progress=switch("progress", progress))
+    table = ArcTable.from_rows(d["rows"])
+    y = np.asarray(d["nodes"], dtype=np.float64)
+    nodes_df = pl.DataFrame({"tdb_s": np.asarray(d["node_tdb_s"], dtype=np.float64),
+                             **{k: y[:, i] for i, k in enumerate(_STATE_COLUMNS)}, "mass_kg": y[:, 6]})
+    history = pl.DataFrame(d["history"], schema={"merit": pl.Float64, "max_defect_km": pl.Float64, "propellant_kg": pl.Float64,
+                                                 "trust_radius": pl.Float64, "accepted": pl.Boolean, "worst_row": pl.Int64})
+    flight = fly(spacecraft, release, table, shift, ephemeris=ephemeris)
+    return LowThrustDesign(spacecraft=spacecraft, release=release, sun_shift_deg=shift, status=str(d["status"]),
+                           iterations=int(d["iterations"]), propellant_kg=float(d["propellant_kg"]),
+                           tof_days=float(d["tof_s"]) / 86_400.0, max_defect_km=float(d["max_defect_km"]),
+                           end={k: float(v) for k, v in d["end"].items()}, table=table, nodes=nodes_df,
+                           history=history, flight=flight)

@@ -19,26 +19,19 @@ from pathlib import Path
 from typing import Any, Tuple
 
 import numpy as np
-import numpy.typing as npt
 import pytest
 
 import moonhop
 from moonhop import lowthrust as lt
 
-from ephem_reference import J2000_JD, kernel_path
+from ephem_reference import J2000_JD
+from thrust_reference import DAY_S, F, G0_M_S2, GM_MOON, GM_SUN, R_MOON_KM, Sky, flight, lit_margin
 
 pytest.importorskip("jplephem")
 scipy_integrate = pytest.importorskip("scipy.integrate")
 oem = pytest.importorskip("oem")
 
 ROOT = Path(__file__).resolve().parents[2]
-#: DE421 GM values, km^3/s^2 (Folkner, Williams & Boggs 2009; GM_sun = k^2 AU^3 / d^2).
-GM_EARTH = 398_600.436233
-GM_MOON = 4_902.800076
-GM_SUN = 0.01720209895**2 * 149_597_870.699626**3 / 86_400.0**2
-G0_M_S2 = 9.80665
-R_SUN_KM, R_EARTH_KM, R_MOON_KM = 695_700.0, 6378.137, 1737.4
-DAY_S = 86_400.0
 #: Horyu-VI (its trajectory paper): 20 kg, 600 uN, Isp 1000 s, a 3 kg tank.
 THRUST_N, ISP_S, WET_KG, PROPELLANT_KG = 600e-6, 1000.0, 20.0, 3.0
 #: The paper's Eq. (1) release, 2017-12-15 14:56:42.2 TDB, elements with muE = 398600.4418.
@@ -58,8 +51,6 @@ ECC_TOL = 1e-9
 #: The reference's and moonhop's closest approach: distance, km, and time, s.
 APPROACH_KM = 1.0
 APPROACH_S = 5.0
-
-F = npt.NDArray[np.float64]
 
 
 def t0_tdb_s() -> float:
@@ -93,73 +84,10 @@ def tau_s(dnu_deg: float) -> float:
     raise AssertionError(dnu_deg)
 
 
-class Sky:
-    """Geocentric Moon (state) and the moved Sun (position) at t s after the release, jplephem."""
-
-    def __init__(self, t0: float, tau: float) -> None:
-        from jplephem.spk import SPK
-
-        self.k = SPK.open(kernel_path())
-        self.t0, self.tau = t0, tau
-
-    def _at(self, seg: Any, tdb_s: float, rate: bool = False) -> Any:
-        d, f = divmod(tdb_s, DAY_S)
-        if rate:
-            p, v = seg.compute_and_differentiate(J2000_JD + d, f / DAY_S)
-            return np.asarray(p), np.asarray(v) / DAY_S
-        return np.asarray(seg.compute(J2000_JD + d, f / DAY_S))
-
-    def moon(self, t: float) -> Tuple[F, F]:
-        pm, vm = self._at(self.k[3, 301], self.t0 + t, True)
-        pe, ve = self._at(self.k[3, 399], self.t0 + t, True)
-        return pm - pe, vm - ve
-
-    def sun(self, t: float) -> F:
-        s: F = self._at(self.k[0, 10], self.t0 + self.tau + t) - self._at(self.k[0, 3], self.t0 + self.tau + t)
-        return s - self._at(self.k[3, 399], self.t0 + t)
-
-    def close(self) -> None:
-        self.k.close()
-
-
-def lit_margin(r: F, sun: F, moon: F) -> float:
-    """The smaller angle by which the Sun's disc clears the Earth's and the Moon's, rad."""
-    s = sun - r
-    a = math.asin(R_SUN_KM / np.linalg.norm(s))
-    out = []
-    for body, radius in ((np.zeros(3), R_EARTH_KM), (moon, R_MOON_KM)):
-        d = body - r
-        b = math.asin(radius / np.linalg.norm(d))
-        c = math.atan2(np.linalg.norm(np.cross(s, d)), s @ d)
-        out.append(c - a - b)
-    return min(out)
-
-
 def reference_flight(sky: Sky, y0: F) -> Tuple[F, list]:  # type: ignore[type-arg]
-    """The arcs of ROWS flown by scipy's DOP853; returns the end state and one dense solution
-    per arc (with its start time)."""
-    c_m_s = ISP_S * G0_M_S2
-    t, y = 0.0, np.array(y0, dtype=float)
-    sols = []
-    for dur_d, al, be, thr in ROWS:
-        a, b = math.radians(al), math.radians(be)
-        u = thr * np.array([math.cos(a) * math.cos(b), math.sin(a) * math.cos(b), math.sin(b)])
-
-        def rhs(s: float, x: F, u: F = u, thr: float = thr) -> F:
-            r, v, m = x[:3], x[3:6], x[6]
-            acc = -GM_EARTH * r / np.linalg.norm(r) ** 3
-            for mu, p in ((GM_SUN, sky.sun(s)), (GM_MOON, sky.moon(s)[0])):
-                d = r - p
-                acc = acc - mu * (d / np.linalg.norm(d) ** 3 + p / np.linalg.norm(p) ** 3)
-            acc = acc + 1e-3 * THRUST_N / m * u
-            return np.concatenate([v, acc, [-THRUST_N * thr / c_m_s]])
-
-        sol = scipy_integrate.solve_ivp(rhs, (t, t + dur_d * DAY_S), y, method="DOP853", rtol=1e-12,
-                                        atol=[1e-6] * 3 + [1e-12] * 3 + [1e-12], dense_output=True)
-        assert sol.success, sol.message
-        sols.append(sol)
-        t, y = t + dur_d * DAY_S, sol.y[:, -1]
-    return y, sols
+    """The arcs of ROWS flown by the independent flight; the end state and one dense solution
+    per arc."""
+    return flight(sky, y0, ROWS, THRUST_N, ISP_S)
 
 
 @pytest.fixture(scope="module")

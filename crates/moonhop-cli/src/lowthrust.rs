@@ -26,6 +26,10 @@ pub enum Command {
     /// release in DE421 with the Moon's gravity; print the arcs as flown, the close approaches
     /// to the Moon and the propellant.
     Fly(FlyArgs),
+    /// Design a loose lunar capture from a guess arc table: multiple shooting over the arcs cut
+    /// into segments, solved by sequential convex programming with Clarabel in DE421 with the
+    /// Moon's gravity; print the status, the propellant, the end's elements and the design.
+    Capture(CaptureArgs),
 }
 
 /// The spacecraft presets of `moonhop_ephem::thrust::Spacecraft`.
@@ -37,8 +41,10 @@ pub enum Preset {
     HoryuVi,
 }
 
+/// Where a low-thrust flight starts and with what: the release, the arc table, the Sun's
+/// configuration, the spacecraft and the kernel (shared by `fly` and `capture`).
 #[derive(Debug, clap::Args)]
-pub struct FlyArgs {
+pub struct Source {
     /// The release's date, ISO 8601 (UTC unless it names a time scale: "2017-12-15T14:56:42.2 TDB").
     #[arg(long, value_name = "DATE", allow_hyphen_values = true)]
     pub date: String,
@@ -54,9 +60,6 @@ pub struct FlyArgs {
     /// position at the release, deg (Horyu-VI's Table 1: -30).
     #[arg(long, value_name = "D", default_value_t = 0.0, allow_hyphen_values = true)]
     pub sun_shift_deg: f64,
-    /// A coast flown after the last arc, days.
-    #[arg(long, value_name = "N", default_value_t = 0.0, allow_hyphen_values = true)]
-    pub coast_after_days: f64,
     /// A spacecraft preset (default: horyu-vi, unless the engine is given by the flags below).
     #[arg(long, value_enum, allow_hyphen_values = true, conflicts_with_all = ["thrust_n", "isp_s", "mass_kg", "propellant_kg"])]
     pub spacecraft: Option<Preset>,
@@ -75,10 +78,49 @@ pub struct FlyArgs {
     /// The DE421 kernel (default: $MOONHOP_EPHEMERIS, then skyfield-data's de421.bsp).
     #[arg(long, value_name = "PATH", allow_hyphen_values = true)]
     pub ephemeris: Option<PathBuf>,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct FlyArgs {
+    #[command(flatten)]
+    pub source: Source,
+    /// A coast flown after the last arc, days.
+    #[arg(long, value_name = "N", default_value_t = 0.0, allow_hyphen_values = true)]
+    pub coast_after_days: f64,
     /// Write the trajectory as a CCSDS OEM file (KVN, EARTH, ICRF, TDB; one segment per arc;
     /// no mass: an OEM carries states only).
     #[arg(long, value_name = "FILE")]
     pub oem: Option<PathBuf>,
+    /// Print one JSON object instead of tables.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct CaptureArgs {
+    #[command(flatten)]
+    pub source: Source,
+    /// The capture's periapsis altitude above the Moon's mean radius, km.
+    #[arg(long, value_name = "KM", default_value_t = 200.0, allow_hyphen_values = true)]
+    pub periapsis_alt_km: f64,
+    /// The largest osculating eccentricity about the Moon at that periapsis (below 1).
+    #[arg(long, value_name = "E", default_value_t = 0.95, allow_hyphen_values = true)]
+    pub max_eccentricity: f64,
+    /// An inclination band to the lunar equator, "LO,HI" deg (Horyu-VI's equatorial orbit: 0,30).
+    #[arg(long, value_name = "LO,HI", allow_hyphen_values = true)]
+    pub incl_band_deg: Option<String>,
+    /// Cut the arcs into segments of at most this many days (the multiple-shooting nodes).
+    #[arg(long, value_name = "D", default_value_t = 2.0, allow_hyphen_values = true)]
+    pub segment_days: f64,
+    /// Iterations (convex steps) at most.
+    #[arg(long, value_name = "N", default_value_t = 1000)]
+    pub max_iterations: usize,
+    /// Minimise the time of flight instead of the propellant.
+    #[arg(long)]
+    pub min_time: bool,
+    /// Write the design as an arc table (for `moonhop lowthrust fly --arcs FILE`).
+    #[arg(long, value_name = "FILE")]
+    pub out_arcs: Option<PathBuf>,
     /// Print one JSON object instead of tables.
     #[arg(long)]
     pub json: bool,
@@ -96,7 +138,7 @@ fn body(b: Occulter) -> &'static str {
 }
 
 /// The spacecraft of the flags.
-fn spacecraft(args: &FlyArgs) -> anyhow::Result<Spacecraft> {
+fn spacecraft(args: &Source) -> anyhow::Result<Spacecraft> {
     let sc = match (args.spacecraft, args.thrust_n) {
         (Some(Preset::LunahMap), _) => Spacecraft::LUNAH_MAP,
         (Some(Preset::HoryuVi), _) | (None, None) => Spacecraft::HORYU_VI,
@@ -124,7 +166,7 @@ fn spacecraft(args: &FlyArgs) -> anyhow::Result<Spacecraft> {
 }
 
 /// The arcs of `--arcs FILE` or `--horyu-table N`.
-fn arcs(args: &FlyArgs) -> anyhow::Result<Vec<arc_table::Arc>> {
+fn arcs(args: &Source) -> anyhow::Result<Vec<arc_table::Arc>> {
     let (flag, given, text) = match (&args.arcs, args.horyu_table) {
         (Some(p), _) => {
             let text = std::fs::read_to_string(p).map_err(|e| InputError::new("--arcs", p.display(), format!("cannot be read: {e}")))?;
@@ -161,46 +203,47 @@ fn status(f: &ReleaseFlight) -> &'static str {
 pub fn run(args: &Args) -> anyhow::Result<()> {
     match &args.command {
         Command::Fly(a) => run_fly(a),
+        Command::Capture(a) => run_capture(a),
     }
 }
 
 /// `moonhop lowthrust fly`.
 pub fn run_fly(args: &FlyArgs) -> anyhow::Result<()> {
-    let t0 = parse_tdb_seconds(&args.date).map_err(|e| InputError::new("--date", &args.date, e.to_string()))?;
-    if !args.sun_shift_deg.is_finite() {
-        return Err(InputError::new("--sun-shift-deg", args.sun_shift_deg, "must be finite").into());
+    let t0 = parse_tdb_seconds(&args.source.date).map_err(|e| InputError::new("--date", &args.source.date, e.to_string()))?;
+    if !args.source.sun_shift_deg.is_finite() {
+        return Err(InputError::new("--sun-shift-deg", args.source.sun_shift_deg, "must be finite").into());
     }
     if !(args.coast_after_days.is_finite() && args.coast_after_days >= 0.0 && args.coast_after_days <= moonhop_ephem::thrust_track::MAX_DAYS) {
         return Err(InputError::new("--coast-after-days", args.coast_after_days, "must be finite, >= 0 and at most 1000").into());
     }
-    let sc = spacecraft(args)?;
-    let table = arcs(args)?;
+    let sc = spacecraft(&args.source)?;
+    let table = arcs(&args.source)?;
     let mut segments: Vec<Segment> = arc_table::to_segments(&table)?;
     if args.coast_after_days > 0.0 {
         segments.push(Segment::coast(args.coast_after_days * 86_400.0));
     }
-    let release = args.release.at(t0)?;
-    let eph = open(args.ephemeris.as_deref())?;
-    let f = fly_release(&eph, &sc, &release, &segments, args.sun_shift_deg, &Settings::default(), &Sampling::default()).map_err(|e| match e {
+    let release = args.source.release.at(t0)?;
+    let eph = open(args.source.ephemeris.as_deref())?;
+    let f = fly_release(&eph, &sc, &release, &segments, args.source.sun_shift_deg, &Settings::default(), &Sampling::default()).map_err(|e| match e {
         moonhop_ephem::EphemError::InvalidInput { name: "release position", value, reason } => {
-            let flag = if args.release.release_state.is_some() { "--release-state" } else { "--release-elements" };
+            let flag = if args.source.release.release_state.is_some() { "--release-state" } else { "--release-elements" };
             InputError::new(flag, value, reason).into()
         }
         // The moved Sun read outside the kernel, or a flight too long because of the coast.
         moonhop_ephem::EphemError::OutOfRange { date, start, end } if date.contains("where the Sun moved") => {
-            InputError::new("--sun-shift-deg", args.sun_shift_deg, format!("moves the Sun to {date}, outside the kernel's range {start} to {end}")).into()
+            InputError::new("--sun-shift-deg", args.source.sun_shift_deg, format!("moves the Sun to {date}, outside the kernel's range {start} to {end}")).into()
         }
         moonhop_ephem::EphemError::InvalidInput { name: "sun_shift_deg", value, reason } => InputError::new("--sun-shift-deg", value, reason).into(),
         moonhop_ephem::EphemError::InvalidInput { name: "segments", value, reason } if args.coast_after_days > 0.0 => {
             InputError::new("--coast-after-days", args.coast_after_days, format!("makes the flight {value}: {reason}")).into()
         }
-        other => args.release.error(other),
+        other => args.source.release.error(other),
     })?;
     if let Some(path) = &args.oem {
         let samples: Vec<(f64, [f64; 6], usize)> = f.samples.iter().map(|s| (s.tdb_s, std::array::from_fn(|i| s.sample.y[i]), s.sample.segment)).collect();
         let mut header = OemHeader::new("MOONHOP", "MOONHOP");
         header.comments = vec![
-            format!("moonhop lowthrust fly: arcs flown in DE421 with the Moon's gravity, Sun moved {} deg", args.sun_shift_deg),
+            format!("moonhop lowthrust fly: arcs flown in DE421 with the Moon's gravity, Sun moved {} deg", args.source.sun_shift_deg),
             format!("propellant {:.6} kg; the mass is not in this file (an OEM carries states only)", sc.wet_mass_kg - f.track.flight.y[6]),
         ];
         write_oem_file(path, &header, &thrust_arc_segments(&samples))?;
@@ -249,7 +292,7 @@ pub fn run_fly(args: &FlyArgs) -> anyhow::Result<()> {
             "ephemeris": eph.path().display().to_string(),
             "release": { "utc": utc(release.tdb_s), "tdb_s": release.tdb_s, "state": release.state() },
             "spacecraft": { "wet_mass_kg": sc.wet_mass_kg, "thrust_n": sc.thrust_n, "isp_s": sc.isp_s, "propellant_kg": sc.propellant_kg, "solar_electric": sc.solar_electric },
-            "sun_shift_deg": args.sun_shift_deg,
+            "sun_shift_deg": args.source.sun_shift_deg,
             "theta_sm0_deg": f.theta_sm0_deg,
             "status": status(&f),
             "end": { "utc": utc(end_tdb), "tdb_s": end_tdb, "state": tr.flight.y, "tof_days": tr.flight.t_s / 86_400.0 },
@@ -266,7 +309,7 @@ pub fn run_fly(args: &FlyArgs) -> anyhow::Result<()> {
     let mut s = format!(
         "release {}; Sun moved {} deg (theta_sm0 {:+.3} deg); status {}\n",
         utc(release.tdb_s),
-        args.sun_shift_deg,
+        args.source.sun_shift_deg,
         f.theta_sm0_deg,
         status(&f)
     );
@@ -315,4 +358,106 @@ pub fn run_fly(args: &FlyArgs) -> anyhow::Result<()> {
         utc(end_tdb)
     );
     crate::db::print(&s)
+}
+
+/// `moonhop lowthrust capture`.
+pub fn run_capture(args: &CaptureArgs) -> anyhow::Result<()> {
+    use moonhop_ephem::shoot::lowthrust::{self as lt, Capture, Objective, Problem, Target};
+    use std::io::IsTerminal;
+    const DAY: f64 = 86_400.0;
+    let src = &args.source;
+    let t0 = parse_tdb_seconds(&src.date).map_err(|e| InputError::new("--date", &src.date, e.to_string()))?;
+    if !src.sun_shift_deg.is_finite() {
+        return Err(InputError::new("--sun-shift-deg", src.sun_shift_deg, "must be finite").into());
+    }
+    let band = match &args.incl_band_deg {
+        None => None,
+        Some(t) => {
+            let v: Vec<Option<f64>> = t.split(',').map(|x| x.trim().parse().ok()).collect();
+            match v[..] {
+                [Some(lo), Some(hi)] => Some((lo, hi)),
+                _ => return Err(InputError::new("--incl-band-deg", t, "expected LO,HI in degrees").into()),
+            }
+        }
+    };
+    let sc = spacecraft(src)?;
+    let table = arcs(src)?;
+    let segments = arc_table::to_segments(&table)?;
+    let plans = lt::plans_of(&segments, args.segment_days * DAY, lt::DESIGN_DURATION_BOUNDS).map_err(|e| match e {
+        moonhop_ephem::EphemError::InvalidInput { name: "max_piece_s", reason, .. } => InputError::new("--segment-days", args.segment_days, reason).into(),
+        other => anyhow::Error::from(other),
+    })?;
+    let release = src.release.at(t0)?;
+    let eph = open(src.ephemeris.as_deref())?;
+    let problem = Problem {
+        spacecraft: sc,
+        release,
+        segments: plans,
+        target: Target::Capture(Capture { periapsis_alt_km: args.periapsis_alt_km, max_eccentricity: args.max_eccentricity, incl_band_deg: band }),
+        objective: if args.min_time { Objective::TimeOfFlight } else { Objective::Propellant },
+        sun_moved_deg: src.sun_shift_deg,
+        nodes: None,
+    };
+    let set = lt::Settings { max_iterations: args.max_iterations, ..lt::Settings::design() };
+    let target = if std::io::stderr().is_terminal() { indicatif::ProgressDrawTarget::stderr() } else { indicatif::ProgressDrawTarget::hidden() };
+    let pb = indicatif::ProgressBar::with_draw_target(Some(set.max_iterations as u64), target);
+    let s = lt::solve_with(&eph, &problem, &set, |it| {
+        pb.inc(1);
+        pb.set_message(format!("largest row {:.3e} km, propellant {:.4} kg", it.max_defect_km, it.propellant_kg));
+    })
+    .map_err(|e| match e {
+        moonhop_ephem::EphemError::InvalidInput { name: "periapsis_alt_km", value, reason } => InputError::new("--periapsis-alt-km", value, reason).into(),
+        moonhop_ephem::EphemError::InvalidInput { name: "max_eccentricity", value, reason } => InputError::new("--max-eccentricity", value, reason).into(),
+        moonhop_ephem::EphemError::InvalidInput { name: "incl_band_deg", value, reason } => InputError::new("--incl-band-deg", value, reason).into(),
+        moonhop_ephem::EphemError::InvalidInput { name: "max_iterations", value, reason } => InputError::new("--max-iterations", value, reason).into(),
+        moonhop_ephem::EphemError::InvalidInput { name: "sun_moved_deg", value, reason } => InputError::new("--sun-shift-deg", value, reason).into(),
+        moonhop_ephem::EphemError::OutOfRange { date, start, end } if date.contains("where the Sun moved") => {
+            InputError::new("--sun-shift-deg", src.sun_shift_deg, format!("moves the Sun to {date}, outside the kernel's range {start} to {end}")).into()
+        }
+        other => src.release.error(other),
+    })?;
+    pb.finish_and_clear();
+    let designed: Vec<arc_table::Arc> = s.segments.iter().map(arc_table::Arc::from_segment).collect::<Result<_, _>>()?;
+    let mut text = String::from("# duration_days alpha_deg beta_deg throttle (ICRF): moonhop lowthrust capture\n");
+    for a in &designed {
+        text += &format!("{:.12} {:.12} {:.12} {:.12}\n", a.duration_days, a.alpha_deg, a.beta_deg, a.throttle);
+    }
+    if let Some(path) = &args.out_arcs {
+        std::fs::write(path, &text).map_err(|e| InputError::new("--out-arcs", path.display(), format!("cannot be written: {e}")))?;
+    }
+    let end_tdb = release.tdb_s + s.tof_s;
+    if args.json {
+        let out = serde_json::json!({
+            "ephemeris": eph.path().display().to_string(),
+            "release": { "utc": utc(release.tdb_s), "tdb_s": release.tdb_s, "state": release.state() },
+            "spacecraft": { "wet_mass_kg": sc.wet_mass_kg, "thrust_n": sc.thrust_n, "isp_s": sc.isp_s, "propellant_kg": sc.propellant_kg, "solar_electric": sc.solar_electric },
+            "sun_shift_deg": src.sun_shift_deg,
+            "status": s.status.name(),
+            "iterations": s.iterations,
+            "max_defect_km": s.max_defect_km,
+            "propellant_kg": s.propellant_kg,
+            "tof_days": s.tof_s / DAY,
+            "end": { "utc": utc(end_tdb), "tdb_s": end_tdb, "alt_km": s.end.alt_km, "radial_speed_kms": s.end.radial_speed_kms, "eccentricity": s.end.eccentricity, "incl_lunar_equator_deg": s.end.incl_lunar_equator_deg },
+            "arcs": designed.iter().map(|a| serde_json::json!({"duration_days": a.duration_days, "alpha_deg": a.alpha_deg, "beta_deg": a.beta_deg, "throttle": a.throttle})).collect::<Vec<_>>(),
+            "out_arcs": args.out_arcs.as_ref().map(|p| p.display().to_string()),
+        });
+        return crate::db::print(&(serde_json::to_string(&out)? + "\n"));
+    }
+    let mut out = format!(
+        "capture design from {}: status {} after {} iterations; largest row {:.3e} km\ntime of flight {:.3} d (end {}); propellant {:.4} kg of {} kg\nend: altitude {:.3} km, radial speed {:.4} m/s, e {:.4}, inclination to the lunar equator {:.2} deg\n\n",
+        utc(release.tdb_s),
+        s.status.name(),
+        s.iterations,
+        s.max_defect_km,
+        s.tof_s / DAY,
+        utc(end_tdb),
+        s.propellant_kg,
+        sc.propellant_kg,
+        s.end.alt_km,
+        s.end.radial_speed_kms * 1e3,
+        s.end.eccentricity,
+        s.end.incl_lunar_equator_deg
+    );
+    out += &text;
+    crate::db::print(&out)
 }

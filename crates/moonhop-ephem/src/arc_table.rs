@@ -77,6 +77,25 @@ impl Arc {
     }
 }
 
+impl Arc {
+    /// The arc of an ICRF segment (the inverse of [`Arc::to_segment`]: the throttle `|u|`, the
+    /// angles of `u`'s direction; a coast at throttle 0 with angles 0). An error for a segment
+    /// in another frame (its direction is not fixed in ICRF).
+    pub fn from_segment(segment: &Segment) -> Result<Self> {
+        if segment.frame != ThrustFrame::Icrf && segment.throttle() > 0.0 {
+            return Err(EphemError::InvalidInput { name: "segment frame", value: format!("{:?}", segment.frame), reason: "an arc table holds ICRF directions only" });
+        }
+        let duration_days = segment.duration_s / 86_400.0;
+        let throttle = segment.throttle();
+        if throttle == 0.0 {
+            return Ok(Self { duration_days, alpha_deg: 0.0, beta_deg: 0.0, throttle: 0.0 });
+        }
+        let u = segment.u;
+        let alpha = u[1].atan2(u[0]).to_degrees();
+        Ok(Self { duration_days, alpha_deg: if alpha < 0.0 { alpha + 360.0 } else { alpha }, beta_deg: (u[2] / throttle).clamp(-1.0, 1.0).asin().to_degrees(), throttle: throttle.min(1.0) })
+    }
+}
+
 /// The segments of a list of arcs, in order.
 pub fn to_segments(arcs: &[Arc]) -> Result<Vec<Segment>> {
     arcs.iter().map(Arc::to_segment).collect()
@@ -209,6 +228,21 @@ mod tests {
         let segs = to_segments(&arcs).unwrap();
         assert!((segs[0].u[2] - 0.5).abs() < 1e-15 && segs[0].u[0].abs() < 1e-16);
         assert_eq!(segs[1], Segment::coast(2.0 * 86_400.0));
+    }
+
+    /// `from_segment` inverts `to_segment`: the Table 3 arcs (every quadrant of alpha, both
+    /// signs of beta) at throttles below 1, and a coast; a velocity-frame arc is refused.
+    #[test]
+    fn val_from_segment_inverts_to_segment() {
+        for (k, a) in parse(HORYU_VI_TABLE_3).unwrap().iter().enumerate() {
+            let a = Arc { throttle: 1.0 - 0.05 * k as f64, alpha_deg: a.alpha_deg.rem_euclid(360.0), ..*a };
+            let b = Arc::from_segment(&a.to_segment().unwrap()).unwrap();
+            let close = |x: f64, y: f64| (x - y).abs() < 1e-11;
+            assert!(close(a.duration_days, b.duration_days) && close(a.alpha_deg, b.alpha_deg) && close(a.beta_deg, b.beta_deg) && close(a.throttle, b.throttle), "{a:?} {b:?}");
+        }
+        assert_eq!(Arc::from_segment(&Segment::coast(86_400.0)).unwrap(), Arc { duration_days: 1.0, alpha_deg: 0.0, beta_deg: 0.0, throttle: 0.0 });
+        let v = Segment { frame: ThrustFrame::EarthVelocity, u: [1.0, 0.0, 0.0], duration_s: 1.0 };
+        assert!(Arc::from_segment(&v).unwrap_err().to_string().contains("ICRF directions only"));
     }
 
     /// Every malformed line is a one-line error naming the line.

@@ -467,6 +467,7 @@ fn _moonhop(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(lowthrust::arc_table_columns, m)?)?;
     m.add_function(wrap_pyfunction!(lowthrust::release_state, m)?)?;
     m.add_function(wrap_pyfunction!(lowthrust::fly_arcs, m)?)?;
+    m.add_function(wrap_pyfunction!(lowthrust::design_capture, m)?)?;
     m.add_function(wrap_pyfunction!(lowthrust::thrust_arc_segments, m)?)?;
     Ok(())
 }

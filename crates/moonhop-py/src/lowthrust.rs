@@ -253,3 +253,123 @@ pub fn thrust_arc_segments(py: Python<'_>, tdb_s: Vec<f64>, states: Vec<[f64; 6]
     let labels = segs.iter().map(|s| s.comments.clone()).collect();
     Ok((segs.into_iter().map(|s| s.states.into_iter().unzip()).collect(), labels))
 }
+
+/// Designs a low-thrust capture (`moonhop_ephem::shoot::lowthrust::solve_with`): from the
+/// release at `tdb_s` with geocentric ICRF `state`, the spacecraft `c`, the guess `rows` (an
+/// arc table: duration_days, alpha_deg, beta_deg, throttle) cut into segments of at most
+/// `segment_days` (`plans_of`, each duration free within `duration_bounds` times its guess,
+/// default `DESIGN_DURATION_BOUNDS`; the solve's settings default to `Settings::design()`), the
+/// Sun moved by `sun_shift_deg`, to a periapsis `periapsis_alt_km` above the Moon with an
+/// osculating eccentricity of at most `max_eccentricity` (and an inclination to the lunar
+/// equator within `incl_band_deg`), minimising `objective` (`propellant` or `time_of_flight`).
+/// `nodes`: a warm start (one state of 7 per segment). A spinner on stderr when `progress` and
+/// stderr is a terminal. Returns a dict: `status`, `iterations`, `propellant_kg`, `tof_s`,
+/// `final_mass_kg`, `max_defect_km`, `end` (the end's elements), `rows` (the design as an arc
+/// table), `sigma`, `node_tdb_s`, `nodes` (n+1, 7) and `history` (columns).
+#[pyfunction]
+#[pyo3(signature = (eph, c, tdb_s, state, rows, sun_shift_deg=0.0, periapsis_alt_km=200.0, max_eccentricity=0.95, incl_band_deg=None,
+    segment_days=2.0, duration_bounds=None, objective="propellant", max_iterations=None, max_trust=None, feas_tol_km=None,
+    max_arc_days=None, min_coast_days=None, nodes=None, progress=true))]
+#[allow(clippy::too_many_arguments)]
+pub fn design_capture<'py>(
+    py: Python<'py>,
+    eph: &Bound<'py, Ephemeris>,
+    c: Craft,
+    tdb_s: f64,
+    state: [f64; 6],
+    rows: Vec<[f64; 4]>,
+    sun_shift_deg: f64,
+    periapsis_alt_km: f64,
+    max_eccentricity: f64,
+    incl_band_deg: Option<(f64, f64)>,
+    segment_days: f64,
+    duration_bounds: Option<(f64, f64)>,
+    objective: &str,
+    max_iterations: Option<usize>,
+    max_trust: Option<f64>,
+    feas_tol_km: Option<f64>,
+    max_arc_days: Option<f64>,
+    min_coast_days: Option<f64>,
+    nodes: Option<Vec<[f64; 7]>>,
+    progress: bool,
+) -> PyResult<Bound<'py, PyDict>> {
+    use moonhop_ephem::shoot::lowthrust::{self as lt, Capture, Objective, Problem, Target};
+    use std::io::IsTerminal;
+    const DAY: f64 = 86_400.0;
+    let k = eph.get().kernel();
+    let sc = craft(c);
+    let objective = match objective {
+        "propellant" => Objective::Propellant,
+        "time_of_flight" => Objective::TimeOfFlight,
+        other => return Err(crate::errors::invalid_input(py, format!("invalid objective {other:?}: expected propellant or time_of_flight"))),
+    };
+    let (s, release) = py
+        .detach(|| {
+            guarded(|| {
+                let release = moonhop_ephem::release::Release::from_state(tdb_s, [state[0], state[1], state[2]], [state[3], state[4], state[5]])?;
+                let segments = rows
+                    .iter()
+                    .enumerate()
+                    .map(|(i, a)| {
+                        Arc { duration_days: a[0], alpha_deg: a[1], beta_deg: a[2], throttle: a[3] }.to_segment().map_err(|e| Failure::Input(format!("invalid arc table row {i}: {e}")))
+                    })
+                    .collect::<Result<Vec<Segment>, Failure>>()?;
+                let plans = lt::plans_of(&segments, segment_days * DAY, duration_bounds.unwrap_or(lt::DESIGN_DURATION_BOUNDS))?;
+                let problem = Problem {
+                    spacecraft: sc,
+                    release,
+                    segments: plans,
+                    target: Target::Capture(Capture { periapsis_alt_km, max_eccentricity, incl_band_deg }),
+                    objective,
+                    sun_moved_deg: sun_shift_deg,
+                    nodes,
+                };
+                let d = lt::Settings::design();
+                let set = lt::Settings {
+                    max_iterations: max_iterations.unwrap_or(d.max_iterations),
+                    max_trust: max_trust.unwrap_or(d.max_trust),
+                    feas_tol_km: feas_tol_km.unwrap_or(d.feas_tol_km),
+                    max_arc_s: max_arc_days.map(|d| d * DAY),
+                    min_coast_s: min_coast_days.map(|d| d * DAY),
+                    ..d
+                };
+                let target = if progress && std::io::stderr().is_terminal() { indicatif::ProgressDrawTarget::stderr() } else { indicatif::ProgressDrawTarget::hidden() };
+                let pb = indicatif::ProgressBar::with_draw_target(Some(set.max_iterations as u64), target);
+                let s = lt::solve_with(k, &problem, &set, |it| {
+                    pb.inc(1);
+                    pb.set_message(format!("largest row {:.3e} km, propellant {:.4} kg", it.max_defect_km, it.propellant_kg));
+                })?;
+                pb.finish_and_clear();
+                Ok((s, release))
+            })
+        })
+        .map_err(|f| f.into_pyerr(py))?;
+    let d = PyDict::new(py);
+    d.set_item("status", s.status.name())?;
+    d.set_item("iterations", s.iterations)?;
+    d.set_item("propellant_kg", s.propellant_kg)?;
+    d.set_item("final_mass_kg", s.final_mass_kg)?;
+    d.set_item("tof_s", s.tof_s)?;
+    d.set_item("max_defect_km", s.max_defect_km)?;
+    d.set_item("release_tdb_s", release.tdb_s)?;
+    let e = PyDict::new(py);
+    e.set_item("alt_km", s.end.alt_km)?;
+    e.set_item("radial_speed_kms", s.end.radial_speed_kms)?;
+    e.set_item("eccentricity", s.end.eccentricity)?;
+    e.set_item("incl_lunar_equator_deg", s.end.incl_lunar_equator_deg)?;
+    d.set_item("end", e)?;
+    let arcs = s.segments.iter().map(Arc::from_segment).collect::<Result<Vec<Arc>, _>>().map_err(|e| crate::errors::invalid_input(py, e.to_string()))?;
+    d.set_item("rows", arcs.iter().map(|a| vec![a.duration_days, a.alpha_deg, a.beta_deg, a.throttle]).collect::<Vec<_>>())?;
+    d.set_item("sigma", s.sigma.clone())?;
+    d.set_item("node_tdb_s", s.nodes.iter().map(|n| n.0).collect::<Vec<_>>())?;
+    d.set_item("nodes", matrix(py, s.nodes.iter().map(|n| n.1))?)?;
+    let h = PyDict::new(py);
+    h.set_item("merit", s.history.iter().map(|i| i.merit).collect::<Vec<_>>())?;
+    h.set_item("max_defect_km", s.history.iter().map(|i| i.max_defect_km).collect::<Vec<_>>())?;
+    h.set_item("propellant_kg", s.history.iter().map(|i| i.propellant_kg).collect::<Vec<_>>())?;
+    h.set_item("trust_radius", s.history.iter().map(|i| i.trust_radius).collect::<Vec<_>>())?;
+    h.set_item("accepted", s.history.iter().map(|i| i.accepted).collect::<Vec<_>>())?;
+    h.set_item("worst_row", s.history.iter().map(|i| i.worst_row).collect::<Vec<_>>())?;
+    d.set_item("history", h)?;
+    Ok(d)
+}

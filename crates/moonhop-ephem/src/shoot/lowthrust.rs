@@ -28,8 +28,11 @@
 //!
 //! **End conditions** ([`Target`]): a fixed geocentric state `(r, v)` at the end (any epoch,
 //! the mass free); or a loose lunar capture ([`Capture`]): at the end a periapsis about the
-//! Moon, the rows `|rho| - (R_moon + h_p)` (km) and `(rho . w) / |rho|` (km/s, times 1e5 s)
-//! with `rho`, `w` the position and velocity relative to DE421's Moon at `t_N`, and the
+//! Moon, the rows `|rho| - (R_moon + h_p)` and `(rho . w) / |w|` (both km: the second is the
+//! position along the velocity, zero at a periapsis, ~1 km per second of timing there and at
+//! most the distance far from it; the radial speed times 1e5 s, tried first, weighed a second
+//! of timing as ~130 km and a start 0.7 km/s off its periapsis as 70,000 km, and the solve
+//! wandered) with `rho`, `w` the position and velocity relative to DE421's Moon at `t_N`, and the
 //! inequalities `e <= e_max` (osculating eccentricity with DE421's Moon GM) and, where asked,
 //! `i_min <= i <= i_max` (the angle of `rho x w` to the IAU lunar pole,
 //! [`crate::orientation::moon_pole`]). Their partials are central differences of these closed
@@ -69,7 +72,8 @@
 //! their restoration at the rows' noise floor ([`RESTORE_TOL_KM`]).
 
 use super::core::{self, Active, Cone, ConicProgram, Defects, Lin, LoopEnd, Row, Trial, TrustRadius, VEL_ROW_S};
-use crate::bodies::{Bodies, Gm, RealBodies};
+use crate::bodies::{Bodies, Gm};
+use crate::sun_moved::SunMoved;
 use crate::ephemeris::{Ephemeris, Vec3, cross, dot, norm, sub};
 use crate::error::{EphemError, Result};
 use crate::orientation::{angle_deg, moon_pole};
@@ -97,9 +101,8 @@ const VEL_SCALE_KMS: f64 = 1e-2;
 const MASS_SCALE_KG: f64 = 1e-1;
 const CONTROL_SCALE: f64 = 1.0;
 const DURATION_SCALE_S: f64 = 0.25 * SECONDS_PER_DAY;
-/// First and largest trust radius, scaled units.
+/// First trust radius, scaled units.
 const FIRST_TRUST: f64 = 0.5;
-const MAX_TRUST: f64 = 4.0;
 /// The solve ends below this trust radius.
 pub const MIN_TRUST: f64 = 1e-9;
 /// A step is accepted when the merit falls by this fraction of the predicted decrease.
@@ -162,6 +165,30 @@ impl SegmentPlan {
     }
 }
 
+/// The plans of a guess (an arc table's segments, an earlier design) cut into pieces of at
+/// most `max_piece_s` each (equal pieces per segment), each piece's duration free within
+/// `[lo, hi]` times its guess: multiple shooting's nodes every `max_piece_s` at most, so that
+/// no segment's flight is too nonlinear for its linearisation (a flyby, an 80-day arc). A
+/// segment at throttle 0 gives coasts (the engine stays off there), any other thrust arcs.
+pub fn plans_of(segments: &[Segment], max_piece_s: f64, (lo, hi): (f64, f64)) -> Result<Vec<SegmentPlan>> {
+    if !(max_piece_s.is_finite() && max_piece_s > 0.0) {
+        return Err(invalid("max_piece_s", max_piece_s, "must be finite and > 0"));
+    }
+    if !(lo.is_finite() && hi.is_finite() && 0.0 <= lo && lo <= 1.0 && hi >= 1.0) {
+        return Err(invalid("duration bounds", format!("({lo}, {hi})"), "must be finite with 0 <= lo <= 1 <= hi"));
+    }
+    let mut plans = Vec::new();
+    for s in segments {
+        s.validate()?;
+        let pieces = (s.duration_s / max_piece_s).ceil().max(1.0);
+        let d = s.duration_s / pieces;
+        for _ in 0..pieces as usize {
+            plans.push(if s.throttle() > 0.0 { SegmentPlan::arc(s.frame, s.u, d, lo * d, hi * d) } else { SegmentPlan::coast(d, lo * d, hi * d) });
+        }
+    }
+    Ok(plans)
+}
+
 /// A loose lunar capture at the end (see the module's notes).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Capture {
@@ -200,6 +227,13 @@ pub struct Problem {
     pub segments: Vec<SegmentPlan>,
     pub target: Target,
     pub objective: Objective,
+    /// The Sun moved along its apparent orbit by this much true anomaly, deg
+    /// ([`crate::sun_moved`]: Horyu-VI's Sun-Earth-Moon configurations); 0 flies DE421 as it is.
+    pub sun_moved_deg: f64,
+    /// The nodes' first guess `x_1 .. x_N` (r km, v km/s, m kg; a warm start from an earlier
+    /// solve's [`Solution::nodes`] less the release); `None` flies the segments' guesses from
+    /// the release.
+    pub nodes: Option<Vec<[f64; STATE_LEN]>>,
 }
 
 /// Options of [`solve`].
@@ -221,19 +255,34 @@ pub struct Settings {
     pub penalty_per_km: f64,
     /// Iterations (convex steps) at most.
     pub max_iterations: usize,
+    /// Largest trust radius, in scales of the unknowns (1,000 km, 10 m/s, 0.1 kg, 6 h, the
+    /// controls): a start far from its target (a capture re-targeted by 10^5 km) needs larger
+    /// steps than the default's.
+    pub max_trust: f64,
 }
 
 impl Default for Settings {
     /// The flight's default tolerances, no operational limits, rows within 1e-6 km, steps
     /// predicting below 1e-10, a penalty of 1e-3 per km (a kilometre of miss costs ~1e-5 kg
     /// of propellant to remove on these spacecraft: the penalty is exact with a margin of 100),
-    /// 1,000 iterations.
+    /// 1,000 iterations, a trust radius of at most 4.
     fn default() -> Self {
-        Self { flight: thrust::Settings::default(), max_arc_s: None, min_coast_s: None, feas_tol_km: 1e-6, opt_tol: 1e-10, penalty_per_km: 1e-3, max_iterations: 1000 }
+        Self { flight: thrust::Settings::default(), max_arc_s: None, min_coast_s: None, feas_tol_km: 1e-6, opt_tol: 1e-10, penalty_per_km: 1e-3, max_iterations: 1000, max_trust: 4.0 }
     }
 }
 
+/// Each segment's duration bounds in a design cut from an arc table by [`plans_of`], times
+/// its guess.
+pub const DESIGN_DURATION_BOUNDS: (f64, f64) = (0.05, 2.0);
+
 impl Settings {
+    /// A design from a guess far from its target (an arc table re-targeted to a capture by
+    /// 10^5 km): trust radii up to 16, rows within 1e-3 km, done when a step predicts less
+    /// than 1e-7 of the objective.
+    pub fn design() -> Self {
+        Self { max_trust: 16.0, feas_tol_km: 1e-3, opt_tol: 1e-7, ..Self::default() }
+    }
+
     /// LunaH-Map's operations: arcs of at most 5 d, coasts of at least 0.5 d.
     pub fn lunah_map() -> Self {
         Self { max_arc_s: Some(5.0 * SECONDS_PER_DAY), min_coast_s: Some(0.5 * SECONDS_PER_DAY), ..Self::default() }
@@ -243,7 +292,7 @@ impl Settings {
     /// one iteration.
     pub fn validate(&self) -> Result<()> {
         self.flight.validate()?;
-        for (name, v) in [("feas_tol_km", self.feas_tol_km), ("opt_tol", self.opt_tol), ("penalty_per_km", self.penalty_per_km), ("max_arc_s", self.max_arc_s.unwrap_or(1.0))] {
+        for (name, v) in [("feas_tol_km", self.feas_tol_km), ("opt_tol", self.opt_tol), ("penalty_per_km", self.penalty_per_km), ("max_trust", self.max_trust), ("max_arc_s", self.max_arc_s.unwrap_or(1.0))] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(invalid(name, v, "must be finite and > 0"));
             }
@@ -298,6 +347,9 @@ pub struct Iteration {
     pub trust_radius: f64,
     /// Whether the step was taken.
     pub accepted: bool,
+    /// Where the largest row is: `7 k + i` for component `i` (r, v, m) of segment `k`'s
+    /// defect, then the end condition's equalities and inequalities in [`Target`]'s order.
+    pub worst_row: usize,
 }
 
 /// The selenocentric osculating elements at the end (DE421's Moon and its GM).
@@ -307,6 +359,9 @@ pub struct EndElements {
     pub alt_km: f64,
     /// Radial velocity relative to the Moon, km/s (0 at a periapsis).
     pub radial_speed_kms: f64,
+    /// The position along the velocity relative to the Moon, `(rho . w) / |w|`, km (0 at a
+    /// periapsis).
+    pub along_km: f64,
     pub eccentricity: f64,
     /// Inclination of the orbit to the lunar equator (IAU pole), deg.
     pub incl_lunar_equator_deg: f64,
@@ -340,7 +395,7 @@ pub struct Solution {
 
 /// The transcription: where each unknown sits and how the rows are evaluated.
 struct Transcription<'a> {
-    bodies: RealBodies<'a>,
+    bodies: SunMoved<'a>,
     sc: Spacecraft,
     y0: [f64; STATE_LEN],
     t0_tdb_s: TdbSeconds,
@@ -350,6 +405,7 @@ struct Transcription<'a> {
     objective: Objective,
     flight: thrust::Settings,
     mu_moon: f64,
+    nodes: Option<Vec<[f64; STATE_LEN]>>,
 }
 
 /// A point of the solve: the unknowns, their rows (with gradients), the inequalities' rows
@@ -435,7 +491,7 @@ impl Transcription<'_> {
     fn len(&self) -> usize {
         (NODE + CONTROL) * self.n()
     }
-    fn force(&self) -> Force<'_, RealBodies<'_>> {
+    fn force(&self) -> Force<'_, SunMoved<'_>> {
         Force { bodies: &self.bodies, gm: Gm::DE421, moon_gravity: true }
     }
     fn state(&self, z: &[f64], k: usize) -> [f64; STATE_LEN] {
@@ -495,6 +551,13 @@ impl Transcription<'_> {
             }
             z[o + 4] = p.duration_s.clamp(p.min_duration_s, p.max_duration_s);
         }
+        if let Some(nodes) = &self.nodes {
+            for (k, x) in nodes.iter().enumerate() {
+                let o = self.node(k + 1);
+                z[o..o + NODE].copy_from_slice(x);
+            }
+            return Ok(z);
+        }
         let t = self.times(&z);
         let mut y = self.y0;
         for k in 0..self.n() {
@@ -551,6 +614,7 @@ impl Transcription<'_> {
         EndElements {
             alt_km: r - R_MOON,
             radial_speed_kms: dot(rho, w) / r,
+            along_km: dot(rho, w) / norm(w),
             eccentricity: norm(e) / mu,
             incl_lunar_equator_deg: angle_deg(cross(rho, w), moon_pole(self.t0_tdb_s + t_s)),
         }
@@ -563,7 +627,7 @@ impl Transcription<'_> {
             Target::State(s) => ((0..6).map(|i| if i < 3 { y[i] - s[i] } else { VEL_ROW_S * (y[i] - s[i]) }).collect(), Vec::new()),
             Target::Capture(c) => {
                 let el = self.elements(y, t_s);
-                let eq = vec![el.alt_km - c.periapsis_alt_km, VEL_ROW_S * el.radial_speed_kms];
+                let eq = vec![el.alt_km - c.periapsis_alt_km, el.along_km];
                 let mut ineq = vec![ECC_ROW_KM * (el.eccentricity - c.max_eccentricity)];
                 if let Some((lo, hi)) = c.incl_band_deg {
                     ineq.push(INCL_ROW_KM_PER_DEG * (lo - el.incl_lunar_equator_deg));
@@ -879,15 +943,31 @@ fn transcription<'a>(eph: &'a Ephemeris, problem: &Problem, set: &Settings) -> R
         return Err(invalid("release", format!("{y0:?}"), "must be finite"));
     }
     let span_days = plans.iter().map(|p| p.max_duration_s).sum::<f64>() / SECONDS_PER_DAY + 1.0;
-    let bodies = RealBodies::new(eph, r.tdb_s, span_days)?;
+    if !(problem.sun_moved_deg.is_finite() && problem.sun_moved_deg.abs() <= 360.0) {
+        return Err(invalid("sun_moved_deg", problem.sun_moved_deg, "must be finite, within +-360 deg"));
+    }
+    if let Some(nodes) = &problem.nodes {
+        if nodes.len() != plans.len() {
+            return Err(invalid("nodes", nodes.len(), "must hold one state per segment"));
+        }
+        if nodes.iter().flatten().any(|x| !x.is_finite()) {
+            return Err(invalid("nodes", "a state", "must be finite"));
+        }
+    }
+    let bodies = SunMoved::new(eph, r.tdb_s, span_days, problem.sun_moved_deg)?;
     let mu_moon = bodies.gm().moon;
-    Ok(Transcription { bodies, sc: problem.spacecraft, y0, t0_tdb_s: r.tdb_s, plans, target: problem.target, objective: problem.objective, flight: set.flight, mu_moon })
+    Ok(Transcription { bodies, sc: problem.spacecraft, y0, t0_tdb_s: r.tdb_s, plans, target: problem.target, objective: problem.objective, flight: set.flight, mu_moon, nodes: problem.nodes.clone() })
 }
 
 /// Solves `problem` by sequential convex programming from its segments' guesses (see the
 /// module's notes). Bad input is an [`EphemError::InvalidInput`] naming the field; how the
 /// solve ended is the solution's [`Status`].
 pub fn solve(eph: &Ephemeris, problem: &Problem, set: &Settings) -> Result<Solution> {
+    solve_with(eph, problem, set, |_| {})
+}
+
+/// [`solve`], calling `progress` with each iteration as it ends (a progress bar, a log).
+pub fn solve_with(eph: &Ephemeris, problem: &Problem, set: &Settings, mut progress: impl FnMut(&Iteration)) -> Result<Solution> {
     let tr = transcription(eph, problem, set)?;
     let mu = set.penalty_per_km;
     let scales = tr.scales();
@@ -911,9 +991,12 @@ pub fn solve(eph: &Ephemeris, problem: &Problem, set: &Settings) -> Result<Solut
     let mut bounds: Vec<(usize, f64, f64)> = (1..=tr.n()).map(|k| (tr.node(k) + 6, tr.sc.dry_mass_kg(), tr.sc.wet_mass_kg)).collect();
     bounds.extend(tr.plans.iter().enumerate().map(|(k, p)| (tr.ctrl(k) + 4, p.min_duration_s, p.max_duration_s)));
     let mut restore_steps = 0;
+    // A tenth of the feasibility tolerance, not below the rows' noise floor (a periapsis's
+    // velocity rows are noisier than RESTORE_TOL_KM: restorations to it failed there).
+    let restore_tol = (0.1 * set.feas_tol_km).max(RESTORE_TOL_KM).min(set.feas_tol_km);
     let active = Active::from_scales(&scales);
     let mut hess = vec![vec![0.0; active.len()]; active.len()];
-    let radius = TrustRadius { start: FIRST_TRUST, min: MIN_TRUST, max: MAX_TRUST, shrink: 0.25 };
+    let radius = TrustRadius { start: FIRST_TRUST, min: MIN_TRUST, max: set.max_trust.max(FIRST_TRUST), shrink: 0.25 };
     let (end, p, _) = core::trust_region(
         start,
         radius,
@@ -921,13 +1004,16 @@ pub fn solve(eph: &Ephemeris, problem: &Problem, set: &Settings) -> Result<Solut
         |_| false,
         |p: &Point, trust| {
             let feasible = p.lin.max_abs() <= set.feas_tol_km && p.ineq.iter().all(|r| r.c <= set.feas_tol_km);
-            let mut entry = Iteration { merit: p.merit, max_defect_km: p.lin.max_abs(), propellant_kg: tr.sc.wet_mass_kg - p.z[tr.node(tr.n()) + 6], trust_radius: trust, accepted: false };
+            let worst_row = p.lin.eq.iter().map(|r| r.c.abs()).chain(p.ineq.iter().map(|r| r.c.max(0.0))).enumerate().fold((0, 0.0), |m, (i, c)| if c > m.1 { (i, c) } else { m }).0;
+            let mut entry = Iteration { merit: p.merit, max_defect_km: p.lin.max_abs(), propellant_kg: tr.sc.wet_mass_kg - p.z[tr.node(tr.n()) + 6], trust_radius: trust, accepted: false, worst_row };
             let Some(Step { dz, model, lambda }) = tr.subproblem(p, &scales, trust, mu, &hess) else {
+                progress(&entry);
                 history.push(entry);
                 return Ok(Trial::Reject);
             };
             let predicted = p.merit - model;
             if predicted <= set.opt_tol && feasible {
+                progress(&entry);
                 history.push(entry);
                 return Ok(Trial::Converged);
             }
@@ -938,12 +1024,13 @@ pub fn solve(eph: &Ephemeris, problem: &Problem, set: &Settings) -> Result<Solut
             // than the step gains, the more so the closer to the optimum: steps shrink to
             // nothing, the Maratos effect of exact penalties).
             let zt = if p.lin.max_abs() <= RESTORE_FROM_KM {
-                match core::restore(&tr, zt.clone(), &restore_scales(&zt), &bounds, RESTORE_TOL_KM.min(set.feas_tol_km), RESTORE_ITERATIONS, &mut restore_steps)? {
+                match core::restore(&tr, zt.clone(), &restore_scales(&zt), &bounds, restore_tol, RESTORE_ITERATIONS, &mut restore_steps)? {
                     Some((mut zr, _)) => {
                         tr.project(&mut zr);
                         Some(zr)
                     }
-                    None => None,
+                    // Not restored: the step is measured as it is.
+                    None => Some(zt),
                 }
             } else {
                 Some(zt)
@@ -971,6 +1058,7 @@ pub fn solve(eph: &Ephemeris, problem: &Problem, set: &Settings) -> Result<Solut
                 }
                 _ => Trial::Reject,
             };
+            progress(&entry);
             history.push(entry);
             Ok(outcome)
         },
@@ -994,6 +1082,7 @@ pub fn solve(eph: &Ephemeris, problem: &Problem, set: &Settings) -> Result<Solut
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::bodies::RealBodies;
     use crate::thrust::fly_segments;
     use crate::thrust::tests::reference_cases;
 
@@ -1028,7 +1117,7 @@ mod tests {
             SegmentPlan::coast(1.4 * DAY, 0.5 * DAY, 2.0 * DAY),
             SegmentPlan::arc(ThrustFrame::Icrf, [0.0; 3], 1.4 * DAY, 0.5 * DAY, 2.5 * DAY),
         ];
-        (eph, Problem { spacecraft: sc, release, segments, target, objective: Objective::Propellant }, known)
+        (eph, Problem { spacecraft: sc, release, segments, target, objective: Objective::Propellant, sun_moved_deg: 0.0, nodes: None }, known)
     }
 
     /// Tolerated end miss of the solution re-flown from the release in one flight: km, km/s
@@ -1196,6 +1285,21 @@ mod tests {
         // A shortest coast longer than a coast may last, and a release outside the kernel.
         let p = Problem { release: Release { tdb_s: 4e9, ..problem.release }, ..problem.clone() };
         assert!(matches!(solve(&eph, &p, &set), Err(EphemError::OutOfRange { .. })));
+    }
+
+    /// `plans_of` cuts each segment into equal pieces of at most the length asked, with the
+    /// bounds asked, and keeps the coasts coasts.
+    #[test]
+    fn plans_of_cuts_the_segments() {
+        let u = [0.0, 0.6, 0.0];
+        let segs = [Segment { frame: ThrustFrame::Icrf, u, duration_s: 5.0 * DAY }, Segment::coast(DAY)];
+        let p = plans_of(&segs, 2.0 * DAY, (0.5, 2.0)).unwrap();
+        assert_eq!(p.len(), 4);
+        let d = 5.0 * DAY / 3.0;
+        assert!(p[..3].iter().all(|q| *q == SegmentPlan::arc(ThrustFrame::Icrf, u, d, 0.5 * d, 2.0 * d)), "{p:?}");
+        assert_eq!(p[3], SegmentPlan::coast(DAY, 0.5 * DAY, 2.0 * DAY));
+        assert!(plans_of(&segs, 0.0, (0.5, 2.0)).unwrap_err().to_string().contains("max_piece_s"));
+        assert!(plans_of(&segs, DAY, (1.5, 2.0)).unwrap_err().to_string().contains("duration bounds"));
     }
 
     /// Every status is reached: the iteration budget, a tank too small for the target (the
