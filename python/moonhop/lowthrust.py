@@ -13,8 +13,12 @@ from +x towards +y, ``beta_deg`` above it) and a throttle (0: a coast).
 positions, the Sun optionally moved along its apparent orbit as Horyu-VI's configurations
 move it) and returns a :class:`LowThrustFlight`: the sampled trajectory with the mass, the
 arcs as flown (split at the shadow switches), the close approaches to the Moon, the
-propellant used. All of it runs in Rust (``moonhop_ephem::thrust_track``); this module
-converts and draws.
+propellant used. :func:`capture` designs a loose lunar capture from a guess table: multiple
+shooting over the table cut into segments, solved by sequential convex programming with
+Clarabel, and returns a :class:`LowThrustDesign` (the status, the design as a table and its
+flight, the end's elements about the Moon, the solve's history). All of it runs in Rust
+(``moonhop_ephem::thrust_track``, ``moonhop_ephem::shoot::lowthrust``); this module converts
+and draws.
 """
 
 from __future__ import annotations

@@ -28,7 +28,13 @@ fn main() {
     let t0 = parse_tdb_seconds("2017-12-15T14:56:42.2 TDB").unwrap();
     let elements = Elements { a_km: 206_076.92, e: 0.9667, i_deg: 28.61, raan_deg: 65.96, argp_deg: 47.92, nu_deg: 148.41 };
     let release = Release::from_elements(t0, &elements, MU_EARTH_HORYU_KM3_S2).unwrap();
-    let arcs = arc_table::to_segments(&arc_table::parse(arc_table::HORYU_VI_TABLE_1).unwrap()).unwrap();
+    let mut arcs = arc_table::to_segments(&arc_table::parse(arc_table::HORYU_VI_TABLE_1).unwrap()).unwrap();
+    // More time than the paper's (HORYU_EXTRA_DAYS): the last arc continued.
+    let extra: f64 = std::env::var("HORYU_EXTRA_DAYS").map_or(0.0, |x| x.parse().unwrap());
+    if extra > 0.0 {
+        let last = *arcs.last().unwrap();
+        arcs.push(moonhop_ephem::thrust::Segment { duration_s: extra * DAY, ..last });
+    }
     let fine_days: f64 = args.get(4).map_or(0.0, |s| s.parse().unwrap());
     let total_s: f64 = arcs.iter().map(|a| a.duration_s).sum();
     // Segments of at most `seg_days`, of at most a quarter of a day within `fine_days` of the
@@ -69,26 +75,46 @@ fn main() {
         }
         nodes = Some(xs);
     }
-    let problem = Problem {
+    // A continuation in the periapsis altitude (HORYU_ALTS="20000,5000,1000,200"): each stage
+    // warm-started from the last one's controls, durations and nodes.
+    let alts: Vec<f64> = std::env::var("HORYU_ALTS").unwrap_or("200".into()).split(',').map(|x| x.parse().unwrap()).collect();
+    let mut problem = Problem {
         spacecraft: Spacecraft::HORYU_VI,
         release,
         segments,
-        target: Target::Capture(Capture { periapsis_alt_km: 200.0, max_eccentricity: 0.95, incl_band_deg: None }),
+        target: Target::Capture(Capture { periapsis_alt_km: alts[0], max_eccentricity: 0.95, incl_band_deg: None }),
         objective: Objective::Propellant,
         sun_moved_deg: -30.0,
         nodes,
     };
-    let set = Settings { max_iterations: iterations, feas_tol_km: 1e-3, opt_tol: 1e-7, max_trust, ..Settings::default() };
+    let penalty: f64 = std::env::var("HORYU_PENALTY").map_or(1e-3, |x| x.parse().unwrap());
+    let set = Settings { max_iterations: iterations, feas_tol_km: 1e-3, opt_tol: 1e-7, max_trust, penalty_per_km: penalty, ..Settings::default() };
     println!("{} segments of at most {seg_days} d ({coast_days} d of coast)", problem.segments.len());
     let mut i = 0;
     let started = std::time::Instant::now();
-    let s = solve_with(&eph, &problem, &set, |it| {
-        i += 1;
+    let mut s = None;
+    for (stage, &alt) in alts.iter().enumerate() {
+        problem.target = Target::Capture(Capture { periapsis_alt_km: alt, max_eccentricity: 0.95, incl_band_deg: None });
+        if let Some(prev) = &s {
+            let prev: &moonhop_ephem::shoot::lowthrust::Solution = prev;
+            for (p, seg) in problem.segments.iter_mut().zip(&prev.segments) {
+                p.u = seg.u;
+                p.duration_s = seg.duration_s;
+            }
+            problem.nodes = Some(prev.nodes[1..].iter().map(|n| n.1).collect());
+        }
+        println!("stage {stage}: periapsis {alt} km");
         let n = problem.segments.len();
-        let worst = if it.worst_row < 7 * n { format!("seg {} {}", it.worst_row / 7, ["x", "y", "z", "vx", "vy", "vz", "m"][it.worst_row % 7]) } else { format!("end {}", it.worst_row - 7 * n) };
-        println!("{i:4} merit {:12.6} max row {:12.3} km  propellant {:8.5} kg  radius {:9.2e} {}  {:6.1} s  {worst}", it.merit, it.max_defect_km, it.propellant_kg, it.trust_radius, if it.accepted { "+" } else { " " }, started.elapsed().as_secs_f64());
-    })
-    .unwrap();
+        let sol = solve_with(&eph, &problem, &set, |it| {
+            i += 1;
+            let worst = if it.worst_row < 7 * n { format!("seg {} {}", it.worst_row / 7, ["x", "y", "z", "vx", "vy", "vz", "m"][it.worst_row % 7]) } else { format!("end {}", it.worst_row - 7 * n) };
+            println!("{i:4} merit {:12.6} max row {:12.3} km  propellant {:8.5} kg  radius {:9.2e} {}  {:6.1} s  {worst}", it.merit, it.max_defect_km, it.propellant_kg, it.trust_radius, if it.accepted { "+" } else { " " }, started.elapsed().as_secs_f64());
+        })
+        .unwrap();
+        println!("stage {stage} status {} propellant {:.4} TOF {:.3} d max row {:.3e} alt {:.1} e {:.4}", sol.status.name(), sol.propellant_kg, sol.tof_s / DAY, sol.max_defect_km, sol.end.alt_km, sol.end.eccentricity);
+        s = Some(sol);
+    }
+    let s = s.unwrap();
     println!(
         "status {}; {} iterations; propellant {:.4} kg; TOF {:.3} d; max row {:.3e} km; end alt {:.1} km, e {:.4}, i {:.1} deg",
         s.status.name(),

@@ -88,3 +88,63 @@ fn lowthrust_bad_input() {
     run(&[&rel[..], &["--horyu-table", "1", "--spacecraft", "lunah-map"], &engine("6e-4", "3")[..]].concat(), "cannot be used with");
     run(&["--date", EPOCH, "--horyu-table", "1"], "--release-state");
 }
+
+/// A state 1.5 d before the periapsis of an e = 0.9 lunar orbit 300 km up (DE421's Moon at
+/// 2022-11-20 00:00 TDB plus the ellipse, in ICRF axes; `tests/python/test_lowthrust_capture.py`'s
+/// small case), whose flight comes down to ~465 km.
+const NEAR_MOON: &str = "-421374.87779218605,-49677.394676852055,1477.499296484418,0.18251473803260593,-0.9980858098630038,-0.46964539584622167";
+const NEAR_MOON_EPOCH: &str = "2022-11-20T00:00:00 TDB";
+
+/// `moonhop lowthrust capture` brings that periapsis to 420 km with LunaH-Map's engine from a
+/// three-arc guess; its `--out-arcs` table flown by `moonhop lowthrust fly` (with a tenth of a
+/// day of coast, so that the periapsis is a close approach) passes 420 km up (to 1 km), and the
+/// text output prints the same status.
+#[test]
+fn val_capture_design_flies_to_its_periapsis() {
+    let k = kernel();
+    let k = k.to_str().unwrap();
+    let dir = std::env::temp_dir().join(format!("moonhop-cli-capture-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let guess = dir.join("guess.txt");
+    std::fs::write(&guess, "0.5 90 0 0.2\n0.5 90 0 0.2\n0.5 90 0 0.2\n").unwrap();
+    let design = dir.join("design.txt");
+    let base = [
+        "lowthrust", "capture", "--date", NEAR_MOON_EPOCH, "--release-state", NEAR_MOON, "--arcs", guess.to_str().unwrap(), "--spacecraft", "lunah-map",
+        "--periapsis-alt-km", "420", "--segment-days", "1", "--max-iterations", "600", "--ephemeris", k,
+    ];
+    let out = moonhop(&[&base[..], &["--json", "--out-arcs", design.to_str().unwrap()]].concat());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["status"], "converged", "{v}");
+    assert!((num(&v["end"]["alt_km"]) - 420.0).abs() < 1e-2 && num(&v["end"]["eccentricity"]) <= 0.95, "{}", v["end"]);
+    assert_eq!(v["arcs"].as_array().unwrap().len(), 3);
+    let fly = moonhop(&["lowthrust", "fly", "--date", NEAR_MOON_EPOCH, "--release-state", NEAR_MOON, "--arcs", design.to_str().unwrap(), "--spacecraft", "lunah-map", "--coast-after-days", "0.1", "--json", "--ephemeris", k]);
+    assert!(fly.status.success(), "{}", String::from_utf8_lossy(&fly.stderr));
+    let f: serde_json::Value = serde_json::from_slice(&fly.stdout).unwrap();
+    let ap = &f["approaches"][0];
+    assert!((num(&ap["alt_km"]) - 420.0).abs() < 1.0, "{ap}");
+    assert!((num(&ap["since_release_days"]) - num(&v["tof_days"])).abs() < 1e-3, "{ap} vs {}", v["tof_days"]);
+    assert!((num(&f["propellant_kg"]) - num(&v["propellant_kg"])).abs() < 1e-6);
+    let text = moonhop(&base);
+    assert!(text.status.success() && String::from_utf8_lossy(&text.stdout).contains("status converged"));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Bad capture flags are one-line errors naming the flag.
+#[test]
+fn capture_bad_input_is_one_line() {
+    let k = kernel();
+    let k = k.to_str().unwrap();
+    let base = ["lowthrust", "capture", "--date", EPOCH, "--release-elements", ELEMENTS, "--mu", MU, "--horyu-table", "1", "--ephemeris", k];
+    for (extra, needle) in [
+        (&["--periapsis-alt-km", "-5"][..], "--periapsis-alt-km"),
+        (&["--periapsis-alt-km", "1e6"][..], "sphere of influence"),
+        (&["--max-eccentricity", "1.2"][..], "--max-eccentricity"),
+        (&["--incl-band-deg", "40,30"][..], "--incl-band-deg"),
+        (&["--incl-band-deg", "x"][..], "--incl-band-deg"),
+        (&["--segment-days", "0"][..], "--segment-days"),
+        (&["--max-iterations", "0"][..], "--max-iterations"),
+    ] {
+        fails_with(&[&base[..], extra].concat(), 2, needle);
+    }
+}
