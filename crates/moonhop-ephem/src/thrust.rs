@@ -45,15 +45,21 @@
 //! **Switches as events.** The engine's state is part of the equations, not read from the
 //! shadow inside the right-hand side: each integration runs with the engine on or off, and
 //! the right-hand side is smooth. On every accepted step the margin is sampled on the dense
-//! output at most [`Settings::shadow_scan_s`] apart (so that a shadow passage inside one long
-//! step is not stepped over); at the first sample where it crosses the way that switches the
+//! output at most [`Settings::shadow_scan_s`] apart, and no farther apart than the margin can
+//! reach zero in (half its value over a bound of its rate, at least 1 s: `scan_step`), so that
+//! a passage inside one long step is not stepped over, a grazing one near the Moon included
+//! (with samples only every 600 s, a 490 s graze of the Moon's penumbra 2,000 km up came and
+//! went with a metre's change of the start, and its 0.3 m/s with it); at the first sample where it crosses the way that switches the
 //! engine (lit to shadow while lit, shadow to lit while in shadow), Brent's method locates the
 //! crossing to [`Settings::event_tol_s`], and the integration restarts there from the dense
 //! state with the engine switched. Only crossings in that direction are looked for, so a
-//! restart a few microseconds on either side of the root does not find it again. The
+//! restart a few microseconds on either side of the root does not find it again; the margin
+//! at the restart is taken on the engine's side of zero (a restart a hair on the lit side of
+//! an entry whose exit came before the next sample never saw the exit: the engine stayed off
+//! in sunlight, a 10-hour jump of the burn under a 1 m change of the start). The
 //! shadow is followed through every segment, coasts too, so that the engine's state at a
 //! segment's start is known from the flight so far (at the flight's start, from the margin
-//! there: lit when positive); a passage shorter than the scan interval can be missed.
+//! there: lit when positive); a passage shorter than a second can be missed.
 //!
 //! **Sensitivities.** [`crate::thrust_stm`] flies a segment with its transition matrix and its
 //! partials in the control, the duration and the start epoch through the same driver
@@ -363,6 +369,23 @@ pub(crate) fn lit_at<B: Bodies>(force: &Force<'_, B>, spacecraft: &Spacecraft, t
     !spacecraft.solar_electric || margin(force, t_s, y).0 > 0.0
 }
 
+/// Shortest interval between two samples of the shadow margin, s.
+const MIN_SCAN_S: f64 = 1.0;
+
+/// How long the margin `g` (rad) at `t_s` in the state `y` cannot change sign for, at most
+/// `max_s`: half of `|g|` over a bound of its rate, `2 (|v| + 1.1 km/s) / d_moon + 2 |v| / |r|`
+/// (each occulter's direction and apparent radius turn at most at the spacecraft's speed
+/// relative to it over its distance; the Moon moves at 1.02-1.08 km/s about the Earth; the
+/// Sun's direction turns ~1e-7 rad/s, counted in the 1e-6 added), at least [`MIN_SCAN_S`].
+fn scan_step<B: Bodies, const N: usize>(force: &Force<'_, B>, t_s: f64, y: &[f64; N], g: f64, max_s: f64) -> f64 {
+    let r = [y[0], y[1], y[2]];
+    let v = norm([y[3], y[4], y[5]]);
+    let m = force.bodies.moon_km(t_s);
+    let d_moon = norm([r[0] - m[0], r[1] - m[1], r[2] - m[2]]);
+    let rate = 2.0 * (v + 1.1) / d_moon + 2.0 * v / norm(r) + 1e-6;
+    (0.5 * g.abs() / rate).clamp(MIN_SCAN_S, max_s)
+}
+
 /// What ends an integration early.
 enum Stop {
     Shadow(Occulter),
@@ -449,7 +472,12 @@ pub(crate) fn fly_with<'f, 'b, B: Bodies, const N: usize>(
             let mut opts = mass_options(&set.tol);
             opts.h_init = hint;
             let mut st = Dop853::new(riders.system(engine(lit)), t, y, t_end, opts).map_err(ode)?;
-            let mut g_prev = if follow { margin(force, t, &y).0 } else { 0.0 };
+            // The margin at the restart, on the engine's side: a restart at a switch's root may
+            // read it a hair on the other side, and a passage that ended before the first
+            // sample would then be missed the wrong way (an exit never seen: the engine off in
+            // sunlight for the rest of the segment).
+            let g0 = if follow { margin(force, t, &y).0 } else { 0.0 };
+            let mut g_prev = if lit { g0.max(f64::MIN_POSITIVE) } else { g0.min(0.0) };
             let stop = loop {
                 let done = st.step().map_err(ode)? == StepOutcome::ReachedEnd;
                 hint = Some(st.next_step_size().abs()).filter(|h| h.is_finite() && *h > 0.0);
@@ -457,11 +485,14 @@ pub(crate) fn fly_with<'f, 'b, B: Bodies, const N: usize>(
                 // The first crossing in this step: shadow (sampled) or the propellant's end.
                 let mut found: Option<(f64, Stop)> = None;
                 if follow {
-                    let n = ((tb - ta) / set.shadow_scan_s).ceil().max(1.0) as usize;
+                    // Samples no farther apart than the margin can fall to zero in (its value
+                    // over a bound of its rate), nor than the scan interval.
                     let mut s0 = ta;
-                    for i in 1..=n {
-                        let s1 = if i == n { tb } else { ta + (tb - ta) * i as f64 / n as f64 };
-                        let g1 = margin(force, s1, &st.dense(s1).map_err(ode)?).0;
+                    let mut y0s = *st.y_prev();
+                    while s0 < tb {
+                        let s1 = (s0 + scan_step(force, s0, &y0s, g_prev, set.shadow_scan_s)).min(tb);
+                        let y1 = st.dense(s1).map_err(ode)?;
+                        let g1 = margin(force, s1, &y1).0;
                         let switches = if lit { g_prev > 0.0 && g1 <= 0.0 } else { g_prev <= 0.0 && g1 > 0.0 };
                         if switches {
                             let ts = brent(|s| st.dense(s).map(|y| margin(force, s, &y).0), s0, s1, g_prev, g1, set.event_tol_s).map_err(ode)?;
@@ -469,7 +500,7 @@ pub(crate) fn fly_with<'f, 'b, B: Bodies, const N: usize>(
                             found = Some((ts, Stop::Shadow(body)));
                             break;
                         }
-                        (s0, g_prev) = (s1, g1);
+                        (s0, g_prev, y0s) = (s1, g1, y1);
                     }
                 }
                 if on && st.y()[6] <= dry {
@@ -666,6 +697,41 @@ pub(crate) mod tests {
         assert!((SC.wet_mass_kg - f.y[6] - used).abs() < FREE_MASS_KG);
         let f = fly_segment(&force, &SC, 0.0, y0, &seg, &set).unwrap();
         assert!(f.shadows.is_empty() && f.burn_s == t_end);
+    }
+
+    /// A graze: the straight line of the test above moved out of the plane until its chord
+    /// through the penumbra cone lasts 300 s (half the scan interval; the whole segment is a
+    /// few integration steps). The engine is off exactly along the chord, computed from the
+    /// cone, and the burn stays continuous as the line moves by metres (before the scan
+    /// followed the margin's rate, this passage was stepped over or, with its exit missed,
+    /// left the engine off to the end).
+    #[test]
+    fn val_grazing_passage_is_found() {
+        use crate::constants::AU_DE421_KM;
+        use crate::shadow::R_SUN_KM;
+        use moonhop_core::constants::R_EARTH;
+        let force = Force { bodies: &SunOnX, gm: SunOnX.gm(), moon_gravity: true };
+        let (d, speed, y_start, chord_s) = (2.0e5, 1.5, -2.0e4, 300.0);
+        let half_angle = ((R_SUN_KM + R_EARTH) / AU_DE421_KM).asin();
+        let rho = (R_EARTH * AU_DE421_KM / (R_SUN_KM + R_EARTH) + d) * half_angle.tan();
+        let half = 0.5 * chord_s * speed;
+        let set = Settings::default();
+        let sep = Spacecraft { solar_electric: true, ..SC };
+        let mut burns = Vec::new();
+        for dz in [0.0, 1e-3, 2e-3, 3e-3] {
+            let z0 = (rho * rho - half * half).sqrt() + dz;
+            let h = (rho * rho - z0 * z0).sqrt();
+            let (t_in, t_out) = ((-h - y_start) / speed, (h - y_start) / speed);
+            let t_end = 2.0 * (t_out - y_start / speed);
+            let y0 = [-d, y_start, z0, 0.0, speed, 0.0, SC.wet_mass_kg];
+            let seg = Segment { frame: ThrustFrame::Icrf, u: [0.0, 0.0, 1e-6], duration_s: t_end };
+            let f = fly_segment(&force, &sep, 0.0, y0, &seg, &set).unwrap();
+            assert_eq!(f.shadows.len(), 2, "dz {dz}: {:?}", f.shadows);
+            let (a, b) = (f.shadows[0], f.shadows[1]);
+            assert!((a.t_s - t_in).abs() < 1e-3 && (b.t_s - t_out).abs() < 1e-3, "{} vs {t_in}, {} vs {t_out}", a.t_s, b.t_s);
+            burns.push(f.burn_s - (t_end - (t_out - t_in)));
+        }
+        assert!(burns.iter().all(|b| b.abs() < 1e-3), "{burns:?}");
     }
 
     /// The velocity frames: the triad is orthonormal and right-handed, along the velocity,
