@@ -996,6 +996,7 @@ pub fn solve_with(eph: &Ephemeris, problem: &Problem, set: &Settings, mut progre
     let restore_tol = (0.1 * set.feas_tol_km).max(RESTORE_TOL_KM).min(set.feas_tol_km);
     let active = Active::from_scales(&scales);
     let mut hess = vec![vec![0.0; active.len()]; active.len()];
+    let flat = hess.clone();
     let radius = TrustRadius { start: FIRST_TRUST, min: MIN_TRUST, max: set.max_trust.max(FIRST_TRUST), shrink: 0.25 };
     let (end, p, _) = core::trust_region(
         start,
@@ -1006,7 +1007,11 @@ pub fn solve_with(eph: &Ephemeris, problem: &Problem, set: &Settings, mut progre
             let feasible = p.lin.max_abs() <= set.feas_tol_km && p.ineq.iter().all(|r| r.c <= set.feas_tol_km);
             let worst_row = p.lin.eq.iter().map(|r| r.c.abs()).chain(p.ineq.iter().map(|r| r.c.max(0.0))).enumerate().fold((0, 0.0), |m, (i, c)| if c > m.1 { (i, c) } else { m }).0;
             let mut entry = Iteration { merit: p.merit, max_defect_km: p.lin.max_abs(), propellant_kg: tr.sc.wet_mass_kg - p.z[tr.node(tr.n()) + 6], trust_radius: trust, accepted: false, worst_row };
-            let Some(Step { dz, model, lambda }) = tr.subproblem(p, &scales, trust, mu, &hess) else {
+            // The curvature enters the convex step only near feasibility: far from it the step
+            // is linear (a dense curvature of a few hundred unknowns made each convex program
+            // ~7x slower and held the steps short, for no better direction).
+            let curvature = if p.lin.max_abs() <= RESTORE_FROM_KM { &hess } else { &flat };
+            let Some(Step { dz, model, lambda }) = tr.subproblem(p, &scales, trust, mu, curvature) else {
                 progress(&entry);
                 history.push(entry);
                 return Ok(Trial::Reject);
