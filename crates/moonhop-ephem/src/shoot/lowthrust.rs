@@ -119,6 +119,14 @@ pub const RESTORE_TOL_KM: f64 = 1e-6;
 const SATURATED: f64 = 1e-6;
 /// Iterations of the restoration of a step from a nearly feasible point.
 const RESTORE_ITERATIONS: usize = 20;
+/// Above this many free unknowns the curvature enters the convex step only once the rows are
+/// within [`RESTORE_FROM_KM`]; far from feasibility the step is then linear. Measured: over
+/// Horyu-VI's 528 unknowns (44 segments) the dense curvature made each convex program ~7x
+/// slower and its steps shorter (from one point, rows from 4,880 km to 2,150 km in 400
+/// iterations with it, to 114 km in 2,500 iterations and 285 s without); over the 36 of the
+/// tests' small capture it is what makes the solve converge (~200 iterations; without it the
+/// rows were still at 1,400 km after 600).
+const CURVATURE_FAR_MAX: usize = 200;
 /// Proximal weight on the scaled step (a unique step where the model is flat).
 const PROXIMAL: f64 = 1e-9;
 /// Central-difference steps of the end conditions: position (km), velocity (km/s), epoch (s).
@@ -1007,10 +1015,9 @@ pub fn solve_with(eph: &Ephemeris, problem: &Problem, set: &Settings, mut progre
             let feasible = p.lin.max_abs() <= set.feas_tol_km && p.ineq.iter().all(|r| r.c <= set.feas_tol_km);
             let worst_row = p.lin.eq.iter().map(|r| r.c.abs()).chain(p.ineq.iter().map(|r| r.c.max(0.0))).enumerate().fold((0, 0.0), |m, (i, c)| if c > m.1 { (i, c) } else { m }).0;
             let mut entry = Iteration { merit: p.merit, max_defect_km: p.lin.max_abs(), propellant_kg: tr.sc.wet_mass_kg - p.z[tr.node(tr.n()) + 6], trust_radius: trust, accepted: false, worst_row };
-            // The curvature enters the convex step only near feasibility: far from it the step
-            // is linear (a dense curvature of a few hundred unknowns made each convex program
-            // ~7x slower and held the steps short, for no better direction).
-            let curvature = if p.lin.max_abs() <= RESTORE_FROM_KM { &hess } else { &flat };
+            // Over more than CURVATURE_FAR_MAX unknowns the curvature enters the convex step
+            // only near feasibility (see the constant).
+            let curvature = if active.len() <= CURVATURE_FAR_MAX || p.lin.max_abs() <= RESTORE_FROM_KM { &hess } else { &flat };
             let Some(Step { dz, model, lambda }) = tr.subproblem(p, &scales, trust, mu, curvature) else {
                 progress(&entry);
                 history.push(entry);
