@@ -124,7 +124,7 @@ const RESTORE_ITERATIONS: usize = 20;
 /// Horyu-VI's 528 unknowns (44 segments) the dense curvature made each convex program ~7x
 /// slower and its steps shorter (from one point, rows from 4,880 km to 2,150 km in 400
 /// iterations with it, to 114 km in 2,500 iterations and 285 s without); over the 36 of the
-/// tests' small capture it is what makes the solve converge (~200 iterations; without it the
+/// tests' small capture it is what makes the solve converge (343 iterations; without it the
 /// rows were still at 1,400 km after 600).
 const CURVATURE_FAR_MAX: usize = 200;
 /// Proximal weight on the scaled step (a unique step where the model is flat).
