@@ -79,6 +79,24 @@ pub fn horyu_vi_table(py: Python<'_>, n: i64) -> PyResult<&'static str> {
     }
 }
 
+/// The arcs of `rows` (duration_days, alpha_deg, beta_deg, throttle), each checked by
+/// `Arc::validate` (an error names the row).
+fn arcs_of(rows: &[[f64; 4]]) -> Result<Vec<Arc>, Failure> {
+    rows.iter()
+        .enumerate()
+        .map(|(k, a)| {
+            let arc = Arc { duration_days: a[0], alpha_deg: a[1], beta_deg: a[2], throttle: a[3] };
+            arc.validate().map_err(|e| Failure::Input(format!("invalid arc table row {k}: {e}")))?;
+            Ok(arc)
+        })
+        .collect()
+}
+
+/// The thrust segments of `rows` ([`arcs_of`], then `Arc::to_segment`).
+fn segments_of(rows: &[[f64; 4]]) -> Result<Vec<Segment>, Failure> {
+    Ok(arcs_of(rows)?.iter().map(Arc::to_segment).collect::<Result<Vec<Segment>, _>>()?)
+}
+
 /// An arc table from `text` (`arc_table::parse`) or from `rows` of (duration_days, alpha_deg,
 /// beta_deg, throttle) (each checked by `Arc::validate`): a dict of its columns with each
 /// arc's unit direction in ICRF (`dir_x`, `dir_y`, `dir_z`; `Arc::direction`).
@@ -87,15 +105,7 @@ pub fn horyu_vi_table(py: Python<'_>, n: i64) -> PyResult<&'static str> {
 pub fn arc_table_columns<'py>(py: Python<'py>, text: Option<String>, rows: Option<Vec<[f64; 4]>>) -> PyResult<Bound<'py, PyDict>> {
     let arcs = guarded(|| match (text, rows) {
         (Some(t), None) => Ok(arc_table::parse(&t)?),
-        (None, Some(r)) => r
-            .iter()
-            .enumerate()
-            .map(|(k, a)| {
-                let arc = Arc { duration_days: a[0], alpha_deg: a[1], beta_deg: a[2], throttle: a[3] };
-                arc.validate().map_err(|e| Failure::Input(format!("invalid arc table row {k}: {e}")))?;
-                Ok(arc)
-            })
-            .collect(),
+        (None, Some(r)) => arcs_of(&r),
         _ => Err(Failure::Input("invalid arc table: give exactly one of text and rows".into())),
     })
     .map_err(|f| f.into_pyerr(py))?;
@@ -154,13 +164,7 @@ pub fn fly_arcs<'py>(
         .detach(|| {
             guarded(|| {
                 let release = moonhop_ephem::release::Release::from_state(tdb_s, [state[0], state[1], state[2]], [state[3], state[4], state[5]])?;
-                let mut segments = rows
-                    .iter()
-                    .enumerate()
-                    .map(|(i, a)| {
-                        Arc { duration_days: a[0], alpha_deg: a[1], beta_deg: a[2], throttle: a[3] }.to_segment().map_err(|e| Failure::Input(format!("invalid arc table row {i}: {e}")))
-                    })
-                    .collect::<Result<Vec<Segment>, Failure>>()?;
+                let mut segments = segments_of(&rows)?;
                 if !(coast_after_days.is_finite() && coast_after_days >= 0.0) {
                     return Err(Failure::Input(format!("invalid coast_after_days = {coast_after_days}: must be finite and >= 0")));
                 }
@@ -307,13 +311,7 @@ pub fn design_capture<'py>(
         .detach(|| {
             guarded(|| {
                 let release = moonhop_ephem::release::Release::from_state(tdb_s, [state[0], state[1], state[2]], [state[3], state[4], state[5]])?;
-                let segments = rows
-                    .iter()
-                    .enumerate()
-                    .map(|(i, a)| {
-                        Arc { duration_days: a[0], alpha_deg: a[1], beta_deg: a[2], throttle: a[3] }.to_segment().map_err(|e| Failure::Input(format!("invalid arc table row {i}: {e}")))
-                    })
-                    .collect::<Result<Vec<Segment>, Failure>>()?;
+                let segments = segments_of(&rows)?;
                 let plans = lt::plans_of(&segments, segment_days * DAY, duration_bounds.unwrap_or(lt::DESIGN_DURATION_BOUNDS))?;
                 let problem = Problem {
                     spacecraft: sc,
