@@ -92,19 +92,10 @@ def main() -> int:
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from moonhop import plot
 
     f = d.flight
-    fig, (a, b) = plt.subplots(1, 2, figsize=(13, 6.5), layout="constrained")
-    f.plot_trajectory("icrf", ax=a)
-    f.plot_trajectory("se-rot", ax=b)
-    fig.savefig(os.path.join(args.out, "horyu_vi_capture_trajectory.png"), dpi=110)
-    ax = f.plot_accelerations()
-    ax.set_title("Horyu-VI capture in DE421: thrust vs solar gradient (the paper's Fig. 5)", fontsize="medium")
-    ax.figure.savefig(os.path.join(args.out, "horyu_vi_capture_accelerations.png"), dpi=110)
-    ax = f.plot_mass()
-    ax.figure.savefig(os.path.join(args.out, "horyu_vi_capture_mass.png"), dpi=110)
-    plt.close("all")
+    plot.lowthrust_figures(f, args.out, "horyu_vi_capture", title="Horyu-VI capture in DE421: thrust vs solar gradient (the paper's Fig. 5)")
     print(f"\nwrote {table_out} and {args.out}/horyu_vi_capture_trajectory.png, _accelerations.png, _mass.png")
     if args.docs:
         with open(args.docs, "w") as fh:

@@ -87,18 +87,9 @@ def main() -> int:
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from moonhop import plot
 
-    fig, (a, b) = plt.subplots(1, 2, figsize=(13, 6.5), layout="constrained")
-    f.plot_trajectory("icrf", ax=a)
-    f.plot_trajectory("se-rot", ax=b)
-    fig.savefig(os.path.join(args.out, "horyu_vi_table1_trajectory.png"), dpi=110)
-    ax = f.plot_accelerations()
-    ax.set_title("Horyu-VI Table 1 in DE421: thrust vs solar gradient (the paper's Fig. 5)", fontsize="medium")
-    ax.figure.savefig(os.path.join(args.out, "horyu_vi_table1_accelerations.png"), dpi=110)
-    ax = f.plot_mass()
-    ax.figure.savefig(os.path.join(args.out, "horyu_vi_table1_mass.png"), dpi=110)
-    plt.close("all")
+    plot.lowthrust_figures(f, args.out, "horyu_vi_table1", title="Horyu-VI Table 1 in DE421: thrust vs solar gradient (the paper's Fig. 5)")
     print(f"\nwrote {args.out}/horyu_vi_table1_trajectory.png, _accelerations.png, _mass.png")
     if args.docs:
         with open(args.docs, "w") as fh:

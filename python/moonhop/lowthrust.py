@@ -460,8 +460,7 @@ def capture(spacecraft: Spacecraft, release: Release, guess: ArcTable, sun_shift
     Raises :class:`moonhop.InvalidInputError` (one line) for bad input (the spacecraft, the
     release, an arc, a capture altitude outside the Moon's sphere of influence, an
     eccentricity not in [0, 1), a setting); how the solve ended is the design's ``status``."""
-    for name, value in (("spacecraft", spacecraft), ("release", release), ("guess", guess)):
-        want = {"spacecraft": Spacecraft, "release": Release, "guess": ArcTable}[name]
+    for name, value, want in (("spacecraft", spacecraft, Spacecraft), ("release", release, Release), ("guess", guess, ArcTable)):
         if not isinstance(value, want):
             raise InvalidInputError(f"invalid {name} = {value!r}: expected a moonhop.lowthrust.{want.__name__}")
     band = None

@@ -44,7 +44,7 @@ from ._propagate import propagate
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
-__all__ = ["chain", "coverage", "ephemeris_chain", "flyby_dv", "globe", "lowthrust_accelerations", "lowthrust_mass",
+__all__ = ["chain", "coverage", "ephemeris_chain", "flyby_dv", "globe", "lowthrust_accelerations", "lowthrust_figures", "lowthrust_mass",
            "lowthrust_trajectory", "tof_vs_theta0", "trajectory", "vinf_f_vs_theta0", "vs_theta0"]
 
 _C = constants()
@@ -989,3 +989,26 @@ def lowthrust_mass(flight: Any, ax: Optional["Axes"] = None) -> "Axes":
     ax.set_ylabel("mass (kg)")
     ax.legend(fontsize="small", loc="best")
     return ax
+
+
+def lowthrust_figures(flight: Any, out_dir: str, prefix: str, title: Optional[str] = None) -> List[str]:
+    """Saves the three figures of a low-thrust flight in ``out_dir``: ``PREFIX_trajectory.png``
+    (ICRF and the Sun–Earth rotating frame side by side, :func:`lowthrust_trajectory`),
+    ``PREFIX_accelerations.png`` (:func:`lowthrust_accelerations`, titled ``title`` when
+    given) and ``PREFIX_mass.png`` (:func:`lowthrust_mass`); closes them and returns the paths."""
+    import os
+
+    plt = _pyplot()
+    paths = [os.path.join(out_dir, f"{prefix}_{k}.png") for k in ("trajectory", "accelerations", "mass")]
+    fig, (a, b) = plt.subplots(1, 2, figsize=(13, 6.5), layout="constrained")
+    lowthrust_trajectory(flight, "icrf", ax=a)
+    lowthrust_trajectory(flight, "se-rot", ax=b)
+    fig.savefig(paths[0], dpi=110)
+    for path, draw in ((paths[1], lowthrust_accelerations), (paths[2], lowthrust_mass)):
+        one = plt.figure(figsize=(7.5, 4.0), layout="constrained")
+        ax = draw(flight, ax=one.add_subplot())
+        if title is not None and draw is lowthrust_accelerations:
+            ax.set_title(title, fontsize="medium")
+        one.savefig(path, dpi=110)
+    plt.close("all")
+    return paths

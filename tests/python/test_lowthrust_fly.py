@@ -290,6 +290,21 @@ def test_plots_draw_the_thrust_arcs(flown: Any) -> None:
         flown.plot_trajectory("eci")
 
 
+def test_lowthrust_figures_are_saved(flown: Any, tmp_path: Path) -> None:
+    """``plot.lowthrust_figures`` writes the three PNGs it names and leaves no figure open."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from moonhop import plot
+
+    paths = plot.lowthrust_figures(flown, str(tmp_path), "t", title="x")
+    assert [Path(p).name for p in paths] == ["t_trajectory.png", "t_accelerations.png", "t_mass.png"]
+    assert all(Path(p).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in paths)
+    assert plt.get_fignums() == []
+
+
 def test_val_thrust_and_solar_gradient_accelerations(flown: Any, reference: Any) -> None:
     """The columns of the paper's Fig. 5: the thrust acceleration ``1e-3 F |u| / m`` where the
     engine is on, and the Sun's gradient ``-muS ((r - rS)/|r - rS|^3 + rS/|rS|^3)`` with the

@@ -126,6 +126,29 @@ pub struct CaptureArgs {
     pub json: bool,
 }
 
+impl Source {
+    /// The release's epoch (TDB s) of `--date`.
+    fn epoch(&self) -> anyhow::Result<f64> {
+        Ok(parse_tdb_seconds(&self.date).map_err(|e| InputError::new("--date", &self.date, e.to_string()))?)
+    }
+
+    /// A flight's or a design's error in terms of these flags: the release's position, the
+    /// Sun's step (not finite, or moving the Sun outside the kernel), then the release's own.
+    fn error(&self, e: moonhop_ephem::EphemError) -> anyhow::Error {
+        match e {
+            moonhop_ephem::EphemError::InvalidInput { name: "release position", value, reason } => {
+                let flag = if self.release.release_state.is_some() { "--release-state" } else { "--release-elements" };
+                InputError::new(flag, value, reason).into()
+            }
+            moonhop_ephem::EphemError::OutOfRange { date, start, end } if date.contains("where the Sun moved") => {
+                InputError::new("--sun-shift-deg", self.sun_shift_deg, format!("moves the Sun to {date}, outside the kernel's range {start} to {end}")).into()
+            }
+            moonhop_ephem::EphemError::InvalidInput { name: "sun_shift_deg", value, reason } => InputError::new("--sun-shift-deg", value, reason).into(),
+            other => self.release.error(other),
+        }
+    }
+}
+
 fn utc(tdb_s: f64) -> String {
     to_utc_string(from_tdb_seconds(tdb_s))
 }
@@ -209,10 +232,7 @@ pub fn run(args: &Args) -> anyhow::Result<()> {
 
 /// `moonhop lowthrust fly`.
 pub fn run_fly(args: &FlyArgs) -> anyhow::Result<()> {
-    let t0 = parse_tdb_seconds(&args.source.date).map_err(|e| InputError::new("--date", &args.source.date, e.to_string()))?;
-    if !args.source.sun_shift_deg.is_finite() {
-        return Err(InputError::new("--sun-shift-deg", args.source.sun_shift_deg, "must be finite").into());
-    }
+    let t0 = args.source.epoch()?;
     if !(args.coast_after_days.is_finite() && args.coast_after_days >= 0.0 && args.coast_after_days <= moonhop_ephem::thrust_track::MAX_DAYS) {
         return Err(InputError::new("--coast-after-days", args.coast_after_days, "must be finite, >= 0 and at most 1000").into());
     }
@@ -225,19 +245,11 @@ pub fn run_fly(args: &FlyArgs) -> anyhow::Result<()> {
     let release = args.source.release.at(t0)?;
     let eph = open(args.source.ephemeris.as_deref())?;
     let f = fly_release(&eph, &sc, &release, &segments, args.source.sun_shift_deg, &Settings::default(), &Sampling::default()).map_err(|e| match e {
-        moonhop_ephem::EphemError::InvalidInput { name: "release position", value, reason } => {
-            let flag = if args.source.release.release_state.is_some() { "--release-state" } else { "--release-elements" };
-            InputError::new(flag, value, reason).into()
-        }
-        // The moved Sun read outside the kernel, or a flight too long because of the coast.
-        moonhop_ephem::EphemError::OutOfRange { date, start, end } if date.contains("where the Sun moved") => {
-            InputError::new("--sun-shift-deg", args.source.sun_shift_deg, format!("moves the Sun to {date}, outside the kernel's range {start} to {end}")).into()
-        }
-        moonhop_ephem::EphemError::InvalidInput { name: "sun_shift_deg", value, reason } => InputError::new("--sun-shift-deg", value, reason).into(),
+        // A flight too long because of the coast.
         moonhop_ephem::EphemError::InvalidInput { name: "segments", value, reason } if args.coast_after_days > 0.0 => {
             InputError::new("--coast-after-days", args.coast_after_days, format!("makes the flight {value}: {reason}")).into()
         }
-        other => args.source.release.error(other),
+        other => args.source.error(other),
     })?;
     if let Some(path) = &args.oem {
         let samples: Vec<(f64, [f64; 6], usize)> = f.samples.iter().map(|s| (s.tdb_s, std::array::from_fn(|i| s.sample.y[i]), s.sample.segment)).collect();
@@ -366,10 +378,7 @@ pub fn run_capture(args: &CaptureArgs) -> anyhow::Result<()> {
     use std::io::IsTerminal;
     const DAY: f64 = 86_400.0;
     let src = &args.source;
-    let t0 = parse_tdb_seconds(&src.date).map_err(|e| InputError::new("--date", &src.date, e.to_string()))?;
-    if !src.sun_shift_deg.is_finite() {
-        return Err(InputError::new("--sun-shift-deg", src.sun_shift_deg, "must be finite").into());
-    }
+    let t0 = src.epoch()?;
     let band = match &args.incl_band_deg {
         None => None,
         Some(t) => {
@@ -395,7 +404,7 @@ pub fn run_capture(args: &CaptureArgs) -> anyhow::Result<()> {
         segments: plans,
         target: Target::Capture(Capture { periapsis_alt_km: args.periapsis_alt_km, max_eccentricity: args.max_eccentricity, incl_band_deg: band }),
         objective: if args.min_time { Objective::TimeOfFlight } else { Objective::Propellant },
-        sun_moved_deg: src.sun_shift_deg,
+        sun_shift_deg: src.sun_shift_deg,
         nodes: None,
     };
     let set = lt::Settings { max_iterations: args.max_iterations, ..lt::Settings::design() };
@@ -410,11 +419,7 @@ pub fn run_capture(args: &CaptureArgs) -> anyhow::Result<()> {
         moonhop_ephem::EphemError::InvalidInput { name: "max_eccentricity", value, reason } => InputError::new("--max-eccentricity", value, reason).into(),
         moonhop_ephem::EphemError::InvalidInput { name: "incl_band_deg", value, reason } => InputError::new("--incl-band-deg", value, reason).into(),
         moonhop_ephem::EphemError::InvalidInput { name: "max_iterations", value, reason } => InputError::new("--max-iterations", value, reason).into(),
-        moonhop_ephem::EphemError::InvalidInput { name: "sun_moved_deg", value, reason } => InputError::new("--sun-shift-deg", value, reason).into(),
-        moonhop_ephem::EphemError::OutOfRange { date, start, end } if date.contains("where the Sun moved") => {
-            InputError::new("--sun-shift-deg", src.sun_shift_deg, format!("moves the Sun to {date}, outside the kernel's range {start} to {end}")).into()
-        }
-        other => src.release.error(other),
+        other => src.error(other),
     })?;
     pb.finish_and_clear();
     let designed: Vec<arc_table::Arc> = s.segments.iter().map(arc_table::Arc::from_segment).collect::<Result<_, _>>()?;

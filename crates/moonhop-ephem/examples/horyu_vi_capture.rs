@@ -52,7 +52,7 @@ fn main() {
         segments,
         target: Target::Capture(Capture { periapsis_alt_km: 200.0, max_eccentricity: 0.95, incl_band_deg: None }),
         objective: Objective::Propellant,
-        sun_moved_deg: -30.0,
+        sun_shift_deg: -30.0,
         nodes,
     };
     let set = Settings { max_iterations: iterations, ..Settings::design() };
@@ -96,7 +96,7 @@ fn main() {
         std::fs::write(path, out).unwrap();
     }
     // Each segment flown from its node against the next node.
-    let bodies = SunMoved::new(&eph, t0, s.tof_s / DAY + 1.0, problem.sun_moved_deg).unwrap();
+    let bodies = SunMoved::new(&eph, t0, s.tof_s / DAY + 1.0, problem.sun_shift_deg).unwrap();
     let force = Force { bodies: &bodies, gm: bodies.gm(), moon_gravity: true };
     let norm = |a: &[f64]| a.iter().map(|x| x * x).sum::<f64>().sqrt();
     for (k, seg) in s.segments.iter().enumerate() {

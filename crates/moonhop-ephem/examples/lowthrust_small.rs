@@ -47,7 +47,7 @@ fn main() {
         ],
         target: Target::State([end[0], end[1], end[2], end[3], end[4], end[5]]),
         objective: Objective::Propellant,
-        sun_moved_deg: 0.0,
+        sun_shift_deg: 0.0,
         nodes: None,
     };
     let mut times = Vec::new();

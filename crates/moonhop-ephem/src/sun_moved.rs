@@ -148,6 +148,19 @@ impl<'a> SunMoved<'a> {
         Ok(Self { sun: SunTable::moved(eph, t0_tdb_s, span_s, tau_s), real, dnu_deg, tau_s })
     }
 
+    /// [`SunMoved::new`] for a flight asked with `sun_shift_deg` (the name the thrust flights,
+    /// the low-thrust designs, Python and the CLI give the step): a step that is not finite,
+    /// or too large for a finite time shift, is an `InvalidInput` naming `sun_shift_deg`.
+    pub fn shifted(eph: &'a Ephemeris, t0_tdb_s: TdbSeconds, max_days: f64, sun_shift_deg: f64) -> Result<Self> {
+        if !sun_shift_deg.is_finite() {
+            return Err(invalid("sun_shift_deg", sun_shift_deg, "must be finite"));
+        }
+        Self::new(eph, t0_tdb_s, max_days, sun_shift_deg).map_err(|e| match e {
+            crate::EphemError::InvalidInput { name: "dnu_deg", value, reason } => crate::EphemError::InvalidInput { name: "sun_shift_deg", value, reason },
+            e => e,
+        })
+    }
+
     /// The step of true anomaly, deg.
     pub fn dnu_deg(&self) -> f64 {
         self.dnu_deg

@@ -46,7 +46,8 @@
 //! shadow inside the right-hand side: each integration runs with the engine on or off, and
 //! the right-hand side is smooth. On every accepted step the margin is sampled on the dense
 //! output at most [`Settings::shadow_scan_s`] apart, and no farther apart than the margin can
-//! reach zero in (half its value over a bound of its rate, at least 1 s: `scan_step`), so that
+//! reach zero in (half its value over a bound of its rate, at least 1 s: `margin_rate`,
+//! `scan_step`), so that
 //! a passage inside one long step is not stepped over, a grazing one near the Moon included
 //! (with samples only every 600 s, a 490 s graze of the Moon's penumbra 2,000 km up came and
 //! went with a metre's change of the start, and its 0.3 m/s with it); at the first sample where it crosses the way that switches the
@@ -372,17 +373,22 @@ pub(crate) fn lit_at<B: Bodies>(force: &Force<'_, B>, spacecraft: &Spacecraft, t
 /// Shortest interval between two samples of the shadow margin, s.
 const MIN_SCAN_S: f64 = 1.0;
 
-/// How long the margin `g` (rad) at `t_s` in the state `y` cannot change sign for, at most
-/// `max_s`: half of `|g|` over a bound of its rate, `2 (|v| + 1.1 km/s) / d_moon + 2 |v| / |r|`
-/// (each occulter's direction and apparent radius turn at most at the spacecraft's speed
-/// relative to it over its distance; the Moon moves at 1.02-1.08 km/s about the Earth; the
-/// Sun's direction turns ~1e-7 rad/s, counted in the 1e-6 added), at least [`MIN_SCAN_S`].
-fn scan_step<B: Bodies, const N: usize>(force: &Force<'_, B>, t_s: f64, y: &[f64; N], g: f64, max_s: f64) -> f64 {
+/// The shadow margin of the state `y` at `t_s` ([`margin`]) and a bound of its rate, rad/s:
+/// `2 (|v| + 1.1 km/s) / d_moon + 2 |v| / |r| + 1e-6` (each occulter's direction and apparent
+/// radius turn at most at the spacecraft's speed relative to it over its distance; the Moon
+/// moves at 1.02-1.08 km/s about the Earth; the Sun's direction turns ~1e-7 rad/s, counted in
+/// the 1e-6), from one reading of the bodies.
+fn margin_rate<B: Bodies>(force: &Force<'_, B>, t_s: f64, y: &[f64]) -> (f64, f64) {
     let r = [y[0], y[1], y[2]];
+    let moon = force.bodies.moon_km(t_s);
+    let (g, _) = sunlit_margin_both_rad(r, force.bodies.sun_km(t_s), moon);
     let v = norm([y[3], y[4], y[5]]);
-    let m = force.bodies.moon_km(t_s);
-    let d_moon = norm([r[0] - m[0], r[1] - m[1], r[2] - m[2]]);
-    let rate = 2.0 * (v + 1.1) / d_moon + 2.0 * v / norm(r) + 1e-6;
+    (g, 2.0 * (v + 1.1) / norm(sub(r, moon)) + 2.0 * v / norm(r) + 1e-6)
+}
+
+/// How long a margin `g` (rad) falling at most at `rate` cannot change sign for: half of
+/// `|g| / rate`, within [`MIN_SCAN_S`] and `max_s`.
+fn scan_step(g: f64, rate: f64, max_s: f64) -> f64 {
     (0.5 * g.abs() / rate).clamp(MIN_SCAN_S, max_s)
 }
 
@@ -476,7 +482,7 @@ pub(crate) fn fly_with<'f, 'b, B: Bodies, const N: usize>(
             // read it a hair on the other side, and a passage that ended before the first
             // sample would then be missed the wrong way (an exit never seen: the engine off in
             // sunlight for the rest of the segment).
-            let g0 = if follow { margin(force, t, &y).0 } else { 0.0 };
+            let (g0, mut rate_prev) = if follow { margin_rate(force, t, &y) } else { (0.0, 0.0) };
             let mut g_prev = if lit { g0.max(f64::MIN_POSITIVE) } else { g0.min(0.0) };
             let stop = loop {
                 let done = st.step().map_err(ode)? == StepOutcome::ReachedEnd;
@@ -488,11 +494,9 @@ pub(crate) fn fly_with<'f, 'b, B: Bodies, const N: usize>(
                     // Samples no farther apart than the margin can fall to zero in (its value
                     // over a bound of its rate), nor than the scan interval.
                     let mut s0 = ta;
-                    let mut y0s = *st.y_prev();
                     while s0 < tb {
-                        let s1 = (s0 + scan_step(force, s0, &y0s, g_prev, set.shadow_scan_s)).min(tb);
-                        let y1 = st.dense(s1).map_err(ode)?;
-                        let g1 = margin(force, s1, &y1).0;
+                        let s1 = (s0 + scan_step(g_prev, rate_prev, set.shadow_scan_s)).min(tb);
+                        let (g1, rate1) = margin_rate(force, s1, &st.dense(s1).map_err(ode)?);
                         let switches = if lit { g_prev > 0.0 && g1 <= 0.0 } else { g_prev <= 0.0 && g1 > 0.0 };
                         if switches {
                             let ts = brent(|s| st.dense(s).map(|y| margin(force, s, &y).0), s0, s1, g_prev, g1, set.event_tol_s).map_err(ode)?;
@@ -500,7 +504,7 @@ pub(crate) fn fly_with<'f, 'b, B: Bodies, const N: usize>(
                             found = Some((ts, Stop::Shadow(body)));
                             break;
                         }
-                        (s0, g_prev, y0s) = (s1, g1, y1);
+                        (s0, g_prev, rate_prev) = (s1, g1, rate1);
                     }
                 }
                 if on && st.y()[6] <= dry {

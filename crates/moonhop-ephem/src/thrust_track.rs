@@ -287,13 +287,7 @@ pub fn fly_release(
     if !(days <= MAX_DAYS) {
         return Err(invalid("segments", format!("{days} d in all"), "must last at most 1000 d"));
     }
-    if !sun_shift_deg.is_finite() {
-        return Err(invalid("sun_shift_deg", sun_shift_deg, "must be finite"));
-    }
-    let bodies = SunMoved::new(eph, release.tdb_s, days + 1.0, sun_shift_deg).map_err(|e| match e {
-        crate::EphemError::InvalidInput { name: "dnu_deg", value, reason } => crate::EphemError::InvalidInput { name: "sun_shift_deg", value, reason },
-        e => e,
-    })?;
+    let bodies = SunMoved::shifted(eph, release.tdb_s, days + 1.0, sun_shift_deg)?;
     let force = Force { bodies: &bodies, gm: bodies.gm(), moon_gravity: true };
     let s = release.state();
     let y0 = [s[0], s[1], s[2], s[3], s[4], s[5], spacecraft.wet_mass_kg];

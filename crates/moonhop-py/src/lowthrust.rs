@@ -319,7 +319,7 @@ pub fn design_capture<'py>(
                     segments: plans,
                     target: Target::Capture(Capture { periapsis_alt_km, max_eccentricity, incl_band_deg }),
                     objective,
-                    sun_moved_deg: sun_shift_deg,
+                    sun_shift_deg,
                     nodes,
                 };
                 let d = lt::Settings::design();

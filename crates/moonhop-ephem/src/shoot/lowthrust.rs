@@ -237,7 +237,7 @@ pub struct Problem {
     pub objective: Objective,
     /// The Sun moved along its apparent orbit by this much true anomaly, deg
     /// ([`crate::sun_moved`]: Horyu-VI's Sun-Earth-Moon configurations); 0 flies DE421 as it is.
-    pub sun_moved_deg: f64,
+    pub sun_shift_deg: f64,
     /// The nodes' first guess `x_1 .. x_N` (r km, v km/s, m kg; a warm start from an earlier
     /// solve's [`Solution::nodes`] less the release); `None` flies the segments' guesses from
     /// the release.
@@ -951,9 +951,6 @@ fn transcription<'a>(eph: &'a Ephemeris, problem: &Problem, set: &Settings) -> R
         return Err(invalid("release", format!("{y0:?}"), "must be finite"));
     }
     let span_days = plans.iter().map(|p| p.max_duration_s).sum::<f64>() / SECONDS_PER_DAY + 1.0;
-    if !(problem.sun_moved_deg.is_finite() && problem.sun_moved_deg.abs() <= 360.0) {
-        return Err(invalid("sun_moved_deg", problem.sun_moved_deg, "must be finite, within +-360 deg"));
-    }
     if let Some(nodes) = &problem.nodes {
         if nodes.len() != plans.len() {
             return Err(invalid("nodes", nodes.len(), "must hold one state per segment"));
@@ -962,7 +959,7 @@ fn transcription<'a>(eph: &'a Ephemeris, problem: &Problem, set: &Settings) -> R
             return Err(invalid("nodes", "a state", "must be finite"));
         }
     }
-    let bodies = SunMoved::new(eph, r.tdb_s, span_days, problem.sun_moved_deg)?;
+    let bodies = SunMoved::shifted(eph, r.tdb_s, span_days, problem.sun_shift_deg)?;
     let mu_moon = bodies.gm().moon;
     Ok(Transcription { bodies, sc: problem.spacecraft, y0, t0_tdb_s: r.tdb_s, plans, target: problem.target, objective: problem.objective, flight: set.flight, mu_moon, nodes: problem.nodes.clone() })
 }
@@ -1129,7 +1126,7 @@ mod tests {
             SegmentPlan::coast(1.4 * DAY, 0.5 * DAY, 2.0 * DAY),
             SegmentPlan::arc(ThrustFrame::Icrf, [0.0; 3], 1.4 * DAY, 0.5 * DAY, 2.5 * DAY),
         ];
-        (eph, Problem { spacecraft: sc, release, segments, target, objective: Objective::Propellant, sun_moved_deg: 0.0, nodes: None }, known)
+        (eph, Problem { spacecraft: sc, release, segments, target, objective: Objective::Propellant, sun_shift_deg: 0.0, nodes: None }, known)
     }
 
     /// Tolerated end miss of the solution re-flown from the release in one flight: km, km/s
